@@ -1,0 +1,28 @@
+"""Cylinder mounting kinematics: x_L(q), x'(q) = dx_L/dq and chamber volumes."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from pvtool.model import ops
+from pvtool.model.params import Cylinder, Geometry
+
+
+def cylinder_length(q: Any, g: Geometry) -> Any:
+    """Pin-to-pin cylinder length L(q) in m for boom angle ``q`` in rad."""
+    return ops.sqrt(g.a**2 + g.b**2 - 2.0 * g.a * g.b * ops.cos(q + g.phi0))
+
+
+def cylinder_position(q: Any, g: Geometry) -> Any:
+    """Cylinder displacement x_L(q) = L(q) - Lmin in m."""
+    return cylinder_length(q, g) - g.Lmin
+
+
+def lever_arm(q: Any, g: Geometry) -> Any:
+    """x'(q) = dx_L/dq in m/rad (the paper's dx_L/dq2)."""
+    return g.a * g.b * ops.sin(q + g.phi0) / cylinder_length(q, g)
+
+
+def chamber_volumes(x_L: Any, c: Cylinder) -> tuple[Any, Any]:
+    """Chamber volumes (V1, V2) in m^3: V1 = Vh1 + A1 x_L, V2 = Vh2 - A2 x_L."""
+    return c.Vh1 + c.A1 * x_L, c.Vh2 - c.A2 * x_L

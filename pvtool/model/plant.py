@@ -1,0 +1,213 @@
+"""The rig as a state-space model: arm, chambers, valve stage, energy quadratures.
+
+Two valve arrangements share everything but the valve stage:
+
+* :class:`ProgrammableValvePlant` -- five cartridge valves, five commands v1..v5 (V),
+  each with its own second-order opening dynamics;
+* :class:`ConventionalValvePlant` -- a four-way proportional valve, one spool command
+  u (V), linked meter-in/meter-out orifices.
+
+State vector: ``q, qd, P1, P2`` (rad, rad/s, Pa, Pa), then the valve states (V, V/s),
+then the energy quadratures ``E_cp, E_ls, W_mech, E_thr`` (J) and the integrated net
+chamber flows ``Vin1 = int Q1 dt``, ``Vin2 = int Q2 dt`` (m^3). The equations are
+written once and accept floats, numpy arrays (one column per time) or CasADi symbols.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from pvtool.model import ops
+from pvtool.model.arm import boom_acceleration, holding_load_force, load_force
+from pvtool.model.kinematics import chamber_volumes, cylinder_position, lever_arm
+from pvtool.model.params import Rig
+from pvtool.model.valves import (
+    chamber_flows,
+    conventional_valve_flows,
+    programmable_valve_flows,
+    valve_acceleration,
+    valve_pressure_drops,
+)
+
+#: Load-sensing pump margin above the highest fed chamber pressure, Pa (DESIGN.md §4).
+LS_MARGIN = 5.0e5
+
+QUADRATURES = ("E_cp", "E_ls", "W_mech", "E_thr", "Vin1", "Vin2")
+
+
+@dataclass(frozen=True)
+class PlantParams:
+    """Numeric inputs of a plant: the rig, the payload mass (kg), a constant disturbance
+    torque T0 (N m) and the load-sensing margin (Pa)."""
+
+    rig: Rig
+    mL: float = 0.0
+    T0: float = 0.0
+    ls_margin: float = LS_MARGIN
+
+
+def energy_powers(P1: Any, P2: Any, qd: Any, xp: Any, Qv: tuple[Any, ...], rig: Rig,
+                  ls_margin: Any) -> dict[str, Any]:
+    """Power terms in W (DESIGN.md §4).
+
+    Returns ``P_cp`` = (Ps - Pt) Qs (constant-pressure supply), ``P_ls`` = (P_LS - Pt) Qs
+    with P_LS the highest pressure of a chamber fed from the supply plus ``ls_margin``
+    (capped at Ps), ``P_mech`` = PL x' qd and ``P_thr`` = sum of dP_i Qv_i over the valves.
+    """
+    Ps, Pt = rig.supply.Ps, rig.supply.Pt
+    Qs = Qv[1] + Qv[3]
+    fed1 = ops.if_else(Qv[1] > 0, P1, Pt)
+    fed2 = ops.if_else(Qv[3] > 0, P2, Pt)
+    P_LS = ops.fmin(ops.fmax(fed1, fed2) + ls_margin, Ps)
+    dps = valve_pressure_drops(P1, P2, Ps, Pt)
+    P_thr = sum(dp * q for dp, q in zip(dps, Qv, strict=True))
+    PL = load_force(P1, P2, rig.cylinder.A1, rig.cylinder.A2)
+    return {"Qs": Qs, "P_LS": P_LS, "P_cp": (Ps - Pt) * Qs, "P_ls": (P_LS - Pt) * Qs,
+            "P_mech": PL * xp * qd, "P_thr": P_thr}
+
+
+def compression_energy(P1: Any, P2: Any, V1: Any, V2: Any, beta: Any) -> Any:
+    """Stored compression energy (V1 P1^2 + V2 P2^2) / (2 beta) in J."""
+    return (V1 * P1**2 + V2 * P2**2) / (2.0 * beta)
+
+
+class _PlantBase:
+    """Shared chamber, arm and energy equations; subclasses supply the valve stage."""
+
+    kind: str
+    n_u: int
+    valve_states: tuple[str, ...]
+    command_names: tuple[str, ...]
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        """Names of the state vector entries, in order."""
+        return ("q", "qd", "P1", "P2", *self.valve_states, *QUADRATURES)
+
+    @property
+    def n_x(self) -> int:
+        """Number of states."""
+        return len(self.state_names)
+
+    # valve stage interface -------------------------------------------------------
+    def _valve_flows(self, x: Any, p: PlantParams) -> tuple[tuple[Any, ...], tuple[Any, ...]]:
+        raise NotImplementedError
+
+    def _valve_derivative(self, x: Any, u: Any, p: PlantParams) -> list[Any]:
+        raise NotImplementedError
+
+    def clip_commands(self, u: Any, p: PlantParams) -> list[Any]:
+        """Commands clipped to the valve range, one entry per command (V)."""
+        raise NotImplementedError
+
+    # shared physics ----------------------------------------------------------------
+    def signals(self, x: Any, u: Any, p: PlantParams) -> dict[str, Any]:
+        """Named algebraic signals at state ``x`` and command ``u``.
+
+        Keys: x_L (m), xp = dx_L/dq (m/rad), V1, V2 (m^3), x1..x5 (equivalent cartridge
+        openings, V), Qv1..Qv5, Q1, Q2, Qs (m^3/s), P_LS (Pa), P_cp, P_ls, P_mech,
+        P_thr (W), qdd (rad/s^2), dP1, dP2 (Pa/s).
+        """
+        rig = p.rig
+        c = rig.cylinder
+        q, qd, P1, P2 = x[0], x[1], x[2], x[3]
+        x_L = cylinder_position(q, rig.geometry)
+        xp = lever_arm(q, rig.geometry)
+        V1, V2 = chamber_volumes(x_L, c)
+        openings, Qv = self._valve_flows(x, p)
+        Q1, Q2 = chamber_flows(Qv)
+        PL = load_force(P1, P2, c.A1, c.A2)
+        out: dict[str, Any] = {"x_L": x_L, "xp": xp, "V1": V1, "V2": V2}
+        for i in range(5):
+            out[f"x{i + 1}"] = openings[i]
+            out[f"Qv{i + 1}"] = Qv[i]
+        out["Q1"], out["Q2"] = Q1, Q2
+        out.update(energy_powers(P1, P2, qd, xp, Qv, rig, p.ls_margin))
+        out["qdd"] = boom_acceleration(q, qd, PL, xp, rig.arm, p.mL, p.T0)
+        beta = rig.fluid.beta
+        out["dP1"] = beta / V1 * (Q1 - c.A1 * xp * qd)
+        out["dP2"] = beta / V2 * (c.A2 * xp * qd - Q2)
+        return out
+
+    def derivative(self, x: Any, u: Any, p: PlantParams) -> list[Any]:
+        """Time derivative of the state, as a list (one entry per state)."""
+        s = self.signals(x, u, p)
+        dx = [x[1], s["qdd"], s["dP1"], s["dP2"], *self._valve_derivative(x, u, p)]
+        dx += [s["P_cp"], s["P_ls"], s["P_mech"], s["P_thr"], s["Q1"], s["Q2"]]
+        return dx
+
+    def initial_state(self, q0: float, p: PlantParams, P2: float = 2.0e5) -> np.ndarray:
+        """State at rest at ``q0`` (rad): valves closed, P2 given, P1 holding the load.
+
+        P1 A1 - P2 A2 = (Gc + mL g lg) / x' (static equilibrium of Eq. (2), T0 = 0).
+        """
+        rig = p.rig
+        xp = lever_arm(q0, rig.geometry)
+        PL = holding_load_force(q0, xp, rig.arm, p.mL) - p.T0 / xp
+        P1 = (PL + P2 * rig.cylinder.A2) / rig.cylinder.A1
+        x0 = np.zeros(self.n_x)
+        x0[0], x0[2], x0[3] = q0, P1, P2
+        return x0
+
+
+class ProgrammableValvePlant(_PlantBase):
+    """Boom driven by the five-cartridge programmable valve (commands v1..v5, V)."""
+
+    kind = "programmable"
+    n_u = 5
+    valve_states = ("x1", "x2", "x3", "x4", "x5", "xd1", "xd2", "xd3", "xd4", "xd5")
+    command_names = ("v1", "v2", "v3", "v4", "v5")
+
+    def _valve_flows(self, x, p):
+        rig = p.rig
+        openings = tuple(x[4 + i] for i in range(5))
+        Qv = programmable_valve_flows(x[2], x[3], rig.supply.Ps, rig.supply.Pt, openings,
+                                      rig.valves, rig.dPt)
+        return openings, Qv
+
+    def clip_commands(self, u, p):
+        return [ops.clip(u[i], v.v_min, v.v_max) for i, v in enumerate(p.rig.valves)]
+
+    def _valve_derivative(self, x, u, p):
+        dyn = p.rig.valve_dynamics
+        v = self.clip_commands(u, p)
+        xs = [x[4 + i] for i in range(5)]
+        xds = [x[9 + i] for i in range(5)]
+        return xds + [valve_acceleration(xs[i], xds[i], v[i], dyn) for i in range(5)]
+
+
+class ConventionalValvePlant(_PlantBase):
+    """Boom driven by a four-way proportional valve (one spool command u, V)."""
+
+    kind = "conventional"
+    n_u = 1
+    valve_states = ("xs", "xsd")
+    command_names = ("u",)
+
+    def _valve_flows(self, x, p):
+        rig = p.rig
+        xs = x[4]
+        Qv = conventional_valve_flows(x[2], x[3], rig.supply.Ps, rig.supply.Pt, xs,
+                                      rig.conventional, rig.dPt)
+        xpos, xneg = ops.fmax(xs, 0.0), ops.fmax(-xs, 0.0)
+        return (xneg, xpos, 0.0 * xs, xneg, xpos), Qv
+
+    def clip_commands(self, u, p):
+        vmax = p.rig.conventional.v_max
+        return [ops.clip(u[0], -vmax, vmax)]
+
+    def _valve_derivative(self, x, u, p):
+        v = self.clip_commands(u, p)[0]
+        return [x[5], valve_acceleration(x[4], x[5], v, p.rig.valve_dynamics)]
+
+
+def make_plant(kind: str) -> _PlantBase:
+    """Plant by valve arrangement name: ``programmable`` or ``conventional``."""
+    if kind == "programmable":
+        return ProgrammableValvePlant()
+    if kind == "conventional":
+        return ConventionalValvePlant()
+    raise ValueError(f"unknown plant kind {kind!r}")

@@ -1,0 +1,130 @@
+"""Valve flow maps, their inverse, and the second-order opening dynamics.
+
+Flow map of valve i (DESIGN.md §1): ``Qv_i = K_i(x_i) reg_sqrt(dP_i)`` with
+
+* ``reg_sqrt(dP) = dP / (dP^2 + dPt^2)^(1/4)``: the turbulent orifice law
+  sign(dP) sqrt|dP| with a laminar region |dP| < dPt, smooth and NaN-free for AD;
+* ``K_i(x)``: piecewise linear in the opening above the deadband, ``s = x - deadband``,
+  through the points ``(opening_grid[j], K[j])``, zero for ``s <= 0`` and flat beyond
+  the last point. Written as a sum of clipped ramps, so it is valid for numbers and
+  CasADi symbols and linear in the knots ``K`` (identification relies on that).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+from pvtool.model import ops
+from pvtool.model.params import ConventionalValve, Valve, ValveDynamics
+
+#: Slope floor of the inverse map on flat table segments, m^3/s/sqrt(Pa) per V.
+_INVERSE_SLOPE_FLOOR = 1e-12
+
+
+def reg_sqrt(dP: Any, dPt: Any) -> Any:
+    """Regularised signed square root in sqrt(Pa): dP / (dP^2 + dPt^2)^(1/4)."""
+    return dP / ops.sqrt(ops.sqrt(dP * dP + dPt * dPt))
+
+
+def _ramps(s: Any, grid: Sequence[Any]) -> list[Any]:
+    """r_j(s) = (clip(s, g_j, g_j+1) - g_j) / (g_j+1 - g_j), each in [0, 1]."""
+    return [(ops.clip(s, grid[j], grid[j + 1]) - grid[j]) / (grid[j + 1] - grid[j])
+            for j in range(len(grid) - 1)]
+
+
+def table_gain(s: Any, grid: Sequence[Any], K: Sequence[Any]) -> Any:
+    """Piecewise-linear table through ``(grid[j], K[j])`` at opening ``s`` (V).
+
+    ``K[0]`` is taken as 0 (closed at the deadband edge): zero for ``s <= 0``, constant
+    ``K[-1]`` beyond ``grid[-1]``.
+    """
+    out = 0.0 * s
+    for j, r in enumerate(_ramps(s, grid)):
+        out = out + (K[j + 1] - K[j]) * r
+    return out + 0.0 * K[0]
+
+
+def table_basis(s: Any, grid: Sequence[Any]) -> list[Any]:
+    """Weights ``w_j(s)``, j = 1..n-1, with ``table_gain(s) = sum_j w_j K[j]`` (K[0] = 0).
+
+    The map is linear in the knots; identification uses these as regressors.
+    """
+    r = _ramps(s, grid)
+    return [r[j - 1] - (r[j] if j < len(r) else 0.0) for j in range(1, len(grid))]
+
+
+def flow_gain(x: Any, valve: Valve | ConventionalValve) -> Any:
+    """K(x) in m^3/s/sqrt(Pa) at virtual opening ``x`` (V)."""
+    return table_gain(x - valve.deadband, valve.opening_grid, valve.K)
+
+
+def inverse_flow_gain(K_des: Any, valve: Valve | ConventionalValve) -> Any:
+    """Opening x (V) with K(x) = ``K_des``; 0 V (closed) for ``K_des <= 0``.
+
+    Flat table segments get a tiny slope so that the inverse is single-valued; requests
+    beyond the full-open gain return the largest grid opening.
+    """
+    grid, K = valve.opening_grid, valve.K
+    s = 0.0 * K_des
+    for j in range(len(grid) - 1):
+        dK = ops.fmax(K[j + 1] - K[j], _INVERSE_SLOPE_FLOOR * (grid[j + 1] - grid[j]))
+        s = s + (grid[j + 1] - grid[j]) / dK * (ops.clip(K_des - K[j], 0.0, dK))
+    return ops.if_else(K_des > 0, valve.deadband + s, 0.0 * K_des)
+
+
+def full_open_gain(valve: Valve | ConventionalValve) -> Any:
+    """K at full opening (command ``v_max``) in m^3/s/sqrt(Pa)."""
+    return flow_gain(valve.v_max, valve)
+
+
+def orifice_flow(dP: Any, x: Any, valve: Valve | ConventionalValve, dPt: Any) -> Any:
+    """Flow in m^3/s through a valve at opening ``x`` (V) and pressure drop ``dP`` (Pa)."""
+    return flow_gain(x, valve) * reg_sqrt(dP, dPt)
+
+
+def valve_pressure_drops(P1: Any, P2: Any, Ps: Any, Pt: Any) -> tuple[Any, ...]:
+    """Pressure drops (Pa) across v1..v5 in their positive flow directions.
+
+    v1: P1 -> Pt, v2: Ps -> P1, v3: P1 -> P2, v4: Ps -> P2, v5: P2 -> Pt.
+    """
+    return (P1 - Pt, Ps - P1, P1 - P2, Ps - P2, P2 - Pt)
+
+
+def programmable_valve_flows(P1: Any, P2: Any, Ps: Any, Pt: Any, x: Sequence[Any],
+                             valves: Sequence[Valve], dPt: Any) -> tuple[Any, ...]:
+    """Flows Qv1..Qv5 (m^3/s) of the five cartridge valves at openings ``x`` (V)."""
+    dps = valve_pressure_drops(P1, P2, Ps, Pt)
+    return tuple(orifice_flow(dp, xi, v, dPt) for dp, xi, v in zip(dps, x, valves,
+                                                                   strict=True))
+
+
+def conventional_valve_flows(P1: Any, P2: Any, Ps: Any, Pt: Any, x_spool: Any,
+                             valve: ConventionalValve, dPt: Any) -> tuple[Any, ...]:
+    """Flows of a four-way valve with linked orifices, expressed as Qv1..Qv5 (m^3/s).
+
+    Spool ``x_spool`` > 0 opens P->A (as v2) and B->T (as v5); < 0 opens A->T (as v1)
+    and P->B (as v4). There is no cross-port path (Qv3 = 0).
+    """
+    xp = ops.fmax(x_spool, 0.0)
+    xn = ops.fmax(-x_spool, 0.0)
+    dps = valve_pressure_drops(P1, P2, Ps, Pt)
+    return (
+        orifice_flow(dps[0], xn, valve, dPt),
+        orifice_flow(dps[1], xp, valve, dPt),
+        0.0 * x_spool,
+        orifice_flow(dps[3], xn, valve, dPt),
+        orifice_flow(dps[4], xp, valve, dPt),
+    )
+
+
+def chamber_flows(Qv: Sequence[Any]) -> tuple[Any, Any]:
+    """Net flows (m^3/s), Eq. (4): Q1 = Qv2 - Qv1 - Qv3 into the head chamber,
+    Q2 = -Qv3 - Qv4 + Qv5 out of the rod chamber."""
+    Qv1, Qv2, Qv3, Qv4, Qv5 = Qv
+    return Qv2 - Qv1 - Qv3, -Qv3 - Qv4 + Qv5
+
+
+def valve_acceleration(x: Any, xd: Any, v: Any, dyn: ValveDynamics) -> Any:
+    """Opening acceleration (V/s^2) of wv^2/(s^2 + 2 zv wv s + wv^2) driven by ``v`` (V)."""
+    return dyn.wv**2 * (v - x) - 2.0 * dyn.zv * dyn.wv * xd

@@ -1,0 +1,195 @@
+"""Closed-loop simulation engine: one control period as a CasADi function, unrolled
+with ``mapaccum``, compiled with the C compiler and cached on disk.
+
+One period: the controller is evaluated at ``t_k`` on the measurements, its commands
+are held, and the plant is integrated by ``substeps`` fixed-step RK4 steps. The run is a
+sequence of chunks of ``chunk`` periods (one compiled ``mapaccum`` each); after every
+chunk the divergence guard checks the states. Every numeric parameter (rig, payload,
+gains, the controller's model, the step size) is an input of the compiled function, so
+only a change of structure recompiles.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+import pandas as pd
+
+from pvtool.control.base import Controller
+from pvtool.model.pack import flatten, symbolic
+from pvtool.model.plant import PlantParams, _PlantBase
+from pvtool.sim.compile import CompileInfo, compile_function
+from pvtool.sim.guard import check_states
+from pvtool.sim.results import SIGNALS, assemble_frame
+
+#: Compiled chunk functions of this process, by structure key (a cache, not parameters).
+_LOADED: dict[str, tuple[ca.Function, CompileInfo]] = {}
+
+#: States below this magnitude are set to zero after each period (avoids subnormals).
+_TINY = 1e-100
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Engine settings: control period ``dt`` (s), RK4 substeps per period, periods per
+    compiled chunk, and whether to compile with the C compiler."""
+
+    dt: float = 1.0e-3
+    substeps: int = 10
+    chunk: int = 1000
+    compile: bool = True
+
+
+@dataclass
+class SimRun:
+    """Result of a run: the time-series frame and the timings (s)."""
+
+    frame: pd.DataFrame
+    compile: CompileInfo
+    wall_time: float
+    notes: list[str] = field(default_factory=list)
+
+
+def measurements(xp: ca.SX) -> ca.SX:
+    """Measured signals ``[q, qd, P1, P2]`` from the plant state (ideal sensors)."""
+    return xp[0:4]
+
+
+class Engine:
+    """A plant and a controller joined into a compiled closed loop.
+
+    Parameters
+    ----------
+    plant : plant model (:func:`pvtool.model.plant.make_plant`)
+    controller : a :class:`pvtool.control.base.Controller`
+    plant_params : template :class:`PlantParams` (its numbers are inputs, not constants)
+    config : :class:`SimConfig`
+    """
+
+    def __init__(self, plant: _PlantBase, controller: Controller, plant_params: PlantParams,
+                 config: SimConfig | None = None) -> None:
+        if controller.plant_kind != plant.kind:
+            raise ValueError(f"controller {controller.name!r} drives a {controller.plant_kind}"
+                             f" plant, not a {plant.kind} one")
+        self.plant = plant
+        self.controller = controller
+        self.config = config or SimConfig()
+        self._pp_template = plant_params
+        self._build()
+        self._chunk_fn: ca.Function | None = None
+        self.compile_info: CompileInfo | None = None
+
+    # ---------------------------------------------------------------- construction
+    def _build(self) -> None:
+        plant, ctrl, cfg = self.plant, self.controller, self.config
+        pp_obj, pp = symbolic(self._pp_template, "pp")
+        pc_obj, pc = symbolic(ctrl.params, "pc")
+        xp = ca.SX.sym("xp", plant.n_x)
+        xc = ca.SX.sym("xc", len(ctrl.state_names))
+        tw = ca.SX.sym("tw", 1 + len(ctrl.exo_names))
+        uu = ca.SX.sym("u", plant.n_u)
+        h = ca.SX.sym("h")
+        t, w = tw[0], tw[1:]
+        # Controller: one SX function.
+        u, c_next, clog = ctrl.step(t, measurements(xp), xc, w, pc_obj)
+        c_next = ca.vertcat(*c_next) if c_next else ca.SX(0, 1)
+        clog = ca.vertcat(*clog) if clog else ca.SX(0, 1)
+        self.ctrl_fn = ca.Function("pv_ctrl", [xp, xc, tw, pc], [ca.vertcat(*u), c_next, clog],
+                                   ["xp", "xc", "tw", "pc"], ["u", "xc_next", "log"])
+        # Plant: right-hand side, one RK4 substep, logged signals.
+        dx = ca.vertcat(*plant.derivative(xp, uu, pp_obj))
+        self.ode_fn = ca.Function("pv_ode", [xp, uu, pp], [dx])
+        self.ode_jac_fn = ca.Function("pv_ode_jac", [xp, uu, pp], [ca.jacobian(dx, xp)])
+        hs = h / cfg.substeps
+
+        def f(x):
+            return self.ode_fn(x, uu, pp)
+
+        k1 = f(xp)
+        k2 = f(xp + hs / 2 * k1)
+        k3 = f(xp + hs / 2 * k2)
+        k4 = f(xp + hs * k3)
+        x_sub = xp + hs / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        substep = ca.Function("pv_rk4", [xp, uu, h, pp], [x_sub])
+        sig = plant.signals(xp, uu, pp_obj)
+        self.sig_fn = ca.Function(
+            "pv_sig", [xp, uu, pp],
+            [ca.vertcat(xp, *plant.clip_commands(uu, pp_obj), *[sig[k] for k in SIGNALS])])
+        # One control period (MX): controller, then `substeps` RK4 steps with u held.
+        mxp, mxc = ca.MX.sym("xp", plant.n_x), ca.MX.sym("xc", xc.numel())
+        mtw, mh = ca.MX.sym("tw", tw.numel()), ca.MX.sym("h")
+        mpp, mpc = ca.MX.sym("pp", pp.numel()), ca.MX.sym("pc", pc.numel())
+        mu, mc_next, mclog = self.ctrl_fn(mxp, mxc, mtw, mpc)
+        subs = substep.mapaccum("pv_rk4s", cfg.substeps, [0], [0])
+        x_next = subs(mxp, mu, mh, mpp)[:, -1]
+        x_next = x_next * (ca.fabs(x_next) > _TINY)
+        log = ca.vertcat(self.sig_fn(mxp, mu, mpp), mclog)
+        self.step_fn = ca.Function("pv_step", [mxp, mxc, mtw, mh, mpp, mpc],
+                                   [x_next, mc_next, log],
+                                   ["xp", "xc", "tw", "h", "pp", "pc"],
+                                   ["xp_next", "xc_next", "log"])
+
+    def structure_key(self) -> str:
+        """Text identifying the generated code: plant, controller, sizes, settings."""
+        cfg = self.config
+        return "|".join([
+            self.plant.kind, self.controller.structure_key(),
+            str(len(flatten(self._pp_template)[0])), str(len(flatten(self.controller.params)[0])),
+            str(cfg.substeps), str(cfg.chunk), str(cfg.compile)])
+
+    def prepare(self) -> CompileInfo:
+        """Build and compile (or load from the cache) the chunk function.
+
+        Within a process, engines of the same structure share the compiled function.
+        """
+        if self._chunk_fn is None:
+            key = self.structure_key()
+            if key not in _LOADED:
+                chunk = self.step_fn.mapaccum("pv_chunk", self.config.chunk, [0, 1], [0, 1])
+                _LOADED[key] = compile_function(chunk, use_compiler=self.config.compile)
+                self._chunk_fn, self.compile_info = _LOADED[key]
+            else:
+                self._chunk_fn, info = _LOADED[key]
+                self.compile_info = CompileInfo("loaded", 0.0, info.path)
+        assert self.compile_info is not None
+        return self.compile_info
+
+    # ------------------------------------------------------------------------ run
+    def run(self, x0: np.ndarray, t_end: float, plant_params: PlantParams,
+            c0: np.ndarray | None = None) -> SimRun:
+        """Simulate from plant state ``x0`` over [0, ``t_end``) s.
+
+        Returns a :class:`SimRun` whose frame has one row per control period (see
+        :mod:`pvtool.sim.results` for the columns). Raises ``NumericalError`` if the
+        divergence guard trips.
+        """
+        info = self.prepare()
+        ctrl, cfg = self.controller, self.config
+        n = int(round(t_end / cfg.dt))
+        t = np.arange(n) * cfg.dt
+        W = np.vstack([t[None, :], ctrl.exogenous(t).reshape(len(ctrl.exo_names), n)])
+        n_chunks = -(-n // cfg.chunk)
+        pad = n_chunks * cfg.chunk - n
+        if pad:
+            W = np.hstack([W, np.repeat(W[:, -1:], pad, axis=1)])
+        pp = flatten(plant_params)[1]
+        pc = flatten(ctrl.params)[1]
+        xp = np.asarray(x0, dtype=float)
+        xc = ctrl.initial_state(xp[:4]) if c0 is None else np.asarray(c0, dtype=float)
+        logs = []
+        t0 = time.perf_counter()
+        for k in range(n_chunks):
+            sl = slice(k * cfg.chunk, (k + 1) * cfg.chunk)
+            xs, cs, lg = self._chunk_fn(xp, xc, W[:, sl], cfg.dt, pp, pc)
+            lg = np.asarray(lg)[:, : n - sl.start]
+            logs.append(lg)
+            check_states(lg, t[sl], self.plant.state_names)
+            xp = np.asarray(xs)[:, -1]
+            xc = np.asarray(cs)[:, -1] if cs.numel() else xc
+        wall = time.perf_counter() - t0
+        L = np.hstack(logs)
+        frame = assemble_frame(t, L, self.plant, ctrl, plant_params)
+        return SimRun(frame=frame, compile=info, wall_time=wall)

@@ -1,0 +1,40 @@
+"""Divergence guard: stop a run on NaN/Inf or a pressure outside [-1 bar, 100 MPa]."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from pvtool.errors import NumericalError
+
+P_MIN = -1.0e5  #: Pa, lowest plausible gauge pressure
+P_MAX = 1.0e8  #: Pa, highest plausible pressure
+
+
+def check_states(X: np.ndarray, t: np.ndarray, names: Sequence[str]) -> None:
+    """Raise ``NumericalError`` naming the time and the state of the first violation.
+
+    Parameters
+    ----------
+    X : array (n_states or more rows, n_times); the first rows are the named states
+    t : times (s) of the columns
+    names : state names of the first rows
+    """
+    n = len(names)
+    Xs = X[:n]
+    bad = ~np.isfinite(Xs)
+    for k in ("P1", "P2"):
+        i = names.index(k)
+        with np.errstate(invalid="ignore"):
+            bad[i] |= (Xs[i] < P_MIN) | (Xs[i] > P_MAX)
+    if not bad.any():
+        return
+    col = int(np.argmax(bad.any(axis=0)))
+    row = int(np.argmax(bad[:, col]))
+    name, value = names[row], Xs[row, col]
+    if name in ("P1", "P2") and np.isfinite(value):
+        what = f"{name} = {value / 1e6:.4g} MPa outside [-0.1, 100] MPa"
+    else:
+        what = f"{name} = {value}"
+    raise NumericalError(f"simulation diverged at t = {t[col]:.4f} s: {what}")

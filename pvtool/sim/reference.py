@@ -1,0 +1,87 @@
+"""Reference path: the same plant equations integrated by ``scipy.integrate.solve_ivp``.
+
+The controller is the same CasADi function the engine compiles, called once per control
+period; between periods the plant is integrated with a tight-tolerance implicit/adaptive
+method (LSODA or Radau) with the analytic CasADi Jacobian. It is slow and meant for
+validating the compiled engine, not for production runs.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from pvtool.errors import NumericalError
+from pvtool.model.pack import flatten
+from pvtool.model.plant import PlantParams
+from pvtool.sim.engine import Engine, SimRun
+from pvtool.sim.guard import check_states
+from pvtool.sim.results import assemble_frame
+
+
+def _atol(names: tuple[str, ...]) -> np.ndarray:
+    scale = {"q": 1e-10, "qd": 1e-9, "P1": 1e-3, "P2": 1e-3}
+    out = []
+    for n in names:
+        if n in scale:
+            out.append(scale[n])
+        elif n.startswith(("E_", "W_")):
+            out.append(1e-6)
+        elif n.startswith("Vin"):
+            out.append(1e-12)
+        else:  # valve openings and their rates
+            out.append(1e-8)
+    return np.array(out)
+
+
+def simulate_reference(engine: Engine, x0: np.ndarray, t_end: float,
+                       plant_params: PlantParams, *, method: str = "LSODA",
+                       rtol: float = 1e-9) -> SimRun:
+    """Simulate like :meth:`Engine.run`, integrating the plant with ``solve_ivp``.
+
+    Parameters
+    ----------
+    engine : the engine whose plant, controller and control period are used
+    x0 : initial plant state; t_end : end time (s)
+    method : ``LSODA`` or ``Radau``; rtol : relative tolerance
+    """
+    ctrl, cfg, plant = engine.controller, engine.config, engine.plant
+    n = int(round(t_end / cfg.dt))
+    t = np.arange(n) * cfg.dt
+    W = np.vstack([t[None, :], ctrl.exogenous(t).reshape(len(ctrl.exo_names), n)])
+    pp = flatten(plant_params)[1]
+    pc = flatten(ctrl.params)[1]
+    atol = _atol(plant.state_names)
+    xp = np.asarray(x0, dtype=float)
+    xc = ctrl.initial_state(xp[:4])
+    logs = np.empty((0, 0))
+    cols = []
+    t0 = time.perf_counter()
+    for k in range(n):
+        u, c_next, clog = engine.ctrl_fn(xp, xc, W[:, k], pc)
+        u = np.asarray(u).ravel()
+        cols.append(np.concatenate([np.asarray(engine.sig_fn(xp, u, pp)).ravel(),
+                                    np.asarray(clog).ravel()]))
+
+        def rhs(_t, x, u=u):
+            return np.asarray(engine.ode_fn(x, u, pp)).ravel()
+
+        def jac(_t, x, u=u):
+            return np.asarray(engine.ode_jac_fn(x, u, pp))
+
+        sol = solve_ivp(rhs, (t[k], t[k] + cfg.dt), xp, method=method, jac=jac, rtol=rtol,
+                        atol=atol)
+        if not sol.success:
+            raise NumericalError(f"reference integrator failed at t = {t[k]:.4f} s: "
+                                 f"{sol.message}")
+        xp = sol.y[:, -1]
+        xc = np.asarray(c_next).ravel() if c_next.numel() else xc
+        check_states(xp[:, None], np.array([t[k] + cfg.dt]), plant.state_names)
+    logs = np.array(cols).T
+    frame = assemble_frame(t, logs, plant, ctrl, plant_params)
+    wall = time.perf_counter() - t0
+    from pvtool.sim.compile import CompileInfo
+
+    return SimRun(frame=frame, compile=CompileInfo("reference", 0.0, None), wall_time=wall)

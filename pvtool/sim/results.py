@@ -1,0 +1,75 @@
+"""Columns of a simulation result frame (one row per control period, at its start).
+
+======================  ===========================================================
+column                  meaning (SI units)
+======================  ===========================================================
+t                       time, s
+q, qd                   boom angle (rad) and velocity (rad/s)
+P1, P2                  head and rod chamber pressures, Pa
+v1..v5                  valve commands after clipping, V (conventional plant: the
+                        equivalent cartridge commands of the spool command ``u``)
+u, xs                   conventional plant only: spool command and spool opening, V
+x1..x5                  valve openings, V (conventional: equivalent openings)
+x_L, xp                 cylinder displacement (m) and dx_L/dq (m/rad)
+V1, V2                  chamber volumes, m^3
+Qv1..Qv5                valve flows in their positive directions, m^3/s
+Q1, Q2                  net flow into the head / out of the rod chamber, m^3/s
+Qs                      supply flow Qv2 + Qv4, m^3/s
+P_LS                    load-sensing pump pressure, Pa
+P_cp, P_ls              supply power, constant-pressure / load-sensing, W
+P_mech, P_thr           mechanical power PL x' qd and valve throttling loss, W
+qdd, dP1, dP2           rad/s^2, Pa/s
+E_cp, E_ls              supply energy since t = 0, constant-pressure / load-sensing, J
+W_mech, E_thr           mechanical work and throttling loss since t = 0, J
+Vin1, Vin2              integrals of Q1 and Q2 since t = 0, m^3
+E_comp                  stored compression energy (V1 P1^2 + V2 P2^2)/(2 beta), J
+(controller logs)       whatever the controller logs (mode, q_d, z1, estimates, ...)
+======================  ===========================================================
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from pvtool.model.plant import QUADRATURES, PlantParams, compression_energy
+
+SIGNALS = (
+    "x_L", "xp", "V1", "V2", "x1", "x2", "x3", "x4", "x5",
+    "Qv1", "Qv2", "Qv3", "Qv4", "Qv5", "Q1", "Q2", "Qs", "P_LS",
+    "P_cp", "P_ls", "P_mech", "P_thr", "qdd", "dP1", "dP2",
+)
+
+
+def assemble_frame(t: np.ndarray, L: np.ndarray, plant, controller,
+                   plant_params: PlantParams) -> pd.DataFrame:
+    """Frame from the engine log matrix ``L`` (rows: plant state, clipped commands,
+    :data:`SIGNALS`, controller logs; one column per period)."""
+    names = plant.state_names
+    n_x, n_u = len(names), plant.n_u
+    X = L[:n_x]
+    U = L[n_x:n_x + n_u]
+    S = L[n_x + n_u:n_x + n_u + len(SIGNALS)]
+    C = L[n_x + n_u + len(SIGNALS):]
+    cols: dict[str, np.ndarray] = {"t": t}
+    for k in ("q", "qd", "P1", "P2"):
+        cols[k] = X[names.index(k)]
+    if plant.kind == "conventional":
+        u = U[0]
+        up, un = np.maximum(u, 0.0), np.maximum(-u, 0.0)
+        for i, v in enumerate((un, up, 0.0 * u, un, up)):
+            cols[f"v{i + 1}"] = v
+        cols["u"] = u
+        cols["xs"] = X[names.index("xs")]
+    else:
+        for i in range(5):
+            cols[f"v{i + 1}"] = U[i]
+    for i, k in enumerate(SIGNALS):
+        cols[k] = S[i]
+    for k in QUADRATURES:
+        cols[k] = X[names.index(k)]
+    cols["E_comp"] = compression_energy(cols["P1"], cols["P2"], cols["V1"], cols["V2"],
+                                        plant_params.rig.fluid.beta)
+    for i, k in enumerate(controller.log_names):
+        cols[k] = C[i]
+    return pd.DataFrame(cols)

@@ -1,0 +1,55 @@
+"""Scenarios: a trajectory, a payload and a controller on a rig, ready to run."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from pvtool.control.base import Controller
+from pvtool.control.simple import PositionController, PositionGains
+from pvtool.control.trajectory import TrajectorySpec
+from pvtool.errors import InputError
+from pvtool.model.params import Rig
+from pvtool.model.plant import PlantParams, make_plant
+from pvtool.sim.engine import Engine, SimConfig, SimRun
+
+#: Controllers selectable by name.
+CONTROLLERS = ("position", "position-conventional")
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One run: the controller's model ``model``, the simulated rig ``plant`` (defaults
+    to the model), trajectory, payload (kg, unknown to the controller) and controller."""
+
+    model: Rig
+    trajectory: TrajectorySpec
+    payload: float = 0.0
+    controller: str = "position"
+    plant: Rig | None = None
+
+    @property
+    def label(self) -> str:
+        """``{trajectory}_{payload}kg_{controller}``, used for file names."""
+        return f"{self.trajectory.name}_{self.payload:g}kg_{self.controller}"
+
+
+def build_controller(sc: Scenario) -> Controller:
+    """The controller object of a scenario."""
+    if sc.controller == "position":
+        db = sc.model.valves[1].deadband
+        return PositionController(sc.trajectory, PositionGains(deadband=db), "programmable")
+    if sc.controller == "position-conventional":
+        db = sc.model.conventional.deadband
+        return PositionController(sc.trajectory, PositionGains(deadband=db), "conventional")
+    raise InputError(f"unknown controller {sc.controller!r}; choose one of "
+                     f"{', '.join(CONTROLLERS)}")
+
+
+def run_scenario(sc: Scenario, config: SimConfig | None = None) -> SimRun:
+    """Simulate a scenario from rest at the trajectory's start (off-side at 200 kPa)."""
+    ctrl = build_controller(sc)
+    plant = make_plant(ctrl.plant_kind)
+    pp = PlantParams(sc.plant or sc.model, mL=sc.payload)
+    engine = Engine(plant, ctrl, pp, config or SimConfig())
+    x0 = plant.initial_state(sc.trajectory.q0, pp)
+    return engine.run(x0, sc.trajectory.t_end, pp)
