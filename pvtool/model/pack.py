@@ -17,7 +17,7 @@ import casadi as ca
 import numpy as np
 
 
-def _walk(obj: Any, prefix: str, out: list[tuple[str, float]]) -> None:
+def _walk(obj: Any, prefix: str, out: list[tuple[str, Any]]) -> None:
     if dataclasses.is_dataclass(obj):
         for f in dataclasses.fields(obj):
             _walk(getattr(obj, f.name), f"{prefix}{f.name}.", out)
@@ -27,14 +27,21 @@ def _walk(obj: Any, prefix: str, out: list[tuple[str, float]]) -> None:
     elif isinstance(obj, str):
         return
     else:
-        out.append((prefix[:-1], float(obj)))
+        out.append((prefix[:-1], obj))
 
 
 def flatten(obj: Any) -> tuple[tuple[str, ...], np.ndarray]:
     """Names and values of every number in ``obj`` (dataclasses, tuples, floats)."""
-    out: list[tuple[str, float]] = []
+    out: list[tuple[str, Any]] = []
     _walk(obj, "", out)
-    return tuple(n for n, _ in out), np.array([v for _, v in out], dtype=float)
+    return tuple(n for n, _ in out), np.array([float(v) for _, v in out], dtype=float)
+
+
+def leaves(obj: Any) -> list[Any]:
+    """The numbers (or symbols) of ``obj`` in ``flatten`` order, as they are."""
+    out: list[tuple[str, Any]] = []
+    _walk(obj, "", out)
+    return [v for _, v in out]
 
 
 def _rebuild(obj: Any, values: Sequence[Any], pos: list[int]) -> Any:
@@ -57,7 +64,7 @@ def unflatten(template: Any, values: Any) -> Any:
     ``values`` may be a numpy array or a CasADi SX/MX column; its elements are used as
     they are (numbers or symbols).
     """
-    n = len(flatten(template)[0])
+    n = len(leaves(template))
     if isinstance(values, ca.SX | ca.MX):
         items = [values[i] for i in range(values.numel())]
     else:
@@ -70,6 +77,6 @@ def unflatten(template: Any, values: Any) -> Any:
 
 def symbolic(template: Any, name: str) -> tuple[Any, ca.SX]:
     """An SX vector of the size of ``template`` and the template rebuilt from it."""
-    n = len(flatten(template)[0])
+    n = len(leaves(template))
     sym = ca.SX.sym(name, n)
     return unflatten(template, sym), sym

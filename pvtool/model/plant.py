@@ -15,7 +15,7 @@ written once and accept floats, numpy arrays (one column per time) or CasADi sym
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -26,6 +26,7 @@ from pvtool.model.kinematics import chamber_volumes, cylinder_position, lever_ar
 from pvtool.model.params import Rig
 from pvtool.model.valves import (
     chamber_flows,
+    prepare_valve,
     conventional_valve_flows,
     programmable_valve_flows,
     valve_acceleration,
@@ -102,6 +103,15 @@ class _PlantBase:
     def clip_commands(self, u: Any, p: PlantParams) -> list[Any]:
         """Commands clipped to the valve range, one entry per command (V)."""
         raise NotImplementedError
+
+    def prepare(self, p: PlantParams) -> PlantParams:
+        """``p`` with the valve tables as precomputed segments (numbers or symbols).
+
+        The engine evaluates this once per chunk, outside the time loop.
+        """
+        rig = replace(p.rig, valves=tuple(prepare_valve(v) for v in p.rig.valves),
+                      conventional=prepare_valve(p.rig.conventional))
+        return replace(p, rig=rig)
 
     # shared physics ----------------------------------------------------------------
     def signals(self, x: Any, u: Any, p: PlantParams) -> dict[str, Any]:

@@ -13,6 +13,7 @@ Flow map of valve i (DESIGN.md §1): ``Qv_i = K_i(x_i) reg_sqrt(dP_i)`` with
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 from pvtool.model import ops
@@ -27,22 +28,49 @@ def reg_sqrt(dP: Any, dPt: Any) -> Any:
     return dP / ops.sqrt(ops.sqrt(dP * dP + dPt * dPt))
 
 
-def _ramps(s: Any, grid: Sequence[Any]) -> list[Any]:
-    """r_j(s) = (clip(s, g_j, g_j+1) - g_j) / (g_j+1 - g_j), each in [0, 1]."""
-    return [(ops.clip(s, grid[j], grid[j + 1]) - grid[j]) / (grid[j + 1] - grid[j])
-            for j in range(len(grid) - 1)]
+@dataclass(frozen=True)
+class TableSegments:
+    """A flow table as segments: ``start`` and ``width`` (V) and ``slope`` of each segment
+    (m^3/s/sqrt(Pa) per V). Precomputing them once per run keeps the per-step cost low."""
+
+    start: tuple[Any, ...]
+    width: tuple[Any, ...]
+    slope: tuple[Any, ...]
+
+
+@dataclass(frozen=True)
+class PreparedValve:
+    """A valve with its table turned into :class:`TableSegments` (see :func:`prepare_valve`)."""
+
+    deadband: Any
+    v_min: Any
+    v_max: Any
+    segments: TableSegments
+
+
+def table_segments(grid: Sequence[Any], K: Sequence[Any]) -> TableSegments:
+    """Segments of the table through ``(grid[j], K[j])``."""
+    n = len(grid) - 1
+    width = tuple(grid[j + 1] - grid[j] for j in range(n))
+    return TableSegments(tuple(grid[:-1]), width,
+                         tuple((K[j + 1] - K[j]) / width[j] for j in range(n)))
+
+
+def segments_gain(s: Any, seg: TableSegments) -> Any:
+    """Table value at opening ``s`` (V): sum of slope_j clip(s - start_j, 0, width_j)."""
+    out = 0.0 * s
+    for a, w, k in zip(seg.start, seg.width, seg.slope, strict=True):
+        out = out + k * ops.clip(s - a, 0.0, w)
+    return out
 
 
 def table_gain(s: Any, grid: Sequence[Any], K: Sequence[Any]) -> Any:
     """Piecewise-linear table through ``(grid[j], K[j])`` at opening ``s`` (V).
 
-    ``K[0]`` is taken as 0 (closed at the deadband edge): zero for ``s <= 0``, constant
-    ``K[-1]`` beyond ``grid[-1]``.
+    ``K[0]`` is taken as 0 (closed at the deadband edge): zero for ``s <= grid[0] = 0``,
+    constant ``K[-1]`` beyond ``grid[-1]``.
     """
-    out = 0.0 * s
-    for j, r in enumerate(_ramps(s, grid)):
-        out = out + (K[j + 1] - K[j]) * r
-    return out + 0.0 * K[0]
+    return segments_gain(s, table_segments(grid, K))
 
 
 def table_basis(s: Any, grid: Sequence[Any]) -> list[Any]:
@@ -50,13 +78,24 @@ def table_basis(s: Any, grid: Sequence[Any]) -> list[Any]:
 
     The map is linear in the knots; identification uses these as regressors.
     """
-    r = _ramps(s, grid)
-    return [r[j - 1] - (r[j] if j < len(r) else 0.0) for j in range(1, len(grid))]
+    n = len(grid) - 1
+    r = [ops.clip(s - grid[j], 0.0, grid[j + 1] - grid[j]) / (grid[j + 1] - grid[j])
+         for j in range(n)]
+    return [r[j - 1] - (r[j] if j < n else 0.0) for j in range(1, n + 1)]
 
 
-def flow_gain(x: Any, valve: Valve | ConventionalValve) -> Any:
+def prepare_valve(valve: Valve | ConventionalValve) -> PreparedValve:
+    """Valve with precomputed table segments (conventional: v_min = -v_max)."""
+    v_min = getattr(valve, "v_min", -valve.v_max)
+    return PreparedValve(valve.deadband, v_min, valve.v_max,
+                         table_segments(valve.opening_grid, valve.K))
+
+
+def flow_gain(x: Any, valve: Valve | ConventionalValve | PreparedValve) -> Any:
     """K(x) in m^3/s/sqrt(Pa) at virtual opening ``x`` (V)."""
-    return table_gain(x - valve.deadband, valve.opening_grid, valve.K)
+    seg = valve.segments if isinstance(valve, PreparedValve) else table_segments(
+        valve.opening_grid, valve.K)
+    return segments_gain(x - valve.deadband, seg)
 
 
 def inverse_flow_gain(K_des: Any, valve: Valve | ConventionalValve) -> Any:
@@ -78,7 +117,8 @@ def full_open_gain(valve: Valve | ConventionalValve) -> Any:
     return flow_gain(valve.v_max, valve)
 
 
-def orifice_flow(dP: Any, x: Any, valve: Valve | ConventionalValve, dPt: Any) -> Any:
+def orifice_flow(dP: Any, x: Any, valve: Valve | ConventionalValve | PreparedValve,
+                 dPt: Any) -> Any:
     """Flow in m^3/s through a valve at opening ``x`` (V) and pressure drop ``dP`` (Pa)."""
     return flow_gain(x, valve) * reg_sqrt(dP, dPt)
 

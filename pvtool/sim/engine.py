@@ -19,7 +19,7 @@ import numpy as np
 import pandas as pd
 
 from pvtool.control.base import Controller
-from pvtool.model.pack import flatten, symbolic
+from pvtool.model.pack import flatten, leaves, symbolic
 from pvtool.model.plant import PlantParams, _PlantBase
 from pvtool.sim.compile import CompileInfo, compile_function
 from pvtool.sim.guard import check_states
@@ -86,6 +86,10 @@ class Engine:
     def _build(self) -> None:
         plant, ctrl, cfg = self.plant, self.controller, self.config
         pp_obj, pp = symbolic(self._pp_template, "pp")
+        # Parameters as the plant uses them (valve tables as segments), computed once per
+        # chunk by prep_fn rather than in every RK4 stage.
+        pd_obj, pd = symbolic(plant.prepare(self._pp_template), "pd")
+        self.prep_fn = ca.Function("pv_prep", [pp], [ca.vertcat(*leaves(plant.prepare(pp_obj)))])
         pc_obj, pc = symbolic(ctrl.params, "pc")
         xp = ca.SX.sym("xp", plant.n_x)
         xc = ca.SX.sym("xc", len(ctrl.state_names))
@@ -100,37 +104,45 @@ class Engine:
         self.ctrl_fn = ca.Function("pv_ctrl", [xp, xc, tw, pc], [ca.vertcat(*u), c_next, clog],
                                    ["xp", "xc", "tw", "pc"], ["u", "xc_next", "log"])
         # Plant: right-hand side, one RK4 substep, logged signals.
-        dx = ca.vertcat(*plant.derivative(xp, uu, pp_obj))
-        self.ode_fn = ca.Function("pv_ode", [xp, uu, pp], [dx])
-        self.ode_jac_fn = ca.Function("pv_ode_jac", [xp, uu, pp], [ca.jacobian(dx, xp)])
+        dx = ca.vertcat(*plant.derivative(xp, uu, pd_obj))
+        self.ode_fn = ca.Function("pv_ode", [xp, uu, pd], [dx])
+        self.ode_jac_fn = ca.Function("pv_ode_jac", [xp, uu, pd], [ca.jacobian(dx, xp)])
         hs = h / cfg.substeps
 
         def f(x):
-            return self.ode_fn(x, uu, pp)
+            return self.ode_fn(x, uu, pd)
 
         k1 = f(xp)
         k2 = f(xp + hs / 2 * k1)
         k3 = f(xp + hs / 2 * k2)
         k4 = f(xp + hs * k3)
         x_sub = xp + hs / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        substep = ca.Function("pv_rk4", [xp, uu, h, pp], [x_sub])
-        sig = plant.signals(xp, uu, pp_obj)
+        substep = ca.Function("pv_rk4", [xp, uu, h, pd], [x_sub])
+        sig = plant.signals(xp, uu, pd_obj)
         self.sig_fn = ca.Function(
-            "pv_sig", [xp, uu, pp],
-            [ca.vertcat(xp, *plant.clip_commands(uu, pp_obj), *[sig[k] for k in SIGNALS])])
+            "pv_sig", [xp, uu, pd],
+            [ca.vertcat(xp, *plant.clip_commands(uu, pd_obj), *[sig[k] for k in SIGNALS])])
         # One control period (MX): controller, then `substeps` RK4 steps with u held.
         mxp, mxc = ca.MX.sym("xp", plant.n_x), ca.MX.sym("xc", xc.numel())
         mtw, mh = ca.MX.sym("tw", tw.numel()), ca.MX.sym("h")
-        mpp, mpc = ca.MX.sym("pp", pp.numel()), ca.MX.sym("pc", pc.numel())
+        mpd, mpc = ca.MX.sym("pd", pd.numel()), ca.MX.sym("pc", pc.numel())
         mu, mc_next, mclog = self.ctrl_fn(mxp, mxc, mtw, mpc)
         subs = substep.mapaccum("pv_rk4s", cfg.substeps, [0], [0])
-        x_next = subs(mxp, mu, mh, mpp)[:, -1]
+        x_next = subs(mxp, mu, mh, mpd)[:, -1]
         x_next = x_next * (ca.fabs(x_next) > _TINY)
-        log = ca.vertcat(self.sig_fn(mxp, mu, mpp), mclog)
-        self.step_fn = ca.Function("pv_step", [mxp, mxc, mtw, mh, mpp, mpc],
+        log = ca.vertcat(self.sig_fn(mxp, mu, mpd), mclog)
+        self.step_fn = ca.Function("pv_step", [mxp, mxc, mtw, mh, mpd, mpc],
                                    [x_next, mc_next, log],
-                                   ["xp", "xc", "tw", "h", "pp", "pc"],
+                                   ["xp", "xc", "tw", "h", "pd", "pc"],
                                    ["xp_next", "xc_next", "log"])
+        # A chunk: prepare the parameters once, then `chunk` periods.
+        acc = self.step_fn.mapaccum("pv_acc", cfg.chunk, [0, 1], [0, 1])
+        mW = ca.MX.sym("W", tw.numel(), cfg.chunk)
+        mpp = ca.MX.sym("pp", pp.numel())
+        res = acc(mxp, mxc, mW, mh, self.prep_fn(mpp), mpc)
+        self.chunk_fn = ca.Function("pv_chunk", [mxp, mxc, mW, mh, mpp, mpc], res,
+                                    ["xp", "xc", "W", "h", "pp", "pc"],
+                                    ["xp_end", "xc_end", "log"])
 
     def structure_key(self) -> str:
         """Text identifying the generated code: plant, controller, sizes, settings."""
@@ -148,8 +160,7 @@ class Engine:
         if self._chunk_fn is None:
             key = self.structure_key()
             if key not in _LOADED:
-                chunk = self.step_fn.mapaccum("pv_chunk", self.config.chunk, [0, 1], [0, 1])
-                _LOADED[key] = compile_function(chunk, use_compiler=self.config.compile)
+                _LOADED[key] = compile_function(self.chunk_fn, use_compiler=self.config.compile)
                 self._chunk_fn, self.compile_info = _LOADED[key]
             else:
                 self._chunk_fn, info = _LOADED[key]

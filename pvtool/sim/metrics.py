@@ -1,8 +1,24 @@
 """Figures of merit of one run, computed from its result frame (SI units).
 
-Keys of :func:`run_metrics`: ``max_abs_z1``, ``rms_z1``, ``final_abs_z1`` (rad);
-``max_P1``, ``max_P2`` (Pa); ``E_cp``, ``E_ls``, ``W_mech``, ``E_thr`` (J, whole run);
-``duration`` (s).
+Keys of :func:`run_metrics` (absent when the frame lacks the columns they need):
+
+=========================  ===================================================================
+key                        meaning
+=========================  ===================================================================
+duration                   simulated time, s
+max_abs_z1, rms_z1         max and RMS of the tracking error z1 = q - q_d, rad
+final_abs_z1               |z1| at the end of the run, rad
+max_abs_z1_after_switch    max |z1| within ``window`` s after any mode change, rad
+rms_z1_after_switch        RMS of z1 over those windows, rad
+max_P1, max_P2             highest chamber pressures, Pa
+offside_dev_max            max |P_off - P0| while tracking (modes with an off-side), Pa
+offside_dev_rms            RMS of the same, Pa
+E_cp, E_ls                 supply energy, constant-pressure / load-sensing supply, J
+W_mech, E_thr              mechanical work and valve throttling loss, J
+n_switches                 number of mode changes
+time_in_mode               dict mode name -> time spent, s
+energy_free_time           time in the modes that draw nothing from the supply (T3, R1, R3), s
+=========================  ===================================================================
 """
 
 from __future__ import annotations
@@ -10,12 +26,33 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+#: Mode ids 1..8 and their names (the paper's T1..T5 tracking, R1..R3 regulation).
+MODE_NAMES = ("T1", "T2", "T3", "T4", "T5", "R1", "R2", "R3")
+#: Off-side chamber of each mode: "P2", "P1" or None (R3: all valves closed).
+OFFSIDE = {"T1": "P2", "T2": "P1", "T3": "P2", "T4": "P2", "T5": "P1",
+           "R1": "P2", "R2": "P2", "R3": None}
+#: Modes that draw no supply flow.
+ENERGY_FREE = ("T3", "R1", "R3")
+#: Reference off-side pressure P0, Pa.
+P0_DEFAULT = 2.0e5
 
-def run_metrics(frame: pd.DataFrame) -> dict[str, float]:
+
+def mode_names(frame: pd.DataFrame) -> np.ndarray:
+    """Mode names per row, from ``mode_name`` or the numeric ``mode`` (1..8) column."""
+    if "mode_name" in frame:
+        return frame["mode_name"].astype(str).to_numpy()
+    ids = np.clip(np.rint(frame["mode"].to_numpy()).astype(int), 1, 8)
+    return np.asarray(MODE_NAMES)[ids - 1]
+
+
+def run_metrics(frame: pd.DataFrame, *, P0: float = P0_DEFAULT,
+                window: float = 0.3) -> dict[str, object]:
     """Tracking, pressure and energy figures of a run frame (see module docstring)."""
-    out: dict[str, float] = {"duration": float(frame["t"].iloc[-1] - frame["t"].iloc[0])}
-    if "z1" in frame:
-        z1 = frame["z1"].to_numpy()
+    t = frame["t"].to_numpy()
+    dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
+    out: dict[str, object] = {"duration": float(t[-1] - t[0] + dt)}
+    z1 = frame["z1"].to_numpy() if "z1" in frame else None
+    if z1 is not None:
         out["max_abs_z1"] = float(np.max(np.abs(z1)))
         out["rms_z1"] = float(np.sqrt(np.mean(z1**2)))
         out["final_abs_z1"] = float(abs(z1[-1]))
@@ -23,10 +60,30 @@ def run_metrics(frame: pd.DataFrame) -> dict[str, float]:
     out["max_P2"] = float(frame["P2"].max())
     for k in ("E_cp", "E_ls", "W_mech", "E_thr"):
         out[k] = float(frame[k].iloc[-1] - frame[k].iloc[0])
+    if "mode" in frame or "mode_name" in frame:
+        names = mode_names(frame)
+        switch = np.flatnonzero(names[1:] != names[:-1]) + 1
+        out["n_switches"] = int(len(switch))
+        out["time_in_mode"] = {m: float(np.sum(names == m) * dt) for m in MODE_NAMES}
+        out["energy_free_time"] = float(np.isin(names, ENERGY_FREE).sum() * dt)
+        if z1 is not None:
+            near = np.zeros(len(t), dtype=bool)
+            for i in switch:
+                near |= (t >= t[i]) & (t < t[i] + window)
+            out["max_abs_z1_after_switch"] = float(np.max(np.abs(z1[near]))) if near.any() \
+                else 0.0
+            out["rms_z1_after_switch"] = float(np.sqrt(np.mean(z1[near] ** 2))) if near.any() \
+                else 0.0
+        tracking = np.isin(names, ("T1", "T2", "T3", "T4", "T5"))
+        P_off = np.where([OFFSIDE[m] == "P1" for m in names], frame["P1"], frame["P2"])
+        if tracking.any():
+            dev = np.abs(P_off[tracking] - P0)
+            out["offside_dev_max"] = float(dev.max())
+            out["offside_dev_rms"] = float(np.sqrt(np.mean(dev**2)))
     return out
 
 
-def summary_line(label: str, m: dict[str, float], wall: float) -> str:
+def summary_line(label: str, m: dict[str, object], wall: float) -> str:
     """One-line human summary of :func:`run_metrics` output."""
     parts = [label]
     if "max_abs_z1" in m:

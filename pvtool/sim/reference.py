@@ -51,7 +51,7 @@ def simulate_reference(engine: Engine, x0: np.ndarray, t_end: float,
     n = int(round(t_end / cfg.dt))
     t = np.arange(n) * cfg.dt
     W = np.vstack([t[None, :], ctrl.exogenous(t).reshape(len(ctrl.exo_names), n)])
-    pp = flatten(plant_params)[1]
+    pd = np.asarray(engine.prep_fn(flatten(plant_params)[1])).ravel()
     pc = flatten(ctrl.params)[1]
     atol = _atol(plant.state_names)
     xp = np.asarray(x0, dtype=float)
@@ -62,14 +62,14 @@ def simulate_reference(engine: Engine, x0: np.ndarray, t_end: float,
     for k in range(n):
         u, c_next, clog = engine.ctrl_fn(xp, xc, W[:, k], pc)
         u = np.asarray(u).ravel()
-        cols.append(np.concatenate([np.asarray(engine.sig_fn(xp, u, pp)).ravel(),
+        cols.append(np.concatenate([np.asarray(engine.sig_fn(xp, u, pd)).ravel(),
                                     np.asarray(clog).ravel()]))
 
         def rhs(_t, x, u=u):
-            return np.asarray(engine.ode_fn(x, u, pp)).ravel()
+            return np.asarray(engine.ode_fn(x, u, pd)).ravel()
 
         def jac(_t, x, u=u):
-            return np.asarray(engine.ode_jac_fn(x, u, pp))
+            return np.asarray(engine.ode_jac_fn(x, u, pd))
 
         sol = solve_ivp(rhs, (t[k], t[k] + cfg.dt), xp, method=method, jac=jac, rtol=rtol,
                         atol=atol)

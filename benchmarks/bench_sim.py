@@ -1,0 +1,78 @@
+"""Benchmark: compiled closed-loop engine vs the scipy reference, same process, same run.
+
+Usage: python benchmarks/bench_sim.py [--controller NAME] [--trajectory slow] [--no-reference]
+
+Prints compile time (fresh cache), cache-hit preparation time, wall times of the compiled
+engine and of the scipy reference on the same 12 s scenario, their ratio and the real-time
+factor. Nothing is asserted; the numbers are measured here and now.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import tempfile
+import time
+from pathlib import Path
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--controller", default="position")
+    ap.add_argument("--trajectory", default="slow")
+    ap.add_argument("--payload", type=float, default=0.0)
+    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--no-reference", action="store_true")
+    args = ap.parse_args()
+
+    cache = tempfile.mkdtemp(prefix="pvtool-bench-cache-")
+    os.environ["PVTOOL_CACHE_DIR"] = cache
+
+    from pvtool.control.trajectory import get_trajectory
+    from pvtool.model.params import load_rig
+    from pvtool.model.plant import PlantParams, make_plant
+    from pvtool.sim import engine as engine_mod
+    from pvtool.sim.reference import simulate_reference
+    from pvtool.sim.scenario import Scenario, build_controller
+
+    rig = load_rig(Path(__file__).resolve().parents[1] / "data" / "rig.toml")
+    traj = get_trajectory(args.trajectory)
+    sc = Scenario(model=rig, trajectory=traj, payload=args.payload, controller=args.controller)
+    ctrl = build_controller(sc)
+    plant = make_plant(ctrl.plant_kind)
+    pp = PlantParams(rig, mL=args.payload)
+    x0 = plant.initial_state(traj.q0, pp)
+
+    t0 = time.perf_counter()
+    eng = engine_mod.Engine(plant, ctrl, pp)
+    build = time.perf_counter() - t0
+    info = eng.prepare()
+    print(f"scenario: {sc.label}, {traj.t_end:g} s simulated, dt = {eng.config.dt:g} s, "
+          f"{eng.config.substeps} RK4 substeps")
+    print(f"build (SX graph)          {build:8.3f} s")
+    print(f"compile (fresh cache)     {info.seconds:8.3f} s   [{info.mode}]")
+    engine_mod._LOADED.clear()
+    eng2 = engine_mod.Engine(plant, ctrl, pp)
+    t0 = time.perf_counter()
+    info2 = eng2.prepare()
+    print(f"prepare (cache hit)       {time.perf_counter() - t0:8.3f} s   [{info2.mode}]")
+    walls = []
+    for _ in range(args.repeat):
+        run = eng2.run(x0, traj.t_end, pp)
+        walls.append(run.wall_time)
+    wall = min(walls)
+    print(f"compiled engine run       {wall:8.4f} s   (best of {args.repeat}; "
+          f"median {sorted(walls)[len(walls) // 2]:.4f} s)")
+    print(f"real-time factor          {traj.t_end / wall:8.0f} x")
+    if not args.no_reference:
+        ref = simulate_reference(eng2, x0, traj.t_end, pp)
+        print(f"scipy reference (LSODA)   {ref.wall_time:8.2f} s")
+        print(f"engine speed-up vs scipy  {ref.wall_time / wall:8.0f} x")
+        dq = (ref.frame["q"] - run.frame["q"]).abs().max()
+        dP = max((ref.frame[k] - run.frame[k]).abs().max() for k in ("P1", "P2"))
+        print(f"max |dq| = {dq:.3g} rad, max |dP| = {dP:.3g} Pa over the whole run "
+              "(long holds may settle differently, see DESIGN.md §6)")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,143 @@
+"""Look of the report: controller names and colours, line styles, display units and the
+matplotlib settings that make figures legible at A4 and byte-for-byte reproducible.
+
+Colours are the Okabe-Ito colour-blind-safe palette; a controller has the same colour in
+every figure. Quantities within one controller are told apart by line style (solid P1 /
+dashed P2, solid constant-pressure / dashed load-sensing energy).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+from contextlib import contextmanager
+from types import MappingProxyType
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib as mpl  # noqa: E402
+
+#: Controllers of a run matrix, in report order.
+CONTROLLERS = ("offside", "constp0", "conventional")
+#: Human names of the controllers.
+CONTROLLER_LABELS = MappingProxyType({
+    "offside": "off-side ARC",
+    "constp0": "constant-P0 ARC",
+    "conventional": "conventional valve",
+})
+#: One colour per controller, used in every figure.
+CONTROLLER_COLORS = MappingProxyType({
+    "offside": "#0072B2",       # blue
+    "constp0": "#D55E00",       # vermillion
+    "conventional": "#6E6E6E",  # grey
+})
+#: Lighter tints of the controller colours, for the second quantity of a panel (P2).
+CONTROLLER_TINTS = MappingProxyType({
+    "offside": "#56B4E9",
+    "constp0": "#E69F00",
+    "conventional": "#A8A8A8",
+})
+#: Identification figures: identified values and the nominal (prior) model.
+IDENTIFIED_COLOR = "#009E73"
+NOMINAL_COLOR = "#000000"
+MEASURED_COLOR = "#000000"
+#: Desired trajectory and reference lines.
+DESIRED_COLOR = "#000000"
+#: Background shading of the energy-free modes (T3, R1, R3) in the mode panel.
+ENERGY_FREE_SHADE = "#CCEBDD"
+#: Shading of opening ranges that the identification logs did not excite.
+UNEXCITED_SHADE = "#D9D9D9"
+
+#: Figure width for a portrait A4 page with margins, in.
+A4_WIDTH_IN = 7.3
+#: A4 page size, in.
+A4_PAGE_IN = (8.27, 11.69)
+
+#: Fixed salt of matplotlib's SVG ids (reproducible output).
+SVG_HASHSALT = "pvtool-report"
+
+#: matplotlib settings of every report figure.
+RC = MappingProxyType({
+    "font.family": "DejaVu Sans",
+    "font.size": 8.5,
+    "axes.titlesize": 9.0,
+    "axes.labelsize": 8.5,
+    "xtick.labelsize": 8.0,
+    "ytick.labelsize": 8.0,
+    "legend.fontsize": 7.5,
+    "legend.framealpha": 0.9,
+    "lines.linewidth": 1.2,
+    "axes.grid": True,
+    "grid.color": "#E0E0E0",
+    "grid.linewidth": 0.6,
+    "axes.spines.top": False,
+    "axes.spines.right": False,
+    "axes.axisbelow": True,
+    "svg.hashsalt": SVG_HASHSALT,
+    "svg.fonttype": "path",
+    "pdf.fonttype": 42,
+    "path.simplify": True,
+    "figure.dpi": 100,
+    "savefig.dpi": 100,
+})
+
+
+@contextmanager
+def report_style() -> Iterator[None]:
+    """Context in which report figures are built and saved (see :data:`RC`)."""
+    with mpl.rc_context(dict(RC)):
+        yield
+
+
+def controller_label(name: str) -> str:
+    """Display name of a controller (the name itself when unknown)."""
+    return CONTROLLER_LABELS.get(name, name)
+
+
+def controller_color(name: str) -> str:
+    """Colour of a controller; unknown controllers get a neutral dark grey."""
+    return CONTROLLER_COLORS.get(name, "#333333")
+
+
+def controller_tint(name: str) -> str:
+    """Lighter tint of a controller's colour."""
+    return CONTROLLER_TINTS.get(name, "#999999")
+
+
+def scenario_title(trajectory: str, payload_kg: float) -> str:
+    """``"Fast trajectory, 25 kg payload"``."""
+    load = "no payload" if payload_kg == 0 else f"{payload_kg:g} kg payload"
+    return f"{trajectory.capitalize()} trajectory, {load}"
+
+
+def scenario_key(trajectory: str, payload_kg: float) -> str:
+    """``"fast_25kg"``: the scenario part of a run label, also used as an HTML anchor."""
+    return f"{trajectory}_{payload_kg:g}kg"
+
+
+# ------------------------------------------------------------------ number formatting
+
+def fmt_sig(x: float | None, digits: int = 3) -> str:
+    """``x`` rounded to ``digits`` significant digits, plain notation for 1e-4..1e6.
+
+    ``None`` and non-finite numbers give an em dash.
+    """
+    if x is None or not math.isfinite(x):
+        return "\u2014"
+    if x == 0:
+        return "0"
+    mag = math.floor(math.log10(abs(float(f"{x:.{digits - 1}e}"))))
+    if mag < -4 or mag >= 6:
+        return f"{x:.{digits - 1}e}"
+    decimals = max(digits - 1 - mag, 0)
+    return f"{x:.{decimals}f}"
+
+
+def fmt_fixed(x: float | None, decimals: int = 1) -> str:
+    """``x`` with a fixed number of decimals (em dash for ``None``/non-finite)."""
+    if x is None or not math.isfinite(x):
+        return "\u2014"
+    s = f"{x:.{decimals}f}"
+    return "0" + s[2:] if s.startswith("-0") and float(s) == 0 else s
