@@ -26,8 +26,8 @@ from pvtool.model.kinematics import chamber_volumes, cylinder_position, lever_ar
 from pvtool.model.params import Rig
 from pvtool.model.valves import (
     chamber_flows,
-    prepare_valve,
     conventional_valve_flows,
+    prepare_valve,
     programmable_valve_flows,
     valve_acceleration,
     valve_pressure_drops,
