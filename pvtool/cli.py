@@ -74,40 +74,65 @@ def _guarded(fn: Callable[..., Any]) -> Callable[..., Any]:
 @app.command()
 @_guarded
 def simulate(
-    rig: Annotated[Path, typer.Option("--rig", "--model",
-                                      help="Rig or identified model TOML (the controller's "
-                                           "model; also the plant unless --plant).")],
-    out: Annotated[Path, typer.Option("--out", help="Output CSV of the time series.")],
-    trajectory: Annotated[str, typer.Option(help="Preset (slow, fast) or a TOML file.")
+    model: Annotated[Path, typer.Option("--model", "--rig",
+                                        help="Identified model or rig TOML: the controller's "
+                                             "model, and the plant unless --plant is given.")],
+    out: Annotated[Path, typer.Option("--out", help="Output CSV (one run) or folder "
+                                                    "(--matrix).")],
+    trajectory: Annotated[str, typer.Option(help="Preset (slow, fast) or a trajectory TOML.")
                           ] = "slow",
-    payload: Annotated[float, typer.Option(help="Payload mass in kg (unknown to the "
-                                                "controller).")] = 0.0,
-    controller: Annotated[str, typer.Option(help="Controller: position, "
-                                                 "position-conventional.")] = "position",
-    plant: Annotated[Path | None, typer.Option(help="Rig TOML of the simulated plant, if it "
+    payload: Annotated[float, typer.Option(help="Payload in kg (unknown to the controller).")
+                       ] = 0.0,
+    controller: Annotated[str, typer.Option(help="offside, constp0, conventional, position or "
+                                                 "position-conventional.")] = "offside",
+    plant: Annotated[Path | None, typer.Option(help="Rig TOML of the simulated plant, when it "
                                                     "differs from the model.")] = None,
-    force: Annotated[bool, typer.Option(help="Replace an existing output.")] = False,
+    matrix: Annotated[bool, typer.Option("--matrix", help="Run the paper's matrix: slow and "
+                                         "fast x 0 and 25 kg x offside, constp0, conventional."
+                                         )] = False,
+    force: Annotated[bool, typer.Option(help="Replace existing outputs.")] = False,
 ) -> None:
-    """Simulate one closed-loop run and write its time series.
+    """Simulate the closed loop and write time series (and metrics for --matrix).
 
-    Example: pvtool simulate --rig data/rig.toml --trajectory slow --payload 0 --out run.csv
+    Examples:
+
+      pvtool simulate --model data/rig.toml --trajectory slow --payload 25 --out run.csv
+
+      pvtool simulate --model model.toml --matrix --out runs/
     """
     from pvtool.control.trajectory import get_trajectory
-    from pvtool.fileio import atomic_path
     from pvtool.model.params import load_rig
+    from pvtool.progress import progress_bar, progress_enabled
+    from pvtool.sim.matrix import MATRIX_CONTROLLERS, run_matrix, write_run_csv
     from pvtool.sim.metrics import run_metrics, summary_line
-    from pvtool.sim.scenario import Scenario, run_scenario
+    from pvtool.sim.scenario import CONTROLLERS, Scenario, run_scenario
 
     if payload < 0:
         raise InputError(f"--payload {payload}: must be >= 0 kg")
-    _check_output(out, [rig, plant], force)
-    model = load_rig(rig)
+    if controller not in CONTROLLERS:
+        raise InputError(f"--controller {controller}: choose one of {', '.join(CONTROLLERS)}")
+    model_rig = load_rig(model)
     plant_rig = load_rig(plant) if plant else None
-    sc = Scenario(model=model, trajectory=get_trajectory(trajectory), payload=payload,
+    if matrix:
+        _check_output(out / "metrics.json", [model, plant], force)
+        trajs = [get_trajectory("slow"), get_trajectory("fast")]
+        n = len(trajs) * 2 * len(MATRIX_CONTROLLERS)
+        with progress_bar(n, "simulating", enabled=progress_enabled(_STATE["quiet"])) as adv:
+            res = run_matrix(model_rig, trajs, out, model_path=model, plant=plant_rig,
+                             plant_path=plant, progress=adv)
+        for r in res.metrics["runs"]:
+            m = r["metrics"]
+            typer.echo(f"{r['label']:<28} max|z1| {m['max_abs_z1'] * 1e3:7.3f} mrad  "
+                       f"final {m['final_abs_z1'] * 1e3:7.4f} mrad  "
+                       f"E_cp {m['E_cp'] / 1e3:7.3f} kJ  E_ls {m['E_ls'] / 1e3:7.3f} kJ")
+        typer.echo(f"{len(res.metrics['runs'])} runs in {res.wall_time:.2f} s of simulation; "
+                   f"wrote {out}/metrics.json")
+        return
+    _check_output(out, [model, plant], force)
+    sc = Scenario(model=model_rig, trajectory=get_trajectory(trajectory), payload=payload,
                   controller=controller, plant=plant_rig)
     run = run_scenario(sc)
-    with atomic_path(out) as tmp:
-        run.frame.to_csv(tmp, index=False, float_format="%.10g")
+    write_run_csv(run.frame, out)
     typer.echo(summary_line(sc.label, run_metrics(run.frame), run.wall_time))
 
 

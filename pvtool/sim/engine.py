@@ -105,7 +105,7 @@ class Engine:
                                    ["xp", "xc", "tw", "pc"], ["u", "xc_next", "log"])
         # Plant: right-hand side, one RK4 substep, logged signals.
         dx = ca.vertcat(*plant.derivative(xp, uu, pd_obj))
-        self.ode_fn = ca.Function("pv_ode", [xp, uu, pd], [dx])
+        self.ode_fn = ca.Function("pv_ode", [xp, uu, pd], [dx], {"cse": True})
         self.ode_jac_fn = ca.Function("pv_ode_jac", [xp, uu, pd], [ca.jacobian(dx, xp)])
         hs = h / cfg.substeps
 

@@ -12,8 +12,8 @@ from pvtool.model.params import Rig
 from pvtool.model.plant import PlantParams, make_plant
 from pvtool.sim.engine import Engine, SimConfig, SimRun
 
-#: Controllers selectable by name.
-CONTROLLERS = ("position", "position-conventional")
+#: Controllers selectable by name: the ARC variants and two simple ones.
+CONTROLLERS = ("offside", "constp0", "conventional", "position", "position-conventional")
 
 
 @dataclass(frozen=True)
@@ -24,7 +24,7 @@ class Scenario:
     model: Rig
     trajectory: TrajectorySpec
     payload: float = 0.0
-    controller: str = "position"
+    controller: str = "offside"
     plant: Rig | None = None
 
     @property
@@ -41,6 +41,10 @@ def build_controller(sc: Scenario) -> Controller:
     if sc.controller == "position-conventional":
         db = sc.model.conventional.deadband
         return PositionController(sc.trajectory, PositionGains(deadband=db), "conventional")
+    if sc.controller in ("offside", "constp0", "conventional"):
+        from pvtool.control.variants import build_arc_controller
+
+        return build_arc_controller(sc.controller, sc.model, sc.trajectory)
     raise InputError(f"unknown controller {sc.controller!r}; choose one of "
                      f"{', '.join(CONTROLLERS)}")
 
