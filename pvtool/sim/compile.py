@@ -8,6 +8,7 @@ the function runs in CasADi's virtual machine instead, with a notice.
 
 from __future__ import annotations
 
+import ctypes
 import hashlib
 import logging
 import os
@@ -19,11 +20,70 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import casadi as ca
+import numpy as np
 
 log = logging.getLogger("pvtool")
 
 #: No -ffast-math: it flips flush-to-zero for the whole process (DESIGN.md §6).
 CFLAGS = ("-O2", "-fno-math-errno", "-fPIC", "-shared")
+
+
+class NativeFunction:
+    """Call a compiled CasADi function through ctypes with numpy buffers (no copies).
+
+    CasADi's own Python call converts every output through a Python list, which costs
+    as much as the simulation itself for large logs; this calls the generated C entry
+    point directly. All inputs and outputs must be dense (checked).
+
+    Parameters
+    ----------
+    fn : the CasADi function that was compiled (for names and shapes)
+    so_path : the shared library built from its generated code
+    """
+
+    def __init__(self, fn: ca.Function, so_path: Path) -> None:
+        self._lib = ctypes.CDLL(str(so_path))
+        name = fn.name()
+        if self._lib[f"{name}_casadi_int_size"]() != 8:
+            raise RuntimeError("unexpected casadi_int size in generated code")
+        self._fn = self._lib[name]
+        self._fn.restype = ctypes.c_int
+        self.shapes_in = [fn.size_in(i) for i in range(fn.n_in())]
+        self.shapes_out = [fn.size_out(i) for i in range(fn.n_out())]
+        for i in range(fn.n_in()):
+            if not fn.sparsity_in(i).is_dense():
+                raise RuntimeError(f"input {i} of {name} is sparse")
+        for i in range(fn.n_out()):
+            if not fn.sparsity_out(i).is_dense():
+                raise RuntimeError(f"output {i} of {name} is sparse")
+        sz = [ctypes.c_longlong() for _ in range(4)]
+        self._lib[f"{name}_work"](*[ctypes.byref(v) for v in sz])
+        n_arg, n_res, n_iw, n_w = (max(int(v.value), 1) for v in sz)
+        self._arg = (ctypes.c_void_p * n_arg)()
+        self._res = (ctypes.c_void_p * n_res)()
+        self._iw = np.zeros(n_iw, dtype=np.int64)
+        self._w = np.zeros(n_w)
+        self.name = name
+
+    def __call__(self, *inputs: np.ndarray) -> list[np.ndarray]:
+        """Evaluate; inputs are broadcast like CasADi does for repeated columns."""
+        keep = []
+        for i, (shape, x) in enumerate(zip(self.shapes_in, inputs, strict=True)):
+            a = np.asarray(x, dtype=float)
+            a = a.reshape(-1, 1) if a.ndim < 2 else a
+            if a.shape != shape:
+                a = np.broadcast_to(a, shape)
+            a = np.asfortranarray(a)
+            keep.append(a)
+            self._arg[i] = a.ctypes.data
+        outs = [np.empty(shape, order="F") for shape in self.shapes_out]
+        for i, o in enumerate(outs):
+            self._res[i] = o.ctypes.data
+        flag = self._fn(self._arg, self._res, self._iw.ctypes.data_as(ctypes.c_void_p),
+                        self._w.ctypes.data_as(ctypes.c_void_p), 0)
+        if flag:
+            raise RuntimeError(f"{self.name} returned error flag {flag}")
+        return outs
 
 
 @dataclass(frozen=True)
@@ -50,9 +110,13 @@ def find_compiler() -> str | None:
     return None
 
 
-def compile_function(fn: ca.Function, *, use_compiler: bool = True) -> tuple[ca.Function,
-                                                                              CompileInfo]:
-    """Return a compiled (or cached) equivalent of ``fn`` and how it was obtained."""
+def compile_function(fn: ca.Function, *, use_compiler: bool = True
+                     ) -> tuple[NativeFunction | ca.Function, CompileInfo]:
+    """Return a compiled (or cached) equivalent of ``fn`` and how it was obtained.
+
+    The compiled equivalent is a :class:`NativeFunction` returning numpy arrays; without
+    a compiler it is ``fn`` itself (CasADi's virtual machine, returning DM).
+    """
     cc = find_compiler() if use_compiler else None
     if cc is None:
         if use_compiler:
@@ -67,7 +131,7 @@ def compile_function(fn: ca.Function, *, use_compiler: bool = True) -> tuple[ca.
     folder = cache_dir()
     so_path = folder / f"{fn.name()}_{key}.so"
     if so_path.exists():
-        return ca.external(fn.name(), str(so_path)), CompileInfo("cached", 0.0, so_path)
+        return NativeFunction(fn, so_path), CompileInfo("cached", 0.0, so_path)
     folder.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=folder) as tmp:
         c_file = Path(tmp) / f"{fn.name()}.c"
@@ -79,5 +143,5 @@ def compile_function(fn: ca.Function, *, use_compiler: bool = True) -> tuple[ca.
             log.warning("C compiler failed (%s); running uncompiled", res.stderr.strip()[:200])
             return fn, CompileInfo("interpreted", time.perf_counter() - t0, None)
         os.replace(out, so_path)
-    compiled = ca.external(fn.name(), str(so_path))
+    compiled = NativeFunction(fn, so_path)
     return compiled, CompileInfo("compiled", time.perf_counter() - t0, so_path)

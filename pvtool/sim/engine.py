@@ -194,12 +194,13 @@ class Engine:
         t0 = time.perf_counter()
         for k in range(n_chunks):
             sl = slice(k * cfg.chunk, (k + 1) * cfg.chunk)
-            xs, cs, lg = self._chunk_fn(xp, xc, W[:, sl], cfg.dt, pp, pc)
-            lg = np.asarray(lg)[:, : n - sl.start]
+            xs, cs, lg = (np.asarray(a) for a in self._chunk_fn(xp, xc, W[:, sl], cfg.dt, pp,
+                                                                   pc))
+            lg = lg[:, : n - sl.start]
             logs.append(lg)
             check_states(lg, t[sl], self.plant.state_names)
-            xp = np.asarray(xs)[:, -1]
-            xc = np.asarray(cs)[:, -1] if cs.numel() else xc
+            xp = xs[:, -1]
+            xc = cs[:, -1] if cs.size else xc
         wall = time.perf_counter() - t0
         L = np.hstack(logs)
         frame = assemble_frame(t, L, self.plant, ctrl, plant_params)
