@@ -330,13 +330,25 @@ def validate_rig(rig: Rig, src: str = "<rig>") -> None:
 # ------------------------------------------------------------------------------ saving
 
 
+def _toml_string(text: str) -> str:
+    """A TOML basic string: backslash, quote and control characters escaped."""
+    out = []
+    for ch in text:
+        if ch in ('"', "\\"):
+            out.append("\\" + ch)
+        elif ord(ch) < 0x20 or ord(ch) == 0x7F:
+            out.append(f"\\u{ord(ch):04X}")
+        else:
+            out.append(ch)
+    return '"' + "".join(out) + '"'
+
+
 def _fmt(value: Any) -> str:
     if isinstance(value, str):
-        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+        return _toml_string(value)
     if isinstance(value, tuple | list):
         return "[" + ", ".join(_fmt(v) for v in value) + "]"
-    value = float(value)
-    return repr(value)
+    return repr(float(value))
 
 
 def _section_lines(obj: Any) -> list[str]:

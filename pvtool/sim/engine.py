@@ -149,7 +149,7 @@ class Engine:
         cfg = self.config
         return "|".join([
             self.plant.kind, self.controller.structure_key(),
-            str(len(flatten(self._pp_template)[0])), str(len(flatten(self.controller.params)[0])),
+            "/".join(flatten(self._pp_template)[0]), "/".join(flatten(self.controller.params)[0]),
             str(cfg.substeps), str(cfg.chunk), str(cfg.compile)])
 
     def prepare(self) -> CompileInfo:
@@ -177,7 +177,13 @@ class Engine:
         :mod:`pvtool.sim.results` for the columns). Raises ``NumericalError`` if the
         divergence guard trips.
         """
+        first = self._chunk_fn is None
         info = self.prepare()
+        if not first:
+            info = CompileInfo("loaded", 0.0, info.path)
+        names = flatten(plant_params)[0]
+        if names != flatten(self._pp_template)[0]:
+            raise ValueError("plant_params do not have the structure the engine was built for")
         ctrl, cfg = self.controller, self.config
         n = int(round(t_end / cfg.dt))
         t = np.arange(n) * cfg.dt

@@ -34,7 +34,7 @@ def check_states(X: np.ndarray, t: np.ndarray, names: Sequence[str]) -> None:
     row = int(np.argmax(bad[:, col]))
     name, value = names[row], Xs[row, col]
     if name in ("P1", "P2") and np.isfinite(value):
-        what = f"{name} = {value / 1e6:.4g} MPa outside [-0.1, 100] MPa"
+        what = f"{name} = {value:.12g} Pa outside [{P_MIN:.0f}, {P_MAX:.0f}] Pa"
     else:
         what = f"{name} = {value}"
     raise NumericalError(f"simulation diverged at t = {t[col]:.4f} s: {what}")

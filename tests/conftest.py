@@ -1,0 +1,67 @@
+"""Shared fixtures: the nominal rig of data/rig.toml and one gentle open-loop run of it."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from pvtool.control.openloop import CommandSchedule, OpenLoopController
+from pvtool.model.params import Rig, load_rig
+from pvtool.model.plant import PlantParams, make_plant
+from pvtool.sim.engine import Engine
+
+RIG_TOML = Path(__file__).resolve().parents[1] / "data" / "rig.toml"
+
+#: A 2 s programmable-valve sequence (t in s, v1..v5 in V; deadbands are 2 V): hold,
+#: raise on v2 + v5 (meter-in / meter-out), close in steps, hold, lower in regeneration
+#: on v1 + v3 (head to tank and head to rod), hand the rod side over to v4 (supply to
+#: rod), close in steps. Every valve opens; the pressures stay well above -1 bar.
+GENTLE_STEPS = (
+    (0.0, (0.0, 0.0, 0.0, 0.0, 0.0)),
+    (0.1, (0.0, 3.2, 0.0, 0.0, 3.2)),
+    (0.6, (0.0, 2.7, 0.0, 0.0, 2.7)),
+    (0.7, (0.0, 2.3, 0.0, 0.0, 2.3)),
+    (0.8, (0.0, 0.0, 0.0, 0.0, 0.0)),
+    (1.0, (2.4, 0.0, 3.6, 0.0, 0.0)),
+    (1.3, (2.3, 0.0, 2.6, 2.4, 0.0)),
+    (1.4, (2.15, 0.0, 0.0, 2.2, 0.0)),
+    (1.5, (0.0, 0.0, 0.0, 0.0, 0.0)),
+)
+GENTLE_Q0 = -0.2  # rad
+GENTLE_T_END = 2.0  # s
+
+
+@dataclass(frozen=True)
+class OpenLoopCase:
+    """An engine, its start state and parameters, and the frame of its run."""
+
+    engine: Engine
+    x0: np.ndarray
+    pp: PlantParams
+    frame: pd.DataFrame
+
+
+@pytest.fixture(scope="session")
+def rig() -> Rig:
+    """The nominal rig, loaded from data/rig.toml."""
+    return load_rig(RIG_TOML)
+
+
+@pytest.fixture(scope="session")
+def gentle_schedule() -> CommandSchedule:
+    """The programmable-valve command sequence :data:`GENTLE_STEPS`."""
+    return CommandSchedule(tuple(t for t, _ in GENTLE_STEPS), tuple(v for _, v in GENTLE_STEPS))
+
+
+@pytest.fixture(scope="session")
+def gentle_run(rig: Rig, gentle_schedule: CommandSchedule) -> OpenLoopCase:
+    """The gentle sequence on the nominal rig, no payload, from rest at q = -0.2 rad."""
+    plant = make_plant("programmable")
+    pp = PlantParams(rig, mL=0.0)
+    engine = Engine(plant, OpenLoopController(gentle_schedule), pp)
+    x0 = plant.initial_state(GENTLE_Q0, pp)
+    return OpenLoopCase(engine, x0, pp, engine.run(x0, GENTLE_T_END, pp).frame)
