@@ -1,0 +1,340 @@
+"""ARC motion controller: the Step 1/2 identities, and the paper's simulation claims
+(gains 35, nominal rig as model and plant) in closed loop through the compiled engine."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from pvtool.control.arc import (
+    ArcGains,
+    calculable_acceleration,
+    desired_load_force_gradient,
+    estimate_bounds,
+    holding_payload,
+    initial_estimates,
+    pressure_terms,
+    step1,
+    step2,
+)
+from pvtool.control.modes import ENERGY_FREE, R3
+from pvtool.control.regulator import offside_p2
+from pvtool.control.trajectory import PRESETS, evaluate, moving_intervals
+from pvtool.control.variants import LOG_NAMES, build_arc_controller
+from pvtool.errors import InputError
+from pvtool.model.arm import boom_acceleration
+from pvtool.model.kinematics import chamber_volumes, cylinder_position, lever_arm
+from pvtool.model.params import load_rig
+from pvtool.model.plant import PlantParams, make_plant
+from pvtool.sim.engine import Engine, SimConfig
+from pvtool.sim.metrics import run_metrics
+
+RIG = load_rig(Path(__file__).resolve().parents[2] / "data" / "rig.toml")
+G = ArcGains()
+REQUIRED_LOGS = ("q_d", "qd_d", "z1", "z2", "z3", "P_Ld", "P_Lda", "mode", "Q1M", "Q2M",
+                 "Q_off", "th1", "th2", "th3", "th4", "th5", "th6", "thp1", "thp2", "clip")
+
+
+def _num(x):
+    return float(ca.evalf(ca.SX(x))) if isinstance(x, ca.SX) else float(x)
+
+
+def _true_theta(mL):
+    M = RIG.arm.Jc + mL * RIG.arm.le**2
+    return [RIG.arm.Jc / M, RIG.arm.Df / M, 0.0, RIG.fluid.beta, 0.0, 0.0]
+
+
+# A state off the desired trajectory (rad, rad/s) and desired samples.
+STATE = dict(q=0.05, qd=0.31, q_d=0.052, qd_d=0.3, qdd_d=1.5, qddd_d=20.0)
+
+
+# ------------------------------------------------------------------- Step 1 and 2
+
+
+def test_pld_gradient_by_ad_matches_finite_differences():
+    th = _true_theta(10.0)
+    args = [STATE[k] for k in ("q", "qd", "q_d", "qd_d", "qdd_d")]
+    grad = [_num(g) for g in desired_load_force_gradient(*args, th, RIG, G)]
+    h = 1e-6
+    for i in range(5):
+        a, b = list(args), list(args)
+        a[i] += h
+        b[i] -= h
+        fd = (step1(*a, th, RIG, G).P_Ld - step1(*b, th, RIG, G).P_Ld) / (2 * h)
+        assert grad[i] == pytest.approx(fd, rel=1e-5, abs=1e-3)
+
+
+@pytest.mark.parametrize("mL", [0.0, 25.0])
+def test_step1_closes_the_velocity_loop(mL):
+    """With true parameters and PL = P_Ld: z2' = -k2 (th1/th1_min) z2 (Eq. 15, 16)."""
+    th = _true_theta(mL)
+    s = STATE
+    s1 = step1(s["q"], s["qd"], s["q_d"], s["qd_d"], s["qdd_d"], th, RIG, G)
+    xp = lever_arm(s["q"], RIG.geometry)
+    qdd = boom_acceleration(s["q"], s["qd"], s1.P_Ld, xp, RIG.arm, mL)
+    assert qdd - s1.qdd_r == pytest.approx(-G.k2 * th[0] / G.th1_bounds[0] * s1.z2,
+                                           rel=1e-9)
+    # and P_Lda alone gives the reference acceleration
+    qdd_a = boom_acceleration(s["q"], s["qd"], s1.P_Lda, xp, RIG.arm, mL)
+    assert qdd_a == pytest.approx(s1.qdd_r, rel=1e-9)
+
+
+@pytest.mark.parametrize("mL", [0.0, 25.0])
+@pytest.mark.parametrize("P2", [2.0e5, 6.0e5])
+def test_step2_closes_the_load_force_loop(mL, P2):
+    """Working side P1, true parameters, Q1M from Eq. (22) and Q2M from the regulator:
+    z3' = -k3 (th4/th4_min) z3 - w3 (th1/Jc) x' z2, with dP_Ld/dt by finite differences
+    along the true motion (checks Eq. 19-22 and the AD chain rule through t)."""
+    th = _true_theta(mL)
+    s = STATE
+    q, qd, P1 = s["q"], s["qd"], 2.5e6
+    A1, A2, beta = RIG.cylinder.A1, RIG.cylinder.A2, RIG.fluid.beta
+    xp = lever_arm(q, RIG.geometry)
+    V1, V2 = chamber_volumes(cylinder_position(q, RIG.geometry), RIG.cylinder)
+    beta_min = G.beta_bounds[0] * beta
+    reg = offside_p2(P2, qd, xp, V2, A2, [beta, 0.0], G.kp, beta_min, G.P0)
+    s1 = step1(q, qd, s["q_d"], s["qd_d"], s["qdd_d"], th, RIG, G)
+    grad = desired_load_force_gradient(q, qd, s["q_d"], s["qd_d"], s["qdd_d"], th, RIG, G)
+    PL = P1 * A1 - P2 * A2
+    terms = pressure_terms(V1, V2, RIG)
+    s2 = step2(s1, grad, q, qd, s["qd_d"], s["qdd_d"], s["qddd_d"], PL, terms, th, RIG, G)
+    Q1M = (_num(s2.N) - terms.c2 * reg.Q) / terms.c1
+    # plant: chamber equations (3) with the commanded flows
+    dP1 = beta / V1 * (Q1M - A1 * xp * qd)
+    dP2 = beta / V2 * (A2 * xp * qd - reg.Q)
+    dPL = A1 * dP1 - A2 * dP2
+    qdd = boom_acceleration(q, qd, PL, xp, RIG.arm, mL)
+    assert _num(s2.qdd_hat) == pytest.approx(qdd, rel=1e-9)
+    h = 1e-6
+
+    def pld(k):
+        return step1(q + k * h * qd, qd + k * h * qdd, s["q_d"] + k * h * s["qd_d"],
+                     s["qd_d"] + k * h * s["qdd_d"], s["qdd_d"] + k * h * s["qddd_d"],
+                     th, RIG, G).P_Ld
+
+    dPLd = (pld(1) - pld(-1)) / (2 * h)
+    assert _num(s2.PLd_dot) == pytest.approx(dPLd, rel=1e-5)
+    z3 = PL - s1.P_Ld
+    expected = -G.k3 * beta / beta_min * z3 - G.w3 * th[0] / RIG.arm.Jc * xp * s1.z2
+    assert dPL - dPLd == pytest.approx(expected, rel=1e-5, abs=1.0)
+
+
+def test_constp0_equals_offside_when_the_offside_is_at_P0():
+    """With P2 = P0 (and exact estimates) the off-side chamber's terms cancel: both
+    designs ask for the same head flow; away from P0 they differ."""
+    th = _true_theta(0.0)
+    s = STATE
+    q, qd = s["q"], s["qd"]
+    A1, A2, beta = RIG.cylinder.A1, RIG.cylinder.A2, RIG.fluid.beta
+    xp = lever_arm(q, RIG.geometry)
+    V1, V2 = chamber_volumes(cylinder_position(q, RIG.geometry), RIG.cylinder)
+    s1 = step1(q, qd, s["q_d"], s["qd_d"], s["qdd_d"], th, RIG, G)
+    grad = desired_load_force_gradient(q, qd, s["q_d"], s["qd_d"], s["qdd_d"], th, RIG, G)
+
+    def q1m(P2, const):
+        reg = offside_p2(P2, qd, xp, V2, A2, [beta, 0.0], G.kp, G.beta_bounds[0] * beta,
+                         G.P0)
+        PL = 2.5e6 * A1 - (G.P0 if const else P2) * A2
+        t = pressure_terms(V1, V2, RIG, head=True, rod=not const)
+        s2 = step2(s1, grad, q, qd, s["qd_d"], s["qdd_d"], s["qddd_d"], PL, t, th, RIG, G)
+        return (_num(s2.N) - t.c2 * reg.Q) / t.c1
+
+    assert q1m(G.P0, True) == pytest.approx(q1m(G.P0, False), rel=1e-9)
+    assert abs(q1m(6e5, True) - q1m(6e5, False)) > 1e-6
+
+
+def test_constp0_pressure_terms_drop_the_offside_chamber():
+    t = pressure_terms(5e-4, 6e-4, RIG, head=True, rod=False)
+    assert t.c2 == 0.0 and t.a == pytest.approx(RIG.cylinder.A1**2 / 5e-4)
+    t = pressure_terms(5e-4, 6e-4, RIG, head=False, rod=True)
+    assert t.c1 == 0.0 and t.a == pytest.approx(RIG.cylinder.A2**2 / 6e-4)
+
+
+def test_calculable_acceleration_is_the_model():
+    th = _true_theta(25.0)
+    xp = lever_arm(0.1, RIG.geometry)
+    assert calculable_acceleration(0.1, 0.2, 5000.0, th, RIG, G) == pytest.approx(
+        boom_acceleration(0.1, 0.2, 5000.0, xp, RIG.arm, 25.0), rel=1e-12)
+
+
+def test_payload_estimate_from_holding_pressures():
+    pp = PlantParams(RIG, mL=25.0)
+    x0 = make_plant("programmable").initial_state(0.1, pp)
+    assert holding_payload(x0[:4], RIG) == pytest.approx(25.0, rel=1e-9)
+    th, thp = initial_estimates(RIG, G, x0[:4])
+    assert th[0] == pytest.approx(_true_theta(25.0)[0], rel=1e-9)
+    assert thp == [RIG.fluid.beta, 0.0]
+    th_off, _ = initial_estimates(RIG, dataclasses.replace(G, load_init=False), x0[:4])
+    assert th_off[0] == 1.0
+    lo, hi, plo, phi = estimate_bounds(RIG, G)
+    assert all(a <= v <= b for v, a, b in zip(th, lo, hi, strict=True))
+
+
+# --------------------------------------------------------------------- controllers
+
+
+def test_build_arc_controller_names_and_logs():
+    for name in ("offside", "constp0", "conventional"):
+        c = build_arc_controller(name, RIG, PRESETS["slow"])
+        assert c.name == name
+        assert set(REQUIRED_LOGS) <= set(c.log_names)
+        assert c.exo_names == ("q_d", "qd_d", "qdd_d", "qddd_d")
+        assert c.plant_kind == ("conventional" if name == "conventional" else "programmable")
+    assert LOG_NAMES[:len(REQUIRED_LOGS)] == REQUIRED_LOGS
+    with pytest.raises(InputError):
+        build_arc_controller("bogus", RIG, PRESETS["slow"])
+
+
+def test_exogenous_is_the_trajectory():
+    c = build_arc_controller("offside", RIG, PRESETS["fast"])
+    t = np.linspace(0.0, 6.0, 601)
+    w = c.exogenous(t)
+    s = evaluate(PRESETS["fast"], t)
+    assert np.array_equal(w, np.vstack([s.q_d, s.qd_d, s.qdd_d, s.qddd_d]))
+
+
+def test_new_gains_do_not_change_the_generated_code():
+    traj = PRESETS["slow"]
+    pp = PlantParams(RIG)
+    plant = make_plant("programmable")
+    a = Engine(plant, build_arc_controller("offside", RIG, traj), pp, SimConfig())
+    b = Engine(plant, build_arc_controller("offside", RIG, traj,
+                                           dataclasses.replace(G, k1=20.0, kp=20.0)), pp,
+               SimConfig())
+    assert a.structure_key() == b.structure_key()
+    c = Engine(plant, build_arc_controller("constp0", RIG, traj), pp, SimConfig())
+    assert c.structure_key() != a.structure_key()
+
+
+# ------------------------------------------------------ closed loop: paper's claims
+
+_RUNS: dict = {}
+
+
+def _run(name, traj, mL, plant_rig=None):
+    key = (name, traj, mL, None if plant_rig is None else id(plant_rig))
+    if key not in _RUNS:
+        spec = PRESETS[traj]
+        ctrl = build_arc_controller(name, RIG, spec)
+        plant = make_plant(ctrl.plant_kind)
+        pp = PlantParams(plant_rig or RIG, mL=mL)
+        engine = Engine(plant, ctrl, pp, SimConfig())
+        x0 = plant.initial_state(spec.q0, pp)
+        _RUNS[key] = engine.run(x0, spec.t_end, pp).frame
+    return _RUNS[key]
+
+
+SCENARIOS = [(t, m) for t in ("slow", "fast") for m in (0.0, 25.0)]
+
+
+@pytest.mark.parametrize("traj,mL", SCENARIOS)
+def test_offside_tracking_accuracy(traj, mL):
+    """Paper: max error below 0.01 rad, final error at resolution level (< 1 mrad)."""
+    f = _run("offside", traj, mL)
+    z1 = f["z1"].to_numpy()
+    assert np.max(np.abs(z1)) < 0.01
+    assert abs(z1[-1]) < 1e-3
+    assert set(np.unique(f["mode"])) <= set(range(1, 9))
+    lo, hi, plo, phi = estimate_bounds(RIG, G)
+    for i in range(6):
+        est = f[f"th{i + 1}"].to_numpy()
+        assert np.all(est >= lo[i] - 1e-9 * abs(lo[i])) and np.all(est <= hi[i] * (1 + 1e-9)
+                                                                  + 1e-12)
+
+
+@pytest.mark.parametrize("mL", [0.0, 25.0])
+def test_offside_lowers_for_free_on_the_slow_move(mL):
+    """Paper: zero supply energy while lowering (T3, R1, R3; 5-9 s on the slow move)."""
+    f = _run("offside", "slow", mL)
+    start, end = moving_intervals(PRESETS["slow"])[1]
+    low = f[(f.t >= start) & (f.t <= end)]
+    assert set(np.unique(low["mode"])) <= set(ENERGY_FREE)
+    assert low["E_cp"].iloc[-1] - low["E_cp"].iloc[0] == pytest.approx(0.0, abs=1e-6)
+    assert low["Qs"].abs().max() == 0.0
+    # while raising the same controller does draw from the supply
+    assert f["E_cp"].iloc[-1] > 100.0
+
+
+def _offside_deviation(f):
+    tracking = f["mode"].isin([1, 3, 4]).to_numpy()  # tracking modes with off-side P2
+    return np.abs(f["P2"].to_numpy()[tracking] - G.P0)
+
+
+@pytest.mark.parametrize("mL", [0.0, 25.0])
+def test_offside_pressure_stays_near_P0_slow(mL):
+    """Paper: off-side pressure almost constant at P0 (slow move: RMS < 10 kPa)."""
+    dev = _offside_deviation(_run("offside", "slow", mL))
+    assert np.sqrt(np.mean(dev**2)) < 10e3
+    assert dev.max() < 100e3
+
+
+@pytest.mark.parametrize("mL", [0.0, 25.0])
+def test_offside_pressure_near_P0_fast_as_achieved(mL):
+    """Fast move: achieved RMS about 125 (0 kg) and 160 kPa (25 kg), peaks 0.3-0.7 MPa,
+    not "almost constant": during the 5 rad/s^2 phases the flow demand ramps faster than
+    the valves (6 ms lag, neglected by the controller as in the paper) follow, and the
+    cross-port valve saturates at the start of the lowering."""
+    dev = _offside_deviation(_run("offside", "fast", mL))
+    assert np.sqrt(np.mean(dev**2)) < 200e3
+    assert dev.max() < 1.0e6
+
+
+@pytest.mark.parametrize("traj,mL", SCENARIOS)
+def test_offside_smaller_error_than_constp0_after_mode_changes(traj, mL):
+    """Paper: smaller transient error for offside right after mode changes (max |z1| in
+    the 0.3 s after each change). Holds clearly on the fast move and on the slow move
+    without load; on the slow move with 25 kg the two are equal within 5 % (the
+    off-side pressure barely leaves P0 there, so the designs nearly coincide)."""
+    a = run_metrics(_run("offside", traj, mL))["max_abs_z1_after_switch"]
+    b = run_metrics(_run("constp0", traj, mL))["max_abs_z1_after_switch"]
+    if (traj, mL) == ("slow", 25.0):
+        assert a < 1.05 * b
+    else:
+        assert a < 0.9 * b
+
+
+@pytest.mark.parametrize("traj,mL", SCENARIOS)
+def test_programmable_valve_saves_supply_energy(traj, mL):
+    e_conv = _run("conventional", traj, mL)["E_cp"].iloc[-1]
+    for name in ("offside", "constp0"):
+        e = _run(name, traj, mL)["E_cp"].iloc[-1]
+        assert e < 0.8 * e_conv
+
+
+@pytest.mark.parametrize("traj,mL", SCENARIOS)
+def test_conventional_arc_tracks(traj, mL):
+    f = _run("conventional", traj, mL)
+    assert f["z1"].abs().max() < 0.01
+    assert set(np.unique(f["mode"])) <= {1, 4, 5}
+    assert np.all(f["thp2"] == 0.0)
+
+
+def test_regulation_ends_in_R3_with_valves_shut():
+    f = _run("offside", "slow", 0.0)
+    end = f[f.t > 11.0]
+    assert np.all(end["mode"] == R3)
+    assert np.all(end[["v1", "v2", "v3", "v4", "v5"]].to_numpy() == 0.0)
+
+
+def _perturbed(beta_factor, k_factor):
+    valves = tuple(dataclasses.replace(v, K=tuple(k * k_factor for k in v.K))
+                   for v in RIG.valves)
+    return dataclasses.replace(RIG, fluid=dataclasses.replace(
+        RIG.fluid, beta=RIG.fluid.beta * beta_factor), valves=valves)
+
+
+_CORNERS = {(1.3, 0.85): _perturbed(1.3, 0.85), (0.7, 1.15): _perturbed(0.7, 1.15)}
+
+
+@pytest.mark.parametrize("traj,mL,corner", [("fast", 25.0, (1.3, 0.85)),
+                                            ("slow", 0.0, (0.7, 1.15))])
+def test_offside_robust_to_model_error(traj, mL, corner):
+    """Section 9: plant beta and flow gains off the controller's model, payload unknown
+    to the controller: max |z1| stays below 0.02 rad (achieved: 2.7 and 0.33 mrad)."""
+    f = _run("offside", traj, mL, _CORNERS[corner])
+    assert f["z1"].abs().max() < 0.02
+    assert abs(f["z1"].iloc[-1]) < 1e-3

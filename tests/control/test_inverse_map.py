@@ -1,0 +1,177 @@
+"""Pressure-compensated inverse valve mapping, per mode."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from pvtool.control.inverse_map import (
+    conventional_command,
+    makeup_weight,
+    open_for_flow,
+    programmable_commands,
+)
+from pvtool.control.modes import R1, R2, R3, T1, T2, T3, T4, T5
+from pvtool.model.params import load_rig
+from pvtool.model.valves import (
+    chamber_flows,
+    conventional_valve_flows,
+    orifice_flow,
+    programmable_valve_flows,
+)
+
+RIG = load_rig(Path(__file__).resolve().parents[2] / "data" / "rig.toml")
+Ps, Pt = RIG.supply.Ps, RIG.supply.Pt
+
+
+def _flows_at_commands(v, P1, P2, rig=RIG):
+    """Valve flows the (controller's) maps give at openings equal to the commands."""
+    return programmable_valve_flows(P1, P2, Ps, Pt, v, rig.valves, rig.dPt)
+
+
+def _check(mode, Q1M, Q2M, P1, P2, used):
+    cmd = programmable_commands(mode, Q1M, Q2M, P1, P2, RIG)
+    v = [float(x) for x in cmd.v]
+    Qv = _flows_at_commands(v, P1, P2)
+    Q1, Q2 = chamber_flows(Qv)
+    assert Q1 == pytest.approx(Q1M, rel=1e-6)
+    assert Q2 == pytest.approx(Q2M, rel=1e-6)
+    for i in range(5):
+        if i + 1 not in used:
+            assert v[i] == 0.0, f"v{i + 1} should be shut in mode {mode}"
+        else:
+            assert RIG.valves[i].deadband < v[i] <= RIG.valves[i].v_max
+    assert float(cmd.clip) == 0.0
+    return v, Qv
+
+
+def test_T1_and_R2_meter_in_meter_out():
+    for mode in (T1, R2):
+        v, Qv = _check(mode, 3e-5, 1.6e-5, 1.5e6, 2e5, used=(2, 5))
+        assert Qv[1] == pytest.approx(3e-5) and Qv[4] == pytest.approx(1.6e-5)
+
+
+def test_T2_cross_port_serves_the_rod_side():
+    # negative load: P2 above P1, regeneration from the rod to the head side
+    v, Qv = _check(T2, 3e-5, 1.6e-5, 3e5, 1.5e6, used=(2, 3))
+    assert Qv[2] == pytest.approx(-1.6e-5)  # P2 -> P1
+    assert Qv[1] == pytest.approx(3e-5 - 1.6e-5)
+
+
+def test_T3_and_R1_regeneration_and_v5_takes_the_rest():
+    for mode in (T3, R1):
+        v, Qv = _check(mode, -3e-5, -1.6e-5, 1.5e6, 2e5, used=(3, 5))
+        assert Qv[2] == pytest.approx(3e-5)  # Qv3 = -Q1M
+        assert Qv[4] == pytest.approx(-1.6e-5 + Qv[2])  # Qv5 = Q2M + Qv3
+
+
+def test_T4_and_T5_head_to_tank_supply_to_rod():
+    for mode in (T4, T5):
+        v, Qv = _check(mode, -3e-5, -1.6e-5, 2e5, 3e5, used=(1, 4))
+        assert Qv[0] == pytest.approx(3e-5) and Qv[3] == pytest.approx(1.6e-5)
+
+
+def test_R3_all_closed():
+    cmd = programmable_commands(R3, 3e-5, 1e-5, 1.5e6, 2e5, RIG)
+    assert [float(x) for x in cmd.v] == [0.0] * 5
+    assert float(cmd.clip) == 0.0
+
+
+def test_negative_request_is_clipped_and_flagged():
+    cmd = programmable_commands(T1, -1e-5, 1e-5, 1.5e6, 2e5, RIG)
+    assert float(cmd.v[1]) == 0.0
+    assert float(cmd.clip) == 1.0
+
+
+def test_full_opening_clip():
+    cmd = programmable_commands(T1, 1.0, 1e-5, 1.5e6, 2e5, RIG)  # 1 m^3/s: impossible
+    assert float(cmd.v[1]) == pytest.approx(RIG.valves[1].v_max)
+    assert float(cmd.clip) == 1.0
+
+
+def test_wrong_sign_pressure_drop_keeps_valve_shut():
+    # T3 needs P1 > P2 for the cross-port flow
+    cmd = programmable_commands(T3, -3e-5, -1.6e-5, 2e5, 1.5e6, RIG)
+    assert float(cmd.v[2]) == 0.0
+    assert float(cmd.clip) == 1.0
+
+
+def test_saturated_cross_port_is_made_up_by_v5_in_T3():
+    """The v5 request uses the flow the clipped v3 really passes (model)."""
+    cmd = programmable_commands(T3, -1.0e-3, -1.0e-4, 3e5, 2e5, RIG)
+    assert float(cmd.v[2]) == pytest.approx(10.0)
+    Qv = _flows_at_commands([float(x) for x in cmd.v], 3e5, 2e5)
+    assert Qv[4] == pytest.approx(-1.0e-4 + Qv[2], rel=1e-6)
+
+
+def test_offside_makeup_only_near_cavitation():
+    # T1, the rod chamber expanding: the P2 regulator asks for inflow (Q2M < 0)
+    high = programmable_commands(T1, 3e-5, -1e-5, 1.5e6, 2e5, RIG)
+    assert float(high.v[3]) == 0.0 and float(high.clip) == 1.0
+    low = programmable_commands(T1, 3e-5, -1e-5, 1.5e6, 2e4, RIG)
+    Qv = _flows_at_commands([float(x) for x in low.v], 1.5e6, 2e4)
+    assert Qv[3] == pytest.approx(1e-5, rel=1e-6)  # v4 makes up from the supply
+    assert makeup_weight(1e5, 5e4, 1.5e5) == pytest.approx(0.5)
+
+
+def test_ready_valves_sit_below_their_deadband():
+    cmd = programmable_commands(T3, 1e-6, 0.0, 1.5e6, 2e5, RIG, v_ready=0.1)
+    v = [float(x) for x in cmd.v]
+    db = [vv.deadband for vv in RIG.valves]
+    assert v[0] == 0.0 and v[1] == 0.0  # not part of T3
+    assert v[2] == pytest.approx(db[2] - 0.1)  # part of T3, no request: ready, still shut
+    Qv = _flows_at_commands(v, 1.5e6, 2e5)
+    assert Qv[2] == 0.0
+
+
+def test_inverse_through_a_different_model():
+    """The controller inverts its own maps: a plant with 15 % larger gains passes 15 %
+    more, i.e. the mapping does not read the plant."""
+    big = dataclasses.replace(RIG, valves=tuple(
+        dataclasses.replace(v, K=tuple(1.15 * k for k in v.K)) for v in RIG.valves))
+    cmd = programmable_commands(T1, 3e-5, 1.6e-5, 1.5e6, 2e5, RIG)
+    Qv = _flows_at_commands([float(x) for x in cmd.v], 1.5e6, 2e5, big)
+    assert Qv[1] == pytest.approx(1.15 * 3e-5, rel=1e-6)
+
+
+@pytest.mark.parametrize("dP", [1e5, 1e6, 5e6])
+@pytest.mark.parametrize("Q", [1e-6, 5e-5, 2e-4])
+def test_open_for_flow_inverts_the_table(dP, Q):
+    valve = RIG.valves[1]
+    o = open_for_flow(Q, dP, valve, RIG.dPt)
+    assert float(orifice_flow(dP, float(o.v), valve, RIG.dPt)) == pytest.approx(
+        min(Q, float(o.Q)), rel=1e-6)
+
+
+@pytest.mark.parametrize("N", [2e-3, -2e-3, 1e-1, -1e-1])
+def test_conventional_spool_meets_net_flow_demand(N):
+    P1, P2 = 1.5e6, 4e5
+    c1, c2 = RIG.cylinder.A1 / 6e-4, RIG.cylinder.A2 / 5e-4
+    cmd = conventional_command(N, c1, c2, P1, P2, RIG)
+    u = float(cmd.u)
+    assert np.sign(u) == np.sign(N)
+    Qv = conventional_valve_flows(P1, P2, Ps, Pt, u, RIG.conventional, RIG.dPt)
+    Q1, Q2 = chamber_flows(Qv)
+    if float(cmd.clip) == 0.0:
+        assert c1 * Q1 + c2 * Q2 == pytest.approx(N, rel=1e-6)
+    else:  # beyond full opening: spool at the stop
+        assert abs(u) == pytest.approx(RIG.conventional.v_max)
+    assert Q1 == pytest.approx(float(cmd.Q1), rel=1e-6)
+
+
+def test_programmable_commands_sx_matches_floats():
+    s = ca.SX.sym("s", 5)
+    cmd = programmable_commands(s[0], s[1], s[2], s[3], s[4], RIG, v_ready=0.1)
+    f = ca.Function("f", [s], [ca.vertcat(*cmd.v, cmd.clip)])
+    for mode in range(1, 9):
+        for args in ((3e-5, 1.6e-5, 1.5e6, 2e5), (-3e-5, -1.6e-5, 1.5e6, 2e4),
+                     (3e-5, 1.6e-5, 3e5, 1.5e6)):
+            ref = programmable_commands(mode, *args, RIG, v_ready=0.1)
+            got = np.asarray(f([mode, *args])).ravel()
+            want = [float(x) for x in (*ref.v, ref.clip)]
+            assert np.allclose(got, want), (mode, args)
+            assert np.all(np.isfinite(got))
