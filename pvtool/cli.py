@@ -136,6 +136,30 @@ def simulate(
     typer.echo(summary_line(sc.label, run_metrics(run.frame), run.wall_time))
 
 
+@app.command()
+@_guarded
+def report(
+    runs_dir: Annotated[Path, typer.Argument(help="Folder written by simulate --matrix.")],
+    out: Annotated[list[Path], typer.Option("--out", help="report.html and/or report.pdf "
+                                                          "(the suffix picks the format).")],
+    identify: Annotated[Path | None, typer.Option(help="summary.json of pvtool identify.")
+                        ] = None,
+    generated: Annotated[str | None, typer.Option(help="Text of the report's 'generated' "
+                                                       "field (default: today's date).")
+                         ] = None,
+    force: Annotated[bool, typer.Option(help="Replace existing outputs.")] = False,
+) -> None:
+    """Write the HTML and/or PDF report of a run matrix (and an identification).
+
+    Example: pvtool report runs/ --identify summary.json --out report.html --out report.pdf
+    """
+    from pvtool.report.commands import run_report
+
+    res = run_report(runs_dir, list(out), identify, generated, force)
+    for line in res.lines():
+        typer.echo(line)
+
+
 def _check_output(out: Path, inputs: list[Path | None], force: bool) -> None:
     """Refuse to overwrite an input, or an existing output without --force."""
     for p in inputs:

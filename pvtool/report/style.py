@@ -4,6 +4,10 @@ matplotlib settings that make figures legible at A4 and byte-for-byte reproducib
 Colours are the Okabe-Ito colour-blind-safe palette; a controller has the same colour in
 every figure. Quantities within one controller are told apart by line style (solid P1 /
 dashed P2, solid constant-pressure / dashed load-sensing energy).
+
+Figures are :class:`matplotlib.figure.Figure` objects saved through the non-interactive
+Agg/SVG/PDF canvases; pyplot and the interactive backend are never used, so building a
+report neither needs a display nor changes the backend of the calling process.
 """
 
 from __future__ import annotations
@@ -13,11 +17,8 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from types import MappingProxyType
 
-import matplotlib
-
-matplotlib.use("Agg")
-
-import matplotlib as mpl  # noqa: E402
+import matplotlib as mpl
+import numpy as np
 
 #: Controllers of a run matrix, in report order.
 CONTROLLERS = ("offside", "constp0", "conventional")
@@ -141,3 +142,37 @@ def fmt_fixed(x: float | None, decimals: int = 1) -> str:
         return "\u2014"
     s = f"{x:.{decimals}f}"
     return "0" + s[2:] if s.startswith("-0") and float(s) == 0 else s
+
+
+# --------------------------------------------------------------- reproducible layout
+
+#: Decimals of the frozen axes positions (figure fractions).
+LAYOUT_DECIMALS = 6
+
+
+def _snap(v: float) -> float:
+    return round(float(v), LAYOUT_DECIMALS) + 0.0  # + 0.0 turns -0.0 into 0.0
+
+
+def _snap_tree(fig) -> None:
+    """Round the positions of the sub-figures and axes of ``fig``, recursively."""
+    for sub in getattr(fig, "subfigs", []):
+        pts = sub.bbox_relative.get_points()
+        sub.bbox_relative.set_points(np.array([[_snap(v) for v in p] for p in pts]))
+        _snap_tree(sub)
+    for ax in fig.axes:
+        x0, y0, w, h = ax.get_position(original=False).bounds
+        ax.set_position([_snap(v) for v in (x0, y0, w, h)], which="both")
+
+
+def freeze_layout(fig) -> None:
+    """Run the figure's layout engine once, round every axes position to
+    :data:`LAYOUT_DECIMALS` decimals and switch the engine off.
+
+    Constrained layout's result can differ in the last bits between otherwise identical
+    builds (font-metric caches warm up); those bits reach the output through SVG clip-path
+    ids and path simplification. Rounded positions make the output byte-identical.
+    """
+    fig.draw_without_rendering()
+    _snap_tree(fig)
+    fig.set_layout_engine("none")

@@ -25,6 +25,8 @@ from pvtool.sim.compile import CompileInfo, compile_function
 from pvtool.sim.guard import check_states
 from pvtool.sim.results import SIGNALS, assemble_frame
 
+#: CasADi functions built in this process, by structure key (a cache, not parameters).
+_BUILT: dict[str, dict[str, ca.Function]] = {}
 #: Compiled chunk functions of this process, by structure key (a cache, not parameters).
 _LOADED: dict[str, tuple[ca.Function, CompileInfo]] = {}
 
@@ -78,18 +80,24 @@ class Engine:
         self.controller = controller
         self.config = config or SimConfig()
         self._pp_template = plant_params
-        self._build()
+        key = self.structure_key()
+        if key not in _BUILT:
+            _BUILT[key] = self._build()
+        for name, fn in _BUILT[key].items():
+            setattr(self, name, fn)
         self._chunk_fn: ca.Function | None = None
         self.compile_info: CompileInfo | None = None
 
     # ---------------------------------------------------------------- construction
-    def _build(self) -> None:
+    def _build(self) -> dict[str, ca.Function]:
+        """CasADi functions of this structure: prep, controller, ode (+ Jacobian), signals,
+        one period and one chunk."""
         plant, ctrl, cfg = self.plant, self.controller, self.config
         pp_obj, pp = symbolic(self._pp_template, "pp")
         # Parameters as the plant uses them (valve tables as segments), computed once per
         # chunk by prep_fn rather than in every RK4 stage.
         pd_obj, pd = symbolic(plant.prepare(self._pp_template), "pd")
-        self.prep_fn = ca.Function("pv_prep", [pp], [ca.vertcat(*leaves(plant.prepare(pp_obj)))])
+        prep_fn = ca.Function("pv_prep", [pp], [ca.vertcat(*leaves(plant.prepare(pp_obj)))])
         pc_obj, pc = symbolic(ctrl.params, "pc")
         xp = ca.SX.sym("xp", plant.n_x)
         xc = ca.SX.sym("xc", len(ctrl.state_names))
@@ -101,16 +109,16 @@ class Engine:
         u, c_next, clog = ctrl.step(t, measurements(xp), xc, w, pc_obj)
         c_next = ca.vertcat(*c_next) if c_next else ca.SX(0, 1)
         clog = ca.vertcat(*clog) if clog else ca.SX(0, 1)
-        self.ctrl_fn = ca.Function("pv_ctrl", [xp, xc, tw, pc], [ca.vertcat(*u), c_next, clog],
+        ctrl_fn = ca.Function("pv_ctrl", [xp, xc, tw, pc], [ca.vertcat(*u), c_next, clog],
                                    ["xp", "xc", "tw", "pc"], ["u", "xc_next", "log"])
         # Plant: right-hand side, one RK4 substep, logged signals.
         dx = ca.vertcat(*plant.derivative(xp, uu, pd_obj))
-        self.ode_fn = ca.Function("pv_ode", [xp, uu, pd], [dx], {"cse": True})
-        self.ode_jac_fn = ca.Function("pv_ode_jac", [xp, uu, pd], [ca.jacobian(dx, xp)])
+        ode_fn = ca.Function("pv_ode", [xp, uu, pd], [dx], {"cse": True})
+        ode_jac_fn = ca.Function("pv_ode_jac", [xp, uu, pd], [ca.jacobian(dx, xp)])
         hs = h / cfg.substeps
 
         def f(x):
-            return self.ode_fn(x, uu, pd)
+            return ode_fn(x, uu, pd)
 
         k1 = f(xp)
         k2 = f(xp + hs / 2 * k1)
@@ -119,30 +127,33 @@ class Engine:
         x_sub = xp + hs / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         substep = ca.Function("pv_rk4", [xp, uu, h, pd], [x_sub])
         sig = plant.signals(xp, uu, pd_obj)
-        self.sig_fn = ca.Function(
+        sig_fn = ca.Function(
             "pv_sig", [xp, uu, pd],
             [ca.vertcat(xp, *plant.clip_commands(uu, pd_obj), *[sig[k] for k in SIGNALS])])
         # One control period (MX): controller, then `substeps` RK4 steps with u held.
         mxp, mxc = ca.MX.sym("xp", plant.n_x), ca.MX.sym("xc", xc.numel())
         mtw, mh = ca.MX.sym("tw", tw.numel()), ca.MX.sym("h")
         mpd, mpc = ca.MX.sym("pd", pd.numel()), ca.MX.sym("pc", pc.numel())
-        mu, mc_next, mclog = self.ctrl_fn(mxp, mxc, mtw, mpc)
+        mu, mc_next, mclog = ctrl_fn(mxp, mxc, mtw, mpc)
         subs = substep.mapaccum("pv_rk4s", cfg.substeps, [0], [0])
         x_next = subs(mxp, mu, mh, mpd)[:, -1]
         x_next = x_next * (ca.fabs(x_next) > _TINY)
-        log = ca.vertcat(self.sig_fn(mxp, mu, mpd), mclog)
-        self.step_fn = ca.Function("pv_step", [mxp, mxc, mtw, mh, mpd, mpc],
+        log = ca.vertcat(sig_fn(mxp, mu, mpd), mclog)
+        step_fn = ca.Function("pv_step", [mxp, mxc, mtw, mh, mpd, mpc],
                                    [x_next, mc_next, log],
                                    ["xp", "xc", "tw", "h", "pd", "pc"],
                                    ["xp_next", "xc_next", "log"])
         # A chunk: prepare the parameters once, then `chunk` periods.
-        acc = self.step_fn.mapaccum("pv_acc", cfg.chunk, [0, 1], [0, 1])
+        acc = step_fn.mapaccum("pv_acc", cfg.chunk, [0, 1], [0, 1])
         mW = ca.MX.sym("W", tw.numel(), cfg.chunk)
         mpp = ca.MX.sym("pp", pp.numel())
-        res = acc(mxp, mxc, mW, mh, self.prep_fn(mpp), mpc)
-        self.chunk_fn = ca.Function("pv_chunk", [mxp, mxc, mW, mh, mpp, mpc], res,
+        res = acc(mxp, mxc, mW, mh, prep_fn(mpp), mpc)
+        chunk_fn = ca.Function("pv_chunk", [mxp, mxc, mW, mh, mpp, mpc], res,
                                     ["xp", "xc", "W", "h", "pp", "pc"],
                                     ["xp_end", "xc_end", "log"])
+        return {"prep_fn": prep_fn, "ctrl_fn": ctrl_fn, "ode_fn": ode_fn,
+                "ode_jac_fn": ode_jac_fn, "sig_fn": sig_fn, "step_fn": step_fn,
+                "chunk_fn": chunk_fn}
 
     def structure_key(self) -> str:
         """Text identifying the generated code: plant, controller, sizes, settings."""

@@ -26,6 +26,7 @@ from pvtool.control.trajectory import TrajectorySpec
 from pvtool.fileio import atomic_path, write_text_atomic
 from pvtool.model.params import Rig
 from pvtool.sim.metrics import MODE_NAMES, run_metrics
+from pvtool.sim.results import write_frame_csv
 from pvtool.sim.scenario import Scenario, run_scenario
 
 MATRIX_CONTROLLERS = ("offside", "constp0", "conventional")
@@ -53,7 +54,7 @@ def write_run_csv(frame, path: Path) -> None:
         ids = np.clip(np.rint(frame["mode"].to_numpy()).astype(int), 1, len(MODE_NAMES))
         frame["mode_name"] = np.asarray(MODE_NAMES)[ids - 1]
     with atomic_path(path) as tmp:
-        frame.to_csv(tmp, index=False, float_format="%.10g")
+        write_frame_csv(frame, tmp)
 
 
 def run_matrix(model: Rig, trajectories: Sequence[TrajectorySpec], out_dir: Path, *,

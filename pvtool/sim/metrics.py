@@ -68,8 +68,9 @@ def run_metrics(frame: pd.DataFrame, *, P0: float = P0_DEFAULT,
         out["energy_free_time"] = float(np.isin(names, ENERGY_FREE).sum() * dt)
         if z1 is not None:
             near = np.zeros(len(t), dtype=bool)
+            n_win = int(round(window / dt)) if dt > 0 else 0
             for i in switch:
-                near |= (t >= t[i]) & (t < t[i] + window)
+                near[i:i + n_win] = True
             out["max_abs_z1_after_switch"] = float(np.max(np.abs(z1[near]))) if near.any() \
                 else 0.0
             out["rms_z1_after_switch"] = float(np.sqrt(np.mean(z1[near] ** 2))) if near.any() \

@@ -73,3 +73,18 @@ def assemble_frame(t: np.ndarray, L: np.ndarray, plant, controller,
     for i, k in enumerate(controller.log_names):
         cols[k] = C[i]
     return pd.DataFrame(cols)
+
+
+def write_frame_csv(frame: pd.DataFrame, path) -> None:
+    """Write ``frame`` as CSV with numbers in ``%.10g`` (several times faster than pandas).
+
+    Writes straight to ``path``; callers wrap it in :func:`pvtool.fileio.atomic_path`.
+    """
+    cols = list(frame.columns)
+    numeric = [pd.api.types.is_numeric_dtype(frame[c]) for c in cols]
+    fmt = ",".join("%.10g" if isnum else "%s" for isnum in numeric)
+    rows = zip(*[frame[c].to_numpy().tolist() for c in cols], strict=True)
+    with open(path, "w", encoding="utf-8", newline="\n") as fh:
+        fh.write(",".join(cols) + "\n")
+        fh.write("\n".join(fmt % row for row in rows))
+        fh.write("\n")

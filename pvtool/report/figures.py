@@ -1,0 +1,326 @@
+"""The report's figures (matplotlib, Agg backend), built from the checked inputs of
+:mod:`pvtool.report.build`.
+
+* :func:`scenario_figure`: the paper's five panels (Figs. 4-7) for one scenario: tracking
+  error z1; angular velocity, desired and actual; P1 and P2 with P0 marked; cumulative
+  supply energy with a constant-pressure supply and with a load-sensing pump; working mode.
+* :func:`tracking_comparison_figure`: ``offside`` against ``constp0`` tracking error per
+  scenario, with their mode changes marked.
+* :func:`energy_bars_figure`: supply energy per controller and scenario, grouped bars.
+* :func:`flow_map_figure`, :func:`validation_figure`, :func:`autocorr_figure`: the
+  identification results.
+
+Figures are created with :class:`matplotlib.figure.Figure` (no pyplot state) and must be
+built and saved inside :func:`pvtool.report.style.report_style`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from matplotlib.figure import Figure, SubFigure
+from matplotlib.lines import Line2D
+from matplotlib.patches import Patch
+
+from pvtool.report.build import IdentSummary, RunData, RunMatrix, Scenario
+from pvtool.report.style import (
+    A4_WIDTH_IN,
+    DESIRED_COLOR,
+    ENERGY_FREE_SHADE,
+    IDENTIFIED_COLOR,
+    MEASURED_COLOR,
+    NOMINAL_COLOR,
+    UNEXCITED_SHADE,
+    controller_color,
+    controller_label,
+    controller_tint,
+    fmt_fixed,
+    fmt_sig,
+)
+from pvtool.report.tables import K_TO_LPM_AT_1MPA
+from pvtool.sim.metrics import ENERGY_FREE, MODE_NAMES, P0_DEFAULT, mode_names
+
+#: Roles of the five cartridges (DESIGN.md §1).
+VALVE_ROLES = {"v1": "head \u2192 tank", "v2": "supply \u2192 head",
+               "v3": "head \u2194 rod (cross-port)", "v4": "supply \u2192 rod",
+               "v5": "rod \u2192 tank"}
+#: Controller whose run the five-panel figure shows (the paper's).
+MAIN_CONTROLLER = "offside"
+#: Baseline drawn for reference in the energy panel.
+BASELINE_CONTROLLER = "conventional"
+
+
+def _col(run: RunData, name: str) -> np.ndarray:
+    return run.frame[name].to_numpy(dtype=float)
+
+
+def _panel_letter(ax, letter: str) -> None:
+    ax.text(0.0, 1.02, f"({letter})", transform=ax.transAxes, ha="left", va="bottom",
+            fontweight="bold", fontsize=9)
+
+
+def _legend_above(ax, **kw) -> None:
+    """Legend in one row just above the axes, right-aligned, so it never hides data."""
+    handles, _ = ax.get_legend_handles_labels()
+    kw.setdefault("ncols", max(len(handles), len(kw.get("handles", ()))))
+    ax.legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), frameon=False,
+              borderaxespad=0.1, handlelength=2.0, columnspacing=1.2, **kw)
+
+
+def mode_change_times(run: RunData) -> np.ndarray:
+    """Times (s) at which the working mode changes."""
+    names = mode_names(run.frame)
+    t = _col(run, "t")
+    return t[np.flatnonzero(names[1:] != names[:-1]) + 1]
+
+
+def _figure(fig: Figure | SubFigure | None, height_in: float) -> Figure | SubFigure:
+    """``fig`` or, when None, a new constrained-layout figure of the report width."""
+    if fig is None:
+        return Figure(figsize=(A4_WIDTH_IN, height_in), layout="constrained")
+    return fig
+
+
+def scenario_figure(sc: Scenario, controller: str = MAIN_CONTROLLER,
+                    fig: Figure | SubFigure | None = None) -> Figure | SubFigure:
+    """The paper's five-panel figure of ``controller``'s run in scenario ``sc`` (drawn
+    into ``fig`` when given)."""
+    run = sc.runs[controller]
+    color, tint = controller_color(controller), controller_tint(controller)
+    t = _col(run, "t")
+    fig = _figure(fig, 8.6)
+    axes = fig.subplots(5, 1, sharex=True, height_ratios=(1, 1, 1.1, 1.1, 1.15))
+    fig.suptitle(f"{sc.title}: {controller_label(controller)}", fontsize=10,
+                 fontweight="bold")
+
+    ax = axes[0]
+    ax.plot(t, _col(run, "z1") * 1e3, color=color, label="z1 = q \u2212 q_d")
+    ax.axhline(0.0, color="#888888", lw=0.6)
+    ax.set_ylabel("tracking error\nz1 (mrad)")
+    _legend_above(ax)
+
+    ax = axes[1]
+    ax.plot(t, _col(run, "qd_d"), color=DESIRED_COLOR, ls="--", lw=1.0, label="desired")
+    ax.plot(t, _col(run, "qd"), color=color, label="actual")
+    ax.set_ylabel("angular velocity\n(rad/s)")
+    _legend_above(ax)
+
+    ax = axes[2]
+    ax.plot(t, _col(run, "P1") * 1e-6, color=color, label="P1 (head)")
+    ax.plot(t, _col(run, "P2") * 1e-6, color=tint, ls="--", label="P2 (rod)")
+    ax.axhline(P0_DEFAULT * 1e-6, color=DESIRED_COLOR, ls=":", lw=1.0,
+               label=f"P0 = {P0_DEFAULT * 1e-3:g} kPa")
+    ax.set_ylabel("chamber pressure\n(MPa)")
+    ax.set_ylim(bottom=0.0)
+    _legend_above(ax)
+
+    ax = axes[3]
+    ax.plot(t, _col(run, "E_cp") * 1e-3, color=color, label="constant pressure")
+    ax.plot(t, _col(run, "E_ls") * 1e-3, color=color, ls="--", label="load sensing")
+    base = sc.runs.get(BASELINE_CONTROLLER)
+    if base is not None and controller != BASELINE_CONTROLLER:
+        tb, bc = _col(base, "t"), controller_color(BASELINE_CONTROLLER)
+        ax.plot(tb, _col(base, "E_cp") * 1e-3, color=bc, lw=0.9, zorder=1,
+                label=f"constant pressure, {BASELINE_CONTROLLER}")
+        ax.plot(tb, _col(base, "E_ls") * 1e-3, color=bc, lw=0.9, ls="--", zorder=1,
+                label=f"load sensing, {BASELINE_CONTROLLER}")
+    ax.set_ylabel("supply energy\n(kJ)")
+    ax.set_ylim(bottom=0.0)
+    _legend_above(ax)
+
+    ax = axes[4]
+    ids = np.rint(_col(run, "mode"))
+    for i, name in enumerate(MODE_NAMES, start=1):
+        if name in ENERGY_FREE:
+            ax.axhspan(i - 0.5, i + 0.5, color=ENERGY_FREE_SHADE, lw=0, zorder=0)
+    ax.step(t, ids, where="post", color=color, lw=1.2)
+    ax.set_yticks(np.arange(1, len(MODE_NAMES) + 1), labels=list(MODE_NAMES))
+    ax.set_ylim(0.5, len(MODE_NAMES) + 0.5)
+    ax.invert_yaxis()
+    ax.grid(axis="y", visible=False)
+    ax.set_ylabel("working mode")
+    _legend_above(ax, handles=[Patch(color=ENERGY_FREE_SHADE,
+                                     label=f"energy-free modes ({', '.join(ENERGY_FREE)})")])
+    ax.set_xlabel("time (s)")
+    ax.set_xlim(t[0], t[-1])
+    for a, letter in zip(axes, "abcde", strict=True):
+        _panel_letter(a, letter)
+        a.yaxis.set_label_coords(-0.065, 0.5)
+    return fig
+
+
+def tracking_comparison_figure(matrix: RunMatrix,
+                               controllers: tuple[str, ...] = ("offside", "constp0"),
+                               fig: Figure | SubFigure | None = None) -> Figure | SubFigure:
+    """Tracking error z1 of two controllers per scenario, mode changes marked as ticks
+    along the top of each panel."""
+    n = len(matrix.scenarios)
+    fig = _figure(fig, 1.0 + 1.9 * n)
+    axes = np.atleast_1d(fig.subplots(n, 1, squeeze=False)[:, 0])
+    fig.suptitle("Tracking error, " + " vs ".join(controller_label(c) for c in controllers),
+                 fontsize=10, fontweight="bold")
+    for ax, sc in zip(axes, matrix.scenarios, strict=True):
+        t_max = 0.0
+        for k, c in enumerate(controllers):
+            run = sc.runs[c]
+            t = _col(run, "t")
+            t_max = max(t_max, float(t[-1]))
+            ax.plot(t, _col(run, "z1") * 1e3, color=controller_color(c),
+                    lw=1.1 if k == 0 else 1.0, ls="-" if k == 0 else "--", zorder=3 - k)
+            ts = mode_change_times(run)
+            top = 1.0 - 0.06 * k
+            ax.vlines(ts, top - 0.06, top, transform=ax.get_xaxis_transform(),
+                      color=controller_color(c), lw=0.8)
+        ax.axhline(0.0, color="#888888", lw=0.6)
+        ax.set_title(sc.title, loc="left")
+        ax.set_ylabel("z1 (mrad)")
+        ax.set_xlim(0.0, t_max)
+        ax.set_xlabel("time (s)")
+        ax.margins(y=0.25)
+    handles = [Line2D([], [], color=controller_color(c), ls="-" if k == 0 else "--",
+                      label=controller_label(c)) for k, c in enumerate(controllers)]
+    handles.append(Line2D([], [], color="#444444", marker="|", ls="none", markersize=8,
+                          label="mode change (ticks at the top)"))
+    fig.legend(handles=handles, loc="outside lower center", ncols=len(handles))
+    return fig
+
+
+def energy_bars_figure(matrix: RunMatrix,
+                       fig: Figure | SubFigure | None = None) -> Figure | SubFigure:
+    """Supply energy (kJ) per controller per scenario, constant pressure and load sensing."""
+    ctrls = matrix.controllers
+    scs = matrix.scenarios
+    fig = _figure(fig, 5.4)
+    axes = fig.subplots(2, 1, sharex=True)
+    fig.suptitle("Supply energy per scenario", fontsize=10, fontweight="bold")
+    x = np.arange(len(scs))
+    width = 0.8 / len(ctrls)
+    for ax, key, title in ((axes[0], "E_cp", "constant-pressure supply"),
+                           (axes[1], "E_ls", "load-sensing pump")):
+        top = 0.0
+        for k, c in enumerate(ctrls):
+            vals = np.array([sc.runs[c].metrics[key] * 1e-3 for sc in scs])
+            top = max(top, float(vals.max()))
+            xs = x + (k - (len(ctrls) - 1) / 2) * width
+            bars = ax.bar(xs, vals, width * 0.92, color=controller_color(c),
+                          label=controller_label(c))
+            ax.bar_label(bars, labels=[fmt_sig(v) for v in vals], fontsize=6.5, padding=1.5)
+        ax.set_ylim(0.0, top * 1.18 if top > 0 else 1.0)
+        ax.set_ylabel("energy (kJ)")
+        ax.set_title(title, loc="left")
+        ax.grid(axis="x", visible=False)
+    axes[1].set_xticks(x, labels=[sc.title.replace(" trajectory, ", " trajectory\n")
+                                  for sc in scs])
+    _legend_above(axes[0])
+    return fig
+
+
+# ------------------------------------------------------------------ identification
+
+def _unexcited_spans(grid: np.ndarray, ok: np.ndarray) -> list[tuple[float, float]]:
+    """Opening ranges around knots that are not identified (half-way to neighbours)."""
+    edges = np.concatenate([[grid[0]], (grid[1:] + grid[:-1]) / 2, [grid[-1]]])
+    spans: list[tuple[float, float]] = []
+    for j in np.flatnonzero(~ok):
+        a, b = float(edges[j]), float(edges[j + 1])
+        if spans and abs(spans[-1][1] - a) < 1e-12:
+            spans[-1] = (spans[-1][0], b)
+        else:
+            spans.append((a, b))
+    return spans
+
+
+def flow_map_figure(ident: IdentSummary,
+                    fig: Figure | SubFigure | None = None) -> Figure | SubFigure:
+    """Identified against nominal flow table of each valve, with a +-2 SE band and the
+    openings the logs did not excite shaded."""
+    fig = _figure(fig, 8.0)
+    axes = fig.subplots(3, 2).ravel()
+    fig.suptitle("Valve flow maps: identified vs nominal", fontsize=10, fontweight="bold")
+    s = K_TO_LPM_AT_1MPA
+    for ax, v in zip(axes, ident.valves, strict=False):
+        g = v.opening_grid
+        ok = v.knot_identified & np.isfinite(v.K) if v.identified else np.zeros(len(g), bool)
+        for a, b in _unexcited_spans(g, ok):
+            ax.axvspan(a, b, color=UNEXCITED_SHADE, lw=0, zorder=0)
+        ax.plot(g, v.K_nominal * s, color=NOMINAL_COLOR, ls="--", lw=1.0, marker=".",
+                markersize=4, label="nominal")
+        if v.identified:
+            K = np.where(ok, v.K, np.nan) * s
+            se = np.where(ok & np.isfinite(v.K_se), v.K_se, np.nan) * s
+            ax.fill_between(g, K - 2 * se, K + 2 * se, color=IDENTIFIED_COLOR, alpha=0.25,
+                            lw=0)
+            ax.plot(g, K, color=IDENTIFIED_COLOR, marker="o", markersize=3.5, lw=1.3)
+        else:
+            ax.text(0.5, 0.5, "not identified\n(nominal kept)", transform=ax.transAxes,
+                    ha="center", va="center", fontsize=9, color="#444444",
+                    bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.85})
+        db = ""
+        if v.identified and v.deadband is not None:
+            db = f", deadband {fmt_sig(v.deadband)} V"
+            if v.deadband_nominal is not None:
+                db += f" (nominal {fmt_sig(v.deadband_nominal)})"
+        ax.set_title(f"{v.name}: {VALVE_ROLES.get(v.name, '')}{db}", loc="left")
+        ax.set_xlabel("opening above deadband (V)")
+        ax.set_ylabel("flow at 1 MPa (L/min)")
+        ax.set_xlim(g[0], g[-1])
+        ax.set_ylim(bottom=0.0)
+    legend_ax = axes[-1]
+    legend_ax.axis("off")
+    handles = [Line2D([], [], color=IDENTIFIED_COLOR, marker="o", markersize=3.5,
+                      label="identified"),
+               Patch(color=IDENTIFIED_COLOR, alpha=0.25, label="\u00b12 standard errors"),
+               Line2D([], [], color=NOMINAL_COLOR, ls="--", marker=".", label="nominal"),
+               Patch(color=UNEXCITED_SHADE, label="not excited (nominal kept)")]
+    legend_ax.legend(handles=handles, loc="center", fontsize=8.5, frameon=False)
+    beta = ("bulk modulus: not identified" if not ident.beta_identified or ident.beta is None
+            else f"bulk modulus \u03b2 = {fmt_sig(ident.beta * 1e-6)} MPa"
+                 + ("" if ident.beta_se is None
+                    else f" \u00b1 {fmt_sig(ident.beta_se * 1e-6, 2)} MPa (1 SE)"))
+    legend_ax.text(0.5, 0.06, beta, transform=legend_ax.transAxes, ha="center", fontsize=8.5)
+    return fig
+
+
+def validation_figure(ident: IdentSummary,
+                      fig: Figure | SubFigure | None = None) -> Figure | SubFigure:
+    """Measured against free-run simulated P1 and P2 on the validation log."""
+    val = ident.validation
+    assert val is not None
+    t = np.asarray(val["t"], dtype=float)
+    fig = _figure(fig, 4.6)
+    axes = fig.subplots(2, 1, sharex=True)
+    fig.suptitle(f"Validation on {val['file']}: free-run simulation over "
+                 f"{fmt_sig(float(val['horizon_s']))} s\ninitial state: "
+                 f"{val['initial_state']}", fontsize=9.5)
+    for ax, k in zip(axes, ("P1", "P2"), strict=True):
+        ax.plot(t, np.asarray(val[f"{k}_meas"], float) * 1e-6, color=MEASURED_COLOR, lw=0.8,
+                label="measured")
+        ax.plot(t, np.asarray(val[f"{k}_sim"], float) * 1e-6, color=IDENTIFIED_COLOR,
+                lw=1.1, ls="--", label="simulated (identified model)")
+        ax.set_ylabel(f"{k} (MPa)")
+        ax.set_title(f"{k}: fit {fmt_fixed(float(val[f'fit_{k}']), 1)} %", loc="left")
+        _legend_above(ax)
+    axes[-1].set_xlabel("time (s)")
+    axes[-1].set_xlim(t[0], t[-1])
+    return fig
+
+
+def autocorr_figure(ident: IdentSummary,
+                    fig: Figure | SubFigure | None = None) -> Figure | SubFigure:
+    """Autocorrelation of the pressure residuals against lag."""
+    ac = ident.residual_autocorr
+    assert ac is not None
+    lags = np.asarray(ac["lags_s"], float) * 1e3
+    fig = _figure(fig, 2.6)
+    ax = fig.subplots()
+    ax.plot(lags, np.asarray(ac["P1"], float), color=IDENTIFIED_COLOR, marker=".",
+            markersize=3, label="P1 residual")
+    ax.plot(lags, np.asarray(ac["P2"], float), color="#CC79A7", ls="--", marker=".",
+            markersize=3, label="P2 residual")
+    ax.axhline(0.0, color="#888888", lw=0.6)
+    ax.set_xlabel("lag (ms)")
+    ax.set_ylabel("autocorrelation (\u2013)")
+    ax.set_ylim(-1.05, 1.05)
+    ax.set_xlim(lags[0], lags[-1])
+    ax.set_title("Residual autocorrelation", loc="left")
+    _legend_above(ax)
+    return fig

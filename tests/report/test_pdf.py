@@ -1,0 +1,80 @@
+"""The PDF report: page count and order, A4, page 1 rendered to PNG with pdftoppm, the
+text of the title page, determinism."""
+
+from __future__ import annotations
+
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+from matplotlib import image as mpimg
+
+from pvtool.report.build import load_inputs
+from pvtool.report.commands import run_report
+from pvtool.report.pdf import contents, write_pdf
+
+N_SCENARIOS = 4
+needs_poppler = pytest.mark.skipif(
+    shutil.which("pdftoppm") is None or shutil.which("pdftotext") is None,
+    reason="pdftoppm/pdftotext not installed (Debian package 'poppler-utils'); .ci/run "
+           "installs it")
+
+
+def _pages(pdf: Path) -> int:
+    data = pdf.read_bytes()
+    counts = [int(c) for c in re.findall(rb"/Type /Pages[^>]*?/Count (\d+)", data)]
+    assert len(counts) == 1
+    assert len(re.findall(rb"/Type /Page\b(?!s)", data)) == counts[0]
+    return counts[0]
+
+
+def test_page_count_and_a4(built_report):
+    pdf = built_report["pdf"]
+    # title + one per scenario + 2 comparisons + 3 identification + inputs
+    assert _pages(pdf) == 1 + N_SCENARIOS + 2 + 3 + 1
+    boxes = set(re.findall(rb"/MediaBox \[ ([^\]]+) \]", pdf.read_bytes()))
+    assert len(boxes) == 1
+    w, h = (float(v) for v in boxes.pop().split()[2:])
+    assert abs(w - 595.3) < 1 and abs(h - 841.9) < 1  # A4 in points
+
+
+def test_without_identification(matrix_dir, tmp_path):
+    inputs = load_inputs(matrix_dir, None, "2024-01-02", "test")
+    pdf = tmp_path / "r.pdf"
+    n = write_pdf(inputs, pdf)
+    assert n == _pages(pdf) == 1 + N_SCENARIOS + 2 + 1 == len(contents(inputs))
+
+
+def test_deterministic(matrix_dir, ident_summary, built_report, tmp_path):
+    again = tmp_path / "again.pdf"
+    run_report(matrix_dir, [again], ident_summary, "2024-01-02", False)
+    assert again.read_bytes() == built_report["pdf"].read_bytes()
+    assert b"CreationDate" not in again.read_bytes()
+
+
+@needs_poppler
+def test_first_page_png_and_text(built_report, tmp_path):
+    pdf = built_report["pdf"]
+    r = subprocess.run(["pdftoppm", "-png", "-r", "60", "-f", "1", "-l", "1", str(pdf),
+                        str(tmp_path / "page")], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    png = next(tmp_path.glob("page*.png"))
+    img = mpimg.imread(png)[..., :3]
+    assert img.shape[0] == pytest.approx(img.shape[1] * 841.9 / 595.3, abs=2)
+    ink = (img.min(axis=2) < 0.9).mean()
+    assert 0.01 < ink < 0.5, ink
+
+    text = subprocess.run(["pdftotext", "-layout", "-f", "1", "-l", "1", str(pdf), "-"],
+                          capture_output=True, text=True, timeout=60).stdout
+    assert "simulation report" in text and "generated:" in text and "2024-01-02" in text
+    assert "Summary" in text and "saving load" in text
+    for c in ("off-side ARC", "constant-P0 ARC", "conventional valve"):
+        assert c in text
+    rows = [ln for ln in text.splitlines() if ln.strip().startswith(("slow, ", "fast, "))]
+    assert len(rows) >= 3 * N_SCENARIOS  # summary table (and savings table) rows
+    scen = subprocess.run(["pdftotext", "-f", "5", "-l", "5", str(pdf), "-"],
+                          capture_output=True, text=True, timeout=60).stdout
+    assert "Fast trajectory, 25 kg payload" in scen and "working mode" in scen
+    assert "time (s)" in scen and "figures of merit" in scen

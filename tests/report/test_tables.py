@@ -1,0 +1,375 @@
+"""Report tables: the numbers the HTML shows are recomputed here independently from the
+run CSVs and the identification summary with plain numpy (not run_metrics), and must be
+right to the last digit shown. Also the input checks of run_report."""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+from html.parser import HTMLParser
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from pvtool.errors import InputError
+from pvtool.report.commands import run_report
+
+CONTROLLER_NAMES = {"offside": "off-side ARC", "constp0": "constant-P0 ARC",
+                    "conventional": "conventional valve"}
+SCENARIOS = ("slow_0kg", "slow_25kg", "fast_0kg", "fast_25kg")
+P0 = 2.0e5
+
+
+class _Tables(HTMLParser):
+    """Collects every <table id=...>: header cells and body rows as text."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.tables: dict[str, dict] = {}
+        self._cur: dict | None = None
+        self._cell: list[str] | None = None
+        self._row: list[str] | None = None
+        self._head = False
+
+    def handle_starttag(self, tag, attrs):
+        a = dict(attrs)
+        if tag == "table":
+            self._cur = {"columns": [], "rows": []}
+            self.tables[a.get("id", f"anon{len(self.tables)}")] = self._cur
+        elif tag == "thead":
+            self._head = True
+        elif tag == "tr" and self._cur is not None:
+            self._row = []
+        elif tag in ("td", "th") and self._row is not None:
+            self._cell = []
+
+    def handle_endtag(self, tag):
+        if tag in ("td", "th") and self._cell is not None:
+            self._row.append("".join(self._cell).strip())
+            self._cell = None
+        elif tag == "tr" and self._row is not None:
+            (self._cur["columns"] if self._head else self._cur["rows"]).append(self._row)
+            self._row = None
+        elif tag == "thead":
+            self._head = False
+        elif tag == "table":
+            self._cur = None
+
+    def handle_data(self, data):
+        if self._cell is not None:
+            self._cell.append(data)
+
+
+def html_tables(path: Path) -> dict[str, dict]:
+    p = _Tables()
+    p.feed(path.read_text(encoding="utf-8"))
+    for t in p.tables.values():
+        t["columns"] = t["columns"][0]
+    return p.tables
+
+
+def cell(table: dict, row_label: str, column: str, *, first: str | None = None) -> str:
+    """Cell of the row whose first cell is ``row_label`` (and, for two-key tables, whose
+    first cell is ``first`` and second ``row_label``) in column ``column``."""
+    j = table["columns"].index(column)
+    for r in table["rows"]:
+        if first is None and r[0] == row_label:
+            return r[j]
+        if first is not None and r[0] == first and r[1] == row_label:
+            return r[j]
+    raise KeyError(row_label)
+
+
+def assert_shown(text: str, value: float, *, sig: int | None = 3) -> None:
+    """``text`` is ``value`` correct to its last digit (half a unit of it); with ``sig``,
+    at least that many significant digits are shown."""
+    shown = float(text)
+    decimals = len(text.split(".")[1]) if "." in text else 0
+    unit = 10.0 ** -decimals
+    assert abs(shown - value) <= 0.5 * unit * (1 + 1e-9) + 1e-15, (text, value)
+    if sig is not None and value != 0:
+        assert unit <= 10 ** (math.floor(math.log10(abs(value))) - sig + 1) * (1 + 1e-9), \
+            (text, value)
+
+
+def recompute(path: Path) -> dict[str, float]:
+    """The figures of merit of one run, from its CSV with plain numpy."""
+    f = pd.read_csv(path)
+    t, z1, mode = f["t"].to_numpy(), f["z1"].to_numpy(), f["mode"].to_numpy().astype(int)
+    dt = np.median(np.diff(t))
+    tracking = (mode >= 1) & (mode <= 5)
+    p_off = np.where((mode == 2) | (mode == 5), f["P1"], f["P2"])
+    dev = np.abs(p_off[tracking] - P0)
+    out = {"max_z1": np.abs(z1).max() * 1e3, "rms_z1": np.sqrt(np.mean(z1**2)) * 1e3,
+           "final_z1": abs(z1[-1]) * 1e3, "max_P1": f["P1"].max() / 1e6,
+           "max_P2": f["P2"].max() / 1e6, "dev_max": dev.max() / 1e3,
+           "dev_rms": np.sqrt(np.mean(dev**2)) / 1e3,
+           "free": np.isin(mode, (3, 6, 8)).sum() * dt,
+           "changes": np.count_nonzero(np.diff(mode))}
+    for k in ("E_cp", "E_ls", "W_mech", "E_thr"):
+        out[k] = (f[k].iloc[-1] - f[k].iloc[0]) / 1e3
+    return out
+
+
+@pytest.fixture(scope="module")
+def tables(built_report):
+    return html_tables(built_report["html"])
+
+
+@pytest.fixture(scope="module")
+def truth(matrix_dir):
+    return {(sc, c): recompute(matrix_dir / f"{sc}_{c}.csv")
+            for sc in SCENARIOS for c in CONTROLLER_NAMES}
+
+
+ROWS = (("max |z1|", "max_z1"), ("RMS z1", "rms_z1"), ("final |z1|", "final_z1"),
+        ("max P1", "max_P1"), ("max P2", "max_P2"),
+        ("max off-side deviation |P_off - P0|", "dev_max"),
+        ("RMS off-side deviation", "dev_rms"),
+        ("energy, constant-pressure supply", "E_cp"), ("energy, load-sensing pump", "E_ls"),
+        ("mechanical work", "W_mech"), ("throttling loss", "E_thr"),
+        ("time in energy-free modes (T3, R1, R3)", "free"))
+
+
+@pytest.mark.parametrize("sc", SCENARIOS)
+def test_scenario_tables_match_the_csvs(tables, truth, sc):
+    tab = tables[f"table-scenario-{sc}"]
+    assert tab["columns"][2:] == list(CONTROLLER_NAMES.values())
+    units = {r[0]: r[1] for r in tab["rows"]}
+    assert units["max |z1|"] == "mrad" and units["max P1"] == "MPa"
+    assert units["RMS off-side deviation"] == "kPa" and units["mechanical work"] == "kJ"
+    for c, name in CONTROLLER_NAMES.items():
+        for label, key in ROWS:
+            assert_shown(cell(tab, label, name), truth[(sc, c)][key])
+        assert int(cell(tab, "mode changes", name)) == truth[(sc, c)]["changes"]
+
+
+def test_summary_and_savings_match_the_csvs(tables, truth):
+    summ, sav = tables["table-summary"], tables["table-savings"]
+    assert len(summ["rows"]) == len(SCENARIOS) * 3
+    for sc in SCENARIOS:
+        traj, kg = sc.split("_")
+        short = f"{traj}, {kg[:-2]} kg"
+        conv = truth[(sc, "conventional")]
+        for c, name in CONTROLLER_NAMES.items():
+            m = truth[(sc, c)]
+            assert_shown(cell(summ, name, "max |z1| (mrad)", first=short), m["max_z1"])
+            assert_shown(cell(summ, name, "E const. pressure (kJ)", first=short), m["E_cp"])
+            assert_shown(cell(summ, name, "E load sensing (kJ)", first=short), m["E_ls"])
+            if c == "conventional":
+                assert cell(summ, name, "saving const. pressure (%)", first=short) == "\u2014"
+                continue
+            for key, col in (("E_cp", "constant pressure"), ("E_ls", "load sensing")):
+                saving = 100 * (conv[key] - m[key]) / conv[key]
+                assert_shown(cell(sav, short, f"{name}, {col} (%)"), saving, sig=None)
+                text = cell(summ, name, f"saving {'const.' if key == 'E_cp' else 'load'} "
+                            f"{'pressure' if key == 'E_cp' else 'sensing'} (%)", first=short)
+                assert_shown(text, saving, sig=None)
+
+
+def test_comparison_table_match_the_csvs(tables, truth):
+    tab = tables["table-comparison"]
+    assert len(tab["rows"]) == len(SCENARIOS) * 2
+    for sc in SCENARIOS:
+        traj, kg = sc.split("_")
+        short = f"{traj}, {kg[:-2]} kg"
+        for c in ("offside", "constp0"):
+            name = CONTROLLER_NAMES[c]
+            assert_shown(cell(tab, name, "max |z1| (mrad)", first=short), truth[(sc, c)]["max_z1"])
+            assert int(cell(tab, name, "mode changes", first=short)) == \
+                truth[(sc, c)]["changes"]
+
+
+def test_identification_tables_match_the_summary(tables, ident_summary):
+    doc = json.loads(ident_summary.read_text())
+    par = tables["table-ident-parameters"]
+    beta = doc["beta"]
+    assert_shown(cell(par, "bulk modulus beta", "identified"), beta["value"] / 1e6)
+    assert_shown(cell(par, "bulk modulus beta", "standard error"), beta["stderr"] / 1e6, sig=2)
+    assert_shown(cell(par, "bulk modulus beta", "nominal"), beta["nominal"] / 1e6)
+    for name, v in doc["valves"].items():
+        db = cell(par, f"{name} deadband", "identified")
+        if v["identified"]:
+            assert_shown(db, v["deadband"]["value"])
+            assert_shown(cell(par, f"{name} deadband", "standard error"),
+                         v["deadband"]["stderr"], sig=2)
+        else:
+            assert db == "not identified"
+        knots = tables[f"table-ident-knots-{name}"]
+        assert len(knots["rows"]) == len(v["opening_grid"])
+        for j, row in enumerate(knots["rows"]):
+            assert_shown(row[0], v["opening_grid"][j])
+            # flow at a 1 MPa drop in L/min: K sqrt(1e6 Pa) in m^3/s times 6e4
+            assert_shown(row[3], v["K_nominal"][j] * 1e3 * 6e4)
+            assert int(row[4]) == v["knot_samples"][j]
+            if v["identified"] and v["knot_identified"][j]:
+                assert_shown(row[1], v["K"][j] * 1e3 * 6e4)
+                if v["K_stderr"][j]:
+                    assert_shown(row[2], v["K_stderr"][j] * 1e3 * 6e4, sig=2)
+            else:
+                assert row[1] == "not identified"
+    fit = tables["table-ident-fit"]
+    assert_shown(cell(fit, "validation log, P1", "NRMSE fit (%)"), doc["validation"]["fit_P1"],
+                 sig=None)
+    assert_shown(cell(fit, "equation error, P2", "NRMSE fit (%)"),
+                 doc["equation_error"]["fit_P2"], sig=None)
+    how = cell(fit, "validation log, P2", "how")
+    assert doc["validation"]["initial_state"] in how and "free-run" in how
+
+
+def test_inputs_table_lists_every_file_with_its_hash(tables, matrix_dir, ident_summary):
+    import hashlib
+
+    rows = tables["table-inputs"]["rows"]
+    files = {Path(r[1]).name: r[2] for r in rows}
+    for p in [*matrix_dir.glob("*.csv"), matrix_dir / "metrics.json", ident_summary]:
+        assert files[p.name] == hashlib.sha256(p.read_bytes()).hexdigest()
+
+
+# ---------------------------------------------------------------------- input checks
+
+def _clone(matrix_dir: Path, dst: Path) -> Path:
+    """A matrix directory whose CSVs link to the session's and whose metrics.json is a
+    copy (editable)."""
+    dst.mkdir()
+    for p in matrix_dir.glob("*.csv"):
+        (dst / p.name).symlink_to(p)
+    shutil.copy(matrix_dir / "metrics.json", dst / "metrics.json")
+    return dst
+
+
+def _edit_metrics(d: Path, fn) -> None:
+    doc = json.loads((d / "metrics.json").read_text())
+    fn(doc)
+    (d / "metrics.json").write_text(json.dumps(doc))
+
+
+def _rewrite_csv(d: Path, label: str, fn) -> Path:
+    p = d / f"{label}.csv"
+    f = pd.read_csv(p.resolve())
+    p.unlink()
+    f = fn(f)
+    f.to_csv(p, index=False)
+    return p
+
+
+def _fails(d: Path, tmp_path: Path, *words: str, outs=None, identify=None) -> str:
+    outs = outs or [tmp_path / "r.html"]
+    before = {o: o.exists() for o in outs}
+    with pytest.raises(InputError) as err:
+        run_report(d, outs, identify, "2024-01-02", False)
+    msg = str(err.value)
+    assert "\n" not in msg
+    for w in words:
+        assert w in msg, msg
+    for o, existed in before.items():
+        assert o.exists() == existed  # nothing written
+    assert not list(tmp_path.glob(".*.tmp"))
+    return msg
+
+
+def test_missing_runs_dir_or_metrics(tmp_path):
+    _fails(tmp_path / "nope", tmp_path, "nope", "not a directory")
+    (tmp_path / "empty").mkdir()
+    _fails(tmp_path / "empty", tmp_path, "metrics.json", "not found")
+
+
+def test_run_list_must_match_files(matrix_dir, tmp_path):
+    d = _clone(matrix_dir, tmp_path / "a")
+    (d / "fast_0kg_constp0.csv").unlink()
+    _fails(d, tmp_path, "fast_0kg_constp0.csv", "not found")
+
+    d = _clone(matrix_dir, tmp_path / "b")
+    (d / "fast_50kg_offside.csv").symlink_to(matrix_dir / "fast_0kg_offside.csv")
+    _fails(d, tmp_path, "fast_50kg_offside.csv", "not listed")
+
+    d = _clone(matrix_dir, tmp_path / "c")
+    _edit_metrics(d, lambda doc: doc["runs"][0].update(label="slow_0kg_other"))
+    _fails(d, tmp_path, "metrics.json", "runs[0].label")
+
+    d = _clone(matrix_dir, tmp_path / "e")
+
+    def drop_conv(doc):
+        doc["runs"] = [r for r in doc["runs"] if r["label"] != "fast_25kg_conventional"]
+    _edit_metrics(d, drop_conv)
+    (d / "fast_25kg_conventional.csv").unlink()
+    _fails(d, tmp_path, "fast_25kg", "conventional")
+
+    d = _clone(matrix_dir, tmp_path / "f")
+    _edit_metrics(d, lambda doc: doc.pop("model"))
+    _fails(d, tmp_path, "metrics.json", "'model'")
+
+
+def test_bad_csv_content_is_named(matrix_dir, tmp_path):
+    d = _clone(matrix_dir, tmp_path / "a")
+    p = _rewrite_csv(d, "fast_0kg_offside", lambda f: f.drop(columns=["z1"]))
+    _fails(d, tmp_path, str(p), "missing column 'z1'")
+
+    d = _clone(matrix_dir, tmp_path / "b")
+
+    def text_in_p1(f):
+        f["P1"] = f["P1"].astype(object)
+        f.loc[41, "P1"] = "oops"
+        return f
+    p = _rewrite_csv(d, "fast_0kg_offside", text_in_p1)
+    _fails(d, tmp_path, str(p), "column 'P1'", "line 43")
+
+    d = _clone(matrix_dir, tmp_path / "c")
+
+    def bad_mode(f):
+        f.loc[10, "mode"] = 9
+        return f
+    p = _rewrite_csv(d, "fast_0kg_offside", bad_mode)
+    _fails(d, tmp_path, str(p), "column 'mode'", "line 12")
+
+
+def test_outputs_are_checked_before_anything_is_written(matrix_dir, ident_summary, tmp_path):
+    _fails(matrix_dir, tmp_path, "unknown report format", outs=[tmp_path / "r.docx"])
+    exists = tmp_path / "exists.html"
+    exists.write_text("keep me")
+    _fails(matrix_dir, tmp_path, "exists", "--force", outs=[exists, tmp_path / "r.pdf"])
+    assert exists.read_text() == "keep me" and not (tmp_path / "r.pdf").exists()
+    disguised = tmp_path / "summary.html"
+    shutil.copy(ident_summary, disguised)
+    _fails(matrix_dir, tmp_path, "overwrite an input", outs=[disguised], identify=disguised)
+    _fails(matrix_dir, tmp_path, "twice", outs=[tmp_path / "r.html", tmp_path / "r.html"])
+
+
+def test_report_uses_csv_numbers_not_stored_ones(matrix_dir, tmp_path, truth):
+    d = _clone(matrix_dir, tmp_path / "a")
+
+    def tamper(doc):
+        for r in doc["runs"]:
+            if r["label"] == "slow_25kg_offside":
+                r["metrics"]["E_cp"] = 999e3
+    _edit_metrics(d, tamper)
+    out = tmp_path / "r.html"
+    res = run_report(d, [out], None, "2024-01-02", False)
+    assert any("slow_25kg_offside" in n and "E_cp" in n for n in res.notices)
+    tab = html_tables(out)["table-scenario-slow_25kg"]
+    assert_shown(cell(tab, "energy, constant-pressure supply", "off-side ARC"),
+                 truth[("slow_25kg", "offside")]["E_cp"])
+    assert "slow_25kg_offside" in out.read_text()  # the notice is in the report
+    # an existing output is replaced only with force
+    with pytest.raises(InputError):
+        run_report(d, [out], None, "2024-01-02", False)
+    run_report(d, [out], None, "2024-01-03", True)
+    assert "2024-01-03" in out.read_text()
+
+
+def test_bad_identification_summary_is_named(matrix_dir, ident_summary, tmp_path):
+    doc = json.loads(ident_summary.read_text())
+    doc["valves"]["v2"]["K"] = doc["valves"]["v2"]["K"][:-1]
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps(doc))
+    _fails(matrix_dir, tmp_path, str(bad), "valves.v2.K", identify=bad)
+    doc = json.loads(ident_summary.read_text())
+    del doc["beta"]
+    bad.write_text(json.dumps(doc))
+    _fails(matrix_dir, tmp_path, "missing key 'beta'", identify=bad)
+    bad.write_text("{not json")
+    _fails(matrix_dir, tmp_path, "not valid JSON", identify=bad)
+    _fails(matrix_dir, tmp_path, "not found", identify=tmp_path / "missing.json")
