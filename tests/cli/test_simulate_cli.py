@@ -102,7 +102,7 @@ def test_diverging_run_exits_1_naming_time_and_state(tmp_path):
     out = tmp_path / "r.csv"
     res = _invoke("simulate", "--model", str(RIG), "--plant", str(plant), "--controller",
                   "position", "--trajectory", "fast", "--out", str(out))
-    _assert_user_error(res, "diverged at t =", "MPa", code=1)
+    _assert_user_error(res, "diverged at t =", "P1 = ", "Pa outside", code=1)
     assert not out.exists()
 
 
