@@ -1,10 +1,12 @@
 """Benchmark: compiled closed-loop engine vs the scipy reference, same process, same run.
 
-Usage: python benchmarks/bench_sim.py [--controller NAME] [--trajectory slow] [--no-reference]
+Usage: python benchmarks/bench_sim.py [--controller NAME] [--trajectory slow]
+                                     [--no-reference] [--no-matrix]
 
 Prints compile time (fresh cache), cache-hit preparation time, wall times of the compiled
 engine and of the scipy reference on the same 12 s scenario, their ratio and the real-time
-factor. Nothing is asserted; the numbers are measured here and now.
+factor, then the wall time of the paper's 12-run matrix (CSV and metrics writing
+included) after compilation. Nothing is asserted; the numbers are measured here and now.
 """
 
 from __future__ import annotations
@@ -18,11 +20,12 @@ from pathlib import Path
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--controller", default="position")
+    ap.add_argument("--controller", default="offside")
     ap.add_argument("--trajectory", default="slow")
     ap.add_argument("--payload", type=float, default=0.0)
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--no-reference", action="store_true")
+    ap.add_argument("--no-matrix", action="store_true")
     args = ap.parse_args()
 
     cache = tempfile.mkdtemp(prefix="pvtool-bench-cache-")
@@ -72,6 +75,20 @@ def main() -> None:
         dP = max((ref.frame[k] - run.frame[k]).abs().max() for k in ("P1", "P2"))
         print(f"max |dq| = {dq:.3g} rad, max |dP| = {dP:.3g} Pa over the whole run "
               "(long holds may settle differently, see DESIGN.md §6)")
+
+
+    if not args.no_matrix:
+        from pvtool.sim.matrix import run_matrix
+
+        trajs = [get_trajectory("slow"), get_trajectory("fast")]
+        with tempfile.TemporaryDirectory() as tmp:
+            run_matrix(rig, trajs, Path(tmp) / "warm")  # builds and compiles both structures
+            t0 = time.perf_counter()
+            res = run_matrix(rig, trajs, Path(tmp) / "runs")
+            total = time.perf_counter() - t0
+        simulated = sum(r["metrics"]["duration"] for r in res.metrics["runs"])
+        print(f"12-run matrix after compile {total:6.2f} s wall ({res.wall_time:.2f} s in the "
+              f"engine, {simulated:.0f} s simulated)")
 
 
 if __name__ == "__main__":
