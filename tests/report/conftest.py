@@ -1,13 +1,10 @@
-"""Fixtures of the report tests: a small but real run matrix and an identification summary.
+"""Fixtures of the report tests: the real run matrix and an identification summary.
 
-The matrix is made of REAL closed-loop simulations (compiled engine, nominal rig) with
-the simple position controller standing in for the ARC variants until
-``pvtool simulate --matrix`` exists: programmable plant for ``offside`` and ``constp0``
-(different gains so the runs differ), conventional plant for ``conventional``. The
-controller-log columns of the contract that the stand-in does not produce are added:
-``qd_d`` from the trajectory, ``mode`` from the signs of ``qd_d`` and ``z1`` (raising T1,
-lowering T3 (T4 for the conventional valve), holding R1/R2/R3 by the sign of z1), and the
-ARC internals (P_Ld, thetas, ...) as zeros. ``metrics.json`` comes from run_metrics.
+The matrix is what ``pvtool simulate --matrix`` writes (:func:`pvtool.sim.matrix.run_matrix`
+on the nominal rig: slow and fast, 0 and 25 kg, offside, constp0 and conventional ARC).
+The identification summary is synthetic but follows the schema of
+:mod:`pvtool.identify.pipeline`, with cases the bundled data may not have (a valve not
+identified, unexcited knots).
 """
 
 from __future__ import annotations
@@ -20,73 +17,24 @@ import numpy as np
 import pytest
 
 from pvtool import __version__
-from pvtool.control.simple import PositionController, PositionGains
-from pvtool.control.trajectory import PRESETS, evaluate
+from pvtool.control.trajectory import PRESETS
 from pvtool.model.params import load_rig
-from pvtool.model.plant import PlantParams, make_plant
-from pvtool.sim.engine import Engine, SimConfig
-from pvtool.sim.metrics import run_metrics
+from pvtool.sim.matrix import run_matrix
 
 REPO = Path(__file__).resolve().parents[2]
 RIG = REPO / "data" / "rig.toml"
-#: Scenarios of the fixture matrix: (trajectory, payload kg).
+#: Scenarios of the matrix: (trajectory, payload kg).
 SCENARIOS = (("slow", 0.0), ("slow", 25.0), ("fast", 0.0), ("fast", 25.0))
-#: Stand-in controllers: name -> (plant kind, kp V/rad, kff V/(rad/s)); stable on both
-#: trajectories with and without the 25 kg payload.
-STAND_INS = {"offside": ("programmable", 6.0, 2.0),
-             "constp0": ("programmable", 10.0, 1.5),
-             "conventional": ("conventional", 8.0, 2.5)}
-#: Holding: |z1| above this (rad) is regulation mode R1 (z1 > 0) or R2 (z1 < 0), else R3.
-EPS_HOLD = 2e-3
-ZERO_LOGS = ("z2", "z3", "P_Ld", "P_Lda", "Q1M", "Q2M", "Q_off", "th1", "th2", "th3", "th4",
-             "th5", "th6", "thp1", "thp2", "clip")
-
-
-def synthetic_mode(qd_d: np.ndarray, z1: np.ndarray, conventional: bool) -> np.ndarray:
-    """Mode ids 1..8 from the desired velocity and the tracking error (see module doc)."""
-    hold = np.where(z1 > EPS_HOLD, 6, np.where(z1 < -EPS_HOLD, 7, 8))
-    lower = 4 if conventional else 3
-    return np.where(qd_d > 1e-9, 1, np.where(qd_d < -1e-9, lower, hold)).astype(int)
-
-
-def simulate_run(trajectory: str, payload: float, controller: str):
-    """One real closed-loop run with the contract's columns (a DataFrame)."""
-    kind, kp, kff = STAND_INS[controller]
-    rig = load_rig(RIG)
-    spec = PRESETS[trajectory]
-    plant = make_plant(kind)
-    pp = PlantParams(rig, mL=payload)
-    db = rig.valves[1].deadband if kind == "programmable" else rig.conventional.deadband
-    ctrl = PositionController(spec, PositionGains(kp=kp, kff=kff, deadband=db), kind)
-    frame = Engine(plant, ctrl, pp, SimConfig()).run(
-        plant.initial_state(spec.q0, pp), spec.t_end, pp).frame
-    frame["qd_d"] = evaluate(spec, frame["t"].to_numpy()).qd_d
-    frame["mode"] = synthetic_mode(frame["qd_d"].to_numpy(), frame["z1"].to_numpy(),
-                                   kind == "conventional")
-    for k in ZERO_LOGS:
-        frame[k] = 0.0
-    return frame
+CONTROLLERS = ("offside", "constp0", "conventional")
 
 
 def sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def write_matrix(out: Path, scenarios=SCENARIOS) -> Path:
-    """Write a run matrix directory as `pvtool simulate --matrix` will."""
-    out.mkdir(parents=True, exist_ok=True)
-    runs = []
-    for traj, payload in scenarios:
-        for ctrl in STAND_INS:
-            label = f"{traj}_{payload:g}kg_{ctrl}"
-            frame = simulate_run(traj, payload, ctrl)
-            frame.to_csv(out / f"{label}.csv", index=False, float_format="%.10g")
-            runs.append({"label": label, "file": f"{label}.csv", "trajectory": traj,
-                         "payload_kg": payload, "controller": ctrl,
-                         "metrics": run_metrics(frame)})
-    doc = {"pvtool_version": __version__, "model": {"path": str(RIG), "sha256": sha256(RIG)},
-           "runs": runs}
-    (out / "metrics.json").write_text(json.dumps(doc, indent=1), encoding="utf-8")
+def write_matrix(out: Path) -> Path:
+    """Write the run matrix directory with the real `simulate --matrix` code."""
+    run_matrix(load_rig(RIG), [PRESETS["slow"], PRESETS["fast"]], out, model_path=RIG)
     return out
 
 
