@@ -1,0 +1,65 @@
+"""The scenario matrix: file names, metrics.json contents, metrics recomputed from the
+CSVs, and byte-identical outputs for identical inputs."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from typer.testing import CliRunner
+
+from pvtool.cli import app
+from pvtool.control.trajectory import PRESETS
+from pvtool.model.params import load_rig
+from pvtool.sim.matrix import run_matrix
+
+RIG = Path(__file__).resolve().parents[2] / "data" / "rig.toml"
+
+
+@pytest.fixture(scope="module")
+def fast_matrix(tmp_path_factory):
+    out = tmp_path_factory.mktemp("m1")
+    res = run_matrix(load_rig(RIG), [PRESETS["fast"]], out, model_path=RIG, payloads=(0.0,))
+    return out, res
+
+
+def test_files_and_metrics_document(fast_matrix):
+    out, res = fast_matrix
+    names = sorted(p.name for p in out.iterdir())
+    assert names == ["fast_0kg_constp0.csv", "fast_0kg_conventional.csv",
+                     "fast_0kg_offside.csv", "metrics.json"]
+    doc = json.loads((out / "metrics.json").read_text())
+    assert doc["model"]["path"] == str(RIG) and len(doc["model"]["sha256"]) == 64
+    assert [r["controller"] for r in doc["runs"]] == ["offside", "constp0", "conventional"]
+    for r in doc["runs"]:
+        frame = pd.read_csv(out / r["file"])
+        for col in ("q_d", "z1", "P_Ld", "mode", "mode_name", "Q_off", "th1", "th6", "thp1"):
+            assert col in frame, col
+        # metrics.json figures are those of the CSV, recomputed independently here
+        z1 = frame["z1"].to_numpy()
+        m = r["metrics"]
+        assert m["max_abs_z1"] == pytest.approx(np.abs(z1).max(), rel=1e-8)
+        assert m["final_abs_z1"] == pytest.approx(abs(z1[-1]), rel=1e-6, abs=1e-15)
+        E = np.trapezoid(6.895e6 * (frame["Qv2"] + frame["Qv4"]), frame["t"])
+        assert m["E_cp"] == pytest.approx(E, rel=2e-3)
+        assert sum(m["time_in_mode"].values()) == pytest.approx(m["duration"], rel=1e-9)
+        assert set(frame["mode_name"]) <= set(m["time_in_mode"])
+
+
+def test_identical_inputs_give_identical_bytes(fast_matrix, tmp_path):
+    out, _ = fast_matrix
+    run_matrix(load_rig(RIG), [PRESETS["fast"]], tmp_path, model_path=RIG, payloads=(0.0,))
+    for p in out.iterdir():
+        assert (tmp_path / p.name).read_bytes() == p.read_bytes(), p.name
+
+
+def test_cli_matrix_refuses_to_overwrite(fast_matrix):
+    out, _ = fast_matrix
+    before = (out / "metrics.json").read_bytes()
+    res = CliRunner().invoke(app, ["simulate", "--model", str(RIG), "--matrix", "--out",
+                                   str(out)])
+    assert res.exit_code == 2 and "--force" in res.output
+    assert (out / "metrics.json").read_bytes() == before
