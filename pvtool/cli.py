@@ -120,11 +120,7 @@ def simulate(
         with progress_bar(n, "simulating", enabled=progress_enabled(_STATE["quiet"])) as adv:
             res = run_matrix(model_rig, trajs, out, model_path=model, plant=plant_rig,
                              plant_path=plant, progress=adv)
-        for r in res.metrics["runs"]:
-            m = r["metrics"]
-            typer.echo(f"{r['label']:<28} max|z1| {m['max_abs_z1'] * 1e3:7.3f} mrad  "
-                       f"final {m['final_abs_z1'] * 1e3:7.4f} mrad  "
-                       f"E_cp {m['E_cp'] / 1e3:7.3f} kJ  E_ls {m['E_ls'] / 1e3:7.3f} kJ")
+        _echo_matrix(res.metrics)
         typer.echo(f"{len(res.metrics['runs'])} runs in {res.wall_time:.2f} s of simulation; "
                    f"wrote {out}/metrics.json")
         return
@@ -158,6 +154,105 @@ def report(
     res = run_report(runs_dir, list(out), identify, generated, force)
     for line in res.lines():
         typer.echo(line)
+
+
+@app.command()
+@_guarded
+def synth(
+    rig: Annotated[Path, typer.Option(help="Nominal rig TOML.")],
+    truth: Annotated[Path, typer.Option(help="Truth rig TOML the logs are made from.")],
+    out: Annotated[Path, typer.Option(help="Output folder of the rig logs.")],
+    seed: Annotated[int, typer.Option(help="Random seed (same seed, same bytes).")] = 0,
+    force: Annotated[bool, typer.Option(help="Replace existing outputs.")] = False,
+) -> None:
+    """Write synthetic rig logs (RIG_LOG_FORMAT.md) from a truth rig.
+
+    Example: pvtool synth --rig data/rig.toml --truth data/truth.toml --out logs/ --seed 1
+    """
+    from pvtool.identify.commands import run_synth
+
+    run_synth(rig, truth, out, seed=seed, force=force, quiet=_STATE["quiet"])
+
+
+@app.command()
+@_guarded
+def identify(
+    logs: Annotated[list[Path], typer.Argument(help="Rig logs (.csv or .csv.gz).")],
+    rig: Annotated[Path, typer.Option(help="Nominal rig TOML (start values, fixed data).")],
+    out: Annotated[Path, typer.Option(help="Output model TOML.")],
+    validate: Annotated[Path | None, typer.Option(help="Held-out log for validation.")
+                        ] = None,
+    summary: Annotated[Path | None, typer.Option(help="Output JSON with every figure (for "
+                                                      "pvtool report --identify).")] = None,
+    drop_bad_rows: Annotated[bool, typer.Option(help="Drop rows with missing values "
+                                                     "instead of refusing the log.")] = False,
+    force: Annotated[bool, typer.Option(help="Replace existing outputs.")] = False,
+) -> None:
+    """Identify the valve flow maps and the bulk modulus from rig logs.
+
+    Example: pvtool identify data/logs/ident_1.csv.gz data/logs/ident_2.csv.gz
+    --rig data/rig.toml --validate data/logs/validation.csv.gz --out model.toml
+    --summary summary.json
+    """
+    from pvtool.identify.commands import run_identify
+
+    run_identify(logs, rig, validate, out, summary, drop_bad_rows=drop_bad_rows, force=force,
+                 quiet=_STATE["quiet"])
+
+
+@app.command()
+@_guarded
+def demo(
+    out: Annotated[Path, typer.Option(help="Output folder.")] = Path("out"),
+    data: Annotated[Path, typer.Option(help="Folder with rig.toml and logs/ (the bundled "
+                                            "data).")] = Path("data"),
+    force: Annotated[bool, typer.Option(help="Replace existing outputs.")] = False,
+) -> None:
+    """The main job on the bundled data: identify, simulate the paper's matrix on the
+    identified model, write report.html and report.pdf.
+
+    Example: pvtool demo --out out/
+    """
+    from pvtool.control.trajectory import get_trajectory
+    from pvtool.identify.commands import run_identify
+    from pvtool.model.params import load_rig
+    from pvtool.progress import progress_bar, progress_enabled
+    from pvtool.report.commands import run_report
+    from pvtool.sim.matrix import MATRIX_CONTROLLERS, run_matrix
+
+    rig = data / "rig.toml"
+    logs = sorted((data / "logs").glob("ident_*.csv*"))
+    heldout = data / "logs" / "validation.csv.gz"
+    if not rig.exists() or not logs or not heldout.exists():
+        raise InputError(f"{data}: expected rig.toml, logs/ident_*.csv.gz and "
+                         "logs/validation.csv.gz (run from the repository root or pass "
+                         "--data)")
+    out.mkdir(parents=True, exist_ok=True)
+    model, summary = out / "model.toml", out / "summary.json"
+    typer.echo(f"== identify ({len(logs)} logs, validated on {heldout.name})")
+    run_identify(logs, rig, heldout, model, summary, force=force, quiet=_STATE["quiet"])
+    typer.echo("== simulate the paper's matrix on the identified model")
+    _check_output(out / "runs" / "metrics.json", [model], force)
+    trajs = [get_trajectory("slow"), get_trajectory("fast")]
+    n = len(trajs) * 2 * len(MATRIX_CONTROLLERS)
+    with progress_bar(n, "simulating", enabled=progress_enabled(_STATE["quiet"])) as adv:
+        res = run_matrix(load_rig(model), trajs, out / "runs", model_path=model, progress=adv)
+    _echo_matrix(res.metrics)
+    typer.echo("== report")
+    rep = run_report(out / "runs", [out / "report.html", out / "report.pdf"], summary, None,
+                     force)
+    for line in rep.lines():
+        typer.echo(line)
+    typer.echo(f"open {out / 'report.html'} or {out / 'report.pdf'}")
+
+
+def _echo_matrix(metrics: dict) -> None:
+    """Print one line per run of a matrix metrics document."""
+    for r in metrics["runs"]:
+        m = r["metrics"]
+        typer.echo(f"{r['label']:<28} max|z1| {m['max_abs_z1'] * 1e3:7.3f} mrad  "
+                   f"final {m['final_abs_z1'] * 1e3:7.4f} mrad  "
+                   f"E_cp {m['E_cp'] / 1e3:7.3f} kJ  E_ls {m['E_ls'] / 1e3:7.3f} kJ")
 
 
 def _check_output(out: Path, inputs: list[Path | None], force: bool) -> None:

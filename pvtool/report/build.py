@@ -492,8 +492,8 @@ def load_identification(path: Path) -> IdentSummary:
         _key(path, validation, "fit_P1", float, w)
         _key(path, validation, "fit_P2", float, w)
         t = _num_list(path, validation, "t", w)
-        for k in ("P1_meas", "P1_sim", "P2_meas", "P2_sim"):
-            _num_list(path, validation, k, w, length=len(t))
+        for k in ("P1_meas", "P1_sim", "P2_meas", "P2_sim"):  # null: a gap between stretches
+            _num_list(path, validation, k, w, length=len(t), nullable=True)
     else:
         notices.append(f"{path.name}: no 'validation' section; validation figures omitted")
     eq = doc.get("equation_error")

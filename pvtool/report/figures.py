@@ -16,6 +16,8 @@ built and saved inside :func:`pvtool.report.style.report_style`.
 
 from __future__ import annotations
 
+import textwrap
+
 import numpy as np
 from matplotlib.figure import Figure, SubFigure
 from matplotlib.lines import Line2D
@@ -288,9 +290,10 @@ def validation_figure(ident: IdentSummary,
     t = np.asarray(val["t"], dtype=float)
     fig = _figure(fig, 4.6)
     axes = fig.subplots(2, 1, sharex=True)
-    fig.suptitle(f"Validation on {val['file']}: free-run simulation over "
-                 f"{fmt_sig(float(val['horizon_s']))} s\ninitial state: "
-                 f"{val['initial_state']}", fontsize=9.5)
+    head = (f"Validation on {val['file']}: free-run simulation over "
+            f"{fmt_sig(float(val['horizon_s']))} s")
+    init = textwrap.fill(f"initial state: {val['initial_state']}", width=110)
+    fig.suptitle(f"{head}\n{init}", fontsize=9.5)
     for ax, k in zip(axes, ("P1", "P2"), strict=True):
         ax.plot(t, np.asarray(val[f"{k}_meas"], float) * 1e-6, color=MEASURED_COLOR, lw=0.8,
                 label="measured")
