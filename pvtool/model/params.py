@@ -25,6 +25,8 @@ from pvtool.errors import InputError
 from pvtool.fileio import write_text_atomic
 
 VALVE_NAMES = ("v1", "v2", "v3", "v4", "v5")
+#: Version of the rig/model file layout this pvtool writes and reads (``rig.format``).
+FORMAT_VERSION = 1
 
 
 def _f(unit: str, doc: str = "") -> Any:
@@ -195,9 +197,15 @@ def rig_from_dict(doc: dict[str, Any], src: str = "<rig>") -> Rig:
     head = doc["rig"]
     if not isinstance(head, dict):
         raise InputError(f"{src}: [rig] must be a table")
-    unknown = sorted(set(head) - {"name", "dPt"})
+    unknown = sorted(set(head) - {"name", "dPt", "format"})
     if unknown:
         raise InputError(f"{src}: unknown key rig.{unknown[0]}")
+    fmt = head.get("format", FORMAT_VERSION)
+    if isinstance(fmt, bool) or not isinstance(fmt, int) or fmt < 1:
+        raise InputError(f"{src}: rig.format must be a positive integer, got {fmt!r}")
+    if fmt > FORMAT_VERSION:
+        raise InputError(f"{src}: rig.format = {fmt} was written by a newer pvtool; this one "
+                         f"reads format {FORMAT_VERSION} (upgrade pvtool)")
     for key in ("name", "dPt"):
         if key not in head:
             raise InputError(f"{src}: missing key rig.{key}")
@@ -366,6 +374,7 @@ def rig_to_toml(rig: Rig, extra: str = "") -> str:
     out = [
         "# pvtool rig parameters, SI units",
         "[rig]",
+        f"format = {FORMAT_VERSION}  # file layout version",
         f"name = {_fmt(rig.name)}",
         f"dPt = {_fmt(rig.dPt)}  # Pa, laminar transition of the orifice law",
         "",
