@@ -90,6 +90,9 @@ def simulate(
     matrix: Annotated[bool, typer.Option("--matrix", help="Run the paper's matrix: slow and "
                                          "fast x 0 and 25 kg x offside, constp0, conventional."
                                          )] = False,
+    substeps: Annotated[str, typer.Option(help="RK4 substeps per 1 ms period: 'auto' (from "
+                                               "the plant's stiffness bound) or a number.")
+                        ] = "auto",
     force: Annotated[bool, typer.Option(help="Replace existing outputs.")] = False,
 ) -> None:
     """Simulate the closed loop and write time series (and metrics for --matrix).
@@ -111,6 +114,7 @@ def simulate(
         raise InputError(f"--payload {payload}: must be >= 0 kg")
     if controller not in CONTROLLERS:
         raise InputError(f"--controller {controller}: choose one of {', '.join(CONTROLLERS)}")
+    config = _sim_config(substeps)
     model_rig = load_rig(model)
     plant_rig = load_rig(plant) if plant else None
     if matrix:
@@ -119,7 +123,7 @@ def simulate(
         n = len(trajs) * 2 * len(MATRIX_CONTROLLERS)
         with progress_bar(n, "simulating", enabled=progress_enabled(_STATE["quiet"])) as adv:
             res = run_matrix(model_rig, trajs, out, model_path=model, plant=plant_rig,
-                             plant_path=plant, progress=adv)
+                             plant_path=plant, progress=adv, config=config)
         _echo_matrix(res.metrics)
         typer.echo(f"{len(res.metrics['runs'])} runs in {res.wall_time:.2f} s of simulation; "
                    f"wrote {out}/metrics.json")
@@ -127,7 +131,7 @@ def simulate(
     _check_output(out, [model, plant], force)
     sc = Scenario(model=model_rig, trajectory=get_trajectory(trajectory), payload=payload,
                   controller=controller, plant=plant_rig)
-    run = run_scenario(sc)
+    run = run_scenario(sc, config)
     write_run_csv(run.frame, out)
     typer.echo(summary_line(sc.label, run_metrics(run.frame), run.wall_time))
 
@@ -253,6 +257,21 @@ def _echo_matrix(metrics: dict) -> None:
         typer.echo(f"{r['label']:<28} max|z1| {m['max_abs_z1'] * 1e3:7.3f} mrad  "
                    f"final {m['final_abs_z1'] * 1e3:7.4f} mrad  "
                    f"E_cp {m['E_cp'] / 1e3:7.3f} kJ  E_ls {m['E_ls'] / 1e3:7.3f} kJ")
+
+
+def _sim_config(substeps: str):
+    """Engine settings from the --substeps option."""
+    from pvtool.sim.engine import SimConfig
+
+    if substeps == "auto":
+        return SimConfig()
+    try:
+        n = int(substeps)
+    except ValueError:
+        n = 0
+    if n < 1 or n > 1000:
+        raise InputError(f"--substeps {substeps}: use 'auto' or a whole number 1..1000")
+    return SimConfig(adaptive=False, substeps=n)
 
 
 def _check_output(out: Path, inputs: list[Path | None], force: bool) -> None:

@@ -27,8 +27,10 @@ from pvtool.model.params import Rig
 from pvtool.model.valves import (
     chamber_flows,
     conventional_valve_flows,
+    flow_gain,
     prepare_valve,
     programmable_valve_flows,
+    reg_sqrt_slope,
     valve_acceleration,
     valve_pressure_drops,
 )
@@ -103,6 +105,32 @@ class _PlantBase:
     def clip_commands(self, u: Any, p: PlantParams) -> list[Any]:
         """Commands clipped to the valve range, one entry per command (V)."""
         raise NotImplementedError
+
+    def _gain_bounds(self, x: Any, u: Any, p: PlantParams) -> tuple[Any, ...]:
+        """Upper bounds of K_1..K_5 (m^3/s/sqrt(Pa)) while the openings move from the
+        state ``x`` towards the commands ``u`` (the valve dynamics do not overshoot)."""
+        raise NotImplementedError
+
+    def stiffness_bound(self, x: Any, u: Any, p: PlantParams) -> Any:
+        """Bound (1/s) on the fastest eigenvalue of the plant over the next period.
+
+        Gershgorin bound of the chamber-pressure Jacobian, beta/V (sum of the valve
+        conductances K_i dreg_sqrt/ddP, the cross-port one twice), and the valve poles
+        wv (zv + sqrt(zv^2 - 1)) (or wv when underdamped).
+        """
+        rig = p.rig
+        P1, P2 = x[2], x[3]
+        x_L = cylinder_position(x[0], rig.geometry)
+        V1, V2 = chamber_volumes(x_L, rig.cylinder)
+        dps = valve_pressure_drops(P1, P2, rig.supply.Ps, rig.supply.Pt)
+        g = [k * reg_sqrt_slope(dp, rig.dPt)
+             for k, dp in zip(self._gain_bounds(x, u, p), dps, strict=True)]
+        beta = rig.fluid.beta
+        lam_p = ops.fmax(beta / V1 * (g[0] + g[1] + 2.0 * g[2]),
+                         beta / V2 * (2.0 * g[2] + g[3] + g[4]))
+        dyn = rig.valve_dynamics
+        lam_v = dyn.wv * (dyn.zv + ops.sqrt(ops.fmax(dyn.zv**2 - 1.0, 0.0)))
+        return ops.fmax(lam_p, lam_v)
 
     def prepare(self, p: PlantParams) -> PlantParams:
         """``p`` with the valve tables as precomputed segments (numbers or symbols).
@@ -181,6 +209,11 @@ class ProgrammableValvePlant(_PlantBase):
     def clip_commands(self, u, p):
         return [ops.clip(u[i], v.v_min, v.v_max) for i, v in enumerate(p.rig.valves)]
 
+    def _gain_bounds(self, x, u, p):
+        v = self.clip_commands(u, p)
+        return tuple(flow_gain(ops.fmax(x[4 + i], v[i]), valve)
+                     for i, valve in enumerate(p.rig.valves))
+
     def _valve_derivative(self, x, u, p):
         dyn = p.rig.valve_dynamics
         v = self.clip_commands(u, p)
@@ -208,6 +241,12 @@ class ConventionalValvePlant(_PlantBase):
     def clip_commands(self, u, p):
         vmax = p.rig.conventional.v_max
         return [ops.clip(u[0], -vmax, vmax)]
+
+    def _gain_bounds(self, x, u, p):
+        v = self.clip_commands(u, p)[0]
+        kp = flow_gain(ops.fmax(ops.fmax(x[4], v), 0.0), p.rig.conventional)
+        kn = flow_gain(ops.fmax(ops.fmax(-x[4], -v), 0.0), p.rig.conventional)
+        return (kn, kp, 0.0 * kp, kn, kp)
 
     def _valve_derivative(self, x, u, p):
         v = self.clip_commands(u, p)[0]

@@ -28,6 +28,16 @@ def reg_sqrt(dP: Any, dPt: Any) -> Any:
     return dP / ops.sqrt(ops.sqrt(dP * dP + dPt * dPt))
 
 
+def reg_sqrt_slope(dP: Any, dPt: Any) -> Any:
+    """d reg_sqrt / d dP in 1/sqrt(Pa): (dP^2/2 + dPt^2) / (dP^2 + dPt^2)^(5/4).
+
+    Largest at dP = 0 (1/sqrt(dPt)): the laminar conductance that sets the stiffness of
+    the chamber pressure dynamics.
+    """
+    s2 = dP * dP + dPt * dPt
+    return (0.5 * dP * dP + dPt * dPt) / (s2 * ops.sqrt(ops.sqrt(s2)))
+
+
 @dataclass(frozen=True)
 class TableSegments:
     """A flow table as segments: ``start`` and ``width`` (V) and ``slope`` of each segment

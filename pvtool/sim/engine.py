@@ -30,17 +30,30 @@ _BUILT: dict[str, dict[str, ca.Function]] = {}
 #: Compiled chunk functions of this process, by structure key (a cache, not parameters).
 _LOADED: dict[str, tuple[ca.Function, CompileInfo]] = {}
 
+#: Common subexpression elimination for the SX functions (the ARC's AD terms repeat).
+_CSE = {"cse": True}
+
 #: States below this magnitude are set to zero after each period (avoids subnormals).
 _TINY = 1e-100
 
 
 @dataclass(frozen=True)
 class SimConfig:
-    """Engine settings: control period ``dt`` (s), RK4 substeps per period, periods per
-    compiled chunk, and whether to compile with the C compiler."""
+    """Engine settings.
+
+    ``dt`` control period (s); ``substeps`` RK4 steps per period; ``chunk`` periods per
+    compiled call; ``compile`` with the C compiler. With ``adaptive``, each period picks
+    the smallest count in ``substep_options`` whose step keeps |lambda h| below
+    ``stability`` for the plant's stiffness bound lambda
+    (:meth:`~pvtool.model.plant._PlantBase.stiffness_bound`; RK4 is stable up to 2.78),
+    so quiet periods cost one or two RK4 steps and stiff ones get as many as they need.
+    """
 
     dt: float = 1.0e-3
     substeps: int = 10
+    adaptive: bool = True
+    stability: float = 1.0
+    substep_options: tuple[int, ...] = (1, 2, 3, 4, 6, 10, 16, 25, 40)
     chunk: int = 1000
     compile: bool = True
 
@@ -110,35 +123,60 @@ class Engine:
         c_next = ca.vertcat(*c_next) if c_next else ca.SX(0, 1)
         clog = ca.vertcat(*clog) if clog else ca.SX(0, 1)
         ctrl_fn = ca.Function("pv_ctrl", [xp, xc, tw, pc], [ca.vertcat(*u), c_next, clog],
-                                   ["xp", "xc", "tw", "pc"], ["u", "xc_next", "log"])
+                              ["xp", "xc", "tw", "pc"], ["u", "xc_next", "log"], _CSE)
         # Plant: right-hand side, one RK4 substep, logged signals.
         dx = ca.vertcat(*plant.derivative(xp, uu, pd_obj))
-        ode_fn = ca.Function("pv_ode", [xp, uu, pd], [dx], {"cse": True})
+        ode_fn = ca.Function("pv_ode", [xp, uu, pd], [dx], _CSE)
         ode_jac_fn = ca.Function("pv_ode_jac", [xp, uu, pd], [ca.jacobian(dx, xp)])
-        hs = h / cfg.substeps
+        # One RK4 substep of length h from x, given its first stage k1 = f(x).
+        k1 = ca.SX.sym("k1", plant.n_x)
 
         def f(x):
             return ode_fn(x, uu, pd)
 
-        k1 = f(xp)
-        k2 = f(xp + hs / 2 * k1)
-        k3 = f(xp + hs / 2 * k2)
-        k4 = f(xp + hs * k3)
-        x_sub = xp + hs / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        substep = ca.Function("pv_rk4", [xp, uu, h, pd], [x_sub])
+        k2 = f(xp + h / 2 * k1)
+        k3 = f(xp + h / 2 * k2)
+        k4 = f(xp + h * k3)
+        rk4_k1 = ca.Function("pv_rk4k1", [xp, k1, uu, h, pd],
+                             [xp + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)], _CSE)
+        substep = ca.Function("pv_rk4", [xp, uu, h, pd], [rk4_k1(xp, f(xp), uu, h, pd)], _CSE)
+        # Logged signals and the derivative at the period start (shared subexpressions;
+        # the derivative is the first RK4 stage of the period).
         sig = plant.signals(xp, uu, pd_obj)
-        sig_fn = ca.Function(
-            "pv_sig", [xp, uu, pd],
-            [ca.vertcat(xp, *plant.clip_commands(uu, pd_obj), *[sig[k] for k in SIGNALS])])
-        # One control period (MX): controller, then `substeps` RK4 steps with u held.
+        sig_vec = ca.vertcat(xp, *plant.clip_commands(uu, pd_obj), *[sig[k] for k in SIGNALS])
+        sig_fn = ca.Function("pv_sig", [xp, uu, pd], [sig_vec], _CSE)
+        sigdx_fn = ca.Function("pv_sigdx", [xp, uu, pd], [sig_vec, dx], _CSE)
+        stiff_fn = ca.Function("pv_stiff", [xp, uu, pd],
+                               [plant.stiffness_bound(xp, uu, pd_obj)], _CSE)
+        # One control period (MX): controller, then n RK4 substeps with u held.
         mxp, mxc = ca.MX.sym("xp", plant.n_x), ca.MX.sym("xc", xc.numel())
         mtw, mh = ca.MX.sym("tw", tw.numel()), ca.MX.sym("h")
         mpd, mpc = ca.MX.sym("pd", pd.numel()), ca.MX.sym("pc", pc.numel())
         mu, mc_next, mclog = ctrl_fn(mxp, mxc, mtw, mpc)
-        subs = substep.mapaccum("pv_rk4s", cfg.substeps, [0], [0])
-        x_next = subs(mxp, mu, mh, mpd)[:, -1]
+        msig, mk1 = sigdx_fn(mxp, mu, mpd)
+
+        def integrate(n: int) -> ca.Function:
+            ix, ik1, iu, ih, ipd = (ca.MX.sym(k, v.numel()) for k, v in
+                                    (("x", xp), ("k1", k1), ("u", uu), ("h", h), ("pd", pd)))
+            x1 = rk4_k1(ix, ik1, iu, ih / n, ipd)
+            if n > 1:
+                x1 = substep.mapaccum(f"pv_rk4x{n - 1}", n - 1, [0], [0])(
+                    x1, iu, ih / n, ipd)[:, -1]
+            return ca.Function(f"pv_int{n}", [ix, ik1, iu, ih, ipd], [x1])
+
+        if cfg.adaptive:
+            opts = sorted(cfg.substep_options)
+            lam = stiff_fn(mxp, mu, mpd)
+            idx = sum(lam * mh / n > cfg.stability for n in opts[:-1])
+            switch = ca.Function.conditional("pv_int", [integrate(n) for n in opts[:-1]],
+                                             integrate(opts[-1]))
+            x_next = switch(idx, mxp, mk1, mu, mh, mpd)
+            n_sub = sum((idx == k) * n for k, n in enumerate(opts))
+        else:
+            x_next = integrate(cfg.substeps)(mxp, mk1, mu, mh, mpd)
+            n_sub = ca.MX(cfg.substeps)
         x_next = x_next * (ca.fabs(x_next) > _TINY)
-        log = ca.vertcat(sig_fn(mxp, mu, mpd), mclog)
+        log = ca.vertcat(msig, mclog, n_sub)
         step_fn = ca.Function("pv_step", [mxp, mxc, mtw, mh, mpd, mpc],
                                    [x_next, mc_next, log],
                                    ["xp", "xc", "tw", "h", "pd", "pc"],
@@ -161,7 +199,8 @@ class Engine:
         return "|".join([
             self.plant.kind, self.controller.structure_key(),
             "/".join(flatten(self._pp_template)[0]), "/".join(flatten(self.controller.params)[0]),
-            str(cfg.substeps), str(cfg.chunk), str(cfg.compile)])
+            str(cfg.substeps), str(cfg.chunk), str(cfg.compile), str(cfg.adaptive),
+            str(cfg.stability), str(cfg.substep_options)])
 
     def prepare(self) -> CompileInfo:
         """Build and compile (or load from the cache) the chunk function.

@@ -25,6 +25,7 @@ from pvtool import __version__
 from pvtool.control.trajectory import TrajectorySpec
 from pvtool.fileio import atomic_path, write_text_atomic
 from pvtool.model.params import Rig
+from pvtool.sim.engine import SimConfig
 from pvtool.sim.metrics import MODE_NAMES, run_metrics
 from pvtool.sim.results import write_frame_csv
 from pvtool.sim.scenario import Scenario, run_scenario
@@ -62,7 +63,8 @@ def run_matrix(model: Rig, trajectories: Sequence[TrajectorySpec], out_dir: Path
                plant_path: Path | None = None,
                payloads: Sequence[float] = MATRIX_PAYLOADS,
                controllers: Sequence[str] = MATRIX_CONTROLLERS,
-               progress: Callable[[str], None] | None = None) -> MatrixResult:
+               progress: Callable[[str], None] | None = None,
+               config: SimConfig | None = None) -> MatrixResult:
     """Run every (trajectory, payload, controller) and write the CSVs and metrics.json."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -73,7 +75,7 @@ def run_matrix(model: Rig, trajectories: Sequence[TrajectorySpec], out_dir: Path
             for name in controllers:
                 sc = Scenario(model=model, trajectory=traj, payload=float(mL), controller=name,
                               plant=plant)
-                run = run_scenario(sc)
+                run = run_scenario(sc, config)
                 total += run.wall_time
                 fname = f"{sc.label}.csv"
                 write_run_csv(run.frame, out_dir / fname)

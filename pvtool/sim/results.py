@@ -24,6 +24,7 @@ W_mech, E_thr           mechanical work and throttling loss since t = 0, J
 Vin1, Vin2              integrals of Q1 and Q2 since t = 0, m^3
 E_comp                  stored compression energy (V1 P1^2 + V2 P2^2)/(2 beta), J
 (controller logs)       whatever the controller logs (mode, q_d, z1, estimates, ...)
+n_sub                   RK4 substeps used in the period (compiled engine only)
 ======================  ===========================================================
 """
 
@@ -72,6 +73,8 @@ def assemble_frame(t: np.ndarray, L: np.ndarray, plant, controller,
                                         plant_params.rig.fluid.beta)
     for i, k in enumerate(controller.log_names):
         cols[k] = C[i]
+    if len(C) > len(controller.log_names):  # the engine logs its RK4 substep count
+        cols["n_sub"] = C[len(controller.log_names)]
     return pd.DataFrame(cols)
 
 
