@@ -52,6 +52,11 @@ class Controller(ABC):
     def exogenous(self, t: np.ndarray) -> np.ndarray:
         """Exogenous inputs for the periods starting at ``t`` (s): ``(len(exo_names), N)``."""
 
+    def prepare(self, P: Any) -> Any:
+        """Parameters as :meth:`step` uses them, computed once per run outside the time
+        loop (e.g. valve tables as segments); numbers or symbols. Default: ``P``."""
+        return P
+
     def initial_state(self, y0: np.ndarray) -> np.ndarray:
         """Controller state at the start, from the first measurement ``y0``."""
         return np.zeros(len(self.state_names))

@@ -16,6 +16,7 @@ Q2M, Q_off, th1..th6, thp1, thp2, clip`` -- see :data:`LOG_NAMES`.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -50,6 +51,7 @@ from pvtool.errors import InputError
 from pvtool.model import ops
 from pvtool.model.kinematics import chamber_volumes, cylinder_position, lever_arm
 from pvtool.model.params import Rig
+from pvtool.model.plant import prepare_rig
 
 __all__ = [
     "ARC_CONTROLLERS",
@@ -97,6 +99,10 @@ class _ArcBase(Controller):
 
     def structure_key(self) -> str:
         return f"{super().structure_key()}:{self.name}"
+
+    def prepare(self, P: ArcParams) -> ArcParams:
+        """The controller's model with its valve maps and inverses precomputed."""
+        return replace(P, model=prepare_rig(P.model))
 
     @staticmethod
     def _geometry(y: Any, w: Any, P: ArcParams) -> dict[str, Any]:

@@ -27,7 +27,7 @@ from pvtool.model.params import Rig
 from pvtool.model.valves import (
     chamber_flows,
     conventional_valve_flows,
-    flow_gain,
+    flow_gain_bound,
     prepare_valve,
     programmable_valve_flows,
     reg_sqrt_slope,
@@ -70,6 +70,14 @@ def energy_powers(P1: Any, P2: Any, qd: Any, xp: Any, Qv: tuple[Any, ...], rig: 
     PL = load_force(P1, P2, rig.cylinder.A1, rig.cylinder.A2)
     return {"Qs": Qs, "P_LS": P_LS, "P_cp": (Ps - Pt) * Qs, "P_ls": (P_LS - Pt) * Qs,
             "P_mech": PL * xp * qd, "P_thr": P_thr}
+
+
+def prepare_rig(rig: Rig) -> Rig:
+    """``rig`` with every valve (and the conventional one) as a
+    :class:`~pvtool.model.valves.PreparedValve`: table and inverse segments and the
+    full-open gain, computed once (numbers or symbols) instead of at every use."""
+    return replace(rig, valves=tuple(prepare_valve(v) for v in rig.valves),
+                   conventional=prepare_valve(rig.conventional))
 
 
 def compression_energy(P1: Any, P2: Any, V1: Any, V2: Any, beta: Any) -> Any:
@@ -137,9 +145,7 @@ class _PlantBase:
 
         The engine evaluates this once per chunk, outside the time loop.
         """
-        rig = replace(p.rig, valves=tuple(prepare_valve(v) for v in p.rig.valves),
-                      conventional=prepare_valve(p.rig.conventional))
-        return replace(p, rig=rig)
+        return replace(p, rig=prepare_rig(p.rig))
 
     # shared physics ----------------------------------------------------------------
     def signals(self, x: Any, u: Any, p: PlantParams) -> dict[str, Any]:
@@ -211,7 +217,7 @@ class ProgrammableValvePlant(_PlantBase):
 
     def _gain_bounds(self, x, u, p):
         v = self.clip_commands(u, p)
-        return tuple(flow_gain(ops.fmax(x[4 + i], v[i]), valve)
+        return tuple(flow_gain_bound(ops.fmax(x[4 + i], v[i]), valve)
                      for i, valve in enumerate(p.rig.valves))
 
     def _valve_derivative(self, x, u, p):
@@ -244,8 +250,8 @@ class ConventionalValvePlant(_PlantBase):
 
     def _gain_bounds(self, x, u, p):
         v = self.clip_commands(u, p)[0]
-        kp = flow_gain(ops.fmax(ops.fmax(x[4], v), 0.0), p.rig.conventional)
-        kn = flow_gain(ops.fmax(ops.fmax(-x[4], -v), 0.0), p.rig.conventional)
+        kp = flow_gain_bound(ops.fmax(ops.fmax(x[4], v), 0.0), p.rig.conventional)
+        kn = flow_gain_bound(ops.fmax(ops.fmax(-x[4], -v), 0.0), p.rig.conventional)
         return (kn, kp, 0.0 * kp, kn, kp)
 
     def _valve_derivative(self, x, u, p):

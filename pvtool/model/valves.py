@@ -49,13 +49,27 @@ class TableSegments:
 
 
 @dataclass(frozen=True)
+class InverseSegments:
+    """The inverse of a flow table as segments: ``K_start`` and ``dK`` (m^3/s/sqrt(Pa))
+    and ``inv_slope`` (V per m^3/s/sqrt(Pa)) of each segment, flat segments floored."""
+
+    K_start: tuple[Any, ...]
+    dK: tuple[Any, ...]
+    inv_slope: tuple[Any, ...]
+
+
+@dataclass(frozen=True)
 class PreparedValve:
-    """A valve with its table turned into :class:`TableSegments` (see :func:`prepare_valve`)."""
+    """A valve with its table and its inverse turned into segments and its full-open gain
+    ``K_full``, computed once per run (see :func:`prepare_valve`)."""
 
     deadband: Any
     v_min: Any
     v_max: Any
     segments: TableSegments
+    inverse: InverseSegments
+    K_full: Any
+    slope_max: Any
 
 
 def table_segments(grid: Sequence[Any], K: Sequence[Any]) -> TableSegments:
@@ -94,11 +108,37 @@ def table_basis(s: Any, grid: Sequence[Any]) -> list[Any]:
     return [r[j - 1] - (r[j] if j < n else 0.0) for j in range(1, n + 1)]
 
 
+def inverse_segments(grid: Sequence[Any], K: Sequence[Any]) -> InverseSegments:
+    """Segments of the inverse of the table through ``(grid[j], K[j])``."""
+    n = len(grid) - 1
+    dK = tuple(ops.fmax(K[j + 1] - K[j], _INVERSE_SLOPE_FLOOR * (grid[j + 1] - grid[j]))
+               for j in range(n))
+    return InverseSegments(tuple(K[:-1]), dK,
+                           tuple((grid[j + 1] - grid[j]) / dK[j] for j in range(n)))
+
+
 def prepare_valve(valve: Valve | ConventionalValve) -> PreparedValve:
-    """Valve with precomputed table segments (conventional: v_min = -v_max)."""
+    """Valve with precomputed table and inverse segments (conventional: v_min = -v_max)."""
     v_min = getattr(valve, "v_min", -valve.v_max)
     return PreparedValve(valve.deadband, v_min, valve.v_max,
-                         table_segments(valve.opening_grid, valve.K))
+                         table_segments(valve.opening_grid, valve.K),
+                         inverse_segments(valve.opening_grid, valve.K),
+                         flow_gain(valve.v_max, valve),
+                         _max_slope(table_segments(valve.opening_grid, valve.K)))
+
+
+def _max_slope(seg: TableSegments) -> Any:
+    out = seg.slope[0]
+    for k in seg.slope[1:]:
+        out = ops.fmax(out, k)
+    return out
+
+
+def flow_gain_bound(x: Any, valve: Valve | ConventionalValve | PreparedValve) -> Any:
+    """Cheap upper bound of K(x) (m^3/s/sqrt(Pa)): min(K_full, max slope * (x - deadband)),
+    valid for any monotone table starting at 0 at the deadband."""
+    prep = valve if isinstance(valve, PreparedValve) else prepare_valve(valve)
+    return ops.fmin(prep.K_full, prep.slope_max * ops.fmax(x - prep.deadband, 0.0))
 
 
 def flow_gain(x: Any, valve: Valve | ConventionalValve | PreparedValve) -> Any:
@@ -108,22 +148,24 @@ def flow_gain(x: Any, valve: Valve | ConventionalValve | PreparedValve) -> Any:
     return segments_gain(x - valve.deadband, seg)
 
 
-def inverse_flow_gain(K_des: Any, valve: Valve | ConventionalValve) -> Any:
+def inverse_flow_gain(K_des: Any, valve: Valve | ConventionalValve | PreparedValve) -> Any:
     """Opening x (V) with K(x) = ``K_des``; 0 V (closed) for ``K_des <= 0``.
 
     Flat table segments get a tiny slope so that the inverse is single-valued; requests
     beyond the full-open gain return the largest grid opening.
     """
-    grid, K = valve.opening_grid, valve.K
+    inv = valve.inverse if isinstance(valve, PreparedValve) else inverse_segments(
+        valve.opening_grid, valve.K)
     s = 0.0 * K_des
-    for j in range(len(grid) - 1):
-        dK = ops.fmax(K[j + 1] - K[j], _INVERSE_SLOPE_FLOOR * (grid[j + 1] - grid[j]))
-        s = s + (grid[j + 1] - grid[j]) / dK * (ops.clip(K_des - K[j], 0.0, dK))
+    for k0, dk, slope in zip(inv.K_start, inv.dK, inv.inv_slope, strict=True):
+        s = s + slope * ops.clip(K_des - k0, 0.0, dk)
     return ops.if_else(K_des > 0, valve.deadband + s, 0.0 * K_des)
 
 
-def full_open_gain(valve: Valve | ConventionalValve) -> Any:
+def full_open_gain(valve: Valve | ConventionalValve | PreparedValve) -> Any:
     """K at full opening (command ``v_max``) in m^3/s/sqrt(Pa)."""
+    if isinstance(valve, PreparedValve):
+        return valve.K_full
     return flow_gain(valve.v_max, valve)
 
 

@@ -112,6 +112,8 @@ class Engine:
         pd_obj, pd = symbolic(plant.prepare(self._pp_template), "pd")
         prep_fn = ca.Function("pv_prep", [pp], [ca.vertcat(*leaves(plant.prepare(pp_obj)))])
         pc_obj, pc = symbolic(ctrl.params, "pc")
+        pcd_obj, pcd = symbolic(ctrl.prepare(ctrl.params), "pcd")
+        prepc_fn = ca.Function("pv_prepc", [pc], [ca.vertcat(*leaves(ctrl.prepare(pc_obj)))])
         xp = ca.SX.sym("xp", plant.n_x)
         xc = ca.SX.sym("xc", len(ctrl.state_names))
         tw = ca.SX.sym("tw", 1 + len(ctrl.exo_names))
@@ -119,11 +121,11 @@ class Engine:
         h = ca.SX.sym("h")
         t, w = tw[0], tw[1:]
         # Controller: one SX function.
-        u, c_next, clog = ctrl.step(t, measurements(xp), xc, w, pc_obj)
+        u, c_next, clog = ctrl.step(t, measurements(xp), xc, w, pcd_obj)
         c_next = ca.vertcat(*c_next) if c_next else ca.SX(0, 1)
         clog = ca.vertcat(*clog) if clog else ca.SX(0, 1)
-        ctrl_fn = ca.Function("pv_ctrl", [xp, xc, tw, pc], [ca.vertcat(*u), c_next, clog],
-                              ["xp", "xc", "tw", "pc"], ["u", "xc_next", "log"], _CSE)
+        ctrl_fn = ca.Function("pv_ctrl", [xp, xc, tw, pcd], [ca.vertcat(*u), c_next, clog],
+                              ["xp", "xc", "tw", "pcd"], ["u", "xc_next", "log"], _CSE)
         # Plant: right-hand side, one RK4 substep, logged signals.
         dx = ca.vertcat(*plant.derivative(xp, uu, pd_obj))
         ode_fn = ca.Function("pv_ode", [xp, uu, pd], [dx], _CSE)
@@ -151,7 +153,7 @@ class Engine:
         # One control period (MX): controller, then n RK4 substeps with u held.
         mxp, mxc = ca.MX.sym("xp", plant.n_x), ca.MX.sym("xc", xc.numel())
         mtw, mh = ca.MX.sym("tw", tw.numel()), ca.MX.sym("h")
-        mpd, mpc = ca.MX.sym("pd", pd.numel()), ca.MX.sym("pc", pc.numel())
+        mpd, mpc = ca.MX.sym("pd", pd.numel()), ca.MX.sym("pcd", pcd.numel())
         mu, mc_next, mclog = ctrl_fn(mxp, mxc, mtw, mpc)
         msig, mk1 = sigdx_fn(mxp, mu, mpd)
 
@@ -179,17 +181,17 @@ class Engine:
         log = ca.vertcat(msig, mclog, n_sub)
         step_fn = ca.Function("pv_step", [mxp, mxc, mtw, mh, mpd, mpc],
                                    [x_next, mc_next, log],
-                                   ["xp", "xc", "tw", "h", "pd", "pc"],
+                                   ["xp", "xc", "tw", "h", "pd", "pcd"],
                                    ["xp_next", "xc_next", "log"])
         # A chunk: prepare the parameters once, then `chunk` periods.
         acc = step_fn.mapaccum("pv_acc", cfg.chunk, [0, 1], [0, 1])
         mW = ca.MX.sym("W", tw.numel(), cfg.chunk)
-        mpp = ca.MX.sym("pp", pp.numel())
-        res = acc(mxp, mxc, mW, mh, prep_fn(mpp), mpc)
-        chunk_fn = ca.Function("pv_chunk", [mxp, mxc, mW, mh, mpp, mpc], res,
+        mpp, mpc0 = ca.MX.sym("pp", pp.numel()), ca.MX.sym("pc", pc.numel())
+        res = acc(mxp, mxc, mW, mh, prep_fn(mpp), prepc_fn(mpc0))
+        chunk_fn = ca.Function("pv_chunk", [mxp, mxc, mW, mh, mpp, mpc0], res,
                                     ["xp", "xc", "W", "h", "pp", "pc"],
                                     ["xp_end", "xc_end", "log"])
-        return {"prep_fn": prep_fn, "ctrl_fn": ctrl_fn, "ode_fn": ode_fn,
+        return {"prep_fn": prep_fn, "prepc_fn": prepc_fn, "ctrl_fn": ctrl_fn, "ode_fn": ode_fn,
                 "ode_jac_fn": ode_jac_fn, "sig_fn": sig_fn, "step_fn": step_fn,
                 "chunk_fn": chunk_fn}
 

@@ -52,7 +52,7 @@ def simulate_reference(engine: Engine, x0: np.ndarray, t_end: float,
     t = np.arange(n) * cfg.dt
     W = np.vstack([t[None, :], ctrl.exogenous(t).reshape(len(ctrl.exo_names), n)])
     pd = np.asarray(engine.prep_fn(flatten(plant_params)[1])).ravel()
-    pc = flatten(ctrl.params)[1]
+    pc = np.asarray(engine.prepc_fn(flatten(ctrl.params)[1])).ravel()
     atol = _atol(plant.state_names)
     xp = np.asarray(x0, dtype=float)
     xc = ctrl.initial_state(xp[:4])
