@@ -16,7 +16,7 @@ from matplotlib.figure import Figure
 
 from pvtool.report import figures as F
 from pvtool.report import tables as T
-from pvtool.report.build import NOT_RECORDED, ReportInputs
+from pvtool.report.build import ReportInputs
 from pvtool.report.style import CONTROLLER_COLORS, controller_label, freeze_layout, report_style
 
 CSS = """
@@ -154,16 +154,7 @@ def _render(inputs: ReportInputs) -> str:
     doc = _Doc()
     title = "Programmable-valve boom: simulation report"
     doc.add(f"<header><h1>{escape(title)}</h1>")
-    meta = [("generated", inputs.generated),
-            ("report by", f"pvtool {inputs.report_version}"),
-            ("simulations by", f"pvtool {m.pvtool_version}"),
-            ("model", m.model_path),
-            ("model sha256", m.model_sha256)]
-    if m.plant_path != NOT_RECORDED:
-        meta += [("plant", m.plant_path), ("plant sha256", m.plant_sha256)]
-    meta.append(("runs", str(m.runs_dir)))
-    if ident is not None:
-        meta.append(("identification", f"{ident.path} (pvtool {ident.pvtool_version})"))
+    meta = T.provenance_rows(inputs)
     doc.add('<dl class="meta">' + "".join(
         f"<dt>{escape(k)}:</dt><dd{_HASH_CLASS if 'sha256' in k else ''}>{escape(v)}</dd>"
         for k, v in meta) + "</dl>")

@@ -27,7 +27,7 @@ from matplotlib.textpath import TextToPath
 
 from pvtool.report import figures as F
 from pvtool.report import tables as T
-from pvtool.report.build import NOT_RECORDED, ReportInputs
+from pvtool.report.build import ReportInputs
 from pvtool.report.style import (
     A4_PAGE_IN,
     CONTROLLER_COLORS,
@@ -176,23 +176,14 @@ def _footer(page: Figure, inputs: ReportInputs, n: int) -> None:
 
 
 def _title_page(inputs: ReportInputs, contents: list[str]) -> Figure:
-    m, ident = inputs.matrix, inputs.ident
+    m = inputs.matrix
     page, _ = _page()
     W, H = A4_PAGE_IN
     x, y, w = MARGIN_X, H - MARGIN_TOP - 0.2, W - 2 * MARGIN_X
     page.text(x / W, y / H, "Programmable-valve boom: simulation report", fontsize=16,
               fontweight="bold", va="top")
     y -= 0.45
-    meta = [("generated", inputs.generated),
-            ("report by", f"pvtool {inputs.report_version}"),
-            ("simulations by", f"pvtool {m.pvtool_version}"),
-            ("model", m.model_path),
-            ("model sha256", m.model_sha256)]
-    if m.plant_path != NOT_RECORDED:
-        meta += [("plant", m.plant_path), ("plant sha256", m.plant_sha256)]
-    meta.append(("runs", str(m.runs_dir)))
-    if ident is not None:
-        meta.append(("identification", f"{ident.path} (pvtool {ident.pvtool_version})"))
+    meta = T.provenance_rows(inputs)
     for k, v in meta:
         page.text(x / W, y / H, f"{k}:", fontsize=8, fontweight="bold", va="top")
         for line in textwrap.wrap(v, 105) or [""]:

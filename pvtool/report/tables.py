@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pvtool.report.build import IdentSummary, RunMatrix, Scenario, ValveIdent
+from pvtool.report.build import NOT_RECORDED, IdentSummary, RunMatrix, Scenario, ValveIdent
 from pvtool.report.style import controller_label, fmt_fixed, fmt_sig
 from pvtool.sim.metrics import ENERGY_FREE
 
@@ -24,6 +24,23 @@ K_TO_LPM_AT_1MPA = math.sqrt(1e6) * 6e4
 NOT_IDENTIFIED = "not identified"
 _NUMBER_TEXT = re.compile(r"^[-+]?(\d+(\.\d*)?|\.\d+)([eE][-+]?\d+)?$")
 DASH = "\u2014"
+
+
+def provenance_rows(inputs) -> list[tuple[str, str]]:
+    """(label, value) rows of the report's provenance block: versions, model and plant
+    files with their sha256, the runs folder and the identification summary."""
+    m, ident = inputs.matrix, inputs.ident
+    rows = [("generated", inputs.generated),
+            ("report by", f"pvtool {inputs.report_version}"),
+            ("simulations by", f"pvtool {m.pvtool_version}"),
+            ("model", m.model_path),
+            ("model sha256", m.model_sha256)]
+    if m.plant_path != NOT_RECORDED:
+        rows += [("plant", m.plant_path), ("plant sha256", m.plant_sha256)]
+    rows.append(("runs", str(m.runs_dir)))
+    if ident is not None:
+        rows.append(("identification", f"{ident.path} (pvtool {ident.pvtool_version})"))
+    return rows
 
 
 def is_number_text(text: str) -> bool:
