@@ -1,0 +1,383 @@
+"""Identification pipeline: rig logs in, identified model (rig TOML) and summary out.
+
+:func:`identify` reads the logs (:func:`pvtool.identify.logfile.read_log`), preprocesses
+them (:mod:`~pvtool.identify.preprocess`), runs the equation-error stage
+(:mod:`~pvtool.identify.equation_error`) and the output-error stage
+(:mod:`~pvtool.identify.output_error`), and validates the result on a held-out log
+(:mod:`~pvtool.identify.validate`). :func:`save_model` writes the model TOML.
+
+The model is the rig schema with the identified values: ``fluid.beta``, each identified
+valve's ``deadband`` and ``K`` (over the nominal ``opening_grid``; knots not identified
+keep their nominal values, raised where needed to keep the table monotone), and
+``supply.Ps`` / ``supply.Pt`` set to the medians of the measured supply and tank
+pressures. Valves not identified keep their nominal map and deadband.
+
+summary.json (:attr:`IdentifyResult.summary`), SI units throughout::
+
+    {
+      "pvtool_version": str,
+      "inputs": [{"path": str, "sha256": str, "role": "identification" | "validation"
+                  | "nominal rig"}],
+      "beta": {"value": Pa, "stderr": Pa, "nominal": Pa, "identified": bool},
+      "valves": {"v1": {
+          "identified": bool,
+          "deadband": {"value": V, "stderr": V | null, "nominal": V, "identified": bool},
+          "opening_grid": [V above the deadband],
+          "K": [m^3/s/sqrt(Pa)], "K_stderr": [same | null], "K_nominal": [same],
+          "knot_identified": [bool] (K[0] = 0 is exact and counted as identified),
+          "knot_samples": [int] (usable samples informing each knot)}, ... "v5": {...}},
+      "supply": {"Ps": Pa, "Pt": Pa, "Ps_nominal": Pa, "Pt_nominal": Pa},
+      "validation": {"file": str, "horizon_s": s, "initial_state": str,
+                     "n_stretches": int, "simulated_s": s, "excluded_s": s,
+                     "fit_P1": %, "fit_P2": %,
+                     "t": [s], "P1_meas": [Pa], "P1_sim": [Pa], "P2_meas": [Pa],
+                     "P2_sim": [Pa]}   (series <= 2000 points, null where not simulated)
+                    | null (no validation log),
+      "equation_error": {"fit_P1": %, "fit_P2": %} (pressure-rate fit on the validation
+                        log, or on the identification logs without one),
+      "residual_autocorr": {"lags_s": [s], "P1": [-], "P2": [-]} | null,
+      "stage1": {"beta": Pa, "deadbands": [V], "fit_head": %, "fit_rod": %},
+      "stage2": {"iterations": int, "converged": bool, "samples": int,
+                 "rms_P1": Pa, "rms_P2": Pa, "fit_P1": %, "fit_P2": %},
+      "excitation": {"cavitation_samples": {file: int}},
+      "notices": [str],
+      "timing_s": {"read": s, "stage1": s, "stage2": s, "validation": s, "total": s}
+    }
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime as _dt
+import hashlib
+import json
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pvtool import __version__
+from pvtool.errors import InputError
+from pvtool.fileio import write_text_atomic
+from pvtool.identify.equation_error import (
+    KNOT_REL_STDERR_MAX,
+    VALVE_SECONDS_MIN,
+    equation_error,
+    fill_table,
+    stack,
+)
+from pvtool.identify.logfile import read_log
+from pvtool.identify.output_error import DB_BOUND, PressureModel, output_error
+from pvtool.identify.preprocess import Prepared, prepare
+from pvtool.identify.validate import validate
+from pvtool.model.params import VALVE_NAMES, Rig, rig_to_toml, validate_rig
+
+Progress = Callable[[str], None]
+
+
+@dataclass(frozen=True)
+class IdentifyResult:
+    """The identified model, the summary (schema in the module docstring) and notices."""
+
+    model: Rig
+    summary: dict
+    notices: tuple[str, ...]
+
+
+def sha256_of(path: str | Path) -> str:
+    """Hex SHA-256 of a file's bytes."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def n_progress_steps(n_logs: int, validation: bool) -> int:
+    """How many times :func:`identify` calls ``progress``."""
+    return n_logs + (1 if validation else 0) + 2 + (1 if validation else 0)
+
+
+def _finite(x: float) -> float | None:
+    return float(x) if x is not None and math.isfinite(x) else None
+
+
+def identify(log_paths: Sequence[str | Path], rig: Rig, validation_path: str | Path | None,
+             drop_bad_rows: bool = False, progress: Progress | None = None, *,
+             rig_path: str | Path | None = None) -> IdentifyResult:
+    """Identify beta, the deadbands and the flow tables from rig logs.
+
+    Parameters
+    ----------
+    log_paths : identification logs (``RIG_LOG_FORMAT.md``), one sample rate
+    rig : the nominal rig (geometry, valve dynamics, the grids and the nominal values kept
+        for whatever the logs do not excite)
+    validation_path : held-out log for validation, or None
+    drop_bad_rows : drop rows with missing values instead of refusing the file
+    progress : called with a label after each step (:func:`n_progress_steps` times)
+    rig_path : file ``rig`` was read from, listed among the inputs
+
+    Raises
+    ------
+    InputError
+        A log breaks the format, the logs have different sample rates, or no valve is
+        excited.
+    """
+    t_start = time.perf_counter()
+    log_paths = [Path(p) for p in log_paths]
+    if not log_paths:
+        raise InputError("identify: give at least one identification log")
+    v_range = (min(v.v_min for v in rig.valves), max(v.v_max for v in rig.valves))
+    notices: list[str] = []
+    preps: list[Prepared] = []
+
+    def step(label: str) -> None:
+        if progress is not None:
+            progress(label)
+
+    for path in log_paths:
+        log = read_log(path, drop_bad_rows=drop_bad_rows, v_range=v_range)
+        notices += [f"{path.name}: {n}" for n in log.notices]
+        preps.append(prepare(log, rig))
+        step(f"read {path.name}")
+    val_prep = None
+    if validation_path is not None:
+        validation_path = Path(validation_path)
+        vlog = read_log(validation_path, drop_bad_rows=drop_bad_rows, v_range=v_range)
+        notices += [f"{validation_path.name}: {n}" for n in vlog.notices]
+        val_prep = prepare(vlog, rig)
+        step(f"read {validation_path.name}")
+    for p in [*preps, *([val_prep] if val_prep is not None else [])]:
+        if p.n_cavitation:
+            notices.append(f"{p.path.name}: {p.n_cavitation} samples "
+                           f"({100.0 * p.n_cavitation / p.n:.2g}%) with a chamber pressure "
+                           "near the vapour pressure (cavitation) and their neighbours "
+                           "excluded")
+    t_read = time.perf_counter()
+
+    st = stack(preps, rig)
+    s1 = equation_error(st, rig)
+    if not any(s1.free.valves):
+        raise InputError(
+            "identify: no valve is opened beyond its deadband at a varying pressure drop "
+            f"for {VALVE_SECONDS_MIN} s in " + ", ".join(p.name for p in log_paths)
+            + "; nothing can be identified")
+    step("equation error")
+    t_s1 = time.perf_counter()
+
+    model = PressureModel(rig, preps[0].dt)
+    s2, par = output_error(preps, rig, s1, model)
+    step("output error")
+    t_s2 = time.perf_counter()
+
+    layout = model.layout
+    beta, dbs, K_fit = layout.unpack(s2.p)
+    se_p = np.sqrt(np.maximum(np.diag(s2.cov_p), 0.0))
+    valves = []
+    for i, v in enumerate(rig.valves):
+        ident = s1.free.valves[i]
+        K = fill_table(v, K_fit[i], s1.free.knots[i], ident)
+        valves.append(dataclasses.replace(v, K=K, deadband=float(dbs[i]) if ident
+                                          and s1.deadband_identified[i] else v.deadband))
+    Ps = float(np.median(np.concatenate([p.Ps for p in preps])))
+    Pt = float(np.median(np.concatenate([p.Pt for p in preps])))
+    ident_rig = dataclasses.replace(
+        rig, name=f"{rig.name} (identified)",
+        fluid=dataclasses.replace(rig.fluid, beta=float(beta)),
+        supply=dataclasses.replace(rig.supply, Ps=Ps, Pt=Pt), valves=tuple(valves))
+    validate_rig(ident_rig, "identified model")
+
+    val = None
+    if val_prep is not None:
+        vmodel = model if abs(val_prep.dt - model.dt) <= 1e-9 * model.dt else PressureModel(
+            ident_rig, val_prep.dt)
+        p_model = layout.pack(ident_rig.fluid.beta, [v.deadband for v in valves],
+                              [v.K for v in valves])
+        val = validate(val_prep, ident_rig, p_model, vmodel)
+        step("validation")
+    t_val = time.perf_counter()
+
+    # ------------------------------------------------------------------ summary
+    beta_se = float(se_p[0])
+    vsum: dict[str, Any] = {}
+    for i, (name, v) in enumerate(zip(VALVE_NAMES, rig.valves, strict=True)):
+        ident = s1.free.valves[i]
+        kid = [True] + [bool(ident and f) for f in s1.free.knots[i][1:]]
+        sl = layout.knot_slice(i)
+        kse = [0.0] + [float(se_p[sl][j - 1]) if kid[j] else None
+                       for j in range(1, len(v.opening_grid))]
+        db_ident = bool(ident and s1.deadband_identified[i])
+        db_se = float(se_p[1 + i]) if db_ident else None
+        vsum[name] = {
+            "identified": bool(ident),
+            "deadband": {"value": float(valves[i].deadband), "stderr": db_se,
+                         "nominal": float(v.deadband), "identified": db_ident},
+            "opening_grid": [float(g) for g in v.opening_grid],
+            "K": [float(k) for k in valves[i].K],
+            "K_stderr": kse,
+            "K_nominal": [float(k) for k in v.K],
+            "knot_identified": kid,
+            "knot_samples": [int(c) for c in s1.knot_samples[i]],
+        }
+        if not ident:
+            notices.append(f"{name}: not identified (not opened beyond its deadband long "
+                           "enough at a real pressure drop): nominal map and deadband kept")
+        else:
+            missing = [j for j in range(1, len(kid)) if not kid[j]]
+            if missing:
+                notices.append(f"{name}: knots at "
+                               + ", ".join(f"{v.opening_grid[j]:g}" for j in missing)
+                               + " V above the deadband not identified (too little data): "
+                               "nominal values kept (raised to stay monotone)")
+            if not db_ident:
+                notices.append(f"{name}: deadband not identified (too little data just "
+                               "above it): nominal deadband kept")
+            elif abs(dbs[i] - s1.deadbands[i]) >= DB_BOUND - 1e-6:
+                notices.append(f"{name}: the output-error deadband reached its bound "
+                               f"({DB_BOUND} V from the equation-error value)")
+    if not s2.converged:
+        notices.append("output error: Gauss-Newton stopped at its iteration limit")
+    notices.append("supply.Ps and supply.Pt of the model are the medians of the measured "
+                   f"supply and tank pressures ({Ps / 1e6:.4g} MPa, {Pt / 1e5:.3g} bar)")
+    inputs = [{"path": str(p), "sha256": sha256_of(p), "role": "identification"}
+              for p in log_paths]
+    if validation_path is not None:
+        inputs.append({"path": str(validation_path), "sha256": sha256_of(validation_path),
+                       "role": "validation"})
+    if rig_path is not None:
+        inputs.append({"path": str(rig_path), "sha256": sha256_of(rig_path),
+                       "role": "nominal rig"})
+    if val is not None:
+        eq = {"fit_P1": _finite(val.eq_fit_P1), "fit_P2": _finite(val.eq_fit_P2),
+              "data": "validation"}
+        acf = {"lags_s": [float(x) for x in val.lags_s],
+               "P1": [float(x) for x in val.acf_P1], "P2": [float(x) for x in val.acf_P2]}
+        vdict = val.summary(str(validation_path))
+    else:
+        eq = {"fit_P1": _finite(s1.fit[0]), "fit_P2": _finite(s1.fit[1]),
+              "data": "identification"}
+        acf = None
+        vdict = None
+    summary = {
+        "pvtool_version": __version__,
+        "inputs": inputs,
+        "beta": {"value": float(beta), "stderr": beta_se, "nominal": float(rig.fluid.beta),
+                 "identified": bool(beta_se <= KNOT_REL_STDERR_MAX * beta)},
+        "valves": vsum,
+        "supply": {"Ps": Ps, "Pt": Pt, "Ps_nominal": float(rig.supply.Ps),
+                   "Pt_nominal": float(rig.supply.Pt)},
+        "validation": vdict,
+        "equation_error": eq,
+        "residual_autocorr": acf,
+        "stage1": {"beta": s1.beta, "deadbands": list(s1.deadbands),
+                   "fit_head": _finite(s1.fit[0]), "fit_rod": _finite(s1.fit[1])},
+        "stage2": {"iterations": s2.iterations, "converged": s2.converged,
+                   "samples": s2.n_samples, "rms_P1": s2.rms[0], "rms_P2": s2.rms[1],
+                   "fit_P1": _finite(s2.fit[0]), "fit_P2": _finite(s2.fit[1])},
+        "excitation": {"cavitation_samples": {p.path.name: p.n_cavitation for p in preps}},
+        "notices": list(notices),
+        "timing_s": {"read": t_read - t_start, "stage1": t_s1 - t_read,
+                     "stage2": t_s2 - t_s1, "validation": t_val - t_s2,
+                     "total": time.perf_counter() - t_start},
+    }
+    return IdentifyResult(model=ident_rig, summary=summary, notices=tuple(notices))
+
+
+def _toml_value(x: Any) -> Any:
+    if x is None:
+        return math.nan
+    if isinstance(x, list):
+        return [_toml_value(v) for v in x]
+    return x
+
+
+def model_toml(result: IdentifyResult) -> str:
+    """The model TOML text: the rig tables plus ``[identification]`` and ``[provenance]``.
+
+    ``[identification]``: ``beta_identified``, ``beta_stderr`` (Pa) and per valve
+    ``[identification.valves.vN]`` with ``identified``, ``deadband_identified``,
+    ``deadband_stderr`` (V),
+    ``knot_identified``, ``K_stderr`` (m^3/s/sqrt(Pa)) and ``knot_samples``; ``nan`` means
+    not estimated. ``[provenance]``: pvtool version, UTC date, the input files with their
+    SHA-256 and the fit figures (%).
+    """
+    s = result.summary
+    ident: dict[str, Any] = {
+        "note": "standard errors sigma^2 (J^T J)^-1 of the output-error stage; nan = not "
+                "estimated; values not identified are nominal",
+        "beta_identified": s["beta"]["identified"],
+        "beta_stderr": s["beta"]["stderr"],
+        "valves": {},
+    }
+    for name, v in s["valves"].items():
+        ident["valves"][name] = {
+            "identified": v["identified"],
+            "deadband_identified": v["deadband"]["identified"],
+            "deadband_stderr": _toml_value(v["deadband"]["stderr"]),
+            "knot_identified": v["knot_identified"],
+            "K_stderr": _toml_value(v["K_stderr"]),
+            "knot_samples": v["knot_samples"],
+        }
+    val = s["validation"] or {}
+    prov: dict[str, Any] = {
+        "pvtool_version": s["pvtool_version"],
+        "date": _dt.datetime.now(_dt.UTC).replace(microsecond=0).isoformat(),
+        "inputs": s["inputs"],
+        "validation_file": val.get("file", ""),
+        "validation_fit_P1": _toml_value(val.get("fit_P1")),
+        "validation_fit_P2": _toml_value(val.get("fit_P2")),
+        "validation_horizon_s": _toml_value(val.get("horizon_s")),
+        "equation_error_fit_P1": _toml_value(s["equation_error"]["fit_P1"]),
+        "equation_error_fit_P2": _toml_value(s["equation_error"]["fit_P2"]),
+    }
+    extra = ["# Identification results and provenance (ignored when the model is loaded)"]
+    extra += _toml_table("identification", ident)
+    extra += _toml_table("provenance", prov)
+    return rig_to_toml(result.model, extra="\n".join(extra))
+
+
+def _toml_scalar(x: Any) -> str:
+    if isinstance(x, bool):
+        return "true" if x else "false"
+    if isinstance(x, int):
+        return str(x)
+    if isinstance(x, float):
+        return "nan" if math.isnan(x) else ("inf" if x > 0 else "-inf") if math.isinf(x) \
+            else repr(x)
+    if isinstance(x, str):
+        return json.dumps(x)
+    if isinstance(x, list):
+        return "[" + ", ".join(_toml_scalar(v) for v in x) + "]"
+    if isinstance(x, dict):
+        return "{" + ", ".join(f"{k} = {_toml_scalar(v)}" for k, v in x.items()) + "}"
+    raise TypeError(f"cannot write {type(x).__name__} to TOML")
+
+
+def _toml_table(name: str, table: dict[str, Any]) -> list[str]:
+    """Lines of ``[name]`` with its scalars and arrays, then its sub-tables (compact)."""
+    lines = [f"[{name}]"]
+    subs = []
+    for key, value in table.items():
+        if isinstance(value, dict) and value and all(isinstance(v, dict)
+                                                     for v in value.values()):
+            subs.append((key, value))
+        elif isinstance(value, list) and value and all(isinstance(v, dict) for v in value):
+            lines.append(f"{key} = [")
+            lines += [f"    {_toml_scalar(v)}," for v in value]
+            lines.append("]")
+        else:
+            lines.append(f"{key} = {_toml_scalar(value)}")
+    lines.append("")
+    for key, sub in subs:
+        for k2, v2 in sub.items():
+            lines += _toml_table(f"{name}.{key}.{k2}", v2)
+    return lines
+
+
+def save_model(result: IdentifyResult, path: str | Path, *, force: bool = True) -> None:
+    """Write the identified model TOML (see :func:`model_toml`) atomically."""
+    write_text_atomic(path, model_toml(result), force=force)

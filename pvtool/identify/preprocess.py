@@ -1,0 +1,177 @@
+"""Preprocessing of rig logs for identification: motion, pressure rates, valve openings.
+
+From a :class:`~pvtool.identify.logfile.RigLog` (SI units) and the rig's geometry:
+
+* ``x_L(q2)`` (DESIGN.md §1) and its rate ``xLd = dx_L/dt`` by a Savitzky-Golay filter
+  (cubic, window :data:`SG_WINDOW_S`), so that ``A1 xLd`` is the cylinder used as a flow
+  meter; the chamber volumes ``V1, V2`` from the smoothed ``x_L``;
+* the chamber pressure rates ``dP1, dP2`` by the same filter;
+* the valve openings ``x1..x5`` (and their rates) from the commands through the valve
+  dynamics ``wv^2/(s^2 + 2 zv wv s + wv^2)``, discretised exactly for commands held
+  between samples (zero-order hold), starting at rest at the first command;
+* a mask of the samples usable for the chamber equations: not within
+  :data:`EDGE_S` of the ends, not near a chamber pressure below
+  :data:`CAVITATION_LIMIT` (the model has no cavitation, the rig has) and not near a
+  gap in the time stamps (rows dropped with ``--drop-bad-rows``).
+
+The sampling is taken as uniform with the log's median time step (the reader has checked
+that the jitter is small).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.linalg import expm
+from scipy.signal import lfilter, lfilter_zi, savgol_filter, ss2tf
+
+from pvtool.identify.logfile import RigLog
+from pvtool.model.kinematics import chamber_volumes, cylinder_position
+from pvtool.model.params import Rig, ValveDynamics
+
+#: Savitzky-Golay window (s) for smoothing and differentiating the signals.
+SG_WINDOW_S = 0.015
+#: Polynomial order of the Savitzky-Golay filter.
+SG_ORDER = 3
+#: Chamber pressures below this (Pa gauge) mark samples as unusable: the oil is near
+#: the vapour / air-release pressure and the compressibility model does not hold.
+CAVITATION_LIMIT = -0.3e5
+#: Samples within this time (s) of a cavitation sample are unusable too.
+CAVITATION_MARGIN_S = 0.03
+#: Samples within this time (s) of either end of a log are unusable (filter edges,
+#: unknown initial valve state).
+EDGE_S = 0.05
+
+
+@dataclass(frozen=True, eq=False)
+class Prepared:
+    """One log ready for identification (SI units; arrays of length ``n`` unless noted).
+
+    Attributes
+    ----------
+    path : the log file
+    dt : sample time, s
+    t : time, s
+    q : boom angle as logged (quantised), rad
+    x_L, xLd : smoothed cylinder displacement (m) and its rate (m/s)
+    V1, V2 : chamber volumes, m^3
+    P1, P2, Ps, Pt : measured pressures, Pa gauge
+    dP1, dP2 : Savitzky-Golay pressure rates, Pa/s
+    v : commands clipped to the valve range, V, shape (5, n)
+    x, xd : valve openings (V) and opening rates (V/s) at the samples, shape (5, n)
+    mask : samples usable for the chamber equations
+    n_cavitation : number of samples with a chamber pressure below the limit
+    payload_kg : payload from the metadata, kg, or None
+    window : Savitzky-Golay window, samples
+    """
+
+    path: Path
+    dt: float
+    t: np.ndarray
+    q: np.ndarray
+    x_L: np.ndarray
+    xLd: np.ndarray
+    V1: np.ndarray
+    V2: np.ndarray
+    P1: np.ndarray
+    P2: np.ndarray
+    Ps: np.ndarray
+    Pt: np.ndarray
+    dP1: np.ndarray
+    dP2: np.ndarray
+    v: np.ndarray
+    x: np.ndarray
+    xd: np.ndarray
+    mask: np.ndarray
+    n_cavitation: int
+    payload_kg: float | None
+    window: int
+
+    @property
+    def n(self) -> int:
+        """Number of samples."""
+        return self.t.size
+
+
+def sg_window(dt: float, seconds: float = SG_WINDOW_S) -> int:
+    """Odd Savitzky-Golay window length (samples, at least ``SG_ORDER + 2``) for ``dt``."""
+    n = int(round(seconds / dt))
+    n = max(n, SG_ORDER + 2)
+    return n if n % 2 else n + 1
+
+
+def smooth(y: np.ndarray, window: int, deriv: int = 0, dt: float = 1.0) -> np.ndarray:
+    """Savitzky-Golay smoothing (``deriv = 0``) or derivative (``deriv = 1``, per s)
+    along the last axis."""
+    return savgol_filter(y, window, SG_ORDER, deriv=deriv, delta=dt, axis=-1, mode="interp")
+
+
+def valve_discretisation(dyn: ValveDynamics, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact zero-order-hold discretisation (Ad 2x2, Bd 2) of the valve dynamics for
+    the state ``[x, xd]`` (V, V/s) and a command held over ``dt`` s."""
+    wv, zv = dyn.wv, dyn.zv
+    A = np.array([[0.0, 1.0, 0.0], [-wv * wv, -2.0 * zv * wv, wv * wv], [0.0, 0.0, 0.0]])
+    E = expm(A * dt)
+    return E[:2, :2], E[:2, 2]
+
+
+def valve_openings(v: np.ndarray, dyn: ValveDynamics, dt: float) -> tuple[np.ndarray,
+                                                                          np.ndarray]:
+    """Openings ``x`` (V) and rates ``xd`` (V/s), shape of ``v`` (valves, n), for commands
+    ``v`` held from each sample to the next, starting at rest at ``v[:, 0]``."""
+    Ad, Bd = valve_discretisation(dyn, dt)
+    out = []
+    for row in range(2):
+        C = np.zeros((1, 2))
+        C[0, row] = 1.0
+        b, a = ss2tf(Ad, Bd[:, None], C, np.zeros((1, 1)))
+        b = np.atleast_1d(b.squeeze())
+        zi = lfilter_zi(b, a)
+        # Output at sample k is the state before the command of sample k acts.
+        y, _ = lfilter(b, a, v, axis=-1, zi=zi[None, :] * v[:, :1])
+        out.append(y)
+    return out[0], out[1]
+
+
+def _dilate(bad: np.ndarray, width: int) -> np.ndarray:
+    if width <= 0 or not bad.any():
+        return bad
+    kernel = np.ones(2 * width + 1)
+    return np.convolve(bad.astype(float), kernel, mode="same") > 0
+
+
+def prepare(log: RigLog, rig: Rig) -> Prepared:
+    """Preprocess a rig log for identification (see module docstring)."""
+    d = log.data
+    dt = float(log.sample_time)
+    n = len(d)
+    t = d["t"].to_numpy(dtype=float)
+    q = d["q2"].to_numpy(dtype=float)
+    window = sg_window(dt)
+    x_L_raw = np.asarray(cylinder_position(q, rig.geometry), dtype=float)
+    x_L = smooth(x_L_raw, window)
+    xLd = smooth(x_L_raw, window, 1, dt)
+    V1, V2 = chamber_volumes(x_L, rig.cylinder)
+    P1 = d["P1"].to_numpy(dtype=float)
+    P2 = d["P2"].to_numpy(dtype=float)
+    dP1 = smooth(P1, window, 1, dt)
+    dP2 = smooth(P2, window, 1, dt)
+    v = np.vstack([np.clip(d[f"v{i + 1}"].to_numpy(dtype=float), val.v_min, val.v_max)
+                   for i, val in enumerate(rig.valves)])
+    x, xd = valve_openings(v, rig.valve_dynamics, dt)
+    cav = (smooth(P1, window) < CAVITATION_LIMIT) | (smooth(P2, window) < CAVITATION_LIMIT)
+    bad = _dilate(cav, window + int(round(CAVITATION_MARGIN_S / dt)))
+    # Gaps left by dropped rows: the filters assume uniform sampling, so mask around them.
+    gap = np.zeros(n, dtype=bool)
+    gap[1:] = np.abs(np.diff(t) - dt) > 0.5 * dt
+    bad |= _dilate(gap, window)
+    edge = int(round(EDGE_S / dt)) + window
+    bad[:edge] = True
+    bad[max(0, n - edge):] = True
+    return Prepared(
+        path=Path(log.path), dt=dt, t=t, q=q, x_L=x_L, xLd=xLd, V1=np.asarray(V1),
+        V2=np.asarray(V2), P1=P1, P2=P2, Ps=d["Ps"].to_numpy(dtype=float),
+        Pt=d["Pt"].to_numpy(dtype=float), dP1=dP1, dP2=dP2, v=v, x=x, xd=xd, mask=~bad,
+        n_cavitation=int(cav.sum()), payload_kg=log.payload_kg, window=window)

@@ -1,0 +1,152 @@
+"""Validation of an identified model on a held-out rig log.
+
+* Free-run simulation of P1 and P2 (:class:`~pvtool.identify.output_error.PressureModel`)
+  with the measured motion and commands as inputs. The model has no cavitation and the
+  rig has, so the log is cut at every sample where a chamber pressure nears the vapour
+  pressure (the preprocessing mask, :data:`pvtool.identify.preprocess.CAVITATION_LIMIT`):
+  each cavitation-free stretch of at least :data:`MIN_STRETCH_S` s is simulated freely
+  over its whole length, from the measured pressures of its first sample (valve states
+  from the commands since the start of the log). The horizon is the stretch length; the
+  summary gives the longest, the count and the time excluded.
+* NRMSE fit % per pressure, ``100 (1 - ||y - yhat|| / ||y - mean y||)``, over all the
+  simulated samples.
+* Equation-error fit: the chamber pressure rates predicted by the model from the
+  measured pressures, motion and openings against the Savitzky-Golay rates.
+* Normalised autocorrelation of the free-run residuals (pooled over the stretches).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from pvtool.errors import InputError
+from pvtool.identify.output_error import PressureModel, model_inputs, nrmse_fit, stretches
+from pvtool.identify.preprocess import Prepared, smooth
+from pvtool.model.params import Rig
+from pvtool.model.valves import chamber_flows, programmable_valve_flows
+
+#: Shortest stretch that is simulated, s.
+MIN_STRETCH_S = 0.5
+#: Largest lag of the residual autocorrelation, s.
+MAX_LAG_S = 0.25
+#: Points of the residual autocorrelation.
+N_LAGS = 126
+#: Most points of the time series in the summary.
+MAX_POINTS = 2000
+
+
+@dataclass(frozen=True)
+class Validation:
+    """Validation figures and series (SI units; NaN outside the simulated stretches)."""
+
+    fit_P1: float
+    fit_P2: float
+    eq_fit_P1: float
+    eq_fit_P2: float
+    horizon_s: float
+    n_stretches: int
+    simulated_s: float
+    excluded_s: float
+    t: np.ndarray
+    P1_meas: np.ndarray
+    P1_sim: np.ndarray
+    P2_meas: np.ndarray
+    P2_sim: np.ndarray
+    lags_s: np.ndarray
+    acf_P1: np.ndarray
+    acf_P2: np.ndarray
+
+    def summary(self, file: str) -> dict:
+        """The ``validation`` entry of summary.json (series downsampled, NaN -> null)."""
+        step = max(1, -(-self.t.size // MAX_POINTS))
+
+        def series(a: np.ndarray) -> list:
+            return [None if not np.isfinite(v) else float(v) for v in a[::step]]
+
+        return {
+            "file": file,
+            "horizon_s": self.horizon_s,
+            "initial_state": (
+                "free run over each cavitation-free stretch of the log (the model has no "
+                f"cavitation; {self.n_stretches} stretches, {self.simulated_s:.3g} s "
+                f"simulated, {self.excluded_s:.3g} s excluded), each from the measured "
+                "P1, P2 at its first sample, valve states from the commands since the "
+                "start of the log"),
+            "n_stretches": self.n_stretches,
+            "simulated_s": self.simulated_s,
+            "excluded_s": self.excluded_s,
+            "fit_P1": _finite(self.fit_P1),
+            "fit_P2": _finite(self.fit_P2),
+            "t": series(self.t),
+            "P1_meas": series(self.P1_meas),
+            "P1_sim": series(self.P1_sim),
+            "P2_meas": series(self.P2_meas),
+            "P2_sim": series(self.P2_sim),
+        }
+
+
+def _finite(x: float) -> float | None:
+    return float(x) if np.isfinite(x) else None
+
+
+def equation_error_rates(prep: Prepared, rig: Rig) -> tuple[np.ndarray, np.ndarray]:
+    """Pressure rates (Pa/s) the model predicts from the measured signals, filtered like
+    the measured rates (Savitzky-Golay smoothing of the flows)."""
+    Qv = programmable_valve_flows(prep.P1, prep.P2, prep.Ps, prep.Pt, list(prep.x),
+                                  rig.valves, rig.dPt)
+    Q1, Q2 = chamber_flows(Qv)
+    Q1, Q2 = smooth(np.asarray(Q1), prep.window), smooth(np.asarray(Q2), prep.window)
+    c = rig.cylinder
+    beta = rig.fluid.beta
+    return (beta / prep.V1 * (Q1 - c.A1 * prep.xLd),
+            beta / prep.V2 * (c.A2 * prep.xLd - Q2))
+
+
+def _acf(res: list[np.ndarray], n_lags: int) -> np.ndarray:
+    num = np.zeros(n_lags)
+    for r in res:
+        r = r - r.mean()
+        n = r.size
+        f = np.fft.rfft(r, 2 * n)
+        c = np.fft.irfft(f * np.conj(f))[:n_lags] if n >= n_lags else np.zeros(n_lags)
+        num += c
+    return num / num[0] if num[0] > 0 else num
+
+
+def validate(prep: Prepared, rig: Rig, p: np.ndarray, model: PressureModel | None = None
+             ) -> Validation:
+    """Validate the model ``rig`` (parameter vector ``p`` of its layout) on ``prep``."""
+    model = model or PressureModel(rig, prep.dt)
+    U = model_inputs(prep)
+    n = prep.n
+    sim = np.full((2, n), np.nan)
+    meas = np.vstack([prep.P1, prep.P2])
+    min_len = max(2, int(round(MIN_STRETCH_S / prep.dt)))
+    runs = stretches(prep.mask, min_len)
+    for a, b in runs:
+        sim[:, a:b] = model.run(meas[:, a], U[:, a:b - 1], p)
+    ok = np.isfinite(sim[0])
+    if not ok.any():
+        raise InputError(f"{prep.path}: no cavitation-free stretch of at least "
+                         f"{MIN_STRETCH_S:g} s to validate on")
+    fit1 = nrmse_fit(meas[0, ok], sim[0, ok])
+    fit2 = nrmse_fit(meas[1, ok], sim[1, ok])
+    d1, d2 = equation_error_rates(prep, rig)
+    m = prep.mask
+    eq1 = nrmse_fit(prep.dP1[m], d1[m])
+    eq2 = nrmse_fit(prep.dP2[m], d2[m])
+    step = max(1, int(round(MAX_LAG_S / prep.dt / (N_LAGS - 1))))
+    n_lags = (N_LAGS - 1) * step + 1
+    acfs = [_acf([meas[i, a:b] - sim[i, a:b] for a, b in runs], n_lags)[::step]
+            for i in range(2)]
+    lengths = [(b - a) * prep.dt for a, b in runs]
+    t = prep.t
+    return Validation(
+        fit_P1=fit1, fit_P2=fit2, eq_fit_P1=eq1, eq_fit_P2=eq2,
+        horizon_s=float(max(lengths)), n_stretches=len(runs),
+        simulated_s=float(sum(lengths)), excluded_s=float((n - ok.sum()) * prep.dt),
+        t=t, P1_meas=np.where(ok, meas[0], np.nan), P1_sim=sim[0],
+        P2_meas=np.where(ok, meas[1], np.nan), P2_sim=sim[1],
+        lags_s=np.arange(N_LAGS) * step * prep.dt, acf_P1=acfs[0], acf_P2=acfs[1])

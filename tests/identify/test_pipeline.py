@@ -1,0 +1,386 @@
+"""Acceptance of identification on the bundled synthetic logs, and real-world robustness.
+
+Acceptance (issue 4 §6): beta within 3% of the truth; each identified valve's table
+within 5% of the truth's full-open flow gain (RMS over the identified knots, the truth
+evaluated at the same command); deadbands within 0.25 V; validation NRMSE fit > 90% on
+P1 and P2; identification of the bundled logs in < 60 s.
+
+Robustness: the same logs rewritten with other units, time in ms, shuffled columns and
+no payload metadata; at 500 Hz (every other row) and synthesised at 2 kHz; and a log in
+which two valves are never opened.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import gzip
+import json
+import math
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pvtool.errors import InputError
+from pvtool.identify.commands import check_outputs, run_identify, run_synth
+from pvtool.identify.logfile import read_log
+from pvtool.identify.pipeline import IdentifyResult, identify, model_toml, save_model
+from pvtool.identify.preprocess import prepare
+from pvtool.identify.synth import LogSpec, synthesize_logs
+from pvtool.identify.units import UNIT_FACTORS
+from pvtool.model.params import VALVE_NAMES, Rig, load_rig
+from pvtool.model.valves import flow_gain, full_open_gain
+
+DATA = Path(__file__).resolve().parents[2] / "data"
+LOGS = DATA / "logs"
+IDENT = [LOGS / "ident_1.csv.gz", LOGS / "ident_2.csv.gz"]
+VALID = LOGS / "validation.csv.gz"
+
+
+@pytest.fixture(scope="module")
+def truth() -> Rig:
+    return load_rig(DATA / "truth.toml")
+
+
+@pytest.fixture(scope="module")
+def bundled(rig: Rig) -> IdentifyResult:
+    """Identification of the bundled logs (computed once for the module)."""
+    return identify(IDENT, rig, VALID, rig_path=DATA / "rig.toml")
+
+
+def table_errors(result: IdentifyResult, truth: Rig) -> dict[str, float]:
+    """RMS over the identified knots of (K - K_truth) / truth full-open gain, per
+    identified valve; the truth is evaluated at the same command (deadband + grid)."""
+    out = {}
+    for i, name in enumerate(VALVE_NAMES):
+        v = result.summary["valves"][name]
+        if not v["identified"]:
+            continue
+        tv = truth.valves[i]
+        db = v["deadband"]["value"]
+        K_truth = np.array([float(flow_gain(db + g, tv)) for g in v["opening_grid"]])
+        ident = np.array(v["knot_identified"])
+        ident[0] = False  # K[0] = 0 by definition, not estimated
+        err = (np.array(v["K"]) - K_truth)[ident] / float(full_open_gain(tv))
+        out[name] = float(np.sqrt(np.mean(err**2)))
+    return out
+
+
+def check_acceptance(result: IdentifyResult, truth: Rig, *, validation: bool = True
+                     ) -> None:
+    s = result.summary
+    assert abs(s["beta"]["value"] / truth.fluid.beta - 1) < 0.03
+    assert s["beta"]["identified"]
+    errors = table_errors(result, truth)
+    for name, e in errors.items():
+        assert e < 0.05, f"{name}: table RMS error {100 * e:.2f}% of full-open gain"
+    for i, name in enumerate(VALVE_NAMES):
+        v = s["valves"][name]
+        if v["deadband"]["identified"]:
+            assert abs(v["deadband"]["value"] - truth.valves[i].deadband) < 0.25, name
+    if validation:
+        assert s["validation"]["fit_P1"] > 90.0
+        assert s["validation"]["fit_P2"] > 90.0
+
+
+# ------------------------------------------------------------------- acceptance
+
+
+def test_beta_within_3_percent(bundled: IdentifyResult, truth: Rig) -> None:
+    beta = bundled.summary["beta"]
+    assert abs(beta["value"] / truth.fluid.beta - 1) < 0.03
+    assert beta["identified"] and 0 < beta["stderr"] < 0.01 * beta["value"]
+    assert bundled.model.fluid.beta == beta["value"]
+
+
+def test_valve_tables_within_5_percent(bundled: IdentifyResult, truth: Rig) -> None:
+    errors = table_errors(bundled, truth)
+    assert set(errors) == set(VALVE_NAMES)  # the bundled logs excite every valve
+    for name, e in errors.items():
+        assert e < 0.05, f"{name}: {100 * e:.2f}%"
+        n_id = sum(bundled.summary["valves"][name]["knot_identified"][1:])
+        assert n_id >= 4, f"{name}: only {n_id} knots identified"
+
+
+def test_deadbands_within_quarter_volt(bundled: IdentifyResult, truth: Rig) -> None:
+    for i, name in enumerate(VALVE_NAMES):
+        db = bundled.summary["valves"][name]["deadband"]
+        assert db["identified"], name  # the bundled logs excite every deadband
+        assert abs(db["value"] - truth.valves[i].deadband) < 0.25, name
+        assert db["stderr"] is not None and db["stderr"] >= 0
+        assert bundled.model.valves[i].deadband == db["value"]
+
+
+def test_validation_fit_above_90_percent(bundled: IdentifyResult) -> None:
+    val = bundled.summary["validation"]
+    assert val["fit_P1"] > 90.0 and val["fit_P2"] > 90.0
+    assert val["horizon_s"] > 2.0 and val["n_stretches"] >= 1
+    assert val["simulated_s"] > 0.8 * 30.0  # most of the 30 s log is simulated
+    assert "first sample" in val["initial_state"]
+    assert len(val["t"]) <= 2000 and len(val["P1_sim"]) == len(val["t"])
+
+
+def test_identification_time(bundled: IdentifyResult) -> None:
+    assert bundled.summary["timing_s"]["total"] < 60.0
+
+
+def test_unidentified_knots_keep_nominal_values(bundled: IdentifyResult, rig: Rig) -> None:
+    """Knots without data keep their nominal value (raised only to stay monotone) and
+    are marked; identified knots are informed by enough samples."""
+    for i, name in enumerate(VALVE_NAMES):
+        v = bundled.summary["valves"][name]
+        K = v["K"]
+        assert all(b >= a for a, b in zip(K, K[1:], strict=False))
+        top = max(j for j, f in enumerate(v["knot_identified"]) if f)
+        for j in range(top + 1, len(K)):
+            assert not v["knot_identified"][j]
+            assert K[j] == max(rig.valves[i].K[j], K[j - 1])
+            assert v["K_stderr"][j] is None
+        for j in range(1, top + 1):
+            if v["knot_identified"][j]:
+                assert v["knot_samples"][j] >= 150
+
+
+def test_summary_schema(bundled: IdentifyResult) -> None:
+    s = bundled.summary
+    json.dumps(s, allow_nan=False)
+    assert set(s) >= {"pvtool_version", "inputs", "beta", "valves", "validation",
+                      "equation_error", "residual_autocorr", "timing_s"}
+    assert [i["role"] for i in s["inputs"]] == ["identification", "identification",
+                                                "validation", "nominal rig"]
+    for item in s["inputs"]:
+        assert len(item["sha256"]) == 64
+    for v in s["valves"].values():
+        n = len(v["opening_grid"])
+        assert len(v["K"]) == len(v["K_stderr"]) == len(v["K_nominal"]) == n
+        assert len(v["knot_identified"]) == len(v["knot_samples"]) == n
+        assert set(v["deadband"]) >= {"value", "stderr", "nominal"}
+    acf = s["residual_autocorr"]
+    assert acf["P1"][0] == pytest.approx(1.0) and len(acf["lags_s"]) == len(acf["P2"])
+    assert all(-1.0 - 1e-9 <= a <= 1.0 + 1e-9 for a in acf["P1"])
+    assert {"fit_P1", "fit_P2"} <= set(s["equation_error"])
+    assert s["equation_error"]["fit_P1"] > 50.0
+
+
+def test_model_file(bundled: IdentifyResult, tmp_path: Path) -> None:
+    path = tmp_path / "model.toml"
+    save_model(bundled, path)
+    assert load_rig(path) == bundled.model
+    doc = tomllib.loads(path.read_text())
+    ident = doc["identification"]
+    assert ident["beta_identified"] is True
+    for name in VALVE_NAMES:
+        iv = ident["valves"][name]
+        sv = bundled.summary["valves"][name]
+        assert iv["identified"] == sv["identified"]
+        assert iv["knot_identified"] == sv["knot_identified"]
+        assert len(iv["K_stderr"]) == len(sv["K"])
+    prov = doc["provenance"]
+    assert prov["pvtool_version"] == bundled.summary["pvtool_version"]
+    shas = {Path(i["path"]).name: i["sha256"] for i in prov["inputs"]}
+    import hashlib
+    assert shas["ident_1.csv.gz"] == hashlib.sha256(IDENT[0].read_bytes()).hexdigest()
+    assert prov["validation_fit_P1"] == pytest.approx(bundled.summary["validation"]["fit_P1"])
+    assert "T" in prov["date"]
+    assert model_toml(bundled).count("[provenance]") == 1
+
+
+# ------------------------------------------------------------------- robustness
+
+
+def rewrite(src: Path, dst: Path, *, units: dict[str, str] | None = None,
+            order: list[str] | None = None, payload: bool = True, stride: int = 1) -> Path:
+    """Write the log ``src`` again: column units (e.g. {"P1": "psi", "t": "ms"}),
+    column order, with or without the payload metadata, every ``stride``-th row."""
+    log = read_log(src)
+    units = units or {}
+    cols = order or ["t", "q2", "P1", "P2", "Ps", "Pt", "v1", "v2", "v3", "v4", "v5"]
+    quantity = {"t": "time", "q2": "angle", "P1": "pressure", "P2": "pressure",
+                "Ps": "pressure", "Pt": "pressure"}
+    header, data = [], []
+    for c in cols:
+        u = units.get(c)
+        header.append(f"{c}[{u}]" if u else c)
+        f = UNIT_FACTORS[quantity[c]][u] if u else 1.0
+        data.append(log.data[c].to_numpy()[::stride] / f)
+    lines = [f"# {k} = {v}" for k, v in log.metadata.items()
+             if payload or k != "payload_kg"]
+    lines.append(",".join(header))
+    body = np.column_stack(data)
+    lines += [",".join(f"{x:.10g}" for x in row) for row in body]
+    text = "\n".join(lines) + "\n"
+    if dst.name.endswith(".gz"):
+        dst.write_bytes(gzip.compress(text.encode()))
+    else:
+        dst.write_text(text)
+    return dst
+
+
+VARIANTS = {
+    "bar": {"units": {"P1": "bar", "P2": "bar", "Ps": "bar", "Pt": "bar"}},
+    "psi": {"units": {"P1": "psi", "P2": "psi", "Ps": "psi", "Pt": "psi"}},
+    "deg": {"units": {"q2": "deg"}},
+    "ms": {"units": {"t": "ms"}},
+    "shuffled": {"order": ["v3", "P2", "t", "v5", "Pt", "q2", "v1", "Ps", "v4", "P1", "v2"]},
+    "no_payload": {"payload": False},
+}
+
+
+@pytest.mark.parametrize("variant", sorted(VARIANTS))
+def test_rewritten_log_preprocesses_the_same(variant: str, rig: Rig, tmp_path: Path) -> None:
+    """Units, column order and metadata do not change what identification sees."""
+    ref = prepare(read_log(VALID), rig)
+    log = read_log(rewrite(VALID, tmp_path / "v.csv", **VARIANTS[variant]))
+    prep = prepare(log, rig)
+    assert log.payload_kg == (None if variant == "no_payload" else 10.0)
+    np.testing.assert_allclose(prep.t, ref.t, rtol=1e-9, atol=1e-9)
+    for name in ("x_L", "xLd", "P1", "P2", "Ps", "Pt", "dP1", "dP2", "x"):
+        a, b = getattr(prep, name), getattr(ref, name)
+        np.testing.assert_allclose(a, b, rtol=1e-6, atol=1e-6 * np.abs(b).max())
+    assert (prep.mask == ref.mask).all()
+
+
+def test_identify_rewritten_logs(bundled: IdentifyResult, rig: Rig, truth: Rig,
+                                 tmp_path: Path) -> None:
+    """All rewrites at once (P1 psi, P2 bar, Ps kPa, Pt MPa, q2 deg, t ms, shuffled, no
+    payload): the same model as from the originals."""
+    units = {"P1": "psi", "P2": "bar", "Ps": "kPa", "Pt": "MPa", "q2": "deg", "t": "ms"}
+    order = VARIANTS["shuffled"]["order"]
+    paths = [rewrite(p, tmp_path / p.name, units=units, order=order, payload=False)
+             for p in [*IDENT, VALID]]
+    res = identify(paths[:2], rig, paths[2])
+    check_acceptance(res, truth)
+    assert res.summary["beta"]["value"] == pytest.approx(bundled.summary["beta"]["value"],
+                                                         rel=1e-3)
+    for i, name in enumerate(VALVE_NAMES):
+        a, b = res.summary["valves"][name], bundled.summary["valves"][name]
+        assert a["knot_identified"] == b["knot_identified"]
+        assert a["deadband"]["value"] == pytest.approx(b["deadband"]["value"], abs=0.01)
+        kf = float(full_open_gain(truth.valves[i]))
+        np.testing.assert_allclose(a["K"], b["K"], atol=2e-3 * kf)
+
+
+def test_identify_at_500_hz(rig: Rig, truth: Rig, tmp_path: Path) -> None:
+    """Every other row of the bundled logs: a 500 Hz data acquisition."""
+    paths = [rewrite(p, tmp_path / p.name, stride=2) for p in [*IDENT, VALID]]
+    res = identify(paths[:2], rig, paths[2])
+    assert read_log(paths[0]).sample_time == pytest.approx(2e-3)
+    check_acceptance(res, truth)
+
+
+def test_identify_at_2_khz(rig: Rig, truth: Rig, tmp_path: Path) -> None:
+    """Logs synthesised at 2 kHz."""
+    specs = (LogSpec("fast_1.csv.gz", 30.0, 0.0, rate=2000.0),
+             LogSpec("fast_2.csv.gz", 30.0, 25.0, rate=2000.0, q0=0.1),
+             LogSpec("fast_val.csv.gz", 15.0, 10.0, rate=2000.0, q0=-0.1))
+    paths = synthesize_logs(rig, truth, tmp_path, seed=5, specs=specs)
+    assert read_log(paths[0]).sample_time == pytest.approx(5e-4)
+    res = identify(paths[:2], rig, paths[2])
+    check_acceptance(res, truth)
+
+
+def test_unexcited_valves_are_not_identified(rig: Rig, truth: Rig, tmp_path: Path,
+                                            capsys) -> None:
+    """Without retraction v1 and v4 are never opened: marked not identified everywhere
+    (summary, model file, command output), nominal maps kept; the rest identified."""
+    spec = LogSpec("no_retract.csv.gz", 30.0, 10.0, down=("regen_lower",), q0=0.0)
+    log = synthesize_logs(rig, truth, tmp_path, seed=8, specs=(spec,))[0]
+    d = read_log(log).data
+    assert d["v1"].max() == 0.0 and d["v4"].max() == 0.0
+    out, summary = tmp_path / "model.toml", tmp_path / "summary.json"
+    res = run_identify([log], DATA / "rig.toml", None, out, summary, quiet=True)
+    s = json.loads(summary.read_text())
+    doc = tomllib.loads(out.read_text())
+    model = load_rig(out)
+    for i, name in enumerate(VALVE_NAMES):
+        v = s["valves"][name]
+        if name in ("v1", "v4"):
+            assert not v["identified"]
+            assert not any(v["knot_identified"][1:])
+            assert v["K"] == list(rig.valves[i].K)
+            assert v["deadband"]["value"] == rig.valves[i].deadband
+            assert v["deadband"]["stderr"] is None
+            assert model.valves[i] == rig.valves[i]
+            assert doc["identification"]["valves"][name]["identified"] is False
+            assert all(math.isnan(x) for x in doc["identification"]["valves"][name][
+                "K_stderr"][1:])
+        else:
+            assert v["identified"], name
+    assert s["validation"] is None and s["equation_error"]["data"] == "identification"
+    check_acceptance(res, truth, validation=False)
+    printed = capsys.readouterr().out
+    assert printed.count("NOT IDENTIFIED") == 2
+    assert any("v4: not identified" in n for n in res.notices)
+
+
+def test_no_excitation_is_an_input_error(rig: Rig, tmp_path: Path) -> None:
+    n = 3000
+    t = np.arange(n) * 1e-3
+    lines = ["t,q2,P1,P2,Ps,Pt,v1,v2,v3,v4,v5"]
+    rng = np.random.default_rng(0)
+    for k in range(n):
+        p = 2e6 + 3e3 * rng.standard_normal(2)
+        lines.append(f"{t[k]:.3f},0.1,{p[0]:.0f},{p[1]:.0f},6800000,100000,0,1.0,0,0,0")
+    path = tmp_path / "still.csv"
+    path.write_text("\n".join(lines) + "\n")
+    with pytest.raises(InputError, match="no valve is opened"):
+        identify([path], rig, None)
+
+
+def test_identification_logs_must_share_the_rate(rig: Rig, tmp_path: Path) -> None:
+    a = rewrite(VALID, tmp_path / "a.csv", stride=1)
+    b = rewrite(VALID, tmp_path / "b.csv", stride=2)
+    with pytest.raises(InputError, match="different sample times"):
+        identify([a, b], rig, None)
+
+
+def test_outputs_never_overwrite_inputs(tmp_path: Path) -> None:
+    log = tmp_path / "log.csv"
+    log.write_text("x")
+    with pytest.raises(InputError, match="overwrite the input"):
+        check_outputs([log], [log], force=True)
+    out = tmp_path / "model.toml"
+    out.write_text("old")
+    with pytest.raises(InputError, match="--force"):
+        check_outputs([out], [log], force=False)
+    check_outputs([out], [log], force=True)
+    with pytest.raises(InputError, match="two different outputs"):
+        check_outputs([tmp_path / "s.json", tmp_path / "s.json"], [], force=True)
+    with pytest.raises(InputError, match="overwrite the input"):
+        run_identify([log], DATA / "rig.toml", None, log, None, force=True, quiet=True)
+    assert log.read_text() == "x"
+
+
+def test_run_synth(monkeypatch, tmp_path: Path, capsys) -> None:
+    import pvtool.identify.commands as commands
+
+    short = (LogSpec("a.csv.gz", 3.0, 0.0), LogSpec("b.csv.gz", 3.0, 25.0))
+    monkeypatch.setattr(commands, "DEFAULT_LOGS", short)
+    paths = run_synth(DATA / "rig.toml", DATA / "truth.toml", tmp_path, seed=2, quiet=True)
+    assert [p.name for p in paths] == ["a.csv.gz", "b.csv.gz"]
+    assert read_log(paths[1]).payload_kg == 25.0
+    assert "a.csv.gz" in capsys.readouterr().out
+    with pytest.raises(InputError, match="--force"):
+        run_synth(DATA / "rig.toml", DATA / "truth.toml", tmp_path, seed=2, quiet=True)
+    before = paths[0].read_bytes()
+    run_synth(DATA / "rig.toml", DATA / "truth.toml", tmp_path, seed=2, force=True,
+              quiet=True)
+    assert paths[0].read_bytes() == before
+
+
+def test_drop_bad_rows(rig: Rig, tmp_path: Path) -> None:
+    """A short gap is refused unless asked, then dropped with a notice."""
+    text = gzip.decompress(VALID.read_bytes()).decode().splitlines()
+    header = next(i for i, line in enumerate(text) if not line.startswith("#"))
+    for k in range(header + 5000, header + 5003):
+        parts = text[k].split(",")
+        parts[2] = ""
+        text[k] = ",".join(parts)
+    bad = tmp_path / "gap.csv"
+    bad.write_text("\n".join(text) + "\n")
+    with pytest.raises(InputError, match="drop-bad-rows"):
+        identify([bad], rig, None)
+    res = identify([bad], rig, None, drop_bad_rows=True)
+    assert any("dropped 3 rows" in n for n in res.notices)
+    assert dataclasses.is_dataclass(res.model)

@@ -1,0 +1,184 @@
+"""Tests of the truth plant (pvtool.identify.truth_plant) and synthetic logs (synth)."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pvtool.identify.logfile import read_log
+from pvtool.identify.synth import DEFAULT_LOGS, LogSpec, SensorSpec, synthesize_logs
+from pvtool.identify.truth_plant import (
+    TruthParams,
+    TruthPlant,
+    TruthPlantParams,
+    coulomb_force,
+    floored_rate,
+    tank_pressure,
+)
+from pvtool.model.params import Rig, load_rig
+from pvtool.model.plant import PlantParams, ProgrammableValvePlant
+from pvtool.model.valves import flow_gain
+
+DATA = Path(__file__).resolve().parents[2] / "data"
+SHORT = LogSpec("short.csv.gz", 6.0, 25.0, pressure_unit="bar", q0=-0.2)
+
+
+@pytest.fixture(scope="module")
+def truth() -> Rig:
+    return load_rig(DATA / "truth.toml")
+
+
+@pytest.fixture(scope="module")
+def short_log(rig: Rig, truth: Rig, tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("synth")
+    return synthesize_logs(rig, truth, out, seed=3, specs=(SHORT,))[0]
+
+
+def _state(plant, q=0.1, qd=0.3, P1=3e6, P2=1.5e6, x=(2.5, 3.0, 0.0, 0.0, 4.0)):
+    s = np.zeros(plant.n_x)
+    s[:4] = q, qd, P1, P2
+    s[4:9] = x
+    return s
+
+
+# ------------------------------------------------------------------ truth plant
+
+
+def test_truth_plant_without_extras_is_the_model(truth: Rig) -> None:
+    """No friction, no ripple, floor far away: the truth plant's derivative is the
+    model plant's, with the tank pressure input equal to the rig's Pt."""
+    extra = TruthParams(Fc=0.0, P_vap=-1e9, Pt_ripple=0.0)
+    tp, mp = TruthPlant(), ProgrammableValvePlant()
+    x = _state(tp)
+    u = [2.5, 3.0, 0.0, 0.0, 4.0]
+    d_truth = tp.derivative(x, [*u, truth.supply.Pt], TruthPlantParams(truth, mL=10.0,
+                                                                      extra=extra))
+    d_model = mp.derivative(x, u, PlantParams(truth, mL=10.0))
+    np.testing.assert_allclose(d_truth, d_model, rtol=1e-12, atol=1e-12)
+
+
+def test_coulomb_friction_opposes_motion() -> None:
+    assert coulomb_force(0.1, 200.0, 1e-3) == pytest.approx(200.0, rel=1e-4)
+    assert coulomb_force(-0.1, 200.0, 1e-3) == pytest.approx(-200.0, rel=1e-4)
+    assert coulomb_force(0.0, 200.0, 1e-3) == 0.0
+    tp = TruthPlant()
+    pp = TruthPlantParams(load_rig(DATA / "truth.toml"))
+    u = [0.0] * 5 + [1e5]
+    up = tp.signals(_state(tp, qd=0.2), u, pp)["qdd"]
+    no = tp.signals(_state(tp, qd=0.2), u, dataclasses.replace(
+        pp, extra=dataclasses.replace(pp.extra, Fc=0.0)))["qdd"]
+    assert up < no  # friction decelerates a rising boom
+
+
+def test_pressure_floor_stops_falling_pressure_only() -> None:
+    e = TruthParams()
+    assert floored_rate(e.P_vap, -1e9, e.P_vap, e.floor_width) == 0.0
+    assert floored_rate(e.P_vap, 1e9, e.P_vap, e.floor_width) == 1e9
+    assert floored_rate(1e6, -1e9, e.P_vap, e.floor_width) == -1e9
+    mid = floored_rate(e.P_vap + 0.5 * e.floor_width, -1e9, e.P_vap, e.floor_width)
+    assert -1e9 < mid < 0.0
+
+
+def test_tank_pressure_input_drives_the_tank_valves(truth: Rig) -> None:
+    tp = TruthPlant()
+    pp = TruthPlantParams(truth)
+    x = _state(tp, x=(5.0, 0.0, 0.0, 0.0, 5.0))
+    lo = tp.signals(x, [5.0, 0, 0, 0, 5.0, 0.0], pp)
+    hi = tp.signals(x, [5.0, 0, 0, 0, 5.0, 5e5], pp)
+    assert hi["Qv1"] < lo["Qv1"] and hi["Qv5"] < lo["Qv5"]
+    assert lo["Qv2"] == hi["Qv2"]
+    t = np.linspace(0, 1, 1001)
+    Pt = tank_pressure(t, 1e5, TruthParams())
+    assert Pt.mean() == pytest.approx(1e5, rel=1e-3)
+    assert Pt.max() - Pt.min() == pytest.approx(2 * TruthParams().Pt_ripple, rel=1e-2)
+
+
+# ------------------------------------------------------------------ synthetic logs
+
+
+def test_log_follows_the_format(short_log: Path, truth: Rig) -> None:
+    log = read_log(short_log)
+    assert log.payload_kg == 25.0
+    assert log.metadata["rig"].startswith(truth.name)
+    assert "seed 3" in log.metadata["note"]
+    assert log.sample_time == pytest.approx(1e-3)
+    d = log.data
+    assert len(d) == 6000
+    g = truth.geometry
+    assert g.q_min < d["q2"].min() and d["q2"].max() < g.q_max  # inside the stroke
+    assert (d[["P1", "P2"]] > -1e5).all().all()
+    assert ((d[[f"v{i}" for i in range(1, 6)]] >= 0) & (d[[f"v{i}" for i in range(1, 6)]]
+                                                        <= 10)).all().all()
+
+
+def test_sensor_effects(short_log: Path, truth: Rig) -> None:
+    """Encoder counts and pressure noise as specified."""
+    d = read_log(short_log).data
+    counts = d["q2"].to_numpy() / (2 * np.pi / SensorSpec().encoder_counts)
+    np.testing.assert_allclose(counts, np.round(counts), atol=1e-3)
+    noise = d["Ps"].to_numpy() - truth.supply.Ps
+    assert noise.std() == pytest.approx(SensorSpec().pressure_noise, rel=0.1)
+    assert abs(noise.mean()) < 300.0
+
+
+def test_excitation_opens_every_valve(truth: Rig) -> None:
+    """The bundled identification logs open every valve well beyond its deadband, and
+    every valve pair of the recommended excitation occurs."""
+    for name in ("ident_1.csv.gz", "ident_2.csv.gz"):
+        d = read_log(DATA / "logs" / name).data
+        opened = {i: d[f"v{i + 1}"] > v.deadband + 0.5 for i, v in enumerate(truth.valves)}
+        for i in range(5):
+            assert opened[i].mean() > 0.05, f"{name}: v{i + 1} hardly opened"
+        for a, b in ((1, 4), (0, 3), (2, 4), (1, 2)):
+            assert (opened[a] & opened[b]).mean() > 0.02, f"{name}: pair v{a + 1}+v{b + 1}"
+
+
+def test_synth_is_deterministic(rig: Rig, truth: Rig, short_log: Path, tmp_path: Path
+                                ) -> None:
+    again = synthesize_logs(rig, truth, tmp_path / "a", seed=3, specs=(SHORT,))[0]
+    other = synthesize_logs(rig, truth, tmp_path / "b", seed=4, specs=(SHORT,))[0]
+    assert again.read_bytes() == short_log.read_bytes()
+    assert other.read_bytes() != short_log.read_bytes()
+
+
+def test_truth_differs_from_nominal(rig: Rig, truth: Rig) -> None:
+    assert abs(truth.fluid.beta / rig.fluid.beta - 1) > 0.1
+    for v, tv in zip(rig.valves, truth.valves, strict=True):
+        assert tv.deadband != v.deadband
+        k_truth = float(flow_gain(tv.deadband + 8.0, tv))
+        assert k_truth != pytest.approx(float(flow_gain(v.deadband + 8.0, v)), rel=0.02)
+        # curve shape: K at mid opening relative to full opening differs
+        mid = float(flow_gain(tv.deadband + 4.0, tv)) / float(flow_gain(tv.deadband + 8, tv))
+        assert abs(mid - 0.5) > 0.02 or tv.opening_grid != v.opening_grid
+
+
+def test_bundled_logs(rig: Rig) -> None:
+    """At least two identification logs and one validation log, gzip, < 10 MB together,
+    all readable, with and without payload."""
+    paths = [DATA / "logs" / s.name for s in DEFAULT_LOGS]
+    assert sum(p.stat().st_size for p in paths) < 10e6
+    logs = [read_log(p) for p in paths]
+    for p in paths:
+        assert p.read_bytes()[:2] == b"\x1f\x8b"
+    names = [p.name for p in paths]
+    assert sum(n.startswith("ident") for n in names) >= 2 and "validation.csv.gz" in names
+    payloads = {log.payload_kg for log in logs}
+    assert 0.0 in payloads and max(payloads) > 0.0
+
+
+def test_bundled_logs_regenerate(rig: Rig, truth: Rig, tmp_path: Path) -> None:
+    """The bundled validation log is what synth makes with seed 1 (first 5 s compared,
+    so the test does not depend on the last bit of a long chaotic run)."""
+    spec = DEFAULT_LOGS[2]
+    short = dataclasses.replace(spec, duration=5.0)
+    new = read_log(synthesize_logs(rig, truth, tmp_path, seed=1, specs=(short,))[0]).data
+    old = read_log(DATA / "logs" / spec.name).data.iloc[:len(new)]
+    assert "seed 1" in read_log(DATA / "logs" / spec.name).metadata["note"]
+    for c in ("q2", "v1", "v2", "v3", "v4", "v5"):
+        np.testing.assert_allclose(new[c], old[c], atol=1e-6)
+    # pressures: the noise draws depend on the duration, the physics does not
+    for c in ("P1", "P2"):
+        assert np.abs(new[c] - old[c]).max() < 10 * SensorSpec().pressure_noise
