@@ -23,9 +23,11 @@ def main() -> None:
     ap.add_argument("--controller", default="offside")
     ap.add_argument("--trajectory", default="slow")
     ap.add_argument("--payload", type=float, default=0.0)
-    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--repeat", type=int, default=15)
     ap.add_argument("--no-reference", action="store_true")
     ap.add_argument("--no-matrix", action="store_true")
+    ap.add_argument("--substeps", type=int, default=0,
+                    help="fixed RK4 substeps per period (default: chosen per period)")
     args = ap.parse_args()
 
     cache = tempfile.mkdtemp(prefix="pvtool-bench-cache-")
@@ -46,24 +48,30 @@ def main() -> None:
     pp = PlantParams(rig, mL=args.payload)
     x0 = plant.initial_state(traj.q0, pp)
 
+    cfg = (engine_mod.SimConfig(adaptive=False, substeps=args.substeps) if args.substeps
+           else engine_mod.SimConfig())
     t0 = time.perf_counter()
-    eng = engine_mod.Engine(plant, ctrl, pp)
+    eng = engine_mod.Engine(plant, ctrl, pp, cfg)
     build = time.perf_counter() - t0
     info = eng.prepare()
     print(f"scenario: {sc.label}, {traj.t_end:g} s simulated, dt = {eng.config.dt:g} s, "
-          f"{eng.config.substeps} RK4 substeps")
+          + (f"RK4 substeps chosen per period (|lambda h| < {eng.config.stability:g})"
+             if eng.config.adaptive else f"{eng.config.substeps} RK4 substeps"))
     print(f"build (SX graph)          {build:8.3f} s")
     print(f"compile (fresh cache)     {info.seconds:8.3f} s   [{info.mode}]")
     engine_mod._LOADED.clear()
-    eng2 = engine_mod.Engine(plant, ctrl, pp)
+    eng2 = engine_mod.Engine(plant, ctrl, pp, cfg)
     t0 = time.perf_counter()
     info2 = eng2.prepare()
     print(f"prepare (cache hit)       {time.perf_counter() - t0:8.3f} s   [{info2.mode}]")
     walls = []
+    n_sub = None
     for _ in range(args.repeat):
         run = eng2.run(x0, traj.t_end, pp)
         walls.append(run.wall_time)
+    n_sub = run.frame["n_sub"]
     wall = min(walls)
+    print(f"RK4 substeps per period    mean {n_sub.mean():.2f}, max {n_sub.max():.0f}")
     print(f"compiled engine run       {wall:8.4f} s   (best of {args.repeat}; "
           f"median {sorted(walls)[len(walls) // 2]:.4f} s)")
     print(f"real-time factor          {traj.t_end / wall:8.0f} x")
@@ -82,9 +90,9 @@ def main() -> None:
 
         trajs = [get_trajectory("slow"), get_trajectory("fast")]
         with tempfile.TemporaryDirectory() as tmp:
-            run_matrix(rig, trajs, Path(tmp) / "warm")  # builds and compiles both structures
+            run_matrix(rig, trajs, Path(tmp) / "warm", config=cfg)  # build and compile
             t0 = time.perf_counter()
-            res = run_matrix(rig, trajs, Path(tmp) / "runs")
+            res = run_matrix(rig, trajs, Path(tmp) / "runs", config=cfg)
             total = time.perf_counter() - t0
         simulated = sum(r["metrics"]["duration"] for r in res.metrics["runs"])
         print(f"12-run matrix after compile {total:6.2f} s wall ({res.wall_time:.2f} s in the "

@@ -60,6 +60,18 @@ Q_TOL = 1.0e-9
 
 
 @dataclass(frozen=True)
+class FlowRequest:
+    """One valve's request: the flow gain ``K`` (m^3/s/sqrt(Pa)) clipped to what the
+    poppet can do, the flow ``Q`` (m^3/s) the model predicts for it, and ``clip`` (bool
+    expression) when the request was clipped. The opening comes from ``K`` later, once
+    per valve (:func:`command_for_gain`)."""
+
+    K: Any
+    Q: Any
+    clip: Any
+
+
+@dataclass(frozen=True)
 class ValveOpening:
     """One valve's command ``v`` (V), the flow ``Q`` (m^3/s) the model predicts at that
     command, and ``clip`` (bool expression) when the request was clipped."""
@@ -69,22 +81,32 @@ class ValveOpening:
     clip: Any
 
 
-def open_for_flow(Q_des: Any, dP: Any, valve: Valve | ConventionalValve, dPt: Any) -> ValveOpening:
-    """Command (V) of one valve for the flow ``Q_des`` (m^3/s) at pressure drop ``dP`` (Pa).
-
-    ``K = Q_des / reg_sqrt(dP)`` clipped to ``[0, K_full]``, then ``K^-1``; closed when
-    ``reg_sqrt(dP) <= RS_MIN``.
-    """
+def request_flow(Q_des: Any, dP: Any, valve: Valve | ConventionalValve, dPt: Any
+                 ) -> FlowRequest:
+    """Flow-gain request of one valve for the flow ``Q_des`` (m^3/s) at pressure drop
+    ``dP`` (Pa): ``K = Q_des / reg_sqrt(dP)`` clipped to ``[0, K_full]``; zero when
+    ``reg_sqrt(dP) <= RS_MIN``."""
     rs = reg_sqrt(dP, dPt)
     ok = rs > RS_MIN
     K_raw = Q_des / ops.fmax(rs, RS_MIN)
     K_full = full_open_gain(valve)
     K = ops.if_else(ok, ops.clip(K_raw, 0.0, K_full), 0.0 * K_raw)
-    v = ops.fmin(inverse_flow_gain(K, valve), valve.v_max)
     clip = ops.if_else(Q_des < -Q_TOL, 1.0, 0.0) + ops.if_else(ok, 0.0, 1.0) * ops.if_else(
         Q_des > Q_TOL, 1.0, 0.0) + ops.if_else(ok, 1.0, 0.0) * ops.if_else(K_raw > K_full,
                                                                          1.0, 0.0)
-    return ValveOpening(v, K * rs, clip > 0.5)
+    return FlowRequest(K, K * rs, clip > 0.5)
+
+
+def command_for_gain(K: Any, valve: Valve | ConventionalValve) -> Any:
+    """Command (V) that opens ``valve`` to the flow gain ``K``: K^-1, at most v_max."""
+    return ops.fmin(inverse_flow_gain(K, valve), valve.v_max)
+
+
+def open_for_flow(Q_des: Any, dP: Any, valve: Valve | ConventionalValve, dPt: Any) -> ValveOpening:
+    """Command (V) of one valve for the flow ``Q_des`` (m^3/s) at pressure drop ``dP`` (Pa):
+    :func:`request_flow`, then :func:`command_for_gain`."""
+    r = request_flow(Q_des, dP, valve, dPt)
+    return ValveOpening(command_for_gain(r.K, valve), r.Q, r.clip)
 
 
 @dataclass(frozen=True)
@@ -102,10 +124,10 @@ def makeup_weight(P: Any, P_full: Any, P_none: Any) -> Any:
     return ops.clip((P_none - P) / (P_none - P_full), 0.0, 1.0)
 
 
-def _with_unserved(o: ValveOpening, Q_neg: Any, w: Any) -> ValveOpening:
-    """``o`` with its clip flag also raised when an inflow request ``Q_neg`` is left
+def _with_unserved(r: FlowRequest, Q_neg: Any, w: Any) -> FlowRequest:
+    """``r`` with its clip flag also raised when an inflow request ``Q_neg`` is left
     (mostly) unserved, i.e. the make-up weight ``w`` is below one half."""
-    return ValveOpening(o.v, o.Q, ops.if_else(o.clip, 1.0, 0.0) + ops.if_else(
+    return FlowRequest(r.K, r.Q, ops.if_else(r.clip, 1.0, 0.0) + ops.if_else(
         Q_neg > Q_TOL, 1.0, 0.0) * ops.if_else(w < 0.5, 1.0, 0.0) > 0.5)
 
 
@@ -121,61 +143,63 @@ def programmable_commands(mode: Any, Q1M: Any, Q2M: Any, P1: Any, P2: Any, model
     ``v_ready`` (V): if > 0, a valve of the active configuration whose request is zero
     is held ``v_ready`` below its deadband (still shut) instead of at 0 V, so that it
     opens without first travelling through the deadband.
+
+    Every configuration's requests are formed, the active one's are picked per valve,
+    and each valve's table is inverted once.
     """
     V, dPt = model.valves, model.dPt
     d = valve_pressure_drops(P1, P2, model.supply.Ps, model.supply.Pt)
     zero = 0.0 * (Q1M + Q2M)
-    closed = ValveOpening(zero, zero, zero > 1.0)
-    ready_on = v_ready > 0.0
-
-    def ready(o: ValveOpening, valve: Valve) -> ValveOpening:
-        v = ops.if_else(ready_on, ops.fmax(o.v, valve.deadband - v_ready), o.v)
-        return ValveOpening(v, o.Q, o.clip)
+    closed = FlowRequest(zero, zero, zero > 1.0)
 
     w1 = makeup_weight(P1, P_full, P_none)
     w2 = makeup_weight(P2, P_full, P_none)
+    # Each configuration: (request, used) per valve; "used" valves are held ready.
     # T1 / R2 (off-side make-up through v4 when the P2 regulator asks for inflow)
-    a2 = open_for_flow(Q1M, d[1], V[1], dPt)
-    a4 = open_for_flow(w2 * ops.fmax(-Q2M, 0.0), d[3], V[3], dPt)
-    a5 = _with_unserved(open_for_flow(ops.fmax(Q2M, 0.0), d[4], V[4], dPt), -Q2M, w2)
-    cfg_a = (closed, ready(a2, V[1]), closed, ready(a4, V[3]), ready(a5, V[4]))
+    a2 = request_flow(Q1M, d[1], V[1], dPt)
+    a4 = request_flow(w2 * ops.fmax(-Q2M, 0.0), d[3], V[3], dPt)
+    a5 = _with_unserved(request_flow(ops.fmax(Q2M, 0.0), d[4], V[4], dPt), -Q2M, w2)
+    cfg_a = ((closed, False), (a2, True), (closed, False), (a4, True), (a5, True))
     # T2: reverse cross-port flow Q2M from P2 to P1, the supply tops up the head side
-    b3 = open_for_flow(Q2M, -d[2], V[2], dPt)
-    b3 = ValveOpening(b3.v, -b3.Q, b3.clip)
-    b2 = open_for_flow(Q1M + b3.Q, d[1], V[1], dPt)
-    cfg_b = (closed, ready(b2, V[1]), ready(b3, V[2]), closed, closed)
+    b3 = request_flow(Q2M, -d[2], V[2], dPt)
+    b3 = FlowRequest(b3.K, -b3.Q, b3.clip)
+    b2 = request_flow(Q1M + b3.Q, d[1], V[1], dPt)
+    cfg_b = ((closed, False), (b2, True), (b3, True), (closed, False), (closed, False))
     # T3 / R1: regeneration P1 -> P2, the rest of the head flow to tank through v5
-    c3 = open_for_flow(-Q1M, d[2], V[2], dPt)
-    c5 = _with_unserved(open_for_flow(ops.fmax(Q2M + c3.Q, 0.0), d[4], V[4], dPt),
+    c3 = request_flow(-Q1M, d[2], V[2], dPt)
+    c5 = _with_unserved(request_flow(ops.fmax(Q2M + c3.Q, 0.0), d[4], V[4], dPt),
                         -Q2M - c3.Q, w2)
-    c4 = open_for_flow(w2 * ops.fmax(-Q2M - c3.Q, 0.0), d[3], V[3], dPt)
-    cfg_c = (closed, closed, ready(c3, V[2]), ready(c4, V[3]), ready(c5, V[4]))
+    c4 = request_flow(w2 * ops.fmax(-Q2M - c3.Q, 0.0), d[3], V[3], dPt)
+    cfg_c = ((closed, False), (closed, False), (c3, True), (c4, True), (c5, True))
     # T4
-    e1 = open_for_flow(-Q1M, d[0], V[0], dPt)
-    e4 = open_for_flow(-Q2M, d[3], V[3], dPt)
-    cfg_e = (ready(e1, V[0]), closed, closed, ready(e4, V[3]), closed)
+    e1 = request_flow(-Q1M, d[0], V[0], dPt)
+    e4 = request_flow(-Q2M, d[3], V[3], dPt)
+    cfg_e = ((e1, True), (closed, False), (closed, False), (e4, True), (closed, False))
     # T5 (off-side make-up through v2 when the P1 regulator asks for inflow)
-    f1 = _with_unserved(open_for_flow(ops.fmax(-Q1M, 0.0), d[0], V[0], dPt), Q1M, w1)
-    f2 = open_for_flow(w1 * ops.fmax(Q1M, 0.0), d[1], V[1], dPt)
-    cfg_f = (ready(f1, V[0]), ready(f2, V[1]), closed, ready(e4, V[3]), closed)
-    in_a = is_mode(mode, (T1, R2))
-    in_b = mode == T2
-    in_c = is_mode(mode, (T3, R1))
-    in_e = mode == T4
-    in_f = mode == T5
+    f1 = _with_unserved(request_flow(ops.fmax(-Q1M, 0.0), d[0], V[0], dPt), Q1M, w1)
+    f2 = request_flow(w1 * ops.fmax(Q1M, 0.0), d[1], V[1], dPt)
+    cfg_f = ((f1, True), (f2, True), (closed, False), (e4, True), (closed, False))
+    configs = (cfg_a, cfg_b, cfg_c, cfg_e, cfg_f)
+    active = (is_mode(mode, (T1, R2)), mode == T2, is_mode(mode, (T3, R1)), mode == T4,
+              mode == T5)
     ie = ops.if_else
 
-    def pick(attr: str, i: int) -> Any:
-        val = [getattr(c[i], attr) for c in (cfg_a, cfg_b, cfg_c, cfg_e, cfg_f)]
-        if attr == "clip":
-            val = [ie(x, 1.0, 0.0) + zero for x in val]
-        return ie(in_a, val[0], ie(in_b, val[1], ie(in_c, val[2], ie(in_e, val[3], ie(
-            in_f, val[4], zero)))))
+    def pick(values: list[Any]) -> Any:
+        out = zero
+        for flag, val in zip(reversed(active), reversed(values), strict=True):
+            out = ie(flag, val, out)
+        return out
 
-    v = tuple(pick("v", i) for i in range(5))
-    Qv = tuple(pick("Q", i) for i in range(5))
-    clip = ops.fmin(sum(pick("clip", i) for i in range(5)), 1.0)
-    return ValveCommands(v, Qv, clip)
+    v, Qv, clip = [], [], zero
+    ready_on = v_ready > 0.0
+    for i in range(5):
+        K = pick([c[i][0].K for c in configs])
+        Qv.append(pick([c[i][0].Q for c in configs]))
+        clip = clip + pick([ie(c[i][0].clip, 1.0, 0.0) + zero for c in configs])
+        used = pick([zero + (1.0 if c[i][1] else 0.0) for c in configs])
+        vi = command_for_gain(K, V[i])
+        v.append(ie(ready_on * (used > 0.5), ops.fmax(vi, V[i].deadband - v_ready), vi))
+    return ValveCommands(tuple(v), tuple(Qv), ops.fmin(clip, 1.0))
 
 
 @dataclass(frozen=True)

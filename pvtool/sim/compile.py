@@ -12,6 +12,7 @@ import ctypes
 import hashlib
 import logging
 import os
+import platform
 import shutil
 import subprocess
 import tempfile
@@ -25,7 +26,18 @@ import numpy as np
 log = logging.getLogger("pvtool")
 
 #: No -ffast-math: it flips flush-to-zero for the whole process (DESIGN.md §6).
-CFLAGS = ("-O2", "-fno-math-errno", "-fPIC", "-shared")
+#: -march=native: the library is built for this CPU; the cache key names the CPU.
+CFLAGS = ("-O2", "-fno-math-errno", "-march=native", "-fPIC", "-shared")
+
+
+def _cpu_id() -> str:
+    """Text identifying this CPU (model and feature flags), for the cache key."""
+    try:
+        info = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return platform.machine() + platform.processor()
+    keep = [ln for ln in info.splitlines() if ln.startswith(("model name", "flags"))][:2]
+    return platform.machine() + "\n" + "\n".join(keep)
 
 
 class NativeFunction:
@@ -127,7 +139,8 @@ def compile_function(fn: ca.Function, *, use_compiler: bool = True
     cg.add(fn)
     src = cg.dump()
     key = hashlib.sha256(
-        "\n".join([src, cc, " ".join(CFLAGS), ca.__version__]).encode()).hexdigest()[:24]
+        "\n".join([src, cc, " ".join(CFLAGS), ca.__version__, _cpu_id()]).encode()
+    ).hexdigest()[:24]
     folder = cache_dir()
     so_path = folder / f"{fn.name()}_{key}.so"
     if so_path.exists():
