@@ -190,6 +190,9 @@ def identify(
                                                       "pvtool report --identify).")] = None,
     drop_bad_rows: Annotated[bool, typer.Option(help="Drop rows with missing values "
                                                      "instead of refusing the log.")] = False,
+    date: Annotated[str | None, typer.Option(help="Date recorded in the model's provenance "
+                                                  "(default: $SOURCE_DATE_EPOCH or today).")
+                    ] = None,
     force: Annotated[bool, typer.Option(help="Replace existing outputs.")] = False,
 ) -> None:
     """Identify the valve flow maps and the bulk modulus from rig logs.
@@ -201,7 +204,7 @@ def identify(
     from pvtool.identify.commands import run_identify
 
     run_identify(logs, rig, validate, out, summary, drop_bad_rows=drop_bad_rows, force=force,
-                 quiet=_STATE["quiet"])
+                 quiet=_STATE["quiet"], date=date)
 
 
 @app.command()

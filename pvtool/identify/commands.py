@@ -139,8 +139,8 @@ def result_table(result: IdentifyResult) -> str:
 
 def run_identify(logs: Sequence[str | Path], rig_path: str | Path,
                  validate: str | Path | None, out: str | Path, summary: str | Path | None,
-                 drop_bad_rows: bool = False, force: bool = False, quiet: bool = False
-                 ) -> IdentifyResult:
+                 drop_bad_rows: bool = False, force: bool = False, quiet: bool = False,
+                 date: str | None = None) -> IdentifyResult:
     """``pvtool identify``: identify a model from ``logs`` and write it to ``out`` (and
     the summary JSON to ``summary``); returns the result."""
     logs = [Path(p) for p in logs]
@@ -157,7 +157,7 @@ def run_identify(logs: Sequence[str | Path], rig_path: str | Path,
     with _progress(steps, "identify", quiet) as advance:
         result = identify(logs, rig, validate, drop_bad_rows=drop_bad_rows,
                           progress=advance, rig_path=rig_path)
-    save_model(result, out, force=True)
+    save_model(result, out, force=True, date=date)
     if summary is not None:
         with atomic_path(summary, force=True) as tmp:
             tmp.write_text(json.dumps(result.summary, indent=1, allow_nan=False) + "\n",

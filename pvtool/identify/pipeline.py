@@ -52,6 +52,7 @@ import datetime as _dt
 import hashlib
 import json
 import math
+import os
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -295,15 +296,27 @@ def _toml_value(x: Any) -> Any:
     return x
 
 
-def model_toml(result: IdentifyResult) -> str:
+def provenance_date(date: str | None = None) -> str:
+    """Date written into a model's provenance: ``date`` if given, else the UTC day of
+    ``$SOURCE_DATE_EPOCH`` if set, else today's UTC date (``YYYY-MM-DD``; a day, not a
+    time, so that reruns of the same inputs give the same bytes)."""
+    if date is not None:
+        return date
+    epoch = os.environ.get("SOURCE_DATE_EPOCH")
+    if epoch and epoch.strip().isdigit():
+        return _dt.datetime.fromtimestamp(int(epoch), _dt.UTC).date().isoformat()
+    return _dt.datetime.now(_dt.UTC).date().isoformat()
+
+
+def model_toml(result: IdentifyResult, date: str | None = None) -> str:
     """The model TOML text: the rig tables plus ``[identification]`` and ``[provenance]``.
 
     ``[identification]``: ``beta_identified``, ``beta_stderr`` (Pa) and per valve
     ``[identification.valves.vN]`` with ``identified``, ``deadband_identified``,
     ``deadband_stderr`` (V),
     ``knot_identified``, ``K_stderr`` (m^3/s/sqrt(Pa)) and ``knot_samples``; ``nan`` means
-    not estimated. ``[provenance]``: pvtool version, UTC date, the input files with their
-    SHA-256 and the fit figures (%).
+    not estimated. ``[provenance]``: pvtool version, date (:func:`provenance_date`), the
+    input files with their SHA-256 and the fit figures (%).
     """
     s = result.summary
     ident: dict[str, Any] = {
@@ -325,7 +338,7 @@ def model_toml(result: IdentifyResult) -> str:
     val = s["validation"] or {}
     prov: dict[str, Any] = {
         "pvtool_version": s["pvtool_version"],
-        "date": _dt.datetime.now(_dt.UTC).replace(microsecond=0).isoformat(),
+        "date": provenance_date(date),
         "inputs": s["inputs"],
         "validation_file": val.get("file", ""),
         "validation_fit_P1": _toml_value(val.get("fit_P1")),
@@ -378,6 +391,8 @@ def _toml_table(name: str, table: dict[str, Any]) -> list[str]:
     return lines
 
 
-def save_model(result: IdentifyResult, path: str | Path, *, force: bool = True) -> None:
-    """Write the identified model TOML (see :func:`model_toml`) atomically."""
-    write_text_atomic(path, model_toml(result), force=force)
+def save_model(result: IdentifyResult, path: str | Path, *, force: bool = True,
+               date: str | None = None) -> None:
+    """Write the identified model TOML (see :func:`model_toml`) atomically; ``date`` pins
+    the provenance date (see :func:`provenance_date`)."""
+    write_text_atomic(path, model_toml(result, date), force=force)

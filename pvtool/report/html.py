@@ -220,9 +220,6 @@ def _render(inputs: ReportInputs) -> str:
         if ident.residual_autocorr is not None:
             doc.figure(F.autocorr_figure(ident), "Autocorrelation of the pressure residuals.",
                        "residual-autocorr")
-        timing = T.timing_text(ident)
-        if timing:
-            doc.add(f"<p>Identification time: {escape(timing)}.</p>")
         doc.add("<h3>Flow tables</h3>")
         for v in ident.valves:
             doc.add(table_html(T.ident_knot_table(v)))

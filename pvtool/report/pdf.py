@@ -283,10 +283,8 @@ def _ident_fit_page(inputs: ReportInputs, fit: T.Table | None) -> Figure:
     y = H - MARGIN_TOP - height - 0.15
     if fit is not None:
         y = draw_table(page, fit, MARGIN_X, y, W - 2 * MARGIN_X, max_chars=80)
-    timing = T.timing_text(ident)
-    if timing:
-        page.text(MARGIN_X / W, (y - 0.15) / H, f"Identification time: {timing}.",
-                  fontsize=8, va="top")
+    # The identification's wall times are not shown: they differ from run to run, and
+    # the same inputs must give the same report bytes (they stay in summary.json).
     return page
 
 

@@ -256,15 +256,3 @@ def ident_fit_table(ident: IdentSummary) -> Table | None:
     return Table(key="ident-fit", title="Model fit",
                  columns=("signal", "NRMSE fit (%)", "how"), rows=tuple(rows),
                  note="fit = 100 (1 - ||y - y_hat|| / ||y - mean(y)||).")
-
-
-def timing_text(ident: IdentSummary) -> str:
-    """The identification's run time(s) as text, empty when not given."""
-    t = ident.timing_s
-    if t is None:
-        return ""
-    if isinstance(t, dict):
-        parts = [f"{k} {fmt_sig(float(v))} s" for k, v in t.items()
-                 if isinstance(v, int | float) and not isinstance(v, bool)]
-        return ", ".join(parts)
-    return f"{fmt_sig(float(t))} s"

@@ -13,6 +13,7 @@ which two valves are never opened.
 from __future__ import annotations
 
 import dataclasses
+import datetime
 import gzip
 import json
 import math
@@ -182,8 +183,11 @@ def test_model_file(bundled: IdentifyResult, tmp_path: Path) -> None:
     import hashlib
     assert shas["ident_1.csv.gz"] == hashlib.sha256(IDENT[0].read_bytes()).hexdigest()
     assert prov["validation_fit_P1"] == pytest.approx(bundled.summary["validation"]["fit_P1"])
-    assert "T" in prov["date"]
+    assert prov["date"] == datetime.datetime.now(datetime.UTC).date().isoformat()
     assert model_toml(bundled).count("[provenance]") == 1
+    # the same result gives the same bytes; the date can be pinned
+    assert model_toml(bundled, "2020-01-01") == model_toml(bundled, "2020-01-01")
+    assert 'date = "2020-01-01"' in model_toml(bundled, "2020-01-01")
 
 
 # ------------------------------------------------------------------- robustness

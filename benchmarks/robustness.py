@@ -1,0 +1,58 @@
+"""Robustness of the ARC controllers (issue 3 §9): the simulated plant differs from the
+controller's model by beta x0.7 / x1.3 and every flow gain x0.85 / x1.15, with the
+payload unknown to the controller. Prints max |z1| and final |z1| for every corner,
+trajectory, payload and controller, measured now.
+
+Usage: python benchmarks/robustness.py [--controllers offside,constp0,conventional]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import itertools
+import time
+from pathlib import Path
+
+from pvtool.control.trajectory import PRESETS
+from pvtool.model.params import Rig, load_rig
+from pvtool.sim.scenario import Scenario, run_scenario
+
+
+def perturbed(rig: Rig, beta_factor: float, gain_factor: float) -> Rig:
+    """``rig`` with beta and every flow table (cartridges and four-way valve) scaled."""
+    def scale(v):
+        return dataclasses.replace(v, K=tuple(k * gain_factor for k in v.K))
+
+    return dataclasses.replace(
+        rig, fluid=dataclasses.replace(rig.fluid, beta=rig.fluid.beta * beta_factor),
+        valves=tuple(scale(v) for v in rig.valves), conventional=scale(rig.conventional))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--controllers", default="offside,constp0,conventional")
+    args = ap.parse_args()
+    rig = load_rig(Path(__file__).resolve().parents[1] / "data" / "rig.toml")
+    t0 = time.perf_counter()
+    worst: dict[str, float] = {}
+    print(f"{'trajectory':<6}{'kg':>4} {'beta':>5} {'gain':>5}  {'controller':<13}"
+          f"{'max|z1| mrad':>13}{'final mrad':>12}")
+    for traj, mL, bf, gf in itertools.product(("slow", "fast"), (0.0, 25.0), (0.7, 1.3),
+                                              (0.85, 1.15)):
+        plant = perturbed(rig, bf, gf)
+        for name in args.controllers.split(","):
+            sc = Scenario(model=rig, trajectory=PRESETS[traj], payload=mL, controller=name,
+                          plant=plant)
+            f = run_scenario(sc).frame
+            z = f["z1"].abs()
+            worst[name] = max(worst.get(name, 0.0), float(z.max()))
+            print(f"{traj:<6}{mL:>4.0f} {bf:>5.2f} {gf:>5.2f}  {name:<13}"
+                  f"{z.max() * 1e3:>13.3f}{z.iloc[-1] * 1e3:>12.4f}")
+    for name, w in worst.items():
+        print(f"worst max|z1| {name}: {w * 1e3:.3f} mrad (bound 20 mrad)")
+    print(f"{time.perf_counter() - t0:.1f} s")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,48 @@
+"""The main job end to end (`pvtool demo`) and reproducibility of its outputs."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from typer.testing import CliRunner
+
+from pvtool.cli import app
+
+DATA = Path(__file__).resolve().parents[2] / "data"
+runner = CliRunner()
+
+
+def test_demo_then_the_same_inputs_give_the_same_bytes(tmp_path, monkeypatch):
+    monkeypatch.setenv("SOURCE_DATE_EPOCH", "1700000000")
+    a = tmp_path / "a"
+    res = runner.invoke(app, ["--quiet", "demo", "--out", str(a), "--data", str(DATA)],
+                        catch_exceptions=False)
+    assert res.exit_code == 0, res.output
+    for f in ("model.toml", "summary.json", "runs/metrics.json", "report.html", "report.pdf"):
+        assert (a / f).stat().st_size > 0, f
+    assert f"open {a / 'report.html'}" in res.output
+    runs = json.loads((a / "runs" / "metrics.json").read_text())["runs"]
+    assert len(runs) == 12
+    # identified model: offside ARC keeps the paper's accuracy bound on every scenario
+    for r in runs:
+        if r["controller"] == "offside":
+            assert r["metrics"]["max_abs_z1"] < 0.01, r["label"]
+    assert 'date = "2023-11-14"' in (a / "model.toml").read_text()
+
+    b = tmp_path / "b"
+    logs = sorted(str(p) for p in (DATA / "logs").glob("ident_*.csv.gz"))
+    res = runner.invoke(app, ["--quiet", "identify", *logs, "--rig", str(DATA / "rig.toml"),
+                              "--validate", str(DATA / "logs" / "validation.csv.gz"),
+                              "--out", str(b / "model.toml")], catch_exceptions=False)
+    assert res.exit_code == 0, res.output
+    assert (b / "model.toml").read_bytes() == (a / "model.toml").read_bytes()
+    res = runner.invoke(app, ["report", str(a / "runs"), "--identify", str(a / "summary.json"),
+                              "--out", str(b / "report.html"), "--out", str(b / "report.pdf")],
+                        catch_exceptions=False)
+    assert res.exit_code == 0, res.output
+    assert (b / "report.html").read_bytes() == (a / "report.html").read_bytes()
+    assert (b / "report.pdf").read_bytes() == (a / "report.pdf").read_bytes()
+    # the demo refuses to overwrite its outputs without --force
+    res = runner.invoke(app, ["--quiet", "demo", "--out", str(a), "--data", str(DATA)])
+    assert res.exit_code == 2 and "--force" in res.output
