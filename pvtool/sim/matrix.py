@@ -23,6 +23,7 @@ import numpy as np
 
 from pvtool import __version__
 from pvtool.control.trajectory import TrajectorySpec
+from pvtool.control.variants import ARC_CONTROLLERS
 from pvtool.fileio import atomic_path, write_text_atomic
 from pvtool.model.params import Rig
 from pvtool.sim.engine import SimConfig
@@ -30,7 +31,7 @@ from pvtool.sim.metrics import MODE_NAMES, run_metrics
 from pvtool.sim.results import write_frame_csv
 from pvtool.sim.scenario import Scenario, run_scenario
 
-MATRIX_CONTROLLERS = ("offside", "constp0", "conventional")
+MATRIX_CONTROLLERS = ARC_CONTROLLERS
 MATRIX_PAYLOADS = (0.0, 25.0)
 
 

@@ -26,8 +26,8 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-#: Mode ids 1..8 and their names (the paper's T1..T5 tracking, R1..R3 regulation).
-MODE_NAMES = ("T1", "T2", "T3", "T4", "T5", "R1", "R2", "R3")
+from pvtool.control.modes import MODE_NAMES  # ids 1..8: T1..T5 tracking, R1..R3 regulation
+
 #: Off-side chamber of each mode: "P2", "P1" or None (R3: all valves closed).
 OFFSIDE = {"T1": "P2", "T2": "P1", "T3": "P2", "T4": "P2", "T5": "P1",
            "R1": "P2", "R2": "P2", "R3": None}

@@ -7,13 +7,14 @@ from dataclasses import dataclass
 from pvtool.control.base import Controller
 from pvtool.control.simple import PositionController, PositionGains
 from pvtool.control.trajectory import TrajectorySpec
+from pvtool.control.variants import ARC_CONTROLLERS, build_arc_controller
 from pvtool.errors import InputError
 from pvtool.model.params import Rig
 from pvtool.model.plant import PlantParams, make_plant
 from pvtool.sim.engine import Engine, SimConfig, SimRun
 
 #: Controllers selectable by name: the ARC variants and two simple ones.
-CONTROLLERS = ("offside", "constp0", "conventional", "position", "position-conventional")
+CONTROLLERS = (*ARC_CONTROLLERS, "position", "position-conventional")
 
 
 @dataclass(frozen=True)
@@ -41,9 +42,7 @@ def build_controller(sc: Scenario) -> Controller:
     if sc.controller == "position-conventional":
         db = sc.model.conventional.deadband
         return PositionController(sc.trajectory, PositionGains(deadband=db), "conventional")
-    if sc.controller in ("offside", "constp0", "conventional"):
-        from pvtool.control.variants import build_arc_controller
-
+    if sc.controller in ARC_CONTROLLERS:
         return build_arc_controller(sc.controller, sc.model, sc.trajectory)
     raise InputError(f"unknown controller {sc.controller!r}; choose one of "
                      f"{', '.join(CONTROLLERS)}")
