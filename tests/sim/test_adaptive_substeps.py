@@ -53,3 +53,19 @@ def test_adaptive_agrees_with_reference(cross_port):
     Ps = pp.rig.supply.Ps
     assert np.abs(f.q - g.q).max() < 1e-6
     assert max(np.abs(f.P1 - g.P1).max(), np.abs(f.P2 - g.P2).max()) < 1e-3 * Ps
+
+
+def test_without_a_c_compiler_the_engine_runs_interpreted_with_a_notice(cross_port,
+                                                                         monkeypatch, caplog):
+    import pvtool.sim.compile as comp
+    from pvtool.sim import engine as engine_mod
+
+    plant, ctrl, pp, x0 = cross_port
+    compiled = Engine(plant, ctrl, pp, SimConfig(chunk=50)).run(x0, 0.1, pp).frame
+    monkeypatch.setattr(comp, "find_compiler", lambda: None)
+    monkeypatch.setattr(engine_mod, "_LOADED", {})
+    with caplog.at_level("WARNING", logger="pvtool"):
+        run = Engine(plant, ctrl, pp, SimConfig(chunk=50)).run(x0, 0.1, pp)
+    assert run.compile.mode == "interpreted"
+    assert any("no C compiler" in r.message for r in caplog.records)
+    assert np.abs(run.frame.P1 - compiled.P1).max() < 1e-6 * pp.rig.supply.Ps
