@@ -14,6 +14,7 @@ import typer
 
 from pvtool import __version__
 from pvtool.errors import InputError, PvtoolError
+from pvtool.fileio import check_outputs
 
 app = typer.Typer(
     name="pvtool",
@@ -105,8 +106,7 @@ def simulate(
     """
     from pvtool.control.trajectory import get_trajectory
     from pvtool.model.params import load_rig
-    from pvtool.progress import progress_bar, progress_enabled
-    from pvtool.sim.matrix import MATRIX_CONTROLLERS, run_matrix, write_run_csv
+    from pvtool.sim.matrix import write_run_csv
     from pvtool.sim.metrics import run_metrics, summary_line
     from pvtool.sim.scenario import CONTROLLERS, Scenario, run_scenario
 
@@ -118,17 +118,11 @@ def simulate(
     model_rig = load_rig(model)
     plant_rig = load_rig(plant) if plant else None
     if matrix:
-        _check_output(out / "metrics.json", [model, plant], force)
-        trajs = [get_trajectory("slow"), get_trajectory("fast")]
-        n = len(trajs) * 2 * len(MATRIX_CONTROLLERS)
-        with progress_bar(n, "simulating", enabled=progress_enabled(_STATE["quiet"])) as adv:
-            res = run_matrix(model_rig, trajs, out, model_path=model, plant=plant_rig,
-                             plant_path=plant, progress=adv, config=config)
-        _echo_matrix(res.metrics)
+        res = _matrix(model_rig, model, out, force, plant_rig, plant, config)
         typer.echo(f"{len(res.metrics['runs'])} runs in {res.wall_time:.2f} s of simulation; "
                    f"wrote {out}/metrics.json")
         return
-    _check_output(out, [model, plant], force)
+    check_outputs([out], [model, plant], force)
     sc = Scenario(model=model_rig, trajectory=get_trajectory(trajectory), payload=payload,
                   controller=controller, plant=plant_rig)
     run = run_scenario(sc, config)
@@ -220,12 +214,9 @@ def demo(
 
     Example: pvtool demo --out out/
     """
-    from pvtool.control.trajectory import get_trajectory
     from pvtool.identify.commands import run_identify
     from pvtool.model.params import load_rig
-    from pvtool.progress import progress_bar, progress_enabled
     from pvtool.report.commands import run_report
-    from pvtool.sim.matrix import MATRIX_CONTROLLERS, run_matrix
 
     rig = data / "rig.toml"
     logs = sorted((data / "logs").glob("ident_*.csv*"))
@@ -239,12 +230,7 @@ def demo(
     typer.echo(f"== identify ({len(logs)} logs, validated on {heldout.name})")
     run_identify(logs, rig, heldout, model, summary, force=force, quiet=_STATE["quiet"])
     typer.echo("== simulate the paper's matrix on the identified model")
-    _check_output(out / "runs" / "metrics.json", [model], force)
-    trajs = [get_trajectory("slow"), get_trajectory("fast")]
-    n = len(trajs) * 2 * len(MATRIX_CONTROLLERS)
-    with progress_bar(n, "simulating", enabled=progress_enabled(_STATE["quiet"])) as adv:
-        res = run_matrix(load_rig(model), trajs, out / "runs", model_path=model, progress=adv)
-    _echo_matrix(res.metrics)
+    _matrix(load_rig(model), model, out / "runs", force)
     typer.echo("== report")
     rep = run_report(out / "runs", [out / "report.html", out / "report.pdf"], summary, None,
                      force)
@@ -253,9 +239,20 @@ def demo(
     typer.echo(f"open {out / 'report.html'} or {out / 'report.pdf'}")
 
 
-def _echo_matrix(metrics: dict) -> None:
-    """Print one line per run of a matrix metrics document."""
-    for r in metrics["runs"]:
+def _matrix(model_rig, model: Path, out: Path, force: bool, plant_rig=None,
+            plant: Path | None = None, config=None):
+    """Run the paper's matrix into ``out`` with a progress bar; print a line per run."""
+    from pvtool.control.trajectory import get_trajectory
+    from pvtool.progress import progress_bar, progress_enabled
+    from pvtool.sim.matrix import MATRIX_CONTROLLERS, MATRIX_PAYLOADS, run_matrix
+
+    check_outputs([out / "metrics.json"], [model, plant], force)
+    trajs = [get_trajectory("slow"), get_trajectory("fast")]
+    n = len(trajs) * len(MATRIX_PAYLOADS) * len(MATRIX_CONTROLLERS)
+    with progress_bar(n, "simulating", enabled=progress_enabled(_STATE["quiet"])) as adv:
+        res = run_matrix(model_rig, trajs, out, model_path=model, plant=plant_rig,
+                         plant_path=plant, progress=adv, config=config)
+    for r in res.metrics["runs"]:
         m = r["metrics"]
         typer.echo(f"{r['label']:<28} max|z1| {m['max_abs_z1'] * 1e3:7.3f} mrad  "
                    f"final {m['final_abs_z1'] * 1e3:7.4f} mrad  "
@@ -275,15 +272,6 @@ def _sim_config(substeps: str):
     if n < 1 or n > 1000:
         raise InputError(f"--substeps {substeps}: use 'auto' or a whole number 1..1000")
     return SimConfig(adaptive=False, substeps=n)
-
-
-def _check_output(out: Path, inputs: list[Path | None], force: bool) -> None:
-    """Refuse to overwrite an input, or an existing output without --force."""
-    for p in inputs:
-        if p is not None and p.exists() and out.exists() and out.resolve() == p.resolve():
-            raise InputError(f"{out}: output would overwrite an input")
-    if out.exists() and not force:
-        raise InputError(f"{out}: output exists; pass --force to replace it")
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -16,34 +16,11 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from pvtool.errors import InputError
-from pvtool.fileio import atomic_path
+from pvtool.fileio import atomic_path, check_outputs
 from pvtool.identify.pipeline import IdentifyResult, identify, n_progress_steps, save_model
 from pvtool.identify.synth import DEFAULT_LOGS, synthesize_logs
 from pvtool.model.params import VALVE_NAMES, load_rig
 from pvtool.model.valves import full_open_gain
-
-
-def _same(a: Path, b: Path) -> bool:
-    try:
-        return a.resolve() == b.resolve()
-    except OSError:
-        return False
-
-
-def check_outputs(outputs: Sequence[Path], inputs: Sequence[Path | None], force: bool) -> None:
-    """Refuse an output that is an input, two equal outputs, or an existing output
-    without ``force`` (all checked before anything is written)."""
-    for i, out in enumerate(outputs):
-        for p in inputs:
-            if p is not None and _same(out, Path(p)):
-                raise InputError(f"{out}: output would overwrite the input {p}")
-        for other in outputs[:i]:
-            if _same(out, other):
-                raise InputError(f"{out}: given as two different outputs")
-        if out.exists() and out.is_dir():
-            raise InputError(f"{out}: is a directory, expected a file name")
-        if out.exists() and not force:
-            raise InputError(f"{out}: output exists; pass --force to replace it")
 
 
 @contextmanager

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from pvtool import __version__
 from pvtool.errors import InputError
-from pvtool.fileio import atomic_path
+from pvtool.fileio import atomic_path, check_outputs
 from pvtool.report.build import load_inputs
 
 #: Output formats by file suffix.
@@ -31,27 +31,17 @@ class ReportResult:
 
 
 def _check_outputs(outs: list[Path], input_files: list[Path], force: bool) -> list[str]:
-    """Formats of the outputs; refuse unknown suffixes, duplicates, inputs and existing
-    files without ``force``."""
+    """Formats of the outputs; refuse unknown suffixes, then what
+    :func:`pvtool.fileio.check_outputs` refuses (inputs, duplicates, existing files)."""
     if not outs:
         raise InputError("no output given: pass --out report.html and/or --out report.pdf")
-    inputs = {p.resolve() for p in input_files if p.exists()}
-    formats, seen = [], set()
+    formats = []
     for out in outs:
         fmt = FORMATS.get(out.suffix.lower())
         if fmt is None:
             raise InputError(f"{out}: unknown report format {out.suffix!r}; use .html or .pdf")
-        key = out.resolve()
-        if key in seen:
-            raise InputError(f"{out}: given twice as output")
-        seen.add(key)
-        if key in inputs:
-            raise InputError(f"{out}: output would overwrite an input")
-        if out.is_dir():
-            raise InputError(f"{out}: is a directory")
-        if out.exists() and not force:
-            raise InputError(f"{out}: output exists; pass --force to replace it")
         formats.append(fmt)
+    check_outputs(outs, input_files, force)
     return formats
 
 
