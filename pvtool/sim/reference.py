@@ -16,6 +16,7 @@ from scipy.integrate import solve_ivp
 from pvtool.errors import NumericalError
 from pvtool.model.pack import flatten
 from pvtool.model.plant import PlantParams
+from pvtool.sim.compile import CompileInfo
 from pvtool.sim.engine import Engine, SimRun
 from pvtool.sim.guard import check_states
 from pvtool.sim.results import assemble_frame
@@ -56,7 +57,6 @@ def simulate_reference(engine: Engine, x0: np.ndarray, t_end: float,
     atol = _atol(plant.state_names)
     xp = np.asarray(x0, dtype=float)
     xc = ctrl.initial_state(xp[:4])
-    logs = np.empty((0, 0))
     cols = []
     t0 = time.perf_counter()
     for k in range(n):
@@ -79,9 +79,6 @@ def simulate_reference(engine: Engine, x0: np.ndarray, t_end: float,
         xp = sol.y[:, -1]
         xc = np.asarray(c_next).ravel() if c_next.numel() else xc
         check_states(xp[:, None], np.array([t[k] + cfg.dt]), plant.state_names)
-    logs = np.array(cols).T
-    frame = assemble_frame(t, logs, plant, ctrl, plant_params)
-    wall = time.perf_counter() - t0
-    from pvtool.sim.compile import CompileInfo
-
+    wall = time.perf_counter() - t0  # timed like Engine.run: the loop, not the frame
+    frame = assemble_frame(t, np.array(cols).T, plant, ctrl, plant_params)
     return SimRun(frame=frame, compile=CompileInfo("reference", 0.0, None), wall_time=wall)
