@@ -241,7 +241,8 @@ def demo(
 
 def _matrix(model_rig, model: Path, out: Path, force: bool, plant_rig=None,
             plant: Path | None = None, config=None):
-    """Run the paper's matrix into ``out`` with a progress bar; print a line per run."""
+    """Run the paper's matrix into ``out`` with a progress bar; print a line per run;
+    return the :class:`~pvtool.sim.matrix.MatrixResult`."""
     from pvtool.control.trajectory import get_trajectory
     from pvtool.progress import progress_bar, progress_enabled
     from pvtool.sim.matrix import MATRIX_CONTROLLERS, MATRIX_PAYLOADS, run_matrix
@@ -257,6 +258,7 @@ def _matrix(model_rig, model: Path, out: Path, force: bool, plant_rig=None,
         typer.echo(f"{r['label']:<28} max|z1| {m['max_abs_z1'] * 1e3:7.3f} mrad  "
                    f"final {m['final_abs_z1'] * 1e3:7.4f} mrad  "
                    f"E_cp {m['E_cp'] / 1e3:7.3f} kJ  E_ls {m['E_ls'] / 1e3:7.3f} kJ")
+    return res
 
 
 def _sim_config(substeps: str):

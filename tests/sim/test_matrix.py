@@ -63,3 +63,15 @@ def test_cli_matrix_refuses_to_overwrite(fast_matrix):
                                    str(out)])
     assert res.exit_code == 2 and "--force" in res.output
     assert (out / "metrics.json").read_bytes() == before
+
+
+def test_cli_matrix_writes_every_run(tmp_path):
+    out = tmp_path / "runs"
+    res = CliRunner().invoke(app, ["simulate", "--model", str(RIG), "--matrix", "--out",
+                                   str(out)], catch_exceptions=False)
+    assert res.exit_code == 0, res.output
+    assert "12 runs in" in res.output and "fast_25kg_conventional" in res.output
+    doc = json.loads((out / "metrics.json").read_text())
+    assert sorted(r["file"] for r in doc["runs"]) == sorted(
+        p.name for p in out.glob("*.csv"))
+    assert len(doc["runs"]) == 12
