@@ -34,7 +34,8 @@ def main(argv: list[str] | None = None) -> int:
         os.environ["PVTOOL_CACHE_DIR"] = tmp.name
 
     from pvtool.identify.pipeline import identify
-    from pvtool.model.params import VALVE_NAMES, load_rig
+    from pvtool.model.params import VALVE_NAMES
+    from pvtool.model.rigfile import load_rig
     from pvtool.model.valves import flow_gain, full_open_gain
 
     rig = load_rig(ROOT / "data" / "rig.toml")

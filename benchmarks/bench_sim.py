@@ -34,8 +34,8 @@ def main() -> None:
     os.environ["PVTOOL_CACHE_DIR"] = cache
 
     from pvtool.control.trajectory import get_trajectory
-    from pvtool.model.params import load_rig
     from pvtool.model.plant import PlantParams, make_plant
+    from pvtool.model.rigfile import load_rig
     from pvtool.sim import engine as engine_mod
     from pvtool.sim.reference import simulate_reference
     from pvtool.sim.scenario import Scenario, build_controller

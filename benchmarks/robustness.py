@@ -15,7 +15,8 @@ import time
 from pathlib import Path
 
 from pvtool.control.trajectory import PRESETS
-from pvtool.model.params import Rig, load_rig
+from pvtool.model.params import Rig
+from pvtool.model.rigfile import load_rig
 from pvtool.sim.scenario import Scenario, run_scenario
 
 

@@ -105,7 +105,7 @@ def simulate(
       pvtool simulate --model model.toml --matrix --out runs/
     """
     from pvtool.control.trajectory import get_trajectory
-    from pvtool.model.params import load_rig
+    from pvtool.model.rigfile import load_rig
     from pvtool.sim.matrix import write_run_csv
     from pvtool.sim.metrics import run_metrics, summary_line
     from pvtool.sim.scenario import CONTROLLERS, Scenario, run_scenario
@@ -215,7 +215,7 @@ def demo(
     Example: pvtool demo --out out/
     """
     from pvtool.identify.commands import run_identify
-    from pvtool.model.params import load_rig
+    from pvtool.model.rigfile import load_rig
     from pvtool.report.commands import run_report
 
     rig = data / "rig.toml"

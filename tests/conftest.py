@@ -10,8 +10,9 @@ import pandas as pd
 import pytest
 
 from pvtool.control.openloop import CommandSchedule, OpenLoopController
-from pvtool.model.params import Rig, load_rig
+from pvtool.model.params import Rig
 from pvtool.model.plant import PlantParams, make_plant
+from pvtool.model.rigfile import load_rig
 from pvtool.sim.engine import Engine
 
 RIG_TOML = Path(__file__).resolve().parents[1] / "data" / "rig.toml"

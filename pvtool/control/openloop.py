@@ -15,7 +15,7 @@ import pandas as pd
 
 from pvtool.control.base import Controller
 from pvtool.errors import InputError
-from pvtool.model.params import read_toml
+from pvtool.tomlfile import read_toml
 
 
 @dataclass(frozen=True)

@@ -17,6 +17,7 @@ import numpy as np
 from pvtool.control.base import Controller
 from pvtool.control.trajectory import TrajectorySpec, evaluate
 from pvtool.model import ops
+from pvtool.model.valves import spool_map
 
 
 @dataclass(frozen=True)
@@ -62,7 +63,7 @@ class PositionController(Controller):
         if self.plant_kind == "conventional":
             cmd = [up - down]
         else:
-            cmd = [down, up, 0.0 * up, down, up]
+            cmd = list(spool_map(up, down, 0.0 * up))
         return cmd, [], [q_d, y[0] - q_d]
 
     def exogenous(self, t: np.ndarray) -> np.ndarray:

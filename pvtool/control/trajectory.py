@@ -54,10 +54,10 @@ from types import MappingProxyType
 from typing import Any
 
 import numpy as np
-import tomli_w
 
 from pvtool.errors import InputError
 from pvtool.fileio import write_text_atomic
+from pvtool.tomlfile import table_lines
 
 __all__ = [
     "PRESETS",
@@ -486,7 +486,7 @@ def save_trajectory_toml(
     table: dict[str, Any] = {f.name: getattr(spec, f.name) for f in fields(TrajectorySpec)}
     units = ", ".join(f"{k} [{u}]" for k, u in FIELD_UNITS.items())
     header = f"# pvtool trajectory preset (SI units): {units}\n"
-    write_text_atomic(path, header + tomli_w.dumps({_TABLE: table}), force=force)
+    write_text_atomic(path, header + "\n".join(table_lines(_TABLE, table)), force=force)
 
 
 def get_trajectory(name_or_path: str | os.PathLike) -> TrajectorySpec:

@@ -49,7 +49,8 @@ from pvtool.control.regulator import adapt, offside_p1, offside_p2
 from pvtool.control.trajectory import TrajectorySpec, evaluate
 from pvtool.errors import InputError
 from pvtool.model import ops
-from pvtool.model.kinematics import chamber_volumes, cylinder_position, lever_arm
+from pvtool.model.chambers import chamber_volumes
+from pvtool.model.kinematics import cylinder_position, lever_arm
 from pvtool.model.params import Rig
 from pvtool.model.plant import prepare_rig
 

@@ -19,7 +19,8 @@ from pvtool.errors import InputError
 from pvtool.fileio import atomic_path, check_outputs
 from pvtool.identify.pipeline import IdentifyResult, identify, n_progress_steps, save_model
 from pvtool.identify.synth import DEFAULT_LOGS, synthesize_logs
-from pvtool.model.params import VALVE_NAMES, load_rig
+from pvtool.model.params import VALVE_NAMES
+from pvtool.model.rigfile import load_rig
 from pvtool.model.valves import full_open_gain
 
 

@@ -54,7 +54,7 @@ from scipy.signal import savgol_coeffs
 from pvtool.errors import InputError
 from pvtool.identify.preprocess import SG_ORDER, Prepared
 from pvtool.model.params import Rig, Valve
-from pvtool.model.valves import reg_sqrt, table_basis, valve_pressure_drops
+from pvtool.model.valves import FLOW_INCIDENCE, reg_sqrt, table_basis, valve_pressure_drops
 
 #: Scale of the knot increments in the solver, m^3/s/sqrt(Pa).
 K_SCALE = 1.0e-7
@@ -83,8 +83,9 @@ DB_SWEEPS = 2
 #: Every how many samples are used while scoring deadband candidates.
 DB_STRIDE = 2
 
-#: Head-chamber (0) and rod-chamber (1) equation signs of each valve's flow.
-VALVE_SIGNS = ((-1.0, 0.0), (1.0, 0.0), (-1.0, 1.0), (0.0, 1.0), (0.0, -1.0))
+#: Head-chamber (0) and rod-chamber (1) equation signs of each valve's flow: Eq. (4)'s
+#: incidence, with the rod equation written for -Q2 (see the module docstring).
+VALVE_SIGNS = tuple(zip(FLOW_INCIDENCE[0], (0.0 - s for s in FLOW_INCIDENCE[1]), strict=True))
 
 
 @dataclass(frozen=True)

@@ -63,9 +63,9 @@ from pvtool.identify.equation_error import (
     knot_map,
 )
 from pvtool.identify.preprocess import Prepared
-from pvtool.model.kinematics import chamber_volumes
+from pvtool.model.chambers import chamber_flows, chamber_volumes, pressure_rates
 from pvtool.model.params import Rig
-from pvtool.model.valves import chamber_flows, programmable_valve_flows
+from pvtool.model.valves import programmable_valve_flows, valve_state_matrix
 from pvtool.sim.compile import compile_function
 
 #: Largest integration substep, s.
@@ -154,8 +154,7 @@ def n_substeps(dt: float) -> int:
 def valve_coefficients(rig: Rig, dt: float, n_sub: int) -> np.ndarray:
     """Opening at fraction m/n_sub of a sample interval as c0 x + c1 xd + c2 v, for
     m = 0..n_sub: shape (n_sub + 1, 3)."""
-    wv, zv = rig.valve_dynamics.wv, rig.valve_dynamics.zv
-    A = np.array([[0.0, 1.0, 0.0], [-wv * wv, -2.0 * zv * wv, wv * wv], [0.0, 0.0, 0.0]])
+    A = valve_state_matrix(rig.valve_dynamics)
     return np.array([expm(A * dt * m / n_sub)[0] for m in range(n_sub + 1)])
 
 
@@ -199,9 +198,7 @@ class PressureModel:
         Qv = programmable_valve_flows(P[0], P[1], Ps, Pt, xs, r.valves, r.dPt)
         Q1, Q2 = chamber_flows(Qv)
         V1, V2 = chamber_volumes(xL, r.cylinder)
-        cyl = r.cylinder
-        beta = r.fluid.beta
-        return ca.vertcat(beta / V1 * (Q1 - cyl.A1 * xLd), beta / V2 * (cyl.A2 * xLd - Q2))
+        return ca.vertcat(*pressure_rates(Q1, Q2, V1, V2, r.cylinder, r.fluid.beta, xLd))
 
     def _build(self) -> None:
         lay, n_sub = self.layout, self.n_sub

@@ -50,7 +50,6 @@ from __future__ import annotations
 import dataclasses
 import datetime as _dt
 import hashlib
-import json
 import math
 import os
 import time
@@ -75,7 +74,9 @@ from pvtool.identify.logfile import read_log
 from pvtool.identify.output_error import DB_BOUND, PressureModel, output_error
 from pvtool.identify.preprocess import Prepared, prepare
 from pvtool.identify.validate import validate
-from pvtool.model.params import VALVE_NAMES, Rig, rig_to_toml, validate_rig
+from pvtool.model.params import VALVE_NAMES, Rig
+from pvtool.model.rigfile import rig_to_toml, validate_rig
+from pvtool.tomlfile import table_lines
 
 Progress = Callable[[str], None]
 
@@ -348,47 +349,9 @@ def model_toml(result: IdentifyResult, date: str | None = None) -> str:
         "equation_error_fit_P2": _toml_value(s["equation_error"]["fit_P2"]),
     }
     extra = ["# Identification results and provenance (ignored when the model is loaded)"]
-    extra += _toml_table("identification", ident)
-    extra += _toml_table("provenance", prov)
+    extra += table_lines("identification", ident)
+    extra += table_lines("provenance", prov)
     return rig_to_toml(result.model, extra="\n".join(extra))
-
-
-def _toml_scalar(x: Any) -> str:
-    if isinstance(x, bool):
-        return "true" if x else "false"
-    if isinstance(x, int):
-        return str(x)
-    if isinstance(x, float):
-        return "nan" if math.isnan(x) else ("inf" if x > 0 else "-inf") if math.isinf(x) \
-            else repr(x)
-    if isinstance(x, str):
-        return json.dumps(x)
-    if isinstance(x, list):
-        return "[" + ", ".join(_toml_scalar(v) for v in x) + "]"
-    if isinstance(x, dict):
-        return "{" + ", ".join(f"{k} = {_toml_scalar(v)}" for k, v in x.items()) + "}"
-    raise TypeError(f"cannot write {type(x).__name__} to TOML")
-
-
-def _toml_table(name: str, table: dict[str, Any]) -> list[str]:
-    """Lines of ``[name]`` with its scalars and arrays, then its sub-tables (compact)."""
-    lines = [f"[{name}]"]
-    subs = []
-    for key, value in table.items():
-        if isinstance(value, dict) and value and all(isinstance(v, dict)
-                                                     for v in value.values()):
-            subs.append((key, value))
-        elif isinstance(value, list) and value and all(isinstance(v, dict) for v in value):
-            lines.append(f"{key} = [")
-            lines += [f"    {_toml_scalar(v)}," for v in value]
-            lines.append("]")
-        else:
-            lines.append(f"{key} = {_toml_scalar(value)}")
-    lines.append("")
-    for key, sub in subs:
-        for k2, v2 in sub.items():
-            lines += _toml_table(f"{name}.{key}.{k2}", v2)
-    return lines
 
 
 def save_model(result: IdentifyResult, path: str | Path, *, force: bool = True,

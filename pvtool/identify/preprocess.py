@@ -28,8 +28,10 @@ from scipy.linalg import expm
 from scipy.signal import lfilter, lfilter_zi, savgol_filter, ss2tf
 
 from pvtool.identify.logfile import RigLog
-from pvtool.model.kinematics import chamber_volumes, cylinder_position
+from pvtool.model.chambers import chamber_volumes
+from pvtool.model.kinematics import cylinder_position
 from pvtool.model.params import Rig, ValveDynamics
+from pvtool.model.valves import valve_state_matrix
 
 #: Savitzky-Golay window (s) for smoothing and differentiating the signals.
 SG_WINDOW_S = 0.015
@@ -111,9 +113,7 @@ def smooth(y: np.ndarray, window: int, deriv: int = 0, dt: float = 1.0) -> np.nd
 def valve_discretisation(dyn: ValveDynamics, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """Exact zero-order-hold discretisation (Ad 2x2, Bd 2) of the valve dynamics for
     the state ``[x, xd]`` (V, V/s) and a command held over ``dt`` s."""
-    wv, zv = dyn.wv, dyn.zv
-    A = np.array([[0.0, 1.0, 0.0], [-wv * wv, -2.0 * zv * wv, wv * wv], [0.0, 0.0, 0.0]])
-    E = expm(A * dt)
+    E = expm(valve_state_matrix(dyn) * dt)
     return E[:2, :2], E[:2, 2]
 
 

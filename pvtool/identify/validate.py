@@ -24,8 +24,9 @@ import numpy as np
 from pvtool.errors import InputError
 from pvtool.identify.output_error import PressureModel, model_inputs, nrmse_fit, stretches
 from pvtool.identify.preprocess import Prepared, smooth
+from pvtool.model.chambers import chamber_flows, pressure_rates
 from pvtool.model.params import Rig
-from pvtool.model.valves import chamber_flows, programmable_valve_flows
+from pvtool.model.valves import programmable_valve_flows
 
 #: Shortest stretch that is simulated, s.
 MIN_STRETCH_S = 0.5
@@ -98,10 +99,7 @@ def equation_error_rates(prep: Prepared, rig: Rig) -> tuple[np.ndarray, np.ndarr
                                   rig.valves, rig.dPt)
     Q1, Q2 = chamber_flows(Qv)
     Q1, Q2 = smooth(np.asarray(Q1), prep.window), smooth(np.asarray(Q2), prep.window)
-    c = rig.cylinder
-    beta = rig.fluid.beta
-    return (beta / prep.V1 * (Q1 - c.A1 * prep.xLd),
-            beta / prep.V2 * (c.A2 * prep.xLd - Q2))
+    return pressure_rates(Q1, Q2, prep.V1, prep.V2, rig.cylinder, rig.fluid.beta, prep.xLd)
 
 
 def _acf(res: list[np.ndarray], n_lags: int) -> np.ndarray:

@@ -1,11 +1,11 @@
-"""Cylinder mounting kinematics: x_L(q), x'(q) = dx_L/dq and chamber volumes."""
+"""Cylinder mounting kinematics: L(q), x_L(q) and x'(q) = dx_L/dq."""
 
 from __future__ import annotations
 
 from typing import Any
 
 from pvtool.model import ops
-from pvtool.model.params import Cylinder, Geometry
+from pvtool.model.params import Geometry
 
 
 def cylinder_length(q: Any, g: Geometry) -> Any:
@@ -21,8 +21,3 @@ def cylinder_position(q: Any, g: Geometry) -> Any:
 def lever_arm(q: Any, g: Geometry) -> Any:
     """x'(q) = dx_L/dq in m/rad (the paper's dx_L/dq2)."""
     return g.a * g.b * ops.sin(q + g.phi0) / cylinder_length(q, g)
-
-
-def chamber_volumes(x_L: Any, c: Cylinder) -> tuple[Any, Any]:
-    """Chamber volumes (V1, V2) in m^3: V1 = Vh1 + A1 x_L, V2 = Vh2 - A2 x_L."""
-    return c.Vh1 + c.A1 * x_L, c.Vh2 - c.A2 * x_L

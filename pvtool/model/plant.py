@@ -22,15 +22,17 @@ import numpy as np
 
 from pvtool.model import ops
 from pvtool.model.arm import boom_acceleration, holding_load_force, load_force
-from pvtool.model.kinematics import chamber_volumes, cylinder_position, lever_arm
+from pvtool.model.chambers import chamber_flows, chamber_volumes, pressure_rates
+from pvtool.model.kinematics import cylinder_position, lever_arm
 from pvtool.model.params import Rig
 from pvtool.model.valves import (
-    chamber_flows,
     conventional_valve_flows,
     flow_gain_bound,
     prepare_valve,
     programmable_valve_flows,
     reg_sqrt_slope,
+    spool_map,
+    spool_openings,
     valve_acceleration,
     valve_pressure_drops,
 )
@@ -85,8 +87,10 @@ def compression_energy(P1: Any, P2: Any, V1: Any, V2: Any, beta: Any) -> Any:
     return (V1 * P1**2 + V2 * P2**2) / (2.0 * beta)
 
 
-class _PlantBase:
-    """Shared chamber, arm and energy equations; subclasses supply the valve stage."""
+class Plant:
+    """A plant: the chamber, arm and energy equations shared by every valve arrangement;
+    subclasses supply the valve stage (:class:`ProgrammableValvePlant`,
+    :class:`ConventionalValvePlant`)."""
 
     kind: str
     n_u: int
@@ -171,9 +175,7 @@ class _PlantBase:
         out["Q1"], out["Q2"] = Q1, Q2
         out.update(energy_powers(P1, P2, qd, xp, Qv, rig, p.ls_margin))
         out["qdd"] = boom_acceleration(q, qd, PL, xp, rig.arm, p.mL, p.T0)
-        beta = rig.fluid.beta
-        out["dP1"] = beta / V1 * (Q1 - c.A1 * xp * qd)
-        out["dP2"] = beta / V2 * (c.A2 * xp * qd - Q2)
+        out["dP1"], out["dP2"] = pressure_rates(Q1, Q2, V1, V2, c, rig.fluid.beta, xp, qd)
         return out
 
     def derivative(self, x: Any, u: Any, p: PlantParams) -> list[Any]:
@@ -197,7 +199,7 @@ class _PlantBase:
         return x0
 
 
-class ProgrammableValvePlant(_PlantBase):
+class ProgrammableValvePlant(Plant):
     """Boom driven by the five-cartridge programmable valve (commands v1..v5, V)."""
 
     kind = "programmable"
@@ -228,7 +230,7 @@ class ProgrammableValvePlant(_PlantBase):
         return xds + [valve_acceleration(xs[i], xds[i], v[i], dyn) for i in range(5)]
 
 
-class ConventionalValvePlant(_PlantBase):
+class ConventionalValvePlant(Plant):
     """Boom driven by a four-way proportional valve (one spool command u, V)."""
 
     kind = "conventional"
@@ -241,8 +243,7 @@ class ConventionalValvePlant(_PlantBase):
         xs = x[4]
         Qv = conventional_valve_flows(x[2], x[3], rig.supply.Ps, rig.supply.Pt, xs,
                                       rig.conventional, rig.dPt)
-        xpos, xneg = ops.fmax(xs, 0.0), ops.fmax(-xs, 0.0)
-        return (xneg, xpos, 0.0 * xs, xneg, xpos), Qv
+        return spool_openings(xs), Qv
 
     def clip_commands(self, u, p):
         vmax = p.rig.conventional.v_max
@@ -252,14 +253,14 @@ class ConventionalValvePlant(_PlantBase):
         v = self.clip_commands(u, p)[0]
         kp = flow_gain_bound(ops.fmax(ops.fmax(x[4], v), 0.0), p.rig.conventional)
         kn = flow_gain_bound(ops.fmax(ops.fmax(-x[4], -v), 0.0), p.rig.conventional)
-        return (kn, kp, 0.0 * kp, kn, kp)
+        return spool_map(kp, kn, 0.0 * kp)
 
     def _valve_derivative(self, x, u, p):
         v = self.clip_commands(u, p)[0]
         return [x[5], valve_acceleration(x[4], x[5], v, p.rig.valve_dynamics)]
 
 
-def make_plant(kind: str) -> _PlantBase:
+def make_plant(kind: str) -> Plant:
     """Plant by valve arrangement name: ``programmable`` or ``conventional``."""
     if kind == "programmable":
         return ProgrammableValvePlant()

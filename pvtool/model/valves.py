@@ -16,11 +16,23 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
 from pvtool.model import ops
 from pvtool.model.params import ConventionalValve, Valve, ValveDynamics
 
 #: Slope floor of the inverse map on flat table segments, m^3/s/sqrt(Pa) per V.
 _INVERSE_SLOPE_FLOOR = 1e-12
+
+#: Eq. (4) as an incidence matrix: the sign of each valve's flow Qv1..Qv5 (positive in
+#: the directions of :func:`valve_pressure_drops`) in the head chamber's net inflow Q1
+#: (row 0) and in the rod chamber's net outflow Q2 (row 1).
+FLOW_INCIDENCE = ((-1.0, 1.0, -1.0, 0.0, 0.0), (0.0, 0.0, -1.0, -1.0, 1.0))
+
+#: The four-way valve's spool as cartridges v1..v5: the direction of the spool (``+1``
+#: extend, ``-1`` retract, 0 never) that opens the path of each cartridge: P->A is v2,
+#: B->T v5 (extend), A->T v1 and P->B v4 (retract); there is no cross-port path (v3).
+SPOOL_EDGES = (-1, 1, 0, -1, 1)
 
 
 def reg_sqrt(dP: Any, dPt: Any) -> Any:
@@ -191,32 +203,42 @@ def programmable_valve_flows(P1: Any, P2: Any, Ps: Any, Pt: Any, x: Sequence[Any
                                                                    strict=True))
 
 
+def spool_map(pos: Any, neg: Any, zero: Any) -> tuple[Any, ...]:
+    """Per cartridge v1..v5 the spool-side value of its path (:data:`SPOOL_EDGES`):
+    ``pos`` for the paths the extending spool opens, ``neg`` for the retracting ones,
+    ``zero`` for the cross-port (v3)."""
+    return tuple(pos if e > 0 else neg if e < 0 else zero for e in SPOOL_EDGES)
+
+
+def spool_openings(x_spool: Any) -> tuple[Any, ...]:
+    """Equivalent cartridge openings (or commands) v1..v5 (V) of a spool opening
+    ``x_spool`` (V, > 0 extends): max(x, 0) on the extend paths, max(-x, 0) on the
+    retract paths, 0 on the cross-port."""
+    return spool_map(ops.fmax(x_spool, 0.0), ops.fmax(-x_spool, 0.0), 0.0 * x_spool)
+
+
 def conventional_valve_flows(P1: Any, P2: Any, Ps: Any, Pt: Any, x_spool: Any,
                              valve: ConventionalValve, dPt: Any) -> tuple[Any, ...]:
     """Flows of a four-way valve with linked orifices, expressed as Qv1..Qv5 (m^3/s).
 
     Spool ``x_spool`` > 0 opens P->A (as v2) and B->T (as v5); < 0 opens A->T (as v1)
-    and P->B (as v4). There is no cross-port path (Qv3 = 0).
+    and P->B (as v4). There is no cross-port path (Qv3 = 0); see :data:`SPOOL_EDGES`.
     """
-    xp = ops.fmax(x_spool, 0.0)
-    xn = ops.fmax(-x_spool, 0.0)
     dps = valve_pressure_drops(P1, P2, Ps, Pt)
-    return (
-        orifice_flow(dps[0], xn, valve, dPt),
-        orifice_flow(dps[1], xp, valve, dPt),
-        0.0 * x_spool,
-        orifice_flow(dps[3], xn, valve, dPt),
-        orifice_flow(dps[4], xp, valve, dPt),
-    )
+    return tuple(orifice_flow(dp, x, valve, dPt) if e else x
+                 for dp, x, e in zip(dps, spool_openings(x_spool), SPOOL_EDGES, strict=True))
 
 
-def chamber_flows(Qv: Sequence[Any]) -> tuple[Any, Any]:
-    """Net flows (m^3/s), Eq. (4): Q1 = Qv2 - Qv1 - Qv3 into the head chamber,
-    Q2 = -Qv3 - Qv4 + Qv5 out of the rod chamber."""
-    Qv1, Qv2, Qv3, Qv4, Qv5 = Qv
-    return Qv2 - Qv1 - Qv3, -Qv3 - Qv4 + Qv5
+def valve_state_matrix(dyn: ValveDynamics) -> np.ndarray:
+    """System matrix (3 x 3) of the valve opening ``[x, xd]`` (V, V/s) augmented with its
+    held command ``v`` (V), ``d/dt [x, xd, v] = A [x, xd, v]``, of the second-order
+    dynamics wv^2 / (s^2 + 2 zv wv s + wv^2), Eq. (6); ``expm(A dt)`` is its exact
+    zero-order-hold discretisation."""
+    wv, zv = dyn.wv, dyn.zv
+    return np.array([[0.0, 1.0, 0.0], [-wv * wv, -2.0 * zv * wv, wv * wv], [0.0, 0.0, 0.0]])
 
 
 def valve_acceleration(x: Any, xd: Any, v: Any, dyn: ValveDynamics) -> Any:
-    """Opening acceleration (V/s^2) of wv^2/(s^2 + 2 zv wv s + wv^2) driven by ``v`` (V)."""
+    """Opening acceleration (V/s^2) of wv^2/(s^2 + 2 zv wv s + wv^2) driven by ``v`` (V),
+    Eq. (6)."""
     return dyn.wv**2 * (v - x) - 2.0 * dyn.zv * dyn.wv * xd

@@ -20,7 +20,7 @@ import pandas as pd
 
 from pvtool.control.base import Controller
 from pvtool.model.pack import flatten, leaves, symbolic
-from pvtool.model.plant import PlantParams, _PlantBase
+from pvtool.model.plant import Plant, PlantParams
 from pvtool.sim.compile import CompileInfo, compile_function
 from pvtool.sim.guard import check_states
 from pvtool.sim.results import SIGNALS, assemble_frame
@@ -45,7 +45,7 @@ class SimConfig:
     compiled call; ``compile`` with the C compiler. With ``adaptive``, each period picks
     the smallest count in ``substep_options`` whose step keeps |lambda h| below
     ``stability`` for the plant's stiffness bound lambda
-    (:meth:`~pvtool.model.plant._PlantBase.stiffness_bound`; RK4 is stable up to 2.78),
+    (:meth:`~pvtool.model.plant.Plant.stiffness_bound`; RK4 is stable up to 2.78),
     so quiet periods cost one or two RK4 steps and stiff ones get as many as they need.
     """
 
@@ -84,7 +84,7 @@ class Engine:
     config : :class:`SimConfig`
     """
 
-    def __init__(self, plant: _PlantBase, controller: Controller, plant_params: PlantParams,
+    def __init__(self, plant: Plant, controller: Controller, plant_params: PlantParams,
                  config: SimConfig | None = None) -> None:
         if controller.plant_kind != plant.kind:
             raise ValueError(f"controller {controller.name!r} drives a {controller.plant_kind}"

@@ -34,6 +34,7 @@ import numpy as np
 import pandas as pd
 
 from pvtool.model.plant import QUADRATURES, PlantParams, compression_energy
+from pvtool.model.valves import spool_openings
 
 SIGNALS = (
     "x_L", "xp", "V1", "V2", "x1", "x2", "x3", "x4", "x5",
@@ -57,8 +58,7 @@ def assemble_frame(t: np.ndarray, L: np.ndarray, plant, controller,
         cols[k] = X[names.index(k)]
     if plant.kind == "conventional":
         u = U[0]
-        up, un = np.maximum(u, 0.0), np.maximum(-u, 0.0)
-        for i, v in enumerate((un, up, 0.0 * u, un, up)):
+        for i, v in enumerate(spool_openings(u)):
             cols[f"v{i + 1}"] = v
         cols["u"] = u
         cols["xs"] = X[names.index("xs")]

@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 from typer.testing import CliRunner
 
 from pvtool.cli import app
-from pvtool.model.params import load_rig
+from pvtool.model.rigfile import load_rig
 
 DATA = Path(__file__).resolve().parents[2] / "data"
 RIG_BYTES = (DATA / "rig.toml").read_bytes()

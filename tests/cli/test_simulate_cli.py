@@ -10,7 +10,7 @@ import pytest
 from typer.testing import CliRunner
 
 from pvtool.cli import app
-from pvtool.model.params import load_rig, save_rig
+from pvtool.model.rigfile import load_rig, save_rig
 
 DATA = Path(__file__).resolve().parents[2] / "data"
 RIG = DATA / "rig.toml"

@@ -27,9 +27,10 @@ from pvtool.control.trajectory import PRESETS, evaluate, moving_intervals
 from pvtool.control.variants import LOG_NAMES, build_arc_controller
 from pvtool.errors import InputError
 from pvtool.model.arm import boom_acceleration
-from pvtool.model.kinematics import chamber_volumes, cylinder_position, lever_arm
-from pvtool.model.params import load_rig
+from pvtool.model.chambers import chamber_volumes
+from pvtool.model.kinematics import cylinder_position, lever_arm
 from pvtool.model.plant import PlantParams, make_plant
+from pvtool.model.rigfile import load_rig
 from pvtool.sim.engine import Engine, SimConfig
 from pvtool.sim.metrics import run_metrics
 

@@ -16,13 +16,9 @@ from pvtool.control.inverse_map import (
     programmable_commands,
 )
 from pvtool.control.modes import R1, R2, R3, T1, T2, T3, T4, T5
-from pvtool.model.params import load_rig
-from pvtool.model.valves import (
-    chamber_flows,
-    conventional_valve_flows,
-    orifice_flow,
-    programmable_valve_flows,
-)
+from pvtool.model.chambers import chamber_flows
+from pvtool.model.rigfile import load_rig
+from pvtool.model.valves import conventional_valve_flows, orifice_flow, programmable_valve_flows
 
 RIG = load_rig(Path(__file__).resolve().parents[2] / "data" / "rig.toml")
 Ps, Pt = RIG.supply.Ps, RIG.supply.Pt

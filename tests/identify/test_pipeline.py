@@ -30,7 +30,8 @@ from pvtool.identify.pipeline import IdentifyResult, identify, model_toml, save_
 from pvtool.identify.preprocess import prepare
 from pvtool.identify.synth import LogSpec, synthesize_logs
 from pvtool.identify.units import UNIT_FACTORS
-from pvtool.model.params import VALVE_NAMES, Rig, load_rig
+from pvtool.model.params import VALVE_NAMES, Rig
+from pvtool.model.rigfile import load_rig
 from pvtool.model.valves import flow_gain, full_open_gain
 
 DATA = Path(__file__).resolve().parents[2] / "data"

@@ -18,8 +18,9 @@ from pvtool.identify.truth_plant import (
     floored_rate,
     tank_pressure,
 )
-from pvtool.model.params import Rig, load_rig
+from pvtool.model.params import Rig
 from pvtool.model.plant import PlantParams, ProgrammableValvePlant
+from pvtool.model.rigfile import load_rig
 from pvtool.model.valves import flow_gain
 
 DATA = Path(__file__).resolve().parents[2] / "data"

@@ -5,12 +5,8 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from pvtool.model.kinematics import (
-    chamber_volumes,
-    cylinder_length,
-    cylinder_position,
-    lever_arm,
-)
+from pvtool.model.chambers import chamber_volumes
+from pvtool.model.kinematics import cylinder_length, cylinder_position, lever_arm
 from pvtool.model.params import Rig
 
 

@@ -16,14 +16,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from pvtool.errors import InputError
-from pvtool.model.params import (
-    VALVE_NAMES,
-    Rig,
-    load_rig,
-    rig_from_dict,
-    rig_to_toml,
-    save_rig,
-)
+from pvtool.model.params import VALVE_NAMES, Rig
+from pvtool.model.rigfile import load_rig, rig_from_dict, rig_to_toml, save_rig
 
 RIG_TOML = Path(__file__).resolve().parents[2] / "data" / "rig.toml"
 INCH = 0.0254  # m

@@ -7,9 +7,9 @@ import casadi as ca
 import numpy as np
 import pytest
 
+from pvtool.model.chambers import chamber_flows
 from pvtool.model.params import Rig, Valve
 from pvtool.model.valves import (
-    chamber_flows,
     flow_gain,
     inverse_flow_gain,
     orifice_flow,

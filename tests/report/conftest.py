@@ -18,7 +18,7 @@ import pytest
 
 from pvtool import __version__
 from pvtool.control.trajectory import PRESETS
-from pvtool.model.params import load_rig
+from pvtool.model.rigfile import load_rig
 from pvtool.sim.matrix import run_matrix
 
 REPO = Path(__file__).resolve().parents[2]

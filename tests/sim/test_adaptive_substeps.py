@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from pvtool.control.openloop import CommandSchedule, OpenLoopController
-from pvtool.model.params import load_rig
 from pvtool.model.plant import PlantParams, make_plant
+from pvtool.model.rigfile import load_rig
 from pvtool.sim.engine import Engine, SimConfig
 from pvtool.sim.reference import simulate_reference
 

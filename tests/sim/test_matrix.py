@@ -13,7 +13,7 @@ from typer.testing import CliRunner
 
 from pvtool.cli import app
 from pvtool.control.trajectory import PRESETS
-from pvtool.model.params import load_rig
+from pvtool.model.rigfile import load_rig
 from pvtool.sim.matrix import run_matrix
 
 RIG = Path(__file__).resolve().parents[2] / "data" / "rig.toml"

@@ -1,0 +1,119 @@
+"""The one TOML reader and writer of pvtool (rig, model, trajectory and gains files).
+
+Reading is :mod:`tomllib` with one-line errors naming the file. Writing is done here
+rather than with a generic dumper because pvtool's files carry a comment with the unit of
+every value (from the ``unit`` and ``doc`` metadata of the dataclass fields): a rig file
+is meant to be read and edited by engineers. Floats are written with ``repr`` (shortest
+round-trip form), so a file read back gives the same numbers bit for bit.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+import tomllib
+from collections.abc import Mapping
+from dataclasses import fields
+from pathlib import Path
+from typing import Any
+
+from pvtool.errors import InputError
+
+
+def read_toml(path: str | Path) -> dict[str, Any]:
+    """Parse a TOML file; a missing or malformed file is a one-line ``InputError``."""
+    path = Path(path)
+    try:
+        with path.open("rb") as fh:
+            return tomllib.load(fh)
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such file") from None
+    except IsADirectoryError:
+        raise InputError(f"{path}: is a directory, expected a TOML file") from None
+    except PermissionError:
+        raise InputError(f"{path}: permission denied") from None
+    except UnicodeDecodeError:
+        raise InputError(f"{path}: not UTF-8 text") from None
+    except tomllib.TOMLDecodeError as err:
+        raise InputError(f"{path}: invalid TOML: {err}") from None
+
+
+def toml_string(text: str) -> str:
+    """A TOML basic string: backslash, quote and control characters escaped."""
+    out = []
+    for ch in text:
+        if ch in ('"', "\\"):
+            out.append("\\" + ch)
+        elif ord(ch) < 0x20 or ord(ch) == 0x7F:
+            out.append(f"\\u{ord(ch):04X}")
+        else:
+            out.append(ch)
+    return '"' + "".join(out) + '"'
+
+
+def toml_value(x: Any) -> str:
+    """One value as TOML text: booleans, integers, floats (``nan``/``inf`` included),
+    strings, lists/tuples and inline tables (dicts)."""
+    if isinstance(x, bool):
+        return "true" if x else "false"
+    if isinstance(x, numbers.Integral):
+        return str(int(x))
+    if isinstance(x, str):
+        return toml_string(x)
+    if isinstance(x, list | tuple):
+        return "[" + ", ".join(toml_value(v) for v in x) + "]"
+    if isinstance(x, Mapping):
+        return "{" + ", ".join(f"{k} = {toml_value(v)}" for k, v in x.items()) + "}"
+    try:
+        f = float(x)
+    except (TypeError, ValueError):
+        raise TypeError(f"cannot write {type(x).__name__} to TOML") from None
+    if math.isnan(f):
+        return "nan"
+    if math.isinf(f):
+        return "inf" if f > 0 else "-inf"
+    return repr(f)
+
+
+def _number_text(x: Any) -> str:
+    """A dataclass field value: numbers as floats (a rig file's numbers are all floats)."""
+    if isinstance(x, str | bool):
+        return toml_value(x)
+    if isinstance(x, list | tuple):
+        return "[" + ", ".join(_number_text(v) for v in x) + "]"
+    return repr(float(x))
+
+
+def dataclass_lines(obj: Any) -> list[str]:
+    """``key = value  # unit, doc`` lines of a (frozen) dataclass's fields, with the unit
+    and description taken from each field's ``metadata``."""
+    lines = []
+    for f in fields(obj):
+        unit = f.metadata.get("unit", "")
+        doc = f.metadata.get("doc", "")
+        comment = f"  # {unit}" + (f", {doc}" if doc else "") if unit else ""
+        lines.append(f"{f.name} = {_number_text(getattr(obj, f.name))}{comment}")
+    return lines
+
+
+def table_lines(name: str, table: Mapping[str, Any]) -> list[str]:
+    """Lines of ``[name]`` with its values (a list of dicts as an array of inline tables,
+    one per line), then its sub-tables of tables as ``[name.key.sub]``, and a blank line
+    after each table."""
+    lines = [f"[{name}]"]
+    subs = []
+    for key, value in table.items():
+        if isinstance(value, Mapping) and value and all(isinstance(v, Mapping)
+                                                        for v in value.values()):
+            subs.append((key, value))
+        elif isinstance(value, list) and value and all(isinstance(v, Mapping) for v in value):
+            lines.append(f"{key} = [")
+            lines += [f"    {toml_value(v)}," for v in value]
+            lines.append("]")
+        else:
+            lines.append(f"{key} = {toml_value(value)}")
+    lines.append("")
+    for key, sub in subs:
+        for k2, v2 in sub.items():
+            lines += table_lines(f"{name}.{key}.{k2}", v2)
+    return lines
