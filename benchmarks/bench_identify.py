@@ -12,6 +12,7 @@ wall time of each stage and the accuracy against data/truth.toml.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import sys
 import tempfile
@@ -53,22 +54,22 @@ def main(argv: list[str] | None = None) -> int:
     s = res.summary
     print(f"identification of the bundled logs: {wall:.2f} s wall "
           f"({'cold' if args.cold else 'warm'} compile cache, {os.cpu_count()} cores)")
-    for k, v in s["timing_s"].items():
+    for k, v in dataclasses.asdict(s.timing_s).items():
         print(f"  {k:<11}{v:7.2f} s")
-    print(f"beta error {100 * (s['beta']['value'] / truth.fluid.beta - 1):+.3f} %")
+    print(f"beta error {100 * (s.beta.value / truth.fluid.beta - 1):+.3f} %")
     for i, name in enumerate(VALVE_NAMES):
-        v = s["valves"][name]
+        v = s.valves[name]
         tv = truth.valves[i]
-        db = v["deadband"]["value"]
-        kt = np.array([float(flow_gain(db + g, tv)) for g in v["opening_grid"]])
-        ident = np.array(v["knot_identified"])
+        db = v.deadband.value
+        kt = np.array([float(flow_gain(db + g, tv)) for g in v.opening_grid])
+        ident = np.array(v.knot_identified)
         ident[0] = False
-        err = (np.array(v["K"]) - kt)[ident] / float(full_open_gain(tv))
+        err = (np.array(v.K, dtype=float) - kt)[ident] / float(full_open_gain(tv))
         rms = 100 * float(np.sqrt(np.mean(err**2))) if ident.any() else float("nan")
         print(f"{name}: deadband error {db - tv.deadband:+.3f} V, table RMS error "
               f"{rms:.2f} % of full-open gain over {int(ident.sum())} knots")
-    val = s["validation"]
-    print(f"validation fit P1 {val['fit_P1']:.2f} %, P2 {val['fit_P2']:.2f} %")
+    val = s.validation
+    print(f"validation fit P1 {val.fit_P1:.2f} %, P2 {val.fit_P2:.2f} %")
     if tmp is not None:
         tmp.cleanup()
     return 0

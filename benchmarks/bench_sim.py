@@ -86,15 +86,16 @@ def main() -> None:
 
 
     if not args.no_matrix:
-        from pvtool.sim.matrix import run_matrix
+        from pvtool.sim.matrix import MatrixSpec, run_matrix
 
         trajs = [get_trajectory("slow"), get_trajectory("fast")]
         with tempfile.TemporaryDirectory() as tmp:
-            run_matrix(rig, trajs, Path(tmp) / "warm", config=cfg)  # build and compile
+            # build and compile
+            run_matrix(MatrixSpec(rig, tuple(trajs), config=cfg), Path(tmp) / "warm")
             t0 = time.perf_counter()
-            res = run_matrix(rig, trajs, Path(tmp) / "runs", config=cfg)
+            res = run_matrix(MatrixSpec(rig, tuple(trajs), config=cfg), Path(tmp) / "runs")
             total = time.perf_counter() - t0
-        simulated = sum(r["metrics"]["duration"] for r in res.metrics["runs"])
+        simulated = sum(r.metrics.duration for r in res.runs)
         print(f"12-run matrix after compile {total:6.2f} s wall ({res.wall_time:.2f} s in the "
               f"engine, {simulated:.0f} s simulated)")
 

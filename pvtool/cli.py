@@ -119,7 +119,7 @@ def simulate(
     plant_rig = load_rig(plant) if plant else None
     if matrix:
         res = _matrix(model_rig, model, out, force, plant_rig, plant, config)
-        typer.echo(f"{len(res.metrics['runs'])} runs in {res.wall_time:.2f} s of simulation; "
+        typer.echo(f"{len(res.runs)} runs in {res.wall_time:.2f} s of simulation; "
                    f"wrote {out}/metrics.json")
         return
     check_outputs([out], [model, plant], force)
@@ -245,19 +245,20 @@ def _matrix(model_rig, model: Path, out: Path, force: bool, plant_rig=None,
     return the :class:`~pvtool.sim.matrix.MatrixResult`."""
     from pvtool.control.trajectory import get_trajectory
     from pvtool.progress import progress_bar, progress_enabled
-    from pvtool.sim.matrix import MATRIX_CONTROLLERS, MATRIX_PAYLOADS, run_matrix
+    from pvtool.sim.matrix import MATRIX_CONTROLLERS, MATRIX_PAYLOADS, MatrixSpec, run_matrix
 
     check_outputs([out / "metrics.json"], [model, plant], force)
     trajs = [get_trajectory("slow"), get_trajectory("fast")]
     n = len(trajs) * len(MATRIX_PAYLOADS) * len(MATRIX_CONTROLLERS)
     with progress_bar(n, "simulating", enabled=progress_enabled(_STATE["quiet"])) as adv:
-        res = run_matrix(model_rig, trajs, out, model_path=model, plant=plant_rig,
-                         plant_path=plant, progress=adv, config=config)
-    for r in res.metrics["runs"]:
-        m = r["metrics"]
-        typer.echo(f"{r['label']:<28} max|z1| {m['max_abs_z1'] * 1e3:7.3f} mrad  "
-                   f"final {m['final_abs_z1'] * 1e3:7.4f} mrad  "
-                   f"E_cp {m['E_cp'] / 1e3:7.3f} kJ  E_ls {m['E_ls'] / 1e3:7.3f} kJ")
+        spec = MatrixSpec(model=model_rig, trajectories=tuple(trajs), model_path=model,
+                          plant=plant_rig, plant_path=plant, config=config)
+        res = run_matrix(spec, out, progress=adv)
+    for r in res.runs:
+        m = r.metrics
+        typer.echo(f"{r.label:<28} max|z1| {m.max_abs_z1 * 1e3:7.3f} mrad  "
+                   f"final {m.final_abs_z1 * 1e3:7.4f} mrad  "
+                   f"E_cp {m.E_cp / 1e3:7.3f} kJ  E_ls {m.E_ls / 1e3:7.3f} kJ")
     return res
 
 

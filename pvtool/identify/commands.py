@@ -73,45 +73,44 @@ def run_synth(rig_path: str | Path, truth_path: str | Path, out_dir: str | Path,
 def result_table(result: IdentifyResult) -> str:
     """Short text table of an identification result, with "not identified" marks."""
     s = result.summary
-    b = s["beta"]
+    b = s.beta
     lines = [
-        f"beta  {b['value']:.4g} Pa +- {b['stderr']:.2g}  (nominal {b['nominal']:.4g})"
-        + ("" if b["identified"] else "  NOT IDENTIFIED"),
+        f"beta  {b.value:.4g} Pa +- {b.stderr:.2g}  (nominal {b.nominal:.4g})"
+        + ("" if b.identified else "  NOT IDENTIFIED"),
         f"{'valve':<6}{'status':<16}{'deadband V':<20}{'K full open m^3/s/sqrt(Pa)':<30}"
         "knots identified",
     ]
     for i, name in enumerate(VALVE_NAMES):
-        v = s["valves"][name]
+        v = s.valves[name]
         valve = result.model.valves[i]
         kfull = float(full_open_gain(valve))
-        n_knots = len(v["K"]) - 1
-        n_id = sum(v["knot_identified"][1:]) if v["identified"] else 0
-        if v["identified"]:
-            db = (f"{v['deadband']['value']:.3f} +- {v['deadband']['stderr']:.1g}"
-                  if v["deadband"]["identified"] else f"{v['deadband']['value']:.3f} "
-                  "(nominal)")
-            missing = [g for g, k in zip(v["opening_grid"], v["knot_identified"], strict=True)
+        n_knots = len(v.K) - 1
+        n_id = sum(v.knot_identified[1:]) if v.identified else 0
+        if v.identified:
+            db = (f"{v.deadband.value:.3f} +- {v.deadband.stderr:.1g}"
+                  if v.deadband.identified else f"{v.deadband.value:.3f} (nominal)")
+            missing = [g for g, k in zip(v.opening_grid, v.knot_identified, strict=True)
                        if not k]
             knots = f"{n_id}/{n_knots}" + (
                 f" (not identified: {', '.join(f'{g:g}' for g in missing)} V)"
                 if missing else "")
             status = "identified"
         else:
-            db = f"{v['deadband']['value']:.3f} (nominal)"
+            db = f"{v.deadband.value:.3f} (nominal)"
             knots = f"0/{n_knots} (nominal map)"
             status = "NOT IDENTIFIED"
         lines.append(f"{name:<6}{status:<16}{db:<20}{kfull:<30.3e}{knots}")
-    val = s["validation"]
+    val = s.validation
     if val is not None:
-        lines.append(f"validation {Path(val['file']).name}: NRMSE fit P1 {val['fit_P1']:.1f} %,"
-                     f" P2 {val['fit_P2']:.1f} % (free run over {val['n_stretches']} "
-                     f"cavitation-free stretches, longest {val['horizon_s']:.2f} s, each "
+        lines.append(f"validation {Path(val.file).name}: NRMSE fit P1 {val.fit_P1:.1f} %,"
+                     f" P2 {val.fit_P2:.1f} % (free run over {val.n_stretches} "
+                     f"cavitation-free stretches, longest {val.horizon_s:.2f} s, each "
                      "from its measured first sample)")
-    eq = s["equation_error"]
-    if eq["fit_P1"] is not None:
-        lines.append(f"equation-error fit ({eq['data']} data): P1 rate {eq['fit_P1']:.1f} %, "
-                     f"P2 rate {eq['fit_P2']:.1f} %")
-    lines.append(f"identification time {s['timing_s']['total']:.1f} s")
+    eq = s.equation_error
+    if eq.fit_P1 is not None:
+        lines.append(f"equation-error fit ({eq.data} data): P1 rate {eq.fit_P1:.1f} %, "
+                     f"P2 rate {eq.fit_P2:.1f} %")
+    lines.append(f"identification time {s.timing_s.total:.1f} s")
     return "\n".join(lines)
 
 
@@ -138,7 +137,7 @@ def run_identify(logs: Sequence[str | Path], rig_path: str | Path,
     save_model(result, out, force=True, date=date)
     if summary is not None:
         with atomic_path(summary, force=True) as tmp:
-            tmp.write_text(json.dumps(result.summary, indent=1, allow_nan=False) + "\n",
+            tmp.write_text(json.dumps(result.summary.to_dict(), indent=1, allow_nan=False) + "\n",
                            encoding="utf-8")
     if not quiet:
         for note in result.notices:

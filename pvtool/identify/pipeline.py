@@ -73,6 +73,20 @@ from pvtool.identify.equation_error import (
 from pvtool.identify.logfile import read_log
 from pvtool.identify.output_error import DB_BOUND, PressureModel, output_error
 from pvtool.identify.preprocess import Prepared, prepare
+from pvtool.identify.summary import (
+    Autocorrelation,
+    EquationErrorFit,
+    Estimate,
+    Excitation,
+    IdentificationSummary,
+    InputFile,
+    Stage1Summary,
+    Stage2Summary,
+    SupplySummary,
+    Timing,
+    ValveSummary,
+    finite_or_none,
+)
 from pvtool.identify.validate import validate
 from pvtool.model.params import VALVE_NAMES, Rig
 from pvtool.model.rigfile import rig_to_toml, validate_rig
@@ -86,7 +100,7 @@ class IdentifyResult:
     """The identified model, the summary (schema in the module docstring) and notices."""
 
     model: Rig
-    summary: dict
+    summary: IdentificationSummary
     notices: tuple[str, ...]
 
 
@@ -102,10 +116,6 @@ def sha256_of(path: str | Path) -> str:
 def n_progress_steps(n_logs: int, validation: bool) -> int:
     """How many times :func:`identify` calls ``progress``."""
     return n_logs + (1 if validation else 0) + 2 + (1 if validation else 0)
-
-
-def _finite(x: float) -> float | None:
-    return float(x) if x is not None and math.isfinite(x) else None
 
 
 def identify(log_paths: Sequence[str | Path], rig: Rig, validation_path: str | Path | None,
@@ -205,7 +215,7 @@ def identify(log_paths: Sequence[str | Path], rig: Rig, validation_path: str | P
 
     # ------------------------------------------------------------------ summary
     beta_se = float(se_p[0])
-    vsum: dict[str, Any] = {}
+    vsum: dict[str, ValveSummary] = {}
     for i, (name, v) in enumerate(zip(VALVE_NAMES, rig.valves, strict=True)):
         ident = s1.free.valves[i]
         kid = [True] + [bool(ident and f) for f in s1.free.knots[i][1:]]
@@ -214,17 +224,17 @@ def identify(log_paths: Sequence[str | Path], rig: Rig, validation_path: str | P
                        for j in range(1, len(v.opening_grid))]
         db_ident = bool(ident and s1.deadband_identified[i])
         db_se = float(se_p[1 + i]) if db_ident else None
-        vsum[name] = {
-            "identified": bool(ident),
-            "deadband": {"value": float(valves[i].deadband), "stderr": db_se,
-                         "nominal": float(v.deadband), "identified": db_ident},
-            "opening_grid": [float(g) for g in v.opening_grid],
-            "K": [float(k) for k in valves[i].K],
-            "K_stderr": kse,
-            "K_nominal": [float(k) for k in v.K],
-            "knot_identified": kid,
-            "knot_samples": [int(c) for c in s1.knot_samples[i]],
-        }
+        vsum[name] = ValveSummary(
+            identified=bool(ident),
+            deadband=Estimate(value=float(valves[i].deadband), stderr=db_se,
+                              nominal=float(v.deadband), identified=db_ident),
+            opening_grid=tuple(float(g) for g in v.opening_grid),
+            K=tuple(float(k) for k in valves[i].K),
+            K_stderr=tuple(kse),
+            K_nominal=tuple(float(k) for k in v.K),
+            knot_identified=tuple(kid),
+            knot_samples=tuple(int(c) for c in s1.knot_samples[i]),
+        )
         if not ident:
             notices.append(f"{name}: not identified (not opened beyond its deadband long "
                            "enough at a real pressure drop): nominal map and deadband kept")
@@ -245,47 +255,47 @@ def identify(log_paths: Sequence[str | Path], rig: Rig, validation_path: str | P
         notices.append("output error: Gauss-Newton stopped at its iteration limit")
     notices.append("supply.Ps and supply.Pt of the model are the medians of the measured "
                    f"supply and tank pressures ({Ps / 1e6:.4g} MPa, {Pt / 1e5:.3g} bar)")
-    inputs = [{"path": str(p), "sha256": sha256_of(p), "role": "identification"}
-              for p in log_paths]
+    inputs = [InputFile(str(p), sha256_of(p), "identification") for p in log_paths]
     if validation_path is not None:
-        inputs.append({"path": str(validation_path), "sha256": sha256_of(validation_path),
-                       "role": "validation"})
+        inputs.append(InputFile(str(validation_path), sha256_of(validation_path),
+                                "validation"))
     if rig_path is not None:
-        inputs.append({"path": str(rig_path), "sha256": sha256_of(rig_path),
-                       "role": "nominal rig"})
+        inputs.append(InputFile(str(rig_path), sha256_of(rig_path), "nominal rig"))
     if val is not None:
-        eq = {"fit_P1": _finite(val.eq_fit_P1), "fit_P2": _finite(val.eq_fit_P2),
-              "data": "validation"}
-        acf = {"lags_s": [float(x) for x in val.lags_s],
-               "P1": [float(x) for x in val.acf_P1], "P2": [float(x) for x in val.acf_P2]}
-        vdict = val.summary(str(validation_path))
+        eq = EquationErrorFit(finite_or_none(val.eq_fit_P1), finite_or_none(val.eq_fit_P2),
+                              "validation")
+        acf = Autocorrelation(tuple(float(x) for x in val.lags_s),
+                              tuple(float(x) for x in val.acf_P1),
+                              tuple(float(x) for x in val.acf_P2))
+        vsummary = val.summary(str(validation_path))
     else:
-        eq = {"fit_P1": _finite(s1.fit[0]), "fit_P2": _finite(s1.fit[1]),
-              "data": "identification"}
+        eq = EquationErrorFit(finite_or_none(s1.fit[0]), finite_or_none(s1.fit[1]),
+                              "identification")
         acf = None
-        vdict = None
-    summary = {
-        "pvtool_version": __version__,
-        "inputs": inputs,
-        "beta": {"value": float(beta), "stderr": beta_se, "nominal": float(rig.fluid.beta),
-                 "identified": bool(beta_se <= KNOT_REL_STDERR_MAX * beta)},
-        "valves": vsum,
-        "supply": {"Ps": Ps, "Pt": Pt, "Ps_nominal": float(rig.supply.Ps),
-                   "Pt_nominal": float(rig.supply.Pt)},
-        "validation": vdict,
-        "equation_error": eq,
-        "residual_autocorr": acf,
-        "stage1": {"beta": s1.beta, "deadbands": list(s1.deadbands),
-                   "fit_head": _finite(s1.fit[0]), "fit_rod": _finite(s1.fit[1])},
-        "stage2": {"iterations": s2.iterations, "converged": s2.converged,
-                   "samples": s2.n_samples, "rms_P1": s2.rms[0], "rms_P2": s2.rms[1],
-                   "fit_P1": _finite(s2.fit[0]), "fit_P2": _finite(s2.fit[1])},
-        "excitation": {"cavitation_samples": {p.path.name: p.n_cavitation for p in preps}},
-        "notices": list(notices),
-        "timing_s": {"read": t_read - t_start, "stage1": t_s1 - t_read,
-                     "stage2": t_s2 - t_s1, "validation": t_val - t_s2,
-                     "total": time.perf_counter() - t_start},
-    }
+        vsummary = None
+    summary = IdentificationSummary(
+        pvtool_version=__version__,
+        inputs=tuple(inputs),
+        beta=Estimate(value=float(beta), stderr=beta_se, nominal=float(rig.fluid.beta),
+                      identified=bool(beta_se <= KNOT_REL_STDERR_MAX * beta)),
+        valves=vsum,
+        supply=SupplySummary(Ps=Ps, Pt=Pt, Ps_nominal=float(rig.supply.Ps),
+                             Pt_nominal=float(rig.supply.Pt)),
+        validation=vsummary,
+        equation_error=eq,
+        residual_autocorr=acf,
+        stage1=Stage1Summary(beta=s1.beta, deadbands=tuple(s1.deadbands),
+                             fit_head=finite_or_none(s1.fit[0]),
+                             fit_rod=finite_or_none(s1.fit[1])),
+        stage2=Stage2Summary(iterations=s2.iterations, converged=s2.converged,
+                             samples=s2.n_samples, rms_P1=s2.rms[0], rms_P2=s2.rms[1],
+                             fit_P1=finite_or_none(s2.fit[0]),
+                             fit_P2=finite_or_none(s2.fit[1])),
+        excitation=Excitation({p.path.name: p.n_cavitation for p in preps}),
+        notices=tuple(notices),
+        timing_s=Timing(read=t_read - t_start, stage1=t_s1 - t_read, stage2=t_s2 - t_s1,
+                        validation=t_val - t_s2, total=time.perf_counter() - t_start),
+    )
     return IdentifyResult(model=ident_rig, summary=summary, notices=tuple(notices))
 
 
@@ -323,30 +333,31 @@ def model_toml(result: IdentifyResult, date: str | None = None) -> str:
     ident: dict[str, Any] = {
         "note": "standard errors sigma^2 (J^T J)^-1 of the output-error stage; nan = not "
                 "estimated; values not identified are nominal",
-        "beta_identified": s["beta"]["identified"],
-        "beta_stderr": s["beta"]["stderr"],
+        "beta_identified": s.beta.identified,
+        "beta_stderr": s.beta.stderr,
         "valves": {},
     }
-    for name, v in s["valves"].items():
+    for name, v in s.valves.items():
         ident["valves"][name] = {
-            "identified": v["identified"],
-            "deadband_identified": v["deadband"]["identified"],
-            "deadband_stderr": _toml_value(v["deadband"]["stderr"]),
-            "knot_identified": v["knot_identified"],
-            "K_stderr": _toml_value(v["K_stderr"]),
-            "knot_samples": v["knot_samples"],
+            "identified": v.identified,
+            "deadband_identified": v.deadband.identified,
+            "deadband_stderr": _toml_value(v.deadband.stderr),
+            "knot_identified": list(v.knot_identified),
+            "K_stderr": _toml_value(list(v.K_stderr)),
+            "knot_samples": list(v.knot_samples),
         }
-    val = s["validation"] or {}
+    val = s.validation
+    eq = s.equation_error
     prov: dict[str, Any] = {
-        "pvtool_version": s["pvtool_version"],
+        "pvtool_version": s.pvtool_version,
         "date": provenance_date(date),
-        "inputs": s["inputs"],
-        "validation_file": val.get("file", ""),
-        "validation_fit_P1": _toml_value(val.get("fit_P1")),
-        "validation_fit_P2": _toml_value(val.get("fit_P2")),
-        "validation_horizon_s": _toml_value(val.get("horizon_s")),
-        "equation_error_fit_P1": _toml_value(s["equation_error"]["fit_P1"]),
-        "equation_error_fit_P2": _toml_value(s["equation_error"]["fit_P2"]),
+        "inputs": [dataclasses.asdict(i) for i in s.inputs],
+        "validation_file": val.file if val else "",
+        "validation_fit_P1": _toml_value(val.fit_P1 if val else None),
+        "validation_fit_P2": _toml_value(val.fit_P2 if val else None),
+        "validation_horizon_s": _toml_value(val.horizon_s if val else None),
+        "equation_error_fit_P1": _toml_value(eq.fit_P1 if eq else None),
+        "equation_error_fit_P2": _toml_value(eq.fit_P2 if eq else None),
     }
     extra = ["# Identification results and provenance (ignored when the model is loaded)"]
     extra += table_lines("identification", ident)

@@ -24,6 +24,7 @@ import numpy as np
 from pvtool.errors import InputError
 from pvtool.identify.output_error import PressureModel, model_inputs, nrmse_fit, stretches
 from pvtool.identify.preprocess import Prepared, smooth
+from pvtool.identify.summary import ValidationSummary, finite_or_none
 from pvtool.model.chambers import chamber_flows, pressure_rates
 from pvtool.model.params import Rig
 from pvtool.model.valves import programmable_valve_flows
@@ -59,37 +60,33 @@ class Validation:
     acf_P1: np.ndarray
     acf_P2: np.ndarray
 
-    def summary(self, file: str) -> dict:
-        """The ``validation`` entry of summary.json (series downsampled, NaN -> null)."""
+    def summary(self, file: str) -> ValidationSummary:
+        """The ``validation`` entry of summary.json (series downsampled, NaN -> None)."""
         step = max(1, -(-self.t.size // MAX_POINTS))
 
-        def series(a: np.ndarray) -> list:
-            return [None if not np.isfinite(v) else float(v) for v in a[::step]]
+        def series(a: np.ndarray) -> tuple[float | None, ...]:
+            return tuple(finite_or_none(float(v)) for v in a[::step])
 
-        return {
-            "file": file,
-            "horizon_s": self.horizon_s,
-            "initial_state": (
+        return ValidationSummary(
+            file=file,
+            horizon_s=self.horizon_s,
+            initial_state=(
                 "free run over each cavitation-free stretch of the log (the model has no "
                 f"cavitation; {self.n_stretches} stretches, {self.simulated_s:.3g} s "
                 f"simulated, {self.excluded_s:.3g} s excluded), each from the measured "
                 "P1, P2 at its first sample, valve states from the commands since the "
                 "start of the log"),
-            "n_stretches": self.n_stretches,
-            "simulated_s": self.simulated_s,
-            "excluded_s": self.excluded_s,
-            "fit_P1": _finite(self.fit_P1),
-            "fit_P2": _finite(self.fit_P2),
-            "t": series(self.t),
-            "P1_meas": series(self.P1_meas),
-            "P1_sim": series(self.P1_sim),
-            "P2_meas": series(self.P2_meas),
-            "P2_sim": series(self.P2_sim),
-        }
-
-
-def _finite(x: float) -> float | None:
-    return float(x) if np.isfinite(x) else None
+            n_stretches=self.n_stretches,
+            simulated_s=self.simulated_s,
+            excluded_s=self.excluded_s,
+            fit_P1=finite_or_none(self.fit_P1),
+            fit_P2=finite_or_none(self.fit_P2),
+            t=series(self.t),
+            P1_meas=series(self.P1_meas),
+            P1_sim=series(self.P1_sim),
+            P2_meas=series(self.P2_meas),
+            P2_sim=series(self.P2_sim),
+        )
 
 
 def equation_error_rates(prep: Prepared, rig: Rig) -> tuple[np.ndarray, np.ndarray]:

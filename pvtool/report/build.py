@@ -389,7 +389,7 @@ def load_matrix(runs_dir: Path) -> RunMatrix:
         if not path.is_file():
             raise InputError(f"{path}: listed in {mpath.name} ({where}) but not found")
         frame = load_run_csv(path)
-        metrics = run_metrics(frame)
+        metrics = run_metrics(frame).to_dict()
         stale = _compare_stored(label, e.get("metrics"), metrics)
         if stale:
             notices.append(f"{mpath.name}: stored metrics of {label} differ from the CSV "

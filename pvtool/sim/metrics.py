@@ -1,27 +1,15 @@
 """Figures of merit of one run, computed from its result frame (SI units).
 
-Keys of :func:`run_metrics` (absent when the frame lacks the columns they need):
-
-=========================  ===================================================================
-key                        meaning
-=========================  ===================================================================
-duration                   simulated time, s
-max_abs_z1, rms_z1         max and RMS of the tracking error z1 = q - q_d, rad
-final_abs_z1               |z1| at the end of the run, rad
-max_abs_z1_after_switch    max |z1| within ``window`` s after any mode change, rad
-rms_z1_after_switch        RMS of z1 over those windows, rad
-max_P1, max_P2             highest chamber pressures, Pa
-offside_dev_max            max |P_off - P0| while tracking (modes with an off-side), Pa
-offside_dev_rms            RMS of the same, Pa
-E_cp, E_ls                 supply energy, constant-pressure / load-sensing supply, J
-W_mech, E_thr              mechanical work and valve throttling loss, J
-n_switches                 number of mode changes
-time_in_mode               dict mode name -> time spent, s
-energy_free_time           time in the modes that draw nothing from the supply (T3, R1, R3), s
-=========================  ===================================================================
+:func:`run_metrics` returns a :class:`RunMetrics`; its fields (units in each field's
+metadata) are None when the frame lacks the columns they need (no ``z1``: no tracking
+figures; no ``mode``: no mode figures), and :meth:`RunMetrics.to_dict` leaves those out
+of ``metrics.json``.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass, field, fields
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -45,12 +33,79 @@ def mode_names(frame: pd.DataFrame) -> np.ndarray:
     return np.asarray(MODE_NAMES)[ids - 1]
 
 
+def _m(unit: str, doc: str) -> Any:
+    return field(default=None, metadata={"unit": unit, "doc": doc})
+
+
+@dataclass(frozen=True)
+class RunMetrics:
+    """Tracking, pressure and energy figures of one run (SI units in the metadata)."""
+
+    duration: float = field(metadata={"unit": "s", "doc": "simulated time"})
+    max_P1: float = field(metadata={"unit": "Pa", "doc": "highest head chamber pressure"})
+    max_P2: float = field(metadata={"unit": "Pa", "doc": "highest rod chamber pressure"})
+    E_cp: float = field(metadata={"unit": "J", "doc": "supply energy, constant pressure"})
+    E_ls: float = field(metadata={"unit": "J", "doc": "supply energy, load-sensing pump"})
+    W_mech: float = field(metadata={"unit": "J", "doc": "mechanical work on the load"})
+    E_thr: float = field(metadata={"unit": "J", "doc": "valve throttling loss"})
+    max_abs_z1: float | None = _m("rad", "max |z1|, z1 = q - q_d")
+    rms_z1: float | None = _m("rad", "RMS of z1")
+    final_abs_z1: float | None = _m("rad", "|z1| at the end of the run")
+    n_switches: int | None = _m("-", "number of mode changes")
+    time_in_mode: dict[str, float] | None = _m("s", "time spent in each mode")
+    energy_free_time: float | None = _m("s", "time in the modes that draw nothing from "
+                                             "the supply (T3, R1, R3)")
+    max_abs_z1_after_switch: float | None = _m("rad", "max |z1| within the window after "
+                                                      "any mode change")
+    rms_z1_after_switch: float | None = _m("rad", "RMS of z1 over those windows")
+    offside_dev_max: float | None = _m("Pa", "max |P_off - P0| while tracking")
+    offside_dev_rms: float | None = _m("Pa", "RMS of |P_off - P0| while tracking")
+
+    def to_dict(self) -> dict[str, Any]:
+        """The ``metrics`` object of metrics.json: every field that is not None."""
+        return {f.name: getattr(self, f.name) for f in fields(self)
+                if getattr(self, f.name) is not None}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> RunMetrics:
+        """A :class:`RunMetrics` from :meth:`to_dict` output (unknown keys ignored)."""
+        names = {f.name for f in fields(cls)}
+        return cls(**{k: v for k, v in d.items() if k in names})
+
+
+def _mode_metrics(frame: pd.DataFrame, t: np.ndarray, dt: float, z1: np.ndarray | None,
+                  P0: float, window: float) -> dict[str, Any]:
+    """The mode-dependent fields of :class:`RunMetrics`."""
+    out: dict[str, Any] = {}
+    names = mode_names(frame)
+    switch = np.flatnonzero(names[1:] != names[:-1]) + 1
+    out["n_switches"] = int(len(switch))
+    out["time_in_mode"] = {m: float(np.sum(names == m) * dt) for m in MODE_NAMES}
+    out["energy_free_time"] = float(np.isin(names, ENERGY_FREE).sum() * dt)
+    if z1 is not None:
+        near = np.zeros(len(t), dtype=bool)
+        n_win = int(round(window / dt)) if dt > 0 else 0
+        for i in switch:
+            near[i:i + n_win] = True
+        out["max_abs_z1_after_switch"] = float(np.max(np.abs(z1[near]))) if near.any() \
+            else 0.0
+        out["rms_z1_after_switch"] = float(np.sqrt(np.mean(z1[near] ** 2))) if near.any() \
+            else 0.0
+    tracking = np.isin(names, ("T1", "T2", "T3", "T4", "T5"))
+    P_off = np.where([OFFSIDE[m] == "P1" for m in names], frame["P1"], frame["P2"])
+    if tracking.any():
+        dev = np.abs(P_off[tracking] - P0)
+        out["offside_dev_max"] = float(dev.max())
+        out["offside_dev_rms"] = float(np.sqrt(np.mean(dev**2)))
+    return out
+
+
 def run_metrics(frame: pd.DataFrame, *, P0: float = P0_DEFAULT,
-                window: float = 0.3) -> dict[str, object]:
-    """Tracking, pressure and energy figures of a run frame (see module docstring)."""
+                window: float = 0.3) -> RunMetrics:
+    """Tracking, pressure and energy figures of a run frame (:class:`RunMetrics`)."""
     t = frame["t"].to_numpy()
     dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
-    out: dict[str, object] = {"duration": float(t[-1] - t[0] + dt)}
+    out: dict[str, Any] = {"duration": float(t[-1] - t[0] + dt)}
     z1 = frame["z1"].to_numpy() if "z1" in frame else None
     if z1 is not None:
         out["max_abs_z1"] = float(np.max(np.abs(z1)))
@@ -61,36 +116,17 @@ def run_metrics(frame: pd.DataFrame, *, P0: float = P0_DEFAULT,
     for k in ("E_cp", "E_ls", "W_mech", "E_thr"):
         out[k] = float(frame[k].iloc[-1] - frame[k].iloc[0])
     if "mode" in frame or "mode_name" in frame:
-        names = mode_names(frame)
-        switch = np.flatnonzero(names[1:] != names[:-1]) + 1
-        out["n_switches"] = int(len(switch))
-        out["time_in_mode"] = {m: float(np.sum(names == m) * dt) for m in MODE_NAMES}
-        out["energy_free_time"] = float(np.isin(names, ENERGY_FREE).sum() * dt)
-        if z1 is not None:
-            near = np.zeros(len(t), dtype=bool)
-            n_win = int(round(window / dt)) if dt > 0 else 0
-            for i in switch:
-                near[i:i + n_win] = True
-            out["max_abs_z1_after_switch"] = float(np.max(np.abs(z1[near]))) if near.any() \
-                else 0.0
-            out["rms_z1_after_switch"] = float(np.sqrt(np.mean(z1[near] ** 2))) if near.any() \
-                else 0.0
-        tracking = np.isin(names, ("T1", "T2", "T3", "T4", "T5"))
-        P_off = np.where([OFFSIDE[m] == "P1" for m in names], frame["P1"], frame["P2"])
-        if tracking.any():
-            dev = np.abs(P_off[tracking] - P0)
-            out["offside_dev_max"] = float(dev.max())
-            out["offside_dev_rms"] = float(np.sqrt(np.mean(dev**2)))
-    return out
+        out.update(_mode_metrics(frame, t, dt, z1, P0, window))
+    return RunMetrics(**out)
 
 
-def summary_line(label: str, m: dict[str, object], wall: float) -> str:
+def summary_line(label: str, m: RunMetrics, wall: float) -> str:
     """One-line human summary of :func:`run_metrics` output."""
     parts = [label]
-    if "max_abs_z1" in m:
-        parts.append(f"max|z1| = {m['max_abs_z1'] * 1e3:.3g} mrad, "
-                     f"final |z1| = {m['final_abs_z1'] * 1e3:.3g} mrad")
-    parts.append(f"E_cp = {m['E_cp'] / 1e3:.3g} kJ, E_ls = {m['E_ls'] / 1e3:.3g} kJ")
-    rtf = m["duration"] / wall if wall > 0 else float("inf")
-    parts.append(f"{m['duration']:.3g} s simulated in {wall:.3g} s ({rtf:.0f}x real time)")
+    if m.max_abs_z1 is not None:
+        parts.append(f"max|z1| = {m.max_abs_z1 * 1e3:.3g} mrad, "
+                     f"final |z1| = {m.final_abs_z1 * 1e3:.3g} mrad")
+    parts.append(f"E_cp = {m.E_cp / 1e3:.3g} kJ, E_ls = {m.E_ls / 1e3:.3g} kJ")
+    rtf = m.duration / wall if wall > 0 else float("inf")
+    parts.append(f"{m.duration:.3g} s simulated in {wall:.3g} s ({rtf:.0f}x real time)")
     return "; ".join(parts)

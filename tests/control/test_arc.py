@@ -290,8 +290,8 @@ def test_offside_smaller_error_than_constp0_after_mode_changes(traj, mL):
     the 0.3 s after each change). Holds clearly on the fast move and on the slow move
     without load; on the slow move with 25 kg the two are equal within 5 % (the
     off-side pressure barely leaves P0 there, so the designs nearly coincide)."""
-    a = run_metrics(_run("offside", traj, mL))["max_abs_z1_after_switch"]
-    b = run_metrics(_run("constp0", traj, mL))["max_abs_z1_after_switch"]
+    a = run_metrics(_run("offside", traj, mL)).max_abs_z1_after_switch
+    b = run_metrics(_run("constp0", traj, mL)).max_abs_z1_after_switch
     if (traj, mL) == ("slow", 25.0):
         assert a < 1.05 * b
     else:

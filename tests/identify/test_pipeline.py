@@ -28,6 +28,7 @@ from pvtool.identify.commands import check_outputs, run_identify, run_synth
 from pvtool.identify.logfile import read_log
 from pvtool.identify.pipeline import IdentifyResult, identify, model_toml, save_model
 from pvtool.identify.preprocess import prepare
+from pvtool.identify.summary import SUMMARY_FORMAT, IdentificationSummary
 from pvtool.identify.synth import LogSpec, synthesize_logs
 from pvtool.identify.units import UNIT_FACTORS
 from pvtool.model.params import VALVE_NAMES, Rig
@@ -51,12 +52,17 @@ def bundled(rig: Rig) -> IdentifyResult:
     return identify(IDENT, rig, VALID, rig_path=DATA / "rig.toml")
 
 
+def _doc(result: IdentifyResult) -> dict:
+    """The summary as its JSON document (what summary.json holds)."""
+    return json.loads(json.dumps(result.summary.to_dict()))
+
+
 def table_errors(result: IdentifyResult, truth: Rig) -> dict[str, float]:
     """RMS over the identified knots of (K - K_truth) / truth full-open gain, per
     identified valve; the truth is evaluated at the same command (deadband + grid)."""
     out = {}
     for i, name in enumerate(VALVE_NAMES):
-        v = result.summary["valves"][name]
+        v = _doc(result)["valves"][name]
         if not v["identified"]:
             continue
         tv = truth.valves[i]
@@ -71,7 +77,7 @@ def table_errors(result: IdentifyResult, truth: Rig) -> dict[str, float]:
 
 def check_acceptance(result: IdentifyResult, truth: Rig, *, validation: bool = True
                      ) -> None:
-    s = result.summary
+    s = _doc(result)
     assert abs(s["beta"]["value"] / truth.fluid.beta - 1) < 0.03
     assert s["beta"]["identified"]
     errors = table_errors(result, truth)
@@ -90,7 +96,7 @@ def check_acceptance(result: IdentifyResult, truth: Rig, *, validation: bool = T
 
 
 def test_beta_within_3_percent(bundled: IdentifyResult, truth: Rig) -> None:
-    beta = bundled.summary["beta"]
+    beta = _doc(bundled)["beta"]
     assert abs(beta["value"] / truth.fluid.beta - 1) < 0.03
     assert beta["identified"] and 0 < beta["stderr"] < 0.01 * beta["value"]
     assert bundled.model.fluid.beta == beta["value"]
@@ -101,13 +107,13 @@ def test_valve_tables_within_5_percent(bundled: IdentifyResult, truth: Rig) -> N
     assert set(errors) == set(VALVE_NAMES)  # the bundled logs excite every valve
     for name, e in errors.items():
         assert e < 0.05, f"{name}: {100 * e:.2f}%"
-        n_id = sum(bundled.summary["valves"][name]["knot_identified"][1:])
+        n_id = sum(_doc(bundled)["valves"][name]["knot_identified"][1:])
         assert n_id >= 4, f"{name}: only {n_id} knots identified"
 
 
 def test_deadbands_within_quarter_volt(bundled: IdentifyResult, truth: Rig) -> None:
     for i, name in enumerate(VALVE_NAMES):
-        db = bundled.summary["valves"][name]["deadband"]
+        db = _doc(bundled)["valves"][name]["deadband"]
         assert db["identified"], name  # the bundled logs excite every deadband
         assert abs(db["value"] - truth.valves[i].deadband) < 0.25, name
         assert db["stderr"] is not None and db["stderr"] >= 0
@@ -115,7 +121,7 @@ def test_deadbands_within_quarter_volt(bundled: IdentifyResult, truth: Rig) -> N
 
 
 def test_validation_fit_above_90_percent(bundled: IdentifyResult) -> None:
-    val = bundled.summary["validation"]
+    val = _doc(bundled)["validation"]
     assert val["fit_P1"] > 90.0 and val["fit_P2"] > 90.0
     assert val["horizon_s"] > 2.0 and val["n_stretches"] >= 1
     assert val["simulated_s"] > 0.8 * 30.0  # most of the 30 s log is simulated
@@ -124,14 +130,14 @@ def test_validation_fit_above_90_percent(bundled: IdentifyResult) -> None:
 
 
 def test_identification_time(bundled: IdentifyResult) -> None:
-    assert bundled.summary["timing_s"]["total"] < 60.0
+    assert _doc(bundled)["timing_s"]["total"] < 60.0
 
 
 def test_unidentified_knots_keep_nominal_values(bundled: IdentifyResult, rig: Rig) -> None:
     """Knots without data keep their nominal value (raised only to stay monotone) and
     are marked; identified knots are informed by enough samples."""
     for i, name in enumerate(VALVE_NAMES):
-        v = bundled.summary["valves"][name]
+        v = _doc(bundled)["valves"][name]
         K = v["K"]
         assert all(b >= a for a, b in zip(K, K[1:], strict=False))
         top = max(j for j, f in enumerate(v["knot_identified"]) if f)
@@ -145,8 +151,9 @@ def test_unidentified_knots_keep_nominal_values(bundled: IdentifyResult, rig: Ri
 
 
 def test_summary_schema(bundled: IdentifyResult) -> None:
-    s = bundled.summary
+    s = _doc(bundled)
     json.dumps(s, allow_nan=False)
+    assert s["format"] == SUMMARY_FORMAT
     assert set(s) >= {"pvtool_version", "inputs", "beta", "valves", "validation",
                       "equation_error", "residual_autocorr", "timing_s"}
     assert [i["role"] for i in s["inputs"]] == ["identification", "identification",
@@ -165,6 +172,20 @@ def test_summary_schema(bundled: IdentifyResult) -> None:
     assert s["equation_error"]["fit_P1"] > 50.0
 
 
+def test_summary_round_trip(bundled: IdentifyResult) -> None:
+    """summary.json read back (as the report reads it) gives the same document."""
+    doc = _doc(bundled)
+    back = IdentificationSummary.from_dict(doc, "summary.json")
+    assert json.loads(json.dumps(back.to_dict())) == doc
+    assert back.valves["v3"].K == tuple(doc["valves"]["v3"]["K"])
+
+
+def test_summary_newer_format_refused(bundled: IdentifyResult) -> None:
+    doc = dict(_doc(bundled), format=SUMMARY_FORMAT + 1)
+    with pytest.raises(InputError, match="summary.json: format = .* newer pvtool"):
+        IdentificationSummary.from_dict(doc, "summary.json")
+
+
 def test_model_file(bundled: IdentifyResult, tmp_path: Path) -> None:
     path = tmp_path / "model.toml"
     save_model(bundled, path)
@@ -174,16 +195,16 @@ def test_model_file(bundled: IdentifyResult, tmp_path: Path) -> None:
     assert ident["beta_identified"] is True
     for name in VALVE_NAMES:
         iv = ident["valves"][name]
-        sv = bundled.summary["valves"][name]
+        sv = _doc(bundled)["valves"][name]
         assert iv["identified"] == sv["identified"]
         assert iv["knot_identified"] == sv["knot_identified"]
         assert len(iv["K_stderr"]) == len(sv["K"])
     prov = doc["provenance"]
-    assert prov["pvtool_version"] == bundled.summary["pvtool_version"]
+    assert prov["pvtool_version"] == _doc(bundled)["pvtool_version"]
     shas = {Path(i["path"]).name: i["sha256"] for i in prov["inputs"]}
     import hashlib
     assert shas["ident_1.csv.gz"] == hashlib.sha256(IDENT[0].read_bytes()).hexdigest()
-    assert prov["validation_fit_P1"] == pytest.approx(bundled.summary["validation"]["fit_P1"])
+    assert prov["validation_fit_P1"] == pytest.approx(_doc(bundled)["validation"]["fit_P1"])
     assert prov["date"] == datetime.datetime.now(datetime.UTC).date().isoformat()
     assert model_toml(bundled).count("[provenance]") == 1
     # the same result gives the same bytes; the date can be pinned
@@ -256,10 +277,10 @@ def test_identify_rewritten_logs(bundled: IdentifyResult, rig: Rig, truth: Rig,
              for p in [*IDENT, VALID]]
     res = identify(paths[:2], rig, paths[2])
     check_acceptance(res, truth)
-    assert res.summary["beta"]["value"] == pytest.approx(bundled.summary["beta"]["value"],
+    assert _doc(res)["beta"]["value"] == pytest.approx(_doc(bundled)["beta"]["value"],
                                                          rel=1e-3)
     for i, name in enumerate(VALVE_NAMES):
-        a, b = res.summary["valves"][name], bundled.summary["valves"][name]
+        a, b = _doc(res)["valves"][name], _doc(bundled)["valves"][name]
         assert a["knot_identified"] == b["knot_identified"]
         assert a["deadband"]["value"] == pytest.approx(b["deadband"]["value"], abs=0.01)
         kf = float(full_open_gain(truth.valves[i]))

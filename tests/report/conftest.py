@@ -19,7 +19,7 @@ import pytest
 from pvtool import __version__
 from pvtool.control.trajectory import PRESETS
 from pvtool.model.rigfile import load_rig
-from pvtool.sim.matrix import run_matrix
+from pvtool.sim.matrix import MatrixSpec, run_matrix
 
 REPO = Path(__file__).resolve().parents[2]
 RIG = REPO / "data" / "rig.toml"
@@ -34,7 +34,7 @@ def sha256(path: Path) -> str:
 
 def write_matrix(out: Path) -> Path:
     """Write the run matrix directory with the real `simulate --matrix` code."""
-    run_matrix(load_rig(RIG), [PRESETS["slow"], PRESETS["fast"]], out, model_path=RIG)
+    run_matrix(MatrixSpec(load_rig(RIG), (PRESETS["slow"], PRESETS["fast"]), model_path=RIG), out)
     return out
 
 

@@ -14,7 +14,7 @@ from typer.testing import CliRunner
 from pvtool.cli import app
 from pvtool.control.trajectory import PRESETS
 from pvtool.model.rigfile import load_rig
-from pvtool.sim.matrix import run_matrix
+from pvtool.sim.matrix import MatrixSpec, run_matrix
 
 RIG = Path(__file__).resolve().parents[2] / "data" / "rig.toml"
 
@@ -22,7 +22,8 @@ RIG = Path(__file__).resolve().parents[2] / "data" / "rig.toml"
 @pytest.fixture(scope="module")
 def fast_matrix(tmp_path_factory):
     out = tmp_path_factory.mktemp("m1")
-    res = run_matrix(load_rig(RIG), [PRESETS["fast"]], out, model_path=RIG, payloads=(0.0,))
+    res = run_matrix(MatrixSpec(load_rig(RIG), (PRESETS["fast"],), model_path=RIG,
+                                payloads=(0.0,)), out)
     return out, res
 
 
@@ -51,7 +52,8 @@ def test_files_and_metrics_document(fast_matrix):
 
 def test_identical_inputs_give_identical_bytes(fast_matrix, tmp_path):
     out, _ = fast_matrix
-    run_matrix(load_rig(RIG), [PRESETS["fast"]], tmp_path, model_path=RIG, payloads=(0.0,))
+    run_matrix(MatrixSpec(load_rig(RIG), (PRESETS["fast"],), model_path=RIG, payloads=(0.0,)),
+               tmp_path)
     for p in out.iterdir():
         assert (tmp_path / p.name).read_bytes() == p.read_bytes(), p.name
 

@@ -1,0 +1,323 @@
+"""The identification summary (``summary.json``): one typed description, written by
+``pvtool identify --summary`` and read by ``pvtool report --identify``.
+
+SI units throughout (Pa, V, m^3/s/sqrt(Pa), s, %); ``None`` (JSON ``null``) where a value
+is not estimated or not finite. :meth:`IdentificationSummary.to_dict` gives the JSON
+document, :meth:`IdentificationSummary.from_dict` checks one (one-line ``InputError``
+naming the file and the key) and builds the dataclasses. The document carries its layout
+version in ``format`` (:data:`SUMMARY_FORMAT`; a file without it is format 1, a newer one
+is refused).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from pvtool.errors import InputError
+from pvtool.jsondoc import key, num_list, num_or_none
+from pvtool.model.params import VALVE_NAMES
+
+#: Layout version of summary.json written by this pvtool.
+SUMMARY_FORMAT = 1
+
+
+def finite_or_none(x: float | None) -> float | None:
+    """``float(x)``, or None for None and non-finite numbers (JSON has no NaN)."""
+    return float(x) if x is not None and math.isfinite(x) else None
+
+
+def _u(unit: str) -> Any:
+    return field(metadata={"unit": unit})
+
+
+@dataclass(frozen=True)
+class InputFile:
+    """A file the identification read: path, sha256 and role (``identification``,
+    ``validation`` or ``nominal rig``)."""
+
+    path: str
+    sha256: str
+    role: str
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """An estimated scalar: value and standard error (None: not estimated), the nominal
+    value and whether it was identified (else the nominal value is used)."""
+
+    value: float | None
+    stderr: float | None
+    nominal: float | None
+    identified: bool
+
+
+@dataclass(frozen=True)
+class ValveSummary:
+    """One valve: whether identified, its deadband (V), its table K over ``opening_grid``
+    (V above the deadband) in m^3/s/sqrt(Pa) with standard errors and nominal values,
+    which knots were identified (K[0] = 0 counts as identified) and how many usable
+    samples informed each knot."""
+
+    identified: bool
+    deadband: Estimate
+    opening_grid: tuple[float, ...] = _u("V")
+    K: tuple[float | None, ...] = _u("m^3/s/sqrt(Pa)")
+    K_stderr: tuple[float | None, ...] = _u("m^3/s/sqrt(Pa)")
+    K_nominal: tuple[float, ...] = _u("m^3/s/sqrt(Pa)")
+    knot_identified: tuple[bool, ...] = ()
+    knot_samples: tuple[int, ...] = ()
+
+
+@dataclass(frozen=True)
+class SupplySummary:
+    """Supply and tank pressures of the model (medians of the logs) and nominal, Pa."""
+
+    Ps: float = _u("Pa")
+    Pt: float = _u("Pa")
+    Ps_nominal: float = _u("Pa")
+    Pt_nominal: float = _u("Pa")
+
+
+@dataclass(frozen=True)
+class ValidationSummary:
+    """Free-run validation on the held-out log: NRMSE fit % of P1 and P2, the longest
+    simulated stretch (s), how the initial states were set, and the series (Pa; at most
+    2000 points, None outside the simulated stretches)."""
+
+    file: str
+    horizon_s: float
+    initial_state: str
+    n_stretches: int | None
+    simulated_s: float | None
+    excluded_s: float | None
+    fit_P1: float | None
+    fit_P2: float | None
+    t: tuple[float | None, ...]
+    P1_meas: tuple[float | None, ...]
+    P1_sim: tuple[float | None, ...]
+    P2_meas: tuple[float | None, ...]
+    P2_sim: tuple[float | None, ...]
+
+
+@dataclass(frozen=True)
+class EquationErrorFit:
+    """Pressure-rate NRMSE fit % of the equation error, on ``data`` (``validation`` or
+    ``identification`` logs)."""
+
+    fit_P1: float | None
+    fit_P2: float | None
+    data: str = "identification"
+
+
+@dataclass(frozen=True)
+class Autocorrelation:
+    """Normalised autocorrelation of the free-run pressure residuals at ``lags_s`` (s)."""
+
+    lags_s: tuple[float, ...]
+    P1: tuple[float, ...]
+    P2: tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class Stage1Summary:
+    """Equation-error stage: beta (Pa), deadbands (V), fit % of the two equations."""
+
+    beta: float
+    deadbands: tuple[float, ...]
+    fit_head: float | None
+    fit_rod: float | None
+
+
+@dataclass(frozen=True)
+class Stage2Summary:
+    """Output-error stage: Gauss-Newton iterations, convergence, samples, residual RMS
+    (Pa) and fit % of P1 and P2 on the identification data."""
+
+    iterations: int
+    converged: bool
+    samples: int
+    rms_P1: float
+    rms_P2: float
+    fit_P1: float | None
+    fit_P2: float | None
+
+
+@dataclass(frozen=True)
+class Excitation:
+    """Samples with a chamber pressure near vapour pressure, per identification log."""
+
+    cavitation_samples: dict[str, int]
+
+
+@dataclass(frozen=True)
+class Timing:
+    """Wall times of the stages, s (they differ from run to run)."""
+
+    read: float
+    stage1: float
+    stage2: float
+    validation: float
+    total: float
+
+
+@dataclass(frozen=True, eq=False)
+class IdentificationSummary:
+    """Everything ``pvtool identify`` found (see the module docstring).
+
+    ``valves`` maps v1..v5 to their :class:`ValveSummary`. ``validation`` and
+    ``residual_autocorr`` are None without a validation log; ``supply``, ``stage1``,
+    ``stage2``, ``excitation`` and ``timing_s`` may be None in a file written by hand.
+    """
+
+    pvtool_version: str
+    inputs: tuple[InputFile, ...]
+    beta: Estimate
+    valves: dict[str, ValveSummary]
+    supply: SupplySummary | None = None
+    validation: ValidationSummary | None = None
+    equation_error: EquationErrorFit | None = None
+    residual_autocorr: Autocorrelation | None = None
+    stage1: Stage1Summary | None = None
+    stage2: Stage2Summary | None = None
+    excitation: Excitation | None = None
+    notices: tuple[str, ...] = ()
+    timing_s: Timing | None = None
+    format: int = SUMMARY_FORMAT
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON document (``format`` first, then the fields in order)."""
+        doc = dataclasses.asdict(self)
+        return {"format": doc.pop("format"), **doc}
+
+    @classmethod
+    def from_dict(cls, doc: Any, src: str | Path = "<summary>") -> IdentificationSummary:
+        """Check a parsed summary.json and build it; one-line ``InputError`` naming
+        ``src`` and the key otherwise."""
+        return _parse(doc, str(src))
+
+
+# ------------------------------------------------------------------------- reading
+
+
+def _format(doc: dict, src: str) -> int:
+    fmt = doc.get("format", 1)
+    if isinstance(fmt, bool) or not isinstance(fmt, int) or fmt < 1:
+        raise InputError(f"{src}: key 'format' must be a positive integer, got {fmt!r}")
+    if fmt > SUMMARY_FORMAT:
+        raise InputError(f"{src}: format = {fmt} was written by a newer pvtool; this one "
+                         f"reads format {SUMMARY_FORMAT} (upgrade pvtool)")
+    return fmt
+
+
+def _estimate(src: str, d: Any, where: str) -> Estimate:
+    return Estimate(value=num_or_none(src, d, "value", where),
+                    stderr=num_or_none(src, d, "stderr", where),
+                    nominal=num_or_none(src, d, "nominal", where),
+                    identified=key(src, d, "identified", bool, where))
+
+
+def _valve(src: str, valves: Any, name: str) -> ValveSummary:
+    v = key(src, valves, name, dict, "valves")
+    w = f"valves.{name}"
+    grid = num_list(src, v, "opening_grid", w)
+    n = len(grid)
+    if n < 2 or any(b <= a for a, b in zip(grid, grid[1:], strict=False)):
+        raise InputError(f"{src}: key '{w}.opening_grid' must have at least 2 increasing "
+                         "entries")
+    kid = key(src, v, "knot_identified", list, w)
+    if len(kid) != n or not all(isinstance(b, bool) for b in kid):
+        raise InputError(f"{src}: key '{w}.knot_identified' must be {n} true/false entries")
+    samples = num_list(src, v, "knot_samples", w, length=n)
+    return ValveSummary(
+        identified=key(src, v, "identified", bool, w),
+        deadband=Estimate(value=num_or_none(src, key(src, v, "deadband", dict, w), "value",
+                                            f"{w}.deadband"),
+                          stderr=num_or_none(src, v["deadband"], "stderr", f"{w}.deadband"),
+                          nominal=num_or_none(src, v["deadband"], "nominal",
+                                              f"{w}.deadband"),
+                          identified=bool(v["deadband"].get("identified", False))),
+        opening_grid=grid,
+        K=num_list(src, v, "K", w, nullable=True, length=n),
+        K_stderr=num_list(src, v, "K_stderr", w, nullable=True, length=n),
+        K_nominal=num_list(src, v, "K_nominal", w, length=n),
+        knot_identified=tuple(kid),
+        knot_samples=tuple(int(s) for s in samples))
+
+
+def _validation(src: str, d: Any) -> ValidationSummary | None:
+    if d is None:
+        return None
+    w = "validation"
+    t = num_list(src, d, "t", w)
+    series = {k: num_list(src, d, k, w, length=len(t), nullable=True)
+              for k in ("P1_meas", "P1_sim", "P2_meas", "P2_sim")}
+    n = d.get("n_stretches") if isinstance(d, dict) else None
+    return ValidationSummary(
+        file=key(src, d, "file", str, w), horizon_s=key(src, d, "horizon_s", float, w),
+        initial_state=key(src, d, "initial_state", str, w),
+        n_stretches=int(n) if isinstance(n, int) and not isinstance(n, bool) else None,
+        simulated_s=num_or_none(src, d, "simulated_s", w),
+        excluded_s=num_or_none(src, d, "excluded_s", w),
+        fit_P1=key(src, d, "fit_P1", float, w), fit_P2=key(src, d, "fit_P2", float, w),
+        t=t, **series)
+
+
+def _plain(cls: type, src: str, d: Any, where: str) -> Any:
+    """A flat dataclass from the object ``d``: every field a key of the same name;
+    numbers may be null where the field allows None."""
+    if d is None:
+        return None
+    kwargs = {}
+    for f in dataclasses.fields(cls):
+        if f.name not in d:
+            if f.default is not dataclasses.MISSING:
+                continue
+            raise InputError(f"{src}: missing key '{where}.{f.name}'")
+        kwargs[f.name] = d[f.name]
+    try:
+        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in kwargs.items()})
+    except TypeError as err:
+        raise InputError(f"{src}: key {where!r}: {err}") from None
+
+
+def _parse(doc: Any, src: str) -> IdentificationSummary:
+    if not isinstance(doc, dict):
+        raise InputError(f"{src}: top level must be an object")
+    fmt = _format(doc, src)
+    version = key(src, doc, "pvtool_version", str)
+    inputs = []
+    for i, item in enumerate(key(src, doc, "inputs", list)):
+        inputs.append(InputFile(*(key(src, item, k, str, f"inputs[{i}]")
+                                  for k in ("path", "sha256", "role"))))
+    beta = _estimate(src, key(src, doc, "beta", dict), "beta")
+    valves_doc = key(src, doc, "valves", dict)
+    valves = {name: _valve(src, valves_doc, name) for name in VALVE_NAMES}
+    eq = doc.get("equation_error")
+    if eq is not None:
+        eq = EquationErrorFit(fit_P1=key(src, eq, "fit_P1", float, "equation_error"),
+                              fit_P2=key(src, eq, "fit_P2", float, "equation_error"),
+                              data=str(eq.get("data", "identification")))
+    ac = doc.get("residual_autocorr")
+    if ac is not None:
+        lags = num_list(src, ac, "lags_s", "residual_autocorr")
+        ac = Autocorrelation(lags, *(num_list(src, ac, k, "residual_autocorr",
+                                              length=len(lags)) for k in ("P1", "P2")))
+    timing = doc.get("timing_s")
+    if timing is not None and not (isinstance(timing, dict) and all(
+            isinstance(v, int | float) and not isinstance(v, bool) for v in timing.values())):
+        raise InputError(f"{src}: key 'timing_s' must be an object of numbers")
+    exc = doc.get("excitation")
+    return IdentificationSummary(
+        pvtool_version=version, inputs=tuple(inputs), beta=beta, valves=valves,
+        supply=_plain(SupplySummary, src, doc.get("supply"), "supply"),
+        validation=_validation(src, doc.get("validation")), equation_error=eq,
+        residual_autocorr=ac, stage1=_plain(Stage1Summary, src, doc.get("stage1"), "stage1"),
+        stage2=_plain(Stage2Summary, src, doc.get("stage2"), "stage2"),
+        excitation=Excitation(dict(exc.get("cavitation_samples", {})))
+        if isinstance(exc, dict) else None,
+        notices=tuple(str(n) for n in doc.get("notices", ())),
+        timing_s=_plain(Timing, src, timing, "timing_s"), format=fmt)
