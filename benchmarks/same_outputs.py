@@ -78,11 +78,16 @@ def main() -> int:
                     "temporary folder)")
     ap.add_argument("--ignore-key", action="append", default=[],
                     help="top-level key of summary.json added on purpose")
+    ap.add_argument("--reuse-before", action="store_true",
+                    help="keep the old build's outputs from an earlier call with the same "
+                         "--work instead of running it again")
     a = ap.parse_args()
     base = Path(a.work or tempfile.mkdtemp(prefix="pv-same-"))
     work = base / "w"
     results = {}
     for name, exe in (("before", a.before), ("after", a.after)):
+        if name == "before" and a.reuse_before and (base / name).is_dir():
+            continue
         run_build(exe, work, base / name)
         results[name] = base / name
     files = sorted(p.relative_to(results["before"]) for p in results["before"].rglob("*")
