@@ -86,10 +86,10 @@ def main() -> int:
     work = base / "w"
     results = {}
     for name, exe in (("before", a.before), ("after", a.after)):
+        results[name] = base / name
         if name == "before" and a.reuse_before and (base / name).is_dir():
             continue
         run_build(exe, work, base / name)
-        results[name] = base / name
     files = sorted(p.relative_to(results["before"]) for p in results["before"].rglob("*")
                    if p.is_file())
     after_files = sorted(p.relative_to(results["after"]) for p in results["after"].rglob("*")
