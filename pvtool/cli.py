@@ -1,4 +1,6 @@
-"""pvtool's command line (thin: it parses arguments and calls library functions)."""
+"""pvtool's command line: it parses arguments, calls :mod:`pvtool.commands`, prints
+their text and maps errors to exit codes (0 ok, 1 numerical or internal failure, 2 bad
+input; ``--debug`` shows tracebacks)."""
 
 from __future__ import annotations
 
@@ -6,6 +8,7 @@ import logging
 import sys
 import traceback
 from collections.abc import Callable
+from dataclasses import dataclass
 from functools import wraps
 from pathlib import Path
 from typing import Annotated, Any
@@ -13,8 +16,8 @@ from typing import Annotated, Any
 import typer
 
 from pvtool import __version__
-from pvtool.errors import InputError, PvtoolError
-from pvtool.fileio import check_outputs
+from pvtool.commands import Output
+from pvtool.errors import PvtoolError
 
 app = typer.Typer(
     name="pvtool",
@@ -24,7 +27,40 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 
-_STATE = {"debug": False, "quiet": False}
+
+@dataclass(frozen=True)
+class CliState:
+    """Global options, kept in typer's context object (``ctx.obj``)."""
+
+    debug: bool = False
+    quiet: bool = False
+
+
+def _state(ctx: typer.Context | None) -> CliState:
+    """The global options of the command being run (typer's context object; children
+    see their parent's)."""
+    obj = ctx.obj if ctx is not None else None
+    return obj if isinstance(obj, CliState) else CliState()
+
+
+def _printer(ctx: typer.Context) -> Callable[[Output], None]:
+    """Printing of a command's text: notices on stderr (unless --quiet), lines on
+    stdout."""
+    quiet = _state(ctx).quiet
+
+    def emit(out: Output) -> None:
+        if not quiet:
+            for note in out.notices:
+                typer.echo(f"note: {note}", err=True)
+        for line in out.lines:
+            typer.echo(line)
+
+    return emit
+
+
+def _print(ctx: typer.Context, out: Output) -> None:
+    """Print a command's text (see :func:`_printer`)."""
+    _printer(ctx)(out)
 
 
 def _version(value: bool) -> None:
@@ -35,13 +71,14 @@ def _version(value: bool) -> None:
 
 @app.callback()
 def main(
+    ctx: typer.Context,
     version: Annotated[bool, typer.Option("--version", callback=_version, is_eager=True,
                                           help="Show the version and exit.")] = False,
     debug: Annotated[bool, typer.Option("--debug", help="Show tracebacks of errors.")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress output.")] = False,
 ) -> None:
     """pvtool: programmable-valve identification, ARC simulation and energy reports."""
-    _STATE["debug"], _STATE["quiet"] = debug, quiet
+    ctx.obj = CliState(debug=debug, quiet=quiet)
     logging.basicConfig(level=logging.WARNING, format="pvtool: %(message)s", stream=sys.stderr)
 
 
@@ -50,12 +87,13 @@ def _guarded(fn: Callable[..., Any]) -> Callable[..., Any]:
 
     @wraps(fn)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
+        debug = _state(kwargs.get("ctx")).debug
         try:
             return fn(*args, **kwargs)
         except typer.Exit:
             raise
         except PvtoolError as err:
-            if _STATE["debug"]:
+            if debug:
                 traceback.print_exc()
             typer.echo(f"error: {err}", err=True)
             raise typer.Exit(err.exit_code) from None
@@ -63,7 +101,7 @@ def _guarded(fn: Callable[..., Any]) -> Callable[..., Any]:
             typer.echo("interrupted", err=True)
             raise typer.Exit(130) from None
         except Exception as err:  # internal failure: short message unless --debug
-            if _STATE["debug"]:
+            if debug:
                 traceback.print_exc()
             typer.echo(f"internal error: {type(err).__name__}: {err} (rerun with --debug)",
                        err=True)
@@ -75,6 +113,7 @@ def _guarded(fn: Callable[..., Any]) -> Callable[..., Any]:
 @app.command()
 @_guarded
 def simulate(
+    ctx: typer.Context,
     model: Annotated[Path, typer.Option("--model", "--rig",
                                         help="Identified model or rig TOML: the controller's "
                                              "model, and the plant unless --plant is given.")],
@@ -104,35 +143,19 @@ def simulate(
 
       pvtool simulate --model model.toml --matrix --out runs/
     """
-    from pvtool.control.trajectory import get_trajectory
-    from pvtool.model.rigfile import load_rig
-    from pvtool.sim.matrix import write_run_csv
-    from pvtool.sim.metrics import run_metrics, summary_line
-    from pvtool.sim.scenario import CONTROLLERS, Scenario, run_scenario
+    from pvtool.commands.simulate import SimulateOptions, run_simulate
+    from pvtool.progress import terminal
 
-    if payload < 0:
-        raise InputError(f"--payload {payload}: must be >= 0 kg")
-    if controller not in CONTROLLERS:
-        raise InputError(f"--controller {controller}: choose one of {', '.join(CONTROLLERS)}")
-    config = _sim_config(substeps)
-    model_rig = load_rig(model)
-    plant_rig = load_rig(plant) if plant else None
-    if matrix:
-        res = _matrix(model_rig, model, out, force, plant_rig, plant, config)
-        typer.echo(f"{len(res.runs)} runs in {res.wall_time:.2f} s of simulation; "
-                   f"wrote {out}/metrics.json")
-        return
-    check_outputs([out], [model, plant], force)
-    sc = Scenario(model=model_rig, trajectory=get_trajectory(trajectory), payload=payload,
-                  controller=controller, plant=plant_rig)
-    run = run_scenario(sc, config)
-    write_run_csv(run.frame, out)
-    typer.echo(summary_line(sc.label, run_metrics(run.frame), run.wall_time))
+    opts = SimulateOptions(model=model, out=out, trajectory=trajectory, payload=payload,
+                           controller=controller, plant=plant, matrix=matrix,
+                           substeps=substeps, force=force)
+    _print(ctx, run_simulate(opts, terminal(_state(ctx).quiet, lines=False)))
 
 
 @app.command()
 @_guarded
 def report(
+    ctx: typer.Context,
     runs_dir: Annotated[Path, typer.Argument(help="Folder written by simulate --matrix.")],
     out: Annotated[list[Path], typer.Option("--out", help="report.html and/or report.pdf "
                                                           "(the suffix picks the format).")],
@@ -147,16 +170,15 @@ def report(
 
     Example: pvtool report runs/ --identify summary.json --out report.html --out report.pdf
     """
-    from pvtool.report.commands import run_report
+    from pvtool.commands.report import ReportOptions, run_report
 
-    res = run_report(runs_dir, list(out), identify, generated, force)
-    for line in res.lines():
-        typer.echo(line)
+    _print(ctx, run_report(ReportOptions(runs_dir, tuple(out), identify, generated, force)).output)
 
 
 @app.command()
 @_guarded
 def synth(
+    ctx: typer.Context,
     rig: Annotated[Path, typer.Option(help="Nominal rig TOML.")],
     truth: Annotated[Path, typer.Option(help="Truth rig TOML the logs are made from.")],
     out: Annotated[Path, typer.Option(help="Output folder of the rig logs.")],
@@ -167,14 +189,17 @@ def synth(
 
     Example: pvtool synth --rig data/rig.toml --truth data/truth.toml --out logs/ --seed 1
     """
-    from pvtool.identify.commands import run_synth
+    from pvtool.commands.synth import SynthOptions, run_synth
+    from pvtool.progress import terminal
 
-    run_synth(rig, truth, out, seed=seed, force=force, quiet=_STATE["quiet"])
+    opts = SynthOptions(rig=rig, truth=truth, out_dir=out, seed=seed, force=force)
+    _print(ctx, run_synth(opts, terminal(_state(ctx).quiet)).output)
 
 
 @app.command()
 @_guarded
 def identify(
+    ctx: typer.Context,
     logs: Annotated[list[Path], typer.Argument(help="Rig logs (.csv or .csv.gz).")],
     rig: Annotated[Path, typer.Option(help="Nominal rig TOML (start values, fixed data).")],
     out: Annotated[Path, typer.Option(help="Output model TOML.")],
@@ -195,15 +220,19 @@ def identify(
     --rig data/rig.toml --validate data/logs/validation.csv.gz --out model.toml
     --summary summary.json
     """
-    from pvtool.identify.commands import run_identify
+    from pvtool.commands.identify import IdentifyOptions, run_identify
+    from pvtool.progress import terminal
 
-    run_identify(logs, rig, validate, out, summary, drop_bad_rows=drop_bad_rows, force=force,
-                 quiet=_STATE["quiet"], date=date)
+    opts = IdentifyOptions(logs=tuple(logs), rig=rig, out=out, validate=validate,
+                           summary=summary, drop_bad_rows=drop_bad_rows, force=force,
+                           date=date)
+    _print(ctx, run_identify(opts, terminal(_state(ctx).quiet)).output)
 
 
 @app.command()
 @_guarded
 def demo(
+    ctx: typer.Context,
     out: Annotated[Path, typer.Option(help="Output folder.")] = Path("out"),
     data: Annotated[Path, typer.Option(help="Folder with rig.toml and logs/ (the bundled "
                                             "data).")] = Path("data"),
@@ -214,67 +243,12 @@ def demo(
 
     Example: pvtool demo --out out/
     """
-    from pvtool.identify.commands import run_identify
-    from pvtool.model.rigfile import load_rig
-    from pvtool.report.commands import run_report
+    from pvtool.commands.demo import DemoOptions, run_demo
+    from pvtool.progress import terminal
 
-    rig = data / "rig.toml"
-    logs = sorted((data / "logs").glob("ident_*.csv*"))
-    heldout = data / "logs" / "validation.csv.gz"
-    if not rig.exists() or not logs or not heldout.exists():
-        raise InputError(f"{data}: expected rig.toml, logs/ident_*.csv.gz and "
-                         "logs/validation.csv.gz (run from the repository root or pass "
-                         "--data)")
-    out.mkdir(parents=True, exist_ok=True)
-    model, summary = out / "model.toml", out / "summary.json"
-    typer.echo(f"== identify ({len(logs)} logs, validated on {heldout.name})")
-    run_identify(logs, rig, heldout, model, summary, force=force, quiet=_STATE["quiet"])
-    typer.echo("== simulate the paper's matrix on the identified model")
-    _matrix(load_rig(model), model, out / "runs", force)
-    typer.echo("== report")
-    rep = run_report(out / "runs", [out / "report.html", out / "report.pdf"], summary, None,
-                     force)
-    for line in rep.lines():
-        typer.echo(line)
-    typer.echo(f"open {out / 'report.html'} or {out / 'report.pdf'}")
-
-
-def _matrix(model_rig, model: Path, out: Path, force: bool, plant_rig=None,
-            plant: Path | None = None, config=None):
-    """Run the paper's matrix into ``out`` with a progress bar; print a line per run;
-    return the :class:`~pvtool.sim.matrix.MatrixResult`."""
-    from pvtool.control.trajectory import get_trajectory
-    from pvtool.progress import progress_bar, progress_enabled
-    from pvtool.sim.matrix import MATRIX_CONTROLLERS, MATRIX_PAYLOADS, MatrixSpec, run_matrix
-
-    check_outputs([out / "metrics.json"], [model, plant], force)
-    trajs = [get_trajectory("slow"), get_trajectory("fast")]
-    n = len(trajs) * len(MATRIX_PAYLOADS) * len(MATRIX_CONTROLLERS)
-    with progress_bar(n, "simulating", enabled=progress_enabled(_STATE["quiet"])) as adv:
-        spec = MatrixSpec(model=model_rig, trajectories=tuple(trajs), model_path=model,
-                          plant=plant_rig, plant_path=plant, config=config)
-        res = run_matrix(spec, out, progress=adv)
-    for r in res.runs:
-        m = r.metrics
-        typer.echo(f"{r.label:<28} max|z1| {m.max_abs_z1 * 1e3:7.3f} mrad  "
-                   f"final {m.final_abs_z1 * 1e3:7.4f} mrad  "
-                   f"E_cp {m.E_cp / 1e3:7.3f} kJ  E_ls {m.E_ls / 1e3:7.3f} kJ")
-    return res
-
-
-def _sim_config(substeps: str):
-    """Engine settings from the --substeps option."""
-    from pvtool.sim.engine import SimConfig
-
-    if substeps == "auto":
-        return SimConfig()
-    try:
-        n = int(substeps)
-    except ValueError:
-        n = 0
-    if n < 1 or n > 1000:
-        raise InputError(f"--substeps {substeps}: use 'auto' or a whole number 1..1000")
-    return SimConfig(adaptive=False, substeps=n)
+    quiet = _state(ctx).quiet
+    run_demo(DemoOptions(out=out, data=data, force=force), terminal(quiet),
+             terminal(quiet, lines=False), emit=_printer(ctx))
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -1,33 +1,64 @@
-"""Progress bars on stderr (rich), off when stderr is not a terminal or with --quiet."""
+"""Progress reporting: what the library calls, and the terminal drawing the CLI uses.
+
+Long-running library functions take ``progress: Progress | None``, a callable
+``progress(label)`` called after each step. Commands (:mod:`pvtool.commands`) take a
+:data:`ProgressFactory`, ``factory(total, title)``, a context manager that yields such a
+callable; :func:`silent` draws nothing and :func:`terminal` (used by :mod:`pvtool.cli`)
+draws a rich progress bar on a terminal or writes one line per step to stderr when stderr
+is not a terminal (a log file, CI).
+"""
 
 from __future__ import annotations
 
 import sys
+import time
 from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from contextlib import AbstractContextManager, contextmanager
 
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-
-def progress_enabled(quiet: bool) -> bool:
-    """True when progress should be drawn: not quiet and stderr is a terminal."""
-    return not quiet and sys.stderr.isatty()
+#: Called with a label after each step of a long computation.
+ProgressCallback = Callable[[str], None]
+#: ``factory(total, title)``: a context manager yielding a :data:`ProgressCallback`.
+ProgressFactory = Callable[[int, str], AbstractContextManager[ProgressCallback]]
 
 
 @contextmanager
-def progress_bar(total: int, description: str, *, enabled: bool) -> Iterator[Callable[[str],
-                                                                                  None]]:
-    """Yield ``advance(label)``; draws a bar of ``total`` steps when ``enabled``."""
-    if not enabled:
-        yield lambda label: None
-        return
+def silent(total: int, title: str) -> Iterator[ProgressCallback]:
+    """A :data:`ProgressFactory` that reports nothing."""
+    yield lambda label: None
+
+
+@contextmanager
+def _bar(total: int, title: str) -> Iterator[ProgressCallback]:
     with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
                   TextColumn("{task.fields[label]}"), TimeElapsedColumn(),
                   console=Console(stderr=True), transient=True) as bar:
-        task = bar.add_task(description, total=total, label="")
+        task = bar.add_task(title, total=total, label="")
 
         def advance(label: str) -> None:
             bar.update(task, advance=1, label=label)
 
         yield advance
+
+
+@contextmanager
+def _lines(total: int, title: str) -> Iterator[ProgressCallback]:
+    t0 = time.perf_counter()
+
+    def line(label: str) -> None:
+        print(f"{title}: {label} ({time.perf_counter() - t0:.1f} s)", file=sys.stderr,
+              flush=True)
+
+    yield line
+
+
+def terminal(quiet: bool, *, lines: bool = True) -> ProgressFactory:
+    """The CLI's :data:`ProgressFactory`: nothing with ``quiet``; a bar when stderr is a
+    terminal; otherwise one line per step on stderr (``lines``) or nothing."""
+    if quiet:
+        return silent
+    if sys.stderr.isatty():
+        return _bar
+    return _lines if lines else silent

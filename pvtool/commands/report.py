@@ -8,12 +8,27 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from pvtool import __version__
+from pvtool.commands import Output
 from pvtool.errors import InputError
 from pvtool.fileio import atomic_path, check_outputs
 from pvtool.report.build import load_inputs
 
 #: Output formats by file suffix.
 FORMATS = {".html": "html", ".htm": "html", ".pdf": "pdf"}
+
+
+@dataclass(frozen=True)
+class ReportOptions:
+    """Inputs of ``pvtool report``: the run matrix folder (what ``pvtool simulate
+    --matrix --out DIR`` wrote), the output files (``.html`` and/or ``.pdf``), the
+    identification summary JSON (optional), the text of the report's one date field (None:
+    today, ISO; pin it for byte-identical output) and whether to replace outputs."""
+
+    runs_dir: Path
+    outs: tuple[Path, ...]
+    identify: Path | None = None
+    generated: str | None = None
+    force: bool = False
 
 
 @dataclass
@@ -24,10 +39,11 @@ class ReportResult:
     outputs: list[tuple[Path, str, str]] = field(default_factory=list)
     notices: list[str] = field(default_factory=list)
 
-    def lines(self) -> list[str]:
-        """Human summary, one line per output and notice."""
-        out = [f"wrote {p} ({fmt}, {detail})" for p, fmt, detail in self.outputs]
-        return out + [f"notice: {n}" for n in self.notices]
+    @property
+    def output(self) -> Output:
+        """The text to print: a line per output written, then the notices."""
+        lines = [f"wrote {p} ({fmt}, {detail})" for p, fmt, detail in self.outputs]
+        return Output(lines + [f"notice: {n}" for n in self.notices])
 
 
 def _check_outputs(outs: list[Path], input_files: list[Path], force: bool) -> list[str]:
@@ -45,23 +61,8 @@ def _check_outputs(outs: list[Path], input_files: list[Path], force: bool) -> li
     return formats
 
 
-def run_report(runs_dir: Path, outs: list[Path], identify: Path | None,
-               generated: str | None, force: bool) -> ReportResult:
-    """Build the report of a run matrix directory.
-
-    Parameters
-    ----------
-    runs_dir : Path
-        What ``pvtool simulate --matrix --out DIR`` wrote (``metrics.json`` + run CSVs).
-    outs : list of Path
-        Output files; ``.html`` gives the self-contained HTML, ``.pdf`` the PDF.
-    identify : Path or None
-        Identification summary JSON (``pvtool identify --summary``), optional.
-    generated : str or None
-        The report's one date field; None gives today's date (ISO). Pin it for
-        byte-identical output.
-    force : bool
-        Replace existing outputs.
+def run_report(opts: ReportOptions) -> ReportResult:
+    """Build the report of a run matrix directory (see :class:`ReportOptions`).
 
     Raises
     ------
@@ -69,8 +70,9 @@ def run_report(runs_dir: Path, outs: list[Path], identify: Path | None,
         Bad or inconsistent inputs, or an output that exists (without ``force``), is an
         input, or has an unknown suffix. Nothing is written then.
     """
-    runs_dir, outs = Path(runs_dir), [Path(o) for o in outs]
-    identify = Path(identify) if identify is not None else None
+    runs_dir, outs, identify, force = (opts.runs_dir, list(opts.outs), opts.identify,
+                                       opts.force)
+    generated = opts.generated
     candidates = [runs_dir / "metrics.json", *sorted(runs_dir.glob("*.csv"))] \
         if runs_dir.is_dir() else []
     if identify is not None:

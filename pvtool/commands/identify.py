@@ -1,0 +1,119 @@
+"""``pvtool identify``: identify a model from rig logs, write model.toml (and
+summary.json), and report a short result table."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+from pvtool.commands import Output
+from pvtool.errors import InputError
+from pvtool.fileio import atomic_path, check_outputs
+from pvtool.identify.pipeline import IdentifyResult, identify, n_progress_steps, save_model
+from pvtool.model.params import VALVE_NAMES
+from pvtool.model.rigfile import load_rig
+from pvtool.model.valves import full_open_gain
+from pvtool.progress import ProgressFactory, silent
+
+
+@dataclass(frozen=True)
+class IdentifyOptions:
+    """Inputs of ``pvtool identify``: the identification logs, the nominal rig TOML, the
+    model TOML to write, an optional held-out log and summary JSON to write, whether to
+    drop rows with missing values, whether to replace existing outputs, and the date of
+    the model's provenance (None: ``$SOURCE_DATE_EPOCH`` or today)."""
+
+    logs: tuple[Path, ...]
+    rig: Path
+    out: Path
+    validate: Path | None = None
+    summary: Path | None = None
+    drop_bad_rows: bool = False
+    force: bool = False
+    date: str | None = None
+
+
+@dataclass(frozen=True)
+class IdentifyOutcome:
+    """The identification result and the text to print."""
+
+    result: IdentifyResult
+    output: Output
+
+
+def result_table(result: IdentifyResult) -> list[str]:
+    """Short text table of an identification result, with "not identified" marks."""
+    s = result.summary
+    b = s.beta
+    lines = [
+        f"beta  {b.value:.4g} Pa +- {b.stderr:.2g}  (nominal {b.nominal:.4g})"
+        + ("" if b.identified else "  NOT IDENTIFIED"),
+        f"{'valve':<6}{'status':<16}{'deadband V':<20}{'K full open m^3/s/sqrt(Pa)':<30}"
+        "knots identified",
+    ]
+    for i, name in enumerate(VALVE_NAMES):
+        lines.append(_valve_row(name, s.valves[name], float(full_open_gain(
+            result.model.valves[i]))))
+    val = s.validation
+    if val is not None:
+        lines.append(f"validation {Path(val.file).name}: NRMSE fit P1 {val.fit_P1:.1f} %,"
+                     f" P2 {val.fit_P2:.1f} % (free run over {val.n_stretches} "
+                     f"cavitation-free stretches, longest {val.horizon_s:.2f} s, each "
+                     "from its measured first sample)")
+    eq = s.equation_error
+    if eq.fit_P1 is not None:
+        lines.append(f"equation-error fit ({eq.data} data): P1 rate {eq.fit_P1:.1f} %, "
+                     f"P2 rate {eq.fit_P2:.1f} %")
+    lines.append(f"identification time {s.timing_s.total:.1f} s")
+    return lines
+
+
+def _valve_row(name: str, v, kfull: float) -> str:
+    """One valve's line of :func:`result_table`."""
+    n_knots = len(v.K) - 1
+    if v.identified:
+        db = (f"{v.deadband.value:.3f} +- {v.deadband.stderr:.1g}"
+              if v.deadband.identified else f"{v.deadband.value:.3f} (nominal)")
+        missing = [g for g, k in zip(v.opening_grid, v.knot_identified, strict=True)
+                   if not k]
+        knots = f"{sum(v.knot_identified[1:])}/{n_knots}" + (
+            f" (not identified: {', '.join(f'{g:g}' for g in missing)} V)" if missing
+            else "")
+        status = "identified"
+    else:
+        db = f"{v.deadband.value:.3f} (nominal)"
+        knots = f"0/{n_knots} (nominal map)"
+        status = "NOT IDENTIFIED"
+    return f"{name:<6}{status:<16}{db:<20}{kfull:<30.3e}{knots}"
+
+
+def run_identify(opts: IdentifyOptions, progress: ProgressFactory = silent
+                 ) -> IdentifyOutcome:
+    """Identify a model from ``opts.logs`` and write it (and the summary).
+
+    Raises
+    ------
+    InputError
+        No log given, a bad input file, or an output that is an input or exists (without
+        ``force``); nothing is written then.
+    """
+    if not opts.logs:
+        raise InputError("identify: give at least one log file")
+    outputs = [opts.out] + ([opts.summary] if opts.summary is not None else [])
+    check_outputs(outputs, [*opts.logs, opts.rig, opts.validate], opts.force)
+    rig = load_rig(opts.rig)
+    steps = n_progress_steps(len(opts.logs), opts.validate is not None)
+    with progress(steps, "identify") as advance:
+        result = identify(list(opts.logs), rig, opts.validate,
+                          drop_bad_rows=opts.drop_bad_rows, progress=advance,
+                          rig_path=opts.rig)
+    save_model(result, opts.out, force=True, date=opts.date)
+    if opts.summary is not None:
+        with atomic_path(opts.summary, force=True) as tmp:
+            tmp.write_text(json.dumps(result.summary.to_dict(), indent=1, allow_nan=False)
+                           + "\n", encoding="utf-8")
+    lines = result_table(result)
+    lines.append(f"wrote {opts.out}" + (f" and {opts.summary}" if opts.summary is not None
+                                         else ""))
+    return IdentifyOutcome(result, Output(lines, list(result.notices)))
