@@ -1,15 +1,15 @@
-"""Adaptive robust (ARC) motion controller, Steps 1 and 2 (DESIGN.md §3, Eqs. 14-25).
+"""Adaptive robust (ARC) motion controller, Steps 1 and 2 (DESIGN.md §3, Eqs. (14)-(25)).
 
 Parameters ``theta = [th1..th6] = [Jc/M, Df/M, Tn/M, beta, beta Q~1n, beta Q~2n]``.
 
 Step 1 (virtual load force): ``z1 = q - q_d``, ``z2 = qd - qd_r``, ``qd_r = qd_d - k1 z1``,
 
     P_Lda = (1/x') [Gc + Jc/th1 (-th1 g lg/le^2 + th2 qd - th3 + g lg/le^2 + qdd_r)]
-    P_Ld  = P_Lda - (Jc/th1_min)(1/x') k2 z2                                       (16)
-    phi2  = [(x' P_Lda - Gc)/Jc + g lg/le^2, -qd, 1, 0, 0, 0]                      (18)
+    P_Ld  = P_Lda - (Jc/th1_min)(1/x') k2 z2                                  Eq. (16)
+    phi2  = [(x' P_Lda - Gc)/Jc + g lg/le^2, -qd, 1, 0, 0, 0]                 Eq. (18)
 
 Step 2 (flow): with ``z3 = PL - P_Ld`` and
-``PL' = th4 (-a x' qd + c1 Q1M + c2 Q2M) + th5 c1 + th6 c2`` (19), where
+``PL' = th4 (-a x' qd + c1 Q1M + c2 Q2M) + th5 c1 + th6 c2`` (Eq. (19)), where
 ``c1 = A1/V1``, ``c2 = A2/V2``, ``a = A1^2/V1 + A2^2/V2``, the controller asks for the
 *net flow demand* ``N = c1 Q1M + c2 Q2M``:
 
@@ -18,22 +18,23 @@ Step 2 (flow): with ``z3 = PL - P_Ld`` and
 
 Working side P1 solves N for Q1M with Q2M from the off-side regulator,
 ``Q1M = (N - c2 Q2M) / c1`` -- this is Eq. (22) -- and working side P2 solves it for Q2M,
-``Q2M = (N - c1 Q1M) / c2``. The computable part of dP_Ld/dt (20) is
+``Q2M = (N - c1 Q1M) / c2``. The computable part of dP_Ld/dt (Eq. (20)) is
 
     dP_Ld/dt_c = dP_Ld/dq qd + dP_Ld/dqd qdd_hat + dP_Ld/dq_d qd_d + dP_Ld/dqd_d qdd_d
                  + dP_Ld/dqdd_d qddd_d
 
 with the partial derivatives from CasADi's automatic differentiation and ``qdd_hat`` the
-calculable acceleration (21). Adaptation ``theta' = Proj(G (w2 phi2 z2 + phi3 z3))``
-(24, 25), discretised per control period (:mod:`pvtool.control.projection`).
+calculable acceleration (Eq. (21)). Adaptation ``theta' = Proj(G (w2 phi2 z2 + phi3 z3))``
+(Eqs. (24) and (25)), discretised per control period (:mod:`pvtool.control.projection`).
 
 The ``constp0`` variant (the authors' earlier design) takes the off-side pressure as the
-constant P0: PL is built with P0, and the off-side chamber's terms drop out of (19):
+constant P0: PL is built with P0, and the off-side chamber's terms drop out of Eq. (19):
 ``a = A1^2/V1, c2 = 0`` for working side P1 and ``a = A2^2/V2, c1 = 0`` for working side
-P2 (:func:`pressure_terms`).
+P2 (:func:`pressure_terms`; which of the two a controller does is its
+:class:`pvtool.control.variants.OffsidePolicy`).
 
 The coupling term ``-w3 (th1/Jc) x' z2`` cancels the cross term ``w2 z2 (th1 x'/Jc) z3``
-of the Lyapunov function ``w2 z2^2/2 + z3^2/2`` when ``w3 = w2``; the paper writes (22)
+of the Lyapunov function ``w2 z2^2/2 + z3^2/2`` when ``w3 = w2``; the paper writes Eq. (22)
 with ``w3 = 1`` and keeps ``w2`` in the adaptation function only, which is the default
 here (both weights are gains).
 """
@@ -47,7 +48,7 @@ import casadi as ca
 
 from pvtool.control.modes import ModeThresholds
 from pvtool.model import ops
-from pvtool.model.arm import boom_gravity_torque, payload_lever
+from pvtool.model.arm import boom_gravity_torque, load_force, payload_lever
 from pvtool.model.kinematics import lever_arm
 from pvtool.model.params import Rig
 
@@ -90,9 +91,9 @@ class ArcGains:
     k1, k2, k3 : float
         Position, velocity and load-force feedback gains, 1/s.
     w2 : float
-        Weight of ``phi2 z2`` in the adaptation function (Eq. 24).
+        Weight of ``phi2 z2`` in the adaptation function (Eq. (24)).
     w3 : float
-        Weight of the z2 coupling term in Step 2 (Eq. 22: 1).
+        Weight of the z2 coupling term in Step 2 (Eq. (22): 1).
     G : tuple of 6 floats
         Diagonal adaptation rates of th1..th6.
     kp : float
@@ -174,7 +175,7 @@ def holding_payload(y0: Any, model: Rig) -> float:
     mL g lg(q) = x'(q) (P1 A1 - P2 A2) - Gc(q); ``y0 = [q, qd, P1, P2]``."""
     q, P1, P2 = float(y0[0]), float(y0[2]), float(y0[3])
     xp, Gc, glg = _gravity_terms(q, model)
-    PL = P1 * model.cylinder.A1 - P2 * model.cylinder.A2
+    PL = load_force(P1, P2, model.cylinder.A1, model.cylinder.A2)
     return float((xp * PL - Gc) / (glg * model.arm.le**2))
 
 
@@ -199,6 +200,41 @@ def initial_estimates(model: Rig, gains: ArcGains, y0: Any = None) -> tuple[list
     thp = [min(max(float(v), float(a)), float(b)) for v, a, b in zip(thp, plo, phi_,
                                                                     strict=True)]
     return th, thp
+
+
+# ------------------------------------------------------------------ period inputs
+
+
+@dataclass(frozen=True)
+class Measured:
+    """Measurements of one control period (floats or SX): angle ``q`` (rad), velocity
+    ``qd`` (rad/s) and chamber pressures ``P1``, ``P2`` (Pa)."""
+
+    q: Any
+    qd: Any
+    P1: Any
+    P2: Any
+
+    @classmethod
+    def from_vector(cls, y: Any) -> Measured:
+        """From the engine's measurement vector ``y = [q, qd, P1, P2]``."""
+        return cls(y[0], y[1], y[2], y[3])
+
+
+@dataclass(frozen=True)
+class Desired:
+    """Desired motion of one control period (floats or SX): angle ``q_d`` (rad) and its
+    derivatives ``qd_d`` (rad/s), ``qdd_d`` (rad/s^2), ``qddd_d`` (rad/s^3)."""
+
+    q_d: Any
+    qd_d: Any
+    qdd_d: Any
+    qddd_d: Any
+
+    @classmethod
+    def from_vector(cls, w: Any) -> Desired:
+        """From the exogenous inputs ``w = [q_d, qd_d, qdd_d, qddd_d]`` of a period."""
+        return cls(w[0], w[1], w[2], w[3])
 
 
 # ------------------------------------------------------------------------------ Step 1
@@ -226,16 +262,22 @@ def _gravity_terms(q: Any, model: Rig) -> tuple[Any, Any, Any]:
     return xp, Gc, glg
 
 
-def step1(q: Any, qd: Any, q_d: Any, qd_d: Any, qdd_d: Any, th: Any, model: Rig,
-          gains: ArcGains) -> Step1:
+def step1(m: Measured, d: Desired, th: Any, model: Rig, gains: ArcGains) -> Step1:
     """Step 1: desired load force P_Ld (N), Eqs. (14)-(18).
 
     Parameters
     ----------
-    q, qd : measured angle (rad) and velocity (rad/s)
-    q_d, qd_d, qdd_d : desired angle (rad), velocity (rad/s), acceleration (rad/s^2)
+    m : measurements (only the angle q, rad, and the velocity qd, rad/s, are used)
+    d : desired motion (q_d in rad, qd_d in rad/s, qdd_d in rad/s^2 are used)
     th : estimates th1..th6
+    model, gains : the controller's rig and gains
+
+    Returns
+    -------
+    Step1
+        z1, z2, qdd_r, P_Lda, P_Ld and the regressor phi2.
     """
+    q, qd, q_d, qd_d, qdd_d = m.q, m.qd, d.q_d, d.qd_d, d.qdd_d
     Jc = model.arm.Jc
     xp, Gc, glg = _gravity_terms(q, model)
     z1 = q - q_d
@@ -249,18 +291,25 @@ def step1(q: Any, qd: Any, q_d: Any, qd_d: Any, qdd_d: Any, th: Any, model: Rig,
     return Step1(z1, z2, qdd_r, P_Lda, P_Lda + P_Lds1, phi2)
 
 
-def desired_load_force_gradient(q: Any, qd: Any, q_d: Any, qd_d: Any, qdd_d: Any, th: Any,
-                                model: Rig, gains: ArcGains) -> list[Any]:
+def desired_load_force_gradient(m: Measured, d: Desired, th: Any, model: Rig,
+                                gains: ArcGains) -> list[Any]:
     """Partial derivatives of P_Ld (Step 1) by (q, qd, q_d, qd_d, qdd_d), by CasADi AD.
 
     P_Ld is built on fresh SX symbols, differentiated with ``ca.gradient`` and the
-    arguments substituted back, so any inputs (floats or SX) work. Returns SX.
+    arguments substituted back, so any inputs (floats or SX) work.
+
+    Returns
+    -------
+    list of 5 SX
+        dP_Ld/dq (N/rad), dP_Ld/dqd (N s/rad), dP_Ld/dq_d (N/rad), dP_Ld/dqd_d
+        (N s/rad), dP_Ld/dqdd_d (N s^2/rad).
     """
     s = ca.SX.sym("pld_args", 5)
-    pld = step1(s[0], s[1], s[2], s[3], s[4], th, model, gains).P_Ld
+    pld = step1(Measured(s[0], s[1], m.P1, m.P2), Desired(s[2], s[3], s[4], d.qddd_d), th,
+                model, gains).P_Ld
     grad = ca.gradient(pld, s)
     vals = ca.vertcat(*[ca.SX(v) if not isinstance(v, ca.SX) else v
-                        for v in (q, qd, q_d, qd_d, qdd_d)])
+                        for v in (m.q, m.qd, d.q_d, d.qd_d, d.qdd_d)])
     grad = ca.substitute(grad, s, vals)
     return [grad[i] for i in range(5)]
 
@@ -278,7 +327,7 @@ def calculable_acceleration(q: Any, qd: Any, PL: Any, th: Any, model: Rig,
 
 @dataclass(frozen=True)
 class PressureTerms:
-    """Coefficients of (19): PL' = th4 (-a x' qd + c1 Q1M + c2 Q2M) + th5 c1 + th6 c2,
+    """Coefficients of Eq. (19): PL' = th4 (-a x' qd + c1 Q1M + c2 Q2M) + th5 c1 + th6 c2,
     with a in m^4/m^3 = m, c1, c2 in 1/m."""
 
     a: Any
@@ -288,7 +337,7 @@ class PressureTerms:
 
 def pressure_terms(V1: Any, V2: Any, model: Rig, head: bool = True,
                    rod: bool = True) -> PressureTerms:
-    """Terms of (19) with the head and/or rod chamber dynamics included.
+    """Terms of Eq. (19) with the head and/or rod chamber dynamics included.
 
     Both for the ``offside`` design; ``constp0`` drops the off-side chamber
     (``rod=False`` for working side P1, ``head=False`` for working side P2).
@@ -307,6 +356,16 @@ def pressure_terms(V1: Any, V2: Any, model: Rig, head: bool = True,
 
 
 @dataclass(frozen=True)
+class LoadModel:
+    """What the motion controller takes for the chambers in Step 2: the load force
+    ``PL`` (N; measured, or built with P0 by ``constp0``) and the coefficients ``terms``
+    of Eq. (19) (:func:`pressure_terms`)."""
+
+    PL: Any
+    terms: PressureTerms
+
+
+@dataclass(frozen=True)
 class Step2:
     """Step-2 quantities: z3 (N), the net flow demand N = c1 Q1M + c2 Q2M = N_a + N_s
     (m^2/s) with its adaptive and robust parts, dP_Ld/dt_c (N/s), qdd_hat (rad/s^2) and
@@ -321,18 +380,27 @@ class Step2:
     phi3: tuple[Any, ...]
 
 
-def step2(s1: Step1, grad: list[Any], q: Any, qd: Any, qd_d: Any, qdd_d: Any, qddd_d: Any,
-          PL: Any, terms: PressureTerms, th: Any, model: Rig, gains: ArcGains) -> Step2:
+def step2(s1: Step1, grad: list[Any], m: Measured, d: Desired, load: LoadModel, th: Any,
+          model: Rig, gains: ArcGains) -> Step2:
     """Step 2: net flow demand N = c1 Q1M + c2 Q2M, Eqs. (19)-(25).
 
     Parameters
     ----------
     s1 : Step 1 result; grad : :func:`desired_load_force_gradient`
-    q, qd : measured angle and velocity; qd_d, qdd_d, qddd_d : desired derivatives
-    PL : load force used by the controller (N), measured or with P0 (``constp0``)
-    terms : :func:`pressure_terms`
+    m : measurements (q in rad and qd in rad/s are used; the pressures enter via
+        ``load``)
+    d : desired motion (qd_d, qdd_d, qddd_d are used)
+    load : load force and Eq. (19) coefficients the controller uses (:class:`LoadModel`)
     th : estimates th1..th6
+    model, gains : the controller's rig and gains
+
+    Returns
+    -------
+    Step2
+        z3, N and its parts, dP_Ld/dt_c, qdd_hat and the regressor phi3.
     """
+    q, qd, qd_d, qdd_d, qddd_d = m.q, m.qd, d.qd_d, d.qdd_d, d.qddd_d
+    PL = load.PL
     Jc = model.arm.Jc
     xp, Gc, glg = _gravity_terms(q, model)
     qdd_hat = calculable_acceleration(q, qd, PL, th, model, gains)
@@ -341,7 +409,7 @@ def step2(s1: Step1, grad: list[Any], q: Any, qd: Any, qd_d: Any, qdd_d: Any, qd
     z3 = PL - s1.P_Ld
     th4_min = gains.beta_bounds[0] * model.fluid.beta
     th4 = ops.fmax(th[3], th4_min)
-    a, c1, c2 = terms.a, terms.c1, terms.c2
+    a, c1, c2 = load.terms.a, load.terms.c1, load.terms.c2
     N_a = (-gains.w3 * th[0] / Jc * xp * s1.z2 + th4 * a * xp * qd - th[4] * c1
            - th[5] * c2 + PLd_dot) / th4
     N_s = -gains.k3 * z3 / th4_min

@@ -12,17 +12,18 @@ and the scipy reference (which calls the same CasADi function per period):
   computed in numpy before the run by :meth:`Controller.exogenous`;
 * ``P`` the controller's numeric parameters as a (symbolic) frozen dataclass, so that a
   new gain or model does not change the generated code;
-* ``u`` valve commands (V); ``log`` signals written to the result frame.
+* ``u`` valve commands (V); ``log`` the signals written to the result frame, a mapping
+  name -> expression with exactly the names of :attr:`Controller.log_names`; the engine
+  writes them in the order of ``log_names`` (:func:`ordered_log`).
 """
 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
-
-MEASUREMENTS = ("q", "qd", "P1", "P2")
 
 
 class Controller(ABC):
@@ -34,7 +35,7 @@ class Controller(ABC):
     plant_kind: str = "programmable"
     #: Names of the controller state entries.
     state_names: tuple[str, ...] = ()
-    #: Names of the logged signals.
+    #: Names of the logged signals, in the order of the result frame's columns.
     log_names: tuple[str, ...] = ()
     #: Names of the per-period exogenous inputs.
     exo_names: tuple[str, ...] = ()
@@ -45,8 +46,10 @@ class Controller(ABC):
         """Frozen dataclass of the controller's numeric parameters."""
 
     @abstractmethod
-    def step(self, t: Any, y: Any, c: Any, w: Any, P: Any) -> tuple[list, list, list]:
-        """One control period: returns ``(u, c_next, log)`` as lists of expressions."""
+    def step(self, t: Any, y: Any, c: Any, w: Any,
+             P: Any) -> tuple[list[Any], list[Any], Mapping[str, Any]]:
+        """One control period: ``(u, c_next, log)``, commands and next state as lists of
+        expressions, ``log`` as a mapping name -> expression (see module docstring)."""
 
     @abstractmethod
     def exogenous(self, t: np.ndarray) -> np.ndarray:
@@ -64,3 +67,22 @@ class Controller(ABC):
     def structure_key(self) -> str:
         """Text that changes whenever the generated code would (not the numbers)."""
         return f"{type(self).__module__}.{type(self).__qualname__}"
+
+
+def ordered_log(controller: Controller, log: Mapping[str, Any]) -> list[Any]:
+    """The logged expressions of one :meth:`Controller.step` in the order of
+    ``controller.log_names``.
+
+    Raises
+    ------
+    ValueError
+        ``log`` does not have exactly the names of ``log_names`` (a programming error of
+        the controller).
+    """
+    names = controller.log_names
+    if set(log) != set(names) or len(log) != len(names):
+        missing = [k for k in names if k not in log]
+        extra = [k for k in log if k not in names]
+        raise ValueError(f"controller {controller.name!r} logs do not match its log_names "
+                         f"(missing {missing}, not declared {extra})")
+    return [log[k] for k in names]

@@ -1,7 +1,7 @@
 """Pressure-compensated inverse valve mapping (DESIGN.md §3).
 
 From the desired chamber flows of the active mode (``Q1M`` into the head chamber,
-``Q2M`` out of the rod chamber, Eq. 4) and the measured pressure drops, each used valve
+``Q2M`` out of the rod chamber, Eq. (4)) and the measured pressure drops, each used valve
 gets ``x_i = K_i^-1(Qv_i / reg_sqrt(dP_i))`` through the *controller's own* copy of the
 flow maps (a :class:`~pvtool.model.params.Rig` that may differ from the plant). A request
 is clipped at 0 (a poppet cannot pass negative flow on command; a valve whose pressure
@@ -32,7 +32,8 @@ overshoot at the end of a fast move with an unknown payload) the off-side chambe
 expands, its regulator asks for inflow, and with the table's valves alone the pressure
 would fall below tank pressure (cavitation). That inflow is then taken from the supply
 through v4 (T1, R2, T3, R1) or v2 (T5), weighted by ``w`` (:func:`makeup_weight`): in
-full once the off-side pressure is below ``P_full``, not at all above ``P_none``, so in
+full once the off-side pressure is below ``P_full``, not at all above ``P_none``
+(:class:`ValveAids`), so in
 normal operation (off-side near P0 = 200 kPa) no make-up flows (on the nominal rig it
 never does: the supply energy while lowering stays exactly zero).
 """
@@ -131,22 +132,50 @@ def _with_unserved(r: FlowRequest, Q_neg: Any, w: Any) -> FlowRequest:
         Q_neg > Q_TOL, 1.0, 0.0) * ops.if_else(w < 0.5, 1.0, 0.0) > 0.5)
 
 
-def programmable_commands(mode: Any, Q1M: Any, Q2M: Any, P1: Any, P2: Any, model: Rig,
-                          P_full: Any = 5.0e4, P_none: Any = 1.5e5,
-                          v_ready: Any = 0.0) -> ValveCommands:
-    """Valve commands of the programmable valve for the mode id ``mode`` (see module
-    docstring); ``P1``, ``P2`` measured (Pa), supply and tank pressures from ``model``.
+@dataclass(frozen=True)
+class ValveAids:
+    """Valve-level additions of the programmable valve's inverse mapping (SI).
 
-    ``P_full``, ``P_none`` (Pa): the off-side make-up serves an inflow request in full
-    when the off-side pressure is at or below ``P_full`` and not at all from ``P_none``
-    up (:func:`makeup_weight`), so it acts only against cavitation.
-    ``v_ready`` (V): if > 0, a valve of the active configuration whose request is zero
-    is held ``v_ready`` below its deadband (still shut) instead of at 0 V, so that it
-    opens without first travelling through the deadband.
+    Parameters
+    ----------
+    P_full, P_none : float or SX
+        The off-side make-up serves an inflow request in full when the off-side pressure
+        is at or below ``P_full`` (Pa) and not at all from ``P_none`` (Pa) up
+        (:func:`makeup_weight`), so it acts only against cavitation.
+    v_ready : float or SX
+        If > 0, a valve of the active configuration whose request is zero is held
+        ``v_ready`` (V) below its deadband (still shut) instead of at 0 V, so that it
+        opens without first travelling through the deadband.
+    """
+
+    P_full: Any = 5.0e4
+    P_none: Any = 1.5e5
+    v_ready: Any = 0.0
+
+
+def programmable_commands(mode: Any, Q1M: Any, Q2M: Any, P1: Any, P2: Any, model: Rig,
+                          aids: ValveAids | None = None) -> ValveCommands:
+    """Valve commands of the programmable valve for the mode id ``mode`` (see module
+    docstring).
 
     Every configuration's requests are formed, the active one's are picked per valve,
     and each valve's table is inverted once.
+
+    Parameters
+    ----------
+    mode : mode id 1..8 (:mod:`pvtool.control.modes`)
+    Q1M, Q2M : desired flows into the head and out of the rod chamber (m^3/s)
+    P1, P2 : measured chamber pressures (Pa); supply and tank pressures from ``model``
+    model : the controller's rig (flow maps, supply)
+    aids : make-up band and ready offset (:class:`ValveAids`; default: its defaults)
+
+    Returns
+    -------
+    ValveCommands
+        v1..v5 (V), the model flows (m^3/s) and the clip flag.
     """
+    aids = aids or ValveAids()
+    P_full, P_none, v_ready = aids.P_full, aids.P_none, aids.v_ready
     V, dPt = model.valves, model.dPt
     d = valve_pressure_drops(P1, P2, model.supply.Ps, model.supply.Pt)
     zero = 0.0 * (Q1M + Q2M)

@@ -19,7 +19,8 @@ Regulation modes (``xd' = 0``), from the cylinder position error ``x - xd`` (m):
 Every condition has a hysteresis band (:class:`ModeThresholds`); inside a band the
 previous mode decides, so the previous mode is part of the controller state. Mode ids are
 1..8 for T1..T5, R1..R3 (:data:`MODE_NAMES`). :func:`select_mode` works on floats (returns
-an ``int``) and on CasADi SX (returns an SX expression).
+an ``int``) and on CasADi SX (returns an SX expression); its inputs come as a
+:class:`ModeInputs`.
 
 Two conditions are added to Table 2, both found necessary in closed-loop simulation:
 
@@ -49,12 +50,9 @@ MODE_NAMES = ("T1", "T2", "T3", "T4", "T5", "R1", "R2", "R3")
 
 T1, T2, T3, T4, T5, R1, R2, R3 = range(1, 9)
 
-#: Modes whose working side is the head chamber (P1); the off-side is P2.
-WORKING_P1 = (T1, T3, T4, R1, R2)
-#: Modes whose working side is the rod chamber (P2); the off-side is P1.
+#: Modes whose working side is the rod chamber (P2); the off-side is P1. In every other
+#: mode the working side is the head chamber (P1).
 WORKING_P2 = (T2, T5)
-#: Modes that draw nothing from the supply.
-ENERGY_FREE = (T3, R1, R3)
 
 
 @dataclass(frozen=True)
@@ -125,29 +123,54 @@ def is_mode(mode: Any, ids: tuple[int, ...]) -> Any:
     return _or(*[mode == i for i in ids])
 
 
-def select_mode(prev_mode: Any, xd_vel: Any, P_Lda: Any, P1: Any, P2: Any, x_err: Any,
-                th: ModeThresholds, x_vel: Any = 0.0, Q1M: Any = 0.0) -> Any:
-    """Mode id (1..8) from the previous mode and the current conditions.
+@dataclass(frozen=True)
+class ModeInputs:
+    """The conditions of one control period that the mode selection looks at (floats or
+    CasADi SX).
 
     Parameters
     ----------
-    prev_mode : mode id of the previous control period (1..8)
     xd_vel : desired cylinder velocity x'(q_d) qd_d (m/s); only its sign and size
         against the thresholds matter, so a sign (+1, 0, -1) passed with ``v_on < 1``
         works as well
     P_Lda : adaptive part of the desired load force (N), Eq. (16)
     P1, P2 : chamber pressures (Pa)
     x_err : cylinder position error x_L(q) - x_L(q_d) (m)
-    th : thresholds and hysteresis bands
     x_vel : measured cylinder velocity x'(q) qd (m/s); R3 is entered only when
-        |x_vel| < ``th.v_rest`` (Table 2 has no such condition; see
+        |x_vel| < ``v_rest`` (Table 2 has no such condition; see
         :class:`ModeThresholds`)
     Q1M : head-side flow (m^3/s) the motion controller asks for with working side P1;
-        in R1 (outflow only) a request above ``th.Q_band`` switches to R2 and in R2
-        (inflow only) one below ``-th.Q_band`` to R1 (Table 2 picks R1/R2 by the sign of
+        in R1 (outflow only) a request above ``Q_band`` switches to R2 and in R2
+        (inflow only) one below ``-Q_band`` to R1 (Table 2 picks R1/R2 by the sign of
         x - xd alone, which leaves the controller without the flow it needs when the
         boom moves, e.g. after an overshoot)
     """
+
+    xd_vel: Any
+    P_Lda: Any
+    P1: Any
+    P2: Any
+    x_err: Any
+    x_vel: Any = 0.0
+    Q1M: Any = 0.0
+
+
+def select_mode(prev_mode: Any, inputs: ModeInputs, th: ModeThresholds) -> Any:
+    """Mode id (1..8) from the previous mode and the current conditions.
+
+    Parameters
+    ----------
+    prev_mode : mode id of the previous control period (1..8)
+    inputs : the conditions of this period (:class:`ModeInputs`)
+    th : thresholds and hysteresis bands
+
+    Returns
+    -------
+    int, numpy array of int or SX
+        Mode id 1..8 (:data:`MODE_NAMES`).
+    """
+    xd_vel, P_Lda, P1, P2 = inputs.xd_vel, inputs.P_Lda, inputs.P1, inputs.P2
+    x_err, x_vel, Q1M = inputs.x_err, inputs.x_vel, inputs.Q1M
     prev = prev_mode
     prev_up = is_mode(prev, (T1, T2))
     prev_down = is_mode(prev, (T3, T4, T5))

@@ -106,7 +106,7 @@ class OpenLoopController(Controller):
         return NoParams()
 
     def step(self, t, y, c, w, P):
-        return [w[i] for i in range(len(self.exo_names))], [], []
+        return [w[i] for i in range(len(self.exo_names))], [], {}
 
     def exogenous(self, t: np.ndarray) -> np.ndarray:
         return self.schedule.sample(t)

@@ -1,4 +1,4 @@
-"""Off-side pressure regulators (DESIGN.md §3, paper Eqs. 8-12).
+"""Off-side pressure regulators (DESIGN.md §3, paper Eqs. (8)-(12)).
 
 The off-side chamber is held at a low constant pressure ``P0`` by an adaptive robust
 flow law with parameters ``thp = [theta_beta, theta_Q] = [beta, beta Q~n]``.
@@ -17,7 +17,8 @@ Off-side P1 (head side; ``Q1`` is the flow into the head chamber; note the signs
 
 Adaptation ``thp' = Proj(Gp phi_p e)``, implemented once per control period ``dt`` as
 ``thp_next = clip(thp + dt Gp phi_p e, lo, hi)`` (:mod:`pvtool.control.projection`).
-All functions accept floats or CasADi SX.
+All functions accept floats or CasADi SX; a regulator's inputs come as a
+:class:`RegulatorInput` and its gains as :class:`RegulatorGains`.
 """
 
 from __future__ import annotations
@@ -47,38 +48,85 @@ class RegulatorOutput:
     phi: tuple[Any, Any]
 
 
+@dataclass(frozen=True)
+class RegulatorInput:
+    """What one off-side regulator works on in a control period (floats or SX).
+
+    Attributes
+    ----------
+    P : off-side chamber pressure (Pa): P2 for :func:`offside_p2`, P1 for
+        :func:`offside_p1`
+    V : that chamber's volume (m^3)
+    A : that chamber's piston area (m^2): A2 or A1
+    qd : boom velocity (rad/s)
+    xp : x'(q) (m/rad)
+    thp : estimates [beta (Pa), beta Q~n (Pa m^3/s)] of that chamber's regulator
+    """
+
+    P: Any
+    V: Any
+    A: Any
+    qd: Any
+    xp: Any
+    thp: Any
+
+
+@dataclass(frozen=True)
+class RegulatorGains:
+    """Gain ``kp`` (1/s), lower bound ``beta_min`` of beta (Pa) and set pressure ``P0``
+    (Pa) of the off-side regulators."""
+
+    kp: Any
+    beta_min: Any
+    P0: Any
+
+
 def _ratio(thp: Any, beta_min: Any) -> Any:
     """thQ / thb with the bulk-modulus estimate guarded away from zero (m^3/s)."""
     return thp[1] / ops.fmax(thp[0], beta_min)
 
 
-def offside_p2(P2: Any, qd: Any, xp: Any, V2: Any, A2: Any, thp: Any, kp: Any,
-               beta_min: Any, P0: Any) -> RegulatorOutput:
+def offside_p2(inp: RegulatorInput, gains: RegulatorGains) -> RegulatorOutput:
     """Rod-side (P2) regulator, Eqs. (8)-(12).
 
     Parameters
     ----------
-    P2 : rod chamber pressure (Pa); qd : boom velocity (rad/s); xp : x'(q) (m/rad)
-    V2 : rod chamber volume (m^3); A2 : rod-side area (m^2)
-    thp : estimates [beta (Pa), beta Q~2n (Pa m^3/s)]
-    kp : gain (1/s); beta_min : lower bound of beta (Pa); P0 : set pressure (Pa)
+    inp : the rod chamber: P2 (Pa), V2 (m^3), A2 (m^2), qd (rad/s), x' (m/rad) and the
+        estimates [beta (Pa), beta Q~2n (Pa m^3/s)]
+    gains : kp (1/s), beta_min (Pa), P0 (Pa)
+
+    Returns
+    -------
+    RegulatorOutput
+        Q2M (m^3/s, out of the rod chamber), its model part, e (Pa) and the regressor.
     """
-    e = P2 - P0
+    P2, V2, A2, qd, xp, thp = inp.P, inp.V, inp.A, inp.qd, inp.xp, inp.thp
+    kp, beta_min = gains.kp, gains.beta_min
+    e = P2 - gains.P0
     Qa = A2 * xp * qd - _ratio(thp, beta_min)
     Q = kp * V2 / beta_min * e + Qa
     phi = (A2 / V2 * xp * qd - Qa / V2, -1.0 / V2)
     return RegulatorOutput(Q, Qa, e, phi)
 
 
-def offside_p1(P1: Any, qd: Any, xp: Any, V1: Any, A1: Any, thp: Any, kp: Any,
-               beta_min: Any, P0: Any) -> RegulatorOutput:
+def offside_p1(inp: RegulatorInput, gains: RegulatorGains) -> RegulatorOutput:
     """Head-side (P1) regulator: the P2 design applied to
     P1' = beta/V1 (-A1 x' qd + Q1M) + beta Q~1n/V1 (signs differ from the P2 side).
 
-    Parameters as :func:`offside_p2`, with P1 (Pa), V1 (m^3), A1 (m^2) and
-    thp = [beta (Pa), beta Q~1n (Pa m^3/s)].
+    Parameters
+    ----------
+    inp : the head chamber: P1 (Pa), V1 (m^3), A1 (m^2), qd (rad/s), x' (m/rad) and the
+        estimates [beta (Pa), beta Q~1n (Pa m^3/s)]
+    gains : kp (1/s), beta_min (Pa), P0 (Pa)
+
+    Returns
+    -------
+    RegulatorOutput
+        Q1M (m^3/s, into the head chamber), its model part, e (Pa) and the regressor.
     """
-    e = P1 - P0
+    P1, V1, A1, qd, xp, thp = inp.P, inp.V, inp.A, inp.qd, inp.xp, inp.thp
+    kp, beta_min = gains.kp, gains.beta_min
+    e = P1 - gains.P0
     Qa = A1 * xp * qd - _ratio(thp, beta_min)
     Q = -kp * V1 / beta_min * e + Qa
     phi = (-A1 / V1 * xp * qd + Qa / V1, 1.0 / V1)

@@ -1,11 +1,11 @@
-"""A first closed-loop controller: proportional position control with velocity
-feed-forward that opens the conventional meter-in/meter-out valve pair for the
-direction of motion (v2 + v5 to raise, v1 + v4 to lower), with deadband compensation.
+"""Proportional position control with velocity feed-forward that opens the
+conventional meter-in/meter-out valve pair for the direction of motion (v2 + v5 to
+raise, v1 + v4 to lower; on the four-way valve, the spool), with deadband compensation.
 
 u = kff qd_d + kp (q_d - q) + kd (qd_d - qd)   (V above the deadband)
 
-It is a stand-in until the ARC controller and the baseline for simple tests; it does
-not regulate chamber pressures.
+A baseline without a model: it does not regulate chamber pressures (the ``position``
+and ``position-conventional`` entries of :mod:`pvtool.control.registry`).
 """
 
 from __future__ import annotations
@@ -64,7 +64,7 @@ class PositionController(Controller):
             cmd = [up - down]
         else:
             cmd = list(spool_map(up, down, 0.0 * up))
-        return cmd, [], [q_d, y[0] - q_d]
+        return cmd, [], {"q_d": q_d, "z1": y[0] - q_d}
 
     def exogenous(self, t: np.ndarray) -> np.ndarray:
         s = evaluate(self.trajectory, t)

@@ -170,7 +170,8 @@ class ExcitationOperator(Controller):
                 scale = scale * g
             u.append(ops.if_else(cmd > P.v_closed, P.v_closed + scale * (cmd - P.v_closed),
                                  cmd))
-        return [*u, w[12]], [direction, f, g], [direction, f, g]
+        return ([*u, w[12]], [direction, f, g],
+                {"dir": direction, "speed_factor": f, "guard_factor": g})
 
     def exogenous(self, t: np.ndarray) -> np.ndarray:
         n = len(t)

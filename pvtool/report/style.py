@@ -2,8 +2,9 @@
 matplotlib settings that make figures legible at A4 and byte-for-byte reproducible.
 
 Colours are the Okabe-Ito colour-blind-safe palette; a controller has the same colour in
-every figure. Quantities within one controller are told apart by line style (solid P1 /
-dashed P2, solid constant-pressure / dashed load-sensing energy).
+every figure. Controller names, labels and colours come from the controller registry
+(:mod:`pvtool.control.registry`). Quantities within one controller are told apart by
+line style (solid P1 / dashed P2, solid constant-pressure / dashed load-sensing energy).
 
 Figures are :class:`matplotlib.figure.Figure` objects saved through the non-interactive
 Agg/SVG/PDF canvases; pyplot and the interactive backend are never used, so building a
@@ -20,26 +21,16 @@ from types import MappingProxyType
 import matplotlib as mpl
 import numpy as np
 
-#: Controllers of a run matrix, in report order.
-CONTROLLERS = ("offside", "constp0", "conventional")
-#: Human names of the controllers.
-CONTROLLER_LABELS = MappingProxyType({
-    "offside": "off-side ARC",
-    "constp0": "constant-P0 ARC",
-    "conventional": "conventional valve",
-})
-#: One colour per controller, used in every figure.
-CONTROLLER_COLORS = MappingProxyType({
-    "offside": "#0072B2",       # blue
-    "constp0": "#D55E00",       # vermillion
-    "conventional": "#6E6E6E",  # grey
-})
+from pvtool.control.registry import REGISTRY, matrix_controllers
+
+#: Controllers of a run matrix, in report order (from :mod:`pvtool.control.registry`).
+CONTROLLERS = matrix_controllers()
+#: Human names of the matrix controllers.
+CONTROLLER_LABELS = MappingProxyType({c: REGISTRY[c].label for c in CONTROLLERS})
+#: One colour per matrix controller, used in every figure.
+CONTROLLER_COLORS = MappingProxyType({c: REGISTRY[c].color for c in CONTROLLERS})
 #: Lighter tints of the controller colours, for the second quantity of a panel (P2).
-CONTROLLER_TINTS = MappingProxyType({
-    "offside": "#56B4E9",
-    "constp0": "#E69F00",
-    "conventional": "#A8A8A8",
-})
+CONTROLLER_TINTS = MappingProxyType({c: REGISTRY[c].tint for c in CONTROLLERS})
 #: Identification figures: identified values and the nominal (prior) model.
 IDENTIFIED_COLOR = "#009E73"
 NOMINAL_COLOR = "#000000"

@@ -18,7 +18,7 @@ import casadi as ca
 import numpy as np
 import pandas as pd
 
-from pvtool.control.base import Controller
+from pvtool.control.base import Controller, ordered_log
 from pvtool.model.pack import flatten, leaves, symbolic
 from pvtool.model.plant import Plant, PlantParams
 from pvtool.sim.compile import CompileInfo, compile_function
@@ -26,9 +26,24 @@ from pvtool.sim.guard import check_states
 from pvtool.sim.results import SIGNALS, assemble_frame
 
 #: CasADi functions built in this process, by structure key (a cache, not parameters).
-_BUILT: dict[str, dict[str, ca.Function]] = {}
+_BUILT: dict[str, EngineFunctions] = {}
 #: Compiled chunk functions of this process, by structure key (a cache, not parameters).
 _LOADED: dict[str, tuple[ca.Function, CompileInfo]] = {}
+
+
+def clear() -> None:
+    """Empty this process's caches of built CasADi functions and loaded compiled chunk
+    functions.
+
+    Engines created afterwards build their functions again and load (or compile) their
+    chunk function again; the on-disk cache of compiled libraries
+    (:func:`pvtool.sim.compile.cache_dir`) is kept, so loading is a cache hit. Engines
+    that exist keep the functions they hold. Use it to measure a fresh process's
+    preparation time, or to free memory after many structures.
+    """
+    _BUILT.clear()
+    _LOADED.clear()
+
 
 #: Common subexpression elimination for the SX functions (the ARC's AD terms repeat).
 _CSE = {"cse": True}
@@ -73,6 +88,54 @@ def measurements(xp: ca.SX) -> ca.SX:
     return xp[0:4]
 
 
+@dataclass(frozen=True)
+class EngineFunctions:
+    """The CasADi functions of one engine structure (built once per process and
+    structure, shared by the engines of that structure).
+
+    Attributes
+    ----------
+    prep_fn : ``pp -> pd``, plant parameters as the plant uses them (valve tables as
+        segments), computed once per chunk
+    prepc_fn : ``pc -> pcd``, controller parameters as its step uses them
+    ctrl_fn : ``(xp, xc, tw, pcd) -> (u, xc_next, log)``, one controller evaluation on
+        the plant state ``xp`` (SX); ``tw = [t, w...]``, ``log`` in the order of the
+        controller's ``log_names``
+    ode_fn : ``(xp, u, pd) -> dx``, the plant's right-hand side
+    ode_jac_fn : ``(xp, u, pd) -> d dx / d xp``
+    sig_fn : ``(xp, u, pd) -> [xp, clipped u, SIGNALS]``, the logged plant signals
+    step_fn : ``(xp, xc, tw, h, pd, pcd) -> (xp_next, xc_next, log)``, one control
+        period of length ``h`` (s) (MX)
+    chunk_fn : ``(xp, xc, W, h, pp, pc) -> (xp_end, xc_end, log)``, ``chunk`` periods
+        with the parameters prepared once: the function that is compiled
+    """
+
+    prep_fn: ca.Function
+    prepc_fn: ca.Function
+    ctrl_fn: ca.Function
+    ode_fn: ca.Function
+    ode_jac_fn: ca.Function
+    sig_fn: ca.Function
+    step_fn: ca.Function
+    chunk_fn: ca.Function
+
+
+@dataclass(frozen=True)
+class _PlantFunctions:
+    """SX functions of the plant used to build one period: right-hand side, its
+    Jacobian, the RK4 substep from a given first stage (``rk4_k1``) and a whole one
+    (``substep``), the logged signals, the signals with the derivative, the stiffness
+    bound."""
+
+    ode_fn: ca.Function
+    ode_jac_fn: ca.Function
+    rk4_k1: ca.Function
+    substep: ca.Function
+    sig_fn: ca.Function
+    sigdx_fn: ca.Function
+    stiff_fn: ca.Function
+
+
 class Engine:
     """A plant and a controller joined into a compiled closed loop.
 
@@ -83,6 +146,11 @@ class Engine:
     plant_params : template :class:`PlantParams` (its numbers are inputs, not constants)
     config : :class:`SimConfig`
     """
+
+    #: The CasADi functions of this engine's structure (see :class:`EngineFunctions`).
+    functions: EngineFunctions
+    #: How the chunk function was made ready, once :meth:`prepare` ran.
+    compile_info: CompileInfo | None
 
     def __init__(self, plant: Plant, controller: Controller, plant_params: PlantParams,
                  config: SimConfig | None = None) -> None:
@@ -96,16 +164,15 @@ class Engine:
         key = self.structure_key()
         if key not in _BUILT:
             _BUILT[key] = self._build()
-        for name, fn in _BUILT[key].items():
-            setattr(self, name, fn)
+        self.functions = _BUILT[key]
         self._chunk_fn: ca.Function | None = None
-        self.compile_info: CompileInfo | None = None
+        self.compile_info = None
 
     # ---------------------------------------------------------------- construction
-    def _build(self) -> dict[str, ca.Function]:
+    def _build(self) -> EngineFunctions:
         """CasADi functions of this structure: prep, controller, ode (+ Jacobian), signals,
         one period and one chunk."""
-        plant, ctrl, cfg = self.plant, self.controller, self.config
+        plant, ctrl = self.plant, self.controller
         pp_obj, pp = symbolic(self._pp_template, "pp")
         # Parameters as the plant uses them (valve tables as segments), computed once per
         # chunk by prep_fn rather than in every RK4 stage.
@@ -114,19 +181,35 @@ class Engine:
         pc_obj, pc = symbolic(ctrl.params, "pc")
         pcd_obj, pcd = symbolic(ctrl.prepare(ctrl.params), "pcd")
         prepc_fn = ca.Function("pv_prepc", [pc], [ca.vertcat(*leaves(ctrl.prepare(pc_obj)))])
+        ctrl_fn = self._controller_function(pcd_obj, pcd)
+        pf = self._plant_functions(pd_obj, pd)
+        step_fn = self._period_function(ctrl_fn, pf)
+        chunk_fn = self._chunk_function(step_fn, prep_fn, prepc_fn)
+        return EngineFunctions(prep_fn=prep_fn, prepc_fn=prepc_fn, ctrl_fn=ctrl_fn,
+                               ode_fn=pf.ode_fn, ode_jac_fn=pf.ode_jac_fn, sig_fn=pf.sig_fn,
+                               step_fn=step_fn, chunk_fn=chunk_fn)
+
+    def _controller_function(self, pcd_obj: object, pcd: ca.SX) -> ca.Function:
+        """The controller's step as one SX function ``pv_ctrl(xp, xc, tw, pcd)``."""
+        plant, ctrl = self.plant, self.controller
         xp = ca.SX.sym("xp", plant.n_x)
         xc = ca.SX.sym("xc", len(ctrl.state_names))
         tw = ca.SX.sym("tw", 1 + len(ctrl.exo_names))
-        uu = ca.SX.sym("u", plant.n_u)
-        h = ca.SX.sym("h")
         t, w = tw[0], tw[1:]
-        # Controller: one SX function.
-        u, c_next, clog = ctrl.step(t, measurements(xp), xc, w, pcd_obj)
+        u, c_next, log = ctrl.step(t, measurements(xp), xc, w, pcd_obj)
+        clog = ordered_log(ctrl, log)
         c_next = ca.vertcat(*c_next) if c_next else ca.SX(0, 1)
         clog = ca.vertcat(*clog) if clog else ca.SX(0, 1)
-        ctrl_fn = ca.Function("pv_ctrl", [xp, xc, tw, pcd], [ca.vertcat(*u), c_next, clog],
-                              ["xp", "xc", "tw", "pcd"], ["u", "xc_next", "log"], _CSE)
-        # Plant: right-hand side, one RK4 substep, logged signals.
+        return ca.Function("pv_ctrl", [xp, xc, tw, pcd], [ca.vertcat(*u), c_next, clog],
+                           ["xp", "xc", "tw", "pcd"], ["u", "xc_next", "log"], _CSE)
+
+    def _plant_functions(self, pd_obj: object, pd: ca.SX) -> _PlantFunctions:
+        """The plant's right-hand side, RK4 substeps, logged signals and stiffness bound
+        as SX functions."""
+        plant = self.plant
+        xp = ca.SX.sym("xp", plant.n_x)
+        uu = ca.SX.sym("u", plant.n_u)
+        h = ca.SX.sym("h")
         dx = ca.vertcat(*plant.derivative(xp, uu, pd_obj))
         ode_fn = ca.Function("pv_ode", [xp, uu, pd], [dx], _CSE)
         ode_jac_fn = ca.Function("pv_ode_jac", [xp, uu, pd], [ca.jacobian(dx, xp)])
@@ -150,25 +233,34 @@ class Engine:
         sigdx_fn = ca.Function("pv_sigdx", [xp, uu, pd], [sig_vec, dx], _CSE)
         stiff_fn = ca.Function("pv_stiff", [xp, uu, pd],
                                [plant.stiffness_bound(xp, uu, pd_obj)], _CSE)
-        # One control period (MX): controller, then n RK4 substeps with u held.
-        mxp, mxc = ca.MX.sym("xp", plant.n_x), ca.MX.sym("xc", xc.numel())
-        mtw, mh = ca.MX.sym("tw", tw.numel()), ca.MX.sym("h")
-        mpd, mpc = ca.MX.sym("pd", pd.numel()), ca.MX.sym("pcd", pcd.numel())
+        return _PlantFunctions(ode_fn, ode_jac_fn, rk4_k1, substep, sig_fn, sigdx_fn,
+                               stiff_fn)
+
+    def _period_function(self, ctrl_fn: ca.Function, pf: _PlantFunctions) -> ca.Function:
+        """One control period (MX): the controller, then RK4 substeps with u held, as
+        many as the stiffness bound asks for (``config.adaptive``) or a fixed count."""
+        cfg = self.config
+        n_x, n_u = self.plant.n_x, self.plant.n_u
+        mxp, mxc = ca.MX.sym("xp", n_x), ca.MX.sym("xc", ctrl_fn.size1_in(1))
+        mtw, mh = ca.MX.sym("tw", ctrl_fn.size1_in(2)), ca.MX.sym("h")
+        n_pd = pf.ode_fn.size1_in(2)
+        mpd, mpc = ca.MX.sym("pd", n_pd), ca.MX.sym("pcd", ctrl_fn.size1_in(3))
         mu, mc_next, mclog = ctrl_fn(mxp, mxc, mtw, mpc)
-        msig, mk1 = sigdx_fn(mxp, mu, mpd)
+        msig, mk1 = pf.sigdx_fn(mxp, mu, mpd)
 
         def integrate(n: int) -> ca.Function:
-            ix, ik1, iu, ih, ipd = (ca.MX.sym(k, v.numel()) for k, v in
-                                    (("x", xp), ("k1", k1), ("u", uu), ("h", h), ("pd", pd)))
-            x1 = rk4_k1(ix, ik1, iu, ih / n, ipd)
+            ix, ik1, iu, ih, ipd = (ca.MX.sym(k, v) for k, v in
+                                    (("x", n_x), ("k1", n_x), ("u", n_u), ("h", 1),
+                                     ("pd", n_pd)))
+            x1 = pf.rk4_k1(ix, ik1, iu, ih / n, ipd)
             if n > 1:
-                x1 = substep.mapaccum(f"pv_rk4x{n - 1}", n - 1, [0], [0])(
+                x1 = pf.substep.mapaccum(f"pv_rk4x{n - 1}", n - 1, [0], [0])(
                     x1, iu, ih / n, ipd)[:, -1]
             return ca.Function(f"pv_int{n}", [ix, ik1, iu, ih, ipd], [x1])
 
         if cfg.adaptive:
             opts = sorted(cfg.substep_options)
-            lam = stiff_fn(mxp, mu, mpd)
+            lam = pf.stiff_fn(mxp, mu, mpd)
             idx = sum(lam * mh / n > cfg.stability for n in opts[:-1])
             switch = ca.Function.conditional("pv_int", [integrate(n) for n in opts[:-1]],
                                              integrate(opts[-1]))
@@ -179,21 +271,20 @@ class Engine:
             n_sub = ca.MX(cfg.substeps)
         x_next = x_next * (ca.fabs(x_next) > _TINY)
         log = ca.vertcat(msig, mclog, n_sub)
-        step_fn = ca.Function("pv_step", [mxp, mxc, mtw, mh, mpd, mpc],
-                                   [x_next, mc_next, log],
-                                   ["xp", "xc", "tw", "h", "pd", "pcd"],
-                                   ["xp_next", "xc_next", "log"])
-        # A chunk: prepare the parameters once, then `chunk` periods.
-        acc = step_fn.mapaccum("pv_acc", cfg.chunk, [0, 1], [0, 1])
-        mW = ca.MX.sym("W", tw.numel(), cfg.chunk)
-        mpp, mpc0 = ca.MX.sym("pp", pp.numel()), ca.MX.sym("pc", pc.numel())
+        return ca.Function("pv_step", [mxp, mxc, mtw, mh, mpd, mpc], [x_next, mc_next, log],
+                           ["xp", "xc", "tw", "h", "pd", "pcd"], ["xp_next", "xc_next", "log"])
+
+    def _chunk_function(self, step_fn: ca.Function, prep_fn: ca.Function,
+                        prepc_fn: ca.Function) -> ca.Function:
+        """A chunk (MX): prepare the parameters once, then ``config.chunk`` periods."""
+        chunk = self.config.chunk
+        acc = step_fn.mapaccum("pv_acc", chunk, [0, 1], [0, 1])
+        mxp, mxc = ca.MX.sym("xp", step_fn.size1_in(0)), ca.MX.sym("xc", step_fn.size1_in(1))
+        mW, mh = ca.MX.sym("W", step_fn.size1_in(2), chunk), ca.MX.sym("h")
+        mpp, mpc0 = ca.MX.sym("pp", prep_fn.size1_in(0)), ca.MX.sym("pc", prepc_fn.size1_in(0))
         res = acc(mxp, mxc, mW, mh, prep_fn(mpp), prepc_fn(mpc0))
-        chunk_fn = ca.Function("pv_chunk", [mxp, mxc, mW, mh, mpp, mpc0], res,
-                                    ["xp", "xc", "W", "h", "pp", "pc"],
-                                    ["xp_end", "xc_end", "log"])
-        return {"prep_fn": prep_fn, "prepc_fn": prepc_fn, "ctrl_fn": ctrl_fn, "ode_fn": ode_fn,
-                "ode_jac_fn": ode_jac_fn, "sig_fn": sig_fn, "step_fn": step_fn,
-                "chunk_fn": chunk_fn}
+        return ca.Function("pv_chunk", [mxp, mxc, mW, mh, mpp, mpc0], res,
+                           ["xp", "xc", "W", "h", "pp", "pc"], ["xp_end", "xc_end", "log"])
 
     def structure_key(self) -> str:
         """Text identifying the generated code: plant, controller, sizes, settings."""
@@ -212,7 +303,8 @@ class Engine:
         if self._chunk_fn is None:
             key = self.structure_key()
             if key not in _LOADED:
-                _LOADED[key] = compile_function(self.chunk_fn, use_compiler=self.config.compile)
+                _LOADED[key] = compile_function(self.functions.chunk_fn,
+                                                use_compiler=self.config.compile)
                 self._chunk_fn, self.compile_info = _LOADED[key]
             else:
                 self._chunk_fn, info = _LOADED[key]

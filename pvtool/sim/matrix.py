@@ -22,8 +22,8 @@ from pathlib import Path
 import numpy as np
 
 from pvtool import __version__
+from pvtool.control.registry import matrix_controllers
 from pvtool.control.trajectory import TrajectorySpec
-from pvtool.control.variants import ARC_CONTROLLERS
 from pvtool.fileio import atomic_path, write_text_atomic
 from pvtool.model.params import Rig
 from pvtool.sim.engine import SimConfig
@@ -31,7 +31,9 @@ from pvtool.sim.metrics import MODE_NAMES, RunMetrics, run_metrics
 from pvtool.sim.results import write_frame_csv
 from pvtool.sim.scenario import Scenario, run_scenario
 
-MATRIX_CONTROLLERS = tuple(ARC_CONTROLLERS)
+#: Controllers of the paper's matrix, in report order (from the controller registry).
+MATRIX_CONTROLLERS = matrix_controllers()
+#: Payloads of the paper's matrix, kg.
 MATRIX_PAYLOADS = (0.0, 25.0)
 
 

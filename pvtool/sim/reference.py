@@ -49,27 +49,28 @@ def simulate_reference(engine: Engine, x0: np.ndarray, t_end: float,
     method : ``LSODA`` or ``Radau``; rtol : relative tolerance
     """
     ctrl, cfg, plant = engine.controller, engine.config, engine.plant
+    fns = engine.functions
     n = int(round(t_end / cfg.dt))
     t = np.arange(n) * cfg.dt
     W = np.vstack([t[None, :], ctrl.exogenous(t).reshape(len(ctrl.exo_names), n)])
-    pd = np.asarray(engine.prep_fn(flatten(plant_params)[1])).ravel()
-    pc = np.asarray(engine.prepc_fn(flatten(ctrl.params)[1])).ravel()
+    pd = np.asarray(fns.prep_fn(flatten(plant_params)[1])).ravel()
+    pc = np.asarray(fns.prepc_fn(flatten(ctrl.params)[1])).ravel()
     atol = _atol(plant.state_names)
     xp = np.asarray(x0, dtype=float)
     xc = ctrl.initial_state(xp[:4])
     cols = []
     t0 = time.perf_counter()
     for k in range(n):
-        u, c_next, clog = engine.ctrl_fn(xp, xc, W[:, k], pc)
+        u, c_next, clog = fns.ctrl_fn(xp, xc, W[:, k], pc)
         u = np.asarray(u).ravel()
-        cols.append(np.concatenate([np.asarray(engine.sig_fn(xp, u, pd)).ravel(),
+        cols.append(np.concatenate([np.asarray(fns.sig_fn(xp, u, pd)).ravel(),
                                     np.asarray(clog).ravel()]))
 
         def rhs(_t, x, u=u):
-            return np.asarray(engine.ode_fn(x, u, pd)).ravel()
+            return np.asarray(fns.ode_fn(x, u, pd)).ravel()
 
         def jac(_t, x, u=u):
-            return np.asarray(engine.ode_jac_fn(x, u, pd))
+            return np.asarray(fns.ode_jac_fn(x, u, pd))
 
         sol = solve_ivp(rhs, (t[k], t[k] + cfg.dt), xp, method=method, jac=jac, rtol=rtol,
                         atol=atol)

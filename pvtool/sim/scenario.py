@@ -4,23 +4,23 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from pvtool.control import registry
 from pvtool.control.base import Controller
-from pvtool.control.simple import PositionController, PositionGains
 from pvtool.control.trajectory import TrajectorySpec
-from pvtool.control.variants import ARC_CONTROLLERS, build_arc_controller
-from pvtool.errors import InputError
 from pvtool.model.params import Rig
 from pvtool.model.plant import PlantParams, make_plant
 from pvtool.sim.engine import Engine, SimConfig, SimRun
 
-#: Controllers selectable by name: the ARC variants and two simple ones.
-CONTROLLERS = (*ARC_CONTROLLERS, "position", "position-conventional")
+#: Controllers selectable by name (:func:`pvtool.control.registry.controller_names`);
+#: kept for callers that import it from here.
+CONTROLLERS = registry.controller_names()
 
 
 @dataclass(frozen=True)
 class Scenario:
     """One run: the controller's model ``model``, the simulated rig ``plant`` (defaults
-    to the model), trajectory, payload (kg, unknown to the controller) and controller."""
+    to the model), trajectory, payload (kg, unknown to the controller) and controller
+    (a name of :mod:`pvtool.control.registry`)."""
 
     model: Rig
     trajectory: TrajectorySpec
@@ -35,17 +35,8 @@ class Scenario:
 
 
 def build_controller(sc: Scenario) -> Controller:
-    """The controller object of a scenario."""
-    if sc.controller == "position":
-        db = sc.model.valves[1].deadband
-        return PositionController(sc.trajectory, PositionGains(deadband=db), "programmable")
-    if sc.controller == "position-conventional":
-        db = sc.model.conventional.deadband
-        return PositionController(sc.trajectory, PositionGains(deadband=db), "conventional")
-    if sc.controller in ARC_CONTROLLERS:
-        return build_arc_controller(sc.controller, sc.model, sc.trajectory)
-    raise InputError(f"unknown controller {sc.controller!r}; choose one of "
-                     f"{', '.join(CONTROLLERS)}")
+    """The controller object of a scenario (``InputError`` for an unknown name)."""
+    return registry.build_controller(sc.controller, sc.model, sc.trajectory)
 
 
 def run_scenario(sc: Scenario, config: SimConfig | None = None) -> SimRun:

@@ -12,6 +12,9 @@ import pytest
 
 from pvtool.control.arc import (
     ArcGains,
+    Desired,
+    LoadModel,
+    Measured,
     calculable_acceleration,
     desired_load_force_gradient,
     estimate_bounds,
@@ -21,10 +24,11 @@ from pvtool.control.arc import (
     step1,
     step2,
 )
-from pvtool.control.modes import ENERGY_FREE, R3
-from pvtool.control.regulator import offside_p2
+from pvtool.control.modes import MODE_NAMES, R3
+from pvtool.control.registry import build_controller
+from pvtool.control.regulator import RegulatorGains, RegulatorInput, offside_p2
 from pvtool.control.trajectory import PRESETS, evaluate, moving_intervals
-from pvtool.control.variants import LOG_NAMES, build_arc_controller
+from pvtool.control.variants import LOG_NAMES, ProgrammableArcController
 from pvtool.errors import InputError
 from pvtool.model.arm import boom_acceleration
 from pvtool.model.chambers import chamber_volumes
@@ -32,7 +36,7 @@ from pvtool.model.kinematics import cylinder_position, lever_arm
 from pvtool.model.plant import PlantParams, make_plant
 from pvtool.model.rigfile import load_rig
 from pvtool.sim.engine import Engine, SimConfig
-from pvtool.sim.metrics import run_metrics
+from pvtool.sim.metrics import ENERGY_FREE, run_metrics
 
 RIG = load_rig(Path(__file__).resolve().parents[2] / "data" / "rig.toml")
 G = ArcGains()
@@ -51,6 +55,16 @@ def _true_theta(mL):
 
 # A state off the desired trajectory (rad, rad/s) and desired samples.
 STATE = dict(q=0.05, qd=0.31, q_d=0.052, qd_d=0.3, qdd_d=1.5, qddd_d=20.0)
+#: Mode ids of the energy-free modes.
+ENERGY_FREE_IDS = {MODE_NAMES.index(n) + 1 for n in ENERGY_FREE}
+
+
+def _md(q, qd, q_d, qd_d, qdd_d, qddd_d=0.0, P1=0.0, P2=0.0):
+    """Measurements and desired motion of a period (pressures unused by Step 1)."""
+    return Measured(q, qd, P1, P2), Desired(q_d, qd_d, qdd_d, qddd_d)
+
+
+S_MD = _md(*(STATE[k] for k in ("q", "qd", "q_d", "qd_d", "qdd_d", "qddd_d")))
 
 
 # ------------------------------------------------------------------- Step 1 and 2
@@ -59,22 +73,22 @@ STATE = dict(q=0.05, qd=0.31, q_d=0.052, qd_d=0.3, qdd_d=1.5, qddd_d=20.0)
 def test_pld_gradient_by_ad_matches_finite_differences():
     th = _true_theta(10.0)
     args = [STATE[k] for k in ("q", "qd", "q_d", "qd_d", "qdd_d")]
-    grad = [_num(g) for g in desired_load_force_gradient(*args, th, RIG, G)]
+    grad = [_num(g) for g in desired_load_force_gradient(*_md(*args), th, RIG, G)]
     h = 1e-6
     for i in range(5):
         a, b = list(args), list(args)
         a[i] += h
         b[i] -= h
-        fd = (step1(*a, th, RIG, G).P_Ld - step1(*b, th, RIG, G).P_Ld) / (2 * h)
+        fd = (step1(*_md(*a), th, RIG, G).P_Ld - step1(*_md(*b), th, RIG, G).P_Ld) / (2 * h)
         assert grad[i] == pytest.approx(fd, rel=1e-5, abs=1e-3)
 
 
 @pytest.mark.parametrize("mL", [0.0, 25.0])
 def test_step1_closes_the_velocity_loop(mL):
-    """With true parameters and PL = P_Ld: z2' = -k2 (th1/th1_min) z2 (Eq. 15, 16)."""
+    """With true parameters and PL = P_Ld: z2' = -k2 (th1/th1_min) z2 (Eqs. (15) and (16))."""
     th = _true_theta(mL)
     s = STATE
-    s1 = step1(s["q"], s["qd"], s["q_d"], s["qd_d"], s["qdd_d"], th, RIG, G)
+    s1 = step1(*S_MD, th, RIG, G)
     xp = lever_arm(s["q"], RIG.geometry)
     qdd = boom_acceleration(s["q"], s["qd"], s1.P_Ld, xp, RIG.arm, mL)
     assert qdd - s1.qdd_r == pytest.approx(-G.k2 * th[0] / G.th1_bounds[0] * s1.z2,
@@ -89,7 +103,7 @@ def test_step1_closes_the_velocity_loop(mL):
 def test_step2_closes_the_load_force_loop(mL, P2):
     """Working side P1, true parameters, Q1M from Eq. (22) and Q2M from the regulator:
     z3' = -k3 (th4/th4_min) z3 - w3 (th1/Jc) x' z2, with dP_Ld/dt by finite differences
-    along the true motion (checks Eq. 19-22 and the AD chain rule through t)."""
+    along the true motion (checks Eqs. (19)-(22) and the AD chain rule through t)."""
     th = _true_theta(mL)
     s = STATE
     q, qd, P1 = s["q"], s["qd"], 2.5e6
@@ -97,14 +111,15 @@ def test_step2_closes_the_load_force_loop(mL, P2):
     xp = lever_arm(q, RIG.geometry)
     V1, V2 = chamber_volumes(cylinder_position(q, RIG.geometry), RIG.cylinder)
     beta_min = G.beta_bounds[0] * beta
-    reg = offside_p2(P2, qd, xp, V2, A2, [beta, 0.0], G.kp, beta_min, G.P0)
-    s1 = step1(q, qd, s["q_d"], s["qd_d"], s["qdd_d"], th, RIG, G)
-    grad = desired_load_force_gradient(q, qd, s["q_d"], s["qd_d"], s["qdd_d"], th, RIG, G)
+    reg = offside_p2(RegulatorInput(P2, V2, A2, qd, xp, [beta, 0.0]),
+                     RegulatorGains(G.kp, beta_min, G.P0))
+    s1 = step1(*S_MD, th, RIG, G)
+    grad = desired_load_force_gradient(*S_MD, th, RIG, G)
     PL = P1 * A1 - P2 * A2
     terms = pressure_terms(V1, V2, RIG)
-    s2 = step2(s1, grad, q, qd, s["qd_d"], s["qdd_d"], s["qddd_d"], PL, terms, th, RIG, G)
+    s2 = step2(s1, grad, *S_MD, LoadModel(PL, terms), th, RIG, G)
     Q1M = (_num(s2.N) - terms.c2 * reg.Q) / terms.c1
-    # plant: chamber equations (3) with the commanded flows
+    # plant: chamber equations, Eq. (3), with the commanded flows
     dP1 = beta / V1 * (Q1M - A1 * xp * qd)
     dP2 = beta / V2 * (A2 * xp * qd - reg.Q)
     dPL = A1 * dP1 - A2 * dP2
@@ -113,8 +128,8 @@ def test_step2_closes_the_load_force_loop(mL, P2):
     h = 1e-6
 
     def pld(k):
-        return step1(q + k * h * qd, qd + k * h * qdd, s["q_d"] + k * h * s["qd_d"],
-                     s["qd_d"] + k * h * s["qdd_d"], s["qdd_d"] + k * h * s["qddd_d"],
+        return step1(*_md(q + k * h * qd, qd + k * h * qdd, s["q_d"] + k * h * s["qd_d"],
+                          s["qd_d"] + k * h * s["qdd_d"], s["qdd_d"] + k * h * s["qddd_d"]),
                      th, RIG, G).P_Ld
 
     dPLd = (pld(1) - pld(-1)) / (2 * h)
@@ -133,15 +148,15 @@ def test_constp0_equals_offside_when_the_offside_is_at_P0():
     A1, A2, beta = RIG.cylinder.A1, RIG.cylinder.A2, RIG.fluid.beta
     xp = lever_arm(q, RIG.geometry)
     V1, V2 = chamber_volumes(cylinder_position(q, RIG.geometry), RIG.cylinder)
-    s1 = step1(q, qd, s["q_d"], s["qd_d"], s["qdd_d"], th, RIG, G)
-    grad = desired_load_force_gradient(q, qd, s["q_d"], s["qd_d"], s["qdd_d"], th, RIG, G)
+    s1 = step1(*S_MD, th, RIG, G)
+    grad = desired_load_force_gradient(*S_MD, th, RIG, G)
 
     def q1m(P2, const):
-        reg = offside_p2(P2, qd, xp, V2, A2, [beta, 0.0], G.kp, G.beta_bounds[0] * beta,
-                         G.P0)
+        reg = offside_p2(RegulatorInput(P2, V2, A2, qd, xp, [beta, 0.0]),
+                         RegulatorGains(G.kp, G.beta_bounds[0] * beta, G.P0))
         PL = 2.5e6 * A1 - (G.P0 if const else P2) * A2
         t = pressure_terms(V1, V2, RIG, head=True, rod=not const)
-        s2 = step2(s1, grad, q, qd, s["qd_d"], s["qdd_d"], s["qddd_d"], PL, t, th, RIG, G)
+        s2 = step2(s1, grad, *S_MD, LoadModel(PL, t), th, RIG, G)
         return (_num(s2.N) - t.c2 * reg.Q) / t.c1
 
     assert q1m(G.P0, True) == pytest.approx(q1m(G.P0, False), rel=1e-9)
@@ -180,18 +195,18 @@ def test_payload_estimate_from_holding_pressures():
 
 def test_build_arc_controller_names_and_logs():
     for name in ("offside", "constp0", "conventional"):
-        c = build_arc_controller(name, RIG, PRESETS["slow"])
+        c = build_controller(name, RIG, PRESETS["slow"])
         assert c.name == name
         assert set(REQUIRED_LOGS) <= set(c.log_names)
         assert c.exo_names == ("q_d", "qd_d", "qdd_d", "qddd_d")
         assert c.plant_kind == ("conventional" if name == "conventional" else "programmable")
     assert LOG_NAMES[:len(REQUIRED_LOGS)] == REQUIRED_LOGS
     with pytest.raises(InputError):
-        build_arc_controller("bogus", RIG, PRESETS["slow"])
+        build_controller("bogus", RIG, PRESETS["slow"])
 
 
 def test_exogenous_is_the_trajectory():
-    c = build_arc_controller("offside", RIG, PRESETS["fast"])
+    c = build_controller("offside", RIG, PRESETS["fast"])
     t = np.linspace(0.0, 6.0, 601)
     w = c.exogenous(t)
     s = evaluate(PRESETS["fast"], t)
@@ -202,12 +217,12 @@ def test_new_gains_do_not_change_the_generated_code():
     traj = PRESETS["slow"]
     pp = PlantParams(RIG)
     plant = make_plant("programmable")
-    a = Engine(plant, build_arc_controller("offside", RIG, traj), pp, SimConfig())
-    b = Engine(plant, build_arc_controller("offside", RIG, traj,
-                                           dataclasses.replace(G, k1=20.0, kp=20.0)), pp,
+    a = Engine(plant, build_controller("offside", RIG, traj), pp, SimConfig())
+    b = Engine(plant, ProgrammableArcController(RIG, traj,
+                                                dataclasses.replace(G, k1=20.0, kp=20.0)), pp,
                SimConfig())
     assert a.structure_key() == b.structure_key()
-    c = Engine(plant, build_arc_controller("constp0", RIG, traj), pp, SimConfig())
+    c = Engine(plant, build_controller("constp0", RIG, traj), pp, SimConfig())
     assert c.structure_key() != a.structure_key()
 
 
@@ -220,7 +235,7 @@ def _run(name, traj, mL, plant_rig=None):
     key = (name, traj, mL, None if plant_rig is None else id(plant_rig))
     if key not in _RUNS:
         spec = PRESETS[traj]
-        ctrl = build_arc_controller(name, RIG, spec)
+        ctrl = build_controller(name, RIG, spec)
         plant = make_plant(ctrl.plant_kind)
         pp = PlantParams(plant_rig or RIG, mL=mL)
         engine = Engine(plant, ctrl, pp, SimConfig())
@@ -253,7 +268,7 @@ def test_offside_lowers_for_free_on_the_slow_move(mL):
     f = _run("offside", "slow", mL)
     start, end = moving_intervals(PRESETS["slow"])[1]
     low = f[(f.t >= start) & (f.t <= end)]
-    assert set(np.unique(low["mode"])) <= set(ENERGY_FREE)
+    assert set(np.unique(low["mode"])) <= ENERGY_FREE_IDS
     assert low["E_cp"].iloc[-1] - low["E_cp"].iloc[0] == pytest.approx(0.0, abs=1e-6)
     assert low["Qs"].abs().max() == 0.0
     # while raising the same controller does draw from the supply

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from pvtool.control.inverse_map import (
+    ValveAids,
     conventional_command,
     makeup_weight,
     open_for_flow,
@@ -115,7 +116,7 @@ def test_offside_makeup_only_near_cavitation():
 
 
 def test_ready_valves_sit_below_their_deadband():
-    cmd = programmable_commands(T3, 1e-6, 0.0, 1.5e6, 2e5, RIG, v_ready=0.1)
+    cmd = programmable_commands(T3, 1e-6, 0.0, 1.5e6, 2e5, RIG, ValveAids(v_ready=0.1))
     v = [float(x) for x in cmd.v]
     db = [vv.deadband for vv in RIG.valves]
     assert v[0] == 0.0 and v[1] == 0.0  # not part of T3
@@ -161,12 +162,12 @@ def test_conventional_spool_meets_net_flow_demand(N):
 
 def test_programmable_commands_sx_matches_floats():
     s = ca.SX.sym("s", 5)
-    cmd = programmable_commands(s[0], s[1], s[2], s[3], s[4], RIG, v_ready=0.1)
+    cmd = programmable_commands(s[0], s[1], s[2], s[3], s[4], RIG, ValveAids(v_ready=0.1))
     f = ca.Function("f", [s], [ca.vertcat(*cmd.v, cmd.clip)])
     for mode in range(1, 9):
         for args in ((3e-5, 1.6e-5, 1.5e6, 2e5), (-3e-5, -1.6e-5, 1.5e6, 2e4),
                      (3e-5, 1.6e-5, 3e5, 1.5e6)):
-            ref = programmable_commands(mode, *args, RIG, v_ready=0.1)
+            ref = programmable_commands(mode, *args, RIG, ValveAids(v_ready=0.1))
             got = np.asarray(f([mode, *args])).ravel()
             want = [float(x) for x in (*ref.v, ref.clip)]
             assert np.allclose(got, want), (mode, args)

@@ -18,6 +18,7 @@ from pvtool.control.modes import (
     T3,
     T4,
     T5,
+    ModeInputs,
     ModeThresholds,
     mode_name,
     select_mode,
@@ -40,33 +41,33 @@ def test_mode_names_and_ids():
 
 
 def test_table1_T1_raise_positive_load():
-    assert select_mode(R3, UP, LOAD_POS, P_HI, P_LO, 0.0, TH) == T1
+    assert select_mode(R3, ModeInputs(UP, LOAD_POS, P_HI, P_LO, 0.0), TH) == T1
 
 
 def test_table1_T2_raise_negative_load():
-    assert select_mode(R3, UP, LOAD_NEG, P_LO, P_HI, 0.0, TH) == T2
+    assert select_mode(R3, ModeInputs(UP, LOAD_NEG, P_LO, P_HI, 0.0), TH) == T2
 
 
 def test_table1_T3_lower_positive_load_P1_above_P2():
-    assert select_mode(R3, DOWN, LOAD_POS, P_HI, P_LO, 0.0, TH) == T3
+    assert select_mode(R3, ModeInputs(DOWN, LOAD_POS, P_HI, P_LO, 0.0), TH) == T3
 
 
 def test_table1_T4_lower_positive_load_P1_not_above_P2():
-    assert select_mode(R3, DOWN, LOAD_POS, P_LO, P_HI, 0.0, TH) == T4
+    assert select_mode(R3, ModeInputs(DOWN, LOAD_POS, P_LO, P_HI, 0.0), TH) == T4
     # P1 = P2 exactly (the table's "<="), entered from a mode without P1/P2 memory
-    assert select_mode(R3, DOWN, LOAD_POS, P_LO, P_LO, 0.0, TH) == T4
+    assert select_mode(R3, ModeInputs(DOWN, LOAD_POS, P_LO, P_LO, 0.0), TH) == T4
 
 
 def test_table1_T5_lower_negative_load():
-    assert select_mode(R3, DOWN, LOAD_NEG, P_HI, P_LO, 0.0, TH) == T5
-    assert select_mode(R3, DOWN, LOAD_NEG, P_LO, P_HI, 0.0, TH) == T5
+    assert select_mode(R3, ModeInputs(DOWN, LOAD_NEG, P_HI, P_LO, 0.0), TH) == T5
+    assert select_mode(R3, ModeInputs(DOWN, LOAD_NEG, P_LO, P_HI, 0.0), TH) == T5
 
 
 def test_sign_of_velocity_works_as_input():
     """A sign (+1/-1) works in place of the velocity (thresholds are well below 1)."""
-    assert select_mode(R3, 1.0, LOAD_POS, P_HI, P_LO, 0.0, TH) == T1
-    assert select_mode(R3, -1.0, LOAD_POS, P_HI, P_LO, 0.0, TH) == T3
-    assert select_mode(R3, 0.0, LOAD_POS, P_HI, P_LO, 0.0, TH) == R3
+    assert select_mode(R3, ModeInputs(1.0, LOAD_POS, P_HI, P_LO, 0.0), TH) == T1
+    assert select_mode(R3, ModeInputs(-1.0, LOAD_POS, P_HI, P_LO, 0.0), TH) == T3
+    assert select_mode(R3, ModeInputs(0.0, LOAD_POS, P_HI, P_LO, 0.0), TH) == R3
 
 
 # -------------------------------------------------------------- Table 2 (regulation)
@@ -74,20 +75,20 @@ def test_sign_of_velocity_works_as_input():
 
 def test_table2_R1_above_target():
     x_err = 2.0 * TH.eps_hi
-    assert select_mode(R3, 0.0, LOAD_POS, P_HI, P_LO, x_err, TH) == R1
-    assert select_mode(T3, 0.0, LOAD_POS, P_HI, P_LO, x_err, TH) == R1
+    assert select_mode(R3, ModeInputs(0.0, LOAD_POS, P_HI, P_LO, x_err), TH) == R1
+    assert select_mode(T3, ModeInputs(0.0, LOAD_POS, P_HI, P_LO, x_err), TH) == R1
 
 
 def test_table2_R2_below_target():
     x_err = -2.0 * TH.eps_hi
-    assert select_mode(R3, 0.0, LOAD_POS, P_HI, P_LO, x_err, TH) == R2
-    assert select_mode(T1, 0.0, LOAD_POS, P_HI, P_LO, x_err, TH) == R2
+    assert select_mode(R3, ModeInputs(0.0, LOAD_POS, P_HI, P_LO, x_err), TH) == R2
+    assert select_mode(T1, ModeInputs(0.0, LOAD_POS, P_HI, P_LO, x_err), TH) == R2
 
 
 def test_table2_R3_otherwise():
     for x_err in (0.0, 0.5 * TH.eps_lo, -0.5 * TH.eps_lo):
         for prev in (T1, T3, R1, R2, R3):
-            assert select_mode(prev, 0.0, LOAD_POS, P_HI, P_LO, x_err, TH) == R3
+            assert select_mode(prev, ModeInputs(0.0, LOAD_POS, P_HI, P_LO, x_err), TH) == R3
 
 
 # -------------------------------------------------------------------- hysteresis
@@ -95,78 +96,79 @@ def test_table2_R3_otherwise():
 
 def test_velocity_hysteresis():
     v = 0.5 * (TH.v_on + TH.v_off)  # inside the band
-    assert select_mode(T1, v, LOAD_POS, P_HI, P_LO, 0.0, TH) == T1  # keeps moving
-    assert select_mode(R3, v, LOAD_POS, P_HI, P_LO, 0.0, TH) == R3  # does not start
-    assert select_mode(T3, -v, LOAD_POS, P_HI, P_LO, 0.0, TH) == T3
-    assert select_mode(R3, -v, LOAD_POS, P_HI, P_LO, 0.0, TH) == R3
+    assert select_mode(T1, ModeInputs(v, LOAD_POS, P_HI, P_LO, 0.0), TH) == T1  # keeps moving
+    assert select_mode(R3, ModeInputs(v, LOAD_POS, P_HI, P_LO, 0.0), TH) == R3  # does not start
+    assert select_mode(T3, ModeInputs(-v, LOAD_POS, P_HI, P_LO, 0.0), TH) == T3
+    assert select_mode(R3, ModeInputs(-v, LOAD_POS, P_HI, P_LO, 0.0), TH) == R3
     below = 0.5 * TH.v_off
-    assert select_mode(T1, below, LOAD_POS, P_HI, P_LO, 0.0, TH) == R3  # move ended
+    assert select_mode(T1, ModeInputs(below, LOAD_POS, P_HI, P_LO, 0.0), TH) == R3  # move ended
 
 
 def test_load_sign_hysteresis():
     inside = 0.5 * TH.F_band
-    assert select_mode(T1, UP, -inside, P_HI, P_LO, 0.0, TH) == T1
-    assert select_mode(T2, UP, inside, P_HI, P_LO, 0.0, TH) == T2
-    assert select_mode(T3, DOWN, -inside, P_HI, P_LO, 0.0, TH) == T3
-    assert select_mode(T5, DOWN, inside, P_HI, P_LO, 0.0, TH) == T5
+    assert select_mode(T1, ModeInputs(UP, -inside, P_HI, P_LO, 0.0), TH) == T1
+    assert select_mode(T2, ModeInputs(UP, inside, P_HI, P_LO, 0.0), TH) == T2
+    assert select_mode(T3, ModeInputs(DOWN, -inside, P_HI, P_LO, 0.0), TH) == T3
+    assert select_mode(T5, ModeInputs(DOWN, inside, P_HI, P_LO, 0.0), TH) == T5
     outside = 2.0 * TH.F_band
-    assert select_mode(T1, UP, -outside, P_HI, P_LO, 0.0, TH) == T2
-    assert select_mode(T2, UP, outside, P_HI, P_LO, 0.0, TH) == T1
-    assert select_mode(T3, DOWN, -outside, P_HI, P_LO, 0.0, TH) == T5
+    assert select_mode(T1, ModeInputs(UP, -outside, P_HI, P_LO, 0.0), TH) == T2
+    assert select_mode(T2, ModeInputs(UP, outside, P_HI, P_LO, 0.0), TH) == T1
+    assert select_mode(T3, ModeInputs(DOWN, -outside, P_HI, P_LO, 0.0), TH) == T5
 
 
 def test_pressure_hysteresis_T3_T4():
     P2 = 1.0e6
     inside = 0.5 * TH.dP_band
-    assert select_mode(T3, DOWN, LOAD_POS, P2 - inside, P2, 0.0, TH) == T3
-    assert select_mode(T4, DOWN, LOAD_POS, P2 + inside, P2, 0.0, TH) == T4
+    assert select_mode(T3, ModeInputs(DOWN, LOAD_POS, P2 - inside, P2, 0.0), TH) == T3
+    assert select_mode(T4, ModeInputs(DOWN, LOAD_POS, P2 + inside, P2, 0.0), TH) == T4
     outside = 2.0 * TH.dP_band
-    assert select_mode(T3, DOWN, LOAD_POS, P2 - outside, P2, 0.0, TH) == T4
-    assert select_mode(T4, DOWN, LOAD_POS, P2 + outside, P2, 0.0, TH) == T3
+    assert select_mode(T3, ModeInputs(DOWN, LOAD_POS, P2 - outside, P2, 0.0), TH) == T4
+    assert select_mode(T4, ModeInputs(DOWN, LOAD_POS, P2 + outside, P2, 0.0), TH) == T3
 
 
 def test_position_hysteresis_R3():
     band = 0.5 * (TH.eps_lo + TH.eps_hi)
     # R3 is left only beyond eps_hi ...
-    assert select_mode(R3, 0.0, LOAD_POS, P_HI, P_LO, band, TH) == R3
-    assert select_mode(R3, 0.0, LOAD_POS, P_HI, P_LO, -band, TH) == R3
+    assert select_mode(R3, ModeInputs(0.0, LOAD_POS, P_HI, P_LO, band), TH) == R3
+    assert select_mode(R3, ModeInputs(0.0, LOAD_POS, P_HI, P_LO, -band), TH) == R3
     # ... and R1/R2 are kept down to eps_lo.
-    assert select_mode(R1, 0.0, LOAD_POS, P_HI, P_LO, band, TH) == R1
-    assert select_mode(R2, 0.0, LOAD_POS, P_HI, P_LO, -band, TH) == R2
+    assert select_mode(R1, ModeInputs(0.0, LOAD_POS, P_HI, P_LO, band), TH) == R1
+    assert select_mode(R2, ModeInputs(0.0, LOAD_POS, P_HI, P_LO, -band), TH) == R2
     # Coming from tracking, eps_lo decides.
-    assert select_mode(T1, 0.0, LOAD_POS, P_HI, P_LO, band, TH) == R1
+    assert select_mode(T1, ModeInputs(0.0, LOAD_POS, P_HI, P_LO, band), TH) == R1
 
 
 def test_R3_entered_only_at_rest():
     moving = 2.0 * TH.v_rest
-    assert select_mode(R1, 0.0, LOAD_POS, P_HI, P_LO, 0.0, TH, x_vel=moving) == R1
-    assert select_mode(R2, 0.0, LOAD_POS, P_HI, P_LO, 0.0, TH, x_vel=-moving) == R2
-    assert select_mode(T3, 0.0, LOAD_POS, P_HI, P_LO, 0.0, TH, x_vel=-moving) == R2
-    assert select_mode(R1, 0.0, LOAD_POS, P_HI, P_LO, 0.0, TH, x_vel=0.1 * TH.v_rest) == R3
+    assert select_mode(R1, ModeInputs(0.0, LOAD_POS, P_HI, P_LO, 0.0, x_vel=moving), TH) == R1
+    assert select_mode(R2, ModeInputs(0.0, LOAD_POS, P_HI, P_LO, 0.0, x_vel=-moving), TH) == R2
+    assert select_mode(T3, ModeInputs(0.0, LOAD_POS, P_HI, P_LO, 0.0, x_vel=-moving), TH) == R2
+    slow = 0.1 * TH.v_rest
+    assert select_mode(R1, ModeInputs(0.0, LOAD_POS, P_HI, P_LO, 0.0, x_vel=slow), TH) == R3
     # once in R3, motion alone does not reopen the valves
-    assert select_mode(R3, 0.0, LOAD_POS, P_HI, P_LO, 0.0, TH, x_vel=moving) == R3
+    assert select_mode(R3, ModeInputs(0.0, LOAD_POS, P_HI, P_LO, 0.0, x_vel=moving), TH) == R3
 
 
 def test_R1_R2_swap_on_requested_head_flow():
     x_err = 2.0 * TH.eps_hi
     q = 2.0 * TH.Q_band
-    assert select_mode(R1, 0.0, LOAD_POS, P_HI, P_LO, x_err, TH, Q1M=q) == R2
-    assert select_mode(R2, 0.0, LOAD_POS, P_HI, P_LO, -x_err, TH, Q1M=-q) == R1
+    assert select_mode(R1, ModeInputs(0.0, LOAD_POS, P_HI, P_LO, x_err, Q1M=q), TH) == R2
+    assert select_mode(R2, ModeInputs(0.0, LOAD_POS, P_HI, P_LO, -x_err, Q1M=-q), TH) == R1
     small = 0.5 * TH.Q_band
-    assert select_mode(R1, 0.0, LOAD_POS, P_HI, P_LO, x_err, TH, Q1M=small) == R1
-    assert select_mode(R2, 0.0, LOAD_POS, P_HI, P_LO, -x_err, TH, Q1M=-small) == R2
+    assert select_mode(R1, ModeInputs(0.0, LOAD_POS, P_HI, P_LO, x_err, Q1M=small), TH) == R1
+    assert select_mode(R2, ModeInputs(0.0, LOAD_POS, P_HI, P_LO, -x_err, Q1M=-small), TH) == R2
 
 
 def test_custom_thresholds_are_used():
     th = ModeThresholds(v_on=0.1, v_off=0.05)
-    assert select_mode(R3, 0.01, LOAD_POS, P_HI, P_LO, 0.0, th) == R3
-    assert select_mode(R3, 0.2, LOAD_POS, P_HI, P_LO, 0.0, th) == T1
+    assert select_mode(R3, ModeInputs(0.01, LOAD_POS, P_HI, P_LO, 0.0), th) == R3
+    assert select_mode(R3, ModeInputs(0.2, LOAD_POS, P_HI, P_LO, 0.0), th) == T1
 
 
 def test_sx_matches_floats_on_a_grid():
     """The SX expression and the float evaluation agree on every combination."""
     s = ca.SX.sym("s", 8)
-    expr = select_mode(s[0], s[1], s[2], s[3], s[4], s[5], TH, x_vel=s[6], Q1M=s[7])
+    expr = select_mode(s[0], ModeInputs(s[1], s[2], s[3], s[4], s[5], x_vel=s[6], Q1M=s[7]), TH)
     f = ca.Function("sel", [s], [expr])
     grid = itertools.product(
         range(1, 9),
@@ -180,7 +182,7 @@ def test_sx_matches_floats_on_a_grid():
     )
     n = 0
     for args in grid:
-        expected = select_mode(*args[:6], TH, x_vel=args[6], Q1M=args[7])
+        expected = select_mode(args[0], ModeInputs(*args[1:6], x_vel=args[6], Q1M=args[7]), TH)
         got = float(f(np.array(args, dtype=float)))
         assert got == expected, args
         assert 1 <= expected <= 8
@@ -194,4 +196,4 @@ def test_every_result_is_a_valid_mode(prev):
     for _ in range(200):
         args = (rng.normal(0, 1e-3), rng.normal(0, 500), rng.uniform(0, 3e6),
                 rng.uniform(0, 3e6), rng.normal(0, 2e-4))
-        assert select_mode(prev, *args, TH) in range(1, 9)
+        assert select_mode(prev, ModeInputs(*args), TH) in range(1, 9)

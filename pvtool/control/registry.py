@@ -1,0 +1,160 @@
+"""The one list of controllers selectable by name.
+
+Each entry (:class:`ControllerSpec`) says how to build the controller from the
+controller's model of the rig and the desired trajectory, which plant it drives, how the
+report names and colours it, and whether it belongs to the paper's scenario matrix. The
+CLI choices, the matrix (:mod:`pvtool.sim.matrix`), the scenarios
+(:mod:`pvtool.sim.scenario`) and the report style (:mod:`pvtool.report.style`) read it;
+a new controller variant is one more entry here.
+
+=========================  ============  ==============================================
+name                       plant         controller
+=========================  ============  ==============================================
+``offside``                programmable  ARC with the measured off-side pressure (paper)
+``constp0``                programmable  ARC with the off-side pressure taken as P0
+``conventional``           conventional  ARC on a four-way valve
+``position``               programmable  proportional position control (baseline)
+``position-conventional``  conventional  the same on the four-way valve
+=========================  ============  ==============================================
+
+Colours are the Okabe-Ito colour-blind-safe palette (grey for the conventional valve, a
+darker reddish purple for ``position-conventional``); the report shows the matrix
+controllers (:func:`matrix_controllers`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from types import MappingProxyType
+
+from pvtool.control.base import Controller
+from pvtool.control.simple import PositionController, PositionGains
+from pvtool.control.trajectory import TrajectorySpec
+from pvtool.control.variants import (
+    CONSTANT_P0,
+    MEASURED_OFFSIDE,
+    ConventionalArcController,
+    ProgrammableArcController,
+)
+from pvtool.errors import InputError
+from pvtool.model.params import Rig
+
+__all__ = [
+    "REGISTRY",
+    "ControllerSpec",
+    "build_controller",
+    "controller_names",
+    "get_spec",
+    "matrix_controllers",
+]
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """A controller selectable by name.
+
+    Parameters
+    ----------
+    name : str
+        Name used on the command line, in file names and in metrics.json.
+    label : str
+        Human name used in reports.
+    color, tint : str
+        Its colour in every figure and a lighter tint for a second quantity of a panel
+        (hex RGB).
+    plant_kind : str
+        Plant the commands are meant for: ``programmable`` or ``conventional``.
+    factory : callable
+        ``factory(model, trajectory) -> Controller``: the controller for the controller's
+        model of the rig (:class:`~pvtool.model.params.Rig`) and the desired motion
+        (:class:`~pvtool.control.trajectory.TrajectorySpec`), with its default gains.
+    in_matrix : bool
+        Whether the paper's scenario matrix runs it.
+    """
+
+    name: str
+    label: str
+    color: str
+    tint: str
+    plant_kind: str
+    factory: Callable[[Rig, TrajectorySpec], Controller]
+    in_matrix: bool
+
+
+def _offside(model: Rig, trajectory: TrajectorySpec) -> Controller:
+    return ProgrammableArcController(model, trajectory, policy=MEASURED_OFFSIDE)
+
+
+def _constp0(model: Rig, trajectory: TrajectorySpec) -> Controller:
+    return ProgrammableArcController(model, trajectory, policy=CONSTANT_P0)
+
+
+def _conventional(model: Rig, trajectory: TrajectorySpec) -> Controller:
+    return ConventionalArcController(model, trajectory)
+
+
+def _position(model: Rig, trajectory: TrajectorySpec) -> Controller:
+    """Deadband compensation with the deadband of v2 (the meter-in valve of a raise)."""
+    gains = PositionGains(deadband=model.valves[1].deadband)
+    return PositionController(trajectory, gains, "programmable")
+
+
+def _position_conventional(model: Rig, trajectory: TrajectorySpec) -> Controller:
+    gains = PositionGains(deadband=model.conventional.deadband)
+    return PositionController(trajectory, gains, "conventional")
+
+
+_SPECS = (
+    ControllerSpec("offside", "off-side ARC", "#0072B2", "#56B4E9", "programmable",
+                   _offside, True),
+    ControllerSpec("constp0", "constant-P0 ARC", "#D55E00", "#E69F00", "programmable",
+                   _constp0, True),
+    ControllerSpec("conventional", "conventional valve", "#6E6E6E", "#A8A8A8",
+                   "conventional", _conventional, True),
+    ControllerSpec("position", "position control", "#CC79A7", "#E5B8D3", "programmable",
+                   _position, False),
+    ControllerSpec("position-conventional", "position control, conventional valve",
+                   "#8E5578", "#C7A3BA", "conventional", _position_conventional, False),
+)
+
+#: Every controller by name, in this order: offside, constp0, conventional, position,
+#: position-conventional.
+REGISTRY: Mapping[str, ControllerSpec] = MappingProxyType({s.name: s for s in _SPECS})
+
+
+def controller_names() -> tuple[str, ...]:
+    """Names of every controller, in registry order."""
+    return tuple(REGISTRY)
+
+
+def matrix_controllers() -> tuple[str, ...]:
+    """Names of the controllers of the paper's scenario matrix, in report order."""
+    return tuple(name for name, spec in REGISTRY.items() if spec.in_matrix)
+
+
+def get_spec(name: str) -> ControllerSpec:
+    """The registry entry of ``name``.
+
+    Raises
+    ------
+    InputError
+        ``name`` is not a registered controller (the message lists the names).
+    """
+    try:
+        return REGISTRY[name]
+    except KeyError:
+        raise InputError(f"unknown controller {name!r}; choose one of "
+                         f"{', '.join(REGISTRY)}") from None
+
+
+def build_controller(name: str, model: Rig, trajectory: TrajectorySpec) -> Controller:
+    """The controller ``name`` for the controller's model ``model`` and the desired
+    motion ``trajectory`` (default gains).
+
+    Raises
+    ------
+    InputError
+        Unknown ``name`` (see :func:`get_spec`).
+    """
+    return get_spec(name).factory(model, trajectory)
