@@ -19,8 +19,10 @@ from pathlib import Path
 
 
 def main() -> None:
+    from pvtool.control.registry import controller_names
+
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--controller", default="offside")
+    ap.add_argument("--controller", default="offside", choices=controller_names())
     ap.add_argument("--trajectory", default="slow")
     ap.add_argument("--payload", type=float, default=0.0)
     ap.add_argument("--repeat", type=int, default=15)
@@ -59,7 +61,7 @@ def main() -> None:
              if eng.config.adaptive else f"{eng.config.substeps} RK4 substeps"))
     print(f"build (SX graph)          {build:8.3f} s")
     print(f"compile (fresh cache)     {info.seconds:8.3f} s   [{info.mode}]")
-    engine_mod._LOADED.clear()
+    engine_mod.clear()  # a fresh process: build again, load the library from disk
     eng2 = engine_mod.Engine(plant, ctrl, pp, cfg)
     t0 = time.perf_counter()
     info2 = eng2.prepare()

@@ -4,6 +4,7 @@ payload unknown to the controller. Prints max |z1| and final |z1| for every corn
 trajectory, payload and controller, measured now.
 
 Usage: python benchmarks/robustness.py [--controllers offside,constp0,conventional]
+(default: the controllers of the paper's matrix)
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import itertools
 import time
 from pathlib import Path
 
+from pvtool.control.registry import get_spec, matrix_controllers
 from pvtool.control.trajectory import PRESETS
 from pvtool.model.params import Rig
 from pvtool.model.rigfile import load_rig
@@ -32,8 +34,11 @@ def perturbed(rig: Rig, beta_factor: float, gain_factor: float) -> Rig:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--controllers", default="offside,constp0,conventional")
+    ap.add_argument("--controllers", default=",".join(matrix_controllers()))
     args = ap.parse_args()
+    names = args.controllers.split(",")
+    for name in names:
+        get_spec(name)  # InputError listing the names for an unknown one
     rig = load_rig(Path(__file__).resolve().parents[1] / "data" / "rig.toml")
     t0 = time.perf_counter()
     worst: dict[str, float] = {}
@@ -42,7 +47,7 @@ def main() -> None:
     for traj, mL, bf, gf in itertools.product(("slow", "fast"), (0.0, 25.0), (0.7, 1.3),
                                               (0.85, 1.15)):
         plant = perturbed(rig, bf, gf)
-        for name in args.controllers.split(","):
+        for name in names:
             sc = Scenario(model=rig, trajectory=PRESETS[traj], payload=mL, controller=name,
                           plant=plant)
             f = run_scenario(sc).frame
