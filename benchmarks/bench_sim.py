@@ -39,7 +39,6 @@ def main() -> None:
     from pvtool.model.plant import PlantParams, make_plant
     from pvtool.model.rigfile import load_rig
     from pvtool.sim import engine as engine_mod
-    from pvtool.sim.reference import simulate_reference
     from pvtool.sim.scenario import Scenario, build_controller
 
     rig = load_rig(Path(__file__).resolve().parents[1] / "data" / "rig.toml")
@@ -78,28 +77,39 @@ def main() -> None:
           f"median {sorted(walls)[len(walls) // 2]:.4f} s)")
     print(f"real-time factor          {traj.t_end / wall:8.0f} x")
     if not args.no_reference:
-        ref = simulate_reference(eng2, x0, traj.t_end, pp)
-        print(f"scipy reference (LSODA)   {ref.wall_time:8.2f} s")
-        print(f"engine speed-up vs scipy  {ref.wall_time / wall:8.0f} x")
-        dq = (ref.frame["q"] - run.frame["q"]).abs().max()
-        dP = max((ref.frame[k] - run.frame[k]).abs().max() for k in ("P1", "P2"))
-        print(f"max |dq| = {dq:.3g} rad, max |dP| = {dP:.3g} Pa over the whole run "
-              "(long holds may settle differently, see DESIGN.md §6)")
-
-
+        _bench_reference(eng2, x0, traj.t_end, pp, run, wall)
     if not args.no_matrix:
-        from pvtool.sim.matrix import MatrixSpec, run_matrix
+        _bench_matrix(rig, cfg)
 
-        trajs = [get_trajectory("slow"), get_trajectory("fast")]
-        with tempfile.TemporaryDirectory() as tmp:
-            # build and compile
-            run_matrix(MatrixSpec(rig, tuple(trajs), config=cfg), Path(tmp) / "warm")
-            t0 = time.perf_counter()
-            res = run_matrix(MatrixSpec(rig, tuple(trajs), config=cfg), Path(tmp) / "runs")
-            total = time.perf_counter() - t0
-        simulated = sum(r.metrics.duration for r in res.runs)
-        print(f"12-run matrix after compile {total:6.2f} s wall ({res.wall_time:.2f} s in the "
-              f"engine, {simulated:.0f} s simulated)")
+
+def _bench_reference(eng, x0, t_end, pp, run, wall) -> None:
+    """The scipy reference on the same scenario, and how far it lands from ``run``."""
+    from pvtool.sim.reference import simulate_reference
+
+    ref = simulate_reference(eng, x0, t_end, pp)
+    print(f"scipy reference (LSODA)   {ref.wall_time:8.2f} s")
+    print(f"engine speed-up vs scipy  {ref.wall_time / wall:8.0f} x")
+    dq = (ref.frame["q"] - run.frame["q"]).abs().max()
+    dP = max((ref.frame[k] - run.frame[k]).abs().max() for k in ("P1", "P2"))
+    print(f"max |dq| = {dq:.3g} rad, max |dP| = {dP:.3g} Pa over the whole run "
+          "(long holds may settle differently, see DESIGN.md §6)")
+
+
+def _bench_matrix(rig, cfg) -> None:
+    """Wall time of the paper's 12-run matrix once everything is compiled."""
+    from pvtool.control.trajectory import get_trajectory
+    from pvtool.sim.matrix import MatrixSpec, run_matrix
+
+    trajs = [get_trajectory("slow"), get_trajectory("fast")]
+    with tempfile.TemporaryDirectory() as tmp:
+        # build and compile
+        run_matrix(MatrixSpec(rig, tuple(trajs), config=cfg), Path(tmp) / "warm")
+        t0 = time.perf_counter()
+        res = run_matrix(MatrixSpec(rig, tuple(trajs), config=cfg), Path(tmp) / "runs")
+        total = time.perf_counter() - t0
+    simulated = sum(r.metrics.duration for r in res.runs)
+    print(f"12-run matrix after compile {total:6.2f} s wall ({res.wall_time:.2f} s in the "
+          f"engine, {simulated:.0f} s simulated)")
 
 
 if __name__ == "__main__":
