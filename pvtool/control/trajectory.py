@@ -14,8 +14,9 @@ When the move is too short to reach ``vmax`` (or ``amax``), the cruise (or the
 constant-acceleration) segments collapse to zero length and the actual peak velocity and
 acceleration are computed from the distance (see :func:`move_profile`, in
 :mod:`pvtool.control.move_profile`). The jerk is piecewise constant with magnitude
-``jmax``; acceleration, velocity and position are its exact analytic integrals, so ``q_d``, ``qd_d`` and ``qdd_d`` are continuous and
-``qddd_d`` is known everywhere (the ARC needs it through ``dP_Ld/dt``).
+``jmax``; acceleration, velocity and position are its exact analytic integrals, so
+``q_d``, ``qd_d`` and ``qdd_d`` are continuous and ``qddd_d`` is known everywhere (the
+ARC needs it through ``dP_Ld/dt``).
 
 All quantities are SI: rad, rad/s, rad/s^2, rad/s^3 and s.
 
