@@ -139,8 +139,21 @@ class OffsidePolicy:
 
     def load_model(self, working: int, m: Measured, V1: Any, V2: Any, P0: Any,
                    model: Rig) -> LoadModel:
-        """Load force and Eq. (19) coefficients with working chamber ``working`` (1: head,
-        off-side P2; 2: rod, off-side P1); ``P0`` the off-side set pressure (Pa)."""
+        """Load force and Eq. (19) coefficients for Step 2 with one working chamber.
+
+        Parameters
+        ----------
+        working : 1 (head chamber works, off-side P2) or 2 (rod chamber, off-side P1)
+        m : measurements (pressures in Pa)
+        V1, V2 : chamber volumes (m^3)
+        P0 : off-side set pressure (Pa)
+        model : the controller's rig
+
+        Returns
+        -------
+        LoadModel
+            PL (N) and the coefficients of Eq. (19).
+        """
         if working == 1:
             P2 = m.P2 if self.measured else P0
             return chamber_load(m.P1, P2, V1, V2, model, head=True, rod=self.measured)
@@ -192,9 +205,20 @@ class ArcPeriod:
 
 
 def arc_period(y: Any, w: Any, th: list[Any], P: ArcParams) -> ArcPeriod:
-    """Shared start of an ARC control period: measurements ``y = [q, qd, P1, P2]``,
-    desired motion ``w = [q_d, qd_d, qdd_d, qddd_d]``, geometry, estimates ``th``
-    (th1..th6), bounds, Step 1 and the P_Ld gradient, with the parameters ``P``."""
+    """Shared start of an ARC control period (both ARC controllers).
+
+    Parameters
+    ----------
+    y : measurements ``[q, qd, P1, P2]`` (rad, rad/s, Pa, Pa)
+    w : desired motion ``[q_d, qd_d, qdd_d, qddd_d]`` (rad, rad/s, rad/s^2, rad/s^3)
+    th : estimates th1..th6 (from the controller state)
+    P : the controller's (prepared) parameters
+
+    Returns
+    -------
+    ArcPeriod
+        Geometry, bounds, Step 1 and the P_Ld gradient of this period.
+    """
     M, g = P.model, P.gains
     m, d = Measured.from_vector(y), Desired.from_vector(w)
     x_L = cylinder_position(m.q, M.geometry)

@@ -7,6 +7,10 @@ sequence of chunks of ``chunk`` periods (one compiled ``mapaccum`` each); after 
 chunk the divergence guard checks the states. Every numeric parameter (rig, payload,
 gains, the controller's model, the step size) is an input of the compiled function, so
 only a change of structure recompiles.
+
+The functions of a structure (:class:`EngineFunctions`) and its compiled chunk function
+are kept for the process's lifetime, shared by the engines of that structure; :func:`clear`
+empties those caches.
 """
 
 from __future__ import annotations

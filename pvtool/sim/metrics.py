@@ -14,15 +14,16 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from pvtool.control.modes import MODE_NAMES  # ids 1..8: T1..T5 tracking, R1..R3 regulation
+from pvtool.control.arc import ArcGains
+from pvtool.control.modes import MODE_NAMES, R3, WORKING_P2  # ids 1..8: T1..T5, R1..R3
 
 #: Off-side chamber of each mode: "P2", "P1" or None (R3: all valves closed).
-OFFSIDE = {"T1": "P2", "T2": "P1", "T3": "P2", "T4": "P2", "T5": "P1",
-           "R1": "P2", "R2": "P2", "R3": None}
+OFFSIDE = {name: None if i == R3 else "P1" if i in WORKING_P2 else "P2"
+           for i, name in enumerate(MODE_NAMES, start=1)}
 #: Modes that draw no supply flow.
 ENERGY_FREE = ("T3", "R1", "R3")
-#: Reference off-side pressure P0, Pa.
-P0_DEFAULT = 2.0e5
+#: Reference off-side pressure P0 (the ARC's default set pressure), Pa.
+P0_DEFAULT = ArcGains.P0
 
 
 def mode_names(frame: pd.DataFrame) -> np.ndarray:
