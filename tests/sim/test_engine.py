@@ -191,3 +191,18 @@ def test_frame_has_the_documented_columns(gentle_run) -> None:
     # commands are the zero-order-held schedule, the openings lag behind them
     k = int(np.searchsorted(f.t, 0.1 - 1e-12))
     assert f.v2.iloc[k] == 3.2 and f.x2.iloc[k] == 0.0 and 0 < f.x2.iloc[k + 5] < 3.2
+
+
+def test_clear_empties_the_process_caches(rig: Rig, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(engine_module, "_BUILT", {})
+    monkeypatch.setattr(engine_module, "_LOADED", {})
+    eng = _engine(rig)
+    eng.prepare()
+    assert engine_module._BUILT and engine_module._LOADED
+    engine_module.clear()
+    assert not engine_module._BUILT and not engine_module._LOADED
+    # an existing engine keeps its functions; a new one builds them again
+    assert isinstance(eng.functions, engine_module.EngineFunctions)
+    again = _engine(rig)
+    assert again.functions is not eng.functions
+    assert again.prepare().mode in ("cached", "compiled")

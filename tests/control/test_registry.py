@@ -1,0 +1,71 @@
+"""The controller registry: names, order, the matrix subset, building by name, and the
+report style and matrix reading it."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from pvtool.control.base import ordered_log
+from pvtool.control.registry import (
+    REGISTRY,
+    build_controller,
+    controller_names,
+    get_spec,
+    matrix_controllers,
+)
+from pvtool.control.trajectory import PRESETS
+from pvtool.errors import InputError
+from pvtool.model.rigfile import load_rig
+
+RIG = load_rig(Path(__file__).resolve().parents[2] / "data" / "rig.toml")
+
+
+def test_names_and_order():
+    assert controller_names() == ("offside", "constp0", "conventional", "position",
+                                  "position-conventional")
+    assert tuple(REGISTRY) == controller_names()
+    assert matrix_controllers() == ("offside", "constp0", "conventional")
+
+
+@pytest.mark.parametrize("name", controller_names())
+def test_every_entry_builds_its_controller(name):
+    spec = get_spec(name)
+    assert spec.name == name and spec.label
+    assert spec.color.startswith("#") and spec.tint.startswith("#")
+    ctrl = build_controller(name, RIG, PRESETS["slow"])
+    assert ctrl.plant_kind == spec.plant_kind
+    if name != "position-conventional":
+        assert ctrl.name == name.split("-")[0]
+
+
+def test_unknown_name_lists_the_names():
+    with pytest.raises(InputError) as info:
+        get_spec("bogus")
+    msg = str(info.value)
+    assert "'bogus'" in msg and "\n" not in msg
+    assert all(n in msg for n in controller_names())
+    with pytest.raises(InputError):
+        build_controller("bogus", RIG, PRESETS["slow"])
+
+
+def test_style_and_matrix_read_the_registry():
+    from pvtool.report import style
+    from pvtool.sim.matrix import MATRIX_CONTROLLERS, MatrixSpec
+
+    assert style.CONTROLLERS == MATRIX_CONTROLLERS == matrix_controllers()
+    assert MatrixSpec.__dataclass_fields__["controllers"].default == matrix_controllers()
+    for c in style.CONTROLLERS:
+        assert style.controller_label(c) == REGISTRY[c].label
+        assert style.controller_color(c) == REGISTRY[c].color
+        assert style.controller_tint(c) == REGISTRY[c].tint
+
+
+def test_logs_are_ordered_by_log_names():
+    ctrl = build_controller("position", RIG, PRESETS["slow"])
+    assert ordered_log(ctrl, {"z1": 2.0, "q_d": 1.0}) == [1.0, 2.0]
+    with pytest.raises(ValueError, match="missing"):
+        ordered_log(ctrl, {"q_d": 1.0})
+    with pytest.raises(ValueError, match="not declared"):
+        ordered_log(ctrl, {"q_d": 1.0, "z1": 2.0, "extra": 3.0})
