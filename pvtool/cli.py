@@ -17,6 +17,7 @@ import typer
 
 from pvtool import __version__
 from pvtool.commands import Output
+from pvtool.control.registry import controller_names, matrix_controllers
 from pvtool.errors import PvtoolError
 
 app = typer.Typer(
@@ -123,13 +124,13 @@ def simulate(
                           ] = "slow",
     payload: Annotated[float, typer.Option(help="Payload in kg (unknown to the controller).")
                        ] = 0.0,
-    controller: Annotated[str, typer.Option(help="offside, constp0, conventional, position or "
-                                                 "position-conventional.")] = "offside",
+    controller: Annotated[str, typer.Option(help=f"{', '.join(controller_names())}."
+                                            )] = "offside",
     plant: Annotated[Path | None, typer.Option(help="Rig TOML of the simulated plant, when it "
                                                     "differs from the model.")] = None,
     matrix: Annotated[bool, typer.Option("--matrix", help="Run the paper's matrix: slow and "
-                                         "fast x 0 and 25 kg x offside, constp0, conventional."
-                                         )] = False,
+                                         "fast x 0 and 25 kg x "
+                                         f"{', '.join(matrix_controllers())}.")] = False,
     substeps: Annotated[str, typer.Option(help="RK4 substeps per 1 ms period: 'auto' (from "
                                                "the plant's stiffness bound) or a number.")
                         ] = "auto",

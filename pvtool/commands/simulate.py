@@ -7,6 +7,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from pvtool.commands import Output
+from pvtool.control.registry import controller_names
 from pvtool.control.trajectory import get_trajectory
 from pvtool.errors import InputError
 from pvtool.fileio import check_outputs
@@ -15,15 +16,13 @@ from pvtool.model.rigfile import load_rig
 from pvtool.progress import ProgressFactory, silent
 from pvtool.sim.engine import SimConfig
 from pvtool.sim.matrix import (
-    MATRIX_CONTROLLERS,
-    MATRIX_PAYLOADS,
     MatrixResult,
     MatrixSpec,
     run_matrix,
     write_run_csv,
 )
 from pvtool.sim.metrics import run_metrics, summary_line
-from pvtool.sim.scenario import CONTROLLERS, Scenario, run_scenario
+from pvtool.sim.scenario import Scenario, run_scenario
 
 #: Trajectories of the paper's matrix.
 MATRIX_TRAJECTORIES = ("slow", "fast")
@@ -65,9 +64,9 @@ def run_simulate(opts: SimulateOptions, progress: ProgressFactory = silent) -> O
     """Run ``opts`` (one run or the matrix); return the text to print."""
     if opts.payload < 0:
         raise InputError(f"--payload {opts.payload}: must be >= 0 kg")
-    if opts.controller not in CONTROLLERS:
+    if opts.controller not in controller_names():
         raise InputError(f"--controller {opts.controller}: choose one of "
-                         f"{', '.join(CONTROLLERS)}")
+                         f"{', '.join(controller_names())}")
     config = sim_config(opts.substeps)
     model_rig = load_rig(opts.model)
     plant_rig = load_rig(opts.plant) if opts.plant else None
@@ -95,9 +94,9 @@ def run_paper_matrix(model_rig: Rig, model: Path, out: Path, force: bool,
     simulated rig and its file when it differs from the model."""
     check_outputs([out / "metrics.json"], [model, plant[1]], force)
     trajs = tuple(get_trajectory(name) for name in MATRIX_TRAJECTORIES)
-    n = len(trajs) * len(MATRIX_PAYLOADS) * len(MATRIX_CONTROLLERS)
     spec = MatrixSpec(model=model_rig, trajectories=trajs, model_path=model,
                       plant=plant[0], plant_path=plant[1], config=config)
+    n = len(trajs) * len(spec.payloads) * len(spec.controllers)
     with progress(n, "simulating") as advance:
         return run_matrix(spec, out, progress=advance)
 

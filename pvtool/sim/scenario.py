@@ -11,10 +11,6 @@ from pvtool.model.params import Rig
 from pvtool.model.plant import PlantParams, make_plant
 from pvtool.sim.engine import Engine, SimConfig, SimRun
 
-#: Controllers selectable by name (:func:`pvtool.control.registry.controller_names`);
-#: kept for callers that import it from here.
-CONTROLLERS = registry.controller_names()
-
 
 @dataclass(frozen=True)
 class Scenario:
