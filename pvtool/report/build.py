@@ -14,10 +14,9 @@ column or line).
 from __future__ import annotations
 
 import hashlib
-import json
 import math
 import re
-from dataclasses import dataclass, field
+from dataclasses import dataclass, fields
 from pathlib import Path
 from types import MappingProxyType
 from typing import Any
@@ -26,8 +25,10 @@ import numpy as np
 import pandas as pd
 
 from pvtool.errors import InputError
+from pvtool.identify.summary import IdentificationSummary
+from pvtool.jsondoc import key, read_json
 from pvtool.report.style import CONTROLLERS, scenario_key, scenario_title
-from pvtool.sim.metrics import MODE_NAMES, run_metrics
+from pvtool.sim.metrics import MODE_NAMES, RunMetrics, run_metrics
 
 #: Columns every run CSV must have (plant frame and controller logs used by the report).
 REQUIRED_COLUMNS = ("t", "q", "qd", "P1", "P2", "q_d", "qd_d", "z1", "mode",
@@ -70,7 +71,7 @@ class RunData:
     payload_kg: float
     controller: str
     frame: pd.DataFrame
-    metrics: MappingProxyType
+    metrics: RunMetrics
 
 
 @dataclass(frozen=True, eq=False)
@@ -127,40 +128,14 @@ class RunMatrix:
 
 
 @dataclass(frozen=True, eq=False)
-class ValveIdent:
-    """Identification result of one valve (flow gains in m^3/s/sqrt(Pa), grid in V)."""
-
-    name: str
-    identified: bool
-    deadband: float | None
-    deadband_se: float | None
-    deadband_nominal: float | None
-    opening_grid: np.ndarray
-    K: np.ndarray            # NaN where not given
-    K_se: np.ndarray         # NaN where not given
-    K_nominal: np.ndarray
-    knot_identified: np.ndarray  # bool
-    knot_samples: np.ndarray     # int
-
-
-@dataclass(frozen=True, eq=False)
-class IdentSummary:
-    """An identification summary (``pvtool identify --summary``), checked."""
+class IdentificationFile:
+    """An identification summary as the report reads it: the file, its sha256, the
+    report's notices about it (sections it lacks) and the checked content."""
 
     path: Path
     sha256: str
-    pvtool_version: str
-    inputs: tuple[dict, ...]
-    beta: float | None
-    beta_se: float | None
-    beta_nominal: float | None
-    beta_identified: bool
-    valves: tuple[ValveIdent, ...]
-    validation: dict | None = None
-    equation_error: dict | None = None
-    residual_autocorr: dict | None = None
-    timing_s: Any = None
-    notices: tuple[str, ...] = field(default=())
+    summary: IdentificationSummary
+    notices: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True, eq=False)
@@ -168,7 +143,7 @@ class ReportInputs:
     """Everything a report is built from."""
 
     matrix: RunMatrix
-    ident: IdentSummary | None
+    ident: IdentificationFile | None
     generated: str
     report_version: str
 
@@ -184,81 +159,6 @@ class ReportInputs:
         if self.ident is not None:
             rows.append(("identification summary", str(self.ident.path), self.ident.sha256))
         return rows
-
-
-# -------------------------------------------------------------------------- helpers
-
-def _read_json(path: Path) -> tuple[Any, str]:
-    try:
-        raw = path.read_bytes()
-    except OSError as err:
-        raise InputError(f"{path}: cannot read ({err.strerror or err})") from err
-    try:
-        return json.loads(raw.decode("utf-8")), hashlib.sha256(raw).hexdigest()
-    except (UnicodeDecodeError, json.JSONDecodeError) as err:
-        raise InputError(f"{path}: not valid JSON: {err}") from err
-
-
-def _key(path: Path, d: Any, key: str, kind: type | tuple[type, ...], where: str = "",
-         optional: bool = False) -> Any:
-    """``d[key]`` checked to be a ``kind``; message names the file and dotted key."""
-    name = f"{where}.{key}" if where else key
-    if not isinstance(d, dict):
-        raise InputError(f"{path}: {where or 'top level'} must be an object")
-    if key not in d:
-        if optional:
-            return None
-        raise InputError(f"{path}: missing key {name!r}")
-    v = d[key]
-    if kind is float:
-        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-            raise InputError(f"{path}: key {name!r} must be a finite number, got {v!r}")
-        return float(v)
-    if isinstance(v, bool) and kind is not bool:
-        raise InputError(f"{path}: key {name!r} must be {_kind_name(kind)}, got {v!r}")
-    if not isinstance(v, kind):
-        raise InputError(f"{path}: key {name!r} must be {_kind_name(kind)}, got "
-                         f"{type(v).__name__}")
-    return v
-
-
-def _kind_name(kind: type | tuple[type, ...]) -> str:
-    names = {str: "a string", dict: "an object", list: "a list", bool: "true or false",
-             int: "an integer"}
-    if isinstance(kind, tuple):
-        return " or ".join(names.get(k, k.__name__) for k in kind)
-    return names.get(kind, kind.__name__)
-
-
-def _num_or_none(path: Path, d: dict, key: str, where: str) -> float | None:
-    """A finite number or null (``None``); missing counts as null."""
-    v = d.get(key) if isinstance(d, dict) else None
-    if v is None:
-        return None
-    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-        raise InputError(f"{path}: key {where}.{key!r} must be a number or null, got {v!r}")
-    return float(v)
-
-
-def _num_list(path: Path, d: dict, key: str, where: str, *, nullable: bool = False,
-              length: int | None = None, optional: bool = False) -> np.ndarray | None:
-    """A list of finite numbers (``null`` -> NaN when ``nullable``) as a float array."""
-    v = _key(path, d, key, list, where, optional=optional)
-    if v is None:
-        return None
-    out = np.empty(len(v))
-    for i, x in enumerate(v):
-        if x is None and nullable:
-            out[i] = np.nan
-        elif isinstance(x, bool) or not isinstance(x, int | float) or not math.isfinite(x):
-            raise InputError(f"{path}: key '{where}.{key}[{i}]' must be a finite number, "
-                             f"got {x!r}")
-        else:
-            out[i] = float(x)
-    if length is not None and len(out) != length:
-        raise InputError(f"{path}: key '{where}.{key}' has {len(out)} entries, expected "
-                         f"{length}")
-    return out
 
 
 # ------------------------------------------------------------------------- run files
@@ -317,20 +217,30 @@ def _controller_rank(name: str) -> tuple[int, str]:
     return (CONTROLLERS.index(name), "") if name in CONTROLLERS else (len(CONTROLLERS), name)
 
 
-def _compare_stored(label: str, stored: Any, fresh: dict) -> list[str]:
-    """Keys whose stored metrics.json number differs from the recomputed one."""
+def _stored_metrics(stored: Any) -> RunMetrics | None:
+    """The metrics a metrics.json entry stores (any missing one None), or None."""
     if not isinstance(stored, dict):
+        return None
+    return RunMetrics.from_dict({f.name: stored.get(f.name) for f in fields(RunMetrics)})
+
+
+def _compare_stored(stored: RunMetrics | None, fresh: RunMetrics) -> list[str]:
+    """Names of the stored metrics that differ from the recomputed ones (a metric missing
+    on either side is not compared)."""
+    if stored is None:
         return []
     diff = []
-    for k, v in fresh.items():
-        s = stored.get(k)
-        rtol = WINDOW_RTOL if k.endswith("_after_switch") else STORED_RTOL
+    for f in fields(RunMetrics):
+        v, s = getattr(fresh, f.name), getattr(stored, f.name)
+        rtol = WINDOW_RTOL if f.name.endswith("_after_switch") else STORED_RTOL
+        if v is None:
+            continue
         if isinstance(v, dict):
             if isinstance(s, dict) and any(
                     not _close(s.get(m), x, rtol) for m, x in v.items()):
-                diff.append(k)
+                diff.append(f.name)
         elif s is not None and not _close(s, v, rtol):
-            diff.append(k)
+            diff.append(f.name)
     return diff
 
 
@@ -338,6 +248,61 @@ def _close(a: Any, b: float, rtol: float) -> bool:
     if isinstance(a, bool) or not isinstance(a, int | float):
         return False
     return math.isclose(float(a), float(b), rel_tol=rtol, abs_tol=1e-9)
+
+
+def _read_run(runs_dir: Path, mpath: Path, i: int, entry: Any, seen: dict[str, int],
+              notices: list[str]) -> RunData:
+    """Run ``i`` of metrics.json: its entry checked (``seen``: label -> index of the runs
+    before), its CSV read and its metrics recomputed (a notice when the stored ones
+    differ)."""
+    where = f"runs[{i}]"
+    label = key(mpath, entry, "label", str, where)
+    file = key(mpath, entry, "file", str, where)
+    traj = key(mpath, entry, "trajectory", str, where)
+    payload = key(mpath, entry, "payload_kg", float, where)
+    ctrl = key(mpath, entry, "controller", str, where)
+    expect = run_label(traj, payload, ctrl)
+    if label != expect:
+        raise InputError(f"{mpath}: {where}.label {label!r} does not match its "
+                         f"trajectory, payload and controller ({expect!r})")
+    if file != f"{label}.csv":
+        raise InputError(f"{mpath}: {where}.file {file!r} should be '{label}.csv'")
+    if label in seen:
+        raise InputError(f"{mpath}: {where}: run {label!r} listed twice "
+                         f"(also runs[{seen[label]}])")
+    seen[label] = i
+    path = runs_dir / file
+    if not path.is_file():
+        raise InputError(f"{path}: listed in {mpath.name} ({where}) but not found")
+    frame = load_run_csv(path)
+    metrics = run_metrics(frame)
+    stale = _compare_stored(_stored_metrics(entry.get("metrics")), metrics)
+    if stale:
+        notices.append(f"{mpath.name}: stored metrics of {label} differ from the CSV "
+                       f"({', '.join(stale[:4])}); the report uses the CSV")
+    return RunData(label=label, path=path, sha256=sha256_file(path), trajectory=traj,
+                   payload_kg=payload, controller=ctrl, frame=frame, metrics=metrics)
+
+
+def _scenarios(mpath: Path, runs: list[RunData]) -> tuple[Scenario, ...]:
+    """The runs grouped by scenario, scenarios and controllers in report order; every
+    scenario has the controllers of :data:`CONTROLLERS` and all have the same set."""
+    grouped: dict[tuple[str, float], dict[str, RunData]] = {}
+    for r in runs:
+        grouped.setdefault((r.trajectory, r.payload_kg), {})[r.controller] = r
+    scenarios = []
+    for (traj, payload) in sorted(grouped, key=lambda k: (_trajectory_rank(k[0]), k[1])):
+        by_ctrl = grouped[(traj, payload)]
+        for c in CONTROLLERS:
+            if c not in by_ctrl:
+                raise InputError(f"{mpath}: scenario {scenario_key(traj, payload)} has no "
+                                 f"{c!r} run (needed for the comparisons)")
+        order = sorted(by_ctrl, key=_controller_rank)
+        scenarios.append(Scenario(traj, payload,
+                                  MappingProxyType({c: by_ctrl[c] for c in order})))
+    if len({sc.controllers for sc in scenarios}) > 1:
+        raise InputError(f"{mpath}: scenarios have different controller sets")
+    return tuple(scenarios)
 
 
 def load_matrix(runs_dir: Path) -> RunMatrix:
@@ -356,168 +321,60 @@ def load_matrix(runs_dir: Path) -> RunMatrix:
     if not mpath.is_file():
         raise InputError(f"{mpath}: not found (give what `pvtool simulate --matrix --out "
                          "DIR` wrote)")
-    doc, msha = _read_json(mpath)
+    doc, msha = read_json(mpath)
     if not isinstance(doc, dict):
         raise InputError(f"{mpath}: top level must be an object")
-    version = _key(mpath, doc, "pvtool_version", str)
+    version = key(mpath, doc, "pvtool_version", str)
     model_path, model_sha = _file_info(mpath, doc, "model")
     plant_path, plant_sha = _file_info(mpath, doc, "plant")
-    entries = _key(mpath, doc, "runs", list)
+    entries = key(mpath, doc, "runs", list)
     if not entries:
         raise InputError(f"{mpath}: key 'runs' is empty")
     notices: list[str] = []
     seen: dict[str, int] = {}
-    grouped: dict[tuple[str, float], dict[str, RunData]] = {}
-    for i, e in enumerate(entries):
-        where = f"runs[{i}]"
-        label = _key(mpath, e, "label", str, where)
-        file = _key(mpath, e, "file", str, where)
-        traj = _key(mpath, e, "trajectory", str, where)
-        payload = _key(mpath, e, "payload_kg", float, where)
-        ctrl = _key(mpath, e, "controller", str, where)
-        expect = run_label(traj, payload, ctrl)
-        if label != expect:
-            raise InputError(f"{mpath}: {where}.label {label!r} does not match its "
-                             f"trajectory, payload and controller ({expect!r})")
-        if file != f"{label}.csv":
-            raise InputError(f"{mpath}: {where}.file {file!r} should be '{label}.csv'")
-        if label in seen:
-            raise InputError(f"{mpath}: {where}: run {label!r} listed twice "
-                             f"(also runs[{seen[label]}])")
-        seen[label] = i
-        path = runs_dir / file
-        if not path.is_file():
-            raise InputError(f"{path}: listed in {mpath.name} ({where}) but not found")
-        frame = load_run_csv(path)
-        metrics = run_metrics(frame).to_dict()
-        stale = _compare_stored(label, e.get("metrics"), metrics)
-        if stale:
-            notices.append(f"{mpath.name}: stored metrics of {label} differ from the CSV "
-                           f"({', '.join(stale[:4])}); the report uses the CSV")
-        grouped.setdefault((traj, payload), {})[ctrl] = RunData(
-            label=label, path=path, sha256=sha256_file(path), trajectory=traj,
-            payload_kg=payload, controller=ctrl, frame=frame,
-            metrics=MappingProxyType(metrics))
+    runs = [_read_run(runs_dir, mpath, i, e, seen, notices) for i, e in enumerate(entries)]
     listed = {f"{lab}.csv" for lab in seen}
     for p in sorted(runs_dir.glob("*.csv")):
         if RUN_FILE_RE.match(p.name) and p.name not in listed:
             raise InputError(f"{p}: run file not listed in {mpath.name}")
-    scenarios = []
-    for (traj, payload) in sorted(grouped, key=lambda k: (_trajectory_rank(k[0]), k[1])):
-        runs = grouped[(traj, payload)]
-        for c in CONTROLLERS:
-            if c not in runs:
-                raise InputError(f"{mpath}: scenario {scenario_key(traj, payload)} has no "
-                                 f"{c!r} run (needed for the comparisons)")
-        order = sorted(runs, key=_controller_rank)
-        scenarios.append(Scenario(traj, payload, MappingProxyType({c: runs[c]
-                                                                   for c in order})))
-    ctrl_sets = {sc.controllers for sc in scenarios}
-    if len(ctrl_sets) > 1:
-        raise InputError(f"{mpath}: scenarios have different controller sets")
     return RunMatrix(runs_dir=runs_dir, metrics_path=mpath, metrics_sha256=msha,
                      pvtool_version=version, model_path=model_path, model_sha256=model_sha,
                      plant_path=plant_path, plant_sha256=plant_sha,
-                     scenarios=tuple(scenarios), notices=tuple(notices))
+                     scenarios=_scenarios(mpath, runs), notices=tuple(notices))
 
 
 #: Shown for a model or plant file that metrics.json does not record.
 NOT_RECORDED = "not recorded"
 
 
-def _file_info(path: Path, doc: dict, key: str) -> tuple[str, str]:
-    """``(path, sha256)`` of ``doc[key]`` (an object or null); null or absent gives
+def _file_info(path: Path, doc: dict, name: str) -> tuple[str, str]:
+    """``(path, sha256)`` of ``doc[name]`` (an object or null); null or absent gives
     :data:`NOT_RECORDED` (``model`` must be present, ``plant`` may be absent)."""
-    if key == "model" and key not in doc:
-        raise InputError(f"{path}: missing key {key!r}")
-    info = doc.get(key)
+    if name == "model" and name not in doc:
+        raise InputError(f"{path}: missing key {name!r}")
+    info = doc.get(name)
     if info is None:
         return NOT_RECORDED, NOT_RECORDED
-    _key(path, doc, key, dict)
-    return _key(path, info, "path", str, key), _key(path, info, "sha256", str, key)
+    key(path, doc, name, dict)
+    return key(path, info, "path", str, name), key(path, info, "sha256", str, name)
 
 
 # ------------------------------------------------------------ identification summary
 
-def load_identification(path: Path) -> IdentSummary:
-    """Read and check an identification summary JSON (schema in the module of
-    ``pvtool identify --summary``; flow gains in m^3/s/sqrt(Pa), grid in V)."""
+def load_identification(path: Path) -> IdentificationFile:
+    """Read and check an identification summary JSON (``pvtool identify --summary``),
+    with :meth:`~pvtool.identify.summary.IdentificationSummary.from_dict`."""
     path = Path(path)
     if not path.is_file():
         raise InputError(f"{path}: identification summary not found")
-    doc, sha = _read_json(path)
-    if not isinstance(doc, dict):
-        raise InputError(f"{path}: top level must be an object")
-    version = _key(path, doc, "pvtool_version", str)
-    inputs = _key(path, doc, "inputs", list)
-    for i, item in enumerate(inputs):
-        for k in ("path", "sha256", "role"):
-            _key(path, item, k, str, f"inputs[{i}]")
-    beta = _key(path, doc, "beta", dict)
-    beta_id = _key(path, beta, "identified", bool, "beta")
-    valves_doc = _key(path, doc, "valves", dict)
-    valves = []
-    for name in ("v1", "v2", "v3", "v4", "v5"):
-        v = _key(path, valves_doc, name, dict, "valves")
-        w = f"valves.{name}"
-        db = _key(path, v, "deadband", dict, w)
-        grid = _num_list(path, v, "opening_grid", w)
-        n = len(grid)
-        if n < 2 or np.any(np.diff(grid) <= 0):
-            raise InputError(f"{path}: key '{w}.opening_grid' must have at least 2 "
-                             "increasing entries")
-        kid = _key(path, v, "knot_identified", list, w)
-        if len(kid) != n or not all(isinstance(b, bool) for b in kid):
-            raise InputError(f"{path}: key '{w}.knot_identified' must be {n} true/false "
-                             "entries")
-        samples = _num_list(path, v, "knot_samples", w, length=n)
-        valves.append(ValveIdent(
-            name=name, identified=_key(path, v, "identified", bool, w),
-            deadband=_num_or_none(path, db, "value", f"{w}.deadband"),
-            deadband_se=_num_or_none(path, db, "stderr", f"{w}.deadband"),
-            deadband_nominal=_num_or_none(path, db, "nominal", f"{w}.deadband"),
-            opening_grid=grid,
-            K=_num_list(path, v, "K", w, nullable=True, length=n),
-            K_se=_num_list(path, v, "K_stderr", w, nullable=True, length=n),
-            K_nominal=_num_list(path, v, "K_nominal", w, length=n),
-            knot_identified=np.asarray(kid, dtype=bool),
-            knot_samples=samples.astype(int)))
+    doc, sha = read_json(path)
+    summary = IdentificationSummary.from_dict(doc, path)
     notices: list[str] = []
-    validation = doc.get("validation")
-    if validation is not None:
-        w = "validation"
-        _key(path, validation, "file", str, w)
-        _key(path, validation, "horizon_s", float, w)
-        _key(path, validation, "initial_state", str, w)
-        _key(path, validation, "fit_P1", float, w)
-        _key(path, validation, "fit_P2", float, w)
-        t = _num_list(path, validation, "t", w)
-        for k in ("P1_meas", "P1_sim", "P2_meas", "P2_sim"):  # null: a gap between stretches
-            _num_list(path, validation, k, w, length=len(t), nullable=True)
-    else:
+    if summary.validation is None:
         notices.append(f"{path.name}: no 'validation' section; validation figures omitted")
-    eq = doc.get("equation_error")
-    if eq is not None:
-        _key(path, eq, "fit_P1", float, "equation_error")
-        _key(path, eq, "fit_P2", float, "equation_error")
-    ac = doc.get("residual_autocorr")
-    if ac is not None:
-        lags = _num_list(path, ac, "lags_s", "residual_autocorr")
-        for k in ("P1", "P2"):
-            _num_list(path, ac, k, "residual_autocorr", length=len(lags))
-    else:
+    if summary.residual_autocorr is None:
         notices.append(f"{path.name}: no 'residual_autocorr' section; figure omitted")
-    timing = doc.get("timing_s")
-    if timing is not None and not (isinstance(timing, int | float | dict)
-                                   and not isinstance(timing, bool)):
-        raise InputError(f"{path}: key 'timing_s' must be a number or an object of numbers")
-    return IdentSummary(
-        path=path, sha256=sha, pvtool_version=version, inputs=tuple(inputs),
-        beta=_num_or_none(path, beta, "value", "beta"),
-        beta_se=_num_or_none(path, beta, "stderr", "beta"),
-        beta_nominal=_num_or_none(path, beta, "nominal", "beta"),
-        beta_identified=beta_id, valves=tuple(valves), validation=validation,
-        equation_error=eq, residual_autocorr=ac, timing_s=timing, notices=tuple(notices))
+    return IdentificationFile(path=path, sha256=sha, summary=summary, notices=tuple(notices))
 
 
 def load_inputs(runs_dir: Path, identify: Path | None, generated: str,

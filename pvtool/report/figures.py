@@ -23,7 +23,8 @@ from matplotlib.figure import Figure, SubFigure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
-from pvtool.report.build import IdentSummary, RunData, RunMatrix, Scenario
+from pvtool.identify.summary import IdentificationSummary
+from pvtool.report.build import RunData, RunMatrix, Scenario
 from pvtool.report.style import (
     A4_WIDTH_IN,
     DESIRED_COLOR,
@@ -38,7 +39,7 @@ from pvtool.report.style import (
     fmt_fixed,
     fmt_sig,
 )
-from pvtool.report.tables import K_TO_LPM_AT_1MPA
+from pvtool.report.tables import K_TO_LPM_AT_1MPA, SUPPLY_ENERGIES, valve_gains
 from pvtool.sim.metrics import ENERGY_FREE, MODE_NAMES, P0_DEFAULT, mode_names
 
 #: Roles of the five cartridges (DESIGN.md §1).
@@ -196,11 +197,11 @@ def energy_bars_figure(matrix: RunMatrix,
     fig.suptitle("Supply energy per scenario", fontsize=10, fontweight="bold")
     x = np.arange(len(scs))
     width = 0.8 / len(ctrls)
-    for ax, key, title in ((axes[0], "E_cp", "constant-pressure supply"),
-                           (axes[1], "E_ls", "load-sensing pump")):
+    titles = ("constant-pressure supply", "load-sensing pump")
+    for ax, energy, title in zip(axes, SUPPLY_ENERGIES, titles, strict=True):
         top = 0.0
         for k, c in enumerate(ctrls):
-            vals = np.array([sc.runs[c].metrics[key] * 1e-3 for sc in scs])
+            vals = np.array([energy(sc.runs[c].metrics) * 1e-3 for sc in scs])
             top = max(top, float(vals.max()))
             xs = x + (k - (len(ctrls) - 1) / 2) * width
             bars = ax.bar(xs, vals, width * 0.92, color=controller_color(c),
@@ -231,7 +232,7 @@ def _unexcited_spans(grid: np.ndarray, ok: np.ndarray) -> list[tuple[float, floa
     return spans
 
 
-def flow_map_figure(ident: IdentSummary,
+def flow_map_figure(ident: IdentificationSummary,
                     fig: Figure | SubFigure | None = None) -> Figure | SubFigure:
     """Identified against nominal flow table of each valve, with a +-2 SE band and the
     openings the logs did not excite shaded."""
@@ -239,16 +240,19 @@ def flow_map_figure(ident: IdentSummary,
     axes = fig.subplots(3, 2).ravel()
     fig.suptitle("Valve flow maps: identified vs nominal", fontsize=10, fontweight="bold")
     s = K_TO_LPM_AT_1MPA
-    for ax, v in zip(axes, ident.valves, strict=False):
-        g = v.opening_grid
-        ok = v.knot_identified & np.isfinite(v.K) if v.identified else np.zeros(len(g), bool)
+    for ax, (name, v) in zip(axes, ident.valves.items(), strict=False):
+        g = np.asarray(v.opening_grid, dtype=float)
+        K_id, K_se, K_nominal = valve_gains(v)
+        ok = np.zeros(len(g), bool)
+        if v.identified:
+            ok = np.asarray(v.knot_identified, dtype=bool) & np.isfinite(K_id)
         for a, b in _unexcited_spans(g, ok):
             ax.axvspan(a, b, color=UNEXCITED_SHADE, lw=0, zorder=0)
-        ax.plot(g, v.K_nominal * s, color=NOMINAL_COLOR, ls="--", lw=1.0, marker=".",
+        ax.plot(g, K_nominal * s, color=NOMINAL_COLOR, ls="--", lw=1.0, marker=".",
                 markersize=4, label="nominal")
         if v.identified:
-            K = np.where(ok, v.K, np.nan) * s
-            se = np.where(ok & np.isfinite(v.K_se), v.K_se, np.nan) * s
+            K = np.where(ok, K_id, np.nan) * s
+            se = np.where(ok & np.isfinite(K_se), K_se, np.nan) * s
             ax.fill_between(g, K - 2 * se, K + 2 * se, color=IDENTIFIED_COLOR, alpha=0.25,
                             lw=0)
             ax.plot(g, K, color=IDENTIFIED_COLOR, marker="o", markersize=3.5, lw=1.3)
@@ -257,11 +261,11 @@ def flow_map_figure(ident: IdentSummary,
                     ha="center", va="center", fontsize=9, color="#444444",
                     bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.85})
         db = ""
-        if v.identified and v.deadband is not None:
-            db = f", deadband {fmt_sig(v.deadband)} V"
-            if v.deadband_nominal is not None:
-                db += f" (nominal {fmt_sig(v.deadband_nominal)})"
-        ax.set_title(f"{v.name}: {VALVE_ROLES.get(v.name, '')}{db}", loc="left")
+        if v.identified and v.deadband.value is not None:
+            db = f", deadband {fmt_sig(v.deadband.value)} V"
+            if v.deadband.nominal is not None:
+                db += f" (nominal {fmt_sig(v.deadband.nominal)})"
+        ax.set_title(f"{name}: {VALVE_ROLES.get(name, '')}{db}", loc="left")
         ax.set_xlabel("opening above deadband (V)")
         ax.set_ylabel("flow at 1 MPa (L/min)")
         ax.set_xlim(g[0], g[-1])
@@ -274,50 +278,53 @@ def flow_map_figure(ident: IdentSummary,
                Line2D([], [], color=NOMINAL_COLOR, ls="--", marker=".", label="nominal"),
                Patch(color=UNEXCITED_SHADE, label="not excited (nominal kept)")]
     legend_ax.legend(handles=handles, loc="center", fontsize=8.5, frameon=False)
-    beta = ("bulk modulus: not identified" if not ident.beta_identified or ident.beta is None
-            else f"bulk modulus \u03b2 = {fmt_sig(ident.beta * 1e-6)} MPa"
-                 + ("" if ident.beta_se is None
-                    else f" \u00b1 {fmt_sig(ident.beta_se * 1e-6, 2)} MPa (1 SE)"))
+    b = ident.beta
+    beta = ("bulk modulus: not identified" if not b.identified or b.value is None
+            else f"bulk modulus \u03b2 = {fmt_sig(b.value * 1e-6)} MPa"
+                 + ("" if b.stderr is None
+                    else f" \u00b1 {fmt_sig(b.stderr * 1e-6, 2)} MPa (1 SE)"))
     legend_ax.text(0.5, 0.06, beta, transform=legend_ax.transAxes, ha="center", fontsize=8.5)
     return fig
 
 
-def validation_figure(ident: IdentSummary,
+def validation_figure(ident: IdentificationSummary,
                       fig: Figure | SubFigure | None = None) -> Figure | SubFigure:
     """Measured against free-run simulated P1 and P2 on the validation log."""
     val = ident.validation
     assert val is not None
-    t = np.asarray(val["t"], dtype=float)
+    t = np.asarray(val.t, dtype=float)
     fig = _figure(fig, 4.6)
     axes = fig.subplots(2, 1, sharex=True)
-    head = (f"Validation on {val['file']}: free-run simulation over "
-            f"{fmt_sig(float(val['horizon_s']))} s")
-    init = textwrap.fill(f"initial state: {val['initial_state']}", width=110)
+    head = (f"Validation on {val.file}: free-run simulation over "
+            f"{fmt_sig(val.horizon_s)} s")
+    init = textwrap.fill(f"initial state: {val.initial_state}", width=110)
     fig.suptitle(f"{head}\n{init}", fontsize=9.5)
-    for ax, k in zip(axes, ("P1", "P2"), strict=True):
-        ax.plot(t, np.asarray(val[f"{k}_meas"], float) * 1e-6, color=MEASURED_COLOR, lw=0.8,
+    series = (("P1", val.P1_meas, val.P1_sim, val.fit_P1),
+              ("P2", val.P2_meas, val.P2_sim, val.fit_P2))
+    for ax, (k, meas, sim, fit) in zip(axes, series, strict=True):
+        ax.plot(t, np.asarray(meas, float) * 1e-6, color=MEASURED_COLOR, lw=0.8,
                 label="measured")
-        ax.plot(t, np.asarray(val[f"{k}_sim"], float) * 1e-6, color=IDENTIFIED_COLOR,
+        ax.plot(t, np.asarray(sim, float) * 1e-6, color=IDENTIFIED_COLOR,
                 lw=1.1, ls="--", label="simulated (identified model)")
         ax.set_ylabel(f"{k} (MPa)")
-        ax.set_title(f"{k}: fit {fmt_fixed(float(val[f'fit_{k}']), 1)} %", loc="left")
+        ax.set_title(f"{k}: fit {fmt_fixed(fit, 1)} %", loc="left")
         _legend_above(ax)
     axes[-1].set_xlabel("time (s)")
     axes[-1].set_xlim(t[0], t[-1])
     return fig
 
 
-def autocorr_figure(ident: IdentSummary,
+def autocorr_figure(ident: IdentificationSummary,
                     fig: Figure | SubFigure | None = None) -> Figure | SubFigure:
     """Autocorrelation of the pressure residuals against lag."""
     ac = ident.residual_autocorr
     assert ac is not None
-    lags = np.asarray(ac["lags_s"], float) * 1e3
+    lags = np.asarray(ac.lags_s, float) * 1e3
     fig = _figure(fig, 2.6)
     ax = fig.subplots()
-    ax.plot(lags, np.asarray(ac["P1"], float), color=IDENTIFIED_COLOR, marker=".",
+    ax.plot(lags, np.asarray(ac.P1, float), color=IDENTIFIED_COLOR, marker=".",
             markersize=3, label="P1 residual")
-    ax.plot(lags, np.asarray(ac["P2"], float), color="#CC79A7", ls="--", marker=".",
+    ax.plot(lags, np.asarray(ac.P2, float), color="#CC79A7", ls="--", marker=".",
             markersize=3, label="P2 residual")
     ax.axhline(0.0, color="#888888", lw=0.6)
     ax.set_xlabel("lag (ms)")

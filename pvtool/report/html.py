@@ -14,9 +14,9 @@ from html import escape
 
 from matplotlib.figure import Figure
 
-from pvtool.report import figures as F
 from pvtool.report import tables as T
 from pvtool.report.build import ReportInputs
+from pvtool.report.sections import FigureItem, Heading, Section, report_sections
 from pvtool.report.style import CONTROLLER_COLORS, controller_label, freeze_layout, report_style
 
 CSS = """
@@ -73,7 +73,6 @@ th.short { white-space: nowrap; }
     print-color-adjust: exact; }
 }
 """
-
 
 
 def figure_svg(fig: Figure, prefix: str, title: str) -> str:
@@ -149,10 +148,8 @@ def render_html(inputs: ReportInputs) -> str:
         return _render(inputs)
 
 
-def _render(inputs: ReportInputs) -> str:
-    m, ident = inputs.matrix, inputs.ident
-    doc = _Doc()
-    title = "Programmable-valve boom: simulation report"
+def _header(doc: _Doc, inputs: ReportInputs, title: str) -> None:
+    """Title, provenance, the controllers' colours and the notices."""
     doc.add(f"<header><h1>{escape(title)}</h1>")
     meta = T.provenance_rows(inputs)
     doc.add('<dl class="meta">' + "".join(
@@ -161,85 +158,40 @@ def _render(inputs: ReportInputs) -> str:
     swatches = " ".join(
         f'<span class="swatch" style="background:{CONTROLLER_COLORS[c]}"></span>'
         f"{escape(controller_label(c))} (<code>{escape(c)}</code>)"
-        for c in m.controllers if c in CONTROLLER_COLORS)
+        for c in inputs.matrix.controllers if c in CONTROLLER_COLORS)
     doc.add(f'<p class="meta">Controllers and their colours in all figures: {swatches}.</p>')
     doc.add("</header>")
     for n in inputs.notices:
         doc.add(f'<p class="notice">{escape(n)}</p>')
 
-    toc = [("summary", "Summary")]
-    toc += [(f"scenario-{sc.key}", sc.title) for sc in m.scenarios]
-    toc.append(("comparisons", "Comparisons"))
-    if ident is not None:
-        toc.append(("identification", "Identification"))
-    toc.append(("inputs", "Inputs"))
+
+def _section(doc: _Doc, section: Section, first: bool) -> None:
+    """One ``<section>``: its heading, then the items of its pages in order."""
+    h2 = ' class="first"' if first else ""
+    doc.add(f'<section id="{escape(section.key)}"><h2{h2}>{escape(section.title)}</h2>')
+    for page in section.pages:
+        if page.intro:
+            doc.add(f"<p>{escape(page.intro)}</p>")
+        for item in page.items:
+            if isinstance(item, FigureItem):
+                doc.figure(item.draw(), item.caption, item.key)
+            elif isinstance(item, Heading):
+                doc.add(f"<h3>{escape(item.text)}</h3>")
+            elif item.in_html:
+                doc.add(table_html(item.table))
+    doc.add("</section>")
+
+
+def _render(inputs: ReportInputs) -> str:
+    doc = _Doc()
+    title = "Programmable-valve boom: simulation report"
+    _header(doc, inputs, title)
+    sections = report_sections(inputs)
     doc.add("<nav><strong>Contents</strong><ul>" + "".join(
-        f'<li><a href="#{k}">{escape(v)}</a></li>' for k, v in toc) + "</ul></nav>")
-
-    doc.add('<section id="summary"><h2 class="first">Summary</h2>')
-    doc.add(table_html(T.summary_table(m)))
-    doc.add("</section>")
-
-    for sc in m.scenarios:
-        doc.add(f'<section id="scenario-{escape(sc.key)}"><h2>{escape(sc.title)}</h2>')
-        doc.figure(F.scenario_figure(sc),
-                   f"{sc.title}, {controller_label(F.MAIN_CONTROLLER)}: (a) tracking error "
-                   "z1; (b) angular velocity, desired and actual; (c) chamber pressures with "
-                   "P0; (d) supply energy with a constant-pressure supply and a load-sensing "
-                   f"pump ({controller_label(F.BASELINE_CONTROLLER)} for reference); "
-                   "(e) working mode.", f"scenario-{sc.key}")
-        doc.add(table_html(T.scenario_table(sc)))
-        doc.add("</section>")
-
-    doc.add('<section id="comparisons"><h2>Comparisons</h2>')
-    doc.figure(F.tracking_comparison_figure(m),
-               "Tracking error of the off-side ARC against the constant-P0 ARC; the ticks "
-               "along the top of each panel mark each controller's mode changes.",
-               "tracking-comparison")
-    doc.add(table_html(T.comparison_table(m)))
-    doc.figure(F.energy_bars_figure(m),
-               "Supply energy per controller and scenario, with a constant-pressure supply "
-               "and with a load-sensing pump.", "energy-bars")
-    doc.add(table_html(T.savings_table(m)))
-    doc.add("</section>")
-
-    if ident is not None:
-        doc.add('<section id="identification"><h2>Identification</h2>')
-        doc.figure(F.flow_map_figure(ident),
-                   "Identified and nominal flow table of each valve (flow at a 1 MPa drop) "
-                   "with a band of \u00b12 standard errors; grey: openings the logs did not "
-                   "excite, where the nominal table is kept.", "flow-maps")
-        doc.add(table_html(T.ident_parameter_table(ident)))
-        fit = T.ident_fit_table(ident)
-        if ident.validation is not None:
-            doc.figure(F.validation_figure(ident),
-                       "Measured and free-run simulated chamber pressures on the validation "
-                       "log.", "validation")
-        if fit is not None:
-            doc.add(table_html(fit))
-        if ident.residual_autocorr is not None:
-            doc.figure(F.autocorr_figure(ident), "Autocorrelation of the pressure residuals.",
-                       "residual-autocorr")
-        doc.add("<h3>Flow tables</h3>")
-        for v in ident.valves:
-            doc.add(table_html(T.ident_knot_table(v)))
-        if ident.inputs:
-            doc.add("<h3>Identification inputs</h3>")
-            doc.add(table_html(T.Table(
-                key="ident-inputs", title="Logs used by the identification",
-                columns=("role", "file", "sha256"),
-                rows=tuple((str(i["role"]), str(i["path"]), str(i["sha256"]))
-                           for i in ident.inputs))))
-        doc.add("</section>")
-
-    doc.add('<section id="inputs"><h2>Inputs</h2>')
-    doc.add("<p>Every number in this report is computed from these files when the report "
-            "is made.</p>")
-    doc.add(table_html(T.Table(key="inputs", title="Input files",
-                               columns=("role", "file", "sha256"),
-                               rows=tuple(inputs.input_files()))))
-    doc.add("</section>")
-
+        f'<li><a href="#{s.key}">{escape(s.title)}</a></li>' for s in sections)
+        + "</ul></nav>")
+    for i, section in enumerate(sections):
+        _section(doc, section, first=i == 0)
     body = "\n".join(doc.parts)
     return ("<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n"
             '<meta name="viewport" content="width=device-width, initial-scale=1">\n'

@@ -1,19 +1,19 @@
-"""The report as a PDF (matplotlib ``PdfPages``, A4 portrait):
+"""The report as a PDF (matplotlib ``PdfPages``, A4 portrait): one page per
+:class:`~pvtool.report.sections.Page` of the report's sections, laid out by its
+``layout``: the title page (provenance, controllers, the summary and savings tables, the
+contents and the notices), figure pages (figures on top, tables under them) and table
+pages (the identification's flow tables, the input files).
 
-1. title page: provenance (generated, pvtool versions, model hash) and the summary table;
-2. one page per scenario: the five-panel figure and the scenario's table;
-3. comparisons: tracking error offside vs constp0 with its table; energy bars with the
-   savings table;
-4. identification (when given): flow maps with the parameter table; validation, residual
-   autocorrelation and fit table; the flow tables of every valve;
-5. the input files with their sha256.
-
-Deterministic: ``CreationDate`` is not written, the only date is ``generated``.
+Deterministic: ``CreationDate`` is not written, the only date is ``generated``. The
+identification's wall times are not shown: they differ from run to run, and the same
+inputs must give the same report bytes (they stay in summary.json).
 """
 
 from __future__ import annotations
 
 import textwrap
+from collections.abc import Iterator
+from dataclasses import replace
 from pathlib import Path
 
 from matplotlib import rcParams
@@ -25,9 +25,9 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Rectangle
 from matplotlib.textpath import TextToPath
 
-from pvtool.report import figures as F
 from pvtool.report import tables as T
 from pvtool.report.build import ReportInputs
+from pvtool.report.sections import FigureItem, Page, TableItem, report_sections
 from pvtool.report.style import (
     A4_PAGE_IN,
     CONTROLLER_COLORS,
@@ -39,10 +39,9 @@ from pvtool.report.style import (
 #: Page margins, in.
 MARGIN_X = 0.5
 MARGIN_TOP = 0.45
-MARGIN_BOTTOM = 0.45
 _HEADER_BG = "#EEEEEE"
 _ZEBRA = "#F5F7FA"
-_RULE = "#999999"
+_RULE = "#666666"
 
 
 def _size_in(container: Figure | SubFigure) -> tuple[float, float]:
@@ -50,107 +49,139 @@ def _size_in(container: Figure | SubFigure) -> tuple[float, float]:
     return container.bbox.width / dpi, container.bbox.height / dpi
 
 
-def draw_table(container: Figure | SubFigure, table: T.Table, x0: float, y_top: float,
-               width: float, fontsize: float = 7.5, max_chars: int = 48,
-               title: bool = True) -> float:
-    """Draw ``table`` with its top-left corner at (``x0``, ``y_top``) in inches from the
-    container's lower-left corner, at most ``width`` inches wide (the font shrinks to fit,
-    down to 5 pt); return the bottom (in)."""
-    W, H = _size_in(container)
-    tr = container.transSubfigure
-    t2p = TextToPath()
+class _Canvas:
+    """Drawing on a figure or sub-figure in inches from its lower-left corner, with text
+    measured as drawn (font of the report style)."""
 
-    def text_w(s: str, fs: float, bold: bool) -> float:
+    def __init__(self, container: Figure | SubFigure) -> None:
+        self.container = container
+        self.W, self.H = _size_in(container)
+        self.tr = container.transSubfigure
+        self.t2p = TextToPath()
+
+    def text(self, x: float, y: float, s: str, **kw) -> None:
+        self.container.text(x / self.W, y / self.H, s, transform=self.tr, **kw)
+
+    def rule(self, x0: float, x1: float, y: float, lw: float, color: str) -> None:
+        self.container.add_artist(Line2D([x0 / self.W, x1 / self.W], [y / self.H, y / self.H],
+                                         transform=self.tr, lw=lw, color=color))
+
+    def band(self, x0: float, width: float, y: float, h: float, color: str) -> None:
+        """A filled band ``h`` high below ``y``."""
+        self.container.add_artist(Rectangle((x0 / self.W, (y - h) / self.H), width / self.W,
+                                            h / self.H, transform=self.tr, facecolor=color,
+                                            edgecolor="none"))
+
+    def text_w(self, s: str, fs: float, bold: bool) -> float:
+        """Width of ``s`` at ``fs`` pt, in."""
         if not s:
             return 0.0
         prop = FontProperties(family=rcParams["font.family"], size=fs,
                               weight="bold" if bold else "normal")
-        return t2p.get_text_width_height_descent(s, prop, ismath=False)[0] / 72.0
+        return self.t2p.get_text_width_height_descent(s, prop, ismath=False)[0] / 72.0
 
-    def text(x, y, s, **kw):
-        container.text(x / W, y / H, s, transform=tr, **kw)
-
-    def wrap_w(s: str, w: float, fs: float, bold: bool) -> list[str]:
+    def wrap_w(self, s: str, w: float, fs: float, bold: bool) -> list[str]:
+        """``s`` in lines at most ``w`` in wide (a longer word stays whole)."""
         lines = [""]
         for word in s.split():
             trial = f"{lines[-1]} {word}".strip()
-            if text_w(trial, fs, bold) > w and lines[-1]:
+            if self.text_w(trial, fs, bold) > w and lines[-1]:
                 lines.append(word)
             else:
                 lines[-1] = trial
         return lines
 
-    ncol = len(table.columns)
-    numeric = table.numeric_columns()
-    cells = [[textwrap.wrap(c, max_chars) or [""] for c in r] for r in table.rows]
-    pad = 0.05
+
+#: Horizontal padding of table cells, in.
+_PAD = 0.05
+
+
+def _column_head(c: _Canvas, column: str, body_w: float, fs: float) -> list[str]:
+    """Header lines of a column: wrapped at 12 characters (or the longest word), widened
+    up to the body width when that saves lines."""
+    chars = max(12, max((len(w) for w in column.split()), default=1))
+    head = textwrap.wrap(column, chars) or [""]
+    while len(head) > 1:
+        joined = textwrap.wrap(column, chars + 4)
+        if max(c.text_w(h, fs, True) for h in joined) > max(
+                body_w, max(c.text_w(h, fs, True) for h in head)):
+            break
+        head, chars = joined, chars + 4
+    return head
+
+
+def _fit_columns(c: _Canvas, columns: tuple[str, ...], cells: list[list[list[str]]],
+                 fontsize: float, width: float) -> tuple[float, list[float]]:
+    """Font size (shrunk from ``fontsize`` until the natural widths fit ``width``, down to
+    5 pt) and column widths (the spare width shared out), in."""
     fs = fontsize
     for _ in range(10):
-        heads, nat = [], []
-        for j in range(ncol):
-            body_w = max([text_w(ln, fs, j == 0) for r in cells for ln in r[j]] + [0.15])
-            words = table.columns[j].split()
-            chars = max(12, max((len(w) for w in words), default=1))
-            head = textwrap.wrap(table.columns[j], chars) or [""]
-            # widen the header lines up to the body width when that saves lines
-            while len(head) > 1:
-                joined = textwrap.wrap(table.columns[j], chars + 4)
-                if max(text_w(h, fs, True) for h in joined) > max(
-                        body_w, max(text_w(h, fs, True) for h in head)):
-                    break
-                head, chars = joined, chars + 4
-            heads.append(head)
-            nat.append(max(body_w, max(text_w(h, fs, True) for h in head)) + 2 * pad)
+        nat = []
+        for j, column in enumerate(columns):
+            body_w = max([c.text_w(ln, fs, j == 0) for r in cells for ln in r[j]] + [0.15])
+            head = _column_head(c, column, body_w, fs)
+            nat.append(max(body_w, max(c.text_w(h, fs, True) for h in head)) + 2 * _PAD)
         if sum(nat) <= width or fs <= 5.0:
             break
         fs = max(5.0, fs * width / sum(nat) * 0.98)
-    extra = max(width - sum(nat), 0.0) / ncol
-    widths = [w + extra for w in nat]
+    extra = max(width - sum(nat), 0.0) / len(columns)
+    return fs, [w + extra for w in nat]
+
+
+def _draw_row(c: _Canvas, texts: list[list[str]], x0: float, y: float, widths: list[float],
+              numeric: tuple[bool, ...], fs: float, header: bool) -> None:
+    """One row of cells (their lines) from ``y`` down, numbers right-aligned; header cells
+    and the first column bold."""
+    x = x0
+    for j, lines in enumerate(texts):
+        tx, ha = (x + widths[j] - _PAD, "right") if numeric[j] else (x + _PAD, "left")
+        c.text(tx, y, "\n".join(lines), fontsize=fs, va="top", ha=ha, ma=ha,
+               fontweight="bold" if header or j == 0 else "normal", linespacing=1.15)
+        x += widths[j]
+
+
+def _draw_note(c: _Canvas, note: str, x0: float, y: float, width: float, fs: float) -> float:
+    """A table's note under it, in italics; return the bottom (in)."""
+    y -= 0.05
+    nfs = fs - 0.5
+    lines = c.wrap_w(note, width, nfs, False)
+    c.text(x0, y, "\n".join(lines), fontsize=nfs, va="top", color="#444444",
+           style="italic", linespacing=1.2)
+    return y - (len(lines) * 1.2 * nfs / 72.0 + 0.02)
+
+
+def draw_table(container: Figure | SubFigure, table: T.Table, x0: float, y_top: float,
+               width: float, fontsize: float = 7.5, max_chars: int = 48,
+               title: bool = True) -> float:
+    """Draw ``table`` with its top-left corner at (``x0``, ``y_top``) in inches from the
+    container's lower-left corner, at most ``width`` inches wide (the font shrinks to fit,
+    down to 5 pt; cell text wrapped at ``max_chars``); return the bottom (in)."""
+    c = _Canvas(container)
+    numeric = table.numeric_columns()
+    cells = [[textwrap.wrap(x, max_chars) or [""] for x in r] for r in table.rows]
+    fs, widths = _fit_columns(c, table.columns, cells, fontsize, width)
     total = sum(widths)
-    heads = [wrap_w(table.columns[j], widths[j] - 2 * pad, fs, True) for j in range(ncol)]
+    heads = [c.wrap_w(col, w - 2 * _PAD, fs, True)
+             for col, w in zip(table.columns, widths, strict=True)]
     line_h = 1.3 * fs / 72.0
     y = y_top
     if title:
-        text(x0, y, table.title, fontsize=fs + 1.5, fontweight="bold", va="top")
+        c.text(x0, y, table.title, fontsize=fs + 1.5, fontweight="bold", va="top")
         y -= 1.6 * line_h
-
-    def rule(yy, lw=0.6, color=_RULE):
-        container.add_artist(Line2D([x0 / W, (x0 + total) / W], [yy / H, yy / H],
-                                    transform=tr, lw=lw, color=color))
-
-    def band(yy, hh, color):
-        container.add_artist(Rectangle((x0 / W, (yy - hh) / H), total / W, hh / H,
-                                       transform=tr, facecolor=color, edgecolor="none"))
-
     hh = max(len(h) for h in heads) * line_h + 0.06
-    band(y, hh, _HEADER_BG)
-    x = x0
-    for j in range(ncol):
-        tx, ha = (x + widths[j] - pad, "right") if numeric[j] else (x + pad, "left")
-        text(tx, y - 0.03, "\n".join(heads[j]), fontsize=fs, fontweight="bold", va="top",
-             ha=ha, ma=ha, linespacing=1.15)
-        x += widths[j]
+    c.band(x0, total, y, hh, _HEADER_BG)
+    _draw_row(c, heads, x0, y - 0.03, widths, numeric, fs, header=True)
     y -= hh
-    rule(y, 0.9, "#666666")
+    c.rule(x0, x0 + total, y, 0.9, _RULE)
     for i, r in enumerate(cells):
-        rh = max(len(c) for c in r) * line_h + 0.04
+        rh = max(len(x) for x in r) * line_h + 0.04
         if i % 2 == 1:
-            band(y, rh, _ZEBRA)
-        x = x0
-        for j in range(ncol):
-            tx, ha = (x + widths[j] - pad, "right") if numeric[j] else (x + pad, "left")
-            text(tx, y - 0.02, "\n".join(r[j]), fontsize=fs, va="top", ha=ha, ma=ha,
-                 fontweight="bold" if j == 0 else "normal", linespacing=1.15)
-            x += widths[j]
+            c.band(x0, total, y, rh, _ZEBRA)
+        _draw_row(c, r, x0, y - 0.02, widths, numeric, fs, header=False)
         y -= rh
-    rule(y, 0.9, "#666666")
+    c.rule(x0, x0 + total, y, 0.9, _RULE)
     if table.note:
-        y -= 0.05
-        nfs = fs - 0.5
-        lines = wrap_w(table.note, width, nfs, False)
-        text(x0, y, "\n".join(lines), fontsize=nfs, va="top", color="#444444",
-             style="italic", linespacing=1.2)
-        y -= len(lines) * 1.2 * nfs / 72.0 + 0.02
+        y = _draw_note(c, table.note, x0, y, width, fs)
     return y
 
 
@@ -175,7 +206,13 @@ def _footer(page: Figure, inputs: ReportInputs, n: int) -> None:
               color="#666666", ha="right")
 
 
-def _title_page(inputs: ReportInputs, contents: list[str]) -> Figure:
+def _tables(page: Page) -> list[TableItem]:
+    return [i for i in page.items if isinstance(i, TableItem)]
+
+
+def _title_page(inputs: ReportInputs, spec: Page, contents: list[str]) -> Figure:
+    """Title, provenance, controllers and their colours, the tables of ``spec``, the
+    contents and the notices."""
     m = inputs.matrix
     page, _ = _page()
     W, H = A4_PAGE_IN
@@ -201,8 +238,9 @@ def _title_page(inputs: ReportInputs, contents: list[str]) -> Figure:
                   va="top")
         y -= 0.17
     y -= 0.25
-    y = draw_table(page, T.summary_table(m), x, y, w, fontsize=7.5) - 0.25
-    y = draw_table(page, T.savings_table(m), x, y, w, fontsize=7.5) - 0.25
+    for item in _tables(spec):
+        y = draw_table(page, item.table, x, y, w, fontsize=item.fontsize,
+                       max_chars=item.max_chars) - 0.25
     page.text(x / W, y / H, "Contents", fontsize=9, fontweight="bold", va="top")
     y -= 0.2
     for line in contents:
@@ -216,117 +254,79 @@ def _title_page(inputs: ReportInputs, contents: list[str]) -> Figure:
     return page
 
 
-def _figure_page(build, table_list: list[T.Table], fig_height: float) -> Figure:
-    page, sub = _page(fig_height)
-    build(sub)
+def _figures_page(spec: Page) -> Figure:
+    """The figures of ``spec`` one under the other below the top margin (each its
+    ``pdf_height``), the tables under them at full width."""
+    figs = [i for i in spec.items if isinstance(i, FigureItem)]
+    height = sum(f.pdf_height for f in figs)
+    page, sub = _page(height if figs else None)
+    if len(figs) == 1 and not spec.stacked:
+        figs[0].draw(fig=sub)
+    elif figs:
+        subs = sub.subfigures(len(figs), 1, height_ratios=[f.pdf_height for f in figs],
+                              squeeze=False)[:, 0]
+        for part, f in zip(subs, figs, strict=True):
+            f.draw(fig=part)
     W, H = A4_PAGE_IN
-    y = H - MARGIN_TOP - fig_height - 0.15
-    for tab in table_list:
-        y = draw_table(page, tab, MARGIN_X, y, W - 2 * MARGIN_X) - 0.2
+    y = H - MARGIN_TOP - height - 0.15
+    for item in _tables(spec):
+        y = draw_table(page, item.table, MARGIN_X, y, W - 2 * MARGIN_X, fontsize=item.fontsize,
+                       max_chars=item.max_chars) - 0.2
     return page
+
+
+def _tables_page(spec: Page) -> Figure:
+    """The heading and intro of ``spec``, its half-width tables in two columns (with
+    their short headers), then its full-width tables."""
+    page, _ = _page()
+    W, H = A4_PAGE_IN
+    top = H - MARGIN_TOP
+    page.text(MARGIN_X / W, top / H, spec.heading, fontsize=11, fontweight="bold", va="top")
+    y = top - 0.4
+    if spec.intro:
+        page.text(MARGIN_X / W, (top - 0.3) / H, spec.intro, fontsize=8, va="top")
+        y = top - 0.6
+    gap = 0.25
+    col_w = (W - 2 * MARGIN_X - gap) / 2
+    y_col = [y] * 2
+    half = [i for i in _tables(spec) if i.half_width]
+    for k, item in enumerate(half):
+        j = k % 2
+        tab = item.table
+        if tab.short_columns is not None:
+            tab = replace(tab, columns=tab.short_columns)
+        y_col[j] = draw_table(page, tab, MARGIN_X + j * (col_w + gap), y_col[j], col_w,
+                              fontsize=item.fontsize, max_chars=item.max_chars) - 0.25
+    y = min(y_col)
+    for item in _tables(spec):
+        if not item.half_width:
+            y = draw_table(page, item.table, MARGIN_X, y, W - 2 * MARGIN_X,
+                           fontsize=item.fontsize, max_chars=item.max_chars) - 0.25
+    return page
+
+
+def _pages(inputs: ReportInputs) -> list[Page]:
+    return [p for section in report_sections(inputs) for p in section.pages]
 
 
 def contents(inputs: ReportInputs) -> list[str]:
     """Page list of the PDF, ``"page n: title"`` (matches :func:`report_pages`)."""
-    m, ident = inputs.matrix, inputs.ident
-    titles = ["Summary"] + [sc.title for sc in m.scenarios]
-    titles += ["Tracking error after mode changes", "Supply energy and savings"]
-    if ident is not None:
-        titles.append("Identification: flow maps and parameters")
-        if (ident.validation is not None or ident.residual_autocorr is not None
-                or T.ident_fit_table(ident) is not None):
-            titles.append("Identification: validation and model fit")
-        titles.append("Identification: flow tables")
-    titles.append("Input files and their sha256")
-    return [f"page {i}: {t}" for i, t in enumerate(titles, start=1)]
+    return [f"page {i}: {p.title}" for i, p in enumerate(_pages(inputs), start=1)]
 
 
-def report_pages(inputs: ReportInputs):
-    """Yield the report's pages (A4 Figures) in order; build and save them inside
+def report_pages(inputs: ReportInputs) -> Iterator[Figure]:
+    """Yield the report's pages (A4 figures) in order, one per
+    :class:`~pvtool.report.sections.Page`; build and save them inside
     :func:`~pvtool.report.style.report_style`."""
-    m, ident = inputs.matrix, inputs.ident
-    yield _title_page(inputs, contents(inputs))
-    for sc in m.scenarios:
-        yield _figure_page(lambda p, sc=sc: F.scenario_figure(sc, fig=p),
-                           [T.scenario_table(sc)], 7.45)
-    yield _figure_page(lambda p: F.tracking_comparison_figure(m, fig=p),
-                       [T.comparison_table(m)], 1.0 + 1.7 * len(m.scenarios))
-    yield _figure_page(lambda p: F.energy_bars_figure(m, fig=p), [T.savings_table(m)], 5.6)
-    if ident is None:
-        yield _inputs_page(inputs)
-        return
-    yield _figure_page(lambda p: F.flow_map_figure(ident, fig=p),
-                       [T.ident_parameter_table(ident)], 7.3)
-    fit = T.ident_fit_table(ident)
-    if ident.validation is not None or ident.residual_autocorr is not None or fit:
-        yield _ident_fit_page(inputs, fit)
-    yield _knots_page(inputs)
-    yield _inputs_page(inputs)
-
-
-def _ident_fit_page(inputs: ReportInputs, fit: T.Table | None) -> Figure:
-    ident = inputs.ident
-    assert ident is not None
-    parts = []
-    if ident.validation is not None:
-        parts.append((4.4, F.validation_figure))
-    if ident.residual_autocorr is not None:
-        parts.append((2.5, F.autocorr_figure))
-    height = sum(h for h, _ in parts) if parts else 0.0
-    page, sub = _page(height if parts else None)
-    if sub is not None:
-        subs = sub.subfigures(len(parts), 1, height_ratios=[h for h, _ in parts],
-                              squeeze=False)[:, 0]
-        for sub, (_, fn) in zip(subs, parts, strict=True):
-            fn(ident, fig=sub)
-    W, H = A4_PAGE_IN
-    y = H - MARGIN_TOP - height - 0.15
-    if fit is not None:
-        y = draw_table(page, fit, MARGIN_X, y, W - 2 * MARGIN_X, max_chars=80)
-    # The identification's wall times are not shown: they differ from run to run, and
-    # the same inputs must give the same report bytes (they stay in summary.json).
-    return page
-
-
-def _knots_page(inputs: ReportInputs) -> Figure:
-    ident = inputs.ident
-    assert ident is not None
-    page, _ = _page()
-    W, H = A4_PAGE_IN
-    gap = 0.25
-    col_w = (W - 2 * MARGIN_X - gap) / 2
-    page.text(MARGIN_X / W, (H - MARGIN_TOP) / H, "Identified flow tables", fontsize=11,
-              fontweight="bold", va="top")
-    y_col = [H - MARGIN_TOP - 0.4] * 2
-    for k, v in enumerate(ident.valves):
-        j = k % 2
-        tab = T.ident_knot_table(v)
-        tab = T.Table(key=tab.key, title=tab.title,
-                      columns=("opening (V)", "K (L/min at 1 MPa)", "SE", "nominal",
-                               "samples"), rows=tab.rows)
-        y_col[j] = draw_table(page, tab, MARGIN_X + j * (col_w + gap), y_col[j], col_w,
-                              fontsize=7.0, max_chars=30) - 0.25
-    y = min(y_col)
-    if ident.inputs:
-        tab = T.Table(key="ident-inputs", title="Logs used by the identification",
-                      columns=("role", "file", "sha256"),
-                      rows=tuple((str(i["role"]), str(i["path"]), str(i["sha256"]))
-                                 for i in ident.inputs))
-        draw_table(page, tab, MARGIN_X, y, W - 2 * MARGIN_X, fontsize=6.5, max_chars=64)
-    return page
-
-
-def _inputs_page(inputs: ReportInputs) -> Figure:
-    page, _ = _page()
-    W, H = A4_PAGE_IN
-    y = H - MARGIN_TOP
-    page.text(MARGIN_X / W, y / H, "Inputs", fontsize=11, fontweight="bold", va="top")
-    page.text(MARGIN_X / W, (y - 0.3) / H, "Every number in this report is computed from "
-              "these files when the report is made.", fontsize=8, va="top")
-    tab = T.Table(key="inputs", title="Input files", columns=("role", "file", "sha256"),
-                  rows=tuple(inputs.input_files()))
-    draw_table(page, tab, MARGIN_X, y - 0.6, W - 2 * MARGIN_X, fontsize=6.5, max_chars=64)
-    return page
+    pages = _pages(inputs)
+    lines = [f"page {i}: {p.title}" for i, p in enumerate(pages, start=1)]
+    for spec in pages:
+        if spec.layout == "title":
+            yield _title_page(inputs, spec, lines)
+        elif spec.layout == "tables":
+            yield _tables_page(spec)
+        else:
+            yield _figures_page(spec)
 
 
 def write_pdf(inputs: ReportInputs, path: Path) -> int:

@@ -11,13 +11,15 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
-from pvtool.report.build import NOT_RECORDED, IdentSummary, RunMatrix, Scenario, ValveIdent
+from pvtool.identify.summary import IdentificationSummary, ValveSummary
+from pvtool.report.build import NOT_RECORDED, ReportInputs, RunMatrix, Scenario
 from pvtool.report.style import controller_label, fmt_fixed, fmt_sig
-from pvtool.sim.metrics import ENERGY_FREE
+from pvtool.sim.metrics import ENERGY_FREE, RunMetrics
 
 #: Displayed flow gain: flow at a 1 MPa pressure drop in L/min, from m^3/s/sqrt(Pa).
 K_TO_LPM_AT_1MPA = math.sqrt(1e6) * 6e4
@@ -26,7 +28,7 @@ _NUMBER_TEXT = re.compile(r"^[-+]?(\d+(\.\d*)?|\.\d+)([eE][-+]?\d+)?$")
 DASH = "\u2014"
 
 
-def provenance_rows(inputs) -> list[tuple[str, str]]:
+def provenance_rows(inputs: ReportInputs) -> list[tuple[str, str]]:
     """(label, value) rows of the report's provenance block: versions, model and plant
     files with their sha256, the runs folder and the identification summary."""
     m, ident = inputs.matrix, inputs.ident
@@ -39,7 +41,8 @@ def provenance_rows(inputs) -> list[tuple[str, str]]:
         rows += [("plant", m.plant_path), ("plant sha256", m.plant_sha256)]
     rows.append(("runs", str(m.runs_dir)))
     if ident is not None:
-        rows.append(("identification", f"{ident.path} (pvtool {ident.pvtool_version})"))
+        rows.append(("identification",
+                     f"{ident.path} (pvtool {ident.summary.pvtool_version})"))
     return rows
 
 
@@ -51,13 +54,15 @@ def is_number_text(text: str) -> bool:
 @dataclass(frozen=True)
 class Table:
     """A table of text cells. ``columns[0]`` labels the row-header column; ``key`` is a
-    stable id (HTML ``id="table-<key>"``)."""
+    stable id (HTML ``id="table-<key>"``); ``short_columns``, when given, are the headers
+    for a narrow layout (the PDF's two-column page)."""
 
     key: str
     title: str
     columns: tuple[str, ...]
     rows: tuple[tuple[str, ...], ...]
     note: str = ""
+    short_columns: tuple[str, ...] | None = None
 
     def numeric_columns(self) -> tuple[bool, ...]:
         """Columns after the first whose cells are mostly numbers (right-aligned)."""
@@ -68,33 +73,40 @@ class Table:
         return tuple(out)
 
 
-#: Rows of a scenario table: (label, unit, metrics key, scale to display unit).
-SCENARIO_ROWS = (
-    ("max |z1|", "mrad", "max_abs_z1", 1e3),
-    ("RMS z1", "mrad", "rms_z1", 1e3),
-    ("final |z1|", "mrad", "final_abs_z1", 1e3),
-    ("max |z1| within 0.3 s after a mode change", "mrad", "max_abs_z1_after_switch", 1e3),
-    ("max P1", "MPa", "max_P1", 1e-6),
-    ("max P2", "MPa", "max_P2", 1e-6),
-    ("max off-side deviation |P_off - P0|", "kPa", "offside_dev_max", 1e-3),
-    ("RMS off-side deviation", "kPa", "offside_dev_rms", 1e-3),
-    ("energy, constant-pressure supply", "kJ", "E_cp", 1e-3),
-    ("energy, load-sensing pump", "kJ", "E_ls", 1e-3),
-    ("mechanical work", "kJ", "W_mech", 1e-3),
-    ("throttling loss", "kJ", "E_thr", 1e-3),
-    (f"time in energy-free modes ({', '.join(ENERGY_FREE)})", "s", "energy_free_time", 1.0),
-    ("mode changes", "-", "n_switches", 1.0),
+def metric_text(value: float | int | None, scale: float = 1.0) -> str:
+    """A metric in display units: 3 significant digits of ``value * scale``; a count
+    (an ``int``) as an integer; an em dash for a missing metric."""
+    if value is None:
+        return DASH
+    if isinstance(value, int):
+        return str(value)
+    return fmt_sig(float(value) * scale)
+
+
+#: Rows of a scenario table: (label, unit, the metric in display units).
+SCENARIO_ROWS: tuple[tuple[str, str, Callable[[RunMetrics], str]], ...] = (
+    ("max |z1|", "mrad", lambda m: metric_text(m.max_abs_z1, 1e3)),
+    ("RMS z1", "mrad", lambda m: metric_text(m.rms_z1, 1e3)),
+    ("final |z1|", "mrad", lambda m: metric_text(m.final_abs_z1, 1e3)),
+    ("max |z1| within 0.3 s after a mode change", "mrad",
+     lambda m: metric_text(m.max_abs_z1_after_switch, 1e3)),
+    ("max P1", "MPa", lambda m: metric_text(m.max_P1, 1e-6)),
+    ("max P2", "MPa", lambda m: metric_text(m.max_P2, 1e-6)),
+    ("max off-side deviation |P_off - P0|", "kPa",
+     lambda m: metric_text(m.offside_dev_max, 1e-3)),
+    ("RMS off-side deviation", "kPa", lambda m: metric_text(m.offside_dev_rms, 1e-3)),
+    ("energy, constant-pressure supply", "kJ", lambda m: metric_text(m.E_cp, 1e-3)),
+    ("energy, load-sensing pump", "kJ", lambda m: metric_text(m.E_ls, 1e-3)),
+    ("mechanical work", "kJ", lambda m: metric_text(m.W_mech, 1e-3)),
+    ("throttling loss", "kJ", lambda m: metric_text(m.E_thr, 1e-3)),
+    (f"time in energy-free modes ({', '.join(ENERGY_FREE)})", "s",
+     lambda m: metric_text(m.energy_free_time)),
+    ("mode changes", "-", lambda m: metric_text(m.n_switches)),
 )
-
-
-def metric_text(metrics: dict, key: str, scale: float) -> str:
-    """A metric in display units (3 significant digits; counts as integers)."""
-    v = metrics.get(key)
-    if v is None:
-        return "\u2014"
-    if key == "n_switches":
-        return str(int(v))
-    return fmt_sig(float(v) * scale)
+#: The supply energies compared by the savings (J): constant-pressure supply, load-sensing
+#: pump.
+SUPPLY_ENERGIES: tuple[Callable[[RunMetrics], float], ...] = (lambda m: m.E_cp,
+                                                              lambda m: m.E_ls)
 
 
 def saving_percent(E: float, E_conv: float) -> float | None:
@@ -108,9 +120,8 @@ def scenario_table(sc: Scenario) -> Table:
     """Tracking, pressure and energy figures of each controller of a scenario."""
     ctrls = sc.controllers
     rows = []
-    for label, unit, key, scale in SCENARIO_ROWS:
-        rows.append((label, unit, *(metric_text(sc.runs[c].metrics, key, scale)
-                                    for c in ctrls)))
+    for label, unit, text in SCENARIO_ROWS:
+        rows.append((label, unit, *(text(sc.runs[c].metrics) for c in ctrls)))
     return Table(
         key=f"scenario-{sc.key}", title=f"{sc.title}: figures of merit",
         columns=("quantity", "unit", *(controller_label(c) for c in ctrls)),
@@ -132,8 +143,8 @@ def savings_table(matrix: RunMatrix) -> Table:
         cells = [sc.short]
         for c in others:
             m = sc.runs[c].metrics
-            for k in ("E_cp", "E_ls"):
-                cells.append(fmt_fixed(saving_percent(m[k], conv[k]), 1))
+            for energy in SUPPLY_ENERGIES:
+                cells.append(fmt_fixed(saving_percent(energy(m), energy(conv)), 1))
         rows.append(tuple(cells))
     return Table(key="savings", title="Energy savings against the conventional valve",
                  columns=tuple(cols), rows=tuple(rows),
@@ -148,11 +159,12 @@ def summary_table(matrix: RunMatrix) -> Table:
         conv = sc.runs["conventional"].metrics
         for c, run in sc.runs.items():
             m = run.metrics
-            sav = ["\u2014", "\u2014"] if c == "conventional" else [
-                fmt_fixed(saving_percent(m[k], conv[k]), 1) for k in ("E_cp", "E_ls")]
-            rows.append((sc.short, controller_label(c), metric_text(m, "max_abs_z1", 1e3),
-                         metric_text(m, "final_abs_z1", 1e3), metric_text(m, "E_cp", 1e-3),
-                         metric_text(m, "E_ls", 1e-3), *sav))
+            sav = [DASH, DASH] if c == "conventional" else [
+                fmt_fixed(saving_percent(energy(m), energy(conv)), 1)
+                for energy in SUPPLY_ENERGIES]
+            rows.append((sc.short, controller_label(c), metric_text(m.max_abs_z1, 1e3),
+                         metric_text(m.final_abs_z1, 1e3), metric_text(m.E_cp, 1e-3),
+                         metric_text(m.E_ls, 1e-3), *sav))
     return Table(key="summary", title="Summary",
                  columns=("scenario", "controller", "max |z1| (mrad)", "final |z1| (mrad)",
                           "E const. pressure (kJ)", "E load sensing (kJ)",
@@ -169,10 +181,9 @@ def comparison_table(matrix: RunMatrix, controllers: tuple[str, ...] = ("offside
         for c in controllers:
             m = sc.runs[c].metrics
             rows.append((sc.short, controller_label(c),
-                         metric_text(m, "max_abs_z1_after_switch", 1e3),
-                         metric_text(m, "rms_z1_after_switch", 1e3),
-                         metric_text(m, "max_abs_z1", 1e3),
-                         metric_text(m, "n_switches", 1.0)))
+                         metric_text(m.max_abs_z1_after_switch, 1e3),
+                         metric_text(m.rms_z1_after_switch, 1e3),
+                         metric_text(m.max_abs_z1, 1e3), metric_text(m.n_switches)))
     return Table(key="comparison", title="Tracking error after mode changes",
                  columns=("scenario", "controller", "max |z1| after change (mrad)",
                           "RMS z1 after change (mrad)", "max |z1| (mrad)", "mode changes"),
@@ -184,29 +195,38 @@ def comparison_table(matrix: RunMatrix, controllers: tuple[str, ...] = ("offside
 
 def _pm(value: float | None, se: float | None, scale: float, ok: bool) -> tuple[str, str]:
     if not ok or value is None or not math.isfinite(value):
-        return NOT_IDENTIFIED, "\u2014"
+        return NOT_IDENTIFIED, DASH
     return fmt_sig(value * scale), fmt_sig(None if se is None else se * scale, 2)
 
 
-def full_open_gain(v: ValveIdent) -> tuple[float, float, float, bool]:
+def valve_gains(v: ValveSummary) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """K, its standard error and the nominal K of a valve's flow table as float arrays
+    (m^3/s/sqrt(Pa); NaN where the summary has none)."""
+    return (np.asarray(v.K, dtype=float), np.asarray(v.K_stderr, dtype=float),
+            np.asarray(v.K_nominal, dtype=float))
+
+
+def full_open_gain(v: ValveSummary) -> tuple[float, float, float, bool]:
     """Last-knot gain (identified, SE, nominal) in m^3/s/sqrt(Pa) and whether identified."""
-    ok = bool(v.identified and v.knot_identified[-1] and np.isfinite(v.K[-1]))
-    return float(v.K[-1]), float(v.K_se[-1]), float(v.K_nominal[-1]), ok
+    K, K_se, K_nominal = valve_gains(v)
+    ok = bool(v.identified and v.knot_identified[-1] and np.isfinite(K[-1]))
+    return float(K[-1]), float(K_se[-1]), float(K_nominal[-1]), ok
 
 
-def ident_parameter_table(ident: IdentSummary) -> Table:
+def ident_parameter_table(ident: IdentificationSummary) -> Table:
     """Bulk modulus, deadbands and full-open flow gains with standard errors."""
     rows = []
-    val, se = _pm(ident.beta, ident.beta_se, 1e-6, ident.beta_identified)
-    rows.append(("bulk modulus beta", "MPa", val, se, fmt_sig(_mul(ident.beta_nominal, 1e-6))))
-    for v in ident.valves:
-        ok = v.identified and v.deadband is not None
-        val, se = _pm(v.deadband, v.deadband_se, 1.0, ok)
-        rows.append((f"{v.name} deadband", "V", val, se, fmt_sig(v.deadband_nominal)))
-    for v in ident.valves:
+    beta = ident.beta
+    val, se = _pm(beta.value, beta.stderr, 1e-6, beta.identified)
+    rows.append(("bulk modulus beta", "MPa", val, se, fmt_sig(_mul(beta.nominal, 1e-6))))
+    for name, v in ident.valves.items():
+        db = v.deadband
+        val, se = _pm(db.value, db.stderr, 1.0, v.identified and db.value is not None)
+        rows.append((f"{name} deadband", "V", val, se, fmt_sig(db.nominal)))
+    for name, v in ident.valves.items():
         K, Kse, Kn, ok = full_open_gain(v)
         val, se = _pm(K, Kse, K_TO_LPM_AT_1MPA, ok)
-        rows.append((f"{v.name} flow gain, full open ({fmt_sig(v.opening_grid[-1])} V)",
+        rows.append((f"{name} flow gain, full open ({fmt_sig(v.opening_grid[-1])} V)",
                      "L/min at 1 MPa", val, se, fmt_sig(Kn * K_TO_LPM_AT_1MPA)))
     return Table(key="ident-parameters", title="Identified parameters",
                  columns=("parameter", "unit", "identified", "standard error", "nominal"),
@@ -221,38 +241,59 @@ def _mul(x: float | None, s: float) -> float | None:
     return None if x is None else x * s
 
 
-def ident_knot_table(v: ValveIdent) -> Table:
-    """Flow-table knots of one valve: identified, standard error, nominal, samples."""
+def ident_knot_table(name: str, v: ValveSummary) -> Table:
+    """Flow-table knots of valve ``name``: identified, standard error, nominal, samples."""
+    K, K_se, K_nominal = valve_gains(v)
     rows = []
     for j, s in enumerate(v.opening_grid):
         ok = bool(v.identified and v.knot_identified[j])
-        val, se = _pm(float(v.K[j]), float(v.K_se[j]), K_TO_LPM_AT_1MPA, ok)
-        rows.append((fmt_sig(float(s)), val, se,
-                     fmt_sig(float(v.K_nominal[j]) * K_TO_LPM_AT_1MPA),
+        val, se = _pm(float(K[j]), float(K_se[j]), K_TO_LPM_AT_1MPA, ok)
+        rows.append((fmt_sig(float(s)), val, se, fmt_sig(float(K_nominal[j]) * K_TO_LPM_AT_1MPA),
                      str(int(v.knot_samples[j]))))
     status = "" if v.identified else " (valve not identified: nominal kept)"
-    return Table(key=f"ident-knots-{v.name}", title=f"Valve {v.name} flow table{status}",
+    return Table(key=f"ident-knots-{name}", title=f"Valve {name} flow table{status}",
                  columns=("opening above deadband (V)", "K (L/min at 1 MPa)", "standard error",
                           "nominal", "samples"),
-                 rows=tuple(rows))
+                 rows=tuple(rows),
+                 short_columns=("opening (V)", "K (L/min at 1 MPa)", "SE", "nominal",
+                                "samples"))
 
 
-def ident_fit_table(ident: IdentSummary) -> Table | None:
-    """Fit % on the validation log and of the equation error, with how they were made."""
+def ident_fit_table(ident: IdentificationSummary) -> Table | None:
+    """Fit % on the validation log and of the equation error, with how they were made;
+    None when the summary has neither."""
     rows = []
     val = ident.validation
     if val is not None:
-        how = (f"free-run simulation over {fmt_sig(float(val['horizon_s']))} s of "
-               f"{val['file']}; initial state: {val['initial_state']}")
-        rows.append(("validation log, P1", fmt_fixed(float(val["fit_P1"]), 1), how))
-        rows.append(("validation log, P2", fmt_fixed(float(val["fit_P2"]), 1), how))
+        how = (f"free-run simulation over {fmt_sig(val.horizon_s)} s of "
+               f"{val.file}; initial state: {val.initial_state}")
+        rows.append(("validation log, P1", fmt_fixed(val.fit_P1, 1), how))
+        rows.append(("validation log, P2", fmt_fixed(val.fit_P2, 1), how))
     eq = ident.equation_error
     if eq is not None:
         how = "one-step equation error of the continuity equations (identification logs)"
-        rows.append(("equation error, P1", fmt_fixed(float(eq["fit_P1"]), 1), how))
-        rows.append(("equation error, P2", fmt_fixed(float(eq["fit_P2"]), 1), how))
+        rows.append(("equation error, P1", fmt_fixed(eq.fit_P1, 1), how))
+        rows.append(("equation error, P2", fmt_fixed(eq.fit_P2, 1), how))
     if not rows:
         return None
     return Table(key="ident-fit", title="Model fit",
                  columns=("signal", "NRMSE fit (%)", "how"), rows=tuple(rows),
                  note="fit = 100 (1 - ||y - y_hat|| / ||y - mean(y)||).")
+
+
+def file_table(key: str, title: str, files: list[tuple[str, str, str]]) -> Table:
+    """A list of files: ``(role, path, sha256)`` rows."""
+    return Table(key=key, title=title, columns=("role", "file", "sha256"), rows=tuple(files))
+
+
+def ident_inputs_table(ident: IdentificationSummary) -> Table | None:
+    """The logs (and nominal rig) the identification read; None when it lists none."""
+    if not ident.inputs:
+        return None
+    return file_table("ident-inputs", "Logs used by the identification",
+                      [(f.role, f.path, f.sha256) for f in ident.inputs])
+
+
+def inputs_table(inputs: ReportInputs) -> Table:
+    """Every file the report reads, with its sha256."""
+    return file_table("inputs", "Input files", inputs.input_files())

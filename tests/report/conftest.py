@@ -3,7 +3,7 @@
 The matrix is what ``pvtool simulate --matrix`` writes (:func:`pvtool.sim.matrix.run_matrix`
 on the nominal rig: slow and fast, 0 and 25 kg, offside, constp0 and conventional ARC).
 The identification summary is synthetic but follows the schema of
-:mod:`pvtool.identify.pipeline`, with cases the bundled data may not have (a valve not
+:mod:`pvtool.identify.summary`, with cases the bundled data may not have (a valve not
 identified, unexcited knots).
 """
 
@@ -100,7 +100,8 @@ def write_identify_summary(path: Path, matrix_dir: Path) -> Path:
         "residual_autocorr": {"lags_s": lags.tolist(),
                               "P1": acf(np.convolve(noise1, np.ones(5) / 5, "same")),
                               "P2": acf(noise2)},
-        "timing_s": {"equation_error": 1.5, "output_error": 21.0},
+        "timing_s": {"read": 0.5, "stage1": 1.5, "stage2": 21.0, "validation": 0.5,
+                     "total": 23.5},
     }
     path.write_text(json.dumps(doc), encoding="utf-8")
     return path

@@ -33,7 +33,7 @@ def matrix(matrix_dir):
 
 @pytest.fixture(scope="module")
 def ident(ident_summary):
-    return load_identification(ident_summary)
+    return load_identification(ident_summary).summary
 
 
 @pytest.fixture(autouse=True)
@@ -142,8 +142,8 @@ def test_flow_map_band_and_unexcited_shading(ident):
     assert x0 == pytest.approx(6.5)  # half-way between the last excited knot and the next
     assert len(v1.collections) == 1  # the +-2 SE band
     band = v1.collections[0].get_paths()[0].vertices
-    K = np.array(ident.valves[0].K, float) * 6e7
-    se = np.array(ident.valves[0].K_se, float) * 6e7
+    K = np.array(ident.valves["v1"].K, float) * 6e7
+    se = np.array(ident.valves["v1"].K_stderr, float) * 6e7
     assert band[:, 1].max() == pytest.approx(np.nanmax(K + 2 * se))
     assert any("not identified" in t.get_text() for t in v3.texts)
     assert len(v3.get_lines()) == 1  # nominal only
