@@ -16,7 +16,13 @@ from matplotlib.figure import Figure
 
 from pvtool.report import tables as T
 from pvtool.report.build import ReportInputs
-from pvtool.report.sections import FigureItem, Heading, Section, report_sections
+from pvtool.report.sections import (
+    REPORT_TITLE,
+    FigureItem,
+    Heading,
+    Section,
+    report_sections,
+)
 from pvtool.report.style import CONTROLLER_COLORS, controller_label, freeze_layout, report_style
 
 CSS = """
@@ -148,9 +154,9 @@ def render_html(inputs: ReportInputs) -> str:
         return _render(inputs)
 
 
-def _header(doc: _Doc, inputs: ReportInputs, title: str) -> None:
+def _header(doc: _Doc, inputs: ReportInputs) -> None:
     """Title, provenance, the controllers' colours and the notices."""
-    doc.add(f"<header><h1>{escape(title)}</h1>")
+    doc.add(f"<header><h1>{escape(REPORT_TITLE)}</h1>")
     meta = T.provenance_rows(inputs)
     doc.add('<dl class="meta">' + "".join(
         f"<dt>{escape(k)}:</dt><dd{_HASH_CLASS if 'sha256' in k else ''}>{escape(v)}</dd>"
@@ -184,8 +190,7 @@ def _section(doc: _Doc, section: Section, first: bool) -> None:
 
 def _render(inputs: ReportInputs) -> str:
     doc = _Doc()
-    title = "Programmable-valve boom: simulation report"
-    _header(doc, inputs, title)
+    _header(doc, inputs)
     sections = report_sections(inputs)
     doc.add("<nav><strong>Contents</strong><ul>" + "".join(
         f'<li><a href="#{s.key}">{escape(s.title)}</a></li>' for s in sections)
@@ -196,5 +201,5 @@ def _render(inputs: ReportInputs) -> str:
     return ("<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n"
             '<meta name="viewport" content="width=device-width, initial-scale=1">\n'
             f'<meta name="generator" content="pvtool {escape(inputs.report_version)}">\n'
-            f"<title>{escape(title)}</title>\n<style>{CSS}</style>\n</head>\n<body>\n<main>\n"
+            f"<title>{escape(REPORT_TITLE)}</title>\n<style>{CSS}</style>\n</head>\n<body>\n<main>\n"
             f"{body}\n</main>\n</body>\n</html>\n")

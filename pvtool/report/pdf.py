@@ -27,7 +27,13 @@ from matplotlib.textpath import TextToPath
 
 from pvtool.report import tables as T
 from pvtool.report.build import ReportInputs
-from pvtool.report.sections import FigureItem, Page, TableItem, report_sections
+from pvtool.report.sections import (
+    REPORT_TITLE,
+    FigureItem,
+    Page,
+    TableItem,
+    report_sections,
+)
 from pvtool.report.style import (
     A4_PAGE_IN,
     CONTROLLER_COLORS,
@@ -217,8 +223,7 @@ def _title_page(inputs: ReportInputs, spec: Page, contents: list[str]) -> Figure
     page, _ = _page()
     W, H = A4_PAGE_IN
     x, y, w = MARGIN_X, H - MARGIN_TOP - 0.2, W - 2 * MARGIN_X
-    page.text(x / W, y / H, "Programmable-valve boom: simulation report", fontsize=16,
-              fontweight="bold", va="top")
+    page.text(x / W, y / H, REPORT_TITLE, fontsize=16, fontweight="bold", va="top")
     y -= 0.45
     meta = T.provenance_rows(inputs)
     for k, v in meta:
@@ -309,9 +314,13 @@ def _pages(inputs: ReportInputs) -> list[Page]:
     return [p for section in report_sections(inputs) for p in section.pages]
 
 
+def _contents(pages: list[Page]) -> list[str]:
+    return [f"page {i}: {p.title}" for i, p in enumerate(pages, start=1)]
+
+
 def contents(inputs: ReportInputs) -> list[str]:
     """Page list of the PDF, ``"page n: title"`` (matches :func:`report_pages`)."""
-    return [f"page {i}: {p.title}" for i, p in enumerate(_pages(inputs), start=1)]
+    return _contents(_pages(inputs))
 
 
 def report_pages(inputs: ReportInputs) -> Iterator[Figure]:
@@ -319,7 +328,7 @@ def report_pages(inputs: ReportInputs) -> Iterator[Figure]:
     :class:`~pvtool.report.sections.Page`; build and save them inside
     :func:`~pvtool.report.style.report_style`."""
     pages = _pages(inputs)
-    lines = [f"page {i}: {p.title}" for i, p in enumerate(pages, start=1)]
+    lines = _contents(pages)
     for spec in pages:
         if spec.layout == "title":
             yield _title_page(inputs, spec, lines)
@@ -333,7 +342,7 @@ def write_pdf(inputs: ReportInputs, path: Path) -> int:
     """Write the PDF report to ``path``; return the number of pages."""
     n = 0
     with report_style():
-        meta = {"Title": "Programmable-valve boom: simulation report",
+        meta = {"Title": REPORT_TITLE,
                 "Creator": f"pvtool {inputs.report_version}", "CreationDate": None}
         with PdfPages(path, metadata=meta) as pdf:
             for page in report_pages(inputs):

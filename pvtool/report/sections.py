@@ -33,6 +33,8 @@ from pvtool.report import tables as T
 from pvtool.report.build import ReportInputs, Scenario
 from pvtool.report.style import controller_label
 
+#: Title of the report (HTML and PDF).
+REPORT_TITLE = "Programmable-valve boom: simulation report"
 
 @dataclass(frozen=True)
 class FigureItem:
