@@ -234,12 +234,7 @@ def _valve(src: str, valves: Any, name: str) -> ValveSummary:
     samples = num_list(src, v, "knot_samples", w, length=n)
     return ValveSummary(
         identified=key(src, v, "identified", bool, w),
-        deadband=Estimate(value=num_or_none(src, key(src, v, "deadband", dict, w), "value",
-                                            f"{w}.deadband"),
-                          stderr=num_or_none(src, v["deadband"], "stderr", f"{w}.deadband"),
-                          nominal=num_or_none(src, v["deadband"], "nominal",
-                                              f"{w}.deadband"),
-                          identified=bool(v["deadband"].get("identified", False))),
+        deadband=_estimate(src, key(src, v, "deadband", dict, w), f"{w}.deadband"),
         opening_grid=grid,
         K=num_list(src, v, "K", w, nullable=True, length=n),
         K_stderr=num_list(src, v, "K_stderr", w, nullable=True, length=n),

@@ -60,7 +60,8 @@ def write_identify_summary(path: Path, matrix_dir: Path) -> Path:
         valves[name] = {
             "identified": identified,
             "deadband": {"value": v.deadband + 0.1 * (i - 3) if identified else None,
-                         "stderr": 0.02 if identified else None, "nominal": v.deadband},
+                         "stderr": 0.02 if identified else None, "nominal": v.deadband,
+                         "identified": identified},
             "opening_grid": grid.tolist(),
             "K": [float(k) if o else None for k, o in zip(K, ok, strict=True)],
             "K_stderr": [float(s) if o else None for s, o in zip(se, ok, strict=True)],
@@ -123,9 +124,9 @@ def ident_summary(tmp_path_factory, matrix_dir) -> Path:
 @pytest.fixture(scope="session")
 def built_report(tmp_path_factory, matrix_dir, ident_summary) -> dict[str, Path]:
     """The HTML and PDF report of the fixture matrix with identification, built once."""
-    from pvtool.report.commands import run_report
+    from pvtool.commands.report import ReportOptions, run_report
 
     out = tmp_path_factory.mktemp("report")
     html, pdf = out / "report.html", out / "report.pdf"
-    run_report(matrix_dir, [html, pdf], ident_summary, "2024-01-02", False)
+    run_report(ReportOptions(matrix_dir, (html, pdf), ident_summary, "2024-01-02", False))
     return {"html": html, "pdf": pdf, "dir": out}

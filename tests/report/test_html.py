@@ -16,7 +16,7 @@ import pytest
 from matplotlib import image as mpimg
 
 from pvtool import __version__
-from pvtool.report.commands import run_report
+from pvtool.commands.report import ReportOptions, run_report
 
 CHROMIUM = "/usr/bin/chromium"
 SCENARIO_TITLES = ("Slow trajectory, no payload", "Slow trajectory, 25 kg payload",
@@ -68,11 +68,11 @@ def test_provenance_shown(html, matrix_dir):
 def test_deterministic_and_generated_default(matrix_dir, ident_summary, built_report,
                                              tmp_path):
     again = tmp_path / "again.html"
-    run_report(matrix_dir, [again], ident_summary, "2024-01-02", False)
+    run_report(ReportOptions(matrix_dir, (again,), ident_summary, "2024-01-02", False))
     assert again.read_bytes() == built_report["html"].read_bytes()
     today = tmp_path / "today.html"
     before = datetime.date.today().isoformat()
-    run_report(matrix_dir, [today], None, None, False)
+    run_report(ReportOptions(matrix_dir, (today,), None, None, False))
     text = today.read_text(encoding="utf-8")
     assert before in text or datetime.date.today().isoformat() in text
     assert text.count("<svg") == N_FIGURES - 3  # no identification section

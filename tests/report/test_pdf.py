@@ -11,8 +11,8 @@ from pathlib import Path
 import pytest
 from matplotlib import image as mpimg
 
+from pvtool.commands.report import ReportOptions, run_report
 from pvtool.report.build import load_inputs
-from pvtool.report.commands import run_report
 from pvtool.report.pdf import contents, write_pdf
 
 N_SCENARIOS = 4
@@ -49,7 +49,7 @@ def test_without_identification(matrix_dir, tmp_path):
 
 def test_deterministic(matrix_dir, ident_summary, built_report, tmp_path):
     again = tmp_path / "again.pdf"
-    run_report(matrix_dir, [again], ident_summary, "2024-01-02", False)
+    run_report(ReportOptions(matrix_dir, (again,), ident_summary, "2024-01-02", False))
     assert again.read_bytes() == built_report["pdf"].read_bytes()
     assert b"CreationDate" not in again.read_bytes()
 

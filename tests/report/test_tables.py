@@ -14,8 +14,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from pvtool.commands.report import ReportOptions, run_report
 from pvtool.errors import InputError
-from pvtool.report.commands import run_report
 
 CONTROLLER_NAMES = {"offside": "off-side ARC", "constp0": "constant-P0 ARC",
                     "conventional": "conventional valve"}
@@ -260,7 +260,7 @@ def _fails(d: Path, tmp_path: Path, *words: str, outs=None, identify=None) -> st
     outs = outs or [tmp_path / "r.html"]
     before = {o: o.exists() for o in outs}
     with pytest.raises(InputError) as err:
-        run_report(d, outs, identify, "2024-01-02", False)
+        run_report(ReportOptions(d, tuple(outs), identify, "2024-01-02", False))
     msg = str(err.value)
     assert "\n" not in msg
     for w in words:
@@ -347,7 +347,7 @@ def test_report_uses_csv_numbers_not_stored_ones(matrix_dir, tmp_path, truth):
                 r["metrics"]["E_cp"] = 999e3
     _edit_metrics(d, tamper)
     out = tmp_path / "r.html"
-    res = run_report(d, [out], None, "2024-01-02", False)
+    res = run_report(ReportOptions(d, (out,), None, "2024-01-02", False))
     assert any("slow_25kg_offside" in n and "E_cp" in n for n in res.notices)
     tab = html_tables(out)["table-scenario-slow_25kg"]
     assert_shown(cell(tab, "energy, constant-pressure supply", "off-side ARC"),
@@ -355,8 +355,8 @@ def test_report_uses_csv_numbers_not_stored_ones(matrix_dir, tmp_path, truth):
     assert "slow_25kg_offside" in out.read_text()  # the notice is in the report
     # an existing output is replaced only with force
     with pytest.raises(InputError):
-        run_report(d, [out], None, "2024-01-02", False)
-    run_report(d, [out], None, "2024-01-03", True)
+        run_report(ReportOptions(d, (out,), None, "2024-01-02", False))
+    run_report(ReportOptions(d, (out,), None, "2024-01-03", True))
     assert "2024-01-03" in out.read_text()
 
 
