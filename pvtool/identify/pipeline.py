@@ -63,16 +63,18 @@ import numpy as np
 from pvtool import __version__
 from pvtool.errors import InputError
 from pvtool.fileio import write_text_atomic
+from pvtool.identify.continuity import stack
 from pvtool.identify.equation_error import (
     KNOT_REL_STDERR_MAX,
     VALVE_SECONDS_MIN,
     equation_error,
-    fill_table,
-    stack,
 )
+from pvtool.identify.knots import fill_table
 from pvtool.identify.logfile import read_log
-from pvtool.identify.output_error import DB_BOUND, PressureModel, output_error
+from pvtool.identify.output_error import output_error
 from pvtool.identify.preprocess import Prepared, prepare
+from pvtool.identify.pressure_model import PressureModel
+from pvtool.identify.shooting import DB_BOUND
 from pvtool.identify.summary import (
     Autocorrelation,
     EquationErrorFit,

@@ -1,6 +1,6 @@
 """Validation of an identified model on a held-out rig log.
 
-* Free-run simulation of P1 and P2 (:class:`~pvtool.identify.output_error.PressureModel`)
+* Free-run simulation of P1 and P2 (:class:`~pvtool.identify.pressure_model.PressureModel`)
   with the measured motion and commands as inputs. The model has no cavitation and the
   rig has, so the log is cut at every sample where a chamber pressure nears the vapour
   pressure (the preprocessing mask, :data:`pvtool.identify.preprocess.CAVITATION_LIMIT`):
@@ -22,8 +22,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from pvtool.errors import InputError
-from pvtool.identify.output_error import PressureModel, model_inputs, nrmse_fit, stretches
+from pvtool.identify.fit import nrmse_fit
 from pvtool.identify.preprocess import Prepared, smooth
+from pvtool.identify.pressure_model import PressureModel, model_inputs
+from pvtool.identify.shooting import stretches
 from pvtool.identify.summary import ValidationSummary, finite_or_none
 from pvtool.model.chambers import chamber_flows, pressure_rates
 from pvtool.model.params import Rig

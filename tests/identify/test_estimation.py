@@ -10,18 +10,15 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pvtool.identify.equation_error import (
-    FreeSet,
-    equation_error,
-    fill_table,
-    increment_map,
-    knot_map,
-    stack,
-)
+from pvtool.identify.continuity import stack
+from pvtool.identify.equation_error import equation_error
+from pvtool.identify.fit import nrmse_fit
+from pvtool.identify.knots import FreeSet, fill_table, increment_map, knot_map
 from pvtool.identify.logfile import RigLog, read_log
-from pvtool.identify.output_error import PressureModel, model_inputs, nrmse_fit, output_error
-from pvtool.identify.output_error import stretches as runs_of
+from pvtool.identify.output_error import output_error
 from pvtool.identify.preprocess import CAVITATION_LIMIT, prepare, valve_openings
+from pvtool.identify.pressure_model import PressureModel, model_inputs
+from pvtool.identify.shooting import stretches as runs_of
 from pvtool.identify.synth import LogSpec, SensorSpec, synthesize_logs
 from pvtool.identify.truth_plant import TruthParams
 from pvtool.model.kinematics import cylinder_position, lever_arm

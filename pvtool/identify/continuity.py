@@ -1,0 +1,274 @@
+"""The chamber continuity equations of stage 1 as a weighted least-squares problem.
+
+With the cylinder as a flow meter, Eqs. (3)-(4) give for every usable sample
+
+    A1 xLd = -(1/beta) V1 dP1 + Qv2 - Qv1 - Qv3               (head chamber)
+   -A2 xLd = -(1/beta) V2 dP2 + Qv3 + Qv4 - Qv5               (rod chamber)
+
+with ``Qv_i = K_i(x_i - db_i) reg_sqrt(dP_i)`` linear in the knots of the table. The
+logs are stacked (:func:`stack`), the regressors of each valve's knots filtered like the
+measured sides (:func:`valve_basis`), and for fixed deadbands and a free set
+(:class:`~pvtool.identify.knots.FreeSet`) the normal equations of the weighted problem
+in ``[beta0 / beta, knot increments]`` are assembled block by block (:class:`Problem`)
+and solved with non-negative increments (:func:`nnls_normal`). The stage itself (the
+deadband search, the excitation and standard-error tests) is
+:mod:`~pvtool.identify.equation_error`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.ndimage import convolve1d
+from scipy.optimize import nnls
+from scipy.signal import savgol_coeffs
+
+from pvtool.errors import InputError
+from pvtool.identify.knots import K_SCALE, FreeSet, beyond_identified, increment_map, knot_map
+from pvtool.identify.preprocess import SG_ORDER, Prepared
+from pvtool.model.params import Rig
+from pvtool.model.valves import FLOW_INCIDENCE, reg_sqrt, table_basis, valve_pressure_drops
+
+#: Smallest basis weight for a sample to count for a knot.
+KNOT_WEIGHT_MIN = 0.25
+#: Pressure drop (in units of the rig's dPt) above which a sample counts for a knot.
+DP_MIN_FACTOR = 2.0
+
+#: Head-chamber (0) and rod-chamber (1) equation signs of each valve's flow: Eq. (4)'s
+#: incidence, with the rod equation written for -Q2 (see the module docstring).
+VALVE_SIGNS = tuple(zip(FLOW_INCIDENCE[0], (0.0 - s for s in FLOW_INCIDENCE[1]), strict=True))
+
+
+@dataclass(frozen=True, eq=False)
+class Stacked:
+    """The identification logs stacked (usable samples only where noted).
+
+    ``y`` (2, n): left-hand sides [A1 xLd, -A2 xLd] (m^3/s); ``c_beta`` (2, n):
+    regressors of 1/beta [-V1 dP1, -V2 dP2] (m^3 Pa/s); ``rs`` (5, n): reg_sqrt of the
+    valve pressure drops; ``dp`` (5, n): the drops (Pa); ``x`` (5, n): openings (V);
+    ``mask`` (n,): usable; ``window``, ``kernel``: the Savitzky-Golay window (samples)
+    and smoothing kernel (all logs share the sample time ``dt``, s).
+    """
+
+    y: np.ndarray
+    c_beta: np.ndarray
+    rs: np.ndarray
+    dp: np.ndarray
+    x: np.ndarray
+    mask: np.ndarray
+    window: int
+    kernel: np.ndarray
+    dt: float
+
+
+def stack(preps: Sequence[Prepared], rig: Rig) -> Stacked:
+    """Stack preprocessed logs and compute the sides of the equations.
+
+    The logs must share their sample time (within 1%): the filters are the same.
+    """
+    dts = [p.dt for p in preps]
+    if max(dts) > 1.01 * min(dts):
+        raise InputError("identification logs have different sample times: "
+                         + ", ".join(f"{p.path.name} {p.dt * 1e3:.4g} ms" for p in preps)
+                         + "; resample them to one rate")
+    c = rig.cylinder
+    ys, cbs, rss, dps, xs, masks = [], [], [], [], [], []
+    for p in preps:
+        ys.append(np.vstack([c.A1 * p.xLd, -c.A2 * p.xLd]))
+        cbs.append(np.vstack([-p.V1 * p.dP1, -p.V2 * p.dP2]))
+        dp = np.vstack(valve_pressure_drops(p.P1, p.P2, p.Ps, p.Pt))
+        rss.append(reg_sqrt(dp, rig.dPt))
+        dps.append(dp)
+        xs.append(p.x)
+        masks.append(p.mask)
+    window = preps[0].window
+    return Stacked(y=np.hstack(ys), c_beta=np.hstack(cbs), rs=np.hstack(rss),
+                   dp=np.hstack(dps), x=np.hstack(xs), mask=np.concatenate(masks),
+                   window=window,
+                   kernel=savgol_coeffs(window, SG_ORDER), dt=float(np.median(dts)))
+
+
+def dilate(flags: np.ndarray, h: int) -> np.ndarray:
+    """``flags`` widened by ``h`` samples on each side."""
+    return np.convolve(flags.astype(np.float64), np.ones(2 * h + 1), mode="same") > 0.5
+
+
+def valve_basis(st: Stacked, i: int, grid: Sequence[float], db: float,
+                rows: np.ndarray) -> np.ndarray:
+    """Filtered regressors of valve ``i``'s knots 1..n-1 at ``rows``, shape (n_knots - 1,
+    len(rows)): S-G smoothing of ``table_basis(x_i - db) * reg_sqrt(dP_i)``.
+
+    Computed only near the samples where the valve is open (elsewhere the regressors are
+    zero); ``rows`` must be usable samples (away from the ends of each log).
+    """
+    h = st.window // 2
+    open_ = st.x[i] > db
+    out = np.zeros((len(grid) - 1, len(rows)))
+    if not open_.any():
+        return out
+    near = dilate(open_, h)
+    ext = np.flatnonzero(dilate(near, h))
+    W = np.vstack(table_basis(st.x[i, ext] - db, tuple(grid))) * st.rs[i, ext]
+    W = convolve1d(W, st.kernel, axis=1, mode="constant")
+    pos = np.searchsorted(ext, rows)
+    pos = np.minimum(pos, ext.size - 1)
+    hit = (ext[pos] == rows) & near[rows]
+    out[:, hit] = W[:, pos[hit]]
+    return out
+
+
+def knot_samples(st: Stacked, i: int, grid: Sequence[float], db: float,
+                 dPt: float, v_max: float) -> np.ndarray:
+    """Number of usable samples informing each knot (index 0..n-1; 0 for knot 0 and for
+    knots beyond the valve's range, ``db + grid > v_max``, which no command reaches)."""
+    s = st.x[i] - db
+    W = np.vstack(table_basis(s, tuple(grid)))
+    ok = st.mask & (np.abs(st.dp[i]) > DP_MIN_FACTOR * dPt)
+    counts = ((W >= KNOT_WEIGHT_MIN) & ok).sum(axis=1)
+    counts[db + np.asarray(grid[1:]) > v_max + 1e-9] = 0  # beyond the valve's range
+    return np.concatenate([[0], counts]).astype(int)
+
+
+@dataclass(frozen=True, eq=False)
+class NormalEquations:
+    """Normal equations of the weighted problem in [u_beta, increments...]: G, h, the
+    weighted rhs sum of squares, the column blocks (valve, first column, TL), the number
+    of rows, and what is needed to predict the left-hand sides."""
+
+    G: np.ndarray
+    h: np.ndarray
+    bb: float
+    blocks: tuple[tuple[int, int, np.ndarray], ...]
+    n_rows: int
+    R: dict
+    y: np.ndarray
+    rows: np.ndarray
+
+
+class Problem:
+    """Assembles and solves the weighted NNLS for given deadbands and free set.
+
+    Unknowns: ``u = beta0 / beta`` and the knot increments (units of :data:`K_SCALE`)
+    of every identified valve; the normal equations are assembled block by block from
+    the per-valve regressors (the design matrix is never formed).
+    """
+
+    def __init__(self, st: Stacked, rig: Rig, weights: tuple[float, float]) -> None:
+        self.st, self.rig = st, rig
+        self.rows = np.flatnonzero(st.mask)  # usable rows (before the beyond-top rule)
+        self.weights = weights
+        self.beta0 = rig.fluid.beta
+
+    def assemble(self, dbs: Sequence[float], free: FreeSet) -> NormalEquations:
+        """Normal equations for deadbands ``dbs`` and the free set ``free``."""
+        st, rig = self.st, self.rig
+        rows = self.rows[~beyond_identified(st.x[:, self.rows], dbs, free, rig)]
+        w = np.array(self.weights)
+        y = st.y[:, rows].copy()
+        cb = st.c_beta[:, rows] / self.beta0
+        R: dict[int, np.ndarray] = {}
+        blocks = []
+        col = 1
+        for i, valve in enumerate(rig.valves):
+            B = valve_basis(st, i, valve.opening_grid, dbs[i], rows)
+            if free.n_free(i) == 0:
+                y -= np.array(VALVE_SIGNS[i])[:, None] * (np.asarray(valve.K[1:]) @ B)
+                continue
+            TL = knot_map(valve.opening_grid, free.knots[i]) @ increment_map(free.n_free(i))
+            R[i] = (TL[1:].T @ B) * K_SCALE
+            blocks.append((i, col, TL))
+            col += TL.shape[1]
+        n = col
+        G = np.zeros((n, n))
+        h = np.zeros(n)
+        w2 = w * w
+        G[0, 0] = float(sum(w2[e] * cb[e] @ cb[e] for e in range(2)))
+        h[0] = float(sum(w2[e] * cb[e] @ y[e] for e in range(2)))
+        for i, ci, TLi in blocks:
+            si = np.array(VALVE_SIGNS[i])
+            sl_i = slice(ci, ci + TLi.shape[1])
+            comb = sum(w2[e] * si[e] * cb[e] for e in range(2))
+            G[0, sl_i] = R[i] @ comb
+            G[sl_i, 0] = G[0, sl_i]
+            h[sl_i] = R[i] @ sum(w2[e] * si[e] * y[e] for e in range(2))
+            for k, ck, TLk in blocks:
+                if ck < ci:
+                    continue
+                sk = np.array(VALVE_SIGNS[k])
+                f = float(sum(w2[e] * si[e] * sk[e] for e in range(2)))
+                if f == 0.0:
+                    continue
+                sl_k = slice(ck, ck + TLk.shape[1])
+                G[sl_i, sl_k] = f * (R[i] @ R[k].T)
+                G[sl_k, sl_i] = G[sl_i, sl_k].T
+        bb = float(sum(w2[e] * y[e] @ y[e] for e in range(2)))
+        return NormalEquations(G=G, h=h, bb=bb, blocks=tuple(blocks),
+                               n_rows=2 * rows.size, R=R, y=y, rows=rows)
+
+    def predict(self, nm: NormalEquations, sol: np.ndarray) -> np.ndarray:
+        """Predicted left-hand sides (2, m) (unweighted, fixed valves removed)."""
+        cb = self.st.c_beta[:, nm.rows] / self.beta0
+        out = cb * sol[0]
+        for i, c, TL in nm.blocks:
+            flow = sol[c:c + TL.shape[1]] @ nm.R[i]
+            out = out + np.array(VALVE_SIGNS[i])[:, None] * flow
+        return out
+
+
+def nnls_normal(G: np.ndarray, h: np.ndarray, bb: float) -> tuple[np.ndarray, float]:
+    """Non-negative least squares ``min ||A x - b||^2, x >= 0`` from its normal equations.
+
+    Parameters
+    ----------
+    G, h : numpy.ndarray
+        ``A^T A`` and ``A^T b``.
+    bb : float
+        ``b^T b``.
+
+    Returns
+    -------
+    x : numpy.ndarray
+        The solution (the units of the columns of ``A``).
+    ss : float
+        The residual sum of squares (the unit of ``b``, squared), at least 0.
+    """
+    scale = np.sqrt(np.maximum(np.diag(G), 1e-300))
+    Gs = G / np.outer(scale, scale)
+    hs = h / scale
+    R = np.linalg.cholesky(Gs + 1e-12 * np.eye(len(hs))).T
+    z, _ = nnls(R, np.linalg.solve(R.T, hs), maxiter=50 * len(hs))
+    sol = z / scale
+    ss = float(bb - 2.0 * sol @ h + sol @ G @ sol)
+    return sol, max(ss, 0.0)
+
+
+def unpack_solution(sol: np.ndarray, blocks: Sequence[tuple[int, int, np.ndarray]],
+                    rig: Rig, beta0: float) -> tuple[float, list[np.ndarray]]:
+    """beta (Pa) and the tables of every valve (m^3/s/sqrt(Pa); nominal for the valves
+    not in ``blocks``) from a solution ``sol`` of :class:`Problem` (``beta0``: the
+    nominal beta, Pa)."""
+    beta = beta0 / max(sol[0], 1e-12)
+    K = [np.asarray(v.K, dtype=float) for v in rig.valves]
+    for i, col, TL in blocks:
+        n = TL.shape[1]
+        K[i] = TL @ (sol[col:col + n] * K_SCALE)
+    return beta, K
+
+
+def standard_errors(nm: NormalEquations, sol: np.ndarray, ss: float, rig: Rig,
+                    beta0: float) -> tuple[float, list[np.ndarray]]:
+    """Standard errors of beta (Pa) and of every knot (m^3/s/sqrt(Pa); 0 for the valves
+    not estimated) from ``sigma^2 (A^T A)^-1``, with ``sigma^2 = ss / (rows - unknowns)``
+    (``ss``: residual sum of squares of ``sol``; ``beta0``: nominal beta, Pa)."""
+    dof = max(1, nm.n_rows - len(sol))
+    cov = ss / dof * np.linalg.pinv(nm.G)
+    u = max(sol[0], 1e-12)
+    beta_se = float(beta0 / u**2 * np.sqrt(cov[0, 0]))
+    ses = [np.zeros(len(v.K)) for v in rig.valves]
+    for i, col, TL in nm.blocks:
+        n = TL.shape[1]
+        C = cov[col:col + n, col:col + n] * K_SCALE**2
+        ses[i] = np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", TL, C, TL), 0.0))
+    return beta_se, ses

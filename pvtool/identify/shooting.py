@@ -1,0 +1,259 @@
+"""Shooting windows and the parametrisation of the output-error stage.
+
+Windows: the usable stretches of the identification logs (between cavitation episodes,
+:func:`stretches`) are cut into windows of at most :data:`WINDOW_MAX_S` s and these into
+shooting intervals of :data:`~pvtool.identify.pressure_model.INTERVAL_S` s
+(:func:`shooting_windows`). Each window is a free-run simulation from estimated initial
+pressures; the windows limit how far an error of the tables near the deadbands (where a
+real valve's curve is not piecewise linear) can drift a closed chamber's pressure.
+
+Parameters: ``p = p0 + M theta`` (:class:`Parametrisation`, :func:`parametrise`) with
+``theta`` the free parameters: beta relative to stage 1 (bounds 0.5..2), the identified
+deadbands (within :data:`DB_BOUND` V of stage 1) and the non-negative knot increments of
+each identified valve (monotone non-negative tables, at most :data:`K_MAX_FACTOR` times
+the largest nominal gain). Their kinds are in :attr:`Parametrisation.kind`.
+
+Parameters that the output error hardly determines (:func:`determined`: a knot increment
+whose standard error at the start, scaled by the square root of the interval length for
+the correlated residuals, exceeds :data:`FREEZE_REL` of its value; a deadband beyond
+:data:`FREEZE_DB` V) keep their stage-1 values (:func:`freeze`): e.g. the upper knots of
+a valve that is wide open only when both chambers are connected, where the pressures
+barely depend on its gain.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from pvtool.identify.equation_error import Stage1Result
+from pvtool.identify.knots import (
+    K_SCALE,
+    beyond_identified,
+    fill_table,
+    increment_map,
+    knot_map,
+)
+from pvtool.identify.preprocess import Prepared
+from pvtool.identify.pressure_model import Layout, model_inputs
+from pvtool.model.params import Rig
+
+#: Longest window of chained intervals, s: longer stretches are split into windows, each
+#: with its own (estimated) initial pressures.
+WINDOW_MAX_S = 2.0
+#: Upper bound of a knot increment: this many times the largest nominal gain.
+K_MAX_FACTOR = 5.0
+#: Stage-2 deadband bound around the stage-1 value, V.
+DB_BOUND = 0.3
+#: A knot increment (deadband) stays at its stage-1 value when its output-error standard
+#: error, scaled by sqrt(interval samples) for the correlated residuals, exceeds this
+#: fraction of its value (this many volts): the output error hardly informs it.
+FREEZE_REL = 0.3
+FREEZE_DB = 0.05
+
+#: Kinds of free parameters (:attr:`Parametrisation.kind`): beta (relative to stage 1),
+#: a deadband (V), a knot increment (units of :data:`~pvtool.identify.knots.K_SCALE`).
+BETA, DEADBAND, KNOT_INCREMENT = 0, 1, 2
+
+
+def stretches(mask: np.ndarray, min_len: int) -> list[tuple[int, int]]:
+    """Runs ``[a, b)`` of True in ``mask`` at least ``min_len`` samples long."""
+    m = np.concatenate([[False], mask, [False]]).astype(int)
+    d = np.diff(m)
+    starts, ends = np.flatnonzero(d == 1), np.flatnonzero(d == -1)
+    return [(int(a), int(b)) for a, b in zip(starts, ends, strict=True) if b - a >= min_len]
+
+
+@dataclass(frozen=True, eq=False)
+class Window:
+    """One stretch cut into K intervals of L samples: the inputs ``U`` (N_IN, K L) and the
+    measured pressures ``Y`` (2, K L + 1; Pa) at the samples and the end."""
+
+    U: np.ndarray
+    Y: np.ndarray
+    K: int
+
+
+def shooting_windows(preps: Sequence[Prepared], L: int, rig: Rig, s1: Stage1Result
+                     ) -> list[Window]:
+    """The windows of the logs ``preps`` for intervals of ``L`` samples.
+
+    As in stage 1, no sample with a valve open beyond its highest identified knot is used.
+    """
+    out = []
+    for prep in preps:
+        U_all = model_inputs(prep)
+        Y_all = np.vstack([prep.P1, prep.P2])
+        k_max = max(1, int(round(WINDOW_MAX_S / (L * prep.dt))))
+        usable = prep.mask & ~beyond_identified(prep.x, s1.deadbands, s1.free, rig)
+        for a0, b in stretches(usable, L + 1):
+            for a in range(a0, b - L, k_max * L):
+                K = min(k_max, (b - 1 - a) // L)
+                if K < 1:
+                    continue
+                e = a + K * L
+                out.append(Window(U=U_all[:, a:e], Y=Y_all[:, a:e + 1], K=K))
+    return out
+
+
+@dataclass(frozen=True)
+class Parametrisation:
+    """``p = p0 + M theta`` with bounds ``lb <= theta <= ub`` (see module docstring).
+
+    ``theta0``: the start (stage 1); per free parameter ``c``: ``kind[c]`` (:data:`BETA`,
+    :data:`DEADBAND` or :data:`KNOT_INCREMENT`), ``valve[c]`` (0..4, -1 for beta) and
+    ``names[c]`` (``"beta"``, ``"db1"``, ``"v1.d1"``: labels for messages).
+    """
+
+    p0: np.ndarray
+    M: np.ndarray
+    lb: np.ndarray
+    ub: np.ndarray
+    theta0: np.ndarray
+    kind: np.ndarray
+    valve: np.ndarray
+    names: tuple[str, ...]
+
+
+class _Columns:
+    """The free parameters of a :class:`Parametrisation` as they are added."""
+
+    def __init__(self) -> None:
+        self.cols: list[np.ndarray] = []
+        self.lb: list[float] = []
+        self.ub: list[float] = []
+        self.th0: list[float] = []
+        self.kind: list[int] = []
+        self.valve: list[int] = []
+        self.names: list[str] = []
+
+    def add(self, col: np.ndarray, bounds: tuple[float, float], th0: float, kind: int,
+            valve: int, name: str) -> None:
+        self.cols.append(col)
+        self.lb.append(bounds[0])
+        self.ub.append(bounds[1])
+        self.th0.append(th0)
+        self.kind.append(kind)
+        self.valve.append(valve)
+        self.names.append(name)
+
+    def parametrisation(self, p0: np.ndarray) -> Parametrisation:
+        lb, ub = np.array(self.lb), np.array(self.ub)
+        return Parametrisation(p0=p0, M=np.column_stack(self.cols), lb=lb, ub=ub,
+                               theta0=np.clip(np.array(self.th0), lb, ub),
+                               kind=np.array(self.kind, dtype=int),
+                               valve=np.array(self.valve, dtype=int),
+                               names=tuple(self.names))
+
+
+def parametrise(rig: Rig, layout: Layout, s1: Stage1Result) -> Parametrisation:
+    """Free parameters of stage 2 from the stage-1 result and its free set.
+
+    Parameters
+    ----------
+    rig : Rig
+        The nominal rig (valves kept nominal where stage 1 identified nothing).
+    layout : Layout
+        Positions in the parameter vector ``p``.
+    s1 : Stage1Result
+        The equation-error result: the start and the free set.
+
+    Returns
+    -------
+    Parametrisation
+        ``p0``, ``M`` (Pa, V, m^3/s/sqrt(Pa) per unit of ``theta``), bounds and start.
+    """
+    free = s1.free
+    p0 = layout.pack(0.0, s1.deadbands, [np.zeros(len(g)) for g in layout.grids])
+    out = _Columns()
+    e = np.zeros(layout.size)
+    e[0] = s1.beta
+    out.add(e, (0.5, 2.0), 1.0, BETA, -1, "beta")
+    for i, v in enumerate(rig.valves):
+        sl = layout.knot_slice(i)
+        if free.n_free(i) == 0:
+            p0[1 + i] = v.deadband
+            p0[sl] = np.asarray(v.K[1:], dtype=float)
+            continue
+        if not s1.deadband_identified[i]:
+            p0[1 + i] = s1.deadbands[i]
+            continue
+        e = np.zeros(layout.size)
+        e[1 + i] = 1.0
+        p0[1 + i] = 0.0
+        lo = max(v.v_min, s1.deadbands[i] - DB_BOUND)
+        hi = min(v.v_max - v.opening_grid[1], s1.deadbands[i] + DB_BOUND)
+        out.add(e, (lo, hi), s1.deadbands[i], DEADBAND, i, f"db{i + 1}")
+    k_nom_max = max(max(v.K) for v in rig.valves)
+    for i, v in enumerate(rig.valves):
+        if free.n_free(i) == 0:
+            continue
+        sl = layout.knot_slice(i)
+        TL = knot_map(v.opening_grid, free.knots[i], flat_above=False) @ increment_map(
+            free.n_free(i))
+        # Knots above the highest identified one: their model values, held fixed.
+        above = ~np.any(TL != 0.0, axis=1)
+        above[0] = False
+        filled = np.asarray(fill_table(v, np.asarray(s1.K[i]), free.knots[i], True))
+        p0[sl] = np.where(above[1:], filled[1:], 0.0)
+        kf = np.asarray(s1.K[i], dtype=float)[[j for j, f in enumerate(free.knots[i]) if f]]
+        d0 = np.diff(np.concatenate([[0.0], kf])) / K_SCALE
+        for c in range(TL.shape[1]):
+            e = np.zeros(layout.size)
+            e[sl] = TL[1:, c] * K_SCALE
+            out.add(e, (0.0, K_MAX_FACTOR * k_nom_max / K_SCALE), max(float(d0[c]), 0.0),
+                    KNOT_INCREMENT, i, f"v{i + 1}.d{c + 1}")
+    return out.parametrisation(p0)
+
+
+def determined(H: np.ndarray, rss: float, n_res: int, theta: np.ndarray,
+               par: Parametrisation, L: int) -> np.ndarray:
+    """Which free parameters the output error determines (see :data:`FREEZE_REL`).
+
+    Parameters
+    ----------
+    H : numpy.ndarray
+        Gauss-Newton matrix of the (scaled) residuals in ``theta``.
+    rss : float
+        Residual sum of squares (scaled).
+    n_res : int
+        Number of residuals.
+    theta : numpy.ndarray
+        The free parameters (units of :attr:`Parametrisation.kind`).
+    par : Parametrisation
+        Their kinds.
+    L : int
+        Samples per shooting interval.
+
+    Returns
+    -------
+    numpy.ndarray of bool
+        True for the parameters to keep free.
+    """
+    d = np.diag(H)
+    informed = d > 1e-12 * d.max()  # a parameter without data has no curvature at all
+    cov = np.zeros_like(H)
+    sub = np.ix_(informed, informed)
+    cov[sub] = rss / max(1, n_res - theta.size) * np.linalg.pinv(H[sub])
+    se = np.where(informed, np.sqrt(np.maximum(np.diag(cov), 0.0)) * math.sqrt(L), np.inf)
+    keep = np.ones(theta.size, dtype=bool)
+    db = par.kind == DEADBAND
+    keep[db] = se[db] <= FREEZE_DB
+    knot = par.kind == KNOT_INCREMENT
+    keep[knot] = se[knot] <= FREEZE_REL * np.maximum(np.abs(theta[knot]), 1e-3)
+    return keep
+
+
+def freeze(par: Parametrisation, theta: np.ndarray, keep: np.ndarray
+           ) -> tuple[Parametrisation, np.ndarray]:
+    """The parametrisation with the parameters not in ``keep`` fixed at ``theta``, and the
+    remaining free parameters."""
+    drop = ~keep
+    p0 = par.p0 + par.M[:, drop] @ theta[drop]
+    new = Parametrisation(p0=p0, M=par.M[:, keep], lb=par.lb[keep], ub=par.ub[keep],
+                          theta0=theta[keep], kind=par.kind[keep], valve=par.valve[keep],
+                          names=tuple(n for n, k in zip(par.names, keep, strict=True) if k))
+    return new, theta[keep]
