@@ -1,6 +1,6 @@
 """Identification pipeline: rig logs in, identified model (rig TOML) and summary out.
 
-:func:`identify` reads the logs (:func:`pvtool.identify.logfile.read_log`), preprocesses
+:func:`identify` reads the logs (:func:`pvtool.identify.readers.read_log`), preprocesses
 them (:mod:`~pvtool.identify.preprocess`), runs the equation-error stage
 (:mod:`~pvtool.identify.equation_error`) and the output-error stage
 (:mod:`~pvtool.identify.output_error`), and validates the result on a held-out log
@@ -70,10 +70,10 @@ from pvtool.identify.equation_error import (
     equation_error,
 )
 from pvtool.identify.knots import fill_table
-from pvtool.identify.logfile import read_log
 from pvtool.identify.output_error import output_error
 from pvtool.identify.preprocess import Prepared, prepare
 from pvtool.identify.pressure_model import PressureModel
+from pvtool.identify.readers import read_log
 from pvtool.identify.shooting import DB_BOUND
 from pvtool.identify.summary import (
     Autocorrelation,

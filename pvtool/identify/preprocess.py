@@ -1,6 +1,6 @@
 """Preprocessing of rig logs for identification: motion, pressure rates, valve openings.
 
-From a :class:`~pvtool.identify.logfile.RigLog` (SI units) and the rig's geometry:
+From a :class:`~pvtool.identify.readers.riglog.RigLog` (SI units) and the rig's geometry:
 
 * ``x_L(q2)`` (DESIGN.md §1) and its rate ``xLd = dx_L/dt`` by a Savitzky-Golay filter
   (cubic, window :data:`SG_WINDOW_S`), so that ``A1 xLd`` is the cylinder used as a flow
@@ -27,7 +27,7 @@ import numpy as np
 from scipy.linalg import expm
 from scipy.signal import lfilter, lfilter_zi, savgol_filter, ss2tf
 
-from pvtool.identify.logfile import RigLog
+from pvtool.identify.readers.riglog import RigLog
 from pvtool.model.chambers import chamber_volumes
 from pvtool.model.kinematics import cylinder_position
 from pvtool.model.params import Rig, ValveDynamics

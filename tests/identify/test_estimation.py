@@ -14,10 +14,10 @@ from pvtool.identify.continuity import stack
 from pvtool.identify.equation_error import equation_error
 from pvtool.identify.fit import nrmse_fit
 from pvtool.identify.knots import FreeSet, fill_table, increment_map, knot_map
-from pvtool.identify.logfile import RigLog, read_log
 from pvtool.identify.output_error import output_error
 from pvtool.identify.preprocess import CAVITATION_LIMIT, prepare, valve_openings
 from pvtool.identify.pressure_model import PressureModel, model_inputs
+from pvtool.identify.readers import RigLog, read_log
 from pvtool.identify.shooting import stretches as runs_of
 from pvtool.identify.synth import LogSpec, SensorSpec, synthesize_logs
 from pvtool.identify.truth_plant import TruthParams

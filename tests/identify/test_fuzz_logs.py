@@ -11,7 +11,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from pvtool.errors import InputError
-from pvtool.identify.logfile import read_log
+from pvtool.identify.readers import read_log
 
 HEADER = "t[ms],q2[deg],P1[bar],Ps[psi],P2[kPa],Pt[bar],v1,v2,v3,v4,v5[mV]"
 ROWS = [f"{i:.1f},{-5.7 + 0.01 * i:.4f},{18.7 + 0.01 * i:.3f},{1000 + (i % 7):.1f},"

@@ -1,4 +1,4 @@
-"""Tests of the rig log reader (pvtool.identify.logfile) and unit conversion (units)."""
+"""Tests of the rig log reader (pvtool.identify.readers) and unit conversion (units)."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ import pandas as pd
 import pytest
 
 from pvtool.errors import InputError
-from pvtool.identify.logfile import COLUMNS, RigLog, read_log
+from pvtool.identify.readers import COLUMNS, RigLog, read_log
 from pvtool.identify.units import parse_column_name, to_si, unit_factor
 
 N = 50

@@ -25,9 +25,9 @@ import pytest
 
 from pvtool.errors import InputError
 from pvtool.identify.commands import check_outputs, run_identify, run_synth
-from pvtool.identify.logfile import read_log
 from pvtool.identify.pipeline import IdentifyResult, identify, model_toml, save_model
 from pvtool.identify.preprocess import prepare
+from pvtool.identify.readers import read_log
 from pvtool.identify.summary import SUMMARY_FORMAT, IdentificationSummary
 from pvtool.identify.synth import LogSpec, synthesize_logs
 from pvtool.identify.units import UNIT_FACTORS

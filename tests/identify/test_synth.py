@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pvtool.identify.logfile import read_log
+from pvtool.identify.readers import read_log
 from pvtool.identify.synth import DEFAULT_LOGS, LogSpec, SensorSpec, synthesize_logs
 from pvtool.identify.truth_plant import (
     TruthParams,
