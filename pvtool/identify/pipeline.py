@@ -12,37 +12,8 @@ keep their nominal values, raised where needed to keep the table monotone), and
 ``supply.Ps`` / ``supply.Pt`` set to the medians of the measured supply and tank
 pressures. Valves not identified keep their nominal map and deadband.
 
-summary.json (:attr:`IdentifyResult.summary`), SI units throughout::
-
-    {
-      "pvtool_version": str,
-      "inputs": [{"path": str, "sha256": str, "role": "identification" | "validation"
-                  | "nominal rig"}],
-      "beta": {"value": Pa, "stderr": Pa, "nominal": Pa, "identified": bool},
-      "valves": {"v1": {
-          "identified": bool,
-          "deadband": {"value": V, "stderr": V | null, "nominal": V, "identified": bool},
-          "opening_grid": [V above the deadband],
-          "K": [m^3/s/sqrt(Pa)], "K_stderr": [same | null], "K_nominal": [same],
-          "knot_identified": [bool] (K[0] = 0 is exact and counted as identified),
-          "knot_samples": [int] (usable samples informing each knot)}, ... "v5": {...}},
-      "supply": {"Ps": Pa, "Pt": Pa, "Ps_nominal": Pa, "Pt_nominal": Pa},
-      "validation": {"file": str, "horizon_s": s, "initial_state": str,
-                     "n_stretches": int, "simulated_s": s, "excluded_s": s,
-                     "fit_P1": %, "fit_P2": %,
-                     "t": [s], "P1_meas": [Pa], "P1_sim": [Pa], "P2_meas": [Pa],
-                     "P2_sim": [Pa]}   (series <= 2000 points, null where not simulated)
-                    | null (no validation log),
-      "equation_error": {"fit_P1": %, "fit_P2": %} (pressure-rate fit on the validation
-                        log, or on the identification logs without one),
-      "residual_autocorr": {"lags_s": [s], "P1": [-], "P2": [-]} | null,
-      "stage1": {"beta": Pa, "deadbands": [V], "fit_head": %, "fit_rod": %},
-      "stage2": {"iterations": int, "converged": bool, "samples": int,
-                 "rms_P1": Pa, "rms_P2": Pa, "fit_P1": %, "fit_P2": %},
-      "excitation": {"cavitation_samples": {file: int}},
-      "notices": [str],
-      "timing_s": {"read": s, "stage1": s, "stage2": s, "validation": s, "total": s}
-    }
+The summary (summary.json) is an :class:`~pvtool.identify.summary.IdentificationSummary`
+(its schema is in :mod:`pvtool.identify.summary`).
 """
 
 from __future__ import annotations
@@ -67,12 +38,13 @@ from pvtool.identify.continuity import stack
 from pvtool.identify.equation_error import (
     KNOT_REL_STDERR_MAX,
     VALVE_SECONDS_MIN,
+    Stage1Result,
     equation_error,
 )
 from pvtool.identify.knots import fill_table
-from pvtool.identify.output_error import output_error
+from pvtool.identify.output_error import Stage2Result, output_error
 from pvtool.identify.preprocess import Prepared, prepare
-from pvtool.identify.pressure_model import PressureModel
+from pvtool.identify.pressure_model import Layout, PressureModel
 from pvtool.identify.readers import read_log
 from pvtool.identify.shooting import DB_BOUND
 from pvtool.identify.summary import (
@@ -89,7 +61,7 @@ from pvtool.identify.summary import (
     ValveSummary,
     finite_or_none,
 )
-from pvtool.identify.validate import validate
+from pvtool.identify.validate import Validation, validate
 from pvtool.model.params import VALVE_NAMES, Rig
 from pvtool.model.rigfile import rig_to_toml, validate_rig
 from pvtool.tomlfile import table_lines
@@ -99,7 +71,7 @@ Progress = Callable[[str], None]
 
 @dataclass(frozen=True)
 class IdentifyResult:
-    """The identified model, the summary (schema in the module docstring) and notices."""
+    """The identified model, the summary and the notices."""
 
     model: Rig
     summary: IdentificationSummary
@@ -141,56 +113,105 @@ def identify(log_paths: Sequence[str | Path], rig: Rig, validation_path: str | P
         A log breaks the format, the logs have different sample rates, or no valve is
         excited.
     """
-    t_start = time.perf_counter()
+    clock = [time.perf_counter()]
     log_paths = [Path(p) for p in log_paths]
     if not log_paths:
         raise InputError("identify: give at least one identification log")
-    v_range = (min(v.v_min for v in rig.valves), max(v.v_max for v in rig.valves))
-    notices: list[str] = []
-    preps: list[Prepared] = []
 
     def step(label: str) -> None:
         if progress is not None:
             progress(label)
 
-    for path in log_paths:
+    val_path = Path(validation_path) if validation_path is not None else None
+    logs = _read_logs(log_paths, val_path, rig, drop_bad_rows, step)
+    clock.append(time.perf_counter())
+    s1 = _stage1(logs, rig)
+    step("equation error")
+    clock.append(time.perf_counter())
+    model = PressureModel(rig, logs.preps[0].dt)
+    s2, _ = output_error(logs.preps, rig, s1, model)
+    step("output error")
+    clock.append(time.perf_counter())
+    ident_rig = identified_rig(rig, s1, s2, model.layout, logs.preps)
+    val = None
+    if logs.val_prep is not None:
+        val = _validation(logs.val_prep, ident_rig, model)
+        step("validation")
+    clock.append(time.perf_counter())
+    notices = [*logs.notices, *_model_notices(rig, ident_rig, s1, s2)]
+    est = _Estimates(s1=s1, s2=s2, layout=model.layout)
+    summary = _summary(rig, ident_rig, est, logs, val, notices,
+                       _inputs(logs, rig_path), clock)
+    return IdentifyResult(model=ident_rig, summary=summary, notices=tuple(notices))
+
+
+@dataclass(frozen=True, eq=False)
+class _Logs:
+    """The logs read and preprocessed: identification logs, the validation log (or
+    None), their paths and the notices of reading them."""
+
+    paths: list[Path]
+    preps: list[Prepared]
+    val_path: Path | None
+    val_prep: Prepared | None
+    notices: list[str]
+
+
+def _read_logs(paths: list[Path], val_path: Path | None, rig: Rig, drop_bad_rows: bool,
+               step: Progress) -> _Logs:
+    """Read and preprocess the logs (``step`` after each), with their notices."""
+    v_range = (min(v.v_min for v in rig.valves), max(v.v_max for v in rig.valves))
+    notices: list[str] = []
+    preps: list[Prepared] = []
+    for path in [*paths, *([val_path] if val_path is not None else [])]:
         log = read_log(path, drop_bad_rows=drop_bad_rows, v_range=v_range)
         notices += [f"{path.name}: {n}" for n in log.notices]
         preps.append(prepare(log, rig))
         step(f"read {path.name}")
-    val_prep = None
-    if validation_path is not None:
-        validation_path = Path(validation_path)
-        vlog = read_log(validation_path, drop_bad_rows=drop_bad_rows, v_range=v_range)
-        notices += [f"{validation_path.name}: {n}" for n in vlog.notices]
-        val_prep = prepare(vlog, rig)
-        step(f"read {validation_path.name}")
-    for p in [*preps, *([val_prep] if val_prep is not None else [])]:
+    for p in preps:
         if p.n_cavitation:
             notices.append(f"{p.path.name}: {p.n_cavitation} samples "
                            f"({100.0 * p.n_cavitation / p.n:.2g}%) with a chamber pressure "
                            "near the vapour pressure (cavitation) and their neighbours "
                            "excluded")
-    t_read = time.perf_counter()
+    val_prep = preps.pop() if val_path is not None else None
+    return _Logs(paths=paths, preps=preps, val_path=val_path, val_prep=val_prep,
+                 notices=notices)
 
-    st = stack(preps, rig)
-    s1 = equation_error(st, rig)
+
+def _stage1(logs: _Logs, rig: Rig) -> Stage1Result:
+    """The equation-error stage; InputError when it can identify no valve."""
+    s1 = equation_error(stack(logs.preps, rig), rig)
     if not any(s1.free.valves):
         raise InputError(
             "identify: no valve is opened beyond its deadband at a varying pressure drop "
-            f"for {VALVE_SECONDS_MIN} s in " + ", ".join(p.name for p in log_paths)
+            f"for {VALVE_SECONDS_MIN} s in " + ", ".join(p.name for p in logs.paths)
             + "; nothing can be identified")
-    step("equation error")
-    t_s1 = time.perf_counter()
+    return s1
 
-    model = PressureModel(rig, preps[0].dt)
-    s2, par = output_error(preps, rig, s1, model)
-    step("output error")
-    t_s2 = time.perf_counter()
 
-    layout = model.layout
+def identified_rig(rig: Rig, s1: Stage1Result, s2: Stage2Result, layout: Layout,
+                   preps: Sequence[Prepared]) -> Rig:
+    """The identified model (see the module docstring).
+
+    Parameters
+    ----------
+    rig : Rig
+        The nominal rig.
+    s1, s2 : Stage1Result, Stage2Result
+        The results of the two stages (free set; parameter vector of ``layout``).
+    layout : Layout
+        Positions in the parameter vector.
+    preps : sequence of Prepared
+        The identification logs (median supply and tank pressures, Pa).
+
+    Returns
+    -------
+    Rig
+        ``rig`` with the identified beta (Pa), deadbands (V), tables (m^3/s/sqrt(Pa)) and
+        supply pressures (Pa), checked.
+    """
     beta, dbs, K_fit = layout.unpack(s2.p)
-    se_p = np.sqrt(np.maximum(np.diag(s2.cov_p), 0.0))
     valves = []
     for i, v in enumerate(rig.valves):
         ident = s1.free.valves[i]
@@ -204,85 +225,134 @@ def identify(log_paths: Sequence[str | Path], rig: Rig, validation_path: str | P
         fluid=dataclasses.replace(rig.fluid, beta=float(beta)),
         supply=dataclasses.replace(rig.supply, Ps=Ps, Pt=Pt), valves=tuple(valves))
     validate_rig(ident_rig, "identified model")
+    return ident_rig
 
-    val = None
-    if val_prep is not None:
-        vmodel = model if abs(val_prep.dt - model.dt) <= 1e-9 * model.dt else PressureModel(
-            ident_rig, val_prep.dt)
-        p_model = layout.pack(ident_rig.fluid.beta, [v.deadband for v in valves],
-                              [v.K for v in valves])
-        val = validate(val_prep, ident_rig, p_model, vmodel)
-        step("validation")
-    t_val = time.perf_counter()
 
-    # ------------------------------------------------------------------ summary
-    beta_se = float(se_p[0])
-    vsum: dict[str, ValveSummary] = {}
+def _validation(val_prep: Prepared, ident_rig: Rig, model: PressureModel) -> Validation:
+    """Validate the identified model on the held-out log (the identification's pressure
+    model when the sample times agree)."""
+    vmodel = model if abs(val_prep.dt - model.dt) <= 1e-9 * model.dt else PressureModel(
+        ident_rig, val_prep.dt)
+    valves = ident_rig.valves
+    p_model = model.layout.pack(ident_rig.fluid.beta, [v.deadband for v in valves],
+                                [v.K for v in valves])
+    return validate(val_prep, ident_rig, p_model, vmodel)
+
+
+def _knots_identified(s1: Stage1Result, i: int) -> list[bool]:
+    """Which knots of valve ``i`` are identified (K[0] = 0 is exact and counts)."""
+    ident = s1.free.valves[i]
+    return [True] + [bool(ident and f) for f in s1.free.knots[i][1:]]
+
+
+def _model_notices(rig: Rig, ident_rig: Rig, s1: Stage1Result, s2: Stage2Result
+                   ) -> list[str]:
+    """Notices on what was not identified, the bounds reached and the supply."""
+    notices = []
+    for i, (name, v) in enumerate(zip(VALVE_NAMES, rig.valves, strict=True)):
+        if not s1.free.valves[i]:
+            notices.append(f"{name}: not identified (not opened beyond its deadband long "
+                           "enough at a real pressure drop): nominal map and deadband kept")
+            continue
+        kid = _knots_identified(s1, i)
+        missing = [j for j in range(1, len(kid)) if not kid[j]]
+        if missing:
+            notices.append(f"{name}: knots at "
+                           + ", ".join(f"{v.opening_grid[j]:g}" for j in missing)
+                           + " V above the deadband not identified (too little data): "
+                           "nominal values kept (raised to stay monotone)")
+        if not s1.deadband_identified[i]:
+            notices.append(f"{name}: deadband not identified (too little data just "
+                           "above it): nominal deadband kept")
+        elif abs(ident_rig.valves[i].deadband - s1.deadbands[i]) >= DB_BOUND - 1e-6:
+            notices.append(f"{name}: the output-error deadband reached its bound "
+                           f"({DB_BOUND} V from the equation-error value)")
+    if not s2.converged:
+        notices.append("output error: Gauss-Newton stopped at its iteration limit")
+    Ps, Pt = ident_rig.supply.Ps, ident_rig.supply.Pt
+    notices.append("supply.Ps and supply.Pt of the model are the medians of the measured "
+                   f"supply and tank pressures ({Ps / 1e6:.4g} MPa, {Pt / 1e5:.3g} bar)")
+    return notices
+
+
+@dataclass(frozen=True, eq=False)
+class _Estimates:
+    """The results of both stages and the layout of the parameter vector."""
+
+    s1: Stage1Result
+    s2: Stage2Result
+    layout: Layout
+
+    @property
+    def stderr_p(self) -> np.ndarray:
+        """Standard errors of the parameter vector (Pa, V, m^3/s/sqrt(Pa))."""
+        return np.sqrt(np.maximum(np.diag(self.s2.cov_p), 0.0))
+
+
+def _valve_summaries(rig: Rig, ident_rig: Rig, est: _Estimates) -> dict[str, ValveSummary]:
+    s1, se_p = est.s1, est.stderr_p
+    out: dict[str, ValveSummary] = {}
     for i, (name, v) in enumerate(zip(VALVE_NAMES, rig.valves, strict=True)):
         ident = s1.free.valves[i]
-        kid = [True] + [bool(ident and f) for f in s1.free.knots[i][1:]]
-        sl = layout.knot_slice(i)
+        kid = _knots_identified(s1, i)
+        sl = est.layout.knot_slice(i)
         kse = [0.0] + [float(se_p[sl][j - 1]) if kid[j] else None
                        for j in range(1, len(v.opening_grid))]
         db_ident = bool(ident and s1.deadband_identified[i])
         db_se = float(se_p[1 + i]) if db_ident else None
-        vsum[name] = ValveSummary(
+        valve = ident_rig.valves[i]
+        out[name] = ValveSummary(
             identified=bool(ident),
-            deadband=Estimate(value=float(valves[i].deadband), stderr=db_se,
+            deadband=Estimate(value=float(valve.deadband), stderr=db_se,
                               nominal=float(v.deadband), identified=db_ident),
             opening_grid=tuple(float(g) for g in v.opening_grid),
-            K=tuple(float(k) for k in valves[i].K),
+            K=tuple(float(k) for k in valve.K),
             K_stderr=tuple(kse),
             K_nominal=tuple(float(k) for k in v.K),
             knot_identified=tuple(kid),
             knot_samples=tuple(int(c) for c in s1.knot_samples[i]),
         )
-        if not ident:
-            notices.append(f"{name}: not identified (not opened beyond its deadband long "
-                           "enough at a real pressure drop): nominal map and deadband kept")
-        else:
-            missing = [j for j in range(1, len(kid)) if not kid[j]]
-            if missing:
-                notices.append(f"{name}: knots at "
-                               + ", ".join(f"{v.opening_grid[j]:g}" for j in missing)
-                               + " V above the deadband not identified (too little data): "
-                               "nominal values kept (raised to stay monotone)")
-            if not db_ident:
-                notices.append(f"{name}: deadband not identified (too little data just "
-                               "above it): nominal deadband kept")
-            elif abs(dbs[i] - s1.deadbands[i]) >= DB_BOUND - 1e-6:
-                notices.append(f"{name}: the output-error deadband reached its bound "
-                               f"({DB_BOUND} V from the equation-error value)")
-    if not s2.converged:
-        notices.append("output error: Gauss-Newton stopped at its iteration limit")
-    notices.append("supply.Ps and supply.Pt of the model are the medians of the measured "
-                   f"supply and tank pressures ({Ps / 1e6:.4g} MPa, {Pt / 1e5:.3g} bar)")
-    inputs = [InputFile(str(p), sha256_of(p), "identification") for p in log_paths]
-    if validation_path is not None:
-        inputs.append(InputFile(str(validation_path), sha256_of(validation_path),
-                                "validation"))
+    return out
+
+
+def _inputs(logs: _Logs, rig_path: str | Path | None) -> list[InputFile]:
+    """The input files with their SHA-256 and roles."""
+    inputs = [InputFile(str(p), sha256_of(p), "identification") for p in logs.paths]
+    if logs.val_path is not None:
+        inputs.append(InputFile(str(logs.val_path), sha256_of(logs.val_path), "validation"))
     if rig_path is not None:
         inputs.append(InputFile(str(rig_path), sha256_of(rig_path), "nominal rig"))
+    return inputs
+
+
+def _summary(rig: Rig, ident_rig: Rig, est: _Estimates, logs: _Logs,
+             val: Validation | None, notices: list[str], inputs: list[InputFile],
+             clock: list[float]) -> IdentificationSummary:
+    """The summary; ``clock``: the times at the start and after reading, stage 1, stage
+    2 and validation (s)."""
+    s1, s2 = est.s1, est.s2
     if val is not None:
         eq = EquationErrorFit(finite_or_none(val.eq_fit_P1), finite_or_none(val.eq_fit_P2),
                               "validation")
         acf = Autocorrelation(tuple(float(x) for x in val.lags_s),
                               tuple(float(x) for x in val.acf_P1),
                               tuple(float(x) for x in val.acf_P2))
-        vsummary = val.summary(str(validation_path))
+        vsummary = val.summary(str(logs.val_path))
     else:
         eq = EquationErrorFit(finite_or_none(s1.fit[0]), finite_or_none(s1.fit[1]),
                               "identification")
         acf = None
         vsummary = None
-    summary = IdentificationSummary(
+    beta, beta_se = ident_rig.fluid.beta, float(est.stderr_p[0])
+    t0, t_read, t_s1, t_s2, t_val = clock
+    return IdentificationSummary(
         pvtool_version=__version__,
         inputs=tuple(inputs),
         beta=Estimate(value=float(beta), stderr=beta_se, nominal=float(rig.fluid.beta),
                       identified=bool(beta_se <= KNOT_REL_STDERR_MAX * beta)),
-        valves=vsum,
-        supply=SupplySummary(Ps=Ps, Pt=Pt, Ps_nominal=float(rig.supply.Ps),
-                             Pt_nominal=float(rig.supply.Pt)),
+        valves=_valve_summaries(rig, ident_rig, est),
+        supply=SupplySummary(Ps=ident_rig.supply.Ps, Pt=ident_rig.supply.Pt,
+                             Ps_nominal=float(rig.supply.Ps), Pt_nominal=float(rig.supply.Pt)),
         validation=vsummary,
         equation_error=eq,
         residual_autocorr=acf,
@@ -293,12 +363,11 @@ def identify(log_paths: Sequence[str | Path], rig: Rig, validation_path: str | P
                              samples=s2.n_samples, rms_P1=s2.rms[0], rms_P2=s2.rms[1],
                              fit_P1=finite_or_none(s2.fit[0]),
                              fit_P2=finite_or_none(s2.fit[1])),
-        excitation=Excitation({p.path.name: p.n_cavitation for p in preps}),
+        excitation=Excitation({p.path.name: p.n_cavitation for p in logs.preps}),
         notices=tuple(notices),
-        timing_s=Timing(read=t_read - t_start, stage1=t_s1 - t_read, stage2=t_s2 - t_s1,
-                        validation=t_val - t_s2, total=time.perf_counter() - t_start),
+        timing_s=Timing(read=t_read - t0, stage1=t_s1 - t_read, stage2=t_s2 - t_s1,
+                        validation=t_val - t_s2, total=time.perf_counter() - t0),
     )
-    return IdentifyResult(model=ident_rig, summary=summary, notices=tuple(notices))
 
 
 def _toml_value(x: Any) -> Any:

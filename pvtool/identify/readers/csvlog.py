@@ -24,13 +24,13 @@ from numpy.typing import NDArray
 
 from pvtool.identify.readers.riglog import (
     RigLog,
-    Source,
     Table,
     check_v_range,
     checked_columns,
     checked_log,
     payload_of,
 )
+from pvtool.identify.readers.source import Source
 
 _GZIP_MAGIC = b"\x1f\x8b"
 _META_RE = re.compile(r"^#+\s*(?P<key>[A-Za-z_][A-Za-z0-9_.\-]*)\s*=\s*(?P<value>.*?)\s*$")

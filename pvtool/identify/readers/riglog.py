@@ -5,10 +5,11 @@ units, the values as read, the metadata) and hands it to :func:`checked_log`, wh
 applies the contract of the format: enough rows, no missing or non-numeric values
 (unless they are dropped), strictly increasing and nearly uniform time, pressures and
 commands in range. It returns a :class:`RigLog` in SI units or raises ``InputError``
-with a one-line message naming the file, the column and the data row(s)
-(:class:`Source` describes the rows as the format can: the CSV reader adds the file
-lines). :func:`checked_columns` and :func:`payload_of` are the contract's checks of the
-header and of the metadata, called by the readers while they parse.
+with a one-line message naming the file, the column and the data row(s) (as the
+:class:`~pvtool.identify.readers.source.Source` of the format describes them: the CSV
+reader adds the file lines). :func:`checked_columns` and :func:`payload_of` are the
+contract's checks of the header and of the metadata, called by the readers while they
+parse.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ import pandas as pd
 from numpy.typing import NDArray
 
 from pvtool.errors import InputError
+from pvtool.identify.readers.source import Source, plural
 from pvtool.identify.units import (
     COLUMN_QUANTITIES,
     SI_UNITS,
@@ -88,36 +90,6 @@ class RigLog:
     notices: tuple[str, ...]
     sample_time: float
     jitter: float
-
-
-class Source:
-    """A log file for the messages: its label, where its header is, how its data rows
-    are described (``data row 3``; a reader may add where they are in the file)."""
-
-    def __init__(self, path: Path) -> None:
-        self.path = path
-        self.label = str(path)
-        self.header = "header"
-
-    def error(self, column: str | list[str] | None, where: str | None, problem: str) -> InputError:
-        """Build the one-line error ``file: column 'c', where: problem``."""
-        parts = [self.label]
-        if isinstance(column, list) and len(column) == 1:
-            column = column[0]
-        if isinstance(column, list):
-            column = ", ".join(repr(c) for c in column)
-            parts.append(f"columns {column}" + (f", {where}" if where else ""))
-        elif column is not None:
-            parts.append(f"column {column!r}" + (f", {where}" if where else ""))
-        elif where:
-            parts.append(where)
-        return InputError(_one_line(": ".join([*parts, problem])))
-
-    def rows(self, first: int, last: int | None = None) -> str:
-        """Describe data row positions ``first``..``last`` (0-based) for a message."""
-        if last is None or last == first:
-            return f"data row {first + 1}"
-        return f"data rows {first + 1}-{last + 1}"
 
 
 @dataclass(frozen=True, eq=False)
@@ -326,7 +298,7 @@ def _dropped_rows(src: Source, n_rows: int, keep: NDArray[np.intp]) -> str:
     n_dropped = n_rows - keep.size
     notice = (
         f"dropped {plural(n_dropped, 'row')} with missing or non-numeric values "
-        f"({_runs_text(src, np.setdiff1d(np.arange(n_rows), keep))}); "
+        f"({src.runs(np.setdiff1d(np.arange(n_rows), keep))}); "
         "the time steps across them are excluded from the jitter check"
     )
     if keep.size < MIN_ROWS:
@@ -453,25 +425,3 @@ def _run_end(mask: NDArray[np.bool_], first: int) -> int:
     """Last index of the run of True in ``mask`` that starts at ``first``."""
     after = np.flatnonzero(~mask[first:])
     return first + int(after[0]) - 1 if after.size else mask.size - 1
-
-
-def _runs_text(src: Source, positions: NDArray[np.intp], limit: int = 3) -> str:
-    """Describe sorted row positions as runs, e.g. 'data rows 3-5 (lines 7-9), ...'."""
-    breaks = np.flatnonzero(np.diff(positions) != 1)
-    starts = np.concatenate(([0], breaks + 1))
-    ends = np.concatenate((breaks, [positions.size - 1]))
-    parts = [
-        src.rows(int(positions[s]), int(positions[e])) for s, e in zip(starts, ends, strict=True)
-    ]
-    more = len(parts) - limit
-    return ", ".join(parts[:limit]) + (f" and {more} more runs" if more > 0 else "")
-
-
-def plural(n: int, noun: str, numbered: bool = True) -> str:
-    """``"1 row"``, ``"2 rows"`` (``numbered=False``: the noun only, plural unless 1)."""
-    word = noun if n == 1 else noun + "s"
-    return f"{n} {word}" if numbered else word
-
-
-def _one_line(message: str) -> str:
-    return message.replace("\r", "\\r").replace("\n", "\\n")
