@@ -246,9 +246,27 @@ def nnls_normal(G: np.ndarray, h: np.ndarray, bb: float) -> tuple[np.ndarray, fl
 
 def unpack_solution(sol: np.ndarray, blocks: Sequence[tuple[int, int, np.ndarray]],
                     rig: Rig, beta0: float) -> tuple[float, list[np.ndarray]]:
-    """beta (Pa) and the tables of every valve (m^3/s/sqrt(Pa); nominal for the valves
-    not in ``blocks``) from a solution ``sol`` of :class:`Problem` (``beta0``: the
-    nominal beta, Pa)."""
+    """beta and the tables from a solution of :class:`Problem`.
+
+    Parameters
+    ----------
+    sol : numpy.ndarray
+        ``[beta0 / beta, increments (units of K_SCALE)...]``.
+    blocks : sequence of (int, int, numpy.ndarray)
+        Valve, first column and knot map of each estimated valve
+        (:attr:`NormalEquations.blocks`).
+    rig : Rig
+        The rig (nominal tables of the other valves).
+    beta0 : float
+        The nominal beta, Pa.
+
+    Returns
+    -------
+    beta : float
+        Pa.
+    K : list of numpy.ndarray
+        The table of every valve, m^3/s/sqrt(Pa).
+    """
     beta = beta0 / max(sol[0], 1e-12)
     K = [np.asarray(v.K, dtype=float) for v in rig.valves]
     for i, col, TL in blocks:
@@ -259,9 +277,28 @@ def unpack_solution(sol: np.ndarray, blocks: Sequence[tuple[int, int, np.ndarray
 
 def standard_errors(nm: NormalEquations, sol: np.ndarray, ss: float, rig: Rig,
                     beta0: float) -> tuple[float, list[np.ndarray]]:
-    """Standard errors of beta (Pa) and of every knot (m^3/s/sqrt(Pa); 0 for the valves
-    not estimated) from ``sigma^2 (A^T A)^-1``, with ``sigma^2 = ss / (rows - unknowns)``
-    (``ss``: residual sum of squares of ``sol``; ``beta0``: nominal beta, Pa)."""
+    """Standard errors from ``sigma^2 (A^T A)^-1``, ``sigma^2 = ss / (rows - unknowns)``.
+
+    Parameters
+    ----------
+    nm : NormalEquations
+        The normal equations ``A^T A`` of the solution.
+    sol : numpy.ndarray
+        The solution.
+    ss : float
+        Its residual sum of squares.
+    rig : Rig
+        The rig (number of knots per valve).
+    beta0 : float
+        The nominal beta, Pa.
+
+    Returns
+    -------
+    beta_se : float
+        Standard error of beta, Pa.
+    ses : list of numpy.ndarray
+        Standard error of every knot, m^3/s/sqrt(Pa) (0 for the valves not estimated).
+    """
     dof = max(1, nm.n_rows - len(sol))
     cov = ss / dof * np.linalg.pinv(nm.G)
     u = max(sol[0], 1e-12)

@@ -79,9 +79,24 @@ class Window:
 
 def shooting_windows(preps: Sequence[Prepared], L: int, rig: Rig, s1: Stage1Result
                      ) -> list[Window]:
-    """The windows of the logs ``preps`` for intervals of ``L`` samples.
+    """The shooting windows of the identification logs.
 
-    As in stage 1, no sample with a valve open beyond its highest identified knot is used.
+    Parameters
+    ----------
+    preps : sequence of Prepared
+        The identification logs.
+    L : int
+        Samples per shooting interval.
+    rig : Rig
+        The nominal rig (opening grids).
+    s1 : Stage1Result
+        The equation-error result: as in stage 1, no sample with a valve open beyond its
+        highest identified knot is used.
+
+    Returns
+    -------
+    list of Window
+        The windows, log by log and in time order (inputs, pressures in Pa).
     """
     out = []
     for prep in preps:
@@ -104,8 +119,7 @@ class Parametrisation:
     """``p = p0 + M theta`` with bounds ``lb <= theta <= ub`` (see module docstring).
 
     ``theta0``: the start (stage 1); per free parameter ``c``: ``kind[c]`` (:data:`BETA`,
-    :data:`DEADBAND` or :data:`KNOT_INCREMENT`), ``valve[c]`` (0..4, -1 for beta) and
-    ``names[c]`` (``"beta"``, ``"db1"``, ``"v1.d1"``: labels for messages).
+    :data:`DEADBAND` or :data:`KNOT_INCREMENT`) and ``valve[c]`` (0..4, -1 for beta).
     """
 
     p0: np.ndarray
@@ -115,7 +129,6 @@ class Parametrisation:
     theta0: np.ndarray
     kind: np.ndarray
     valve: np.ndarray
-    names: tuple[str, ...]
 
 
 class _Columns:
@@ -128,25 +141,22 @@ class _Columns:
         self.th0: list[float] = []
         self.kind: list[int] = []
         self.valve: list[int] = []
-        self.names: list[str] = []
 
     def add(self, col: np.ndarray, bounds: tuple[float, float], th0: float, kind: int,
-            valve: int, name: str) -> None:
+            valve: int) -> None:
         self.cols.append(col)
         self.lb.append(bounds[0])
         self.ub.append(bounds[1])
         self.th0.append(th0)
         self.kind.append(kind)
         self.valve.append(valve)
-        self.names.append(name)
 
     def parametrisation(self, p0: np.ndarray) -> Parametrisation:
         lb, ub = np.array(self.lb), np.array(self.ub)
         return Parametrisation(p0=p0, M=np.column_stack(self.cols), lb=lb, ub=ub,
                                theta0=np.clip(np.array(self.th0), lb, ub),
                                kind=np.array(self.kind, dtype=int),
-                               valve=np.array(self.valve, dtype=int),
-                               names=tuple(self.names))
+                               valve=np.array(self.valve, dtype=int))
 
 
 def parametrise(rig: Rig, layout: Layout, s1: Stage1Result) -> Parametrisation:
@@ -171,7 +181,7 @@ def parametrise(rig: Rig, layout: Layout, s1: Stage1Result) -> Parametrisation:
     out = _Columns()
     e = np.zeros(layout.size)
     e[0] = s1.beta
-    out.add(e, (0.5, 2.0), 1.0, BETA, -1, "beta")
+    out.add(e, (0.5, 2.0), 1.0, BETA, -1)
     for i, v in enumerate(rig.valves):
         sl = layout.knot_slice(i)
         if free.n_free(i) == 0:
@@ -186,7 +196,7 @@ def parametrise(rig: Rig, layout: Layout, s1: Stage1Result) -> Parametrisation:
         p0[1 + i] = 0.0
         lo = max(v.v_min, s1.deadbands[i] - DB_BOUND)
         hi = min(v.v_max - v.opening_grid[1], s1.deadbands[i] + DB_BOUND)
-        out.add(e, (lo, hi), s1.deadbands[i], DEADBAND, i, f"db{i + 1}")
+        out.add(e, (lo, hi), s1.deadbands[i], DEADBAND, i)
     k_nom_max = max(max(v.K) for v in rig.valves)
     for i, v in enumerate(rig.valves):
         if free.n_free(i) == 0:
@@ -205,7 +215,7 @@ def parametrise(rig: Rig, layout: Layout, s1: Stage1Result) -> Parametrisation:
             e = np.zeros(layout.size)
             e[sl] = TL[1:, c] * K_SCALE
             out.add(e, (0.0, K_MAX_FACTOR * k_nom_max / K_SCALE), max(float(d0[c]), 0.0),
-                    KNOT_INCREMENT, i, f"v{i + 1}.d{c + 1}")
+                    KNOT_INCREMENT, i)
     return out.parametrisation(p0)
 
 
@@ -249,11 +259,26 @@ def determined(H: np.ndarray, rss: float, n_res: int, theta: np.ndarray,
 
 def freeze(par: Parametrisation, theta: np.ndarray, keep: np.ndarray
            ) -> tuple[Parametrisation, np.ndarray]:
-    """The parametrisation with the parameters not in ``keep`` fixed at ``theta``, and the
-    remaining free parameters."""
+    """Fix the parameters not in ``keep`` at their values.
+
+    Parameters
+    ----------
+    par : Parametrisation
+        The parametrisation.
+    theta : numpy.ndarray
+        The current free parameters (units of :attr:`Parametrisation.kind`).
+    keep : numpy.ndarray of bool
+        The parameters that stay free.
+
+    Returns
+    -------
+    Parametrisation
+        The same ``p`` with only the kept parameters free.
+    numpy.ndarray
+        Their values.
+    """
     drop = ~keep
     p0 = par.p0 + par.M[:, drop] @ theta[drop]
     new = Parametrisation(p0=p0, M=par.M[:, keep], lb=par.lb[keep], ub=par.ub[keep],
-                          theta0=theta[keep], kind=par.kind[keep], valve=par.valve[keep],
-                          names=tuple(n for n, k in zip(par.names, keep, strict=True) if k))
+                          theta0=theta[keep], kind=par.kind[keep], valve=par.valve[keep])
     return new, theta[keep]

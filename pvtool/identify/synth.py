@@ -38,8 +38,8 @@ import gzip
 import io
 import math
 import zlib
-from collections.abc import Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -48,6 +48,7 @@ import pandas as pd
 from pvtool.control.base import Controller
 from pvtool.fileio import atomic_path
 from pvtool.identify.truth_plant import TruthParams, TruthPlant, TruthPlantParams, tank_pressure
+from pvtool.identify.units import UNIT_FACTORS
 from pvtool.model import ops
 from pvtool.model.params import Rig
 from pvtool.sim.engine import Engine, SimConfig
@@ -123,9 +124,6 @@ DEFAULT_LOGS = (
     LogSpec("ident_2.csv.gz", 50.0, 25.0, angle_unit="deg", q0=0.1),
     LogSpec("validation.csv.gz", 30.0, 10.0, pressure_unit="bar", q0=-0.1),
 )
-
-_PRESSURE_FACTORS = {"Pa": 1.0, "kPa": 1e3, "MPa": 1e6, "bar": 1e5, "psi": 6894.757293168}
-_ANGLE_FACTORS = {"rad": 1.0, "deg": math.pi / 180.0}
 
 
 class ExcitationOperator(Controller):
@@ -287,8 +285,8 @@ def log_csv_text(data: pd.DataFrame, spec: LogSpec, metadata: dict[str, str],
     every number with as many decimals as the sensor resolution needs.
     """
     sensors = sensors or SensorSpec()
-    pf = _PRESSURE_FACTORS[spec.pressure_unit]
-    af = _ANGLE_FACTORS[spec.angle_unit]
+    pf = UNIT_FACTORS["pressure"][spec.pressure_unit]
+    af = UNIT_FACTORS["angle"][spec.angle_unit]
     dq = 2.0 * np.pi / sensors.encoder_counts / af
     cols: dict[str, tuple[str, np.ndarray, int]] = {
         "t": ("t", data["t"].to_numpy(), _decimals(1.0 / spec.rate) + 1),
@@ -316,34 +314,51 @@ def write_gzip_text(path: Path, text: str, *, force: bool = True) -> None:
         gz.write(text.encode("utf-8"))
 
 
-def synthesize_logs(rig: Rig, truth: Rig, out_dir: str | Path, seed: int = 0, *,
-                    specs: Sequence[LogSpec] = DEFAULT_LOGS, sensors: SensorSpec | None = None,
-                    extra: TruthParams | None = None, force: bool = True,
-                    progress=None) -> list[Path]:
+@dataclass(frozen=True)
+class SynthOptions:
+    """What :func:`synthesize_logs` writes: the seed of the excitation and the noise (the
+    same seed gives identical files), the logs (:data:`DEFAULT_LOGS`: ident_1, ident_2,
+    validation), the sensor and truth-plant settings, and whether existing files are
+    replaced."""
+
+    seed: int = 0
+    specs: Sequence[LogSpec] = DEFAULT_LOGS
+    sensors: SensorSpec = field(default_factory=SensorSpec)
+    extra: TruthParams = field(default_factory=TruthParams)
+    force: bool = True
+
+
+def synthesize_logs(rig: Rig, truth: Rig, out_dir: str | Path,
+                    options: SynthOptions | None = None,
+                    progress: Callable[[str], None] | None = None) -> list[Path]:
     """Write synthetic rig logs (gzip CSV, ``RIG_LOG_FORMAT.md``) made from ``truth``.
 
     Parameters
     ----------
-    rig : nominal rig (the operator's knowledge)
-    truth : rig that is simulated (e.g. ``data/truth.toml``)
-    out_dir : folder of the logs (created)
-    seed : seed of the excitation and the noise; the same seed gives identical files
-    specs : the logs to write (default: :data:`DEFAULT_LOGS`, ident_1, ident_2, validation)
-    sensors, extra : sensor and truth-plant settings (defaults of their dataclasses)
-    force : replace existing files
-    progress : optional callable ``progress(label)`` called after each log
+    rig : Rig
+        Nominal rig (the operator's knowledge).
+    truth : Rig
+        Rig that is simulated (e.g. ``data/truth.toml``).
+    out_dir : path
+        Folder of the logs (created).
+    options : SynthOptions, optional
+        Seed, logs, sensor and truth-plant settings, overwriting (defaults of
+        :class:`SynthOptions`).
+    progress : callable, optional
+        Called as ``progress(file name)`` after each log.
 
     Returns
     -------
-    The paths written, in the order of ``specs``.
+    list of Path
+        The paths written, in the order of ``options.specs``.
     """
-    sensors = sensors or SensorSpec()
-    extra = extra or TruthParams()
+    opt = options or SynthOptions()
+    seed, sensors = opt.seed, opt.sensors
     out_dir = Path(out_dir)
     paths = []
-    for spec in specs:
+    for spec in opt.specs:
         rng = np.random.default_rng([int(seed), zlib.crc32(spec.name.encode("utf-8"))])
-        data = simulate_log(rig, truth, spec, rng, sensors=sensors, extra=extra)
+        data = simulate_log(rig, truth, spec, rng, sensors=sensors, extra=opt.extra)
         meta = {"rig": f"{truth.name} (synthetic)"}
         if spec.write_payload:
             meta["payload_kg"] = f"{spec.payload:g}"
@@ -352,7 +367,7 @@ def synthesize_logs(rig: Rig, truth: Rig, out_dir: str | Path, seed: int = 0, *,
                         f"{sensors.pressure_noise:g} Pa, encoder {sensors.encoder_counts} "
                         "counts/rev")
         path = out_dir / spec.name
-        write_gzip_text(path, log_csv_text(data, spec, meta, sensors), force=force)
+        write_gzip_text(path, log_csv_text(data, spec, meta, sensors), force=opt.force)
         paths.append(path)
         if progress is not None:
             progress(spec.name)

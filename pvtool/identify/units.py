@@ -56,16 +56,6 @@ COLUMN_QUANTITIES: Mapping[str, str] = MappingProxyType(
 _NAME_RE = re.compile(r"^\s*(?P<base>[^\[\]]*?)\s*(?:\[\s*(?P<unit>[^\[\]]*?)\s*\])?\s*$")
 
 
-def quantity_of(base: str) -> str | None:
-    """Return the quantity (``"pressure"``, ...) of a known column base name, else None."""
-    return COLUMN_QUANTITIES.get(base)
-
-
-def accepted_units(quantity: str) -> tuple[str, ...]:
-    """Return the accepted unit names of ``quantity``, SI unit first."""
-    return tuple(_factors(quantity))
-
-
 def parse_column_name(name: str) -> tuple[str, str | None]:
     """Split a column name into its base name and its bracketed unit.
 

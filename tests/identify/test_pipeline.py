@@ -29,7 +29,7 @@ from pvtool.identify.pipeline import IdentifyResult, identify, model_toml, save_
 from pvtool.identify.preprocess import prepare
 from pvtool.identify.readers import read_log
 from pvtool.identify.summary import SUMMARY_FORMAT, IdentificationSummary
-from pvtool.identify.synth import LogSpec, synthesize_logs
+from pvtool.identify.synth import LogSpec, SynthOptions, synthesize_logs
 from pvtool.identify.units import UNIT_FACTORS
 from pvtool.model.params import VALVE_NAMES, Rig
 from pvtool.model.rigfile import load_rig
@@ -300,7 +300,7 @@ def test_identify_at_2_khz(rig: Rig, truth: Rig, tmp_path: Path) -> None:
     specs = (LogSpec("fast_1.csv.gz", 30.0, 0.0, rate=2000.0),
              LogSpec("fast_2.csv.gz", 30.0, 25.0, rate=2000.0, q0=0.1),
              LogSpec("fast_val.csv.gz", 15.0, 10.0, rate=2000.0, q0=-0.1))
-    paths = synthesize_logs(rig, truth, tmp_path, seed=5, specs=specs)
+    paths = synthesize_logs(rig, truth, tmp_path, SynthOptions(seed=5, specs=specs))
     assert read_log(paths[0]).sample_time == pytest.approx(5e-4)
     res = identify(paths[:2], rig, paths[2])
     check_acceptance(res, truth)
@@ -311,7 +311,7 @@ def test_unexcited_valves_are_not_identified(rig: Rig, truth: Rig, tmp_path: Pat
     """Without retraction v1 and v4 are never opened: marked not identified everywhere
     (summary, model file, command output), nominal maps kept; the rest identified."""
     spec = LogSpec("no_retract.csv.gz", 30.0, 10.0, down=("regen_lower",), q0=0.0)
-    log = synthesize_logs(rig, truth, tmp_path, seed=8, specs=(spec,))[0]
+    log = synthesize_logs(rig, truth, tmp_path, SynthOptions(seed=8, specs=(spec,)))[0]
     d = read_log(log).data
     assert d["v1"].max() == 0.0 and d["v4"].max() == 0.0
     out, summary = tmp_path / "model.toml", tmp_path / "summary.json"

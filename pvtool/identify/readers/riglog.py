@@ -120,9 +120,26 @@ def check_v_range(v_range: tuple[float, float]) -> tuple[float, float]:
 
 def payload_of(src: Source, metadata: Mapping[str, str], where: Mapping[str, str]
                ) -> float | None:
-    """The payload (kg) of metadata ``payload_kg``, None without it.
+    """The payload of metadata ``payload_kg``.
 
-    ``where`` gives each metadata key's place in the file for the message.
+    Parameters
+    ----------
+    src : Source
+        The file, for the message.
+    metadata : mapping of str to str
+        The metadata.
+    where : mapping of str to str
+        Each metadata key's place in the file (e.g. ``"line 3"``) for the message.
+
+    Returns
+    -------
+    float or None
+        The payload, kg; None when not given.
+
+    Raises
+    ------
+    InputError
+        The value is not a non-negative number.
     """
     if "payload_kg" not in metadata:
         return None
