@@ -43,29 +43,9 @@ def read_csv_log(
     drop_bad_rows: bool = False,
     v_range: tuple[float, float] = (0.0, 10.0),
 ) -> RigLog:
-    """Read and check a CSV rig log.
-
-    Parameters
-    ----------
-    path : path
-        A ``.csv`` or gzip-compressed ``.csv.gz`` file (gzip is recognised by its content).
-    drop_bad_rows : bool
-        Drop rows with missing or non-numeric values in the known columns (with a notice)
-        instead of refusing the file.
-    v_range : tuple of float
-        Valve command range ``(low, high)``, V, inclusive.
-
-    Returns
-    -------
-    RigLog
-        The data in SI units with metadata and notices.
-
-    Raises
-    ------
-    InputError
-        The file breaks the format; the one-line message names the file, the column and
-        the data row(s).
-    """
+    """Read and check a CSV rig log (``.csv``, or gzip-compressed ``.csv.gz``, gzip
+    recognised by its content); the parameters, the result and the errors are those of
+    :func:`pvtool.identify.readers.read_log`."""
     v_range = check_v_range(v_range)
     path = Path(path)
     src = _CsvSource(path)

@@ -229,27 +229,9 @@ def checked_log(src: Source, table: Table, *, drop_bad_rows: bool,
                 v_range: tuple[float, float]) -> RigLog:
     """Check a parsed log against the contract and convert it to SI units.
 
-    Parameters
-    ----------
-    src : Source
-        The file, for the messages.
-    table : Table
-        The parsed log.
-    drop_bad_rows : bool
-        Drop rows with missing or non-numeric values in the known columns (with a notice)
-        instead of refusing the file.
-    v_range : tuple of float
-        Valve command range ``(low, high)``, V, inclusive.
-
-    Returns
-    -------
-    RigLog
-        The data in SI units with metadata and notices.
-
-    Raises
-    ------
-    InputError
-        The log breaks the contract (one line naming the file, the column and the rows).
+    ``src`` is the file (for the messages), ``table`` the parsed log; ``drop_bad_rows``
+    and ``v_range`` (V, floats, see :func:`check_v_range`) and the result and errors are
+    those of :func:`pvtool.identify.readers.read_log`.
     """
     frame, names, units = table.frame, table.names, table.units
     n_rows = len(frame)
