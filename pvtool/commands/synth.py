@@ -8,7 +8,7 @@ from pathlib import Path
 from pvtool.commands import Output
 from pvtool.errors import InputError
 from pvtool.fileio import check_outputs
-from pvtool.identify.synth import DEFAULT_LOGS, LogSpec, synthesize_logs
+from pvtool.identify.synth import DEFAULT_LOGS, LogSpec, SynthSettings, synthesize_logs
 from pvtool.model.rigfile import load_rig
 from pvtool.progress import ProgressFactory, silent
 
@@ -44,8 +44,9 @@ def run_synth(opts: SynthOptions, progress: ProgressFactory = silent) -> SynthOu
     outputs = [opts.out_dir / spec.name for spec in opts.specs]
     check_outputs(outputs, [opts.rig, opts.truth], opts.force)
     with progress(len(opts.specs), "synth") as advance:
-        paths = synthesize_logs(rig, truth, opts.out_dir, opts.seed, specs=opts.specs,
-                                force=True, progress=advance)
+        paths = synthesize_logs(rig, truth, opts.out_dir,
+                                SynthSettings(seed=opts.seed, specs=opts.specs, force=True),
+                                progress=advance)
     width = max(len(str(p)) for p in paths) + 2
     lines = [f"{'file':<{width}}{'duration':>9} {'payload':>8} {'rate':>8} {'size':>9}"]
     for spec, path in zip(opts.specs, paths, strict=True):

@@ -316,7 +316,7 @@ def write_gzip_text(path: Path, text: str, *, force: bool = True) -> None:
 
 
 @dataclass(frozen=True)
-class SynthOptions:
+class SynthSettings:
     """What :func:`synthesize_logs` writes: the seed of the excitation and the noise (the
     same seed gives identical files), the logs (:data:`DEFAULT_LOGS`: ident_1, ident_2,
     validation), the sensor and truth-plant settings, and whether existing files are
@@ -330,7 +330,7 @@ class SynthOptions:
 
 
 def synthesize_logs(rig: Rig, truth: Rig, out_dir: str | Path,
-                    options: SynthOptions | None = None,
+                    options: SynthSettings | None = None,
                     progress: Callable[[str], None] | None = None) -> list[Path]:
     """Write synthetic rig logs (gzip CSV, ``RIG_LOG_FORMAT.md``) made from ``truth``.
 
@@ -342,9 +342,9 @@ def synthesize_logs(rig: Rig, truth: Rig, out_dir: str | Path,
         Rig that is simulated (e.g. ``data/truth.toml``).
     out_dir : path
         Folder of the logs (created).
-    options : SynthOptions, optional
+    options : SynthSettings, optional
         Seed, logs, sensor and truth-plant settings, overwriting (defaults of
-        :class:`SynthOptions`).
+        :class:`SynthSettings`).
     progress : callable, optional
         Called as ``progress(file name)`` after each log.
 
@@ -353,7 +353,7 @@ def synthesize_logs(rig: Rig, truth: Rig, out_dir: str | Path,
     list of Path
         The paths written, in the order of ``options.specs``.
     """
-    opt = options or SynthOptions()
+    opt = options or SynthSettings()
     seed, sensors = opt.seed, opt.sensors
     out_dir = Path(out_dir)
     paths = []

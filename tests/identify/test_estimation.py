@@ -19,7 +19,7 @@ from pvtool.identify.preprocess import CAVITATION_LIMIT, prepare, valve_openings
 from pvtool.identify.pressure_model import PressureModel, model_inputs
 from pvtool.identify.readers import RigLog, read_log
 from pvtool.identify.shooting import stretches as runs_of
-from pvtool.identify.synth import LogSpec, SensorSpec, SynthOptions, synthesize_logs
+from pvtool.identify.synth import LogSpec, SensorSpec, SynthSettings, synthesize_logs
 from pvtool.identify.truth_plant import TruthParams
 from pvtool.model.kinematics import cylinder_position, lever_arm
 from pvtool.model.params import Rig
@@ -142,7 +142,7 @@ def exact_case(rig: Rig, tmp_path_factory):
     sensors = SensorSpec(pressure_noise=0.0, encoder_counts=2**26,
                          pressure_resolution=1.0)
     spec = LogSpec("exact.csv.gz", 25.0, 10.0, q0=-0.2)
-    opts = SynthOptions(seed=11, specs=(spec,), sensors=sensors, extra=TruthParams())
+    opts = SynthSettings(seed=11, specs=(spec,), sensors=sensors, extra=TruthParams())
     path = synthesize_logs(rig, truth, tmp_path_factory.mktemp("exact"), opts)[0]
     prep = prepare(read_log(path), rig)
     s1 = equation_error(stack([prep], rig), rig)

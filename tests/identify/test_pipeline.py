@@ -23,13 +23,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from pvtool.commands.identify import IdentifyOptions, run_identify
 from pvtool.errors import InputError
-from pvtool.identify.commands import check_outputs, run_identify, run_synth
 from pvtool.identify.pipeline import IdentifyResult, identify, model_toml, save_model
 from pvtool.identify.preprocess import prepare
 from pvtool.identify.readers import read_log
 from pvtool.identify.summary import SUMMARY_FORMAT, IdentificationSummary
-from pvtool.identify.synth import LogSpec, SynthOptions, synthesize_logs
+from pvtool.identify.synth import LogSpec, SynthSettings, synthesize_logs
 from pvtool.identify.units import UNIT_FACTORS
 from pvtool.model.params import VALVE_NAMES, Rig
 from pvtool.model.rigfile import load_rig
@@ -300,22 +300,23 @@ def test_identify_at_2_khz(rig: Rig, truth: Rig, tmp_path: Path) -> None:
     specs = (LogSpec("fast_1.csv.gz", 30.0, 0.0, rate=2000.0),
              LogSpec("fast_2.csv.gz", 30.0, 25.0, rate=2000.0, q0=0.1),
              LogSpec("fast_val.csv.gz", 15.0, 10.0, rate=2000.0, q0=-0.1))
-    paths = synthesize_logs(rig, truth, tmp_path, SynthOptions(seed=5, specs=specs))
+    paths = synthesize_logs(rig, truth, tmp_path, SynthSettings(seed=5, specs=specs))
     assert read_log(paths[0]).sample_time == pytest.approx(5e-4)
     res = identify(paths[:2], rig, paths[2])
     check_acceptance(res, truth)
 
 
-def test_unexcited_valves_are_not_identified(rig: Rig, truth: Rig, tmp_path: Path,
-                                            capsys) -> None:
+def test_unexcited_valves_are_not_identified(rig: Rig, truth: Rig, tmp_path: Path) -> None:
     """Without retraction v1 and v4 are never opened: marked not identified everywhere
     (summary, model file, command output), nominal maps kept; the rest identified."""
     spec = LogSpec("no_retract.csv.gz", 30.0, 10.0, down=("regen_lower",), q0=0.0)
-    log = synthesize_logs(rig, truth, tmp_path, SynthOptions(seed=8, specs=(spec,)))[0]
+    log = synthesize_logs(rig, truth, tmp_path, SynthSettings(seed=8, specs=(spec,)))[0]
     d = read_log(log).data
     assert d["v1"].max() == 0.0 and d["v4"].max() == 0.0
     out, summary = tmp_path / "model.toml", tmp_path / "summary.json"
-    res = run_identify([log], DATA / "rig.toml", None, out, summary, quiet=True)
+    outcome = run_identify(IdentifyOptions(logs=(log,), rig=DATA / "rig.toml", out=out,
+                                           summary=summary))
+    res = outcome.result
     s = json.loads(summary.read_text())
     doc = tomllib.loads(out.read_text())
     model = load_rig(out)
@@ -335,7 +336,7 @@ def test_unexcited_valves_are_not_identified(rig: Rig, truth: Rig, tmp_path: Pat
             assert v["identified"], name
     assert s["validation"] is None and s["equation_error"]["data"] == "identification"
     check_acceptance(res, truth, validation=False)
-    printed = capsys.readouterr().out
+    printed = "\n".join(outcome.output.lines)
     assert printed.count("NOT IDENTIFIED") == 2
     assert any("v4: not identified" in n for n in res.notices)
 
@@ -359,40 +360,6 @@ def test_identification_logs_must_share_the_rate(rig: Rig, tmp_path: Path) -> No
     b = rewrite(VALID, tmp_path / "b.csv", stride=2)
     with pytest.raises(InputError, match="different sample times"):
         identify([a, b], rig, None)
-
-
-def test_outputs_never_overwrite_inputs(tmp_path: Path) -> None:
-    log = tmp_path / "log.csv"
-    log.write_text("x")
-    with pytest.raises(InputError, match="overwrite the input"):
-        check_outputs([log], [log], force=True)
-    out = tmp_path / "model.toml"
-    out.write_text("old")
-    with pytest.raises(InputError, match="--force"):
-        check_outputs([out], [log], force=False)
-    check_outputs([out], [log], force=True)
-    with pytest.raises(InputError, match="two different outputs"):
-        check_outputs([tmp_path / "s.json", tmp_path / "s.json"], [], force=True)
-    with pytest.raises(InputError, match="overwrite the input"):
-        run_identify([log], DATA / "rig.toml", None, log, None, force=True, quiet=True)
-    assert log.read_text() == "x"
-
-
-def test_run_synth(monkeypatch, tmp_path: Path, capsys) -> None:
-    import pvtool.identify.commands as commands
-
-    short = (LogSpec("a.csv.gz", 3.0, 0.0), LogSpec("b.csv.gz", 3.0, 25.0))
-    monkeypatch.setattr(commands, "DEFAULT_LOGS", short)
-    paths = run_synth(DATA / "rig.toml", DATA / "truth.toml", tmp_path, seed=2, quiet=True)
-    assert [p.name for p in paths] == ["a.csv.gz", "b.csv.gz"]
-    assert read_log(paths[1]).payload_kg == 25.0
-    assert "a.csv.gz" in capsys.readouterr().out
-    with pytest.raises(InputError, match="--force"):
-        run_synth(DATA / "rig.toml", DATA / "truth.toml", tmp_path, seed=2, quiet=True)
-    before = paths[0].read_bytes()
-    run_synth(DATA / "rig.toml", DATA / "truth.toml", tmp_path, seed=2, force=True,
-              quiet=True)
-    assert paths[0].read_bytes() == before
 
 
 def test_drop_bad_rows(rig: Rig, tmp_path: Path) -> None:

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from pvtool.identify.readers import read_log
-from pvtool.identify.synth import DEFAULT_LOGS, LogSpec, SensorSpec, SynthOptions, synthesize_logs
+from pvtool.identify.synth import DEFAULT_LOGS, LogSpec, SensorSpec, SynthSettings, synthesize_logs
 from pvtool.identify.truth_plant import (
     TruthParams,
     TruthPlant,
@@ -35,7 +35,7 @@ def truth() -> Rig:
 @pytest.fixture(scope="module")
 def short_log(rig: Rig, truth: Rig, tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("synth")
-    return synthesize_logs(rig, truth, out, SynthOptions(seed=3, specs=(SHORT,)))[0]
+    return synthesize_logs(rig, truth, out, SynthSettings(seed=3, specs=(SHORT,)))[0]
 
 
 def _state(plant, q=0.1, qd=0.3, P1=3e6, P2=1.5e6, x=(2.5, 3.0, 0.0, 0.0, 4.0)):
@@ -139,8 +139,8 @@ def test_excitation_opens_every_valve(truth: Rig) -> None:
 
 def test_synth_is_deterministic(rig: Rig, truth: Rig, short_log: Path, tmp_path: Path
                                 ) -> None:
-    again = synthesize_logs(rig, truth, tmp_path / "a", SynthOptions(seed=3, specs=(SHORT,)))[0]
-    other = synthesize_logs(rig, truth, tmp_path / "b", SynthOptions(seed=4, specs=(SHORT,)))[0]
+    again = synthesize_logs(rig, truth, tmp_path / "a", SynthSettings(seed=3, specs=(SHORT,)))[0]
+    other = synthesize_logs(rig, truth, tmp_path / "b", SynthSettings(seed=4, specs=(SHORT,)))[0]
     assert again.read_bytes() == short_log.read_bytes()
     assert other.read_bytes() != short_log.read_bytes()
 
@@ -176,7 +176,7 @@ def test_bundled_logs_regenerate(rig: Rig, truth: Rig, tmp_path: Path) -> None:
     spec = DEFAULT_LOGS[2]
     short = dataclasses.replace(spec, duration=5.0)
     new = read_log(synthesize_logs(rig, truth, tmp_path,
-                                   SynthOptions(seed=1, specs=(short,)))[0]).data
+                                   SynthSettings(seed=1, specs=(short,)))[0]).data
     old = read_log(DATA / "logs" / spec.name).data.iloc[:len(new)]
     assert "seed 1" in read_log(DATA / "logs" / spec.name).metadata["note"]
     for c in ("q2", "v1", "v2", "v3", "v4", "v5"):
