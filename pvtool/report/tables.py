@@ -271,7 +271,8 @@ def ident_fit_table(ident: IdentificationSummary) -> Table | None:
         rows.append(("validation log, P2", fmt_fixed(val.fit_P2, 1), how))
     eq = ident.equation_error
     if eq is not None:
-        how = "one-step equation error of the continuity equations (identification logs)"
+        logs = "validation log" if eq.data == "validation" else "identification logs"
+        how = f"one-step equation error of the continuity equations ({logs})"
         rows.append(("equation error, P1", fmt_fixed(eq.fit_P1, 1), how))
         rows.append(("equation error, P2", fmt_fixed(eq.fit_P2, 1), how))
     if not rows:

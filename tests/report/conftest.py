@@ -97,7 +97,7 @@ def write_identify_summary(path: Path, matrix_dir: Path) -> Path:
                        "t": t.tolist(), "P1_meas": (P1 + noise1).tolist(),
                        "P1_sim": P1.tolist(), "P2_meas": (P2 + noise2).tolist(),
                        "P2_sim": P2.tolist()},
-        "equation_error": {"fit_P1": 81.5, "fit_P2": 77.25},
+        "equation_error": {"fit_P1": 81.5, "fit_P2": 77.25, "data": "validation"},
         "residual_autocorr": {"lags_s": lags.tolist(),
                               "P1": acf(np.convolve(noise1, np.ones(5) / 5, "same")),
                               "P2": acf(noise2)},

@@ -218,6 +218,8 @@ def test_identification_tables_match_the_summary(tables, ident_summary):
                  doc["equation_error"]["fit_P2"], sig=None)
     how = cell(fit, "validation log, P2", "how")
     assert doc["validation"]["initial_state"] in how and "free-run" in how
+    # the equation error is evaluated on the log the summary names (here the held-out one)
+    assert "(validation log)" in cell(fit, "equation error, P1", "how")
 
 
 def test_inputs_table_lists_every_file_with_its_hash(tables, matrix_dir, ident_summary):
