@@ -41,166 +41,16 @@ here (both weights are gains).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import casadi as ca
 
-from pvtool.control.modes import ModeThresholds
+from pvtool.control.settings import ArcGains
 from pvtool.model import ops
-from pvtool.model.arm import boom_gravity_torque, load_force, payload_lever
+from pvtool.model.arm import boom_gravity_torque, payload_lever
 from pvtool.model.kinematics import lever_arm
 from pvtool.model.params import Rig
-
-
-@dataclass(frozen=True)
-class ArcGains:
-    """Gains, adaptation rates and bounds of the ARC controller and regulators (SI).
-
-    The paper's values are kept: k1 = k2 = k3 = 35 1/s, kp = 35 1/s, P0 = 200 kPa,
-    G = diag(1e-11, 1e-10, 2e-8, 8e4, 1e-4, 1e-4), Gp = diag(2e4, 1e-6). They work in SI
-    units, but in SI most of those rates are slow: th3 (Tn/M) and th4 (beta) move at
-    useful rates, th1, th2, th5, th6 and the regulators' thQ hardly move within a run (a
-    25 kg payload changes th1 from 1 to 0.44; with G1 = 1e-11 it moves ~1e-3 per run).
-    Raising G3 100-fold (alone or with G1, G2) destabilised the loop (the off-side
-    pressure fell below -1 bar at the end of the raise, fast and slow-25 kg moves), and
-    Gp[1] = 1e-4 cut the RMS off-side error under a 15 % flow-map error from 76 to
-    11 kPa (slow) and 565 to 230 kPa (fast) but doubled the peak off-side error on the
-    nominal fast move (0.31 to 0.61 MPa), so the paper's rates stay. What the paper does
-    not give, or what had to be added:
-
-    * ``w2 = w3 = 1`` (not given in the paper).
-    * ``load_init``: th1 starts from the payload that the chamber pressures hold at rest
-      at the start of the run (:func:`holding_payload`). Without it (th1 = 1, the paper's
-      adaptation alone) the fast move with an unknown 25 kg payload has max |z1| =
-      14.7 mrad (paper: < 10 mrad) and the slow one 6.9 mrad; with it 1.7 and 0.12 mrad.
-      The payload stays unknown a priori; it is measured, as an operator's controller
-      would, from the holding pressures.
-    * bounds: th1 in [0.4, 1.1] (up to 30 kg), beta in [0.65, 1.5] x the model's beta
-      (covers the +-30 % of the robustness study; the robust terms use the lower bound,
-      so the effective pressure-loop gain is k3 beta / beta_min = 54 1/s at nominal
-      beta), |Q~n| <= 5e-5 m^3/s.
-    * ``makeup`` and ``v_ready``: valve-level additions against cavitation of the
-      off-side chamber and against the dead time of a valve crossing its 2 V deadband
-      (a small request took ~13 ms to pass any flow, which made limit cycles and, with a
-      +30 % beta / +15 % flow-gain plant, P2 < -1 bar at the start of the slow lowering);
-      see :func:`pvtool.control.inverse_map.programmable_commands`.
-
-    Parameters
-    ----------
-    k1, k2, k3 : float
-        Position, velocity and load-force feedback gains, 1/s.
-    w2 : float
-        Weight of ``phi2 z2`` in the adaptation function (Eq. (24)).
-    w3 : float
-        Weight of the z2 coupling term in Step 2 (Eq. (22): 1).
-    G : tuple of 6 floats
-        Diagonal adaptation rates of th1..th6.
-    kp : float
-        Off-side pressure regulator gain, 1/s.
-    Gp : tuple of 2 floats
-        Adaptation rates of the regulator's [beta, beta Q~].
-    P0 : float
-        Off-side set pressure, Pa.
-    th1_bounds : (lo, hi)
-        Bounds of th1 = Jc/M (-); lo = Jc/(Jc + mL_max le^2), 0.4 allows up to 30 kg.
-    th2_bounds : (lo, hi)
-        Bounds of th2 = Df/M, 1/s.
-    th3_bounds : (lo, hi)
-        Bounds of th3 = Tn/M, rad/s^2.
-    beta_bounds : (lo, hi)
-        Bounds of beta (th4 and the regulators' thb) relative to the model's beta.
-    Qn_max : float
-        Bound of the nominal flow-map error |Q~n| (m^3/s); th5, th6 and the regulators'
-        thQ are bounded by beta_max Qn_max.
-    th1_init, th3_init : float
-        Initial th1 (no payload: 1) and th3 (rad/s^2); th2, th4 start at the model's
-        Df/Jc and beta, th5 = th6 = 0 and the regulators at [beta, 0].
-    load_init : bool
-        Start th1 from the payload held at rest (see above) instead of ``th1_init``.
-    makeup : (P_full, P_none)
-        Off-side pressures (Pa) below which an off-side inflow request is served in full
-        by the cavitation make-up and above which it is not served.
-    v_ready : float
-        Valves of the active configuration without a request are held this far (V)
-        below their deadband instead of at 0 V (0 disables).
-    """
-
-    k1: float = 35.0
-    k2: float = 35.0
-    k3: float = 35.0
-    w2: float = 1.0
-    w3: float = 1.0
-    G: tuple[float, ...] = (1e-11, 1e-10, 2e-8, 8e4, 1e-4, 1e-4)
-    kp: float = 35.0
-    Gp: tuple[float, ...] = (2e4, 1e-6)
-    P0: float = 2.0e5
-    th1_bounds: tuple[float, float] = (0.4, 1.1)
-    th2_bounds: tuple[float, float] = (0.0, 3.0)
-    th3_bounds: tuple[float, float] = (-10.0, 10.0)
-    beta_bounds: tuple[float, float] = (0.65, 1.5)
-    Qn_max: float = 5.0e-5
-    th1_init: float = 1.0
-    th3_init: float = 0.0
-    load_init: bool = True
-    makeup: tuple[float, float] = (5.0e4, 1.5e5)
-    v_ready: float = 0.1
-
-
-@dataclass(frozen=True)
-class ArcParams:
-    """Everything numeric the ARC controllers use: the controller's own model of the rig
-    (may differ from the simulated plant), the gains, the mode thresholds and the control
-    period ``dt`` (s). All numbers: changing them does not recompile the engine."""
-
-    model: Rig
-    gains: ArcGains
-    thresholds: ModeThresholds
-    dt: float = 1.0e-3
-
-
-def estimate_bounds(model: Rig, gains: ArcGains) -> tuple[list[Any], list[Any],
-                                                          list[Any], list[Any]]:
-    """Bounds ``(lo, hi)`` of th1..th6 and ``(lo, hi)`` of the regulators' [thb, thQ]."""
-    beta = model.fluid.beta
-    b_lo, b_hi = gains.beta_bounds[0] * beta, gains.beta_bounds[1] * beta
-    q_hi = b_hi * gains.Qn_max
-    lo = [gains.th1_bounds[0], gains.th2_bounds[0], gains.th3_bounds[0], b_lo, -q_hi, -q_hi]
-    hi = [gains.th1_bounds[1], gains.th2_bounds[1], gains.th3_bounds[1], b_hi, q_hi, q_hi]
-    return lo, hi, [b_lo, -q_hi], [b_hi, q_hi]
-
-
-def holding_payload(y0: Any, model: Rig) -> float:
-    """Payload (kg) that the measured pressures hold at rest, from Eq. (2) with qd = 0:
-    mL g lg(q) = x'(q) (P1 A1 - P2 A2) - Gc(q); ``y0 = [q, qd, P1, P2]``."""
-    q, P1, P2 = float(y0[0]), float(y0[2]), float(y0[3])
-    xp, Gc, glg = _gravity_terms(q, model)
-    PL = load_force(P1, P2, model.cylinder.A1, model.cylinder.A2)
-    return float((xp * PL - Gc) / (glg * model.arm.le**2))
-
-
-def initial_estimates(model: Rig, gains: ArcGains, y0: Any = None) -> tuple[list[float],
-                                                                            list[float]]:
-    """Initial th1..th6 and regulator [thb, thQ] (floats), clipped into their bounds.
-
-    With ``gains.load_init`` and the first measurement ``y0`` (boom at rest), th1 starts
-    at Jc / (Jc + mL le^2) for the payload :func:`holding_payload` (clipped to
-    [0, Jc (1/th1_lo - 1) / le^2]); otherwise at ``gains.th1_init``.
-    """
-    lo, hi, plo, phi_ = estimate_bounds(model, gains)
-    Jc, le = model.arm.Jc, model.arm.le
-    th1 = gains.th1_init
-    if gains.load_init and y0 is not None:
-        mL_max = Jc * (1.0 / gains.th1_bounds[0] - 1.0) / le**2
-        mL = min(max(holding_payload(y0, model), 0.0), mL_max)
-        th1 = Jc / (Jc + mL * le**2)
-    th = [th1, model.arm.Df / Jc, gains.th3_init, model.fluid.beta, 0.0, 0.0]
-    thp = [model.fluid.beta, 0.0]
-    th = [min(max(float(v), float(a)), float(b)) for v, a, b in zip(th, lo, hi, strict=True)]
-    thp = [min(max(float(v), float(a)), float(b)) for v, a, b in zip(thp, plo, phi_,
-                                                                    strict=True)]
-    return th, thp
-
 
 # ------------------------------------------------------------------ period inputs
 
@@ -253,7 +103,7 @@ class Step1:
     phi2: tuple[Any, ...]
 
 
-def _gravity_terms(q: Any, model: Rig) -> tuple[Any, Any, Any]:
+def gravity_terms(q: Any, model: Rig) -> tuple[Any, Any, Any]:
     """x' (m/rad), Gc (N m) and g lg / le^2 (rad/s^2) at angle q."""
     arm = model.arm
     xp = lever_arm(q, model.geometry)
@@ -279,7 +129,7 @@ def step1(m: Measured, d: Desired, th: Any, model: Rig, gains: ArcGains) -> Step
     """
     q, qd, q_d, qd_d, qdd_d = m.q, m.qd, d.q_d, d.qd_d, d.qdd_d
     Jc = model.arm.Jc
-    xp, Gc, glg = _gravity_terms(q, model)
+    xp, Gc, glg = gravity_terms(q, model)
     z1 = q - q_d
     qd_r = qd_d - gains.k1 * z1
     z2 = qd - qd_r
@@ -314,11 +164,24 @@ def desired_load_force_gradient(m: Measured, d: Desired, th: Any, model: Rig,
     return [grad[i] for i in range(5)]
 
 
+def desired_load_force_theta_gradient(m: Measured, d: Desired, th: Any, model: Rig,
+                                      gains: ArcGains) -> list[Any]:
+    """Partial derivatives of P_Ld (Step 1) by the estimates th1, th2, th3 (N, N s, N s^2),
+    by CasADi AD: with the adaptation's th_hat' they give the part
+    dP_Ld/dth_hat th_hat' of dP_Ld/dt that the controller knows (Eq. (20))."""
+    s = ca.SX.sym("pld_th", 3)
+    pld = step1(m, d, [s[0], s[1], s[2], *th[3:]], model, gains).P_Ld
+    grad = ca.gradient(pld, s)
+    vals = ca.vertcat(*[ca.SX(v) if not isinstance(v, ca.SX) else v for v in th[:3]])
+    grad = ca.substitute(grad, s, vals)
+    return [grad[i] for i in range(3)]
+
+
 def calculable_acceleration(q: Any, qd: Any, PL: Any, th: Any, model: Rig,
                             gains: ArcGains) -> Any:
     """qdd_hat (rad/s^2), Eq. (21): the model acceleration with the estimates."""
     Jc = model.arm.Jc
-    xp, Gc, glg = _gravity_terms(q, model)
+    xp, Gc, glg = gravity_terms(q, model)
     return th[0] / Jc * (xp * PL - Gc) + th[0] * glg - th[1] * qd + th[2] - glg
 
 
@@ -402,7 +265,7 @@ def step2(s1: Step1, grad: list[Any], m: Measured, d: Desired, load: LoadModel, 
     q, qd, qd_d, qdd_d, qddd_d = m.q, m.qd, d.qd_d, d.qdd_d, d.qddd_d
     PL = load.PL
     Jc = model.arm.Jc
-    xp, Gc, glg = _gravity_terms(q, model)
+    xp, Gc, glg = gravity_terms(q, model)
     qdd_hat = calculable_acceleration(q, qd, PL, th, model, gains)
     dq, dqd, dqd_, dqdd_, dqddd_ = grad
     PLd_dot = dq * qd + dqd * qdd_hat + dqd_ * qd_d + dqdd_ * qdd_d + dqddd_ * qddd_d
@@ -422,6 +285,17 @@ def step2(s1: Step1, grad: list[Any], m: Measured, d: Desired, load: LoadModel, 
         c2,
     )
     return Step2(z3, N_a + N_s, N_a, N_s, PLd_dot, qdd_hat, phi3)
+
+
+def with_theta_rate(s2: Step2, dPLd_dth: list[Any], th_rate: list[Any], th4: Any) -> Step2:
+    """Step 2 with the estimates' rate in the compensated part: dP_Ld/dt_c gains
+    ``sum_i dP_Ld/dth_i th_i'`` (N/s, :func:`desired_load_force_theta_gradient`) and the
+    net flow demand its share ``/ th4`` (m^2/s); ``th4`` as used in :func:`step2`."""
+    extra = 0.0
+    for g, r in zip(dPLd_dth, th_rate, strict=True):
+        extra = extra + g * r
+    N_a = s2.N_a + extra / th4
+    return replace(s2, N=N_a + s2.N_s, N_a=N_a, PLd_dot=s2.PLd_dot + extra)
 
 
 def adaptation_function(s1: Step1, s2: Step2, gains: ArcGains) -> list[Any]:

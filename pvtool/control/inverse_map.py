@@ -13,29 +13,31 @@ deadband (still shut) so that they open without the deadband's dead time.
 Per mode (ids of :mod:`pvtool.control.modes`):
 
 =========  ==========================================================================
-T1, R2     Qv2 = Q1M (Ps -> P1), Qv5 = max(Q2M, 0) (P2 -> Pt), Qv4 = w max(-Q2M, 0)
-T2         Qv3 = -Q2M (P2 -> P1 through the cross port), Qv2 = Q1M + Qv3
-T3, R1     Qv3 = -Q1M (P1 -> P2), Qv5 = max(Q2M + Qv3, 0) (v3 serves the working side,
-           v5 the rest), Qv4 = w max(-Q2M - Qv3, 0)
+T1, R2     Qv2 = Q1M (Ps -> P1), Qv5 = max(Q2M, 0) (P2 -> Pt)
+T2         Qv3 = -Q2M (P2 -> P1 through the cross port), Qv2 = Q1M + Qv3_est
+T3, R1     Qv3 = -Q1M (P1 -> P2), Qv5 = max(Q2M + Qv3_est, 0) (v3 serves the working
+           side, v5 the rest); with the capacity boost v3 fully open and
+           Qv1 = -Q1M - Qv3_est (P1 -> Pt) takes what v3 cannot pass
 T4         Qv1 = -Q1M (P1 -> Pt), Qv4 = -Q2M (Ps -> P2)
-T5         Qv1 = max(-Q1M, 0), Qv2 = w max(Q1M, 0), Qv4 = -Q2M
+T5         Qv1 = max(-Q1M, 0), Qv4 = -Q2M
 R3         all closed
 =========  ==========================================================================
 
-``Qv3`` in the T2 and T3 lines is the flow the controller's map predicts for the clipped
-v3 command, so a saturated v3 is made up by v2 or v5.
+``Qv3_est`` is the cross-port flow at the valve's *estimated* opening (the controller's
+copy of the valve dynamics, :mod:`pvtool.control.valve_observer`), not at its command:
+the valve lags its command by about 2 zeta / omega_v = 6 ms, and the split valve (v2 in
+T2, v5 in T3) must pass what v3 really passes now.
 
-Off-side make-up (an addition to Table 1): in T1/R2 the off-side P2 has only an outlet
-(v5), in T3/R1 only the cross-port flow that the working side lets go, and in T5 the
-off-side P1 only an outlet (v1). When the boom moves against the desired direction (an
-overshoot at the end of a fast move with an unknown payload) the off-side chamber
-expands, its regulator asks for inflow, and with the table's valves alone the pressure
-would fall below tank pressure (cavitation). That inflow is then taken from the supply
-through v4 (T1, R2, T3, R1) or v2 (T5), weighted by ``w`` (:func:`makeup_weight`): in
-full once the off-side pressure is below ``P_full``, not at all above ``P_none``
-(:class:`ValveAids`), so in
-normal operation (off-side near P0 = 200 kPa) no make-up flows (on the nominal rig it
-never does: the supply energy while lowering stays exactly zero).
+T3 capacity boost: in T3/R1 the head chamber empties only through v3, whose capacity
+K3_full reg_sqrt(P1 - P2) falls with P1 - P2 (at the start of a fast lowering it is too
+small). When the request exceeds ``boost[0]`` times that capacity, v3 opens fully and v1
+takes the rest to tank (still no supply flow); below ``boost[1]`` times it (hysteresis)
+v1 closes again. The state of the boost is part of the controller state.
+
+The off-side chamber of T1/R2 has only an outlet (v5), of T5 only v1: an inflow request
+there (the regulator asking for Q2M < 0 or Q1M > 0) is not served by the valve (it is
+flagged in ``clip``); the rig's anti-cavitation check valves from tank fill a chamber
+that falls below tank pressure.
 """
 
 from __future__ import annotations
@@ -44,9 +46,11 @@ from dataclasses import dataclass
 from typing import Any
 
 from pvtool.control.modes import R1, R2, T1, T2, T3, T4, T5, is_mode
+from pvtool.control.valve_observer import predicted_opening
 from pvtool.model import ops
 from pvtool.model.params import ConventionalValve, Rig, Valve
 from pvtool.model.valves import (
+    flow_gain,
     full_open_gain,
     inverse_flow_gain,
     reg_sqrt,
@@ -110,51 +114,117 @@ def open_for_flow(Q_des: Any, dP: Any, valve: Valve | ConventionalValve, dPt: An
     return ValveOpening(command_for_gain(r.K, valve), r.Q, r.clip)
 
 
-@dataclass(frozen=True)
-class ValveCommands:
-    """Commands v1..v5 (V), model flows Qv1..Qv5 (m^3/s) and the clip flag (0 or 1)."""
-
-    v: tuple[Any, ...]
-    Qv: tuple[Any, ...]
-    clip: Any
-
-
-def makeup_weight(P: Any, P_full: Any, P_none: Any) -> Any:
-    """Share (0..1) of an off-side inflow request served by make-up at pressure ``P``:
-    1 at or below ``P_full``, 0 at or above ``P_none`` (Pa), linear in between."""
-    return ops.clip((P_none - P) / (P_none - P_full), 0.0, 1.0)
-
-
-def _with_unserved(r: FlowRequest, Q_neg: Any, w: Any) -> FlowRequest:
-    """``r`` with its clip flag also raised when an inflow request ``Q_neg`` is left
-    (mostly) unserved, i.e. the make-up weight ``w`` is below one half."""
+def _with_unserved(r: FlowRequest, Q_neg: Any) -> FlowRequest:
+    """``r`` with its clip flag also raised when an inflow request ``Q_neg`` > 0 (one
+    the configuration has no valve for) is left unserved."""
     return FlowRequest(r.K, r.Q, ops.if_else(r.clip, 1.0, 0.0) + ops.if_else(
-        Q_neg > Q_TOL, 1.0, 0.0) * ops.if_else(w < 0.5, 1.0, 0.0) > 0.5)
+        Q_neg > Q_TOL, 1.0, 0.0) > 0.5)
 
 
 @dataclass(frozen=True)
-class ValveAids:
-    """Valve-level additions of the programmable valve's inverse mapping (SI).
+class ValveLevel:
+    """Valve-level inputs of the programmable valve's inverse mapping.
 
     Parameters
     ----------
-    P_full, P_none : float or SX
-        The off-side make-up serves an inflow request in full when the off-side pressure
-        is at or below ``P_full`` (Pa) and not at all from ``P_none`` (Pa) up
-        (:func:`makeup_weight`), so it acts only against cavitation.
+    x_est, xd_est : tuple of 5 (float or SX)
+        Estimated openings (V) and opening rates (V/s) of v1..v5, from the controller's
+        copy of the valve dynamics (:mod:`pvtool.control.valve_observer`).
+    horizon : float or SX
+        How far ahead (s) the requests aim (the lead): the split valve is set for the
+        cross-port flow v3 will pass then, predicted from its state and new command.
+    dP3_rate : float or SX
+        Rate (Pa/s) of the pressure drop P1 - P2 across v3 that the controller's model
+        predicts (Eq. (3) with the flows at the estimated openings): the cross-port
+        flow is predicted at the drop ``horizon`` ahead too.
+    boost : float or SX
+        1 while the T3 capacity boost is on (controller state), else 0.
+    boost_band : (on, off)
+        Request-to-capacity ratios at which the boost turns on and off (on > off).
     v_ready : float or SX
         If > 0, a valve of the active configuration whose request is zero is held
         ``v_ready`` (V) below its deadband (still shut) instead of at 0 V, so that it
         opens without first travelling through the deadband.
     """
 
-    P_full: Any = 5.0e4
-    P_none: Any = 1.5e5
+    x_est: tuple[Any, ...] = (0.0,) * 5
+    xd_est: tuple[Any, ...] = (0.0,) * 5
+    horizon: Any = 0.0
+    dP3_rate: Any = 0.0
+    boost: Any = 0.0
+    boost_band: tuple[Any, Any] = (0.95, 0.75)
     v_ready: Any = 0.0
 
 
+@dataclass(frozen=True)
+class ValveCommands:
+    """Commands v1..v5 (V), model flows Qv1..Qv5 (m^3/s), the clip flag (0 or 1) and the
+    T3 capacity boost of the next period (0 or 1)."""
+
+    v: tuple[Any, ...]
+    Qv: tuple[Any, ...]
+    clip: Any
+    boost: Any
+
+
+def _t3_boost(mode: Any, Q1M: Any, rs3: Any, level: ValveLevel, model: Rig) -> Any:
+    """The T3 capacity boost of this period (1/0): head outflow request -Q1M against
+    v3's full-open capacity K3_full reg_sqrt(P1 - P2), with hysteresis."""
+    cap = full_open_gain(model.valves[2]) * ops.fmax(rs3, RS_MIN)
+    ratio = -Q1M / cap
+    on, off = level.boost_band
+    keep = ops.if_else(level.boost > 0.5, ratio > off, ratio > on)
+    return ops.if_else(is_mode(mode, (T3, R1)), ops.if_else(keep, 1.0, 0.0), 0.0 * ratio)
+
+
+def _cross_port_flow(K3: Any, rs3: Any, level: ValveLevel, model: Rig) -> Any:
+    """Cross-port flow Qv3 (m^3/s, P1 -> P2 positive) at the opening v3 reaches
+    ``level.horizon`` ahead with the command for the gain ``K3``."""
+    v3 = command_for_gain(K3, model.valves[2])
+    x3 = predicted_opening(level.x_est[2], level.xd_est[2], v3, model.valve_dynamics,
+                           level.horizon)
+    return flow_gain(x3, model.valves[2]) * rs3
+
+
+def _configurations(Q1M: Any, Q2M: Any, d: tuple[Any, ...], model: Rig, level: ValveLevel,
+                    boost: Any) -> tuple:
+    """Per configuration (T1/R2, T2, T3/R1, T4, T5) the (request, used) of v1..v5."""
+    V, dPt = model.valves, model.dPt
+    rs3 = reg_sqrt(d[2] + level.horizon * level.dP3_rate, dPt)
+    zero = 0.0 * (Q1M + Q2M)
+    closed = FlowRequest(zero, zero, zero > 1.0)
+    # T1 / R2: meter-in v2, meter-out v5 (no inflow path into the rod chamber)
+    a2 = request_flow(Q1M, d[1], V[1], dPt)
+    a5 = _with_unserved(request_flow(ops.fmax(Q2M, 0.0), d[4], V[4], dPt), -Q2M)
+    cfg_a = ((closed, False), (a2, True), (closed, False), (closed, False), (a5, True))
+    # T2: reverse cross-port flow Q2M from P2 to P1, the supply tops up the head side
+    b3 = request_flow(Q2M, -d[2], V[2], dPt)
+    b3 = FlowRequest(b3.K, -b3.Q, b3.clip)
+    b2 = request_flow(Q1M + _cross_port_flow(b3.K, rs3, level, model), d[1], V[1], dPt)
+    cfg_b = ((closed, False), (b2, True), (b3, True), (closed, False), (closed, False))
+    # T3 / R1: regeneration P1 -> P2, the rest to tank through v5; boost: v3 fully open
+    # and v1 takes what v3 cannot pass
+    # v3 takes the head outflow up to a share of its capacity, v1 the rest (SPLIT_MODE)
+    cap = full_open_gain(V[2]) * ops.fmax(rs3, RS_MIN)
+    share = level.boost_band[0] * cap
+    c3 = request_flow(ops.fmin(-Q1M, share), d[2], V[2], dPt)
+    Qv3_est = _cross_port_flow(c3.K, rs3, level, model)
+    c1 = request_flow(ops.fmax(-Q1M - share, 0.0), d[0], V[0], dPt)
+    c5 = _with_unserved(request_flow(ops.fmax(Q2M + Qv3_est, 0.0), d[4], V[4], dPt),
+                        -Q2M - Qv3_est)
+    cfg_c = ((c1, True), (closed, False), (c3, True), (closed, False), (c5, True))
+    # T4
+    e1 = request_flow(-Q1M, d[0], V[0], dPt)
+    e4 = request_flow(-Q2M, d[3], V[3], dPt)
+    cfg_e = ((e1, True), (closed, False), (closed, False), (e4, True), (closed, False))
+    # T5 (no inflow path into the head chamber)
+    f1 = _with_unserved(request_flow(ops.fmax(-Q1M, 0.0), d[0], V[0], dPt), Q1M)
+    cfg_f = ((f1, True), (closed, False), (closed, False), (e4, True), (closed, False))
+    return cfg_a, cfg_b, cfg_c, cfg_e, cfg_f
+
+
 def programmable_commands(mode: Any, Q1M: Any, Q2M: Any, P1: Any, P2: Any, model: Rig,
-                          aids: ValveAids | None = None) -> ValveCommands:
+                          level: ValveLevel | None = None) -> ValveCommands:
     """Valve commands of the programmable valve for the mode id ``mode`` (see module
     docstring).
 
@@ -167,51 +237,22 @@ def programmable_commands(mode: Any, Q1M: Any, Q2M: Any, P1: Any, P2: Any, model
     Q1M, Q2M : desired flows into the head and out of the rod chamber (m^3/s)
     P1, P2 : measured chamber pressures (Pa); supply and tank pressures from ``model``
     model : the controller's rig (flow maps, supply)
-    aids : make-up band and ready offset (:class:`ValveAids`; default: its defaults)
+    level : estimated openings, boost state, ready offset (:class:`ValveLevel`)
 
     Returns
     -------
     ValveCommands
-        v1..v5 (V), the model flows (m^3/s) and the clip flag.
+        v1..v5 (V), the model flows (m^3/s), the clip flag and the next boost state.
     """
-    aids = aids or ValveAids()
-    P_full, P_none, v_ready = aids.P_full, aids.P_none, aids.v_ready
+    level = level or ValveLevel()
     V, dPt = model.valves, model.dPt
     d = valve_pressure_drops(P1, P2, model.supply.Ps, model.supply.Pt)
-    zero = 0.0 * (Q1M + Q2M)
-    closed = FlowRequest(zero, zero, zero > 1.0)
-
-    w1 = makeup_weight(P1, P_full, P_none)
-    w2 = makeup_weight(P2, P_full, P_none)
-    # Each configuration: (request, used) per valve; "used" valves are held ready.
-    # T1 / R2 (off-side make-up through v4 when the P2 regulator asks for inflow)
-    a2 = request_flow(Q1M, d[1], V[1], dPt)
-    a4 = request_flow(w2 * ops.fmax(-Q2M, 0.0), d[3], V[3], dPt)
-    a5 = _with_unserved(request_flow(ops.fmax(Q2M, 0.0), d[4], V[4], dPt), -Q2M, w2)
-    cfg_a = ((closed, False), (a2, True), (closed, False), (a4, True), (a5, True))
-    # T2: reverse cross-port flow Q2M from P2 to P1, the supply tops up the head side
-    b3 = request_flow(Q2M, -d[2], V[2], dPt)
-    b3 = FlowRequest(b3.K, -b3.Q, b3.clip)
-    b2 = request_flow(Q1M + b3.Q, d[1], V[1], dPt)
-    cfg_b = ((closed, False), (b2, True), (b3, True), (closed, False), (closed, False))
-    # T3 / R1: regeneration P1 -> P2, the rest of the head flow to tank through v5
-    c3 = request_flow(-Q1M, d[2], V[2], dPt)
-    c5 = _with_unserved(request_flow(ops.fmax(Q2M + c3.Q, 0.0), d[4], V[4], dPt),
-                        -Q2M - c3.Q, w2)
-    c4 = request_flow(w2 * ops.fmax(-Q2M - c3.Q, 0.0), d[3], V[3], dPt)
-    cfg_c = ((closed, False), (closed, False), (c3, True), (c4, True), (c5, True))
-    # T4
-    e1 = request_flow(-Q1M, d[0], V[0], dPt)
-    e4 = request_flow(-Q2M, d[3], V[3], dPt)
-    cfg_e = ((e1, True), (closed, False), (closed, False), (e4, True), (closed, False))
-    # T5 (off-side make-up through v2 when the P1 regulator asks for inflow)
-    f1 = _with_unserved(request_flow(ops.fmax(-Q1M, 0.0), d[0], V[0], dPt), Q1M, w1)
-    f2 = request_flow(w1 * ops.fmax(Q1M, 0.0), d[1], V[1], dPt)
-    cfg_f = ((f1, True), (f2, True), (closed, False), (e4, True), (closed, False))
-    configs = (cfg_a, cfg_b, cfg_c, cfg_e, cfg_f)
+    boost = _t3_boost(mode, Q1M, reg_sqrt(d[2], dPt), level, model)
+    configs = _configurations(Q1M, Q2M, d, model, level, boost)
     active = (is_mode(mode, (T1, R2)), mode == T2, is_mode(mode, (T3, R1)), mode == T4,
               mode == T5)
     ie = ops.if_else
+    zero = 0.0 * (Q1M + Q2M)
 
     def pick(values: list[Any]) -> Any:
         out = zero
@@ -220,15 +261,16 @@ def programmable_commands(mode: Any, Q1M: Any, Q2M: Any, P1: Any, P2: Any, model
         return out
 
     v, Qv, clip = [], [], zero
-    ready_on = v_ready > 0.0
+    ready_on = level.v_ready > 0.0
     for i in range(5):
         K = pick([c[i][0].K for c in configs])
         Qv.append(pick([c[i][0].Q for c in configs]))
         clip = clip + pick([ie(c[i][0].clip, 1.0, 0.0) + zero for c in configs])
         used = pick([zero + (1.0 if c[i][1] else 0.0) for c in configs])
         vi = command_for_gain(K, V[i])
-        v.append(ie(ready_on * (used > 0.5), ops.fmax(vi, V[i].deadband - v_ready), vi))
-    return ValveCommands(tuple(v), tuple(Qv), ops.fmin(clip, 1.0))
+        v.append(ie(ready_on * (used > 0.5), ops.fmax(vi, V[i].deadband - level.v_ready),
+                    vi))
+    return ValveCommands(tuple(v), tuple(Qv), ops.fmin(clip, 1.0), boost)
 
 
 @dataclass(frozen=True)

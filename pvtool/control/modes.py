@@ -37,7 +37,7 @@ Two conditions are added to Table 2, both found necessary in closed-loop simulat
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import casadi as ca
@@ -86,14 +86,22 @@ class ModeThresholds:
         valve shut too long after the fast raise with 25 kg.
     """
 
-    v_on: float = 2.0e-4
-    v_off: float = 1.0e-4
-    F_band: float = 300.0
-    dP_band: float = 5.0e4
-    eps_lo: float = 5.0e-5
-    eps_hi: float = 1.5e-4
-    v_rest: float = 2.0e-4
-    Q_band: float = 3.0e-6
+    v_on: float = field(default=2.0e-4, metadata={
+        "unit": "m/s", "doc": "desired cylinder speed above which a move starts"})
+    v_off: float = field(default=1.0e-4, metadata={
+        "unit": "m/s", "doc": "desired cylinder speed below which a move ends"})
+    F_band: float = field(default=300.0, metadata={
+        "unit": "N", "doc": "half-width of the band around P_Lda = 0"})
+    dP_band: float = field(default=5.0e4, metadata={
+        "unit": "Pa", "doc": "half-width of the band around P1 = P2 (T3/T4)"})
+    eps_lo: float = field(default=5.0e-5, metadata={
+        "unit": "m", "doc": "position error below which regulation closes all valves (R3)"})
+    eps_hi: float = field(default=1.5e-4, metadata={
+        "unit": "m", "doc": "position error above which R3 opens again"})
+    v_rest: float = field(default=2.0e-4, metadata={
+        "unit": "m/s", "doc": "cylinder speed below which R3 may be entered"})
+    Q_band: float = field(default=3.0e-6, metadata={
+        "unit": "m^3/s", "doc": "head-flow request beyond which R1 and R2 swap"})
 
 
 def _sym(*args: Any) -> bool:

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 from types import MappingProxyType
 
 from pvtool.control.base import Controller
+from pvtool.control.settings import ControllerSettings
 from pvtool.control.simple import PositionController, PositionGains
 from pvtool.control.trajectory import TrajectorySpec
 from pvtool.control.variants import (
@@ -66,9 +67,11 @@ class ControllerSpec:
     plant_kind : str
         Plant the commands are meant for: ``programmable`` or ``conventional``.
     factory : callable
-        ``factory(model, trajectory) -> Controller``: the controller for the controller's
-        model of the rig (:class:`~pvtool.model.params.Rig`) and the desired motion
-        (:class:`~pvtool.control.trajectory.TrajectorySpec`), with its default gains.
+        ``factory(model, trajectory, settings) -> Controller``: the controller for the
+        controller's model of the rig (:class:`~pvtool.model.params.Rig`), the desired
+        motion (:class:`~pvtool.control.trajectory.TrajectorySpec`) and the ARC settings
+        (:class:`~pvtool.control.settings.ControllerSettings`; the simple controllers
+        have their own fixed gains and ignore it).
     in_matrix : bool
         Whether the paper's scenario matrix runs it.
     """
@@ -78,29 +81,34 @@ class ControllerSpec:
     color: str
     tint: str
     plant_kind: str
-    factory: Callable[[Rig, TrajectorySpec], Controller]
+    factory: Callable[[Rig, TrajectorySpec, ControllerSettings], Controller]
     in_matrix: bool
 
 
-def _offside(model: Rig, trajectory: TrajectorySpec) -> Controller:
-    return ProgrammableArcController(model, trajectory, policy=MEASURED_OFFSIDE)
+def _offside(model: Rig, trajectory: TrajectorySpec, settings: ControllerSettings
+             ) -> Controller:
+    return ProgrammableArcController(model, trajectory, settings, policy=MEASURED_OFFSIDE)
 
 
-def _constp0(model: Rig, trajectory: TrajectorySpec) -> Controller:
-    return ProgrammableArcController(model, trajectory, policy=CONSTANT_P0)
+def _constp0(model: Rig, trajectory: TrajectorySpec, settings: ControllerSettings
+             ) -> Controller:
+    return ProgrammableArcController(model, trajectory, settings, policy=CONSTANT_P0)
 
 
-def _conventional(model: Rig, trajectory: TrajectorySpec) -> Controller:
-    return ConventionalArcController(model, trajectory)
+def _conventional(model: Rig, trajectory: TrajectorySpec, settings: ControllerSettings
+                  ) -> Controller:
+    return ConventionalArcController(model, trajectory, settings)
 
 
-def _position(model: Rig, trajectory: TrajectorySpec) -> Controller:
+def _position(model: Rig, trajectory: TrajectorySpec, settings: ControllerSettings
+              ) -> Controller:
     """Deadband compensation with the deadband of v2 (the meter-in valve of a raise)."""
     gains = PositionGains(deadband=model.valves[1].deadband)
     return PositionController(trajectory, gains, "programmable")
 
 
-def _position_conventional(model: Rig, trajectory: TrajectorySpec) -> Controller:
+def _position_conventional(model: Rig, trajectory: TrajectorySpec, settings: ControllerSettings
+                           ) -> Controller:
     gains = PositionGains(deadband=model.conventional.deadband)
     return PositionController(trajectory, gains, "conventional")
 
@@ -148,13 +156,14 @@ def get_spec(name: str) -> ControllerSpec:
                          f"{', '.join(REGISTRY)}") from None
 
 
-def build_controller(name: str, model: Rig, trajectory: TrajectorySpec) -> Controller:
-    """The controller ``name`` for the controller's model ``model`` and the desired
-    motion ``trajectory`` (default gains).
+def build_controller(name: str, model: Rig, trajectory: TrajectorySpec,
+                     settings: ControllerSettings | None = None) -> Controller:
+    """The controller ``name`` for the controller's model ``model``, the desired motion
+    ``trajectory`` and the ARC ``settings`` (default: :class:`ControllerSettings()`).
 
     Raises
     ------
     InputError
         Unknown ``name`` (see :func:`get_spec`).
     """
-    return get_spec(name).factory(model, trajectory)
+    return get_spec(name).factory(model, trajectory, settings or ControllerSettings())

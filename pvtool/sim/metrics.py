@@ -14,8 +14,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from pvtool.control.arc import ArcGains
 from pvtool.control.modes import MODE_NAMES, R3, WORKING_P2  # ids 1..8: T1..T5, R1..R3
+from pvtool.control.settings import RegulatorSettings
 
 #: Off-side chamber of each mode: "P2", "P1" or None (R3: all valves closed).
 OFFSIDE = {name: None if i == R3 else "P1" if i in WORKING_P2 else "P2"
@@ -23,7 +23,7 @@ OFFSIDE = {name: None if i == R3 else "P1" if i in WORKING_P2 else "P2"
 #: Modes that draw no supply flow.
 ENERGY_FREE = ("T3", "R1", "R3")
 #: Reference off-side pressure P0 (the ARC's default set pressure), Pa.
-P0_DEFAULT = ArcGains.P0
+P0_DEFAULT = RegulatorSettings.P0
 
 
 def mode_names(frame: pd.DataFrame) -> np.ndarray:
