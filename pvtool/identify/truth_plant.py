@@ -119,11 +119,13 @@ class TruthPlant(ProgrammableValvePlant):
         s["dP2"] = floored_rate(x[3], s["dP2"], e.P_vap, e.floor_width)
         return s
 
-    def stiffness_bound(self, x: Any, u: Any, p: TruthPlantParams) -> Any:
-        """The base plant's bound (with the tank pressure input) raised by the floor's
-        fade slope times the falling rate and by the friction slope at rest (1/s)."""
+    def stiffness_bound(self, x: Any, u: Any, p: TruthPlantParams, dx: Any = None,
+                        h: Any = None) -> Any:
+        """The base plant's bound (with the tank pressure input; ``dx``, ``h`` as there)
+        raised by the floor's fade slope times the falling rate and by the friction slope
+        at rest (1/s)."""
         p_in = self._with_tank(p, u)
-        lam = super().stiffness_bound(x, u, p_in)
+        lam = super().stiffness_bound(x, u, p_in, dx, h)
         raw = super().signals(x, u, p_in)
         e = p.extra
         for P, dP in ((x[2], raw["dP1"]), (x[3], raw["dP2"])):

@@ -104,9 +104,35 @@ class ConventionalValve:
     v_max: float = _f("V", "largest spool command magnitude")
 
 
+#: Cracking pressure of the default anti-cavitation check valves, Pa: a 5 psi (0.34 bar)
+#: spring, typical of anti-cavitation check valves (0.3-0.5 bar); an assumption, not
+#: rig data.
+CHECK_CRACK_DEFAULT = 0.35e5
+#: Conductance of the default check valves, m^3/s/Pa: they pass the head chamber's
+#: full-speed flow on the fast move, A1 x'max qd_max = 2.027e-3 m^2 * 0.25 m/rad * 1 rad/s
+#: = 5.07e-4 m^3/s (30 L/min), 0.3 bar beyond cracking, so an expanding chamber at full
+#: boom speed stays above -(0.35 + 0.3) bar gauge, well above vapour pressure (assumption).
+CHECK_CONDUCTANCE_DEFAULT = 1.7e-8
+
+
+@dataclass(frozen=True)
+class CheckValves:
+    """Anti-cavitation check valves from tank to each chamber (the same valve on both):
+    flow into chamber i when its pressure falls below tank pressure minus the cracking
+    pressure, Qc_i = G max(Pt - P_crack - P_i, 0) (:func:`pvtool.model.valves.check_valve_flow`).
+    ``G = 0`` models a circuit without them."""
+
+    P_crack: float = field(default=CHECK_CRACK_DEFAULT,
+                           metadata={"unit": "Pa", "doc": "cracking pressure (tank minus "
+                                                          "chamber pressure at which it opens)"})
+    G: float = field(default=CHECK_CONDUCTANCE_DEFAULT,
+                     metadata={"unit": "m^3/s/Pa", "doc": "conductance beyond cracking"})
+
+
 @dataclass(frozen=True)
 class Rig:
-    """The whole rig: mechanics, hydraulics, the five valves and the baseline valve."""
+    """The whole rig: mechanics, hydraulics, the five valves, the baseline valve and the
+    anti-cavitation check valves."""
 
     name: str
     dPt: float = field(metadata={"unit": "Pa", "doc": "laminar transition of reg_sqrt"})
@@ -118,3 +144,4 @@ class Rig:
     valve_dynamics: ValveDynamics = None  # type: ignore[assignment]
     valves: tuple[Valve, ...] = ()
     conventional: ConventionalValve = None  # type: ignore[assignment]
+    check_valves: CheckValves = CheckValves()

@@ -7,10 +7,20 @@ Two valve arrangements share everything but the valve stage:
 * :class:`ConventionalValvePlant` -- a four-way proportional valve, one spool command
   u (V), linked meter-in/meter-out orifices.
 
+Both have an anti-cavitation check valve from tank to each chamber
+(:class:`~pvtool.model.params.CheckValves`): its make-up flows ``Qc1``, ``Qc2`` join the
+valve flows of Eq. (4) where the plant forms the net chamber flows Q1, Q2; they draw
+nothing from the supply and their throttling loss is part of ``P_thr``.
+
 State vector: ``q, qd, P1, P2`` (rad, rad/s, Pa, Pa), then the valve states (V, V/s),
 then the energy quadratures ``E_cp, E_ls, W_mech, E_thr`` (J) and the integrated net
 chamber flows ``Vin1 = int Q1 dt``, ``Vin2 = int Q2 dt`` (m^3). The equations are
 written once and accept floats, numpy arrays (one column per time) or CasADi symbols.
+
+The payload ``mL`` and the disturbance torque ``T0`` of :class:`PlantParams` are what
+the equations see at the current instant; the simulation engine makes them per-period
+plant inputs (:data:`PLANT_INPUTS`, :func:`with_inputs`), so that a payload picked up or a
+torque building up during a run changes the plant without new code.
 """
 
 from __future__ import annotations
@@ -26,6 +36,7 @@ from pvtool.model.chambers import chamber_flows, chamber_volumes, pressure_rates
 from pvtool.model.kinematics import cylinder_position, lever_arm
 from pvtool.model.params import Rig
 from pvtool.model.valves import (
+    check_valve_flow,
     conventional_valve_flows,
     flow_gain_bound,
     prepare_valve,
@@ -40,13 +51,27 @@ from pvtool.model.valves import (
 #: Load-sensing pump margin above the highest fed chamber pressure, Pa (DESIGN.md §4).
 LS_MARGIN = 5.0e5
 
+#: Pressure margin (Pa) above the check valves' cracking point within which the
+#: stiffness bound counts their conductance (:meth:`Plant.stiffness_bound`).
+CHECK_GUARD = 0.5e5
+
 QUADRATURES = ("E_cp", "E_ls", "W_mech", "E_thr", "Vin1", "Vin2")
+
+#: Exogenous plant inputs per control period, in order: payload mL (kg) and disturbance
+#: torque T (N m, positive in the direction of increasing q, the T of Eq. (2)).
+PLANT_INPUTS = ("mL", "T_dist")
 
 
 @dataclass(frozen=True)
 class PlantParams:
-    """Numeric inputs of a plant: the rig, the payload mass (kg), a constant disturbance
-    torque T0 (N m) and the load-sensing margin (Pa)."""
+    """Numeric inputs of a plant: the rig, the payload mass mL (kg), the disturbance
+    torque T0 (N m) and the load-sensing margin (Pa).
+
+    ``mL`` and ``T0`` are the values at the current instant (constant for a direct call of
+    the equations); the engine replaces them each period by its plant inputs
+    (:func:`with_inputs`), and uses these fields only as the constant schedule of a run
+    that is given none.
+    """
 
     rig: Rig
     mL: float = 0.0
@@ -54,13 +79,21 @@ class PlantParams:
     ls_margin: float = LS_MARGIN
 
 
+def with_inputs(p: PlantParams, e: Any) -> PlantParams:
+    """``p`` with the payload and disturbance torque of the plant input vector ``e``
+    (:data:`PLANT_INPUTS`: ``e[0]`` kg, ``e[1]`` N m; numbers or symbols)."""
+    return replace(p, mL=e[0], T0=e[1])
+
+
 def energy_powers(P1: Any, P2: Any, qd: Any, xp: Any, Qv: tuple[Any, ...], rig: Rig,
-                  ls_margin: Any) -> dict[str, Any]:
+                  ls_margin: Any, Qc: tuple[Any, Any] = (0.0, 0.0)) -> dict[str, Any]:
     """Power terms in W (DESIGN.md §4).
 
     Returns ``P_cp`` = (Ps - Pt) Qs (constant-pressure supply), ``P_ls`` = (P_LS - Pt) Qs
     with P_LS the highest pressure of a chamber fed from the supply plus ``ls_margin``
-    (capped at Ps), ``P_mech`` = PL x' qd and ``P_thr`` = sum of dP_i Qv_i over the valves.
+    (capped at Ps), ``P_mech`` = PL x' qd and ``P_thr`` = sum of dP_i Qv_i over the valves
+    plus (Pt - P_i) Qc_i over the check valves' make-up flows ``Qc`` (from tank: no supply
+    power).
     """
     Ps, Pt = rig.supply.Ps, rig.supply.Pt
     Qs = Qv[1] + Qv[3]
@@ -69,6 +102,7 @@ def energy_powers(P1: Any, P2: Any, qd: Any, xp: Any, Qv: tuple[Any, ...], rig: 
     P_LS = ops.fmin(ops.fmax(fed1, fed2) + ls_margin, Ps)
     dps = valve_pressure_drops(P1, P2, Ps, Pt)
     P_thr = sum(dp * q for dp, q in zip(dps, Qv, strict=True))
+    P_thr = P_thr + (Pt - P1) * Qc[0] + (Pt - P2) * Qc[1]
     PL = load_force(P1, P2, rig.cylinder.A1, rig.cylinder.A2)
     return {"Qs": Qs, "P_LS": P_LS, "P_cp": (Ps - Pt) * Qs, "P_ls": (P_LS - Pt) * Qs,
             "P_mech": PL * xp * qd, "P_thr": P_thr}
@@ -123,12 +157,19 @@ class Plant:
         state ``x`` towards the commands ``u`` (the valve dynamics do not overshoot)."""
         raise NotImplementedError
 
-    def stiffness_bound(self, x: Any, u: Any, p: PlantParams) -> Any:
+    def stiffness_bound(self, x: Any, u: Any, p: PlantParams, dx: Any = None,
+                        h: Any = None) -> Any:
         """Bound (1/s) on the fastest eigenvalue of the plant over the next period.
 
         Gershgorin bound of the chamber-pressure Jacobian, beta/V (sum of the valve
-        conductances K_i dreg_sqrt/ddP, the cross-port one twice), and the valve poles
-        wv (zv + sqrt(zv^2 - 1)) (or wv when underdamped).
+        conductances K_i dreg_sqrt/ddP, the cross-port one twice, plus the check valve's
+        conductance G where it may open), and the valve poles wv (zv + sqrt(zv^2 - 1))
+        (or wv when underdamped).
+
+        A check valve counts when its chamber's pressure, or that pressure extrapolated
+        over two periods ``h`` (s) at its rate in ``dx`` (the state derivative at ``x``),
+        comes within :data:`CHECK_GUARD` of the cracking point Pt - P_crack; without
+        ``dx`` and ``h`` it always counts (a bound that is never too small).
         """
         rig = p.rig
         P1, P2 = x[2], x[3]
@@ -137,12 +178,25 @@ class Plant:
         dps = valve_pressure_drops(P1, P2, rig.supply.Ps, rig.supply.Pt)
         g = [k * reg_sqrt_slope(dp, rig.dPt)
              for k, dp in zip(self._gain_bounds(x, u, p), dps, strict=True)]
+        gc = [self._check_conductance_bound(P, None if dx is None else dx[i], h, p)
+              for i, P in ((2, P1), (3, P2))]
         beta = rig.fluid.beta
-        lam_p = ops.fmax(beta / V1 * (g[0] + g[1] + 2.0 * g[2]),
-                         beta / V2 * (2.0 * g[2] + g[3] + g[4]))
+        lam_p = ops.fmax(beta / V1 * (g[0] + g[1] + 2.0 * g[2] + gc[0]),
+                         beta / V2 * (2.0 * g[2] + g[3] + g[4] + gc[1]))
         dyn = rig.valve_dynamics
         lam_v = dyn.wv * (dyn.zv + ops.sqrt(ops.fmax(dyn.zv**2 - 1.0, 0.0)))
         return ops.fmax(lam_p, lam_v)
+
+    @staticmethod
+    def _check_conductance_bound(P: Any, dP: Any, h: Any, p: PlantParams) -> Any:
+        """The check valve's conductance G (m^3/s/Pa) if the chamber at ``P`` (Pa), falling
+        at ``dP`` (Pa/s), may reach its cracking point within the period ``h``, else 0;
+        G when ``dP`` is not given (see :meth:`stiffness_bound`)."""
+        cv = p.rig.check_valves
+        if dP is None:
+            return cv.G
+        low = ops.fmin(P, P + 2.0 * h * ops.fmin(dP, 0.0))
+        return ops.if_else(low < p.rig.supply.Pt - cv.P_crack + CHECK_GUARD, cv.G, 0.0 * cv.G)
 
     def prepare(self, p: PlantParams) -> PlantParams:
         """``p`` with the valve tables as precomputed segments (numbers or symbols).
@@ -156,8 +210,12 @@ class Plant:
         """Named algebraic signals at state ``x`` and command ``u``.
 
         Keys: x_L (m), xp = dx_L/dq (m/rad), V1, V2 (m^3), x1..x5 (equivalent cartridge
-        openings, V), Qv1..Qv5, Q1, Q2, Qs (m^3/s), P_LS (Pa), P_cp, P_ls, P_mech,
-        P_thr (W), qdd (rad/s^2), dP1, dP2 (Pa/s).
+        openings, V), Qv1..Qv5, Qc1, Qc2 (check-valve make-up flows from tank into the
+        head / rod chamber), Q1, Q2, Qs (m^3/s), P_LS (Pa), P_cp, P_ls, P_mech, P_thr (W),
+        qdd (rad/s^2), dP1, dP2 (Pa/s), mL (kg) and T_dist (N m), the plant inputs.
+
+        Q1 and Q2 are Eq. (4) with the make-up flows: Q1 = Qv2 - Qv1 - Qv3 + Qc1 into the
+        head chamber, Q2 = -Qv3 - Qv4 + Qv5 - Qc2 out of the rod chamber.
         """
         rig = p.rig
         c = rig.cylinder
@@ -166,14 +224,19 @@ class Plant:
         xp = lever_arm(q, rig.geometry)
         V1, V2 = chamber_volumes(x_L, c)
         openings, Qv = self._valve_flows(x, p)
+        Qc = (check_valve_flow(P1, rig.supply.Pt, rig.check_valves),
+              check_valve_flow(P2, rig.supply.Pt, rig.check_valves))
         Q1, Q2 = chamber_flows(Qv)
+        Q1, Q2 = Q1 + Qc[0], Q2 - Qc[1]
         PL = load_force(P1, P2, c.A1, c.A2)
         out: dict[str, Any] = {"x_L": x_L, "xp": xp, "V1": V1, "V2": V2}
         for i in range(5):
             out[f"x{i + 1}"] = openings[i]
             out[f"Qv{i + 1}"] = Qv[i]
+        out["Qc1"], out["Qc2"] = Qc
         out["Q1"], out["Q2"] = Q1, Q2
-        out.update(energy_powers(P1, P2, qd, xp, Qv, rig, p.ls_margin))
+        out["mL"], out["T_dist"] = p.mL, p.T0
+        out.update(energy_powers(P1, P2, qd, xp, Qv, rig, p.ls_margin, Qc))
         out["qdd"] = boom_acceleration(q, qd, PL, xp, rig.arm, p.mL, p.T0)
         out["dP1"], out["dP2"] = pressure_rates(Q1, Q2, V1, V2, c, rig.fluid.beta, xp, qd)
         return out
@@ -188,12 +251,19 @@ class Plant:
     def initial_state(self, q0: float, p: PlantParams, P2: float = 2.0e5) -> np.ndarray:
         """State at rest at ``q0`` (rad): valves closed, P2 given, P1 holding the load.
 
-        P1 A1 - P2 A2 = (Gc + mL g lg) / x' (static equilibrium of Eq. (2), T0 = 0).
+        P1 A1 - P2 A2 = (Gc + mL g lg - T0) / x' (static equilibrium of Eq. (2)). When
+        that P1 would be below the given P2 (a disturbance torque T0 that overruns the
+        gravity load), the rod chamber holds instead: P1 is the given pressure and P2
+        follows from the same equilibrium.
         """
         rig = p.rig
+        c = rig.cylinder
         xp = lever_arm(q0, rig.geometry)
         PL = holding_load_force(q0, xp, rig.arm, p.mL) - p.T0 / xp
-        P1 = (PL + P2 * rig.cylinder.A2) / rig.cylinder.A1
+        P_low = P2
+        P1 = (PL + P_low * c.A2) / c.A1
+        if P1 < P_low:
+            P1, P2 = P_low, (P_low * c.A1 - PL) / c.A2
         x0 = np.zeros(self.n_x)
         x0[0], x0[2], x0[3] = q0, P1, P2
         return x0

@@ -2,9 +2,10 @@
 
 The TOML layout mirrors the dataclasses of :mod:`pvtool.model.params`: one table per part
 (``[cylinder]``, ``[geometry]``, ``[arm]``, ``[fluid]``, ``[supply]``,
-``[valve_dynamics]``, ``[valves.v1]`` .. ``[valves.v5]``, ``[conventional]``) plus
-``[rig]`` with the name, the orifice regularisation ``dPt`` and the file layout version
-``format``. :func:`save_rig` writes each field's unit as a comment; :func:`load_rig`
+``[valve_dynamics]``, ``[valves.v1]`` .. ``[valves.v5]``, ``[conventional]``,
+``[check_valves]``) plus ``[rig]`` with the name, the orifice regularisation ``dPt`` and
+the file layout version ``format``. ``[check_valves]`` is optional: files written before
+it existed load with the defaults of :class:`~pvtool.model.params.CheckValves`. :func:`save_rig` writes each field's unit as a comment; :func:`load_rig`
 reads it back exactly. Every problem is an ``InputError`` naming the file and the key.
 """
 
@@ -23,6 +24,7 @@ from pvtool.model.kinematics import cylinder_position, lever_arm
 from pvtool.model.params import (
     VALVE_NAMES,
     Arm,
+    CheckValves,
     ConventionalValve,
     Cylinder,
     Fluid,
@@ -36,6 +38,9 @@ from pvtool.tomlfile import dataclass_lines, read_toml, toml_value
 
 __all__ = ["FORMAT_VERSION", "load_rig", "read_toml", "rig_from_dict", "rig_to_toml",
            "save_rig", "validate_rig"]
+
+#: Optional tables: name -> (dataclass, used when the table is absent).
+_OPTIONAL: dict[str, tuple[type, Any]] = {"check_valves": (CheckValves, CheckValves())}
 
 #: Version of the rig/model file layout this pvtool writes and reads (``rig.format``).
 FORMAT_VERSION = 1
@@ -95,7 +100,7 @@ def rig_from_dict(doc: dict[str, Any], src: str = "<rig>") -> Rig:
         One line naming ``src`` and the offending key.
     """
     expected = {"rig", "valves", *_SECTIONS}
-    unknown = sorted(set(doc) - expected - {"identification", "provenance"})
+    unknown = sorted(set(doc) - expected - set(_OPTIONAL) - {"identification", "provenance"})
     if unknown:
         raise InputError(f"{src}: unknown table [{unknown[0]}]")
     for name in sorted(expected):
@@ -129,6 +134,8 @@ def rig_from_dict(doc: dict[str, Any], src: str = "<rig>") -> Rig:
         if name not in vdoc:
             raise InputError(f"{src}: missing table [valves.{name}]")
     valves = tuple(_build(Valve, vdoc[n], src, f"valves.{n}") for n in VALVE_NAMES)
+    for name, (cls, default) in _OPTIONAL.items():
+        parts[name] = _build(cls, doc[name], src, name) if name in doc else default
     rig = Rig(
         name=head["name"],
         dPt=_number(src, "rig.dPt", head["dPt"]),
@@ -178,7 +185,8 @@ def validate_rig(rig: Rig, src: str = "<rig>") -> None:
     """Raise ``InputError`` naming the key if a value is unphysical.
 
     Checks signs and ranges, A2 < A1, positive chamber volumes over the whole stroke, the
-    working range of q inside the stroke, and monotone non-negative flow tables.
+    working range of q inside the stroke, monotone non-negative flow tables and
+    non-negative check-valve parameters.
     """
     c, g, a = rig.cylinder, rig.geometry, rig.arm
     _check(rig.dPt > 0, src, f"rig.dPt = {rig.dPt} must be > 0")
@@ -222,6 +230,9 @@ def validate_rig(rig: Rig, src: str = "<rig>") -> None:
     _check_table(src, "conventional", cv.opening_grid, cv.K)
     _check(cv.v_max > 0, src, "conventional.v_max must be > 0")
     _check(0 <= cv.deadband < cv.v_max, src, "conventional.deadband must lie in [0, v_max)")
+    ck = rig.check_valves
+    _check(ck.P_crack >= 0, src, f"check_valves.P_crack = {ck.P_crack} must be >= 0")
+    _check(ck.G >= 0, src, f"check_valves.G = {ck.G} must be >= 0 (0: no check valves)")
 
 
 # ------------------------------------------------------------------------------ saving
@@ -242,6 +253,7 @@ def rig_to_toml(rig: Rig, extra: str = "") -> str:
     for name, v in zip(VALVE_NAMES, rig.valves, strict=True):
         out += [f"[valves.{name}]", *dataclass_lines(v), ""]
     out += ["[conventional]", *dataclass_lines(rig.conventional), ""]
+    out += ["[check_valves]", *dataclass_lines(rig.check_valves), ""]
     text = "\n".join(out)
     if extra:
         text += "\n" + extra.rstrip("\n") + "\n"

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from pvtool.model import ops
-from pvtool.model.params import ConventionalValve, Valve, ValveDynamics
+from pvtool.model.params import CheckValves, ConventionalValve, Valve, ValveDynamics
 
 #: Slope floor of the inverse map on flat table segments, m^3/s/sqrt(Pa) per V.
 _INVERSE_SLOPE_FLOOR = 1e-12
@@ -201,6 +201,18 @@ def programmable_valve_flows(P1: Any, P2: Any, Ps: Any, Pt: Any, x: Sequence[Any
     dps = valve_pressure_drops(P1, P2, Ps, Pt)
     return tuple(orifice_flow(dp, xi, v, dPt) for dp, xi, v in zip(dps, x, valves,
                                                                    strict=True))
+
+
+def check_valve_flow(P: Any, Pt: Any, cv: CheckValves) -> Any:
+    """Make-up flow (m^3/s) of an anti-cavitation check valve from tank (``Pt``, Pa) into
+    a chamber at pressure ``P`` (Pa): ``G max(Pt - P_crack - P, 0)``, zero while the
+    chamber is above tank pressure minus the cracking pressure, then linear in the
+    pressure below it (a poppet opening in proportion to the excess pressure drop).
+
+    Not in the paper, whose circuit has none; the plant adds these flows to Eq. (4)
+    (:meth:`pvtool.model.plant.Plant.signals`).
+    """
+    return cv.G * ops.fmax(Pt - cv.P_crack - P, 0.0)
 
 
 def spool_map(pos: Any, neg: Any, zero: Any) -> tuple[Any, ...]:

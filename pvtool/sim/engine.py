@@ -8,6 +8,13 @@ chunk the divergence guard checks the states. Every numeric parameter (rig, payl
 gains, the controller's model, the step size) is an input of the compiled function, so
 only a change of structure recompiles.
 
+Each period's exogenous column ``W[:, k]`` is ``[t_k, w_k..., mL_k, T_k, s_k]``: the time,
+the controller's exogenous inputs (:meth:`~pvtool.control.base.Controller.exogenous`), and
+the plant's inputs of :class:`~pvtool.sim.schedule.PlantSchedule`: payload (kg) and
+disturbance torque (N m), which replace ``PlantParams.mL`` and ``T0`` in the period, and
+the factor ``s_k`` applied to ``qd`` at the period start (a payload picked up). The
+controller sees only ``[t_k, w_k...]``.
+
 The functions of a structure (:class:`EngineFunctions`) and its compiled chunk function
 are kept for the process's lifetime, shared by the engines of that structure; :func:`clear`
 empties those caches.
@@ -24,10 +31,14 @@ import pandas as pd
 
 from pvtool.control.base import Controller, ordered_log
 from pvtool.model.pack import flatten, leaves, symbolic
-from pvtool.model.plant import Plant, PlantParams
+from pvtool.model.plant import PLANT_INPUTS, Plant, PlantParams, with_inputs
 from pvtool.sim.compile import CompileInfo, compile_function
 from pvtool.sim.guard import check_states
 from pvtool.sim.results import SIGNALS, assemble_frame
+from pvtool.sim.schedule import PlantSchedule
+
+#: Rows of the plant's part of an exogenous column: :data:`PLANT_INPUTS` and the qd factor.
+N_PLANT_ROWS = len(PLANT_INPUTS) + 1
 
 #: CasADi functions built in this process, by structure key (a cache, not parameters).
 _BUILT: dict[str, EngineFunctions] = {}
@@ -105,11 +116,13 @@ class EngineFunctions:
     ctrl_fn : ``(xp, xc, tw, pcd) -> (u, xc_next, log)``, one controller evaluation on
         the plant state ``xp`` (SX); ``tw = [t, w...]``, ``log`` in the order of the
         controller's ``log_names``
-    ode_fn : ``(xp, u, pd) -> dx``, the plant's right-hand side
-    ode_jac_fn : ``(xp, u, pd) -> d dx / d xp``
-    sig_fn : ``(xp, u, pd) -> [xp, clipped u, SIGNALS]``, the logged plant signals
+    ode_fn : ``(xp, u, pd, e) -> dx``, the plant's right-hand side with the plant inputs
+        ``e`` (:data:`~pvtool.model.plant.PLANT_INPUTS`: mL, T)
+    ode_jac_fn : ``(xp, u, pd, e) -> d dx / d xp``
+    sig_fn : ``(xp, u, pd, e) -> [xp, clipped u, SIGNALS]``, the logged plant signals
     step_fn : ``(xp, xc, tw, h, pd, pcd) -> (xp_next, xc_next, log)``, one control
-        period of length ``h`` (s) (MX)
+        period of length ``h`` (s) (MX); ``tw`` is a whole exogenous column (module
+        docstring)
     chunk_fn : ``(xp, xc, W, h, pp, pc) -> (xp_end, xc_end, log)``, ``chunk`` periods
         with the parameters prepared once: the function that is compiled
     """
@@ -214,29 +227,33 @@ class Engine:
         xp = ca.SX.sym("xp", plant.n_x)
         uu = ca.SX.sym("u", plant.n_u)
         h = ca.SX.sym("h")
-        dx = ca.vertcat(*plant.derivative(xp, uu, pd_obj))
-        ode_fn = ca.Function("pv_ode", [xp, uu, pd], [dx], _CSE)
-        ode_jac_fn = ca.Function("pv_ode_jac", [xp, uu, pd], [ca.jacobian(dx, xp)])
+        e = ca.SX.sym("e", len(PLANT_INPUTS))
+        pe_obj = with_inputs(pd_obj, e)  # payload and torque of the period, not of pd
+        dx = ca.vertcat(*plant.derivative(xp, uu, pe_obj))
+        ode_fn = ca.Function("pv_ode", [xp, uu, pd, e], [dx], _CSE)
+        ode_jac_fn = ca.Function("pv_ode_jac", [xp, uu, pd, e], [ca.jacobian(dx, xp)])
         # One RK4 substep of length h from x, given its first stage k1 = f(x).
         k1 = ca.SX.sym("k1", plant.n_x)
 
         def f(x):
-            return ode_fn(x, uu, pd)
+            return ode_fn(x, uu, pd, e)
 
         k2 = f(xp + h / 2 * k1)
         k3 = f(xp + h / 2 * k2)
         k4 = f(xp + h * k3)
-        rk4_k1 = ca.Function("pv_rk4k1", [xp, k1, uu, h, pd],
+        rk4_k1 = ca.Function("pv_rk4k1", [xp, k1, uu, h, pd, e],
                              [xp + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)], _CSE)
-        substep = ca.Function("pv_rk4", [xp, uu, h, pd], [rk4_k1(xp, f(xp), uu, h, pd)], _CSE)
+        substep = ca.Function("pv_rk4", [xp, uu, h, pd, e],
+                              [rk4_k1(xp, f(xp), uu, h, pd, e)], _CSE)
         # Logged signals and the derivative at the period start (shared subexpressions;
         # the derivative is the first RK4 stage of the period).
-        sig = plant.signals(xp, uu, pd_obj)
-        sig_vec = ca.vertcat(xp, *plant.clip_commands(uu, pd_obj), *[sig[k] for k in SIGNALS])
-        sig_fn = ca.Function("pv_sig", [xp, uu, pd], [sig_vec], _CSE)
-        sigdx_fn = ca.Function("pv_sigdx", [xp, uu, pd], [sig_vec, dx], _CSE)
-        stiff_fn = ca.Function("pv_stiff", [xp, uu, pd],
-                               [plant.stiffness_bound(xp, uu, pd_obj)], _CSE)
+        sig = plant.signals(xp, uu, pe_obj)
+        sig_vec = ca.vertcat(xp, *plant.clip_commands(uu, pe_obj), *[sig[k] for k in SIGNALS])
+        sig_fn = ca.Function("pv_sig", [xp, uu, pd, e], [sig_vec], _CSE)
+        sigdx_fn = ca.Function("pv_sigdx", [xp, uu, pd, e], [sig_vec, dx], _CSE)
+        # The bound over the period of length h, from the state and its derivative k1.
+        stiff_fn = ca.Function("pv_stiff", [xp, uu, pd, e, k1, h],
+                               [plant.stiffness_bound(xp, uu, pe_obj, k1, h)], _CSE)
         return _PlantFunctions(ode_fn, ode_jac_fn, rk4_k1, substep, sig_fn, sigdx_fn,
                                stiff_fn)
 
@@ -245,37 +262,41 @@ class Engine:
         many as the stiffness bound asks for (``config.adaptive``) or a fixed count."""
         cfg = self.config
         n_x, n_u = self.plant.n_x, self.plant.n_u
-        mxp, mxc = ca.MX.sym("xp", n_x), ca.MX.sym("xc", ctrl_fn.size1_in(1))
-        mtw, mh = ca.MX.sym("tw", ctrl_fn.size1_in(2)), ca.MX.sym("h")
-        n_pd = pf.ode_fn.size1_in(2)
+        n_tw = ctrl_fn.size1_in(2)
+        mxp0, mxc = ca.MX.sym("xp", n_x), ca.MX.sym("xc", ctrl_fn.size1_in(1))
+        mtw, mh = ca.MX.sym("tw", n_tw + N_PLANT_ROWS), ca.MX.sym("h")
+        n_pd, n_e = pf.ode_fn.size1_in(2), len(PLANT_INPUTS)
         mpd, mpc = ca.MX.sym("pd", n_pd), ca.MX.sym("pcd", ctrl_fn.size1_in(3))
-        mu, mc_next, mclog = ctrl_fn(mxp, mxc, mtw, mpc)
-        msig, mk1 = pf.sigdx_fn(mxp, mu, mpd)
+        me = mtw[n_tw:n_tw + n_e]
+        # a payload picked up at this period's start: qd scaled (angular momentum kept)
+        mxp = ca.vertcat(mxp0[0], mxp0[1] * mtw[n_tw + n_e], mxp0[2:])
+        mu, mc_next, mclog = ctrl_fn(mxp, mxc, mtw[:n_tw], mpc)
+        msig, mk1 = pf.sigdx_fn(mxp, mu, mpd, me)
 
         def integrate(n: int) -> ca.Function:
-            ix, ik1, iu, ih, ipd = (ca.MX.sym(k, v) for k, v in
-                                    (("x", n_x), ("k1", n_x), ("u", n_u), ("h", 1),
-                                     ("pd", n_pd)))
-            x1 = pf.rk4_k1(ix, ik1, iu, ih / n, ipd)
+            ix, ik1, iu, ih, ipd, ie = (ca.MX.sym(k, v) for k, v in
+                                        (("x", n_x), ("k1", n_x), ("u", n_u), ("h", 1),
+                                         ("pd", n_pd), ("e", n_e)))
+            x1 = pf.rk4_k1(ix, ik1, iu, ih / n, ipd, ie)
             if n > 1:
                 x1 = pf.substep.mapaccum(f"pv_rk4x{n - 1}", n - 1, [0], [0])(
-                    x1, iu, ih / n, ipd)[:, -1]
-            return ca.Function(f"pv_int{n}", [ix, ik1, iu, ih, ipd], [x1])
+                    x1, iu, ih / n, ipd, ie)[:, -1]
+            return ca.Function(f"pv_int{n}", [ix, ik1, iu, ih, ipd, ie], [x1])
 
         if cfg.adaptive:
             opts = sorted(cfg.substep_options)
-            lam = pf.stiff_fn(mxp, mu, mpd)
+            lam = pf.stiff_fn(mxp, mu, mpd, me, mk1, mh)
             idx = sum(lam * mh / n > cfg.stability for n in opts[:-1])
             switch = ca.Function.conditional("pv_int", [integrate(n) for n in opts[:-1]],
                                              integrate(opts[-1]))
-            x_next = switch(idx, mxp, mk1, mu, mh, mpd)
+            x_next = switch(idx, mxp, mk1, mu, mh, mpd, me)
             n_sub = sum((idx == k) * n for k, n in enumerate(opts))
         else:
-            x_next = integrate(cfg.substeps)(mxp, mk1, mu, mh, mpd)
+            x_next = integrate(cfg.substeps)(mxp, mk1, mu, mh, mpd, me)
             n_sub = ca.MX(cfg.substeps)
         x_next = x_next * (ca.fabs(x_next) > _TINY)
         log = ca.vertcat(msig, mclog, n_sub)
-        return ca.Function("pv_step", [mxp, mxc, mtw, mh, mpd, mpc], [x_next, mc_next, log],
+        return ca.Function("pv_step", [mxp0, mxc, mtw, mh, mpd, mpc], [x_next, mc_next, log],
                            ["xp", "xc", "tw", "h", "pd", "pcd"], ["xp_next", "xc_next", "log"])
 
     def _chunk_function(self, step_fn: ca.Function, prep_fn: ca.Function,
@@ -317,11 +338,27 @@ class Engine:
         return self.compile_info
 
     # ------------------------------------------------------------------------ run
+    def exogenous(self, t_end: float, plant_params: PlantParams,
+                  schedule: PlantSchedule | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Period start times ``t`` (s) of a run over [0, ``t_end``) and its exogenous
+        matrix ``W``, one column per period (see the module docstring); without a
+        ``schedule`` the payload and torque are ``plant_params.mL`` and ``T0`` throughout."""
+        ctrl, cfg = self.controller, self.config
+        if schedule is None:
+            schedule = PlantSchedule.constant(plant_params.mL, plant_params.T0)
+        n = int(round(t_end / cfg.dt))
+        t = np.arange(n) * cfg.dt
+        W = np.vstack([t[None, :], ctrl.exogenous(t).reshape(len(ctrl.exo_names), n),
+                       schedule.inputs(t, plant_params.rig.arm)])
+        return t, W
+
     def run(self, x0: np.ndarray, t_end: float, plant_params: PlantParams,
-            c0: np.ndarray | None = None) -> SimRun:
+            c0: np.ndarray | None = None, schedule: PlantSchedule | None = None) -> SimRun:
         """Simulate from plant state ``x0`` over [0, ``t_end``) s.
 
-        Returns a :class:`SimRun` whose frame has one row per control period (see
+        ``schedule`` gives the plant's payload and disturbance torque per period (default:
+        ``plant_params.mL`` and ``T0`` throughout); ``x0`` should match its values at
+        t = 0. Returns a :class:`SimRun` whose frame has one row per control period (see
         :mod:`pvtool.sim.results` for the columns). Raises ``NumericalError`` if the
         divergence guard trips.
         """
@@ -333,13 +370,13 @@ class Engine:
         if names != flatten(self._pp_template)[0]:
             raise ValueError("plant_params do not have the structure the engine was built for")
         ctrl, cfg = self.controller, self.config
-        n = int(round(t_end / cfg.dt))
-        t = np.arange(n) * cfg.dt
-        W = np.vstack([t[None, :], ctrl.exogenous(t).reshape(len(ctrl.exo_names), n)])
+        t, W = self.exogenous(t_end, plant_params, schedule)
+        n = len(t)
         n_chunks = -(-n // cfg.chunk)
         pad = n_chunks * cfg.chunk - n
         if pad:
             W = np.hstack([W, np.repeat(W[:, -1:], pad, axis=1)])
+            W[-1, n:] = 1.0  # no qd jump in the padding
         pp = flatten(plant_params)[1]
         pc = flatten(ctrl.params)[1]
         xp = np.asarray(x0, dtype=float)

@@ -15,11 +15,12 @@ from scipy.integrate import solve_ivp
 
 from pvtool.errors import NumericalError
 from pvtool.model.pack import flatten
-from pvtool.model.plant import PlantParams
+from pvtool.model.plant import PLANT_INPUTS, PlantParams
 from pvtool.sim.compile import CompileInfo
 from pvtool.sim.engine import Engine, SimRun
 from pvtool.sim.guard import check_states
 from pvtool.sim.results import assemble_frame
+from pvtool.sim.schedule import PlantSchedule
 
 
 def _atol(names: tuple[str, ...]) -> np.ndarray:
@@ -39,7 +40,7 @@ def _atol(names: tuple[str, ...]) -> np.ndarray:
 
 def simulate_reference(engine: Engine, x0: np.ndarray, t_end: float,
                        plant_params: PlantParams, *, method: str = "LSODA",
-                       rtol: float = 1e-9) -> SimRun:
+                       rtol: float = 1e-9, schedule: PlantSchedule | None = None) -> SimRun:
     """Simulate like :meth:`Engine.run`, integrating the plant with ``solve_ivp``.
 
     Parameters
@@ -47,12 +48,13 @@ def simulate_reference(engine: Engine, x0: np.ndarray, t_end: float,
     engine : the engine whose plant, controller and control period are used
     x0 : initial plant state; t_end : end time (s)
     method : ``LSODA`` or ``Radau``; rtol : relative tolerance
+    schedule : the plant's payload and disturbance torque per period, as in
+        :meth:`Engine.run` (sampled at each period start and held over the period)
     """
     ctrl, cfg, plant = engine.controller, engine.config, engine.plant
     fns = engine.functions
-    n = int(round(t_end / cfg.dt))
-    t = np.arange(n) * cfg.dt
-    W = np.vstack([t[None, :], ctrl.exogenous(t).reshape(len(ctrl.exo_names), n)])
+    t, W = engine.exogenous(t_end, plant_params, schedule)
+    n, n_tw = len(t), 1 + len(ctrl.exo_names)
     pd = np.asarray(fns.prep_fn(flatten(plant_params)[1])).ravel()
     pc = np.asarray(fns.prepc_fn(flatten(ctrl.params)[1])).ravel()
     atol = _atol(plant.state_names)
@@ -61,16 +63,19 @@ def simulate_reference(engine: Engine, x0: np.ndarray, t_end: float,
     cols = []
     t0 = time.perf_counter()
     for k in range(n):
-        u, c_next, clog = fns.ctrl_fn(xp, xc, W[:, k], pc)
+        e = W[n_tw:n_tw + len(PLANT_INPUTS), k]
+        xp = xp.copy()
+        xp[1] *= W[n_tw + len(PLANT_INPUTS), k]  # a payload picked up: angular momentum kept
+        u, c_next, clog = fns.ctrl_fn(xp, xc, W[:n_tw, k], pc)
         u = np.asarray(u).ravel()
-        cols.append(np.concatenate([np.asarray(fns.sig_fn(xp, u, pd)).ravel(),
+        cols.append(np.concatenate([np.asarray(fns.sig_fn(xp, u, pd, e)).ravel(),
                                     np.asarray(clog).ravel()]))
 
-        def rhs(_t, x, u=u):
-            return np.asarray(fns.ode_fn(x, u, pd)).ravel()
+        def rhs(_t, x, u=u, e=e):
+            return np.asarray(fns.ode_fn(x, u, pd, e)).ravel()
 
-        def jac(_t, x, u=u):
-            return np.asarray(fns.ode_jac_fn(x, u, pd))
+        def jac(_t, x, u=u, e=e):
+            return np.asarray(fns.ode_jac_fn(x, u, pd, e))
 
         sol = solve_ivp(rhs, (t[k], t[k] + cfg.dt), xp, method=method, jac=jac, rtol=rtol,
                         atol=atol)

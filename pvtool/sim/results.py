@@ -13,12 +13,20 @@ x1..x5                  valve openings, V (conventional: equivalent openings)
 x_L, xp                 cylinder displacement (m) and dx_L/dq (m/rad)
 V1, V2                  chamber volumes, m^3
 Qv1..Qv5                valve flows in their positive directions, m^3/s
-Q1, Q2                  net flow into the head / out of the rod chamber, m^3/s
+Qc1, Qc2                make-up flows of the anti-cavitation check valves from tank
+                        into the head / rod chamber, m^3/s (zero above cracking)
+Q1, Q2                  net flow into the head / out of the rod chamber, m^3/s: Eq. (4)
+                        with the make-up flows, Q1 = Qv2 - Qv1 - Qv3 + Qc1,
+                        Q2 = -Qv3 - Qv4 + Qv5 - Qc2
 Qs                      supply flow Qv2 + Qv4, m^3/s
 P_LS                    load-sensing pump pressure, Pa
 P_cp, P_ls              supply power, constant-pressure / load-sensing, W
-P_mech, P_thr           mechanical power PL x' qd and valve throttling loss, W
+P_mech, P_thr           mechanical power PL x' qd and throttling loss of the valves and
+                        the check valves, W
 qdd, dP1, dP2           rad/s^2, Pa/s
+mL, T_dist              the plant's payload (kg) and disturbance torque (N m, positive
+                        raising the boom) in the period: the plant inputs of the run's
+                        schedules (:mod:`pvtool.sim.schedule`), unknown to the controller
 E_cp, E_ls              supply energy since t = 0, constant-pressure / load-sensing, J
 W_mech, E_thr           mechanical work and throttling loss since t = 0, J
 Vin1, Vin2              integrals of Q1 and Q2 since t = 0, m^3
@@ -38,8 +46,8 @@ from pvtool.model.valves import spool_openings
 
 SIGNALS = (
     "x_L", "xp", "V1", "V2", "x1", "x2", "x3", "x4", "x5",
-    "Qv1", "Qv2", "Qv3", "Qv4", "Qv5", "Q1", "Q2", "Qs", "P_LS",
-    "P_cp", "P_ls", "P_mech", "P_thr", "qdd", "dP1", "dP2",
+    "Qv1", "Qv2", "Qv3", "Qv4", "Qv5", "Qc1", "Qc2", "Q1", "Q2", "Qs", "P_LS",
+    "P_cp", "P_ls", "P_mech", "P_thr", "qdd", "dP1", "dP2", "mL", "T_dist",
 )
 
 

@@ -11,7 +11,7 @@ import pytest
 
 from pvtool.control.openloop import CommandSchedule, OpenLoopController
 from pvtool.errors import NumericalError
-from pvtool.model.params import Rig
+from pvtool.model.params import CheckValves, Rig
 from pvtool.model.plant import PlantParams, make_plant
 from pvtool.sim.engine import Engine
 from pvtool.sim.guard import P_MAX, P_MIN, check_states
@@ -103,12 +103,18 @@ def _failure(msg: str) -> tuple[float, str, float]:
     return float(m.group(1)), m.group(2), _shown_pressure(msg, m.group(2))
 
 
+#: Full opening up, then everything shut at 0.3 s (the boom at 3 rad/s).
+SLAM = CommandSchedule((0.0, 0.3), ((0, 10.0, 0, 0, 10.0), (0, 0, 0, 0, 0)))
+
+
 def test_slamming_the_valves_shut_at_speed_stops_the_run(rig: Rig) -> None:
-    # full opening up, then everything shut at 0.3 s: the head chamber cavitates. This is
-    # physics (the model has no cavitation), so the scipy reference stops there too.
+    # full opening up, then everything shut at 0.3 s: without anti-cavitation check
+    # valves (G = 0) the head chamber is pulled below vacuum. This is physics (the model
+    # has no cavitation), so the scipy reference stops there too.
+    rig = dataclasses.replace(rig, check_valves=CheckValves(G=0.0))
     plant = make_plant("programmable")
     pp = PlantParams(rig)
-    sched = CommandSchedule((0.0, 0.3), ((0, 10.0, 0, 0, 10.0), (0, 0, 0, 0, 0)))
+    sched = SLAM
     eng = Engine(plant, OpenLoopController(sched), pp)
     x0 = plant.initial_state(-0.3, pp)
     with pytest.raises(NumericalError) as info:
@@ -120,6 +126,30 @@ def test_slamming_the_valves_shut_at_speed_stops_the_run(rig: Rig) -> None:
         simulate_reference(eng, x0, 0.4, pp)
     t_ref, name_ref, _ = _failure(str(info_ref.value))
     assert name_ref == name and abs(t_ref - t_fail) <= 2e-3, (info.value, info_ref.value)
+
+
+def test_check_valves_keep_the_slammed_chamber_above_the_floor(rig: Rig) -> None:
+    """The same slam with the rig's check valves: tank oil fills the expanding head
+    chamber, which stays on the check valve's law P1 = Pt - P_crack - Qc1 / G and above
+    the guard's -1 bar; the run completes and the reference agrees."""
+    plant = make_plant("programmable")
+    pp = PlantParams(rig)
+    eng = Engine(plant, OpenLoopController(SLAM), pp)
+    x0 = plant.initial_state(-0.3, pp)
+    f = eng.run(x0, 0.6, pp).frame  # the guard would raise below -1 bar
+    cv, Pt = rig.check_valves, rig.supply.Pt
+    assert f.P1.min() > P_MIN and f.Qc1.max() > 5e-4, (f.P1.min(), f.Qc1.max())
+    flowing = f.Qc1 > 0
+    assert flowing.sum() > 20 and (f.t[flowing] > 0.3).all()
+    np.testing.assert_allclose(f.P1[flowing], Pt - cv.P_crack - f.Qc1[flowing] / cv.G,
+                               rtol=1e-9)
+    assert (f.P1[~flowing] >= Pt - cv.P_crack - 1e-6).all()
+    # while the head chamber fills from tank its oil comes from there, the supply is shut
+    assert (f.Qs[f.t > 0.31] == 0).all()
+    ref = simulate_reference(eng, x0, 0.4, pp).frame
+    n = len(ref)
+    assert np.abs(f.P1[:n] - ref.P1).max() < 1e-3 * rig.supply.Ps
+    assert np.abs(f.q[:n] - ref.q).max() < 1e-5
 
 
 def test_huge_valve_gain_makes_the_fixed_step_engine_diverge(rig: Rig) -> None:
