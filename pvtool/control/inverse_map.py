@@ -174,7 +174,9 @@ def _t3_boost(mode: Any, Q1M: Any, rs3: Any, level: ValveLevel, model: Rig) -> A
     ratio = -Q1M / cap
     on, off = level.boost_band
     keep = ops.if_else(level.boost > 0.5, ratio > off, ratio > on)
-    return ops.if_else(is_mode(mode, (T3, R1)), ops.if_else(keep, 1.0, 0.0), 0.0 * ratio)
+    # only for a real drop P1 > P2 (a wrong-sign drop keeps v3 shut)
+    return ops.if_else(is_mode(mode, (T3, R1)) * (rs3 > RS_MIN),
+                       ops.if_else(keep, 1.0, 0.0), 0.0 * ratio)
 
 
 def _cross_port_flow(K3: Any, rs3: Any, level: ValveLevel, model: Rig) -> Any:
@@ -204,12 +206,11 @@ def _configurations(Q1M: Any, Q2M: Any, d: tuple[Any, ...], model: Rig, level: V
     cfg_b = ((closed, False), (b2, True), (b3, True), (closed, False), (closed, False))
     # T3 / R1: regeneration P1 -> P2, the rest to tank through v5; boost: v3 fully open
     # and v1 takes what v3 cannot pass
-    # v3 takes the head outflow up to a share of its capacity, v1 the rest (SPLIT_MODE)
-    cap = full_open_gain(V[2]) * ops.fmax(rs3, RS_MIN)
-    share = level.boost_band[0] * cap
-    c3 = request_flow(ops.fmin(-Q1M, share), d[2], V[2], dPt)
+    K3 = full_open_gain(V[2])
+    c3 = request_flow(-Q1M, d[2], V[2], dPt)
+    c3 = FlowRequest(ops.if_else(boost > 0.5, K3 + zero, c3.K), c3.Q, c3.clip)
     Qv3_est = _cross_port_flow(c3.K, rs3, level, model)
-    c1 = request_flow(ops.fmax(-Q1M - share, 0.0), d[0], V[0], dPt)
+    c1 = request_flow(boost * ops.fmax(-Q1M - Qv3_est, 0.0), d[0], V[0], dPt)
     c5 = _with_unserved(request_flow(ops.fmax(Q2M + Qv3_est, 0.0), d[4], V[4], dPt),
                         -Q2M - Qv3_est)
     cfg_c = ((c1, True), (closed, False), (c3, True), (closed, False), (c5, True))

@@ -31,15 +31,37 @@ def _f(default: Any, unit: str, doc: str) -> Any:
 @dataclass(frozen=True)
 class ArcGains:
     """Motion controller (Steps 1 and 2, Eqs. (14)-(25)): feedback gains, adaptation
-    rates, projection bounds and initial estimates (SI units)."""
+    rates, projection bounds and initial estimates (SI units).
+
+    The paper's feedback gains k1 = k2 = k3 = 35 1/s are kept. Its adaptation rates,
+    copied into SI, left the estimates frozen; the rates here are normalised (module
+    docstring) and come from ``benchmarks/tune_adaptation.py``:
+
+    * th1 (payload) and th4 (beta) scale their regressors (multiplicative parameters):
+      the rate makes a typical error of the parameter (an unknown 25 kg payload, beta
+      x0.7) cross the half-width of its box in 0.1 s at the initial adaptation speed;
+    * th5 (the head side's flow-map error) acts as an integral action on the force error
+      z3: the rate makes that PI loop critically damped (integral gain (k3 beta /
+      beta_min)^2 / 4 with c1 = A1/V1 at mid-stroke);
+    * th2, th3 and th6 stay fixed (rate 0): at their procedure rates th3 (a constant
+      torque, collinear with the payload's gravity on the paper's moves) kept th1 from
+      converging (40-80 % off with 25 kg), th2 and th6 raised the fast lowering's peak
+      off-side error to 0.6-1.5 MPa (measured; see the issue 10 note).
+
+    ``w2`` weighs the velocity error's channel phi2 z2 against the force error's phi3 z3
+    in the adaptation function (Eq. (24)): with the paper's 1 in SI the force channel is
+    about 1e9 times larger; 1e9 (of the order (M k2 / x')^2) makes both count.
+    """
 
     k1: float = _f(35.0, "1/s", "position error gain (paper: 35)")
     k2: float = _f(35.0, "1/s", "velocity error gain (paper: 35)")
     k3: float = _f(35.0, "1/s", "load-force error gain (paper: 35)")
-    w2: float = _f(1.0, "-", "weight of phi2 z2 in the adaptation function, Eq. (24)")
+    w2: float = _f(1.0e9, "N^2 s^2/rad^2", "weight of phi2 z2 in the adaptation function, "
+                   "Eq. (24)")
     w3: float = _f(1.0, "-", "weight of the z2 coupling term of Step 2, Eq. (22)")
-    gamma: tuple[float, ...] = _f((1e-11, 1e-10, 2e-8, 8e4, 1e-4, 1e-4), "see doc",
-                                  "normalised adaptation rates of th1..th6")
+    gamma: tuple[float, ...] = _f((1.3e-8, 0.0, 0.0, 6.3e-3, 6.6e-8, 0.0), "see doc",
+                                  "normalised adaptation rates of th1..th6 "
+                                  "(benchmarks/tune_adaptation.py)")
     th1_bounds: tuple[float, float] = _f((0.4, 1.1), "-", "bounds of th1 = Jc/M "
                                          "(0.4: up to 30 kg)")
     th2_bounds: tuple[float, float] = _f((0.0, 3.0), "1/s", "bounds of th2 = Df/M")
@@ -50,17 +72,27 @@ class ArcGains:
                        "the regulators' thQ are bounded by beta_max Qn_max")
     th1_init: float = _f(1.0, "-", "initial th1 (1: no payload)")
     th3_init: float = _f(0.0, "rad/s^2", "initial th3")
-    load_init: bool = _f(True, "0/1", "start th1 from the payload held at rest")
-    dPLd_dtheta: bool = _f(False, "0/1", "include dP_Ld/dtheta_hat theta_hat' in the "
-                           "compensated part of Step 2")
+    load_init: bool = _f(False, "0/1", "start th1 from the payload held at rest (off: the "
+                         "paper's adaptation alone)")
+    dPLd_dtheta: bool = _f(True, "0/1", "include dP_Ld/dtheta_hat theta_hat' in the "
+                           "compensated part of Step 2, Eq. (20)")
 
 
 @dataclass(frozen=True)
 class RegulatorSettings:
-    """Off-side pressure regulators, Eqs. (8)-(12)."""
+    """Off-side pressure regulators, Eqs. (8)-(12).
 
-    kp: float = _f(35.0, "1/s", "off-side pressure gain (paper: 35)")
-    gamma_p: tuple[float, ...] = _f((2e4, 1e-6), "see doc", "normalised adaptation "
+    ``kp`` is retuned from the paper's 35 1/s: with the valve lag compensated (lead,
+    predicted cross-port flow) the off-side pressure loop takes 140 1/s, which cut the
+    fast lowering's off-side error (RMS 62 -> 28 kPa, peak 239 -> 133 kPa with 25 kg);
+    280 1/s cavitated the rod chamber (measured sweep 35/70/140/280, issue 10 note).
+    thb uses th4's normalised rate (the same quantity, beta); thQ is an integral action
+    on the off-side pressure error and stays fixed: even at the rate that makes that PI
+    loop critically damped it drifted with the T3 split's flow errors and raised the
+    lowering's off-side RMS to 150-230 kPa."""
+
+    kp: float = _f(140.0, "1/s", "off-side pressure gain (paper: 35)")
+    gamma_p: tuple[float, ...] = _f((6.3e-3, 0.0), "see doc", "normalised adaptation "
                                     "rates of the regulators' [thb, thQ]")
     P0: float = _f(2.0e5, "Pa", "off-side set pressure (paper: 200 kPa)")
 

@@ -10,9 +10,8 @@ import numpy as np
 import pytest
 
 from pvtool.control.inverse_map import (
-    ValveAids,
+    ValveLevel,
     conventional_command,
-    makeup_weight,
     open_for_flow,
     programmable_commands,
 )
@@ -30,8 +29,17 @@ def _flows_at_commands(v, P1, P2, rig=RIG):
     return programmable_valve_flows(P1, P2, Ps, Pt, v, rig.valves, rig.dPt)
 
 
+def settled(mode, Q1M, Q2M, P1, P2, **kw):
+    """Commands with the valves' estimated openings at their commands (settled), as in a
+    steady state: the split valve of T2/T3 then sees the cross-port flow at v3's
+    command."""
+    first = programmable_commands(mode, Q1M, Q2M, P1, P2, RIG, ValveLevel(**kw))
+    x = tuple(float(v) for v in first.v)
+    return programmable_commands(mode, Q1M, Q2M, P1, P2, RIG, ValveLevel(x_est=x, **kw))
+
+
 def _check(mode, Q1M, Q2M, P1, P2, used):
-    cmd = programmable_commands(mode, Q1M, Q2M, P1, P2, RIG)
+    cmd = settled(mode, Q1M, Q2M, P1, P2)
     v = [float(x) for x in cmd.v]
     Qv = _flows_at_commands(v, P1, P2)
     Q1, Q2 = chamber_flows(Qv)
@@ -99,28 +107,63 @@ def test_wrong_sign_pressure_drop_keeps_valve_shut():
 
 def test_saturated_cross_port_is_made_up_by_v5_in_T3():
     """The v5 request uses the flow the clipped v3 really passes (model)."""
-    cmd = programmable_commands(T3, -1.0e-3, -1.0e-4, 3e5, 2e5, RIG)
+    cmd = settled(T3, -1.0e-3, -1.0e-4, 3e5, 2e5, boost_band=(1e9, 1e9))  # no boost
     assert float(cmd.v[2]) == pytest.approx(10.0)
     Qv = _flows_at_commands([float(x) for x in cmd.v], 3e5, 2e5)
     assert Qv[4] == pytest.approx(-1.0e-4 + Qv[2], rel=1e-6)
 
 
-def test_offside_makeup_only_near_cavitation():
-    # T1, the rod chamber expanding: the P2 regulator asks for inflow (Q2M < 0)
-    high = programmable_commands(T1, 3e-5, -1e-5, 1.5e6, 2e5, RIG)
-    assert float(high.v[3]) == 0.0 and float(high.clip) == 1.0
-    low = programmable_commands(T1, 3e-5, -1e-5, 1.5e6, 2e4, RIG)
-    Qv = _flows_at_commands([float(x) for x in low.v], 1.5e6, 2e4)
-    assert Qv[3] == pytest.approx(1e-5, rel=1e-6)  # v4 makes up from the supply
-    assert makeup_weight(1e5, 5e4, 1.5e5) == pytest.approx(0.5)
+def test_split_valve_waits_for_the_cross_port_valve():
+    """v3 just commanded (still shut, at rest): v5 does not drain the flow v3 will pass
+    later, only the rod chamber's own outflow; with v3 settled it drains both."""
+    shut = programmable_commands(T3, -3e-5, 1.0e-5, 1.5e6, 2e5, RIG, ValveLevel())
+    Qv = _flows_at_commands([float(x) for x in shut.v], 1.5e6, 2e5)
+    assert Qv[4] == pytest.approx(1.0e-5, rel=1e-6)
+    ready = settled(T3, -3e-5, 1.0e-5, 1.5e6, 2e5)
+    Qv = _flows_at_commands([float(x) for x in ready.v], 1.5e6, 2e5)
+    assert Qv[4] == pytest.approx(1.0e-5 + 3e-5, rel=1e-6)
+
+
+def test_no_supply_makeup_for_an_offside_inflow_request():
+    """T1 with the rod chamber asking for inflow (Q2M < 0), even near vacuum: the
+    programmable valve has no path for it in T1 (the rig's check valves fill a chamber
+    below tank pressure); the request is flagged, no supply valve opens."""
+    for P2 in (2e5, 2e4):
+        cmd = programmable_commands(T1, 3e-5, -1e-5, 1.5e6, P2, RIG)
+        v = [float(x) for x in cmd.v]
+        assert v[3] == 0.0 and v[4] == 0.0 and float(cmd.clip) == 1.0
+
+
+def test_T3_capacity_boost_with_hysteresis():
+    """When the head outflow request exceeds v3's full-open capacity (x boost on), v3
+    opens fully and v1 takes the rest; between the off and on ratios the previous state
+    holds."""
+    P1, P2 = 4e5, 2e5
+    cap = float(RIG.valves[2].K[-1]) * ((P1 - P2) ** 2 + RIG.dPt**2) ** -0.25 * (P1 - P2)
+    big = settled(T3, -1.2 * cap, -0.5 * cap, P1, P2)
+    assert float(big.boost) == 1.0
+    v = [float(x) for x in big.v]
+    assert v[2] == pytest.approx(RIG.valves[2].v_max)
+    Qv = _flows_at_commands(v, P1, P2)
+    assert Qv[0] == pytest.approx(1.2 * cap - Qv[2], rel=1e-6)  # v1: the rest to tank
+    mid = -0.85 * cap  # between off (0.75) and on (0.95)
+    assert float(programmable_commands(T3, mid, 0.0, P1, P2, RIG,
+                                       ValveLevel(boost=1.0)).boost) == 1.0
+    assert float(programmable_commands(T3, mid, 0.0, P1, P2, RIG,
+                                       ValveLevel(boost=0.0)).boost) == 0.0
+    off = programmable_commands(T3, -0.5 * cap, 0.0, P1, P2, RIG, ValveLevel(boost=1.0))
+    assert float(off.boost) == 0.0 and float(off.v[0]) == 0.0
+    assert float(programmable_commands(T1, 1e-5, 0.0, P1, P2, RIG,
+                                       ValveLevel(boost=1.0)).boost) == 0.0
 
 
 def test_ready_valves_sit_below_their_deadband():
-    cmd = programmable_commands(T3, 1e-6, 0.0, 1.5e6, 2e5, RIG, ValveAids(v_ready=0.1))
+    cmd = programmable_commands(T3, 1e-6, 0.0, 1.5e6, 2e5, RIG, ValveLevel(v_ready=0.1))
     v = [float(x) for x in cmd.v]
     db = [vv.deadband for vv in RIG.valves]
-    assert v[0] == 0.0 and v[1] == 0.0  # not part of T3
+    assert v[1] == 0.0 and v[3] == 0.0  # not part of T3
     assert v[2] == pytest.approx(db[2] - 0.1)  # part of T3, no request: ready, still shut
+    assert v[0] == pytest.approx(db[0] - 0.1)  # v1 (the capacity boost's) ready too
     Qv = _flows_at_commands(v, 1.5e6, 2e5)
     assert Qv[2] == 0.0
 
@@ -130,7 +173,7 @@ def test_inverse_through_a_different_model():
     more, i.e. the mapping does not read the plant."""
     big = dataclasses.replace(RIG, valves=tuple(
         dataclasses.replace(v, K=tuple(1.15 * k for k in v.K)) for v in RIG.valves))
-    cmd = programmable_commands(T1, 3e-5, 1.6e-5, 1.5e6, 2e5, RIG)
+    cmd = settled(T1, 3e-5, 1.6e-5, 1.5e6, 2e5)
     Qv = _flows_at_commands([float(x) for x in cmd.v], 1.5e6, 2e5, big)
     assert Qv[1] == pytest.approx(1.15 * 3e-5, rel=1e-6)
 
@@ -162,12 +205,14 @@ def test_conventional_spool_meets_net_flow_demand(N):
 
 def test_programmable_commands_sx_matches_floats():
     s = ca.SX.sym("s", 5)
-    cmd = programmable_commands(s[0], s[1], s[2], s[3], s[4], RIG, ValveAids(v_ready=0.1))
+    level = ValveLevel(x_est=(0.0, 2.5, 3.0, 0.0, 2.2), xd_est=(0.0, 10.0, -5.0, 0.0, 1.0),
+                       horizon=6e-3, dP3_rate=1e6, v_ready=0.1)
+    cmd = programmable_commands(s[0], s[1], s[2], s[3], s[4], RIG, level)
     f = ca.Function("f", [s], [ca.vertcat(*cmd.v, cmd.clip)])
     for mode in range(1, 9):
         for args in ((3e-5, 1.6e-5, 1.5e6, 2e5), (-3e-5, -1.6e-5, 1.5e6, 2e4),
                      (3e-5, 1.6e-5, 3e5, 1.5e6)):
-            ref = programmable_commands(mode, *args, RIG, ValveAids(v_ready=0.1))
+            ref = programmable_commands(mode, *args, RIG, level)
             got = np.asarray(f([mode, *args])).ravel()
             want = [float(x) for x in (*ref.v, ref.clip)]
             assert np.allclose(got, want), (mode, args)
