@@ -122,14 +122,21 @@ def simulate(
                                                     "(--matrix).")],
     trajectory: Annotated[str, typer.Option(help="Preset (slow, fast) or a trajectory TOML.")
                           ] = "slow",
-    payload: Annotated[float, typer.Option(help="Payload in kg (unknown to the controller).")
-                       ] = 0.0,
+    payload: Annotated[str, typer.Option(help="Payload in kg (unknown to the controller), "
+                                              "or a schedule kg@s, piecewise constant: "
+                                              "0@0,25@4.8 picks up 25 kg at 4.8 s.")
+                       ] = "0",
+    disturbance: Annotated[str, typer.Option(
+        help="Disturbance torque on the boom in N m, positive raising it (unknown to the "
+             "controller), or a schedule N m@s, linear between the points, the last value "
+             "held: 0@0,0@1,1000@2 ramps from 0 to 1000 N m over 1-2 s.")] = "0",
     controller: Annotated[str, typer.Option(help=f"{', '.join(controller_names())}."
                                             )] = "offside",
     plant: Annotated[Path | None, typer.Option(help="Rig TOML of the simulated plant, when it "
                                                     "differs from the model.")] = None,
     matrix: Annotated[bool, typer.Option("--matrix", help="Run the paper's matrix: slow and "
-                                         "fast x 0 and 25 kg x "
+                                         "fast x 0 and 25 kg, and the slow move with an "
+                                         "overrunning load, x "
                                          f"{', '.join(matrix_controllers())}.")] = False,
     substeps: Annotated[str, typer.Option(help="RK4 substeps per 1 ms period: 'auto' (from "
                                                "the plant's stiffness bound) or a number.")
@@ -142,6 +149,10 @@ def simulate(
 
       pvtool simulate --model data/rig.toml --trajectory slow --payload 25 --out run.csv
 
+      pvtool simulate --model data/rig.toml --payload 0@0,25@4.8 --out pickup.csv
+
+      pvtool simulate --model data/rig.toml --disturbance 0@0,0@1,1000@2 --out push.csv
+
       pvtool simulate --model model.toml --matrix --out runs/
     """
     from pvtool.commands.simulate import SimulateOptions, run_simulate
@@ -149,7 +160,7 @@ def simulate(
 
     opts = SimulateOptions(model=model, out=out, trajectory=trajectory, payload=payload,
                            controller=controller, plant=plant, matrix=matrix,
-                           substeps=substeps, force=force)
+                           substeps=substeps, force=force, disturbance=disturbance)
     _print(ctx, run_simulate(opts, terminal(_state(ctx).quiet, lines=False)))
 
 

@@ -1,5 +1,10 @@
-"""``pvtool simulate``: one closed-loop run to a CSV, or the paper's scenario matrix to a
-folder of CSVs and metrics.json."""
+"""``pvtool simulate``: one closed-loop run to a CSV, or the paper's scenario matrix (with
+the overrunning-load scenario) to a folder of CSVs and metrics.json.
+
+``--payload`` is a number (kg) or a piecewise-constant schedule ``0@0,25@4.8`` (kg @ s);
+``--disturbance`` a number (N m) or a schedule ``0@0,0@1,1000@2`` (N m @ s), linear
+between its points and holding the last value (:mod:`pvtool.sim.schedule`).
+"""
 
 from __future__ import annotations
 
@@ -18,32 +23,46 @@ from pvtool.sim.engine import SimConfig
 from pvtool.sim.matrix import (
     MatrixResult,
     MatrixSpec,
+    overrunning_case,
     run_matrix,
     write_run_csv,
 )
 from pvtool.sim.metrics import run_metrics, summary_line
 from pvtool.sim.scenario import Scenario, run_scenario
+from pvtool.sim.schedule import Schedule, parse_schedule
 
 #: Trajectories of the paper's matrix.
 MATRIX_TRAJECTORIES = ("slow", "fast")
+#: Trajectory of the matrix's overrunning-load scenario.
+OVERRUNNING_TRAJECTORY = "slow"
 
 
 @dataclass(frozen=True)
 class SimulateOptions:
     """Inputs of ``pvtool simulate``: the controller's model (and the plant unless
     ``plant`` is given), the output CSV (or folder with ``matrix``), the trajectory preset
-    or TOML, the payload (kg, unknown to the controller), the controller, the RK4
-    substeps per period (``"auto"`` or a number) and whether to replace outputs."""
+    or TOML, the payload (kg, or a schedule ``0@0,25@4.8``; unknown to the controller),
+    the controller, the RK4 substeps per period (``"auto"`` or a number), whether to
+    replace outputs and the disturbance torque (N m, or a schedule; unknown to the
+    controller)."""
 
     model: Path
     out: Path
     trajectory: str = "slow"
-    payload: float = 0.0
+    payload: str = "0"
     controller: str = "offside"
     plant: Path | None = None
     matrix: bool = False
     substeps: str = "auto"
     force: bool = False
+    disturbance: str = "0"
+
+
+def plant_schedules(payload: str, disturbance: str) -> tuple[Schedule, Schedule]:
+    """The ``--payload`` (kg, piecewise constant, >= 0) and ``--disturbance`` (N m,
+    piecewise linear) schedules; ``InputError`` naming the option for bad text."""
+    return (parse_schedule(payload, "--payload", "step", unit="kg", nonnegative=True),
+            parse_schedule(disturbance, "--disturbance", "linear", unit="N m"))
 
 
 def sim_config(substeps: str) -> SimConfig:
@@ -62,8 +81,10 @@ def sim_config(substeps: str) -> SimConfig:
 
 def run_simulate(opts: SimulateOptions, progress: ProgressFactory = silent) -> Output:
     """Run ``opts`` (one run or the matrix); return the text to print."""
-    if opts.payload < 0:
-        raise InputError(f"--payload {opts.payload}: must be >= 0 kg")
+    payload, disturbance = plant_schedules(opts.payload, opts.disturbance)
+    if opts.matrix and (payload.values != (0.0,) or disturbance.values != (0.0,)):
+        raise InputError("--payload/--disturbance: not with --matrix (the matrix has its "
+                         "own payloads and disturbances)")
     if opts.controller not in controller_names():
         raise InputError(f"--controller {opts.controller}: choose one of "
                          f"{', '.join(controller_names())}")
@@ -79,7 +100,8 @@ def run_simulate(opts: SimulateOptions, progress: ProgressFactory = silent) -> O
         return out
     check_outputs([opts.out], [opts.model, opts.plant], opts.force)
     sc = Scenario(model=model_rig, trajectory=get_trajectory(opts.trajectory),
-                  payload=opts.payload, controller=opts.controller, plant=plant_rig)
+                  payload=payload, controller=opts.controller, plant=plant_rig,
+                  disturbance=disturbance)
     run = run_scenario(sc, config)
     write_run_csv(run.frame, opts.out)
     return Output([summary_line(sc.label, run_metrics(run.frame), run.wall_time)])
@@ -89,14 +111,16 @@ def run_paper_matrix(model_rig: Rig, model: Path, out: Path, force: bool,
                      progress: ProgressFactory = silent, *,
                      plant: tuple[Rig | None, Path | None] = (None, None),
                      config: SimConfig | None = None) -> MatrixResult:
-    """The paper's matrix (slow and fast, 0 and 25 kg, the matrix controllers) on
-    ``model_rig`` (read from ``model``) into the folder ``out``; ``plant`` is the
-    simulated rig and its file when it differs from the model."""
+    """The paper's matrix (slow and fast, 0 and 25 kg) and the overrunning-load scenario
+    (slow, :func:`~pvtool.sim.matrix.overrunning_case`), each with the matrix
+    controllers, on ``model_rig`` (read from ``model``) into the folder ``out``;
+    ``plant`` is the simulated rig and its file when it differs from the model."""
     check_outputs([out / "metrics.json"], [model, plant[1]], force)
     trajs = tuple(get_trajectory(name) for name in MATRIX_TRAJECTORIES)
     spec = MatrixSpec(model=model_rig, trajectories=trajs, model_path=model,
-                      plant=plant[0], plant_path=plant[1], config=config)
-    n = len(trajs) * len(spec.payloads) * len(spec.controllers)
+                      plant=plant[0], plant_path=plant[1], config=config,
+                      cases=(overrunning_case(get_trajectory(OVERRUNNING_TRAJECTORY)),))
+    n = len(spec.all_cases()) * len(spec.controllers)
     with progress(n, "simulating") as advance:
         return run_matrix(spec, out, progress=advance)
 
@@ -104,9 +128,10 @@ def run_paper_matrix(model_rig: Rig, model: Path, out: Path, force: bool,
 def matrix_lines(res: MatrixResult) -> Output:
     """One line per run of a matrix: tracking error and supply energies."""
     out = Output()
+    width = max([28, *(len(r.label) for r in res.runs)])
     for r in res.runs:
         m = r.metrics
-        out.lines.append(f"{r.label:<28} max|z1| {m.max_abs_z1 * 1e3:7.3f} mrad  "
+        out.lines.append(f"{r.label:<{width}} max|z1| {m.max_abs_z1 * 1e3:7.3f} mrad  "
                          f"final {m.final_abs_z1 * 1e3:7.4f} mrad  "
                          f"E_cp {m.E_cp / 1e3:7.3f} kJ  E_ls {m.E_ls / 1e3:7.3f} kJ")
     return out

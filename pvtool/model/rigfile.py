@@ -5,8 +5,9 @@ The TOML layout mirrors the dataclasses of :mod:`pvtool.model.params`: one table
 ``[valve_dynamics]``, ``[valves.v1]`` .. ``[valves.v5]``, ``[conventional]``,
 ``[check_valves]``) plus ``[rig]`` with the name, the orifice regularisation ``dPt`` and
 the file layout version ``format``. ``[check_valves]`` is optional: files written before
-it existed load with the defaults of :class:`~pvtool.model.params.CheckValves`. :func:`save_rig` writes each field's unit as a comment; :func:`load_rig`
-reads it back exactly. Every problem is an ``InputError`` naming the file and the key.
+it existed load with the defaults of :class:`~pvtool.model.params.CheckValves`.
+:func:`save_rig` writes each field's unit as a comment; :func:`load_rig` reads it back
+exactly. Every problem is an ``InputError`` naming the file and the key.
 """
 
 from __future__ import annotations

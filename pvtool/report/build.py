@@ -27,8 +27,10 @@ import pandas as pd
 from pvtool.errors import InputError
 from pvtool.identify.summary import IdentificationSummary
 from pvtool.jsondoc import key, read_json
-from pvtool.report.style import CONTROLLERS, scenario_key, scenario_title
+from pvtool.report.style import CONTROLLERS, scenario_short, scenario_title
 from pvtool.sim.metrics import MODE_NAMES, RunMetrics, run_metrics
+from pvtool.sim.scenario import has_disturbance, run_label, scenario_key
+from pvtool.sim.schedule import Schedule, parse_schedule
 
 #: Columns every run CSV must have (plant frame and controller logs used by the report).
 REQUIRED_COLUMNS = ("t", "q", "qd", "P1", "P2", "q_d", "qd_d", "z1", "mode",
@@ -40,8 +42,9 @@ STORED_RTOL = 1e-6
 #: Looser tolerance for metrics over time windows after mode changes: a sample on a
 #: window boundary can fall in or out after the CSV's 10-digit rounding of ``t``.
 WINDOW_RTOL = 0.05
-#: File name of a run label: ``{trajectory}_{payload:g}kg_{controller}.csv``.
-RUN_FILE_RE = re.compile(r"^.+_[0-9.eE+-]+kg_.+\.csv$")
+#: File name of a run label (:func:`pvtool.sim.scenario.run_label`):
+#: ``{trajectory}_{payload}kg[@...][_{disturbance or name}]_{controller}.csv``.
+RUN_FILE_RE = re.compile(r"^.+_[0-9.eE+-]+kg(@[^_]*)?_.+\.csv$")
 
 
 def sha256_file(path: Path) -> str:
@@ -51,11 +54,6 @@ def sha256_file(path: Path) -> str:
         for block in iter(lambda: fh.read(1 << 20), b""):
             h.update(block)
     return h.hexdigest()
-
-
-def run_label(trajectory: str, payload_kg: float, controller: str) -> str:
-    """``{trajectory}_{payload:g}kg_{controller}``, the run label and file stem."""
-    return f"{trajectory}_{payload_kg:g}kg_{controller}"
 
 
 # ------------------------------------------------------------------------ data model
@@ -72,30 +70,43 @@ class RunData:
     controller: str
     frame: pd.DataFrame
     metrics: RunMetrics
+    payload: Schedule = Schedule.constant(0.0, "step")
+    disturbance: Schedule = Schedule.constant(0.0, "linear")
+    name: str = ""
 
 
 @dataclass(frozen=True, eq=False)
 class Scenario:
-    """A trajectory and a payload, with one run per controller (report order)."""
+    """A trajectory, a payload (schedule) and a disturbance torque (schedule), with what
+    the scenario shows (``name``) and one run per controller (report order)."""
 
     trajectory: str
-    payload_kg: float
+    payload: Schedule
+    disturbance: Schedule
+    name: str
     runs: MappingProxyType  # controller -> RunData
 
     @property
+    def payload_kg(self) -> float:
+        """The payload at t = 0, kg."""
+        return self.payload.initial
+
+    @property
     def key(self) -> str:
-        """``fast_25kg``."""
-        return scenario_key(self.trajectory, self.payload_kg)
+        """``fast_25kg``, ``slow_0kg_overrunning-load`` (:func:`~pvtool.sim.scenario.
+        scenario_key`)."""
+        return scenario_key(self.trajectory, self.payload, self.disturbance, self.name)
 
     @property
     def title(self) -> str:
-        """``Fast trajectory, 25 kg payload``."""
-        return scenario_title(self.trajectory, self.payload_kg)
+        """``Fast trajectory, 25 kg payload``, ``Slow trajectory, no payload, overrunning
+        load``."""
+        return scenario_title(self.trajectory, self.payload, self.disturbance, self.name)
 
     @property
     def short(self) -> str:
         """``fast, 25 kg``: the scenario in table rows."""
-        return f"{self.trajectory}, {self.payload_kg:g} kg"
+        return scenario_short(self.trajectory, self.payload, self.disturbance, self.name)
 
     @property
     def controllers(self) -> tuple[str, ...]:
@@ -213,6 +224,14 @@ def _trajectory_rank(name: str) -> tuple[int, str]:
         else (len(TRAJECTORY_ORDER), name)
 
 
+def _scenario_rank(r: RunData) -> tuple:
+    """Report order: by trajectory, the paper's scenarios (no disturbance, no name) first,
+    then by payload and disturbance."""
+    extra = bool(r.name) or has_disturbance(r.disturbance)
+    return (_trajectory_rank(r.trajectory), extra, r.payload.initial, r.payload.text,
+            r.disturbance.text, r.name)
+
+
 def _controller_rank(name: str) -> tuple[int, str]:
     return (CONTROLLERS.index(name), "") if name in CONTROLLERS else (len(CONTROLLERS), name)
 
@@ -259,12 +278,14 @@ def _read_run(runs_dir: Path, mpath: Path, i: int, entry: Any, seen: dict[str, i
     label = key(mpath, entry, "label", str, where)
     file = key(mpath, entry, "file", str, where)
     traj = key(mpath, entry, "trajectory", str, where)
-    payload = key(mpath, entry, "payload_kg", float, where)
+    payload_kg = key(mpath, entry, "payload_kg", float, where)
     ctrl = key(mpath, entry, "controller", str, where)
-    expect = run_label(traj, payload, ctrl)
+    payload, disturbance, name = _plant_side(mpath, entry, where, payload_kg)
+    expect = run_label(traj, payload, disturbance, ctrl, name)
     if label != expect:
         raise InputError(f"{mpath}: {where}.label {label!r} does not match its "
-                         f"trajectory, payload and controller ({expect!r})")
+                         f"trajectory, payload, disturbance, name and controller "
+                         f"({expect!r})")
     if file != f"{label}.csv":
         raise InputError(f"{mpath}: {where}.file {file!r} should be '{label}.csv'")
     if label in seen:
@@ -281,24 +302,52 @@ def _read_run(runs_dir: Path, mpath: Path, i: int, entry: Any, seen: dict[str, i
         notices.append(f"{mpath.name}: stored metrics of {label} differ from the CSV "
                        f"({', '.join(stale[:4])}); the report uses the CSV")
     return RunData(label=label, path=path, sha256=sha256_file(path), trajectory=traj,
-                   payload_kg=payload, controller=ctrl, frame=frame, metrics=metrics)
+                   payload_kg=payload_kg, controller=ctrl, frame=frame, metrics=metrics,
+                   payload=payload, disturbance=disturbance, name=name)
+
+
+def _plant_side(mpath: Path, entry: dict, where: str,
+                payload_kg: float) -> tuple[Schedule, Schedule, str]:
+    """Payload and disturbance schedules and the name of a metrics.json run entry (keys
+    ``payload``, ``disturbance``, ``name``; files without them: ``payload_kg`` constant,
+    no disturbance, no name); ``payload_kg`` must be the payload at t = 0."""
+    text = entry.get("payload")
+    if text is None:
+        payload = Schedule.constant(payload_kg, "step")
+    else:
+        payload = parse_schedule(key(mpath, entry, "payload", str, where),
+                                 f"{mpath}: {where}.payload", "step", unit="kg",
+                                 nonnegative=True)
+    if payload.initial != payload_kg:
+        raise InputError(f"{mpath}: {where}.payload_kg {payload_kg:g} is not the payload "
+                         f"schedule's value at t = 0 ({payload.initial:g})")
+    text = entry.get("disturbance")
+    disturbance = Schedule.constant(0.0, "linear") if text is None else parse_schedule(
+        key(mpath, entry, "disturbance", str, where), f"{mpath}: {where}.disturbance",
+        "linear", unit="N m")
+    name = key(mpath, entry, "name", str, where) if "name" in entry else ""
+    return payload, disturbance, name
 
 
 def _scenarios(mpath: Path, runs: list[RunData]) -> tuple[Scenario, ...]:
-    """The runs grouped by scenario, scenarios and controllers in report order; every
-    scenario has the controllers of :data:`CONTROLLERS` and all have the same set."""
-    grouped: dict[tuple[str, float], dict[str, RunData]] = {}
+    """The runs grouped by scenario (trajectory, payload schedule, disturbance, name),
+    scenarios and controllers in report order; every scenario has the controllers of
+    :data:`CONTROLLERS` and all have the same set."""
+    grouped: dict[str, dict[str, RunData]] = {}
+    first: dict[str, RunData] = {}
     for r in runs:
-        grouped.setdefault((r.trajectory, r.payload_kg), {})[r.controller] = r
+        k = scenario_key(r.trajectory, r.payload, r.disturbance, r.name)
+        grouped.setdefault(k, {})[r.controller] = r
+        first.setdefault(k, r)
     scenarios = []
-    for (traj, payload) in sorted(grouped, key=lambda k: (_trajectory_rank(k[0]), k[1])):
-        by_ctrl = grouped[(traj, payload)]
+    for k in sorted(grouped, key=lambda k: _scenario_rank(first[k])):
+        by_ctrl, r0 = grouped[k], first[k]
         for c in CONTROLLERS:
             if c not in by_ctrl:
-                raise InputError(f"{mpath}: scenario {scenario_key(traj, payload)} has no "
-                                 f"{c!r} run (needed for the comparisons)")
+                raise InputError(f"{mpath}: scenario {k} has no {c!r} run (needed for the "
+                                 "comparisons)")
         order = sorted(by_ctrl, key=_controller_rank)
-        scenarios.append(Scenario(traj, payload,
+        scenarios.append(Scenario(r0.trajectory, r0.payload, r0.disturbance, r0.name,
                                   MappingProxyType({c: by_ctrl[c] for c in order})))
     if len({sc.controllers for sc in scenarios}) > 1:
         raise InputError(f"{mpath}: scenarios have different controller sets")

@@ -91,7 +91,9 @@ def scenario_figure(sc: Scenario, controller: str = MAIN_CONTROLLER,
     color, tint = controller_color(controller), controller_tint(controller)
     t = _col(run, "t")
     fig = _figure(fig, 8.6)
-    axes = fig.subplots(5, 1, sharex=True, height_ratios=(1, 1, 1.1, 1.1, 1.15))
+    inputs = varying_plant_inputs(run)
+    ratios = (1, 1, 1.1, 1.1, 1.15) + ((0.8,) if inputs else ())
+    axes = fig.subplots(len(ratios), 1, sharex=True, height_ratios=ratios)
     fig.suptitle(f"{sc.title}: {controller_label(controller)}", fontsize=10,
                  fontweight="bold")
 
@@ -143,12 +145,50 @@ def scenario_figure(sc: Scenario, controller: str = MAIN_CONTROLLER,
     ax.set_ylabel("working mode")
     _legend_above(ax, handles=[Patch(color=ENERGY_FREE_SHADE,
                                      label=f"energy-free modes ({', '.join(ENERGY_FREE)})")])
-    ax.set_xlabel("time (s)")
+    if inputs:
+        _plant_inputs_panel(axes[5], run, inputs)
+    axes[-1].set_xlabel("time (s)")
     ax.set_xlim(t[0], t[-1])
-    for a, letter in zip(axes, "abcde", strict=True):
+    for a, letter in zip(axes, "abcdef", strict=False):
         _panel_letter(a, letter)
         a.yaxis.set_label_coords(-0.065, 0.5)
     return fig
+
+
+#: Plant inputs a scenario figure shows when they change during the run: CSV column,
+#: display scale and label.
+PLANT_INPUT_ROWS = (("T_dist", 1.0, "disturbance torque (N m)"), ("mL", 1.0, "payload (kg)"))
+
+
+def varying_plant_inputs(run: RunData) -> tuple[str, ...]:
+    """The plant input columns (``T_dist``, ``mL``) of a run that are in its CSV and not
+    zero throughout (the disturbance) or not constant (the payload)."""
+    out = []
+    for name, _, _ in PLANT_INPUT_ROWS:
+        if name in run.frame:
+            v = _col(run, name)
+            if (name == "T_dist" and np.any(v != 0)) or (name == "mL" and np.ptp(v) > 0):
+                out.append(name)
+    return tuple(out)
+
+
+def _plant_inputs_panel(ax, run: RunData, inputs: tuple[str, ...]) -> None:
+    """Panel (f): the disturbance torque and/or payload the plant got (the second on a
+    right-hand axis)."""
+    t = _col(run, "t")
+    labels = {name: label for name, _, label in PLANT_INPUT_ROWS}
+    styles = ("-", "--")
+    axes = [ax] if len(inputs) == 1 else [ax, ax.twinx()]
+    handles = []
+    for a, name, ls in zip(axes, inputs, styles, strict=False):
+        (line,) = a.plot(t, _col(run, name), color=DESIRED_COLOR, ls=ls, lw=1.0,
+                         label=labels[name].split(" (")[0])
+        a.set_ylabel(labels[name].replace(" (", "\n("))
+        handles.append(line)
+    if len(axes) > 1:
+        axes[1].grid(False)
+        axes[1].spines["right"].set_visible(True)
+    _legend_above(ax, handles=handles)
 
 
 def tracking_comparison_figure(matrix: RunMatrix,
@@ -211,8 +251,7 @@ def energy_bars_figure(matrix: RunMatrix,
         ax.set_ylabel("energy (kJ)")
         ax.set_title(title, loc="left")
         ax.grid(axis="x", visible=False)
-    axes[1].set_xticks(x, labels=[sc.title.replace(" trajectory, ", " trajectory\n")
-                                  for sc in scs])
+    axes[1].set_xticks(x, labels=[sc.title.replace(", ", "\n") for sc in scs])
     _legend_above(axes[0])
     return fig
 

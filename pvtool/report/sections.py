@@ -7,8 +7,8 @@ In order, with their conditions (:func:`report_sections`):
 1. ``summary``: the summary table (the PDF's title page adds the savings table);
 2. ``scenario-<key>``, one per scenario: the paper's five-panel figure (Figs. 4-7) and the
    scenario's table;
-3. ``comparisons``: tracking error after mode changes (figure and table), supply energy
-   (figure and savings table);
+3. ``comparisons``: tracking error after switches into tracking modes (figure and
+   table), supply energy (figure and savings table);
 4. ``identification``, only with an identification summary: flow maps and the parameter
    table; the validation figure, the fit table and the residual autocorrelation figure,
    each when the summary has it (their PDF page only when one of them is there); the flow
@@ -31,10 +31,13 @@ from matplotlib.figure import Figure, SubFigure
 from pvtool.report import figures as F
 from pvtool.report import tables as T
 from pvtool.report.build import ReportInputs, Scenario
-from pvtool.report.style import controller_label
+from pvtool.report.style import controller_label, disturbance_note
 
 #: Title of the report (HTML and PDF).
 REPORT_TITLE = "Programmable-valve boom: simulation report"
+#: Largest PDF height of the tracking comparison (in), so that its table (two rows per
+#: scenario) fits under it on the page with five scenarios.
+TRACKING_PDF_MAX_IN = 7.4
 
 @dataclass(frozen=True)
 class FigureItem:
@@ -106,6 +109,8 @@ def _scenario_section(sc: Scenario) -> Section:
                "and actual; (c) chamber pressures with P0; (d) supply energy with a "
                f"constant-pressure supply and a load-sensing pump ({base} for reference); "
                "(e) working mode.")
+    if disturbance_note(sc.disturbance):
+        caption += " " + disturbance_note(sc.disturbance)
     fig = FigureItem(f"scenario-{sc.key}", partial(F.scenario_figure, sc), caption, 7.45)
     return Section(f"scenario-{sc.key}", sc.title,
                    (Page(sc.title, (fig, TableItem(T.scenario_table(sc)))),))
@@ -116,14 +121,15 @@ def _comparisons_section(inputs: ReportInputs) -> Section:
     tracking = FigureItem(
         "tracking-comparison", partial(F.tracking_comparison_figure, m),
         "Tracking error of the off-side ARC against the constant-P0 ARC; the ticks along "
-        "the top of each panel mark each controller's mode changes.",
-        1.0 + 1.7 * len(m.scenarios))
+        "the top of each panel mark each controller's mode changes (all of them; the table "
+        "takes the error after the switches into tracking modes).",
+        min(1.0 + 1.7 * len(m.scenarios), TRACKING_PDF_MAX_IN))
     energy = FigureItem(
         "energy-bars", partial(F.energy_bars_figure, m),
         "Supply energy per controller and scenario, with a constant-pressure supply and "
         "with a load-sensing pump.", 5.6)
     return Section("comparisons", "Comparisons", (
-        Page("Tracking error after mode changes",
+        Page("Tracking error after switches into tracking modes",
              (tracking, TableItem(T.comparison_table(m)))),
         Page("Supply energy and savings", (energy, TableItem(T.savings_table(m))))))
 

@@ -22,6 +22,8 @@ import matplotlib as mpl
 import numpy as np
 
 from pvtool.control.registry import REGISTRY, matrix_controllers
+from pvtool.sim.scenario import has_disturbance
+from pvtool.sim.schedule import Schedule
 
 #: Controllers of a run matrix, in report order (from :mod:`pvtool.control.registry`).
 CONTROLLERS = matrix_controllers()
@@ -98,15 +100,47 @@ def controller_tint(name: str) -> str:
     return CONTROLLER_TINTS.get(name, "#999999")
 
 
-def scenario_title(trajectory: str, payload_kg: float) -> str:
-    """``"Fast trajectory, 25 kg payload"``."""
-    load = "no payload" if payload_kg == 0 else f"{payload_kg:g} kg payload"
-    return f"{trajectory.capitalize()} trajectory, {load}"
+def payload_text(payload: Schedule) -> str:
+    """``25 kg``, or ``0 kg \u2192 25 kg at 4.8 s`` for a payload schedule."""
+    parts = [f"{v:g} kg" + (f" at {t:g} s" if t > 0 else "")
+             for t, v in zip(payload.times, payload.values, strict=True)]
+    return " \u2192 ".join(parts)
 
 
-def scenario_key(trajectory: str, payload_kg: float) -> str:
-    """``"fast_25kg"``: the scenario part of a run label, also used as an HTML anchor."""
-    return f"{trajectory}_{payload_kg:g}kg"
+def scenario_title(trajectory: str, payload: Schedule, disturbance: Schedule,
+                   name: str = "") -> str:
+    """``"Fast trajectory, 25 kg payload"``; with a payload schedule ``"Slow trajectory,
+    payload 0 kg \u2192 25 kg at 4.8 s"``; then the scenario's name (``", overrunning
+    load"``) or, without one, ``", disturbance torque ..."`` when there is a torque."""
+    if len(payload.times) > 1:
+        load = f"payload {payload_text(payload)}"
+    else:
+        load = "no payload" if payload.initial == 0 else f"{payload.initial:g} kg payload"
+    title = f"{trajectory.capitalize()} trajectory, {load}"
+    if name:
+        title += f", {name}"
+    elif has_disturbance(disturbance):
+        title += f", disturbance torque {disturbance.text} N m@s"
+    return title
+
+
+def scenario_short(trajectory: str, payload: Schedule, disturbance: Schedule,
+                   name: str = "") -> str:
+    """``"fast, 25 kg"``, ``"slow, 0 kg, overrunning load"``: a scenario in table rows."""
+    out = f"{trajectory}, {payload_text(payload)}"
+    if name:
+        out += f", {name}"
+    elif has_disturbance(disturbance):
+        out += f", T {disturbance.text} N m@s"
+    return out
+
+
+def disturbance_note(disturbance: Schedule) -> str:
+    """The disturbance torque in words (empty without one)."""
+    if not has_disturbance(disturbance):
+        return ""
+    points = ", ".join(disturbance.text.split(","))
+    return f"Disturbance torque, N m@s (linear in between; unknown to the controllers): {points}."
 
 
 # ------------------------------------------------------------------ number formatting

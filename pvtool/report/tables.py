@@ -18,7 +18,7 @@ import numpy as np
 
 from pvtool.identify.summary import IdentificationSummary, ValveSummary
 from pvtool.report.build import NOT_RECORDED, ReportInputs, RunMatrix, Scenario
-from pvtool.report.style import controller_label, fmt_fixed, fmt_sig
+from pvtool.report.style import controller_label, disturbance_note, fmt_fixed, fmt_sig
 from pvtool.sim.metrics import ENERGY_FREE, RunMetrics
 
 #: Displayed flow gain: flow at a 1 MPa pressure drop in L/min, from m^3/s/sqrt(Pa).
@@ -88,7 +88,7 @@ SCENARIO_ROWS: tuple[tuple[str, str, Callable[[RunMetrics], str]], ...] = (
     ("max |z1|", "mrad", lambda m: metric_text(m.max_abs_z1, 1e3)),
     ("RMS z1", "mrad", lambda m: metric_text(m.rms_z1, 1e3)),
     ("final |z1|", "mrad", lambda m: metric_text(m.final_abs_z1, 1e3)),
-    ("max |z1| within 0.3 s after a mode change", "mrad",
+    ("max |z1| within 0.3 s after entering T1-T5", "mrad",
      lambda m: metric_text(m.max_abs_z1_after_switch, 1e3)),
     ("max P1", "MPa", lambda m: metric_text(m.max_P1, 1e-6)),
     ("max P2", "MPa", lambda m: metric_text(m.max_P2, 1e-6)),
@@ -126,8 +126,11 @@ def scenario_table(sc: Scenario) -> Table:
         key=f"scenario-{sc.key}", title=f"{sc.title}: figures of merit",
         columns=("quantity", "unit", *(controller_label(c) for c in ctrls)),
         rows=tuple(rows),
-        note=("z1 = q - q_d; the off-side deviation is taken over the tracking modes "
-              "T1-T5 with P0 = 200 kPa; energies over the whole run."))
+        note=" ".join(x for x in (
+            "z1 = q - q_d; 'after entering T1-T5': after each switch into a tracking mode "
+            "(entries into R1-R3, where the boom is parked, do not count); the off-side "
+            "deviation is taken over T1-T5 with P0 = 200 kPa; energies over the whole run.",
+            disturbance_note(sc.disturbance)) if x))
 
 
 def savings_table(matrix: RunMatrix) -> Table:
@@ -184,11 +187,13 @@ def comparison_table(matrix: RunMatrix, controllers: tuple[str, ...] = ("offside
                          metric_text(m.max_abs_z1_after_switch, 1e3),
                          metric_text(m.rms_z1_after_switch, 1e3),
                          metric_text(m.max_abs_z1, 1e3), metric_text(m.n_switches)))
-    return Table(key="comparison", title="Tracking error after mode changes",
+    return Table(key="comparison", title="Tracking error after switches into tracking modes",
                  columns=("scenario", "controller", "max |z1| after change (mrad)",
                           "RMS z1 after change (mrad)", "max |z1| (mrad)", "mode changes"),
                  rows=tuple(rows),
-                 note="'After change': within 0.3 s after any change of the working mode.")
+                 note="'After change': within 0.3 s after a switch into a tracking mode "
+                      "(T1-T5); entries into the regulation modes R1-R3, where the boom is "
+                      "parked, do not count. 'Mode changes' counts every change.")
 
 
 # ------------------------------------------------------------------ identification

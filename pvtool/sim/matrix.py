@@ -1,12 +1,19 @@
-"""The paper's scenario matrix: trajectories x payloads x controllers, one CSV per run.
+"""The paper's scenario matrix: trajectories x payloads x controllers, plus further
+scenarios (:class:`MatrixCase`, e.g. :data:`OVERRUNNING_CASE`), one CSV per run.
 
-``run_matrix`` writes ``DIR/{trajectory}_{payload}kg_{controller}.csv`` (the run frame of
-:mod:`pvtool.sim.results` plus ``mode_name``) and ``DIR/metrics.json``::
+``run_matrix`` writes ``DIR/{label}.csv`` (the run frame of :mod:`pvtool.sim.results`
+plus ``mode_name``; labels of :mod:`pvtool.sim.scenario`, ``slow_25kg_offside``) and
+``DIR/metrics.json``::
 
     {"pvtool_version": str,
      "model": {"path": str, "sha256": str}, "plant": {...} or null,
-     "runs": [{"label", "file", "trajectory", "payload_kg", "controller",
-               "metrics": run_metrics(frame)}]}
+     "runs": [{"label", "file", "scenario", "name", "trajectory", "payload_kg", "payload",
+               "disturbance", "controller", "metrics": run_metrics(frame)}]}
+
+``scenario`` is the label without the controller, ``name`` what the scenario shows (""
+for the paper's), ``payload_kg`` the payload at t = 0 (kg), ``payload`` the payload
+schedule (kg @ s) and ``disturbance`` the disturbance torque schedule (N m @ s) in the
+text form of :mod:`pvtool.sim.schedule` (``"25"``, ``"0@0,25@4.8"``).
 
 Nothing in it depends on the machine or the clock: the same inputs give the same bytes.
 """
@@ -30,6 +37,7 @@ from pvtool.sim.engine import SimConfig
 from pvtool.sim.metrics import MODE_NAMES, RunMetrics, run_metrics
 from pvtool.sim.results import write_frame_csv
 from pvtool.sim.scenario import Scenario, run_scenario
+from pvtool.sim.schedule import Schedule
 
 #: Controllers of the paper's matrix, in report order (from the controller registry).
 MATRIX_CONTROLLERS = matrix_controllers()
@@ -38,10 +46,42 @@ MATRIX_PAYLOADS = (0.0, 25.0)
 
 
 @dataclass(frozen=True)
+class MatrixCase:
+    """A scenario of the matrix, run for each controller: trajectory, payload (kg,
+    ``step``) and disturbance torque (N m, ``linear``) schedules, and ``name``, what it
+    shows (in its label and the report's title; "" for the paper's scenarios)."""
+
+    trajectory: TrajectorySpec
+    payload: Schedule = Schedule.constant(0.0, "step")
+    disturbance: Schedule = Schedule.constant(0.0, "linear")
+    name: str = ""
+
+
+#: Disturbance torque of the overrunning-load scenario (N m, positive raising the boom):
+#: 1000 N m, beyond the boom's gravity torque Gc0 cos q = 590-600 N m over the slow move
+#: (Gc0 = 603 N m), in the middle of the raise (ramps 1-2 s up, 3-4 s down; the raise is
+#: 0.5-4.65 s) and of the lowering (5.5-6.5 s up, 7.5-8.5 s down; the lowering is
+#: 5-9.15 s). At the plateau P_Lda is about -1.7 kN, six times the 300 N band of the mode
+#: logic, so the working side changes to the rod chamber (T1 -> T2 -> T1 while raising,
+#: T3/T4 -> T5 -> T3/T4 while lowering); the holds see no torque.
+OVERRUNNING_TORQUE = Schedule((0.0, 1.0, 2.0, 3.0, 4.0, 5.5, 6.5, 7.5, 8.5),
+                              (0.0, 0.0, 1000.0, 1000.0, 0.0, 0.0, 1000.0, 1000.0, 0.0),
+                              "linear")
+#: Name of the overrunning-load scenario (label ``slow_0kg_overrunning-load_...``).
+OVERRUNNING_NAME = "overrunning load"
+
+
+def overrunning_case(trajectory: TrajectorySpec) -> MatrixCase:
+    """The overrunning-load scenario on ``trajectory`` (meant for the slow preset, whose
+    times :data:`OVERRUNNING_TORQUE` follows), no payload."""
+    return MatrixCase(trajectory, disturbance=OVERRUNNING_TORQUE, name=OVERRUNNING_NAME)
+
+
+@dataclass(frozen=True)
 class MatrixSpec:
     """What a matrix runs: the controller's model (and the file it came from), the
-    simulated plant when it differs (and its file), the trajectories, payloads (kg) and
-    controllers, and the engine settings."""
+    simulated plant when it differs (and its file), the trajectories x payloads (kg)
+    and the further ``cases``, each for every controller, and the engine settings."""
 
     model: Rig
     trajectories: tuple[TrajectorySpec, ...]
@@ -51,12 +91,19 @@ class MatrixSpec:
     payloads: tuple[float, ...] = MATRIX_PAYLOADS
     controllers: tuple[str, ...] = MATRIX_CONTROLLERS
     config: SimConfig | None = None
+    cases: tuple[MatrixCase, ...] = ()
+
+    def all_cases(self) -> tuple[MatrixCase, ...]:
+        """Every trajectory with every payload, then :attr:`cases`."""
+        grid = tuple(MatrixCase(traj, Schedule.constant(float(mL), "step"))
+                     for traj in self.trajectories for mL in self.payloads)
+        return grid + self.cases
 
 
 @dataclass(frozen=True)
 class MatrixRun:
     """One run of the matrix: its label (the CSV's stem), file name, scenario and
-    metrics."""
+    metrics (fields as in metrics.json, see the module docstring)."""
 
     label: str
     file: str
@@ -64,11 +111,17 @@ class MatrixRun:
     payload_kg: float
     controller: str
     metrics: RunMetrics
+    scenario: str = ""
+    name: str = ""
+    payload: str = "0"
+    disturbance: str = "0"
 
     def to_dict(self) -> dict:
         """The run's entry in metrics.json."""
-        return {"label": self.label, "file": self.file, "trajectory": self.trajectory,
-                "payload_kg": self.payload_kg, "controller": self.controller,
+        return {"label": self.label, "file": self.file, "scenario": self.scenario,
+                "name": self.name, "trajectory": self.trajectory,
+                "payload_kg": self.payload_kg, "payload": self.payload,
+                "disturbance": self.disturbance, "controller": self.controller,
                 "metrics": self.metrics.to_dict()}
 
 
@@ -100,26 +153,34 @@ def write_run_csv(frame, path: Path) -> None:
 
 def run_matrix(spec: MatrixSpec, out_dir: Path,
                progress: Callable[[str], None] | None = None) -> MatrixResult:
-    """Run every (trajectory, payload, controller) of ``spec``; write the CSVs and
-    metrics.json into ``out_dir``; ``progress(label)`` after each run."""
+    """Run every scenario of ``spec`` (:meth:`MatrixSpec.all_cases`) for every
+    controller; write the CSVs and metrics.json into ``out_dir``; ``progress(label)``
+    after each run. Two cases with the same label are refused (``ValueError``)."""
     out_dir = Path(out_dir)
+    scenarios = [Scenario(model=spec.model, trajectory=case.trajectory, payload=case.payload,
+                          controller=name, plant=spec.plant, disturbance=case.disturbance,
+                          name=case.name)
+                 for case in spec.all_cases() for name in spec.controllers]
+    labels = [sc.label for sc in scenarios]
+    if len(set(labels)) < len(labels):
+        dup = next(x for x in labels if labels.count(x) > 1)
+        raise ValueError(f"matrix scenarios share the label {dup!r}")
     out_dir.mkdir(parents=True, exist_ok=True)
     runs = []
     total = 0.0
-    for traj in spec.trajectories:
-        for mL in spec.payloads:
-            for name in spec.controllers:
-                sc = Scenario(model=spec.model, trajectory=traj, payload=float(mL),
-                              controller=name, plant=spec.plant)
-                run = run_scenario(sc, spec.config)
-                total += run.wall_time
-                fname = f"{sc.label}.csv"
-                write_run_csv(run.frame, out_dir / fname)
-                runs.append(MatrixRun(label=sc.label, file=fname, trajectory=traj.name,
-                                      payload_kg=float(mL), controller=name,
-                                      metrics=run_metrics(run.frame)))
-                if progress:
-                    progress(sc.label)
+    for sc in scenarios:
+        run = run_scenario(sc, spec.config)
+        total += run.wall_time
+        fname = f"{sc.label}.csv"
+        write_run_csv(run.frame, out_dir / fname)
+        runs.append(MatrixRun(label=sc.label, file=fname, trajectory=sc.trajectory.name,
+                              payload_kg=sc.payload_schedule.initial,
+                              controller=sc.controller, metrics=run_metrics(run.frame),
+                              scenario=sc.key, name=sc.name,
+                              payload=sc.payload_schedule.text,
+                              disturbance=sc.disturbance_schedule.text))
+        if progress:
+            progress(sc.label)
     doc = {
         "pvtool_version": __version__,
         "model": _file_info(spec.model_path),

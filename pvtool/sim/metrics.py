@@ -22,6 +22,8 @@ OFFSIDE = {name: None if i == R3 else "P1" if i in WORKING_P2 else "P2"
            for i, name in enumerate(MODE_NAMES, start=1)}
 #: Modes that draw no supply flow.
 ENERGY_FREE = ("T3", "R1", "R3")
+#: Tracking modes (the desired velocity is not zero); the others are regulation modes.
+TRACKING_MODES = ("T1", "T2", "T3", "T4", "T5")
 #: Reference off-side pressure P0 (the ARC's default set pressure), Pa.
 P0_DEFAULT = ArcGains.P0
 
@@ -56,8 +58,11 @@ class RunMetrics:
     time_in_mode: dict[str, float] | None = _m("s", "time spent in each mode")
     energy_free_time: float | None = _m("s", "time in the modes that draw nothing from "
                                              "the supply (T3, R1, R3)")
-    max_abs_z1_after_switch: float | None = _m("rad", "max |z1| within the window after "
-                                                      "any mode change")
+    max_abs_z1_after_switch: float | None = _m("rad", "max |z1| within the window (0.3 s) "
+                                                      "after each switch into a tracking "
+                                                      "mode T1-T5 (entries into R1-R3, "
+                                                      "where the boom is parked, do not "
+                                                      "count); 0 when there is none")
     rms_z1_after_switch: float | None = _m("rad", "RMS of z1 over those windows")
     offside_dev_max: float | None = _m("Pa", "max |P_off - P0| while tracking")
     offside_dev_rms: float | None = _m("Pa", "RMS of |P_off - P0| while tracking")
@@ -83,16 +88,16 @@ def _mode_metrics(frame: pd.DataFrame, t: np.ndarray, dt: float, z1: np.ndarray 
     out["n_switches"] = int(len(switch))
     out["time_in_mode"] = {m: float(np.sum(names == m) * dt) for m in MODE_NAMES}
     out["energy_free_time"] = float(np.isin(names, ENERGY_FREE).sum() * dt)
+    tracking = np.isin(names, TRACKING_MODES)
     if z1 is not None:
         near = np.zeros(len(t), dtype=bool)
         n_win = int(round(window / dt)) if dt > 0 else 0
-        for i in switch:
+        for i in switch[tracking[switch]]:  # switches into T1-T5 only
             near[i:i + n_win] = True
         out["max_abs_z1_after_switch"] = float(np.max(np.abs(z1[near]))) if near.any() \
             else 0.0
         out["rms_z1_after_switch"] = float(np.sqrt(np.mean(z1[near] ** 2))) if near.any() \
             else 0.0
-    tracking = np.isin(names, ("T1", "T2", "T3", "T4", "T5"))
     P_off = np.where([OFFSIDE[m] == "P1" for m in names], frame["P1"], frame["P2"])
     if tracking.any():
         dev = np.abs(P_off[tracking] - P0)
