@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 from typer.testing import CliRunner
@@ -67,8 +68,39 @@ def test_output_never_overwrites_input(tmp_path):
     assert rig.read_bytes() == RIG.read_bytes()
 
 
+def test_payload_and_disturbance_schedules_reach_the_csv(tmp_path):
+    out = tmp_path / "run.csv"
+    res = _invoke("simulate", "--model", str(RIG), "--controller", "position",
+                  "--payload", "0@0,25@4.8", "--disturbance", "0@0,0@1,300@2,300@3,0@4",
+                  "--out", str(out))
+    assert res.exit_code == 0, res.output
+    assert "slow_0kg@0s+25kg@4.8s_T0Nm@0s+0Nm@1s+300Nm@2s+300Nm@3s+0Nm@4s_position" \
+        in res.output
+    df = pd.read_csv(out)
+    t = df["t"].to_numpy()
+    assert (df["mL"][t < 4.8 - 1e-9] == 0).all() and (df["mL"][t >= 4.8 - 1e-9] == 25).all()
+    assert df["T_dist"][np.isclose(t, 1.5)].item() == pytest.approx(150.0)
+    assert df["T_dist"][np.isclose(t, 2.5)].item() == 300.0 and df["T_dist"].iloc[-1] == 0.0
+    for col in ("Qc1", "Qc2"):
+        assert col in df and (df[col] >= 0).all()
+    # a plain number still works and is a constant
+    res = _invoke("simulate", "--model", str(RIG), "--controller", "position", "--payload",
+                  "25", "--disturbance", "-50", "--out", str(out), "--force")
+    assert res.exit_code == 0 and "slow_25kg_T-50Nm_position" in res.output, res.output
+    df = pd.read_csv(out)
+    assert (df["mL"] == 25).all() and (df["T_dist"] == -50).all()
+
+
 @pytest.mark.parametrize("args,needles", [
     (["--payload", "-1"], ["--payload"]),
+    (["--payload", "0@0,-3@1"], ["--payload", "negative"]),
+    (["--payload", "0@0,25@5,30@4"], ["--payload", "increase"]),
+    (["--payload", "0@0;25@4.8"], ["--payload"]),
+    (["--payload", "25@4.8"], ["--payload", "0 s"]),
+    (["--disturbance", "0@0,100@1,50@1"], ["--disturbance", "increase"]),
+    (["--disturbance", "lots"], ["--disturbance", "not a number"]),
+    (["--disturbance", "0@0,900"], ["--disturbance", "value@time"]),
+    (["--matrix", "--payload", "25"], ["--payload", "--matrix"]),
     (["--controller", "magic"], ["--controller", "offside"]),
     (["--trajectory", "nosuch"], ["nosuch"]),
 ])

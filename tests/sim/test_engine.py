@@ -19,6 +19,7 @@ from pvtool.model.plant import PlantParams, make_plant
 from pvtool.model.valves import flow_gain, reg_sqrt
 from pvtool.sim.engine import Engine, SimConfig
 from pvtool.sim.results import SIGNALS
+from pvtool.sim.schedule import PlantSchedule, Schedule
 
 #: Raise on v2 + v5 and close in steps (closing at once from speed would cavitate).
 RAISE = CommandSchedule((0.0, 0.1, 0.5, 0.6, 0.7),
@@ -107,6 +108,32 @@ def test_payload_changes_the_result_not_the_code(rig: Rig, compile_calls: list[s
     assert 0 < up25 < up0, (up0, up25)
     # the result is not just shifted: the lighter boom also reaches a higher speed
     assert f0.qd.max() > f25.qd.max() > 0
+
+
+def test_schedules_change_the_result_not_the_code(rig: Rig, compile_calls: list[str]) -> None:
+    """Payload and disturbance schedules are per-period inputs: a payload picked up
+    during the run, a torque ramp, their times and values, none of them recompiles."""
+    plant = make_plant("programmable")
+    eng = _engine(rig)
+    pp = PlantParams(rig)
+    x0 = plant.initial_state(-0.2, pp)
+    frames = {}
+    for name, sched in (
+            ("none", None),
+            ("pickup", PlantSchedule(Schedule((0.0, 0.3), (0.0, 25.0)))),
+            ("later", PlantSchedule(Schedule((0.0, 0.6), (0.0, 40.0)))),
+            ("torque", PlantSchedule(disturbance=Schedule((0.0, 0.2, 0.5), (0.0, 0.0, 400.0),
+                                                          "linear")))):
+        run = eng.run(x0, 1.0, pp, schedule=sched)
+        assert run.compile.mode in ("cached", "loaded"), run.compile
+        frames[name] = run.frame
+    assert compile_calls == []
+    f0 = frames["none"]
+    for name, k in (("pickup", 300), ("later", 600), ("torque", 201)):
+        f = frames[name]
+        assert np.array_equal(f.q[:k], f0.q[:k]), name  # identical until the input changes
+        assert not np.allclose(f.q, f0.q), name
+    assert frames["later"].mL.iloc[-1] == 40.0 and frames["torque"].T_dist.iloc[-1] == 400.0
 
 
 def test_other_numbers_do_not_recompile_either(rig: Rig, compile_calls: list[str]) -> None:

@@ -72,8 +72,18 @@ def test_cli_matrix_writes_every_run(tmp_path):
     res = CliRunner().invoke(app, ["simulate", "--model", str(RIG), "--matrix", "--out",
                                    str(out)], catch_exceptions=False)
     assert res.exit_code == 0, res.output
-    assert "12 runs in" in res.output and "fast_25kg_conventional" in res.output
+    # the paper's 12 runs and the overrunning-load scenario (issue 10) for 3 controllers
+    assert "15 runs in" in res.output and "fast_25kg_conventional" in res.output
+    assert "slow_0kg_overrunning-load_offside" in res.output
     doc = json.loads((out / "metrics.json").read_text())
     assert sorted(r["file"] for r in doc["runs"]) == sorted(
         p.name for p in out.glob("*.csv"))
-    assert len(doc["runs"]) == 12
+    assert len(doc["runs"]) == 15
+    over = [r for r in doc["runs"] if r["name"] == "overrunning load"]
+    assert [r["controller"] for r in over] == ["offside", "constp0", "conventional"]
+    for r in over:
+        assert r["scenario"] == "slow_0kg_overrunning-load" and r["trajectory"] == "slow"
+        assert r["payload"] == "0" and r["payload_kg"] == 0.0
+        assert r["disturbance"] == "0@0,0@1,1000@2,1000@3,0@4,0@5.5,1000@6.5,1000@7.5,0@8.5"
+        frame = pd.read_csv(out / r["file"])
+        assert frame["T_dist"].max() == 1000.0 and (frame["mL"] == 0.0).all()

@@ -1,0 +1,50 @@
+"""Run metrics: the error after mode changes counts switches into tracking modes only."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from pvtool.sim.metrics import MODE_NAMES, TRACKING_MODES, RunMetrics, run_metrics
+
+
+def _frame(modes: list[tuple[float, str]], spikes: dict[float, float],
+           t_end: float = 4.0) -> pd.DataFrame:
+    """1 ms rows; ``modes``: (start time s, mode name); ``spikes``: |z1| (rad) at times."""
+    t = np.arange(int(round(t_end / 1e-3))) * 1e-3
+    ids = np.zeros(len(t))
+    for t0, name in modes:
+        ids[t >= t0 - 1e-12] = MODE_NAMES.index(name) + 1
+    z1 = np.full(len(t), 1e-5)
+    for ts, v in spikes.items():
+        z1[int(round(ts / 1e-3))] = v
+    zeros = np.zeros(len(t))
+    return pd.DataFrame({"t": t, "mode": ids, "z1": z1, "P1": zeros + 1e6, "P2": zeros + 2e5,
+                         "E_cp": zeros, "E_ls": zeros, "W_mech": zeros, "E_thr": zeros})
+
+
+def test_only_switches_into_tracking_modes_open_a_window() -> None:
+    # T1 from 0, parked in R3 at 1 s (a spike 0.1 s later must not count), T3 at 2 s
+    # (its spike at 2.2 s counts), T3 -> T5 at 3 s (a switch between tracking modes)
+    f = _frame([(0.0, "R3"), (0.5, "T1"), (1.0, "R3"), (2.0, "T3"), (3.0, "T5")],
+               {1.1: 5e-3, 2.2: 2e-3, 3.25: 1e-3, 3.5: 4e-3})
+    m = run_metrics(f)
+    assert m.n_switches == 4  # every change is still counted
+    assert m.max_abs_z1_after_switch == pytest.approx(2e-3)  # not the 5e-3 in R3
+    # windows: [0.5, 0.8), [2.0, 2.3), [3.0, 3.3) -> 900 rows, two spikes in them
+    expect = np.sqrt((2e-3**2 + 1e-3**2 + 898 * 1e-10) / 900)
+    assert m.rms_z1_after_switch == pytest.approx(expect, rel=1e-9)
+    assert m.max_abs_z1 == pytest.approx(5e-3)
+
+
+def test_a_run_without_switches_into_tracking_has_zero_after_switch_error() -> None:
+    f = _frame([(0.0, "R3"), (1.0, "R1"), (2.0, "R2")], {1.1: 5e-3})
+    m = run_metrics(f)
+    assert m.n_switches == 2 and m.max_abs_z1_after_switch == 0.0
+
+
+def test_metadata_says_what_is_counted() -> None:
+    doc = RunMetrics.__dataclass_fields__["max_abs_z1_after_switch"].metadata["doc"]
+    assert "tracking mode" in doc and "R1-R3" in doc and "0.3 s" in doc
+    assert TRACKING_MODES == ("T1", "T2", "T3", "T4", "T5")
