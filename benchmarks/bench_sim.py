@@ -5,8 +5,9 @@ Usage: python benchmarks/bench_sim.py [--controller NAME] [--trajectory slow]
 
 Prints compile time (fresh cache), cache-hit preparation time, wall times of the compiled
 engine and of the scipy reference on the same 12 s scenario, their ratio and the real-time
-factor, then the wall time of the paper's 12-run matrix (CSV and metrics writing
-included) after compilation. Nothing is asserted; the numbers are measured here and now.
+factor, then the wall time of the paper's 12-run matrix and of the CLI's 15-run matrix
+(with the overrunning-load scenario; CSV and metrics writing included) after compilation.
+Nothing is asserted; the numbers are measured here and now.
 """
 
 from __future__ import annotations
@@ -96,20 +97,24 @@ def _bench_reference(eng, x0, t_end, pp, run, wall) -> None:
 
 
 def _bench_matrix(rig, cfg) -> None:
-    """Wall time of the paper's 12-run matrix once everything is compiled."""
+    """Wall time of the paper's 12-run matrix, and of the CLI's matrix (the paper's and
+    the overrunning-load scenario), once everything is compiled."""
     from pvtool.control.trajectory import get_trajectory
-    from pvtool.sim.matrix import MatrixSpec, run_matrix
+    from pvtool.sim.matrix import MatrixSpec, overrunning_case, run_matrix
 
-    trajs = [get_trajectory("slow"), get_trajectory("fast")]
+    trajs = (get_trajectory("slow"), get_trajectory("fast"))
+    specs = (("paper", MatrixSpec(rig, trajs, config=cfg)),
+             ("CLI", MatrixSpec(rig, trajs, config=cfg,
+                                cases=(overrunning_case(get_trajectory("slow")),))))
     with tempfile.TemporaryDirectory() as tmp:
-        # build and compile
-        run_matrix(MatrixSpec(rig, tuple(trajs), config=cfg), Path(tmp) / "warm")
-        t0 = time.perf_counter()
-        res = run_matrix(MatrixSpec(rig, tuple(trajs), config=cfg), Path(tmp) / "runs")
-        total = time.perf_counter() - t0
-    simulated = sum(r.metrics.duration for r in res.runs)
-    print(f"12-run matrix after compile {total:6.2f} s wall ({res.wall_time:.2f} s in the "
-          f"engine, {simulated:.0f} s simulated)")
+        for name, spec in specs:
+            run_matrix(spec, Path(tmp) / f"warm-{name}")  # build and compile
+            t0 = time.perf_counter()
+            res = run_matrix(spec, Path(tmp) / f"runs-{name}")
+            total = time.perf_counter() - t0
+            simulated = sum(r.metrics.duration for r in res.runs)
+            print(f"{len(res.runs)}-run matrix ({name}) after compile {total:6.2f} s wall "
+                  f"({res.wall_time:.2f} s in the engine, {simulated:.0f} s simulated)")
 
 
 if __name__ == "__main__":

@@ -52,8 +52,12 @@ from pvtool.model.valves import (
 LS_MARGIN = 5.0e5
 
 #: Pressure margin (Pa) above the check valves' cracking point within which the
-#: stiffness bound counts their conductance (:meth:`Plant.stiffness_bound`).
-CHECK_GUARD = 0.5e5
+#: stiffness bound counts their conductance (:meth:`Plant.stiffness_bound`), on top of
+#: the pressure extrapolated over two periods. 0.5 bar made the off-side dips of the fast
+#: move (P2 down to 10-60 kPa, falling at 10-50 MPa/s, check valves never open) run at 40
+#: substeps for about 45 periods (+22 % RK4 steps); 0.2 bar does not, and the engine
+#: agrees with the scipy reference as closely with either in runs that open them.
+CHECK_GUARD = 0.2e5
 
 QUADRATURES = ("E_cp", "E_ls", "W_mech", "E_thr", "Vin1", "Vin2")
 
