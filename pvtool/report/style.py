@@ -107,6 +107,16 @@ def payload_text(payload: Schedule) -> str:
     return " \u2192 ".join(parts)
 
 
+def _scenario_extra(disturbance: Schedule, name: str, torque_prefix: str) -> str:
+    """``", {name}"``, or without a name ``", {torque_prefix}{schedule} N m@s"`` when there
+    is a disturbance torque, else nothing."""
+    if name:
+        return f", {name}"
+    if has_disturbance(disturbance):
+        return f", {torque_prefix}{disturbance.text} N m@s"
+    return ""
+
+
 def scenario_title(trajectory: str, payload: Schedule, disturbance: Schedule,
                    name: str = "") -> str:
     """``"Fast trajectory, 25 kg payload"``; with a payload schedule ``"Slow trajectory,
@@ -116,23 +126,14 @@ def scenario_title(trajectory: str, payload: Schedule, disturbance: Schedule,
         load = f"payload {payload_text(payload)}"
     else:
         load = "no payload" if payload.initial == 0 else f"{payload.initial:g} kg payload"
-    title = f"{trajectory.capitalize()} trajectory, {load}"
-    if name:
-        title += f", {name}"
-    elif has_disturbance(disturbance):
-        title += f", disturbance torque {disturbance.text} N m@s"
-    return title
+    return (f"{trajectory.capitalize()} trajectory, {load}"
+            + _scenario_extra(disturbance, name, "disturbance torque "))
 
 
 def scenario_short(trajectory: str, payload: Schedule, disturbance: Schedule,
                    name: str = "") -> str:
     """``"fast, 25 kg"``, ``"slow, 0 kg, overrunning load"``: a scenario in table rows."""
-    out = f"{trajectory}, {payload_text(payload)}"
-    if name:
-        out += f", {name}"
-    elif has_disturbance(disturbance):
-        out += f", T {disturbance.text} N m@s"
-    return out
+    return f"{trajectory}, {payload_text(payload)}" + _scenario_extra(disturbance, name, "T ")
 
 
 def disturbance_note(disturbance: Schedule) -> str:

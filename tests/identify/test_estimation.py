@@ -22,7 +22,7 @@ from pvtool.identify.shooting import stretches as runs_of
 from pvtool.identify.synth import LogSpec, SensorSpec, SynthSettings, synthesize_logs
 from pvtool.identify.truth_plant import TruthParams
 from pvtool.model.kinematics import cylinder_position, lever_arm
-from pvtool.model.params import Rig
+from pvtool.model.params import CheckValves, Rig
 from pvtool.model.valves import flow_gain, full_open_gain, valve_acceleration
 
 
@@ -130,7 +130,9 @@ def test_fill_table_keeps_nominal_and_monotone(rig: Rig) -> None:
 def exact_case(rig: Rig, tmp_path_factory):
     """A truth on the model's own grid, logged without noise: the stages must recover
     it. Friction and tank ripple stay (motion and Pt are measured); cavitation samples
-    are excluded."""
+    are excluded. No anti-cavitation check valves (G = 0, as data/truth.toml): the
+    identification model has none, and their make-up flow (at Pt - P_crack, far above the
+    cavitation floor the preprocessing excludes) would not be representable."""
     u = np.array(rig.valves[0].opening_grid) / 8.0
     shapes = [(1.8, 5.0e-7, u**1.2), (2.2, 6.5e-7, u), (2.1, 7.0e-7, u**0.9),
               (1.9, 5.5e-7, u), (2.3, 6.2e-7, u**1.1)]
@@ -138,7 +140,7 @@ def exact_case(rig: Rig, tmp_path_factory):
                    for v, (db, kf, h) in zip(rig.valves, shapes, strict=True))
     truth = dataclasses.replace(rig, fluid=dataclasses.replace(rig.fluid, beta=8.0e8),
                                 supply=dataclasses.replace(rig.supply, Pt=1e5),
-                                valves=valves)
+                                valves=valves, check_valves=CheckValves(G=0.0))
     sensors = SensorSpec(pressure_noise=0.0, encoder_counts=2**26,
                          pressure_resolution=1.0)
     spec = LogSpec("exact.csv.gz", 25.0, 10.0, q0=-0.2)
