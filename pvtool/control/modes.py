@@ -102,6 +102,9 @@ class ModeThresholds:
         "unit": "m/s", "doc": "cylinder speed below which R3 may be entered"})
     Q_band: float = field(default=3.0e-6, metadata={
         "unit": "m^3/s", "doc": "head-flow request beyond which R1 and R2 swap"})
+    load_sign_robust: float = field(default=1.0, metadata={
+        "unit": "-", "doc": "load sign from P_Lda (0, Table 1) or the whole desired load "
+                            "force P_Ld with its robust part (1)"})
 
 
 def _sym(*args: Any) -> bool:

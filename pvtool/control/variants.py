@@ -224,7 +224,9 @@ class ProgrammableArcController(_ArcBase):
         m, s1 = k.m, k.s1
         thp2, thp1 = [c[7], c[8]], [c[9], c[10]]
         a, b = self._sides(k, c, P)
-        mode = select_mode(c[0], ModeInputs(k.xd_vel, s1.P_Lda, m.P1, m.P2, k.x_err,
+        w_ld = st.modes.load_sign_robust
+        load = (1.0 - w_ld) * s1.P_Lda + w_ld * s1.P_Ld
+        mode = select_mode(c[0], ModeInputs(k.xd_vel, load, m.P1, m.P2, k.x_err,
                                             x_vel=k.xp * m.qd, Q1M=a.Q_work), st.modes)
         ws2 = is_mode(mode, WORKING_P2)
         active = mode != R3

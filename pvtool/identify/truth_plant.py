@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from pvtool.model import ops
-from pvtool.model.arm import inertia
+from pvtool.model.arm import coulomb, inertia
 from pvtool.model.plant import PlantParams, ProgrammableValvePlant
 
 
@@ -64,11 +64,6 @@ class TruthPlantParams(PlantParams):
     """:class:`PlantParams` plus the :class:`TruthParams` of the truth plant."""
 
     extra: TruthParams = field(default_factory=TruthParams)
-
-
-def coulomb_force(v: Any, Fc: Any, v_eps: Any) -> Any:
-    """Smooth Coulomb friction force Fc v / sqrt(v^2 + v_eps^2) (N) at rod speed v (m/s)."""
-    return Fc * v / ops.sqrt(v * v + v_eps * v_eps)
 
 
 def floored_rate(P: Any, dP: Any, P_vap: Any, width: Any) -> Any:
@@ -113,7 +108,7 @@ class TruthPlant(ProgrammableValvePlant):
         s = super().signals(x, u, self._with_tank(p, u))
         e = p.extra
         v_rod = s["xp"] * x[1]
-        s["qdd"] = s["qdd"] - s["xp"] * coulomb_force(v_rod, e.Fc, e.v_eps) / inertia(
+        s["qdd"] = s["qdd"] - s["xp"] * coulomb(v_rod, e.Fc, e.v_eps) / inertia(
             p.rig.arm, p.mL)
         s["dP1"] = floored_rate(x[2], s["dP1"], e.P_vap, e.floor_width)
         s["dP2"] = floored_rate(x[3], s["dP2"], e.P_vap, e.floor_width)

@@ -23,6 +23,12 @@ def payload_lever(q: Any, arm: Arm) -> Any:
     return arm.le * ops.cos(q + arm.psi)
 
 
+def coulomb(v: Any, F: Any, v_eps: Any) -> Any:
+    """Smooth Coulomb friction F v / sqrt(v^2 + v_eps^2) (units of ``F``) at the speed
+    ``v``: +-F beyond |v| >> v_eps, fading linearly to 0 at rest (no NaN derivative)."""
+    return F * v / ops.sqrt(v * v + v_eps * v_eps)
+
+
 def load_force(P1: Any, P2: Any, A1: Any, A2: Any) -> Any:
     """PL = P1 A1 - P2 A2 in N (pressures in Pa, areas in m^2)."""
     return P1 * A1 - P2 * A2

@@ -130,6 +130,19 @@ class CheckValves:
 
 
 @dataclass(frozen=True)
+class Friction:
+    """Coulomb friction of the boom joint and the cylinder seals as a joint torque
+    ``Tc qd / sqrt(qd^2 + qd_eps^2)`` (a smooth sign, :func:`pvtool.model.arm.coulomb`)
+    against the boom's velocity. ``Tc = 0``: none (the paper's model, Eq. (2), has viscous
+    damping only)."""
+
+    Tc: float = field(default=0.0, metadata={"unit": "N m", "doc": "Coulomb friction "
+                                                                   "torque"})
+    qd_eps: float = field(default=1.0e-3, metadata={"unit": "rad/s", "doc": "velocity "
+                                                    "below which the friction fades to 0"})
+
+
+@dataclass(frozen=True)
 class Rig:
     """The whole rig: mechanics, hydraulics, the five valves, the baseline valve and the
     anti-cavitation check valves."""
@@ -145,3 +158,4 @@ class Rig:
     valves: tuple[Valve, ...] = ()
     conventional: ConventionalValve = None  # type: ignore[assignment]
     check_valves: CheckValves = CheckValves()
+    friction: Friction = Friction()

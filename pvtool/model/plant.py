@@ -31,7 +31,13 @@ from typing import Any
 import numpy as np
 
 from pvtool.model import ops
-from pvtool.model.arm import boom_acceleration, holding_load_force, load_force
+from pvtool.model.arm import (
+    boom_acceleration,
+    coulomb,
+    holding_load_force,
+    inertia,
+    load_force,
+)
 from pvtool.model.chambers import chamber_flows, chamber_volumes, pressure_rates
 from pvtool.model.kinematics import cylinder_position, lever_arm
 from pvtool.model.params import Rig
@@ -189,7 +195,9 @@ class Plant:
                          beta / V2 * (2.0 * g[2] + g[3] + g[4] + gc[1]))
         dyn = rig.valve_dynamics
         lam_v = dyn.wv * (dyn.zv + ops.sqrt(ops.fmax(dyn.zv**2 - 1.0, 0.0)))
-        return ops.fmax(lam_p, lam_v)
+        fr = rig.friction
+        lam_f = fr.Tc / (fr.qd_eps * inertia(rig.arm, p.mL))  # Coulomb slope at rest
+        return ops.fmax(ops.fmax(lam_p, lam_v), lam_f)
 
     @staticmethod
     def _check_conductance_bound(P: Any, dP: Any, h: Any, p: PlantParams) -> Any:
@@ -241,7 +249,9 @@ class Plant:
         out["Q1"], out["Q2"] = Q1, Q2
         out["mL"], out["T_dist"] = p.mL, p.T0
         out.update(energy_powers(P1, P2, qd, xp, Qv, rig, p.ls_margin, Qc))
-        out["qdd"] = boom_acceleration(q, qd, PL, xp, rig.arm, p.mL, p.T0)
+        fr = rig.friction
+        out["qdd"] = boom_acceleration(q, qd, PL, xp, rig.arm, p.mL,
+                                       p.T0 - coulomb(qd, fr.Tc, fr.qd_eps))
         out["dP1"], out["dP2"] = pressure_rates(Q1, Q2, V1, V2, c, rig.fluid.beta, xp, qd)
         return out
 

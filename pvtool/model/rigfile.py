@@ -29,6 +29,7 @@ from pvtool.model.params import (
     ConventionalValve,
     Cylinder,
     Fluid,
+    Friction,
     Geometry,
     Rig,
     Supply,
@@ -41,7 +42,8 @@ __all__ = ["FORMAT_VERSION", "load_rig", "read_toml", "rig_from_dict", "rig_to_t
            "save_rig", "validate_rig"]
 
 #: Optional tables: name -> (dataclass, used when the table is absent).
-_OPTIONAL: dict[str, tuple[type, Any]] = {"check_valves": (CheckValves, CheckValves())}
+_OPTIONAL: dict[str, tuple[type, Any]] = {"check_valves": (CheckValves, CheckValves()),
+                                          "friction": (Friction, Friction())}
 
 #: Version of the rig/model file layout this pvtool writes and reads (``rig.format``).
 FORMAT_VERSION = 1
@@ -234,6 +236,9 @@ def validate_rig(rig: Rig, src: str = "<rig>") -> None:
     ck = rig.check_valves
     _check(ck.P_crack >= 0, src, f"check_valves.P_crack = {ck.P_crack} must be >= 0")
     _check(ck.G >= 0, src, f"check_valves.G = {ck.G} must be >= 0 (0: no check valves)")
+    fr = rig.friction
+    _check(fr.Tc >= 0, src, f"friction.Tc = {fr.Tc} must be >= 0 (0: none)")
+    _check(fr.qd_eps > 0, src, f"friction.qd_eps = {fr.qd_eps} must be > 0")
 
 
 # ------------------------------------------------------------------------------ saving
@@ -255,6 +260,7 @@ def rig_to_toml(rig: Rig, extra: str = "") -> str:
         out += [f"[valves.{name}]", *dataclass_lines(v), ""]
     out += ["[conventional]", *dataclass_lines(rig.conventional), ""]
     out += ["[check_valves]", *dataclass_lines(rig.check_valves), ""]
+    out += ["[friction]", *dataclass_lines(rig.friction), ""]
     text = "\n".join(out)
     if extra:
         text += "\n" + extra.rstrip("\n") + "\n"

@@ -400,21 +400,27 @@ def test_regulation_ends_in_R3_with_valves_shut():
     assert np.all(end[["v1", "v2", "v3", "v4", "v5"]].to_numpy() == 0.0)
 
 
-def _perturbed(beta_factor, k_factor):
+def _perturbed(beta_factor, k_factor, arm_factor):
     valves = tuple(dataclasses.replace(v, K=tuple(k * k_factor for k in v.K))
                    for v in RIG.valves)
+    arm = dataclasses.replace(RIG.arm, Gc0=RIG.arm.Gc0 * arm_factor, Df=RIG.arm.Df * arm_factor)
     return dataclasses.replace(RIG, fluid=dataclasses.replace(
-        RIG.fluid, beta=RIG.fluid.beta * beta_factor), valves=valves)
+        RIG.fluid, beta=RIG.fluid.beta * beta_factor), valves=valves, arm=arm,
+        friction=dataclasses.replace(RIG.friction, Tc=30.0))
 
 
-_CORNERS = {(1.3, 0.85): _perturbed(1.3, 0.85), (0.7, 1.15): _perturbed(0.7, 1.15)}
+#: The worst corners of benchmarks/robustness.py (all 8 corners x 2 moves x 2 payloads).
+_CORNERS = {c: _perturbed(*c) for c in ((0.7, 0.85, 1.2), (0.7, 1.15, 1.2))}
 
 
-@pytest.mark.parametrize("traj,mL,corner", [("fast", 25.0, (1.3, 0.85)),
-                                            ("slow", 0.0, (0.7, 1.15))])
+@pytest.mark.parametrize("traj,mL,corner", [("fast", 25.0, (0.7, 0.85, 1.2)),
+                                            ("fast", 25.0, (0.7, 1.15, 1.2)),
+                                            ("slow", 25.0, (0.7, 0.85, 1.2))])
 def test_offside_robust_to_model_error(traj, mL, corner):
-    """Section 9: plant beta and flow gains off the controller's model, payload unknown
-    to the controller: max |z1| stays below 0.02 rad (achieved: 2.7 and 0.33 mrad)."""
+    """Issue 10: plant beta x0.7/x1.3, every flow gain x0.85/x1.15, Gc0 and Df
+    x0.8/x1.2 off the controller's model, 30 N m Coulomb friction in the plant only,
+    payload unknown: the paper's max |z1| < 0.01 rad (the worst corners measured 6.4,
+    5.8 and 5.0 mrad) and final |z1| < 1 mrad."""
     f = _run("offside", traj, mL, _CORNERS[corner])
-    assert f["z1"].abs().max() < 0.02
+    assert f["z1"].abs().max() < 0.01
     assert abs(f["z1"].iloc[-1]) < 1e-3

@@ -14,10 +14,10 @@ from pvtool.identify.truth_plant import (
     TruthParams,
     TruthPlant,
     TruthPlantParams,
-    coulomb_force,
     floored_rate,
     tank_pressure,
 )
+from pvtool.model.arm import coulomb
 from pvtool.model.params import Rig
 from pvtool.model.plant import PlantParams, ProgrammableValvePlant
 from pvtool.model.rigfile import load_rig
@@ -62,9 +62,9 @@ def test_truth_plant_without_extras_is_the_model(truth: Rig) -> None:
 
 
 def test_coulomb_friction_opposes_motion() -> None:
-    assert coulomb_force(0.1, 200.0, 1e-3) == pytest.approx(200.0, rel=1e-4)
-    assert coulomb_force(-0.1, 200.0, 1e-3) == pytest.approx(-200.0, rel=1e-4)
-    assert coulomb_force(0.0, 200.0, 1e-3) == 0.0
+    assert coulomb(0.1, 200.0, 1e-3) == pytest.approx(200.0, rel=1e-4)
+    assert coulomb(-0.1, 200.0, 1e-3) == pytest.approx(-200.0, rel=1e-4)
+    assert coulomb(0.0, 200.0, 1e-3) == 0.0
     tp = TruthPlant()
     pp = TruthPlantParams(load_rig(DATA / "truth.toml"))
     u = [0.0] * 5 + [1e5]

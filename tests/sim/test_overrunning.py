@@ -64,13 +64,16 @@ def test_working_side_changes_while_tracking(runs, ctrl) -> None:
     assert m.time_in_mode["T2"] + m.time_in_mode["T5"] > 0.5
 
 
-@pytest.mark.xfail(reason="issue 10 acceptance for the controller (the lead's ARC work): "
-                          "measured offside 30.3 vs constp0 30.1 mrad after switches into "
-                          "tracking modes with the ARC of d87a7fd (both chatter T1 <-> T2 at "
-                          "the overrun); 293.4 vs 293.5 mrad with main at 8cc33ec (the boom "
-                          "runs away at the overrun: P_Lda stays > 0, T5 is never chosen)",
-                   strict=False)
 def test_offside_beats_constp0_after_switches_into_tracking_modes(runs) -> None:
+    """Issue 10: the paper's off-side term matters right after a mode change that moves
+    the off-side from one chamber to the other: offside has the smaller max |z1| within
+    0.3 s after switches into tracking modes (measured 6.2 vs 7.7 mrad)."""
     a = run_metrics(runs["offside"]).max_abs_z1_after_switch
     b = run_metrics(runs["constp0"]).max_abs_z1_after_switch
     assert a < b
+
+
+def test_offside_tracks_the_overrunning_load(runs) -> None:
+    """The paper's accuracy bound holds with the load overrunning (measured 8.5 mrad)."""
+    z1 = runs["offside"]["z1"].to_numpy()
+    assert np.max(np.abs(z1)) < 0.01 and abs(z1[-1]) < 1e-3
