@@ -46,7 +46,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from pvtool.control.modes import R1, R2, T1, T2, T3, T4, T5, is_mode
-from pvtool.control.valve_observer import predicted_opening
+from pvtool.control.valve_observer import ValveStep, predicted_opening
 from pvtool.model import ops
 from pvtool.model.params import ConventionalValve, Rig, Valve
 from pvtool.model.valves import (
@@ -145,6 +145,9 @@ class ValveLevel:
         If > 0, a valve of the active configuration whose request is zero is held
         ``v_ready`` (V) below its deadband (still shut) instead of at 0 V, so that it
         opens without first travelling through the deadband.
+    ahead : ValveStep or None
+        The valve dynamics over ``horizon`` as a linear map (computed once per run);
+        None: integrated here (:func:`~pvtool.control.valve_observer.predicted_opening`).
     """
 
     x_est: tuple[Any, ...] = (0.0,) * 5
@@ -154,6 +157,7 @@ class ValveLevel:
     boost: Any = 0.0
     boost_band: tuple[Any, Any] = (0.95, 0.75)
     v_ready: Any = 0.0
+    ahead: ValveStep | None = None
 
 
 @dataclass(frozen=True)
@@ -183,8 +187,11 @@ def _cross_port_flow(K3: Any, rs3: Any, level: ValveLevel, model: Rig) -> Any:
     """Cross-port flow Qv3 (m^3/s, P1 -> P2 positive) at the opening v3 reaches
     ``level.horizon`` ahead with the command for the gain ``K3``."""
     v3 = command_for_gain(K3, model.valves[2])
-    x3 = predicted_opening(level.x_est[2], level.xd_est[2], v3, model.valve_dynamics,
-                           level.horizon)
+    if level.ahead is not None:
+        x3 = level.ahead.apply(level.x_est[2], level.xd_est[2], v3)[0]
+    else:
+        x3 = predicted_opening(level.x_est[2], level.xd_est[2], v3, model.valve_dynamics,
+                               level.horizon)
     return flow_gain(x3, model.valves[2]) * rs3
 
 

@@ -130,3 +130,6 @@ class ArcParams:
     model: Rig
     settings: ControllerSettings
     dt: float = 1.0e-3
+    #: The valve dynamics over one period and over the lag horizon (``ValveStep``s of
+    #: :mod:`pvtool.control.valve_observer`), filled in by the controller's ``prepare``.
+    valve_steps: tuple = ()

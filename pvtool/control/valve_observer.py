@@ -8,7 +8,9 @@ leaves the off-side pressure about tau A2 x' qdd beta / (kp V2) ~ 170 kPa off P0
 
 * :func:`observer_step`: the controller integrates each valve's model from its own
   commands, so it knows the openings the valves have *now* (no measurement needed: the
-  commands are its own); the split of T2/T3 uses the flow at those openings.
+  commands are its own); the split of T2/T3 uses the flow at those openings. In the
+  engine the step is the exact zero-order-hold discretisation :class:`ValveStep` of the
+  same dynamics, computed once per run (:func:`valve_step`) from :func:`observer_step`.
 * :func:`flow_lead`: the requested chamber flows are advanced by the lag, Q + tau dQ/dt,
   with dQ/dt = A x' qdd_r from the reference acceleration of Step 1 (the flow a chamber
   needs grows with the boom's acceleration), tau = 2 zv / wv + dt / 2 (the valve lag
@@ -18,6 +20,7 @@ leaves the off-side pressure about tau A2 x' qdd beta / (kp V2) ~ 170 kPa off P0
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 from pvtool.model import ops
@@ -57,6 +60,34 @@ def observer_step(x: Sequence[Any], xd: Sequence[Any], v: Sequence[Any], dyn: Va
             xs[i] = a + h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
             xds[i] = b + h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
     return xs, xds
+
+
+@dataclass(frozen=True)
+class ValveStep:
+    """The valve dynamics over a fixed interval with the command held, as the linear map
+    ``[x, xd]_next = A [x, xd] + B v`` (A row-major: a11, a12, a21, a22; B: b1, b2)."""
+
+    a11: Any
+    a12: Any
+    a21: Any
+    a22: Any
+    b1: Any
+    b2: Any
+
+    def apply(self, x: Any, xd: Any, v: Any) -> tuple[Any, Any]:
+        """Opening (V) and rate (V/s) at the end of the interval."""
+        return (self.a11 * x + self.a12 * xd + self.b1 * v,
+                self.a21 * x + self.a22 * xd + self.b2 * v)
+
+
+def valve_step(dyn: ValveDynamics, interval: Any, substeps: int = 16) -> ValveStep:
+    """:class:`ValveStep` of Eq. (6) over ``interval`` (s): the responses to the unit
+    states and the unit command, each by :func:`observer_step` with ``substeps`` RK4
+    steps (the dynamics are linear, so three responses give the map; numbers or CasADi
+    symbols, computed once per run)."""
+    (a11, a12, b1), (a21, a22, b2) = observer_step([1.0, 0.0, 0.0], [0.0, 1.0, 0.0],
+                                                   [0.0, 0.0, 1.0], dyn, interval, substeps)
+    return ValveStep(a11, a12, a21, a22, b1, b2)
 
 
 def predicted_opening(x: Any, xd: Any, v: Any, dyn: ValveDynamics, horizon: Any) -> Any:

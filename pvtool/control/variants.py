@@ -71,7 +71,7 @@ from pvtool.control.regulator import (
 )
 from pvtool.control.settings import ArcParams, ControllerSettings
 from pvtool.control.trajectory import TrajectorySpec, evaluate
-from pvtool.control.valve_observer import clip_commands, flow_lead, observer_step, valve_lag
+from pvtool.control.valve_observer import clip_commands, flow_lead, valve_lag, valve_step
 from pvtool.model import ops
 from pvtool.model.chambers import chamber_flows, pressure_rates
 from pvtool.model.params import Rig
@@ -124,8 +124,11 @@ class _ArcBase(Controller):
         return f"{super().structure_key()}:{self.name}"
 
     def prepare(self, P: ArcParams) -> ArcParams:
-        """The controller's model with its valve maps and inverses precomputed."""
-        return replace(P, model=prepare_rig(P.model))
+        """The controller's model with its valve maps and inverses precomputed, and the
+        valve dynamics over a period and over the lag horizon as linear maps."""
+        dyn = P.model.valve_dynamics
+        steps = (valve_step(dyn, P.dt), valve_step(dyn, valve_lag(dyn, P.dt)))
+        return replace(P, model=prepare_rig(P.model), valve_steps=steps)
 
 
 @dataclass(frozen=True)
@@ -267,12 +270,13 @@ class ProgrammableArcController(_ArcBase):
         on = ops.if_else(mode != R3, 1.0, 0.0)
         level = ValveLevel(tuple(x_est), tuple(xd_est), valve_lag(M.valve_dynamics, P.dt),
                            vl.predict_dP * cross_port_drop_rate(k, x_est, M), c[11],
-                           vl.boost_band, vl.v_ready)
+                           vl.boost_band, vl.v_ready, P.valve_steps[1])
         cmd = programmable_commands(mode, Q1M + on * lead1, Q2M + on * lead2, k.m.P1, k.m.P2,
                                     M, level)
         v = clip_commands(cmd.v, [v.v_min for v in M.valves], [v.v_max for v in M.valves])
-        x_next, xd_next = observer_step(x_est, xd_est, v, M.valve_dynamics, P.dt)
-        return cmd, [*x_next, *xd_next]
+        nxt = [P.valve_steps[0].apply(x, xd, vi) for x, xd, vi in zip(x_est, xd_est, v,
+                                                                       strict=True)]
+        return cmd, [*(n[0] for n in nxt), *(n[1] for n in nxt)]
 
 
 def cross_port_drop_rate(k: ArcPeriod, x_est: list[Any], M: Rig) -> Any:
