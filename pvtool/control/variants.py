@@ -127,7 +127,8 @@ class _ArcBase(Controller):
         """The controller's model with its valve maps and inverses precomputed, and the
         valve dynamics over a period and over the lag horizon as linear maps."""
         dyn = P.model.valve_dynamics
-        steps = (valve_step(dyn, P.dt), valve_step(dyn, valve_lag(dyn, P.dt)))
+        ahead = P.settings.valve_level.lead * valve_lag(dyn, P.dt)
+        steps = (valve_step(dyn, P.dt), valve_step(dyn, ahead))
         return replace(P, model=prepare_rig(P.model), valve_steps=steps)
 
 
@@ -268,7 +269,7 @@ class ProgrammableArcController(_ArcBase):
         tau = vl.lead * valve_lag(M.valve_dynamics, P.dt)
         lead1, lead2 = flow_lead(M.cylinder.A1, M.cylinder.A2, k.xp, k.s1.qdd_r, tau)
         on = ops.if_else(mode != R3, 1.0, 0.0)
-        level = ValveLevel(tuple(x_est), tuple(xd_est), valve_lag(M.valve_dynamics, P.dt),
+        level = ValveLevel(tuple(x_est), tuple(xd_est), tau,
                            vl.predict_dP * cross_port_drop_rate(k, x_est, M), c[11],
                            vl.boost_band, vl.v_ready, P.valve_steps[1])
         cmd = programmable_commands(mode, Q1M + on * lead1, Q2M + on * lead2, k.m.P1, k.m.P2,
