@@ -70,6 +70,15 @@ def _version(value: bool) -> None:
         raise typer.Exit()
 
 
+def _print_gains(value: bool) -> None:
+    if value:
+        from pvtool.control.gainsfile import settings_toml
+        from pvtool.control.settings import ControllerSettings
+
+        typer.echo(settings_toml(ControllerSettings()), nl=False)
+        raise typer.Exit()
+
+
 @app.callback()
 def main(
     ctx: typer.Context,
@@ -141,6 +150,11 @@ def simulate(
     substeps: Annotated[str, typer.Option(help="RK4 substeps per 1 ms period: 'auto' (from "
                                                "the plant's stiffness bound) or a number.")
                         ] = "auto",
+    gains: Annotated[Path | None, typer.Option(
+        help="Gains file (TOML) of the ARC settings; see --print-gains.")] = None,
+    print_gains: Annotated[bool, typer.Option(
+        "--print-gains", callback=_print_gains, is_eager=True,
+        help="Print the default gains file and exit.")] = False,
     force: Annotated[bool, typer.Option(help="Replace existing outputs.")] = False,
 ) -> None:
     """Simulate the closed loop and write time series (and metrics for --matrix).
@@ -160,7 +174,8 @@ def simulate(
 
     opts = SimulateOptions(model=model, out=out, trajectory=trajectory, payload=payload,
                            controller=controller, plant=plant, matrix=matrix,
-                           substeps=substeps, force=force, disturbance=disturbance)
+                           substeps=substeps, force=force, disturbance=disturbance,
+                           gains=gains)
     _print(ctx, run_simulate(opts, terminal(_state(ctx).quiet, lines=False)))
 
 
@@ -248,6 +263,8 @@ def demo(
     out: Annotated[Path, typer.Option(help="Output folder.")] = Path("out"),
     data: Annotated[Path, typer.Option(help="Folder with rig.toml and logs/ (the bundled "
                                             "data).")] = Path("data"),
+    gains: Annotated[Path | None, typer.Option(
+        help="Gains file (TOML) of the ARC settings; see simulate --print-gains.")] = None,
     force: Annotated[bool, typer.Option(help="Replace existing outputs.")] = False,
 ) -> None:
     """The main job on the bundled data: identify, simulate the paper's matrix on the
@@ -259,7 +276,7 @@ def demo(
     from pvtool.progress import terminal
 
     quiet = _state(ctx).quiet
-    run_demo(DemoOptions(out=out, data=data, force=force), terminal(quiet),
+    run_demo(DemoOptions(out=out, data=data, force=force, gains=gains), terminal(quiet),
              terminal(quiet, lines=False), emit=_printer(ctx))
 
 

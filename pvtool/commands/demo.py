@@ -11,6 +11,7 @@ from pvtool.commands import Output
 from pvtool.commands.identify import IdentifyOptions, run_identify
 from pvtool.commands.report import ReportOptions, run_report
 from pvtool.commands.simulate import matrix_lines, run_paper_matrix
+from pvtool.control.gainsfile import load_settings
 from pvtool.errors import InputError
 from pvtool.model.rigfile import load_rig
 from pvtool.progress import ProgressFactory, silent
@@ -19,11 +20,13 @@ from pvtool.progress import ProgressFactory, silent
 @dataclass(frozen=True)
 class DemoOptions:
     """Inputs of ``pvtool demo``: the output folder, the data folder (``rig.toml`` and
-    ``logs/ident_*.csv*``, ``logs/validation.csv.gz``) and whether to replace outputs."""
+    ``logs/ident_*.csv*``, ``logs/validation.csv.gz``), whether to replace outputs and a
+    gains file of the ARC settings (None: the defaults)."""
 
     out: Path = Path("out")
     data: Path = Path("data")
     force: bool = False
+    gains: Path | None = None
 
 
 def run_demo(opts: DemoOptions, progress: ProgressFactory = silent,
@@ -55,8 +58,9 @@ def run_demo(opts: DemoOptions, progress: ProgressFactory = silent,
     step(run_identify(IdentifyOptions(logs=logs, rig=rig, out=model, validate=heldout,
                                       summary=summary, force=opts.force), progress).output)
     step(Output(["== simulate the paper's matrix on the identified model"]))
+    settings = load_settings(opts.gains) if opts.gains else None
     step(matrix_lines(run_paper_matrix(load_rig(model), model, out / "runs", opts.force,
-                                       matrix_progress)))
+                                       matrix_progress, gains=(settings, opts.gains))))
     step(Output(["== report"]))
     rep = run_report(ReportOptions(out / "runs", (out / "report.html", out / "report.pdf"),
                                    summary, None, opts.force))

@@ -11,8 +11,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+from pvtool import __version__
 from pvtool.commands import Output
+from pvtool.control.gainsfile import load_settings, settings_toml
 from pvtool.control.registry import controller_names
+from pvtool.control.settings import ControllerSettings
 from pvtool.control.trajectory import get_trajectory
 from pvtool.errors import InputError
 from pvtool.fileio import check_outputs
@@ -43,8 +46,8 @@ class SimulateOptions:
     ``plant`` is given), the output CSV (or folder with ``matrix``), the trajectory preset
     or TOML, the payload (kg, or a schedule ``0@0,25@4.8``; unknown to the controller),
     the controller, the RK4 substeps per period (``"auto"`` or a number), whether to
-    replace outputs and the disturbance torque (N m, or a schedule; unknown to the
-    controller)."""
+    replace outputs, the disturbance torque (N m, or a schedule; unknown to the
+    controller) and a gains file of the ARC settings (None: the defaults)."""
 
     model: Path
     out: Path
@@ -56,6 +59,7 @@ class SimulateOptions:
     substeps: str = "auto"
     force: bool = False
     disturbance: str = "0"
+    gains: Path | None = None
 
 
 def plant_schedules(payload: str, disturbance: str) -> tuple[Schedule, Schedule]:
@@ -91,35 +95,51 @@ def run_simulate(opts: SimulateOptions, progress: ProgressFactory = silent) -> O
     config = sim_config(opts.substeps)
     model_rig = load_rig(opts.model)
     plant_rig = load_rig(opts.plant) if opts.plant else None
+    settings = load_settings(opts.gains) if opts.gains else ControllerSettings()
     if opts.matrix:
         res = run_paper_matrix(model_rig, opts.model, opts.out, opts.force, progress,
-                               plant=(plant_rig, opts.plant), config=config)
+                               plant=(plant_rig, opts.plant), config=config,
+                               gains=(settings, opts.gains))
         out = matrix_lines(res)
         out.lines.append(f"{len(res.runs)} runs in {res.wall_time:.2f} s of simulation; "
                          f"wrote {opts.out}/metrics.json")
         return out
-    check_outputs([opts.out], [opts.model, opts.plant], opts.force)
+    check_outputs([opts.out], [opts.model, opts.plant, opts.gains], opts.force)
     sc = Scenario(model=model_rig, trajectory=get_trajectory(opts.trajectory),
                   payload=payload, controller=opts.controller, plant=plant_rig,
-                  disturbance=disturbance)
+                  disturbance=disturbance, settings=settings)
     run = run_scenario(sc, config)
-    write_run_csv(run.frame, opts.out)
+    write_run_csv(run.frame, opts.out, run_comments(sc, opts))
     return Output([summary_line(sc.label, run_metrics(run.frame), run.wall_time)])
+
+
+def run_comments(sc: Scenario, opts: SimulateOptions) -> tuple[str, ...]:
+    """The ``# `` lines of a single run's CSV: what ran, then the controller settings as
+    a complete gains file (strip ``# `` to reuse it with ``--gains``)."""
+    head = (f"pvtool {__version__} simulate: {sc.label}; model {opts.model}"
+            + (f"; plant {opts.plant}" if opts.plant else "")
+            + (f"; gains {opts.gains}" if opts.gains else "; default gains"))
+    return (head, *settings_toml(sc.settings or ControllerSettings()).splitlines())
 
 
 def run_paper_matrix(model_rig: Rig, model: Path, out: Path, force: bool,
                      progress: ProgressFactory = silent, *,
                      plant: tuple[Rig | None, Path | None] = (None, None),
-                     config: SimConfig | None = None) -> MatrixResult:
+                     config: SimConfig | None = None,
+                     gains: tuple[ControllerSettings | None, Path | None] = (None, None)
+                     ) -> MatrixResult:
     """The paper's matrix (slow and fast, 0 and 25 kg) and the overrunning-load scenario
     (slow, :func:`~pvtool.sim.matrix.overrunning_case`), each with the matrix
     controllers, on ``model_rig`` (read from ``model``) into the folder ``out``;
-    ``plant`` is the simulated rig and its file when it differs from the model."""
-    check_outputs([out / "metrics.json"], [model, plant[1]], force)
+    ``plant`` is the simulated rig and its file when it differs from the model,
+    ``gains`` the ARC settings and the gains file they came from (metrics.json records
+    both)."""
+    check_outputs([out / "metrics.json"], [model, plant[1], gains[1]], force)
     trajs = tuple(get_trajectory(name) for name in MATRIX_TRAJECTORIES)
     spec = MatrixSpec(model=model_rig, trajectories=trajs, model_path=model,
                       plant=plant[0], plant_path=plant[1], config=config,
-                      cases=(overrunning_case(get_trajectory(OVERRUNNING_TRAJECTORY)),))
+                      cases=(overrunning_case(get_trajectory(OVERRUNNING_TRAJECTORY)),),
+                      settings=gains[0], settings_path=gains[1])
     n = len(spec.all_cases()) * len(spec.controllers)
     with progress(n, "simulating") as advance:
         return run_matrix(spec, out, progress=advance)

@@ -16,7 +16,7 @@ import math
 from pathlib import Path
 from typing import Any
 
-from pvtool.control.settings import ControllerSettings
+from pvtool.control.settings import ControllerSettings, settings_problem
 from pvtool.errors import InputError
 from pvtool.tomlfile import dataclass_lines, read_toml
 
@@ -89,7 +89,11 @@ def settings_from_dict(doc: dict[str, Any], src: str = "<gains>") -> ControllerS
                              f"{', '.join(fields)}")
         parts[name] = dataclasses.replace(base, **{
             k: _value(src, f"{name}.{k}", v, fields[k]) for k, v in table.items()})
-    return ControllerSettings(**parts)
+    settings = ControllerSettings(**parts)
+    problem = settings_problem(settings)
+    if problem:
+        raise InputError(f"{src}: {problem}")
+    return settings
 
 
 def load_settings(path: str | Path) -> ControllerSettings:

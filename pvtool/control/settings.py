@@ -121,6 +121,83 @@ class ControllerSettings:
     valve_level: ValveLevelSettings = field(default_factory=ValveLevelSettings)
 
 
+def _positive(**kw: float) -> str | None:
+    return next((f"{k} must be > 0, got {v!r}" for k, v in kw.items() if not v > 0), None)
+
+
+def _nonnegative(**kw: Any) -> str | None:
+    for k, v in kw.items():
+        for i, x in enumerate(v if isinstance(v, tuple) else (v,)):
+            if not x >= 0:
+                key = f"{k}[{i}]" if isinstance(v, tuple) else k
+                return f"{key} must be >= 0, got {x!r}"
+    return None
+
+
+def _ordered(**kw: tuple[float, float]) -> str | None:
+    return next((f"{k} must be [low, high] with low < high, got {list(v)!r}"
+                 for k, v in kw.items() if not v[0] < v[1]), None)
+
+
+def _within(name: str, value: float, bounds: tuple[float, float], bname: str) -> str | None:
+    if not bounds[0] <= value <= bounds[1]:
+        return f"{name} = {value!r} is outside {bname} {list(bounds)!r}"
+    return None
+
+
+def _arc_problem(a: ArcGains) -> str | None:
+    checks = (
+        _positive(k1=a.k1, k2=a.k2, k3=a.k3, w2=a.w2),
+        None if len(a.gamma) == 6 else f"gamma must have 6 rates, got {len(a.gamma)}",
+        _nonnegative(w3=a.w3, gamma=a.gamma, Qn_max=a.Qn_max),
+        _ordered(th1_bounds=a.th1_bounds, th2_bounds=a.th2_bounds,
+                 th3_bounds=a.th3_bounds, beta_bounds=a.beta_bounds),
+        _positive(**{"th1_bounds[0]": a.th1_bounds[0], "beta_bounds[0]": a.beta_bounds[0]}),
+        _within("th1_init", a.th1_init, a.th1_bounds, "th1_bounds"),
+        _within("th3_init", a.th3_init, a.th3_bounds, "th3_bounds"),
+    )
+    return next((c for c in checks if c), None)
+
+
+def _modes_problem(m: ModeThresholds) -> str | None:
+    checks = (
+        _nonnegative(v_off=m.v_off, F_band=m.F_band, dP_band=m.dP_band, eps_lo=m.eps_lo,
+                     v_rest=m.v_rest, Q_band=m.Q_band),
+        _ordered(**{"[v_off, v_on]": (m.v_off, m.v_on), "[eps_lo, eps_hi]": (m.eps_lo,
+                                                                             m.eps_hi)}),
+        _within("load_sign_robust", m.load_sign_robust, (0.0, 1.0), "[0, 1]"),
+    )
+    return next((c for c in checks if c), None)
+
+
+def _valve_problem(v: ValveLevelSettings) -> str | None:
+    on, off = v.boost_band
+    checks = (
+        _nonnegative(v_ready=v.v_ready, lead=v.lead),
+        _within("predict_dP", v.predict_dP, (0.0, 1.0), "[0, 1]"),
+        None if 0 < off <= on else f"boost_band must be [on, off] with 0 < off <= on, got "
+                                   f"{list(v.boost_band)!r}",
+    )
+    return next((c for c in checks if c), None)
+
+
+def settings_problem(s: ControllerSettings) -> str | None:
+    """The first inconsistent setting of numeric ``s`` as ``"part.key ..."`` (None when
+    all are sound). Not a ``__post_init__``: the engine builds settings of CasADi symbols
+    (a changed setting never recompiles), which have no truth value."""
+    r = s.regulator
+    parts = (
+        ("arc", _arc_problem(s.arc)),
+        ("regulator", _positive(kp=r.kp, P0=r.P0)
+         or (None if len(r.gamma_p) == 2 else f"gamma_p must have 2 rates, got "
+                                              f"{len(r.gamma_p)}")
+         or _nonnegative(gamma_p=r.gamma_p)),
+        ("modes", _modes_problem(s.modes)),
+        ("valve_level", _valve_problem(s.valve_level)),
+    )
+    return next((f"{part}.{msg}" for part, msg in parts if msg), None)
+
+
 @dataclass(frozen=True)
 class ArcParams:
     """Everything numeric the ARC controllers use: the controller's own model of the rig

@@ -177,7 +177,7 @@ class ReportInputs:
 def load_run_csv(path: Path) -> pd.DataFrame:
     """Read and check one run CSV (columns :data:`REQUIRED_COLUMNS`, SI units)."""
     try:
-        frame = pd.read_csv(path)
+        frame = pd.read_csv(path, comment="#")
     except FileNotFoundError as err:
         raise InputError(f"{path}: run file not found") from err
     except OSError as err:

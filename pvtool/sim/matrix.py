@@ -29,7 +29,9 @@ from pathlib import Path
 import numpy as np
 
 from pvtool import __version__
+from pvtool.control.gainsfile import settings_record
 from pvtool.control.registry import matrix_controllers
+from pvtool.control.settings import ControllerSettings
 from pvtool.control.trajectory import TrajectorySpec
 from pvtool.fileio import atomic_path, write_text_atomic
 from pvtool.model.params import Rig
@@ -92,6 +94,8 @@ class MatrixSpec:
     controllers: tuple[str, ...] = MATRIX_CONTROLLERS
     config: SimConfig | None = None
     cases: tuple[MatrixCase, ...] = ()
+    settings: ControllerSettings | None = None
+    settings_path: Path | None = None
 
     def all_cases(self) -> tuple[MatrixCase, ...]:
         """Every trajectory with every payload, then :attr:`cases`."""
@@ -141,14 +145,15 @@ def file_sha256(path: Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
-def write_run_csv(frame, path: Path) -> None:
-    """Write a run frame (plus ``mode_name`` when it has ``mode``) atomically."""
+def write_run_csv(frame, path: Path, comments: tuple[str, ...] = ()) -> None:
+    """Write a run frame (plus ``mode_name`` when it has ``mode``) atomically, with
+    ``comments`` as ``# `` lines before the header."""
     frame = frame.copy()
     if "mode" in frame:
         ids = np.clip(np.rint(frame["mode"].to_numpy()).astype(int), 1, len(MODE_NAMES))
         frame["mode_name"] = np.asarray(MODE_NAMES)[ids - 1]
     with atomic_path(path) as tmp:
-        write_frame_csv(frame, tmp)
+        write_frame_csv(frame, tmp, comments)
 
 
 def run_matrix(spec: MatrixSpec, out_dir: Path,
@@ -159,7 +164,7 @@ def run_matrix(spec: MatrixSpec, out_dir: Path,
     out_dir = Path(out_dir)
     scenarios = [Scenario(model=spec.model, trajectory=case.trajectory, payload=case.payload,
                           controller=name, plant=spec.plant, disturbance=case.disturbance,
-                          name=case.name)
+                          name=case.name, settings=spec.settings)
                  for case in spec.all_cases() for name in spec.controllers]
     labels = [sc.label for sc in scenarios]
     if len(set(labels)) < len(labels):
@@ -186,6 +191,8 @@ def run_matrix(spec: MatrixSpec, out_dir: Path,
         "model": _file_info(spec.model_path),
         "plant": _file_info(spec.plant_path) if spec.plant_path else None,
         "runs": [r.to_dict() for r in runs],
+        "settings": settings_record(spec.settings or ControllerSettings()),
+        "gains": _file_info(spec.settings_path),
     }
     write_text_atomic(out_dir / "metrics.json", json.dumps(doc, indent=1, sort_keys=True))
     return MatrixResult(out_dir, tuple(runs), doc, total)

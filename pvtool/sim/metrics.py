@@ -64,8 +64,10 @@ class RunMetrics:
                                                       "where the boom is parked, do not "
                                                       "count); 0 when there is none")
     rms_z1_after_switch: float | None = _m("rad", "RMS of z1 over those windows")
-    offside_dev_max: float | None = _m("Pa", "max |P_off - P0| while tracking")
-    offside_dev_rms: float | None = _m("Pa", "RMS of |P_off - P0| while tracking")
+    offside_dev_max: float | None = _m("Pa", "max |P_off - P0| while tracking (programmable "
+                                             "valve only: a run with a spool, column xs, "
+                                             "has no off-side regulation)")
+    offside_dev_rms: float | None = _m("Pa", "RMS of |P_off - P0| while tracking (same)")
 
     def to_dict(self) -> dict[str, Any]:
         """The ``metrics`` object of metrics.json: every field that is not None."""
@@ -99,7 +101,7 @@ def _mode_metrics(frame: pd.DataFrame, t: np.ndarray, dt: float, z1: np.ndarray 
         out["rms_z1_after_switch"] = float(np.sqrt(np.mean(z1[near] ** 2))) if near.any() \
             else 0.0
     P_off = np.where([OFFSIDE[m] == "P1" for m in names], frame["P1"], frame["P2"])
-    if tracking.any():
+    if tracking.any() and "xs" not in frame:
         dev = np.abs(P_off[tracking] - P0)
         out["offside_dev_max"] = float(dev.max())
         out["offside_dev_rms"] = float(np.sqrt(np.mean(dev**2)))

@@ -86,8 +86,9 @@ def assemble_frame(t: np.ndarray, L: np.ndarray, plant, controller,
     return pd.DataFrame(cols)
 
 
-def write_frame_csv(frame: pd.DataFrame, path) -> None:
-    """Write ``frame`` as CSV with numbers in ``%.10g`` (several times faster than pandas).
+def write_frame_csv(frame: pd.DataFrame, path, comments: tuple[str, ...] = ()) -> None:
+    """Write ``frame`` as CSV with numbers in ``%.10g`` (several times faster than pandas),
+    after ``comments`` written as ``# `` lines (read back with ``comment="#"``).
 
     Writes straight to ``path``; callers wrap it in :func:`pvtool.fileio.atomic_path`.
     """
@@ -96,6 +97,7 @@ def write_frame_csv(frame: pd.DataFrame, path) -> None:
     fmt = ",".join("%.10g" if isnum else "%s" for isnum in numeric)
     rows = zip(*[frame[c].to_numpy().tolist() for c in cols], strict=True)
     with open(path, "w", encoding="utf-8", newline="\n") as fh:
+        fh.writelines(f"# {line}".rstrip() + "\n" for line in comments)
         fh.write(",".join(cols) + "\n")
         fh.write("\n".join(fmt % row for row in rows))
         fh.write("\n")

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 from pvtool.control import registry
 from pvtool.control.base import Controller
+from pvtool.control.settings import ControllerSettings
 from pvtool.control.trajectory import TrajectorySpec
 from pvtool.model.params import Rig
 from pvtool.model.plant import PlantParams, make_plant
@@ -67,9 +68,9 @@ class Scenario:
     """One run: the controller's model ``model``, the simulated rig ``plant`` (defaults
     to the model), trajectory, payload (kg, or a ``step`` :class:`Schedule`), controller
     (a name of :mod:`pvtool.control.registry`), disturbance torque (N m, or a ``linear``
-    :class:`Schedule`) and ``name``, what the scenario shows in reports (e.g.
-    ``"overrunning load"``; empty for the paper's). The controller knows neither the
-    payload nor the disturbance."""
+    :class:`Schedule`), ``name``, what the scenario shows in reports (e.g.
+    ``"overrunning load"``; empty for the paper's) and the ARC ``settings`` (None: the
+    defaults). The controller knows neither the payload nor the disturbance."""
 
     model: Rig
     trajectory: TrajectorySpec
@@ -78,6 +79,7 @@ class Scenario:
     plant: Rig | None = None
     disturbance: float | Schedule = 0.0
     name: str = ""
+    settings: ControllerSettings | None = None
 
     @property
     def payload_schedule(self) -> Schedule:
@@ -108,7 +110,7 @@ class Scenario:
 
 def build_controller(sc: Scenario) -> Controller:
     """The controller object of a scenario (``InputError`` for an unknown name)."""
-    return registry.build_controller(sc.controller, sc.model, sc.trajectory)
+    return registry.build_controller(sc.controller, sc.model, sc.trajectory, sc.settings)
 
 
 def run_scenario(sc: Scenario, config: SimConfig | None = None) -> SimRun:

@@ -76,5 +76,5 @@ def test_mutated_rig_never_tracebacks(tmp_path_factory, kind, pos, byte):
         doc = tomllib.loads(rig.read_text())
         loaded = load_rig(rig)
         assert loaded.cylinder.A1 == float(doc["cylinder"]["A1"])
-        df = pd.read_csv(out)
+        df = pd.read_csv(out, comment="#")
         assert np.isfinite(df[["q", "P1", "P2"]].to_numpy()).all()

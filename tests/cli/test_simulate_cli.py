@@ -37,7 +37,7 @@ def test_simulate_writes_csv_and_summary(tmp_path):
                   "--trajectory", "fast", "--payload", "0", "--out", str(out))
     assert res.exit_code == 0, res.output
     assert "fast_0kg_position" in res.output and "max|z1|" in res.output
-    df = pd.read_csv(out)
+    df = pd.read_csv(out, comment="#")
     assert len(df) == 6000
     for col in ("t", "q", "qd", "P1", "P2", "x1", "v5", "Qv3", "Qs", "E_cp", "E_ls", "z1"):
         assert col in df
@@ -56,7 +56,7 @@ def test_existing_output_needs_force(tmp_path):
     res = _invoke("simulate", "--model", str(RIG), "--controller", "position", "--trajectory",
                   "fast", "--out", str(out), "--force")
     assert res.exit_code == 0, res.output
-    assert out.read_text().startswith("t,")
+    assert out.read_text().startswith("# pvtool")
 
 
 def test_output_never_overwrites_input(tmp_path):
@@ -76,7 +76,7 @@ def test_payload_and_disturbance_schedules_reach_the_csv(tmp_path):
     assert res.exit_code == 0, res.output
     assert "slow_0kg@0s+25kg@4.8s_T0Nm@0s+0Nm@1s+300Nm@2s+300Nm@3s+0Nm@4s_position" \
         in res.output
-    df = pd.read_csv(out)
+    df = pd.read_csv(out, comment="#")
     t = df["t"].to_numpy()
     assert (df["mL"][t < 4.8 - 1e-9] == 0).all() and (df["mL"][t >= 4.8 - 1e-9] == 25).all()
     assert df["T_dist"][np.isclose(t, 1.5)].item() == pytest.approx(150.0)
@@ -87,7 +87,7 @@ def test_payload_and_disturbance_schedules_reach_the_csv(tmp_path):
     res = _invoke("simulate", "--model", str(RIG), "--controller", "position", "--payload",
                   "25", "--disturbance", "-50", "--out", str(out), "--force")
     assert res.exit_code == 0 and "slow_25kg_T-50Nm_position" in res.output, res.output
-    df = pd.read_csv(out)
+    df = pd.read_csv(out, comment="#")
     assert (df["mL"] == 25).all() and (df["T_dist"] == -50).all()
 
 

@@ -375,12 +375,18 @@ def test_controller_knows_the_valve_openings():
     assert err < 2e-3
 
 
-@pytest.mark.xfail(reason="on the paper's four scenarios P_Lda > 0 throughout: the off-side "
-                   "stays P2 and the two designs differ only by its small deviation from "
-                   "P0; measured max |z1| within 0.3 s after switches into tracking modes, "
-                   "offside vs constp0: see the issue 10 note and README 'Reproduction'",
-                   strict=False)
-@pytest.mark.parametrize("traj,mL", SCENARIOS)
+#: Measured max |z1| within 0.3 s after switches into tracking modes, offside / constp0
+#: (mrad; benchmarks/reproduction.py, README "Reproduction").
+_AFTER_SWITCH_MEASURED = {("slow", 0.0): (0.059, 0.059), ("slow", 25.0): (4.123, 4.119),
+                          ("fast", 0.0): (0.433, 0.449), ("fast", 25.0): (4.868, 4.860)}
+
+
+@pytest.mark.parametrize("traj,mL", [pytest.param(t, m, marks=pytest.mark.xfail(
+    reason=f"measured offside {a} vs constp0 {b} mrad: on the paper's four scenarios "
+           "P_Lda > 0 throughout, the off-side stays P2 and the two designs differ only by "
+           "its small deviation from P0 (the overrunning scenario, where the off-side moves, "
+           "is tests/sim/test_overrunning.py)", strict=False))
+    for (t, m), (a, b) in _AFTER_SWITCH_MEASURED.items()])
 def test_offside_smaller_error_than_constp0_after_mode_changes(traj, mL):
     """Paper: smaller transient error for offside right after mode changes (max |z1| in
     the 0.3 s after each change)."""

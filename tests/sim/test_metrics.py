@@ -48,3 +48,15 @@ def test_metadata_says_what_is_counted() -> None:
     doc = RunMetrics.__dataclass_fields__["max_abs_z1_after_switch"].metadata["doc"]
     assert "tracking mode" in doc and "R1-R3" in doc and "0.3 s" in doc
     assert TRACKING_MODES == ("T1", "T2", "T3", "T4", "T5")
+
+
+def test_offside_deviation_only_for_the_programmable_valve() -> None:
+    # T1 (off-side P2 = 200 kPa, at P0) then T5 (off-side P1 = 1 MPa, 800 kPa off P0)
+    f = _frame([(0.0, "T1"), (3.0, "T5")], {})
+    m = run_metrics(f)
+    assert m.offside_dev_max == pytest.approx(8e5)
+    assert m.offside_dev_rms == pytest.approx(np.sqrt(0.25) * 8e5, rel=1e-3)
+    # a spool valve (column xs) labels its direction T1/T4 but regulates no off-side
+    f["xs"] = 0.0
+    m = run_metrics(f)
+    assert m.offside_dev_max is None and m.offside_dev_rms is None
