@@ -29,6 +29,20 @@ log = logging.getLogger("pvtool")
 #: -march=native: the library is built for this CPU; the cache key names the CPU.
 CFLAGS = ("-O2", "-fno-math-errno", "-march=native", "-fPIC", "-shared")
 
+#: CasADi's casadi_fmin/fmax call libm's fmin/fmax (14 % of a closed-loop run, perf;
+#: BENCHMARKS.md); their own pre-C99 form ``x < y ? x : y`` is one instruction. Same
+#: results for every number; a NaN second argument propagates instead of being dropped
+#: (the divergence guard wants NaN to propagate). Only these two bodies change.
+_MINMAX = (("return fmin(x, y);", "return x<y ? x : y;"),
+           ("return fmax(x, y);", "return x>y ? x : y;"))
+
+
+def _inline_minmax(src: str) -> str:
+    """``src`` with CasADi's fmin/fmax helpers in their branch form (:data:`_MINMAX`)."""
+    for old, new in _MINMAX:
+        src = src.replace(old, new)
+    return src
+
 
 def _cpu_id() -> str:
     """Text identifying this CPU (model and feature flags), for the cache key."""
@@ -137,7 +151,7 @@ def compile_function(fn: ca.Function, *, use_compiler: bool = True
     t0 = time.perf_counter()
     cg = ca.CodeGenerator(f"{fn.name()}.c", {"with_header": False})
     cg.add(fn)
-    src = cg.dump()
+    src = _inline_minmax(cg.dump())
     key = hashlib.sha256(
         "\n".join([src, cc, " ".join(CFLAGS), ca.__version__, _cpu_id()]).encode()
     ).hexdigest()[:24]

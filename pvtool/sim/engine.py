@@ -103,6 +103,43 @@ def measurements(xp: ca.SX) -> ca.SX:
     return xp[0:4]
 
 
+def _chain(name: str, parts: list[tuple[ca.Function, int]]) -> ca.Function:
+    """Calls of ``parts`` (functions of :func:`repeat_periods`'s signature, each covering
+    ``width`` periods) one after the other, states passed on, logs side by side."""
+    f0 = parts[0][0]
+    width = sum(w for _, w in parts)
+    mxp, mxc = ca.MX.sym("xp", f0.size1_in(0)), ca.MX.sym("xc", f0.size1_in(1))
+    mW, mh = ca.MX.sym("W", f0.size1_in(2), width), ca.MX.sym("h")
+    mpd, mpc = ca.MX.sym("pd", f0.size1_in(4)), ca.MX.sym("pcd", f0.size1_in(5))
+    xp, xc, logs, col = mxp, mxc, [], 0
+    for f, w in parts:
+        xp, xc, lg = f(xp, xc, mW[:, col:col + w], mh, mpd, mpc)
+        logs.append(lg)
+        col += w
+    return ca.Function(name, [mxp, mxc, mW, mh, mpd, mpc], [xp, xc, ca.horzcat(*logs)])
+
+
+def repeat_periods(step_fn: ca.Function, n: int, base: int = 10) -> ca.Function:
+    """``n`` periods of ``step_fn``: ``(xp, xc, W[:, n], h, pd, pcd) -> (xp after n,
+    xc after n, log[:, n])``.
+
+    The same nested, unrolled chain as CasADi's ``mapaccum`` (base 10), but the prepared
+    parameters ``pd`` and ``pcd`` are passed to every call as they are: ``mapaccum``
+    stacks every input it does not accumulate, so each chunk copied them 1000 times
+    (0.8 M numbers, a sixth of the run time), and it kept every period's states, which
+    the engine does not need (they are in the log).
+    """
+    chain: list[tuple[ca.Function, int]] = []
+    c, w = step_fn, 1
+    while n:
+        r = n % base
+        chain += [(c, w)] * r
+        n //= base
+        if n:
+            c, w = _chain(f"{c.name()}_x{base}", [(c, w)] * base), w * base
+    return chain[0][0] if len(chain) == 1 and chain[0][1] == 1 else _chain("pv_acc", chain)
+
+
 @dataclass(frozen=True)
 class EngineFunctions:
     """The CasADi functions of one engine structure (built once per process and
@@ -301,9 +338,10 @@ class Engine:
 
     def _chunk_function(self, step_fn: ca.Function, prep_fn: ca.Function,
                         prepc_fn: ca.Function) -> ca.Function:
-        """A chunk (MX): prepare the parameters once, then ``config.chunk`` periods."""
+        """A chunk (MX): prepare the parameters once, then ``config.chunk`` periods
+        (:func:`repeat_periods`)."""
         chunk = self.config.chunk
-        acc = step_fn.mapaccum("pv_acc", chunk, [0, 1], [0, 1])
+        acc = repeat_periods(step_fn, chunk)
         mxp, mxc = ca.MX.sym("xp", step_fn.size1_in(0)), ca.MX.sym("xc", step_fn.size1_in(1))
         mW, mh = ca.MX.sym("W", step_fn.size1_in(2), chunk), ca.MX.sym("h")
         mpp, mpc0 = ca.MX.sym("pp", prep_fn.size1_in(0)), ca.MX.sym("pc", prepc_fn.size1_in(0))

@@ -7,7 +7,7 @@ from __future__ import annotations
 import re
 
 import numpy as np
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from pvtool.errors import InputError
@@ -66,6 +66,7 @@ def _mutate(data: bytes, kind: str, pos: int, byte: int) -> bytes:
           suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(kind=st.sampled_from(["truncate", "flip", "drop_line", "swap_columns"]),
        pos=st.integers(0, 10_000), byte=st.integers(0, 255))
+@example(kind="flip", pos=96, byte=13)  # a lone CR in the first data row (found by the fuzzer)
 def test_mutated_logs_are_refused_or_read_right(tmp_path_factory, kind, pos, byte):
     path = tmp_path_factory.mktemp("fuzz") / "log.csv"
     data = _mutate(VALID, kind, pos, byte)

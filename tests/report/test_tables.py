@@ -105,8 +105,10 @@ def recompute(path: Path) -> dict[str, float]:
     dev = np.abs(p_off[tracking] - P0)
     out = {"max_z1": np.abs(z1).max() * 1e3, "rms_z1": np.sqrt(np.mean(z1**2)) * 1e3,
            "final_z1": abs(z1[-1]) * 1e3, "max_P1": f["P1"].max() / 1e6,
-           "max_P2": f["P2"].max() / 1e6, "dev_max": dev.max() / 1e3,
-           "dev_rms": np.sqrt(np.mean(dev**2)) / 1e3,
+           "max_P2": f["P2"].max() / 1e6,
+           # a spool valve (conventional, column xs) regulates no off-side pressure
+           "dev_max": None if "xs" in f else dev.max() / 1e3,
+           "dev_rms": None if "xs" in f else np.sqrt(np.mean(dev**2)) / 1e3,
            "free": np.isin(mode, (3, 6, 8)).sum() * dt,
            "changes": np.count_nonzero(np.diff(mode))}
     for k in ("E_cp", "E_ls", "W_mech", "E_thr"):
@@ -143,7 +145,10 @@ def test_scenario_tables_match_the_csvs(tables, truth, sc):
     assert units["RMS off-side deviation"] == "kPa" and units["mechanical work"] == "kJ"
     for c, name in CONTROLLER_NAMES.items():
         for label, key in ROWS:
-            assert_shown(cell(tab, label, name), truth[(sc, c)][key])
+            if truth[(sc, c)][key] is None:
+                assert cell(tab, label, name) == "\u2014", (sc, c, label)
+            else:
+                assert_shown(cell(tab, label, name), truth[(sc, c)][key])
         assert int(cell(tab, "mode changes", name)) == truth[(sc, c)]["changes"]
 
 

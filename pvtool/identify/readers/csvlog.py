@@ -183,7 +183,10 @@ def _read_body(src: _CsvSource, body: str, names: list[str]) -> pd.DataFrame:
         head.pop()  # possibly cut
     first = next((s for s in head if s.strip()), None)
     if first is not None:
-        n_fields = len(next(csv.reader([first])))
+        try:
+            n_fields = len(next(csv.reader([first])))
+        except csv.Error as err:
+            raise src.error(None, src.rows(0), f"cannot parse the row: {err}") from None
         if n_fields > len(names):
             raise src.error(
                 None,
