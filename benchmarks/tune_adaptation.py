@@ -16,8 +16,14 @@ box's half-width in ``tc`` seconds at the initial adaptation speed:
 3. R_i = |d_i(t1) - d_i(t0)| / (active time) / gamma_probe over the first move, the
    normalised adaptation function's mean magnitude; gamma_i = 1 / (tc R_i).
 
-The script prints R_i and gamma_i; the defaults in pvtool/control/settings.py are these
-values rounded to one significant digit (as measured when they were set).
+th5 (the head side's flow-map error) acts as an integral action on the force error z3,
+so its rate has a second rule, printed below the table: the PI loop z3' = -k z3 + c1 th5~,
+th5~' = -Gamma5 c1 z3 critically damped, Gamma5 = k^2 / (4 c1^2), with k = k3 / 0.65 (the
+effective gain k3 th4 / th4_min at th4 = beta) and c1 = A1 / V1 at mid-stroke.
+
+The last column is the default of pvtool/control/settings.py. The defaults were set from
+this procedure at an earlier state of the controller; rerun, it prints what it gives
+now (the README's "Reproduction" says how far apart they are and what that changes).
 """
 
 from __future__ import annotations
@@ -103,7 +109,10 @@ def main() -> int:
     ap.add_argument("--tc", type=float, default=0.1, help="crossing time of the half-width "
                     "at the initial adaptation speed, s")
     a = ap.parse_args()
-    print(f"{'estimate':9s}{'probe':>10s}{'moved':>9s}{'R':>11s}{'gamma':>11s}")
+    g, r = ArcGains(), RegulatorSettings()
+    defaults = dict(zip(("th1", "th2", "th3", "th4", "th5", "th6"), g.gamma, strict=True))
+    defaults.update(thb=r.gamma_p[0], thQ=r.gamma_p[1])
+    print(f"{'estimate':9s}{'probe':>10s}{'moved':>9s}{'R':>11s}{'gamma':>11s}{'default':>11s}")
     for name in ("th1", "th2", "th3", "th4", "th5", "th6", "thb", "thQ"):
         gamma = 1e-12
         for _ in range(12):  # the largest probe in the linear regime (moves < 5 %)
@@ -114,7 +123,17 @@ def main() -> int:
                 break
             gamma *= 10.0
         R = moved / active / gamma
-        print(f"{name:9s}{gamma:10.1e}{moved:9.4f}{R:11.3e}{1.0 / (a.tc * R):11.2e}")
+        rate = f"{1.0 / (a.tc * R):11.2e}" if moved > 1e-6 else f"{'(no move)':>11s}"
+        print(f"{name:9s}{gamma:10.1e}{moved:9.4f}{R:11.3e}{rate}{defaults[name]:11.2e}")
+    cyl = RIG.cylinder
+    k = g.k3 / g.beta_bounds[0]
+    c1 = cyl.A1 / (cyl.Vh1 + cyl.A1 * cyl.stroke / 2)
+    s5 = 0.5 * (_box("th5")[1] - _box("th5")[0])
+    print(f"th5, PI rule: k = {k:.1f} 1/s, c1 = {c1:.3f} 1/m, Gamma5 = k^2/(4 c1^2) = "
+          f"{k**2 / (4 * c1**2):.3g}, gamma5 = Gamma5 / s5^2 = {k**2 / (4 * c1**2) / s5**2:.2e}"
+          f" (default {defaults['th5']:.2e})")
+    print("thb: the default is th4's rate (the same quantity, beta); th2, th3, th6 and thQ "
+          "are 0 by default (pvtool/control/settings.py says why)")
     return 0
 
 

@@ -35,18 +35,24 @@ class ArcGains:
 
     The paper's feedback gains k1 = k2 = k3 = 35 1/s are kept. Its adaptation rates,
     copied into SI, left the estimates frozen; the rates here are normalised (module
-    docstring) and come from ``benchmarks/tune_adaptation.py``:
+    docstring) and come from the procedure of ``benchmarks/tune_adaptation.py``:
 
     * th1 (payload) and th4 (beta) scale their regressors (multiplicative parameters):
       the rate makes a typical error of the parameter (an unknown 25 kg payload, beta
       x0.7) cross the half-width of its box in 0.1 s at the initial adaptation speed;
     * th5 (the head side's flow-map error) acts as an integral action on the force error
-      z3: the rate makes that PI loop critically damped (integral gain (k3 beta /
-      beta_min)^2 / 4 with c1 = A1/V1 at mid-stroke);
+      z3: the PI loop critically damped gives a lower rate, the crossing rule a higher
+      one; the default lies between them;
     * th2, th3 and th6 stay fixed (rate 0): at their procedure rates th3 (a constant
       torque, collinear with the payload's gravity on the paper's moves) kept th1 from
       converging (40-80 % off with 25 kg), th2 and th6 raised the fast lowering's peak
       off-side error to 0.6-1.5 MPa (measured; see the issue 10 note).
+
+    The defaults were set at an earlier state of the controller; rerun now, the
+    procedure gives th1 8.6e-9 (default 1.3e-8), th4 6.3e-3 (the default), th5 2.8e-8
+    by the PI rule and 2.2e-7 by the crossing rule (default 6.6e-8). With th1 at 8.6e-9
+    the fast move with 25 kg reached 5.5 mrad (default 4.9), with th5 at 2.8e-8 5.1 mrad;
+    every bound of the tests holds with either (README "Reproduction").
 
     ``w2`` weighs the velocity error's channel phi2 z2 against the force error's phi3 z3
     in the adaptation function (Eq. (24)): with the paper's 1 in SI the force channel is

@@ -26,10 +26,10 @@ def test_demo_then_the_same_inputs_give_the_same_bytes(tmp_path, monkeypatch):
     # the paper's 12 runs and the 3 of the overrunning-load scenario (issue 10)
     assert len(runs) == 15
     assert sum(r["name"] == "overrunning load" for r in runs) == 3
-    # identified model: offside ARC keeps the paper's accuracy bound on every scenario of
-    # the paper (the overrunning load is not one; see tests/sim/test_overrunning.py)
+    # identified model: offside ARC keeps the paper's accuracy bound on every scenario,
+    # the overrunning load included
     for r in runs:
-        if r["controller"] == "offside" and r["name"] == "":
+        if r["controller"] == "offside":
             assert r["metrics"]["max_abs_z1"] < 0.01, r["label"]
     assert 'date = "2023-11-14"' in (a / "model.toml").read_text()
 
