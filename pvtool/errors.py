@@ -6,6 +6,9 @@ numerically, e.g. a diverging closed loop.
 """
 
 
+from typing import Any
+
+
 class PvtoolError(Exception):
     """Base class of pvtool's user-facing errors; ``str(err)`` is one line."""
 
@@ -22,3 +25,14 @@ class NumericalError(PvtoolError):
     """A numerical failure such as a diverging simulation: exit code 1."""
 
     exit_code = 1
+
+
+def check_format(src: str, key: str, value: Any, current: int) -> int:
+    """The layout version ``value`` of a pvtool file (rig, gains, summary) under ``key``:
+    a positive integer not newer than ``current``, the version this pvtool reads."""
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise InputError(f"{src}: {key} must be a positive integer, got {value!r}")
+    if value > current:
+        raise InputError(f"{src}: {key} = {value} was written by a newer pvtool; this one "
+                         f"reads format {current} (upgrade pvtool)")
+    return value

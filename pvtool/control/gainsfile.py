@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from pvtool.control.settings import ControllerSettings, settings_problem
-from pvtool.errors import InputError
+from pvtool.errors import InputError, check_format
 from pvtool.tomlfile import dataclass_lines, read_toml
 
 #: Layout version of gains files written by this pvtool.
@@ -69,12 +69,7 @@ def settings_from_dict(doc: dict[str, Any], src: str = "<gains>") -> ControllerS
     head = doc.get("gains", {})
     if not isinstance(head, dict) or sorted(set(head) - {"format"}):
         raise InputError(f"{src}: [gains] holds only 'format'")
-    fmt = head.get("format", GAINS_FORMAT)
-    if isinstance(fmt, bool) or not isinstance(fmt, int) or fmt < 1:
-        raise InputError(f"{src}: gains.format must be a positive integer, got {fmt!r}")
-    if fmt > GAINS_FORMAT:
-        raise InputError(f"{src}: gains.format = {fmt} was written by a newer pvtool; this "
-                         f"one reads format {GAINS_FORMAT} (upgrade pvtool)")
+    check_format(src, "gains.format", head.get("format", GAINS_FORMAT), GAINS_FORMAT)
     default = ControllerSettings()
     parts = {}
     for name in _PARTS:

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from pvtool.errors import InputError
+from pvtool.errors import InputError, check_format
 from pvtool.jsondoc import key, num_list, num_or_none
 from pvtool.model.params import VALVE_NAMES
 
@@ -204,13 +204,7 @@ class IdentificationSummary:
 
 
 def _format(doc: dict, src: str) -> int:
-    fmt = doc.get("format", 1)
-    if isinstance(fmt, bool) or not isinstance(fmt, int) or fmt < 1:
-        raise InputError(f"{src}: key 'format' must be a positive integer, got {fmt!r}")
-    if fmt > SUMMARY_FORMAT:
-        raise InputError(f"{src}: format = {fmt} was written by a newer pvtool; this one "
-                         f"reads format {SUMMARY_FORMAT} (upgrade pvtool)")
-    return fmt
+    return check_format(src, "format", doc.get("format", 1), SUMMARY_FORMAT)
 
 
 def _estimate(src: str, d: Any, where: str) -> Estimate:

@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from pvtool.errors import InputError
+from pvtool.errors import InputError, check_format
 from pvtool.fileio import write_text_atomic
 from pvtool.model.kinematics import cylinder_position, lever_arm
 from pvtool.model.params import (
@@ -115,12 +115,7 @@ def rig_from_dict(doc: dict[str, Any], src: str = "<rig>") -> Rig:
     unknown = sorted(set(head) - {"name", "dPt", "format"})
     if unknown:
         raise InputError(f"{src}: unknown key rig.{unknown[0]}")
-    fmt = head.get("format", FORMAT_VERSION)
-    if isinstance(fmt, bool) or not isinstance(fmt, int) or fmt < 1:
-        raise InputError(f"{src}: rig.format must be a positive integer, got {fmt!r}")
-    if fmt > FORMAT_VERSION:
-        raise InputError(f"{src}: rig.format = {fmt} was written by a newer pvtool; this one "
-                         f"reads format {FORMAT_VERSION} (upgrade pvtool)")
+    check_format(src, "rig.format", head.get("format", FORMAT_VERSION), FORMAT_VERSION)
     for key in ("name", "dPt"):
         if key not in head:
             raise InputError(f"{src}: missing key rig.{key}")
