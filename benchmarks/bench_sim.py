@@ -114,7 +114,8 @@ def _bench_matrix(rig, cfg) -> None:
             total = time.perf_counter() - t0
             simulated = sum(r.metrics.duration for r in res.runs)
             print(f"{len(res.runs)}-run matrix ({name}) after compile {total:6.2f} s wall "
-                  f"({res.wall_time:.2f} s in the engine, {simulated:.0f} s simulated)")
+                  f"({res.wall_time:.2f} s in the engine, {simulated:.0f} s simulated; "
+                  f"{total / len(res.runs) * 1e3:.0f} ms wall per run)")
 
 
 if __name__ == "__main__":

@@ -22,15 +22,16 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def _matrix_table(model: Path, settings) -> None:
-    from pvtool.commands.simulate import run_paper_matrix
+    from pvtool.commands.simulate import MatrixExtras, run_paper_matrix
     from pvtool.model.rigfile import load_rig
 
     with tempfile.TemporaryDirectory() as tmp:
         res = run_paper_matrix(load_rig(model), model, Path(tmp), True,
-                               gains=(settings, None))
+                               extras=MatrixExtras(settings=settings))
     print("| scenario | controller | max \\|z1\\| (mrad) | final \\|z1\\| (mrad) | max \\|z1\\| "
-          "within 0.3 s after a switch into T1-T5 (mrad) | E_cp (kJ) | E_ls (kJ) | time in "
-          "T3/R1/R3 (s) | off-side deviation from P0 while tracking, RMS / max (kPa) |")
+          "within 0.3 s after a switch into T1-T5 (mrad) | supply energy (kJ) | anticipated "
+          "LS energy (kJ) | time in T3/R1/R3 (s) | off-side deviation from P0 while "
+          "tracking, RMS / max (kPa) |")
     print("|---|---|---|---|---|---|---|---|---|")
     for r in res.runs:
         m = r.metrics
@@ -38,8 +39,32 @@ def _matrix_table(model: Path, settings) -> None:
                if m.offside_dev_rms is not None else "n/a")
         print(f"| {r.scenario} | {r.controller} | {m.max_abs_z1 * 1e3:.3f} | "
               f"{m.final_abs_z1 * 1e3:.3f} | {m.max_abs_z1_after_switch * 1e3:.3f} | "
-              f"{m.E_cp / 1e3:.3f} | {m.E_ls / 1e3:.3f} | {m.energy_free_time:.2f} | {off} |")
+              f"{m.E_supply / 1e3:.3f} | {m.E_ls_anticipated / 1e3:.3f} | "
+              f"{m.energy_free_time:.2f} | {off} |")
     print(f"\n{len(res.runs)} runs, {res.wall_time:.2f} s wall")
+    _savings_table(res)
+
+
+def _savings_table(res) -> None:
+    """Savings of offside against each baseline on each supply, and the paper's
+    anticipated figure (constant-supply runs against the symmetric valve)."""
+    by = {(r.scenario, r.controller): r.metrics for r in res.runs}
+    motions = sorted({r.scenario.replace("_ls", "") for r in res.runs},
+                     key=[r.scenario for r in res.runs].index)
+    print("\n| scenario | offside vs conventional, constant (%) | vs matched, constant (%) | "
+          "anticipated LS vs conventional (paper, %) | vs conventional, LS pump (%) | "
+          "vs matched, LS pump (%) | conventional LS pump / its anticipated figure |")
+    print("|---|---|---|---|---|---|---|")
+    for s in motions:
+        ls = s + "_ls"
+
+        def sav(scen, base, attr="E_supply"):
+            a, b = getattr(by[(scen, "offside")], attr), getattr(by[(scen, base)], attr)
+            return f"{100 * (b - a) / b:.1f}"
+        ratio = by[(ls, "conventional")].E_supply / by[(s, "conventional")].E_ls_anticipated
+        print(f"| {s} | {sav(s, 'conventional')} | {sav(s, 'conventional-matched')} | "
+              f"{sav(s, 'conventional', 'E_ls_anticipated')} | {sav(ls, 'conventional')} | "
+              f"{sav(ls, 'conventional-matched')} | {ratio:.2f} |")
 
 
 def _adaptation_table(model: Path, settings) -> None:

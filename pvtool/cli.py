@@ -155,6 +155,9 @@ def simulate(
     print_gains: Annotated[bool, typer.Option(
         "--print-gains", callback=_print_gains, is_eager=True,
         help="Print the default gains file and exit.")] = False,
+    supply: Annotated[str, typer.Option(
+        help="Supply model: constant or load-sensing (default: the model file's [supply] "
+             "model for one run, both for --matrix).")] = "",
     force: Annotated[bool, typer.Option(help="Replace existing outputs.")] = False,
 ) -> None:
     """Simulate the closed loop and write time series (and metrics for --matrix).
@@ -167,6 +170,8 @@ def simulate(
 
       pvtool simulate --model data/rig.toml --disturbance 0@0,0@1,1000@2 --out push.csv
 
+      pvtool simulate --model data/rig.toml --supply load-sensing --out ls.csv
+
       pvtool simulate --model model.toml --matrix --out runs/
     """
     from pvtool.commands.simulate import SimulateOptions, run_simulate
@@ -175,7 +180,7 @@ def simulate(
     opts = SimulateOptions(model=model, out=out, trajectory=trajectory, payload=payload,
                            controller=controller, plant=plant, matrix=matrix,
                            substeps=substeps, force=force, disturbance=disturbance,
-                           gains=gains)
+                           gains=gains, supply=supply)
     _print(ctx, run_simulate(opts, terminal(_state(ctx).quiet, lines=False)))
 
 

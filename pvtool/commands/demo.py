@@ -10,7 +10,7 @@ from pathlib import Path
 from pvtool.commands import Output
 from pvtool.commands.identify import IdentifyOptions, run_identify
 from pvtool.commands.report import ReportOptions, run_report
-from pvtool.commands.simulate import matrix_lines, run_paper_matrix
+from pvtool.commands.simulate import MatrixExtras, matrix_lines, run_paper_matrix
 from pvtool.control.gainsfile import load_settings
 from pvtool.errors import InputError
 from pvtool.model.rigfile import load_rig
@@ -60,7 +60,9 @@ def run_demo(opts: DemoOptions, progress: ProgressFactory = silent,
     step(Output(["== simulate the paper's matrix on the identified model"]))
     settings = load_settings(opts.gains) if opts.gains else None
     step(matrix_lines(run_paper_matrix(load_rig(model), model, out / "runs", opts.force,
-                                       matrix_progress, gains=(settings, opts.gains))))
+                                       matrix_progress,
+                                       MatrixExtras(settings=settings,
+                                                    settings_path=opts.gains))))
     step(Output(["== report"]))
     rep = run_report(ReportOptions(out / "runs", (out / "report.html", out / "report.pdf"),
                                    summary, None, opts.force))

@@ -19,11 +19,12 @@ from pvtool.control.settings import ControllerSettings
 from pvtool.control.trajectory import get_trajectory
 from pvtool.errors import InputError
 from pvtool.fileio import check_outputs
-from pvtool.model.params import Rig
+from pvtool.model.params import SUPPLY_MODELS, Rig
 from pvtool.model.rigfile import load_rig
 from pvtool.progress import ProgressFactory, silent
 from pvtool.sim.engine import SimConfig
 from pvtool.sim.matrix import (
+    MATRIX_SUPPLIES,
     MatrixResult,
     MatrixSpec,
     overrunning_case,
@@ -47,7 +48,9 @@ class SimulateOptions:
     or TOML, the payload (kg, or a schedule ``0@0,25@4.8``; unknown to the controller),
     the controller, the RK4 substeps per period (``"auto"`` or a number), whether to
     replace outputs, the disturbance torque (N m, or a schedule; unknown to the
-    controller) and a gains file of the ARC settings (None: the defaults)."""
+    controller), a gains file of the ARC settings (None: the defaults) and the supply
+    model (``constant`` or ``load-sensing``; "": the model rig's for one run, both for
+    the matrix)."""
 
     model: Path
     out: Path
@@ -60,6 +63,7 @@ class SimulateOptions:
     force: bool = False
     disturbance: str = "0"
     gains: Path | None = None
+    supply: str = ""
 
 
 def plant_schedules(payload: str, disturbance: str) -> tuple[Schedule, Schedule]:
@@ -92,14 +96,16 @@ def run_simulate(opts: SimulateOptions, progress: ProgressFactory = silent) -> O
     if opts.controller not in controller_names():
         raise InputError(f"--controller {opts.controller}: choose one of "
                          f"{', '.join(controller_names())}")
+    if opts.supply and opts.supply not in SUPPLY_MODELS:
+        raise InputError(f"--supply {opts.supply}: choose one of {', '.join(SUPPLY_MODELS)}")
     config = sim_config(opts.substeps)
     model_rig = load_rig(opts.model)
     plant_rig = load_rig(opts.plant) if opts.plant else None
     settings = load_settings(opts.gains) if opts.gains else ControllerSettings()
     if opts.matrix:
-        res = run_paper_matrix(model_rig, opts.model, opts.out, opts.force, progress,
-                               plant=(plant_rig, opts.plant), config=config,
-                               gains=(settings, opts.gains))
+        extras = MatrixExtras(plant_rig, opts.plant, config, settings, opts.gains,
+                              (opts.supply,) if opts.supply else MATRIX_SUPPLIES)
+        res = run_paper_matrix(model_rig, opts.model, opts.out, opts.force, progress, extras)
         out = matrix_lines(res)
         out.lines.append(f"{len(res.runs)} runs in {res.wall_time:.2f} s of simulation; "
                          f"wrote {opts.out}/metrics.json")
@@ -107,7 +113,7 @@ def run_simulate(opts: SimulateOptions, progress: ProgressFactory = silent) -> O
     check_outputs([opts.out], [opts.model, opts.plant, opts.gains], opts.force)
     sc = Scenario(model=model_rig, trajectory=get_trajectory(opts.trajectory),
                   payload=payload, controller=opts.controller, plant=plant_rig,
-                  disturbance=disturbance, settings=settings)
+                  disturbance=disturbance, settings=settings, supply=opts.supply)
     run = run_scenario(sc, config)
     write_run_csv(run.frame, opts.out, run_comments(sc, opts))
     return Output([summary_line(sc.label, run_metrics(run.frame), run.wall_time)])
@@ -118,29 +124,41 @@ def run_comments(sc: Scenario, opts: SimulateOptions) -> tuple[str, ...]:
     a complete gains file (strip ``# `` to reuse it with ``--gains``)."""
     head = (f"pvtool {__version__} simulate: {sc.label}; model {opts.model}"
             + (f"; plant {opts.plant}" if opts.plant else "")
+            + f"; supply {sc.supply_model}"
             + (f"; gains {opts.gains}" if opts.gains else "; default gains"))
     return (head, *settings_toml(sc.settings or ControllerSettings()).splitlines())
 
 
+@dataclass(frozen=True)
+class MatrixExtras:
+    """What a matrix may change besides the model: the simulated rig and its file when it
+    differs from the model, the engine settings, the ARC settings and the gains file they
+    came from (metrics.json records both), and the supplies it runs on."""
+
+    plant: Rig | None = None
+    plant_path: Path | None = None
+    config: SimConfig | None = None
+    settings: ControllerSettings | None = None
+    settings_path: Path | None = None
+    supplies: tuple[str, ...] = MATRIX_SUPPLIES
+
+
 def run_paper_matrix(model_rig: Rig, model: Path, out: Path, force: bool,
-                     progress: ProgressFactory = silent, *,
-                     plant: tuple[Rig | None, Path | None] = (None, None),
-                     config: SimConfig | None = None,
-                     gains: tuple[ControllerSettings | None, Path | None] = (None, None)
-                     ) -> MatrixResult:
+                     progress: ProgressFactory = silent,
+                     extras: MatrixExtras = MatrixExtras()) -> MatrixResult:
     """The paper's matrix (slow and fast, 0 and 25 kg) and the overrunning-load scenario
     (slow, :func:`~pvtool.sim.matrix.overrunning_case`), each with the matrix
-    controllers, on ``model_rig`` (read from ``model``) into the folder ``out``;
-    ``plant`` is the simulated rig and its file when it differs from the model,
-    ``gains`` the ARC settings and the gains file they came from (metrics.json records
-    both)."""
-    check_outputs([out / "metrics.json"], [model, plant[1], gains[1]], force)
+    controllers on each supply of ``extras``, on ``model_rig`` (read from ``model``) into
+    the folder ``out``."""
+    e = extras
+    check_outputs([out / "metrics.json"], [model, e.plant_path, e.settings_path], force)
     trajs = tuple(get_trajectory(name) for name in MATRIX_TRAJECTORIES)
     spec = MatrixSpec(model=model_rig, trajectories=trajs, model_path=model,
-                      plant=plant[0], plant_path=plant[1], config=config,
+                      plant=e.plant, plant_path=e.plant_path, config=e.config,
                       cases=(overrunning_case(get_trajectory(OVERRUNNING_TRAJECTORY)),),
-                      settings=gains[0], settings_path=gains[1])
-    n = len(spec.all_cases()) * len(spec.controllers)
+                      settings=e.settings, settings_path=e.settings_path,
+                      supplies=e.supplies)
+    n = len(spec.all_cases()) * len(spec.controllers) * len(spec.supplies)
     with progress(n, "simulating") as advance:
         return run_matrix(spec, out, progress=advance)
 
@@ -153,5 +171,6 @@ def matrix_lines(res: MatrixResult) -> Output:
         m = r.metrics
         out.lines.append(f"{r.label:<{width}} max|z1| {m.max_abs_z1 * 1e3:7.3f} mrad  "
                          f"final {m.final_abs_z1 * 1e3:7.4f} mrad  "
-                         f"E_cp {m.E_cp / 1e3:7.3f} kJ  E_ls {m.E_ls / 1e3:7.3f} kJ")
+                         f"E_supply {m.E_supply / 1e3:7.3f} kJ  "
+                         f"balance {m.energy_balance_error * 100:.1e} %")
     return out

@@ -6,7 +6,8 @@ and the scipy reference (which calls the same CasADi function per period):
 
     (t, y, c, w, P) -> (u, c_next, log)
 
-* ``t`` time (s); ``y`` measurements ``[q, qd, P1, P2]`` (rad, rad/s, Pa, Pa);
+* ``t`` time (s); ``y`` measurements ``[q, qd, P1, P2, Ps]`` (rad, rad/s, Pa, Pa, Pa;
+  Ps the measured supply pressure, the pump's);
 * ``c`` controller state (e.g. parameter estimates, current mode);
 * ``w`` exogenous per-period inputs (reference trajectory samples, scheduled commands),
   computed in numpy before the run by :meth:`Controller.exogenous`;

@@ -42,14 +42,15 @@ that falls below tank pressure.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 from pvtool.control.modes import R1, R2, T1, T2, T3, T4, T5, is_mode
 from pvtool.control.valve_observer import ValveStep, predicted_opening
 from pvtool.model import ops
-from pvtool.model.params import ConventionalValve, Rig, Valve
+from pvtool.model.params import ConventionalValve, Rig, Supply, Valve
 from pvtool.model.valves import (
+    SUPPLY_VALVES,
     flow_gain,
     full_open_gain,
     inverse_flow_gain,
@@ -231,8 +232,30 @@ def _configurations(Q1M: Any, Q2M: Any, d: tuple[Any, ...], model: Rig, level: V
     return cfg_a, cfg_b, cfg_c, cfg_e, cfg_f
 
 
+def with_supply_pressure(model: Rig, Ps: Any) -> Rig:
+    """The controller's model with the measured supply pressure ``Ps`` (Pa) in place of
+    its nominal one: the inverse maps meter against what the pump delivers now."""
+    return replace(model, supply=replace(model.supply, Ps=Ps))
+
+
+def planned_drops(P1: Any, P2: Any, supply: Supply, ls: Any) -> tuple[Any, ...]:
+    """Pressure drops (Pa) across v1..v5 that the valve level plans with, from the
+    measured chamber pressures and the supply pressure ``supply.Ps``.
+
+    With a load-sensing pump (``ls = 1``) the supply valves' drops (v2, v4) are at least
+    the margin: the pump rises to the fed chamber's pressure plus the margin once the
+    valve opens (and stays at standby until it does, so the measured drop alone would
+    never open it). The pump's lag is not modelled here; it shows in the tracking error.
+    A constant supply (``ls = 0``) plans with the measured drops, those of the supply
+    valves at least 0 (the pump line's check valve).
+    """
+    d = valve_pressure_drops(P1, P2, supply.Ps, supply.Pt)
+    floor = ls * supply.margin
+    return tuple(ops.fmax(dp, floor) if i in SUPPLY_VALVES else dp for i, dp in enumerate(d))
+
+
 def programmable_commands(mode: Any, Q1M: Any, Q2M: Any, P1: Any, P2: Any, model: Rig,
-                          level: ValveLevel | None = None) -> ValveCommands:
+                          level: ValveLevel | None = None, ls: Any = 0.0) -> ValveCommands:
     """Valve commands of the programmable valve for the mode id ``mode`` (see module
     docstring).
 
@@ -244,8 +267,9 @@ def programmable_commands(mode: Any, Q1M: Any, Q2M: Any, P1: Any, P2: Any, model
     mode : mode id 1..8 (:mod:`pvtool.control.modes`)
     Q1M, Q2M : desired flows into the head and out of the rod chamber (m^3/s)
     P1, P2 : measured chamber pressures (Pa); supply and tank pressures from ``model``
-    model : the controller's rig (flow maps, supply)
+    model : the controller's rig (flow maps, supply; :func:`with_supply_pressure`)
     level : estimated openings, boost state, ready offset (:class:`ValveLevel`)
+    ls : 1 for a load-sensing pump, 0 for a constant supply (:func:`planned_drops`)
 
     Returns
     -------
@@ -254,7 +278,7 @@ def programmable_commands(mode: Any, Q1M: Any, Q2M: Any, P1: Any, P2: Any, model
     """
     level = level or ValveLevel()
     V, dPt = model.valves, model.dPt
-    d = valve_pressure_drops(P1, P2, model.supply.Ps, model.supply.Pt)
+    d = planned_drops(P1, P2, model.supply, ls)
     boost = _t3_boost(mode, Q1M, reg_sqrt(d[2], dPt), level, model)
     configs = _configurations(Q1M, Q2M, d, model, level, boost)
     active = (is_mode(mode, (T1, R2)), mode == T2, is_mode(mode, (T3, R1)), mode == T4,
@@ -294,23 +318,27 @@ class SpoolCommand:
     clip: Any
 
 
-def conventional_command(N: Any, c1: Any, c2: Any, P1: Any, P2: Any, model: Rig) -> SpoolCommand:
+def conventional_command(N: Any, c1: Any, c2: Any, P1: Any, P2: Any, model: Rig,
+                         ls: Any = 0.0) -> SpoolCommand:
     """Spool command of the four-way valve for the net flow demand ``N = c1 Q1 + c2 Q2``.
 
-    With linked orifices ``Q1 = K rs1``, ``Q2 = K rs2`` (extend: rs1 = reg_sqrt(Ps - P1),
-    rs2 = reg_sqrt(P2 - Pt); retract: Q1 = -K reg_sqrt(P1 - Pt), Q2 = -K reg_sqrt(Ps - P2)),
-    so ``K = |N| / (c1 rs1 + c2 rs2)``: the head-side flow that the ARC asks for,
+    With linked orifices ``Q1 = K rs1``, ``Q2 = K r rs2`` (extend: rs1 = reg_sqrt(Ps - P1),
+    rs2 = reg_sqrt(P2 - Pt); retract: Q1 = -K reg_sqrt(P1 - Pt), Q2 = -K r reg_sqrt(Ps -
+    P2); r the valve's B-port ``port_ratio``, the drops of :func:`planned_drops`), so
+    ``K = |N| / (c1 rs1 + c2 r rs2)``: the head-side flow that the ARC asks for,
     ``Q1M = K rs1``, with the rod-side flow it brings along. The direction is the sign of
     ``N``; ``K`` is clipped to [0, K_full] and inverted through the conventional table.
 
     Parameters
     ----------
     N : net flow demand (m^2/s); c1 = A1/V1, c2 = A2/V2 (1/m); P1, P2 measured (Pa)
+    ls : 1 for a load-sensing pump, 0 for a constant supply
     """
     cv, dPt = model.conventional, model.dPt
-    Ps, Pt = model.supply.Ps, model.supply.Pt
-    rs1p, rs2p = reg_sqrt(Ps - P1, dPt), reg_sqrt(P2 - Pt, dPt)
-    rs1n, rs2n = reg_sqrt(P1 - Pt, dPt), reg_sqrt(Ps - P2, dPt)
+    d = planned_drops(P1, P2, model.supply, ls)
+    r = cv.port_ratio
+    rs1p, rs2p = reg_sqrt(d[1], dPt), r * reg_sqrt(d[4], dPt)
+    rs1n, rs2n = reg_sqrt(d[0], dPt), r * reg_sqrt(d[3], dPt)
     extend = N > 0
     g = ops.if_else(extend, c1 * rs1p + c2 * rs2p, c1 * rs1n + c2 * rs2n)
     g_min = RS_MIN * (c1 + c2)

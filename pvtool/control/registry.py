@@ -12,20 +12,27 @@ name                       plant         controller
 =========================  ============  ==============================================
 ``offside``                programmable  ARC with the measured off-side pressure (paper)
 ``constp0``                programmable  ARC with the off-side pressure taken as P0
-``conventional``           conventional  ARC on a four-way valve
+``conventional``           conventional  ARC on a symmetric four-way valve
+``conventional-matched``   conventional  the same ARC on a four-way valve whose B-port
+                                         orifices are matched to the cylinder's area
+                                         ratio (:func:`matched_ports`)
 ``position``               programmable  proportional position control (baseline)
 ``position-conventional``  conventional  the same on the four-way valve
 =========================  ============  ==============================================
 
-Colours are the Okabe-Ito colour-blind-safe palette (grey for the conventional valve, a
-darker reddish purple for ``position-conventional``); the report shows the matrix
+Colours are the Okabe-Ito colour-blind-safe palette (grey for the conventional valves,
+a darker reddish purple for ``position-conventional``); the report shows the matrix
 controllers (:func:`matrix_controllers`).
+
+An entry may change the rig it runs on (``rig_variant``, applied to the controller's
+model and to the simulated plant alike): the matched four-way valve is the rig's
+``[conventional]`` valve with ``port_ratio = A2/A1``.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from types import MappingProxyType
 
 from pvtool.control.base import Controller
@@ -74,6 +81,9 @@ class ControllerSpec:
         have their own fixed gains and ignore it).
     in_matrix : bool
         Whether the paper's scenario matrix runs it.
+    rig_variant : callable or None
+        ``rig_variant(rig) -> Rig``: the valve this entry runs on, made from the rig file's
+        (None: the rig as it is).
     """
 
     name: str
@@ -83,6 +93,22 @@ class ControllerSpec:
     plant_kind: str
     factory: Callable[[Rig, TrajectorySpec, ControllerSettings], Controller]
     in_matrix: bool
+    rig_variant: Callable[[Rig], Rig] | None = None
+
+    def rig_for(self, rig: Rig) -> Rig:
+        """The rig this controller runs on (:attr:`rig_variant` applied to ``rig``)."""
+        return rig if self.rig_variant is None else self.rig_variant(rig)
+
+
+def matched_ports(rig: Rig) -> Rig:
+    """``rig`` with its four-way valve's B-port orifices (P->B, B->T) at A2/A1 of the
+    A-port ones: meter-in to meter-out gain in the cylinder's area ratio, the usual
+    choice for a single-rod cylinder (DESIGN.md section 8). With it, the extending
+    cylinder's Ps - P1 equals P2 - Pt, and the retracting one's P1 - Pt equals Ps - P2,
+    instead of the pressure intensification of a symmetric spool. The A-port table (and
+    so the head-side flow and the speed it allows) is the rig's."""
+    c = rig.cylinder
+    return replace(rig, conventional=replace(rig.conventional, port_ratio=c.A2 / c.A1))
 
 
 def _offside(model: Rig, trajectory: TrajectorySpec, settings: ControllerSettings
@@ -120,14 +146,16 @@ _SPECS = (
                    _constp0, True),
     ControllerSpec("conventional", "conventional valve", "#6E6E6E", "#A8A8A8",
                    "conventional", _conventional, True),
+    ControllerSpec("conventional-matched", "conventional valve, matched ports", "#009E73",
+                   "#7FCEB9", "conventional", _conventional, True, matched_ports),
     ControllerSpec("position", "position control", "#CC79A7", "#E5B8D3", "programmable",
                    _position, False),
     ControllerSpec("position-conventional", "position control, conventional valve",
                    "#8E5578", "#C7A3BA", "conventional", _position_conventional, False),
 )
 
-#: Every controller by name, in this order: offside, constp0, conventional, position,
-#: position-conventional.
+#: Every controller by name, in this order: offside, constp0, conventional,
+#: conventional-matched, position, position-conventional.
 REGISTRY: Mapping[str, ControllerSpec] = MappingProxyType({s.name: s for s in _SPECS})
 
 
@@ -158,12 +186,14 @@ def get_spec(name: str) -> ControllerSpec:
 
 def build_controller(name: str, model: Rig, trajectory: TrajectorySpec,
                      settings: ControllerSettings | None = None) -> Controller:
-    """The controller ``name`` for the controller's model ``model``, the desired motion
-    ``trajectory`` and the ARC ``settings`` (default: :class:`ControllerSettings()`).
+    """The controller ``name`` for the controller's model ``model`` (with the entry's
+    ``rig_variant``), the desired motion ``trajectory`` and the ARC ``settings`` (default:
+    :class:`ControllerSettings()`).
 
     Raises
     ------
     InputError
         Unknown ``name`` (see :func:`get_spec`).
     """
-    return get_spec(name).factory(model, trajectory, settings or ControllerSettings())
+    spec = get_spec(name)
+    return spec.factory(spec.rig_for(model), trajectory, settings or ControllerSettings())

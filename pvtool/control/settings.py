@@ -216,3 +216,10 @@ class ArcParams:
     #: The valve dynamics over one period and over the lag horizon (``ValveStep``s of
     #: :mod:`pvtool.control.valve_observer`), filled in by the controller's ``prepare``.
     valve_steps: tuple = ()
+    #: 1 when the supply is a load-sensing pump, 0 for a constant supply (default: the
+    #: model's ``[supply] model``); a number so that one compiled engine serves both.
+    ls: Any = None
+
+    def __post_init__(self) -> None:
+        if self.ls is None:
+            object.__setattr__(self, "ls", self.model.supply.load_sensing)

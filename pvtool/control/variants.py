@@ -50,6 +50,7 @@ from pvtool.control.inverse_map import (
     ValveLevel,
     conventional_command,
     programmable_commands,
+    with_supply_pressure,
 )
 from pvtool.control.modes import (
     R3,
@@ -130,6 +131,11 @@ class _ArcBase(Controller):
         ahead = P.settings.valve_level.lead * valve_lag(dyn, P.dt)
         steps = (valve_step(dyn, P.dt), valve_step(dyn, ahead))
         return replace(P, model=prepare_rig(P.model), valve_steps=steps)
+
+    @staticmethod
+    def measured_supply(P: ArcParams, y: Any) -> ArcParams:
+        """``P`` with the measured supply pressure ``y[4]`` (Pa) in the model's supply."""
+        return replace(P, model=with_supply_pressure(P.model, y[4]))
 
 
 @dataclass(frozen=True)
@@ -223,6 +229,7 @@ class ProgrammableArcController(_ArcBase):
                 _Side.working_rod(step2(k.s1, k.grad, m, k.d, load_b, k.th, M, g), r1, load_b))
 
     def step(self, t, y, c, w, P: ArcParams):
+        P = self.measured_supply(P, y)
         st = P.settings
         k = arc_period(y, w, [c[1 + i] for i in range(6)], P)
         m, s1 = k.m, k.s1
@@ -273,7 +280,7 @@ class ProgrammableArcController(_ArcBase):
                            vl.predict_dP * cross_port_drop_rate(k, x_est, M), c[11],
                            vl.boost_band, vl.v_ready, P.valve_steps[1])
         cmd = programmable_commands(mode, Q1M + on * lead1, Q2M + on * lead2, k.m.P1, k.m.P2,
-                                    M, level)
+                                    M, level, P.ls)
         v = clip_commands(cmd.v, [v.v_min for v in M.valves], [v.v_max for v in M.valves])
         nxt = [P.valve_steps[0].apply(x, xd, vi) for x, xd, vi in zip(x_est, xd_est, v,
                                                                        strict=True)]
@@ -310,6 +317,7 @@ class ConventionalArcController(_ArcBase):
         return np.array(th)
 
     def step(self, t, y, c, w, P: ArcParams):
+        P = self.measured_supply(P, y)
         M, g = P.model, P.settings.arc
         k = arc_period(y, w, [c[i] for i in range(6)], P)
         m, s1 = k.m, k.s1
@@ -317,7 +325,7 @@ class ConventionalArcController(_ArcBase):
         s2 = step2(s1, k.grad, m, k.d, load, k.th, M, g)
         th_next = adapt_estimates(k, adaptation_function(s1, s2, g), P.dt, P)
         s2 = with_theta_rate(s2, *estimate_rate(k, th_next, P), ops.fmax(k.th[3], k.lo[3]))
-        cmd = conventional_command(s2.N, load.terms.c1, load.terms.c2, m.P1, m.P2, M)
+        cmd = conventional_command(s2.N, load.terms.c1, load.terms.c2, m.P1, m.P2, M, P.ls)
         ie = ops.if_else
         q = m.q
         mode = ie(cmd.extend, T1 + 0.0 * q, ie(s1.P_Lda > 0, T4 + 0.0 * q, T5 + 0.0 * q))

@@ -23,6 +23,13 @@ def payload_lever(q: Any, arm: Arm) -> Any:
     return arm.le * ops.cos(q + arm.psi)
 
 
+def potential_energy(q: Any, arm: Arm, mL: Any) -> Any:
+    """Potential energy (J) of the boom and payload, Gc0 sin(q) + mL g le sin(q + psi),
+    relative to q = 0 (and q = -psi for the payload): its q-derivative is the gravity
+    torque Gc(q) + mL g lg(q) of Eq. (2)."""
+    return arm.Gc0 * ops.sin(q) + mL * arm.g * arm.le * ops.sin(q + arm.psi)
+
+
 def coulomb(v: Any, F: Any, v_eps: Any) -> Any:
     """Smooth Coulomb friction F v / sqrt(v^2 + v_eps^2) (units of ``F``) at the speed
     ``v``: +-F beyond |v| >> v_eps, fading linearly to 0 at rest (no NaN derivative)."""

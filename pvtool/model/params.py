@@ -63,12 +63,49 @@ class Fluid:
     beta: float = _f("Pa", "effective bulk modulus")
 
 
+#: Supply models of ``[supply] model``: a constant-pressure supply at Ps, or a
+#: load-sensing pump (DESIGN.md section 8).
+SUPPLY_MODELS = ("constant", "load-sensing")
+#: Load-sensing margin, Pa: the paper's 500 kPa above the highest fed chamber pressure.
+LS_MARGIN_DEFAULT = 5.0e5
+#: Time constant of the load-sensing pump's pressure response, s: an assumption for a
+#: displacement-controlled axial piston pump (20-50 ms, DESIGN.md section 8), not rig data.
+LS_TAU_DEFAULT = 0.03
+#: Standby pressure of the load-sensing pump with nothing fed, Pa: its margin setting
+#: (the margin spring holds the pump at this pressure against closed valves).
+LS_STANDBY_DEFAULT = 5.0e5
+
+
 @dataclass(frozen=True)
 class Supply:
-    """Constant-pressure supply and tank (gauge pressures)."""
+    """Supply and tank (gauge pressures).
 
-    Ps: float = _f("Pa", "supply pressure")
+    ``model = "constant"``: the pump holds Ps. ``"load-sensing"``: the pump pressure Pp
+    follows the highest load-sense pressure of the fed chambers plus ``margin`` with a
+    first-order lag ``tau_p``, at least ``P_standby`` and at most the relief setting
+    ``P_max`` (:func:`pvtool.model.plant.pump_pressure_rate`). Either is selected per run
+    too (``pvtool simulate --supply``). Ps is also the ceiling of the paper's anticipated
+    load-sensing figure (``E_ls_anticipated``).
+    """
+
+    Ps: float = _f("Pa", "constant supply pressure")
     Pt: float = _f("Pa", "tank pressure")
+    model: str = field(default="constant", metadata={
+        "unit": "", "doc": "supply model: constant or load-sensing"})
+    margin: float = field(default=LS_MARGIN_DEFAULT, metadata={
+        "unit": "Pa", "doc": "load-sensing margin above the highest fed chamber"})
+    tau_p: float = field(default=LS_TAU_DEFAULT, metadata={
+        "unit": "s", "doc": "load-sensing pump pressure time constant"})
+    P_standby: float = field(default=LS_STANDBY_DEFAULT, metadata={
+        "unit": "Pa", "doc": "load-sensing pump pressure with nothing fed"})
+    P_max: float = field(default=float("inf"), metadata={
+        "unit": "Pa", "doc": "relief setting of the load-sensing pump (absent: Ps)"})
+
+    @property
+    def load_sensing(self) -> float:
+        """1.0 for the load-sensing pump, 0.0 for the constant supply: a number, so that
+        the compiled engine takes it as an input (strings are structure)."""
+        return 1.0 if self.model == "load-sensing" else 0.0
 
 
 @dataclass(frozen=True)
@@ -95,13 +132,18 @@ class ConventionalValve:
     """Four-way proportional valve with linked meter-in/meter-out orifices.
 
     One spool command u in [-v_max, v_max]: u > 0 opens P->A and B->T (extend), u < 0
-    opens A->T and P->B. Every orifice has the same table K over |u| - deadband.
+    opens A->T and P->B. The A-port orifices (P->A, A->T) have the table K over
+    |u| - deadband, the B-port ones (P->B, B->T) ``port_ratio`` times it: 1 for a
+    symmetric spool, A2/A1 for one matched to a single-rod cylinder
+    (:func:`pvtool.control.registry.matched_ports`).
     """
 
     opening_grid: tuple[float, ...] = _f("V", "spool opening above the deadband, from 0")
     K: tuple[float, ...] = _f("m^3/s/sqrt(Pa)", "flow gain of each orifice, K[0] = 0")
     deadband: float = _f("V", "spool overlap")
     v_max: float = _f("V", "largest spool command magnitude")
+    port_ratio: float = field(default=1.0, metadata={
+        "unit": "-", "doc": "B-port orifices' gain over the A-port ones' (1: symmetric)"})
 
 
 #: Cracking pressure of the default anti-cavitation check valves, Pa: a 5 psi (0.34 bar)

@@ -12,10 +12,18 @@ Both have an anti-cavitation check valve from tank to each chamber
 valve flows of Eq. (4) where the plant forms the net chamber flows Q1, Q2; they draw
 nothing from the supply and their throttling loss is part of ``P_thr``.
 
+The supply is the pump pressure state ``Pp``: constant at Ps (``[supply] model =
+"constant"``), or a load-sensing pump following the highest load-sense pressure of the fed
+chambers plus a margin with a first-order lag (:func:`pump_pressure_rate`). Either way the
+supply valves take flow from the pump only (the pump line's check valve).
+
 State vector: ``q, qd, P1, P2`` (rad, rad/s, Pa, Pa), then the valve states (V, V/s),
-then the energy quadratures ``E_cp, E_ls, W_mech, E_thr`` (J) and the integrated net
-chamber flows ``Vin1 = int Q1 dt``, ``Vin2 = int Q2 dt`` (m^3). The equations are
-written once and accept floats, numpy arrays (one column per time) or CasADi symbols.
+the pump pressure ``Pp`` (Pa), then the energy quadratures (J) of :data:`QUADRATURES`:
+supply energy, the paper's anticipated load-sensing energy, mechanical work, the
+throttling loss of each valve and of the check valves, the compression work, and the
+integrated net chamber flows ``Vin1 = int Q1 dt``, ``Vin2 = int Q2 dt`` (m^3). The
+equations are written once and accept floats, numpy arrays (one column per time) or
+CasADi symbols.
 
 The payload ``mL`` and the disturbance torque ``T0`` of :class:`PlantParams` are what
 the equations see at the current instant; the simulation engine makes them per-period
@@ -37,14 +45,17 @@ from pvtool.model.arm import (
     holding_load_force,
     inertia,
     load_force,
+    potential_energy,
 )
 from pvtool.model.chambers import chamber_flows, chamber_volumes, pressure_rates
 from pvtool.model.kinematics import cylinder_position, lever_arm
-from pvtool.model.params import Rig
+from pvtool.model.params import Rig, Supply
 from pvtool.model.valves import (
+    SUPPLY_VALVES,
     check_valve_flow,
     conventional_valve_flows,
     flow_gain_bound,
+    port_scaled,
     prepare_valve,
     programmable_valve_flows,
     reg_sqrt_slope,
@@ -54,9 +65,6 @@ from pvtool.model.valves import (
     valve_pressure_drops,
 )
 
-#: Load-sensing pump margin above the highest fed chamber pressure, Pa (DESIGN.md §4).
-LS_MARGIN = 5.0e5
-
 #: Pressure margin (Pa) above the check valves' cracking point within which the
 #: stiffness bound counts their conductance (:meth:`Plant.stiffness_bound`), on top of
 #: the pressure extrapolated over two periods. 0.5 bar made the off-side dips of the fast
@@ -65,7 +73,18 @@ LS_MARGIN = 5.0e5
 #: agrees with the scipy reference as closely with either in runs that open them.
 CHECK_GUARD = 0.2e5
 
-QUADRATURES = ("E_cp", "E_ls", "W_mech", "E_thr", "Vin1", "Vin2")
+#: Energy quadratures (J) and integrated chamber flows (m^3), the last states, in order:
+#: supply energy int (Pp - Pt) Qs dt; the paper's anticipated load-sensing energy (fed
+#: chamber + margin, at most Ps, over a run); mechanical work int PL x' qd dt; the
+#: throttling loss of v1..v5 and of the check valves; the compression work
+#: int (P1 V1 dP1 + P2 V2 dP2) / beta dt; int Q1 dt, int Q2 dt. With Pt = 0 they close
+#: the balance E_supply = W_mech + sum of E_thr* + E_compw exactly (see
+#: :func:`energy_powers`).
+QUADRATURES = ("E_supply", "E_ls_anticipated", "W_mech", "E_thr1", "E_thr2", "E_thr3",
+               "E_thr4", "E_thr5", "E_thr_check", "E_compw", "Vin1", "Vin2")
+#: The power (W) or flow (m^3/s) signal integrated by each of :data:`QUADRATURES`.
+QUADRATURE_RATES = ("P_supply", "P_ls_anticipated", "P_mech", "P_thr1", "P_thr2",
+                    "P_thr3", "P_thr4", "P_thr5", "P_thr_check", "P_comp", "Q1", "Q2")
 
 #: Exogenous plant inputs per control period, in order: payload mL (kg) and disturbance
 #: torque T (N m, positive in the direction of increasing q, the T of Eq. (2)).
@@ -75,18 +94,24 @@ PLANT_INPUTS = ("mL", "T_dist")
 @dataclass(frozen=True)
 class PlantParams:
     """Numeric inputs of a plant: the rig, the payload mass mL (kg), the disturbance
-    torque T0 (N m) and the load-sensing margin (Pa).
+    torque T0 (N m) and the supply selector ``ls`` (1: load-sensing pump, 0: constant
+    supply; default: the rig's ``[supply] model``).
 
     ``mL`` and ``T0`` are the values at the current instant (constant for a direct call of
     the equations); the engine replaces them each period by its plant inputs
     (:func:`with_inputs`), and uses these fields only as the constant schedule of a run
-    that is given none.
+    that is given none. ``ls`` is a number, not the model's name, so that one compiled
+    engine runs either supply.
     """
 
     rig: Rig
     mL: float = 0.0
     T0: float = 0.0
-    ls_margin: float = LS_MARGIN
+    ls: Any = None
+
+    def __post_init__(self) -> None:
+        if self.ls is None:
+            object.__setattr__(self, "ls", self.rig.supply.load_sensing)
 
 
 def with_inputs(p: PlantParams, e: Any) -> PlantParams:
@@ -95,27 +120,54 @@ def with_inputs(p: PlantParams, e: Any) -> PlantParams:
     return replace(p, mL=e[0], T0=e[1])
 
 
-def energy_powers(P1: Any, P2: Any, qd: Any, xp: Any, Qv: tuple[Any, ...], rig: Rig,
-                  ls_margin: Any, Qc: tuple[Any, Any] = (0.0, 0.0)) -> dict[str, Any]:
-    """Power terms in W (DESIGN.md §4).
+def pump_reference(P_fed: Any, supply: Supply) -> Any:
+    """Pressure (Pa) a load-sensing pump settles at: the load-sense pressure ``P_fed``
+    (highest pressure of the chambers fed now, Pt when none is) plus the margin, at least
+    the standby pressure and at most the relief setting (DESIGN.md section 8)."""
+    return ops.fmax(ops.fmin(P_fed + supply.margin, supply.P_max), supply.P_standby)
 
-    Returns ``P_cp`` = (Ps - Pt) Qs (constant-pressure supply), ``P_ls`` = (P_LS - Pt) Qs
-    with P_LS the highest pressure of a chamber fed from the supply plus ``ls_margin``
-    (capped at Ps), ``P_mech`` = PL x' qd and ``P_thr`` = sum of dP_i Qv_i over the valves
-    plus (Pt - P_i) Qc_i over the check valves' make-up flows ``Qc`` (from tank: no supply
-    power).
+
+def pump_pressure_rate(Pp: Any, P_fed: Any, supply: Supply, ls: Any) -> Any:
+    """dPp/dt (Pa/s) of the pump pressure ``Pp``: ``(P_ref - Pp) / tau_p`` for the
+    load-sensing pump (``ls = 1``, :func:`pump_reference`), 0 for the constant supply
+    (``ls = 0``, Pp stays at Ps)."""
+    return ls * (pump_reference(P_fed, supply) - Pp) / supply.tau_p
+
+
+def energy_powers(P1: Any, P2: Any, Pp: Any, x_vel: Any, Qv: tuple[Any, ...], rig: Rig,
+                  Qc: tuple[Any, Any] = (0.0, 0.0), compression: Any = 0.0) -> dict[str, Any]:
+    """Power terms in W (DESIGN.md section 4), for the pump pressure ``Pp`` (Pa) and the
+    piston velocity ``x_vel`` = x' qd (m/s).
+
+    Returns ``Qs`` = Qv2 + Qv4 (m^3/s), ``P_supply`` = (Pp - Pt) Qs, the paper's
+    anticipated load-sensing figure ``P_ls_anticipated`` = (P_LS - Pt) Qs with ``P_LS``
+    the highest pressure of a chamber fed from the supply (flow into it) plus the margin,
+    at most Ps (a figure over a constant-supply run, Figs. 4-7), ``P_mech`` = PL x_vel, the
+    throttling loss ``P_thr1..5`` = dP_i Qv_i of each valve and ``P_thr_check`` = sum of
+    (Pt - P_i) Qc_i over the check valves' make-up flows ``Qc`` (from tank: no supply
+    power), their sum ``P_thr``, and ``P_comp`` = ``compression`` (P1 V1 dP1 + P2 V2 dP2)
+    / beta, the power stored in the fluid.
+
+    With Pt = 0 they balance exactly: P_supply = P_mech + P_thr + P_comp (the chamber flows
+    of Eq. (4) carry the supply power to the valves and the chambers, Eq. (3) splits the
+    chambers' share into piston work and compression).
     """
-    Ps, Pt = rig.supply.Ps, rig.supply.Pt
+    Ps, Pt, margin = rig.supply.Ps, rig.supply.Pt, rig.supply.margin
     Qs = Qv[1] + Qv[3]
     fed1 = ops.if_else(Qv[1] > 0, P1, Pt)
     fed2 = ops.if_else(Qv[3] > 0, P2, Pt)
-    P_LS = ops.fmin(ops.fmax(fed1, fed2) + ls_margin, Ps)
-    dps = valve_pressure_drops(P1, P2, Ps, Pt)
-    P_thr = sum(dp * q for dp, q in zip(dps, Qv, strict=True))
-    P_thr = P_thr + (Pt - P1) * Qc[0] + (Pt - P2) * Qc[1]
+    P_LS = ops.fmin(ops.fmax(fed1, fed2) + margin, Ps)
+    dps = valve_pressure_drops(P1, P2, Pp, Pt)
+    out = {"Qs": Qs, "P_LS": P_LS, "P_supply": (Pp - Pt) * Qs,
+           "P_ls_anticipated": (P_LS - Pt) * Qs}
+    for i, (dp, q) in enumerate(zip(dps, Qv, strict=True)):
+        out[f"P_thr{i + 1}"] = dp * q
+    out["P_thr_check"] = (Pt - P1) * Qc[0] + (Pt - P2) * Qc[1]
+    out["P_thr"] = sum(out[f"P_thr{i}"] for i in range(1, 6)) + out["P_thr_check"]
     PL = load_force(P1, P2, rig.cylinder.A1, rig.cylinder.A2)
-    return {"Qs": Qs, "P_LS": P_LS, "P_cp": (Ps - Pt) * Qs, "P_ls": (P_LS - Pt) * Qs,
-            "P_mech": PL * xp * qd, "P_thr": P_thr}
+    out["P_mech"] = PL * x_vel
+    out["P_comp"] = compression
+    return out
 
 
 def prepare_rig(rig: Rig) -> Rig:
@@ -144,7 +196,12 @@ class Plant:
     @property
     def state_names(self) -> tuple[str, ...]:
         """Names of the state vector entries, in order."""
-        return ("q", "qd", "P1", "P2", *self.valve_states, *QUADRATURES)
+        return ("q", "qd", "P1", "P2", *self.valve_states, "Pp", *QUADRATURES)
+
+    @property
+    def i_Pp(self) -> int:
+        """Index of the pump pressure ``Pp`` in the state vector."""
+        return 4 + len(self.valve_states)
 
     @property
     def n_x(self) -> int:
@@ -152,7 +209,15 @@ class Plant:
         return len(self.state_names)
 
     # valve stage interface -------------------------------------------------------
-    def _valve_flows(self, x: Any, p: PlantParams) -> tuple[tuple[Any, ...], tuple[Any, ...]]:
+    def _valve_flows(self, x: Any, p: PlantParams, Pp: Any
+                     ) -> tuple[tuple[Any, ...], tuple[Any, ...]]:
+        """Equivalent cartridge openings (V) and flows Qv1..Qv5 (m^3/s) from a pump at
+        ``Pp`` (Pa), before the pump line's check valve (:meth:`signals`)."""
+        raise NotImplementedError
+
+    def _load_sense(self, x: Any, p: PlantParams) -> Any:
+        """Load-sense pressure (Pa): the highest pressure of the chambers whose supply
+        path is open now (Pt when none is); a load-sensing pump follows it."""
         raise NotImplementedError
 
     def _valve_derivative(self, x: Any, u: Any, p: PlantParams) -> list[Any]:
@@ -185,7 +250,7 @@ class Plant:
         P1, P2 = x[2], x[3]
         x_L = cylinder_position(x[0], rig.geometry)
         V1, V2 = chamber_volumes(x_L, rig.cylinder)
-        dps = valve_pressure_drops(P1, P2, rig.supply.Ps, rig.supply.Pt)
+        dps = valve_pressure_drops(P1, P2, x[self.i_Pp], rig.supply.Pt)
         g = [k * reg_sqrt_slope(dp, rig.dPt)
              for k, dp in zip(self._gain_bounds(x, u, p), dps, strict=True)]
         gc = [self._check_conductance_bound(P, None if dx is None else dx[i], h, p)
@@ -197,7 +262,8 @@ class Plant:
         lam_v = dyn.wv * (dyn.zv + ops.sqrt(ops.fmax(dyn.zv**2 - 1.0, 0.0)))
         fr = rig.friction
         lam_f = fr.Tc / (fr.qd_eps * inertia(rig.arm, p.mL))  # Coulomb slope at rest
-        return ops.fmax(ops.fmax(lam_p, lam_v), lam_f)
+        lam_s = p.ls / rig.supply.tau_p  # the pump's pole
+        return ops.fmax(ops.fmax(ops.fmax(lam_p, lam_v), lam_f), lam_s)
 
     @staticmethod
     def _check_conductance_bound(P: Any, dP: Any, h: Any, p: PlantParams) -> Any:
@@ -223,19 +289,26 @@ class Plant:
 
         Keys: x_L (m), xp = dx_L/dq (m/rad), V1, V2 (m^3), x1..x5 (equivalent cartridge
         openings, V), Qv1..Qv5, Qc1, Qc2 (check-valve make-up flows from tank into the
-        head / rod chamber), Q1, Q2, Qs (m^3/s), P_LS (Pa), P_cp, P_ls, P_mech, P_thr (W),
-        qdd (rad/s^2), dP1, dP2 (Pa/s), mL (kg) and T_dist (N m), the plant inputs.
+        head / rod chamber), Q1, Q2, Qs (m^3/s), P_LS (Pa, the anticipated figure's), the
+        load-sense pressure P_fed and the pump's reference P_ref (Pa), dPp (Pa/s), the
+        powers of :func:`energy_powers` (W), qdd (rad/s^2), dP1, dP2 (Pa/s), mL (kg) and
+        T_dist (N m), the plant inputs, and E_pot (J), the potential energy of boom and
+        payload (:func:`~pvtool.model.arm.potential_energy`).
 
         Q1 and Q2 are Eq. (4) with the make-up flows: Q1 = Qv2 - Qv1 - Qv3 + Qc1 into the
-        head chamber, Q2 = -Qv3 - Qv4 + Qv5 - Qc2 out of the rod chamber.
+        head chamber, Q2 = -Qv3 - Qv4 + Qv5 - Qc2 out of the rod chamber. The supply
+        valves (v2, v4; the spool's P edges) pass no flow back into the pump: the pump
+        line has a check valve, which matters when a load-sensing pump at standby meets a
+        chamber at a higher pressure.
         """
         rig = p.rig
         c = rig.cylinder
-        q, qd, P1, P2 = x[0], x[1], x[2], x[3]
+        q, qd, P1, P2, Pp = x[0], x[1], x[2], x[3], x[self.i_Pp]
         x_L = cylinder_position(q, rig.geometry)
         xp = lever_arm(q, rig.geometry)
         V1, V2 = chamber_volumes(x_L, c)
-        openings, Qv = self._valve_flows(x, p)
+        openings, Qv = self._valve_flows(x, p, Pp)
+        Qv = tuple(ops.fmax(Q, 0.0 * Q) if i in SUPPLY_VALVES else Q for i, Q in enumerate(Qv))
         Qc = (check_valve_flow(P1, rig.supply.Pt, rig.check_valves),
               check_valve_flow(P2, rig.supply.Pt, rig.check_valves))
         Q1, Q2 = chamber_flows(Qv)
@@ -248,18 +321,26 @@ class Plant:
         out["Qc1"], out["Qc2"] = Qc
         out["Q1"], out["Q2"] = Q1, Q2
         out["mL"], out["T_dist"] = p.mL, p.T0
-        out.update(energy_powers(P1, P2, qd, xp, Qv, rig, p.ls_margin, Qc))
+        out["E_pot"] = potential_energy(q, rig.arm, p.mL)
         fr = rig.friction
         out["qdd"] = boom_acceleration(q, qd, PL, xp, rig.arm, p.mL,
                                        p.T0 - coulomb(qd, fr.Tc, fr.qd_eps))
-        out["dP1"], out["dP2"] = pressure_rates(Q1, Q2, V1, V2, c, rig.fluid.beta, xp, qd)
+        beta = rig.fluid.beta
+        dP1, dP2 = pressure_rates(Q1, Q2, V1, V2, c, beta, xp, qd)
+        out["dP1"], out["dP2"] = dP1, dP2
+        out.update(energy_powers(P1, P2, Pp, xp * qd, Qv, rig, Qc,
+                                 (P1 * V1 * dP1 + P2 * V2 * dP2) / beta))
+        P_fed = self._load_sense(x, p)
+        out["P_fed"] = P_fed
+        out["P_ref"] = pump_reference(P_fed, rig.supply)
+        out["dPp"] = pump_pressure_rate(Pp, P_fed, rig.supply, p.ls)
         return out
 
     def derivative(self, x: Any, u: Any, p: PlantParams) -> list[Any]:
         """Time derivative of the state, as a list (one entry per state)."""
         s = self.signals(x, u, p)
-        dx = [x[1], s["qdd"], s["dP1"], s["dP2"], *self._valve_derivative(x, u, p)]
-        dx += [s["P_cp"], s["P_ls"], s["P_mech"], s["P_thr"], s["Q1"], s["Q2"]]
+        dx = [x[1], s["qdd"], s["dP1"], s["dP2"], *self._valve_derivative(x, u, p), s["dPp"]]
+        dx += [s[k] for k in QUADRATURE_RATES]
         return dx
 
     def initial_state(self, q0: float, p: PlantParams, P2: float = 2.0e5) -> np.ndarray:
@@ -268,7 +349,8 @@ class Plant:
         P1 A1 - P2 A2 = (Gc + mL g lg - T0) / x' (static equilibrium of Eq. (2)). When
         that P1 would be below the given P2 (a disturbance torque T0 that overruns the
         gravity load), the rod chamber holds instead: P1 is the given pressure and P2
-        follows from the same equilibrium.
+        follows from the same equilibrium. The pump is at Ps (constant supply) or at its
+        standby pressure (load-sensing pump, nothing fed).
         """
         rig = p.rig
         c = rig.cylinder
@@ -280,6 +362,9 @@ class Plant:
             P1, P2 = P_low, (P_low * c.A1 - PL) / c.A2
         x0 = np.zeros(self.n_x)
         x0[0], x0[2], x0[3] = q0, P1, P2
+        sp = rig.supply
+        x0[self.i_Pp] = (float(p.ls) * float(pump_reference(sp.Pt, sp))
+                         + (1.0 - float(p.ls)) * sp.Ps)
         return x0
 
 
@@ -291,12 +376,18 @@ class ProgrammableValvePlant(Plant):
     valve_states = ("x1", "x2", "x3", "x4", "x5", "xd1", "xd2", "xd3", "xd4", "xd5")
     command_names = ("v1", "v2", "v3", "v4", "v5")
 
-    def _valve_flows(self, x, p):
+    def _valve_flows(self, x, p, Pp):
         rig = p.rig
         openings = tuple(x[4 + i] for i in range(5))
-        Qv = programmable_valve_flows(x[2], x[3], rig.supply.Ps, rig.supply.Pt, openings,
+        Qv = programmable_valve_flows(x[2], x[3], Pp, rig.supply.Pt, openings,
                                       rig.valves, rig.dPt)
         return openings, Qv
+
+    def _load_sense(self, x, p):
+        Pt, V = p.rig.supply.Pt, p.rig.valves
+        fed1 = ops.if_else(x[5] > V[1].deadband, x[2], Pt)  # v2 open: head chamber fed
+        fed2 = ops.if_else(x[7] > V[3].deadband, x[3], Pt)  # v4 open: rod chamber fed
+        return ops.fmax(fed1, fed2)
 
     def clip_commands(self, u, p):
         return [ops.clip(u[i], v.v_min, v.v_max) for i, v in enumerate(p.rig.valves)]
@@ -322,12 +413,17 @@ class ConventionalValvePlant(Plant):
     valve_states = ("xs", "xsd")
     command_names = ("u",)
 
-    def _valve_flows(self, x, p):
+    def _valve_flows(self, x, p, Pp):
         rig = p.rig
         xs = x[4]
-        Qv = conventional_valve_flows(x[2], x[3], rig.supply.Ps, rig.supply.Pt, xs,
+        Qv = conventional_valve_flows(x[2], x[3], Pp, rig.supply.Pt, xs,
                                       rig.conventional, rig.dPt)
         return spool_openings(xs), Qv
+
+    def _load_sense(self, x, p):
+        Pt, db = p.rig.supply.Pt, p.rig.conventional.deadband
+        xs = x[4]  # P->A open extending, P->B retracting
+        return ops.if_else(xs > db, x[2], ops.if_else(xs < -db, x[3], Pt + 0.0 * xs))
 
     def clip_commands(self, u, p):
         vmax = p.rig.conventional.v_max
@@ -337,7 +433,7 @@ class ConventionalValvePlant(Plant):
         v = self.clip_commands(u, p)[0]
         kp = flow_gain_bound(ops.fmax(ops.fmax(x[4], v), 0.0), p.rig.conventional)
         kn = flow_gain_bound(ops.fmax(ops.fmax(-x[4], -v), 0.0), p.rig.conventional)
-        return spool_map(kp, kn, 0.0 * kp)
+        return port_scaled(spool_map(kp, kn, 0.0 * kp), p.rig.conventional)
 
     def _valve_derivative(self, x, u, p):
         v = self.clip_commands(u, p)[0]

@@ -13,7 +13,7 @@ exactly. Every problem is an ``InputError`` naming the file and the key.
 from __future__ import annotations
 
 import math
-from dataclasses import fields
+from dataclasses import MISSING, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +23,7 @@ from pvtool.errors import InputError, check_format
 from pvtool.fileio import write_text_atomic
 from pvtool.model.kinematics import cylinder_position, lever_arm
 from pvtool.model.params import (
+    SUPPLY_MODELS,
     VALVE_NAMES,
     Arm,
     CheckValves,
@@ -44,6 +45,11 @@ __all__ = ["FORMAT_VERSION", "load_rig", "read_toml", "rig_from_dict", "rig_to_t
 #: Optional tables: name -> (dataclass, used when the table is absent).
 _OPTIONAL: dict[str, tuple[type, Any]] = {"check_valves": (CheckValves, CheckValves()),
                                           "friction": (Friction, Friction())}
+
+#: Allowed values of the rig file's text keys.
+_CHOICES: dict[str, tuple[str, ...]] = {"supply.model": SUPPLY_MODELS}
+#: Keys that may be ``inf`` (no limit).
+_MAY_BE_INFINITE = ("supply.P_max",)
 
 #: Version of the rig/model file layout this pvtool writes and reads (``rig.format``).
 FORMAT_VERSION = 1
@@ -78,14 +84,26 @@ def _build(cls: type, table: Any, src: str, prefix: str) -> Any:
     unknown = sorted(set(table) - set(names))
     if unknown:
         raise InputError(f"{src}: unknown key {prefix}.{unknown[0]}")
-    missing = [n for n in names if n not in table]
+    # keys with a default may be left out (files written before they existed)
+    missing = [f.name for f in fields(cls) if f.name not in table
+               and f.default is MISSING and f.default_factory is MISSING]
     if missing:
         raise InputError(f"{src}: missing key {prefix}.{missing[0]}")
     kwargs: dict[str, Any] = {}
     for f in fields(cls):
         key = f"{prefix}.{f.name}"
+        if f.name not in table:
+            continue
         value = table[f.name]
-        if f.type in ("tuple[float, ...]",):
+        if f.type == "str":
+            choices = _CHOICES.get(key)
+            if not isinstance(value, str) or (choices and value not in choices):
+                allowed = " or ".join(repr(c) for c in choices) if choices else "a string"
+                raise InputError(f"{src}: {key} must be {allowed}, got {value!r}")
+            kwargs[f.name] = value
+        elif key in _MAY_BE_INFINITE and value == float("inf"):
+            kwargs[f.name] = float("inf")
+        elif f.type in ("tuple[float, ...]",):
             if not isinstance(value, list) or not value:
                 raise InputError(f"{src}: {key} must be a non-empty list of numbers")
             kwargs[f.name] = tuple(_number(src, f"{key}[{i}]", v) for i, v in enumerate(value))
@@ -140,6 +158,8 @@ def rig_from_dict(doc: dict[str, Any], src: str = "<rig>") -> Rig:
         valves=valves,
         **parts,
     )
+    if "P_max" not in doc["supply"]:  # the relief valve set at the constant supply's Ps
+        rig = replace(rig, supply=replace(rig.supply, P_max=rig.supply.Ps))
     validate_rig(rig, src)
     return rig
 
@@ -215,6 +235,13 @@ def validate_rig(rig: Rig, src: str = "<rig>") -> None:
     _check(rig.fluid.beta > 0, src, f"fluid.beta = {rig.fluid.beta} must be > 0")
     _check(rig.supply.Ps > rig.supply.Pt, src, "supply.Ps must be > supply.Pt")
     _check(rig.supply.Pt >= -1e5, src, "supply.Pt must be above -1 bar gauge")
+    sp = rig.supply
+    _check(sp.margin > 0, src, f"supply.margin = {sp.margin} must be > 0")
+    _check(sp.tau_p > 0, src, f"supply.tau_p = {sp.tau_p} must be > 0")
+    _check(sp.P_standby > sp.Pt, src, f"supply.P_standby = {sp.P_standby} must be > "
+           "supply.Pt")
+    _check(sp.P_max > sp.P_standby, src, f"supply.P_max = {sp.P_max} must be > "
+           f"supply.P_standby = {sp.P_standby}")
     _check(rig.valve_dynamics.wv > 0, src, "valve_dynamics.wv must be > 0")
     _check(rig.valve_dynamics.zv > 0, src, "valve_dynamics.zv must be > 0")
     _check(len(rig.valves) == 5, src, "exactly five valves v1..v5 are needed")
@@ -228,6 +255,8 @@ def validate_rig(rig: Rig, src: str = "<rig>") -> None:
     _check_table(src, "conventional", cv.opening_grid, cv.K)
     _check(cv.v_max > 0, src, "conventional.v_max must be > 0")
     _check(0 <= cv.deadband < cv.v_max, src, "conventional.deadband must lie in [0, v_max)")
+    _check(0 < cv.port_ratio <= 1, src, f"conventional.port_ratio = {cv.port_ratio} must "
+           "lie in (0, 1] (B-port over A-port gain)")
     ck = rig.check_valves
     _check(ck.P_crack >= 0, src, f"check_valves.P_crack = {ck.P_crack} must be >= 0")
     _check(ck.G >= 0, src, f"check_valves.G = {ck.G} must be >= 0 (0: no check valves)")

@@ -33,6 +33,12 @@ FLOW_INCIDENCE = ((-1.0, 1.0, -1.0, 0.0, 0.0), (0.0, 0.0, -1.0, -1.0, 1.0))
 #: extend, ``-1`` retract, 0 never) that opens the path of each cartridge: P->A is v2,
 #: B->T v5 (extend), A->T v1 and P->B v4 (retract); there is no cross-port path (v3).
 SPOOL_EDGES = (-1, 1, 0, -1, 1)
+#: Indices (0-based) of the valves that take flow from the supply: v2 and v4 (the spool's
+#: P->A and P->B edges).
+SUPPLY_VALVES = (1, 3)
+#: Indices of the four-way valve's B-port paths (P->B as v4, B->T as v5), whose gain is
+#: ``port_ratio`` times the A-port paths' (:class:`~pvtool.model.params.ConventionalValve`).
+B_PORT = (3, 4)
 
 
 def reg_sqrt(dP: Any, dPt: Any) -> Any:
@@ -82,6 +88,7 @@ class PreparedValve:
     inverse: InverseSegments
     K_full: Any
     slope_max: Any
+    port_ratio: Any = 1.0
 
 
 def table_segments(grid: Sequence[Any], K: Sequence[Any]) -> TableSegments:
@@ -136,7 +143,8 @@ def prepare_valve(valve: Valve | ConventionalValve) -> PreparedValve:
                          table_segments(valve.opening_grid, valve.K),
                          inverse_segments(valve.opening_grid, valve.K),
                          flow_gain(valve.v_max, valve),
-                         _max_slope(table_segments(valve.opening_grid, valve.K)))
+                         _max_slope(table_segments(valve.opening_grid, valve.K)),
+                         getattr(valve, "port_ratio", 1.0))
 
 
 def _max_slope(seg: TableSegments) -> Any:
@@ -229,16 +237,26 @@ def spool_openings(x_spool: Any) -> tuple[Any, ...]:
     return spool_map(ops.fmax(x_spool, 0.0), ops.fmax(-x_spool, 0.0), 0.0 * x_spool)
 
 
+def port_scaled(values: Sequence[Any], valve: ConventionalValve | PreparedValve
+                ) -> tuple[Any, ...]:
+    """Per-path values v1..v5 of the four-way valve with the B-port paths (:data:`B_PORT`)
+    times the valve's ``port_ratio`` (B-port to A-port gain)."""
+    r = valve.port_ratio
+    return tuple(v * r if i in B_PORT else v for i, v in enumerate(values))
+
+
 def conventional_valve_flows(P1: Any, P2: Any, Ps: Any, Pt: Any, x_spool: Any,
                              valve: ConventionalValve, dPt: Any) -> tuple[Any, ...]:
     """Flows of a four-way valve with linked orifices, expressed as Qv1..Qv5 (m^3/s).
 
     Spool ``x_spool`` > 0 opens P->A (as v2) and B->T (as v5); < 0 opens A->T (as v1)
     and P->B (as v4). There is no cross-port path (Qv3 = 0); see :data:`SPOOL_EDGES`.
+    The B-port paths have ``port_ratio`` times the table's gain (1: a symmetric spool).
     """
     dps = valve_pressure_drops(P1, P2, Ps, Pt)
-    return tuple(orifice_flow(dp, x, valve, dPt) if e else x
-                 for dp, x, e in zip(dps, spool_openings(x_spool), SPOOL_EDGES, strict=True))
+    return port_scaled(tuple(orifice_flow(dp, x, valve, dPt) if e else x for dp, x, e in
+                             zip(dps, spool_openings(x_spool), SPOOL_EDGES, strict=True)),
+                       valve)
 
 
 def valve_state_matrix(dyn: ValveDynamics) -> np.ndarray:

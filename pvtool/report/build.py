@@ -14,9 +14,8 @@ column or line).
 from __future__ import annotations
 
 import hashlib
-import math
 import re
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
 from types import MappingProxyType
 from typing import Any
@@ -27,21 +26,19 @@ import pandas as pd
 from pvtool.errors import InputError
 from pvtool.identify.summary import IdentificationSummary
 from pvtool.jsondoc import key, read_json
+from pvtool.model.params import SUPPLY_MODELS
+from pvtool.report.stored import compare_stored, stored_metrics
 from pvtool.report.style import CONTROLLERS, scenario_short, scenario_title
 from pvtool.sim.metrics import MODE_NAMES, RunMetrics, run_metrics
 from pvtool.sim.scenario import has_disturbance, run_label, scenario_key
 from pvtool.sim.schedule import Schedule, parse_schedule
 
 #: Columns every run CSV must have (plant frame and controller logs used by the report).
-REQUIRED_COLUMNS = ("t", "q", "qd", "P1", "P2", "q_d", "qd_d", "z1", "mode",
-                    "E_cp", "E_ls", "W_mech", "E_thr")
+REQUIRED_COLUMNS = ("t", "q", "qd", "P1", "P2", "Pp", "q_d", "qd_d", "z1", "mode", "Qs",
+                    "Qv3", "E_supply", "E_ls_anticipated", "W_mech", "E_thr1", "E_thr2",
+                    "E_thr3", "E_thr4", "E_thr5", "E_thr_check", "E_compw", "E_pot")
 #: Trajectories in report order (others follow alphabetically).
 TRAJECTORY_ORDER = ("slow", "fast")
-#: Relative tolerance when comparing metrics.json numbers with recomputed ones.
-STORED_RTOL = 1e-6
-#: Looser tolerance for metrics over time windows after mode changes: a sample on a
-#: window boundary can fall in or out after the CSV's 10-digit rounding of ``t``.
-WINDOW_RTOL = 0.05
 #: File name of a run label (:func:`pvtool.sim.scenario.run_label`):
 #: ``{trajectory}_{payload}kg[@...][_{disturbance or name}]_{controller}.csv``.
 RUN_FILE_RE = re.compile(r"^.+_[0-9.eE+-]+kg(@[^_]*)?_.+\.csv$")
@@ -73,18 +70,21 @@ class RunData:
     payload: Schedule = Schedule.constant(0.0, "step")
     disturbance: Schedule = Schedule.constant(0.0, "linear")
     name: str = ""
+    supply: str = "constant"
 
 
 @dataclass(frozen=True, eq=False)
 class Scenario:
     """A trajectory, a payload (schedule) and a disturbance torque (schedule), with what
-    the scenario shows (``name``) and one run per controller (report order)."""
+    the scenario shows (``name``), the supply model, and one run per controller (report
+    order)."""
 
     trajectory: str
     payload: Schedule
     disturbance: Schedule
     name: str
     runs: MappingProxyType  # controller -> RunData
+    supply: str = "constant"
 
     @property
     def payload_kg(self) -> float:
@@ -95,18 +95,26 @@ class Scenario:
     def key(self) -> str:
         """``fast_25kg``, ``slow_0kg_overrunning-load`` (:func:`~pvtool.sim.scenario.
         scenario_key`)."""
+        return scenario_key(self.trajectory, self.payload, self.disturbance, self.name,
+                            self.supply)
+
+    @property
+    def motion_key(self) -> str:
+        """The key without the supply: runs of the same motion on either supply."""
         return scenario_key(self.trajectory, self.payload, self.disturbance, self.name)
 
     @property
     def title(self) -> str:
         """``Fast trajectory, 25 kg payload``, ``Slow trajectory, no payload, overrunning
         load``."""
-        return scenario_title(self.trajectory, self.payload, self.disturbance, self.name)
+        return scenario_title(self.trajectory, self.payload, self.disturbance, self.name,
+                              self.supply)
 
     @property
     def short(self) -> str:
         """``fast, 25 kg``: the scenario in table rows."""
-        return scenario_short(self.trajectory, self.payload, self.disturbance, self.name)
+        return scenario_short(self.trajectory, self.payload, self.disturbance, self.name,
+                              self.supply)
 
     @property
     def controllers(self) -> tuple[str, ...]:
@@ -225,48 +233,15 @@ def _trajectory_rank(name: str) -> tuple[int, str]:
 
 
 def _scenario_rank(r: RunData) -> tuple:
-    """Report order: by trajectory, the paper's scenarios (no disturbance, no name) first,
-    then by payload and disturbance."""
+    """Report order: the constant supply's scenarios first, then by trajectory, the
+    paper's scenarios (no disturbance, no name) first, then by payload and disturbance."""
     extra = bool(r.name) or has_disturbance(r.disturbance)
-    return (_trajectory_rank(r.trajectory), extra, r.payload.initial, r.payload.text,
-            r.disturbance.text, r.name)
+    return (r.supply != "constant", _trajectory_rank(r.trajectory), extra, r.payload.initial,
+            r.payload.text, r.disturbance.text, r.name)
 
 
 def _controller_rank(name: str) -> tuple[int, str]:
     return (CONTROLLERS.index(name), "") if name in CONTROLLERS else (len(CONTROLLERS), name)
-
-
-def _stored_metrics(stored: Any) -> RunMetrics | None:
-    """The metrics a metrics.json entry stores (any missing one None), or None."""
-    if not isinstance(stored, dict):
-        return None
-    return RunMetrics.from_dict({f.name: stored.get(f.name) for f in fields(RunMetrics)})
-
-
-def _compare_stored(stored: RunMetrics | None, fresh: RunMetrics) -> list[str]:
-    """Names of the stored metrics that differ from the recomputed ones (a metric missing
-    on either side is not compared)."""
-    if stored is None:
-        return []
-    diff = []
-    for f in fields(RunMetrics):
-        v, s = getattr(fresh, f.name), getattr(stored, f.name)
-        rtol = WINDOW_RTOL if f.name.endswith("_after_switch") else STORED_RTOL
-        if v is None:
-            continue
-        if isinstance(v, dict):
-            if isinstance(s, dict) and any(
-                    not _close(s.get(m), x, rtol) for m, x in v.items()):
-                diff.append(f.name)
-        elif s is not None and not _close(s, v, rtol):
-            diff.append(f.name)
-    return diff
-
-
-def _close(a: Any, b: float, rtol: float) -> bool:
-    if isinstance(a, bool) or not isinstance(a, int | float):
-        return False
-    return math.isclose(float(a), float(b), rel_tol=rtol, abs_tol=1e-9)
 
 
 def _read_run(runs_dir: Path, mpath: Path, i: int, entry: Any, seen: dict[str, int],
@@ -281,7 +256,11 @@ def _read_run(runs_dir: Path, mpath: Path, i: int, entry: Any, seen: dict[str, i
     payload_kg = key(mpath, entry, "payload_kg", float, where)
     ctrl = key(mpath, entry, "controller", str, where)
     payload, disturbance, name = _plant_side(mpath, entry, where, payload_kg)
-    expect = run_label(traj, payload, disturbance, ctrl, name)
+    supply = key(mpath, entry, "supply", str, where) if "supply" in entry else "constant"
+    if supply not in SUPPLY_MODELS:
+        raise InputError(f"{mpath}: {where}.supply {supply!r}: expected one of "
+                         f"{', '.join(SUPPLY_MODELS)}")
+    expect = run_label(traj, payload, disturbance, ctrl, name, supply)
     if label != expect:
         raise InputError(f"{mpath}: {where}.label {label!r} does not match its "
                          f"trajectory, payload, disturbance, name and controller "
@@ -297,13 +276,13 @@ def _read_run(runs_dir: Path, mpath: Path, i: int, entry: Any, seen: dict[str, i
         raise InputError(f"{path}: listed in {mpath.name} ({where}) but not found")
     frame = load_run_csv(path)
     metrics = run_metrics(frame)
-    stale = _compare_stored(_stored_metrics(entry.get("metrics")), metrics)
+    stale = compare_stored(stored_metrics(entry.get("metrics")), metrics)
     if stale:
         notices.append(f"{mpath.name}: stored metrics of {label} differ from the CSV "
                        f"({', '.join(stale[:4])}); the report uses the CSV")
     return RunData(label=label, path=path, sha256=sha256_file(path), trajectory=traj,
                    payload_kg=payload_kg, controller=ctrl, frame=frame, metrics=metrics,
-                   payload=payload, disturbance=disturbance, name=name)
+                   payload=payload, disturbance=disturbance, name=name, supply=supply)
 
 
 def _plant_side(mpath: Path, entry: dict, where: str,
@@ -336,7 +315,7 @@ def _scenarios(mpath: Path, runs: list[RunData]) -> tuple[Scenario, ...]:
     grouped: dict[str, dict[str, RunData]] = {}
     first: dict[str, RunData] = {}
     for r in runs:
-        k = scenario_key(r.trajectory, r.payload, r.disturbance, r.name)
+        k = scenario_key(r.trajectory, r.payload, r.disturbance, r.name, r.supply)
         grouped.setdefault(k, {})[r.controller] = r
         first.setdefault(k, r)
     scenarios = []
@@ -348,7 +327,8 @@ def _scenarios(mpath: Path, runs: list[RunData]) -> tuple[Scenario, ...]:
                                  "comparisons)")
         order = sorted(by_ctrl, key=_controller_rank)
         scenarios.append(Scenario(r0.trajectory, r0.payload, r0.disturbance, r0.name,
-                                  MappingProxyType({c: by_ctrl[c] for c in order})))
+                                  MappingProxyType({c: by_ctrl[c] for c in order}),
+                                  r0.supply))
     if len({sc.controllers for sc in scenarios}) > 1:
         raise InputError(f"{mpath}: scenarios have different controller sets")
     return tuple(scenarios)

@@ -39,7 +39,7 @@ from pvtool.report.style import (
     fmt_fixed,
     fmt_sig,
 )
-from pvtool.report.tables import K_TO_LPM_AT_1MPA, SUPPLY_ENERGIES, valve_gains
+from pvtool.report.tables import K_TO_LPM_AT_1MPA, valve_gains
 from pvtool.sim.metrics import ENERGY_FREE, MODE_NAMES, P0_DEFAULT, mode_names
 
 #: Roles of the five cartridges (DESIGN.md §1).
@@ -119,15 +119,16 @@ def scenario_figure(sc: Scenario, controller: str = MAIN_CONTROLLER,
     _legend_above(ax)
 
     ax = axes[3]
-    ax.plot(t, _col(run, "E_cp") * 1e-3, color=color, label="constant pressure")
-    ax.plot(t, _col(run, "E_ls") * 1e-3, color=color, ls="--", label="load sensing")
+    supply = "load-sensing pump" if sc.supply == "load-sensing" else "constant pressure"
+    ax.plot(t, _col(run, "E_supply") * 1e-3, color=color, label=supply)
+    if sc.supply == "constant":
+        ax.plot(t, _col(run, "E_ls_anticipated") * 1e-3, color=color, ls="--",
+                label="anticipated load sensing (paper)")
     base = sc.runs.get(BASELINE_CONTROLLER)
     if base is not None and controller != BASELINE_CONTROLLER:
         tb, bc = _col(base, "t"), controller_color(BASELINE_CONTROLLER)
-        ax.plot(tb, _col(base, "E_cp") * 1e-3, color=bc, lw=0.9, zorder=1,
-                label=f"constant pressure, {BASELINE_CONTROLLER}")
-        ax.plot(tb, _col(base, "E_ls") * 1e-3, color=bc, lw=0.9, ls="--", zorder=1,
-                label=f"load sensing, {BASELINE_CONTROLLER}")
+        ax.plot(tb, _col(base, "E_supply") * 1e-3, color=bc, lw=0.9, zorder=1,
+                label=f"{supply}, {BASELINE_CONTROLLER}")
     ax.set_ylabel("supply energy\n(kJ)")
     ax.set_ylim(bottom=0.0)
     _legend_above(ax)
@@ -227,21 +228,27 @@ def tracking_comparison_figure(matrix: RunMatrix,
     return fig
 
 
+#: Panels of :func:`energy_bars_figure`: (supply model, title).
+SUPPLY_PANELS = (("constant", "constant-pressure supply"),
+                 ("load-sensing", "load-sensing pump (simulated)"))
+
+
 def energy_bars_figure(matrix: RunMatrix,
                        fig: Figure | SubFigure | None = None) -> Figure | SubFigure:
-    """Supply energy (kJ) per controller per scenario, constant pressure and load sensing."""
+    """Simulated supply energy (kJ) per controller per scenario, one panel per supply."""
     ctrls = matrix.controllers
-    scs = matrix.scenarios
-    fig = _figure(fig, 5.4)
-    axes = fig.subplots(2, 1, sharex=True)
+    panels = [(s, t, [sc for sc in matrix.scenarios if sc.supply == s])
+              for s, t in SUPPLY_PANELS]
+    panels = [p for p in panels if p[2]]
+    fig = _figure(fig, 2.7 * len(panels))
+    axes = np.atleast_1d(fig.subplots(len(panels), 1))
     fig.suptitle("Supply energy per scenario", fontsize=10, fontweight="bold")
-    x = np.arange(len(scs))
     width = 0.8 / len(ctrls)
-    titles = ("constant-pressure supply", "load-sensing pump")
-    for ax, energy, title in zip(axes, SUPPLY_ENERGIES, titles, strict=True):
+    for ax, (_, title, scs) in zip(axes, panels, strict=True):
+        x = np.arange(len(scs))
         top = 0.0
         for k, c in enumerate(ctrls):
-            vals = np.array([energy(sc.runs[c].metrics) * 1e-3 for sc in scs])
+            vals = np.array([sc.runs[c].metrics.E_supply * 1e-3 for sc in scs])
             top = max(top, float(vals.max()))
             xs = x + (k - (len(ctrls) - 1) / 2) * width
             bars = ax.bar(xs, vals, width * 0.92, color=controller_color(c),
@@ -251,8 +258,55 @@ def energy_bars_figure(matrix: RunMatrix,
         ax.set_ylabel("energy (kJ)")
         ax.set_title(title, loc="left")
         ax.grid(axis="x", visible=False)
-    axes[1].set_xticks(x, labels=[sc.title.replace(", ", "\n") for sc in scs])
+        ax.set_xticks(x, labels=[sc.short.replace(", LS", "").replace(", ", "\n")
+                                 for sc in scs], fontsize=7)
     _legend_above(axes[0])
+    return fig
+
+
+#: Segments of :func:`energy_flow_figure`: (PhaseEnergy attribute, label, colour).
+FLOW_SEGMENTS = (
+    ("W_mech", "mechanical work (net)", "#000000"),
+    ("E_thr1", "throttling v1 (head \u2192 tank)", "#E69F00"),
+    ("E_thr2", "throttling v2 (supply \u2192 head)", "#56B4E9"),
+    ("E_thr3", "throttling v3 (cross-port)", "#009E73"),
+    ("E_thr4", "throttling v4 (supply \u2192 rod)", "#0072B2"),
+    ("E_thr5", "throttling v5 (rod \u2192 tank)", "#D55E00"),
+    ("E_thr_check", "check valves", "#CC79A7"),
+    ("E_compw", "compression", "#F0E442"),
+)
+
+
+def energy_flow_figure(sc: Scenario,
+                       fig: Figure | SubFigure | None = None) -> Figure | SubFigure:
+    """Where the supply energy of each controller goes over the whole run, stacked: net
+    mechanical work, throttling per valve and compression (their sum is the supply energy,
+    marked); lowering's released potential energy appears as throttling."""
+    ctrls = sc.controllers
+    fig = _figure(fig, 2.9)
+    ax = fig.subplots(1, 1)
+    fig.suptitle(f"{sc.title}: where the energy goes", fontsize=10, fontweight="bold")
+    y = np.arange(len(ctrls))
+    runs = [sc.runs[c].metrics.phase("run") for c in ctrls]
+    pos, neg = np.zeros(len(ctrls)), np.zeros(len(ctrls))
+    for attr, label, color in FLOW_SEGMENTS:
+        vals = np.array([getattr(r, attr) * 1e-3 if r else 0.0 for r in runs])
+        left = np.where(vals >= 0, pos, neg + vals)
+        ax.barh(y, np.abs(vals), left=left, color=color, height=0.6, label=label,
+                edgecolor="white", linewidth=0.4)
+        pos += np.where(vals >= 0, vals, 0.0)
+        neg += np.where(vals < 0, vals, 0.0)
+    supply = np.array([r.E_supply * 1e-3 if r else 0.0 for r in runs])
+    ax.plot(supply, y, "k|", ms=16, mew=2, label="supply energy")
+    for yi, s in zip(y, supply, strict=True):
+        ax.annotate(f"{fmt_sig(s)} kJ", (s, yi), xytext=(4, 6), textcoords="offset points",
+                    fontsize=6.5)
+    ax.set_yticks(y, labels=[controller_label(c) for c in ctrls], fontsize=7)
+    ax.invert_yaxis()
+    ax.set_xlabel("energy over the run (kJ)")
+    ax.axvline(0.0, color="#888888", lw=0.6)
+    ax.legend(fontsize=6.5, ncols=3, loc="upper center", bbox_to_anchor=(0.5, -0.28),
+              frameon=False)
     return fig
 
 

@@ -105,15 +105,23 @@ class Section:
 
 def _scenario_section(sc: Scenario) -> Section:
     main, base = controller_label(F.MAIN_CONTROLLER), controller_label(F.BASELINE_CONTROLLER)
+    energy = ("supply energy of the simulated load-sensing pump" if sc.supply == "load-sensing"
+              else "supply energy with the constant-pressure supply and the paper's "
+                   "anticipated load-sensing figure")
     caption = (f"{sc.title}, {main}: (a) tracking error z1; (b) angular velocity, desired "
-               "and actual; (c) chamber pressures with P0; (d) supply energy with a "
-               f"constant-pressure supply and a load-sensing pump ({base} for reference); "
-               "(e) working mode.")
+               f"and actual; (c) chamber pressures with P0; (d) {energy} ({base} for "
+               "reference); (e) working mode.")
     if disturbance_note(sc.disturbance):
         caption += " " + disturbance_note(sc.disturbance)
     fig = FigureItem(f"scenario-{sc.key}", partial(F.scenario_figure, sc), caption, 7.45)
+    flow = FigureItem(f"energy-flow-{sc.key}", partial(F.energy_flow_figure, sc),
+                      "Where each controller's supply energy goes over the run: net "
+                      "mechanical work, throttling per valve and compression add up to the "
+                      "supply energy (marked); the table splits them by phase.", 3.0)
     return Section(f"scenario-{sc.key}", sc.title,
-                   (Page(sc.title, (fig, TableItem(T.scenario_table(sc)))),))
+                   (Page(sc.title, (fig, TableItem(T.scenario_table(sc)))),
+                    Page(f"{sc.title}: energy", (flow, TableItem(
+                        T.energy_breakdown_table(sc), fontsize=6.0)), stacked=True)))
 
 
 def _comparisons_section(inputs: ReportInputs) -> Section:
@@ -126,8 +134,8 @@ def _comparisons_section(inputs: ReportInputs) -> Section:
         min(1.0 + 1.7 * len(m.scenarios), TRACKING_PDF_MAX_IN))
     energy = FigureItem(
         "energy-bars", partial(F.energy_bars_figure, m),
-        "Supply energy per controller and scenario, with a constant-pressure supply and "
-        "with a load-sensing pump.", 5.6)
+        "Simulated supply energy per controller and scenario, with the constant-pressure "
+        "supply and with a load-sensing pump.", 5.6)
     return Section("comparisons", "Comparisons", (
         Page("Tracking error after switches into tracking modes",
              (tracking, TableItem(T.comparison_table(m)))),

@@ -117,23 +117,31 @@ def _scenario_extra(disturbance: Schedule, name: str, torque_prefix: str) -> str
     return ""
 
 
+#: How titles name a supply model (the paper's constant supply: nothing).
+SUPPLY_WORDS = {"constant": "", "load-sensing": "load-sensing pump"}
+
+
 def scenario_title(trajectory: str, payload: Schedule, disturbance: Schedule,
-                   name: str = "") -> str:
+                   name: str = "", supply: str = "constant") -> str:
     """``"Fast trajectory, 25 kg payload"``; with a payload schedule ``"Slow trajectory,
     payload 0 kg \u2192 25 kg at 4.8 s"``; then the scenario's name (``", overrunning
-    load"``) or, without one, ``", disturbance torque ..."`` when there is a torque."""
+    load"``) or, without one, ``", disturbance torque ..."`` when there is a torque; then
+    ``", load-sensing pump"`` for that supply."""
     if len(payload.times) > 1:
         load = f"payload {payload_text(payload)}"
     else:
         load = "no payload" if payload.initial == 0 else f"{payload.initial:g} kg payload"
     return (f"{trajectory.capitalize()} trajectory, {load}"
-            + _scenario_extra(disturbance, name, "disturbance torque "))
+            + _scenario_extra(disturbance, name, "disturbance torque ")
+            + (f", {SUPPLY_WORDS[supply]}" if SUPPLY_WORDS.get(supply) else ""))
 
 
 def scenario_short(trajectory: str, payload: Schedule, disturbance: Schedule,
-                   name: str = "") -> str:
-    """``"fast, 25 kg"``, ``"slow, 0 kg, overrunning load"``: a scenario in table rows."""
-    return f"{trajectory}, {payload_text(payload)}" + _scenario_extra(disturbance, name, "T ")
+                   name: str = "", supply: str = "constant") -> str:
+    """``"fast, 25 kg"``, ``"slow, 0 kg, overrunning load"``, ``"fast, 25 kg, LS"``: a
+    scenario in table rows (``LS``: load-sensing pump)."""
+    return (f"{trajectory}, {payload_text(payload)}" + _scenario_extra(disturbance, name, "T ")
+            + (", LS" if supply == "load-sensing" else ""))
 
 
 def disturbance_note(disturbance: Schedule) -> str:

@@ -19,6 +19,7 @@ import numpy as np
 from pvtool.identify.summary import IdentificationSummary, ValveSummary
 from pvtool.report.build import NOT_RECORDED, ReportInputs, RunMatrix, Scenario
 from pvtool.report.style import controller_label, disturbance_note, fmt_fixed, fmt_sig
+from pvtool.sim.energy import PhaseEnergy
 from pvtool.sim.metrics import ENERGY_FREE, RunMetrics
 
 #: Displayed flow gain: flow at a 1 MPa pressure drop in L/min, from m^3/s/sqrt(Pa).
@@ -95,18 +96,24 @@ SCENARIO_ROWS: tuple[tuple[str, str, Callable[[RunMetrics], str]], ...] = (
     ("max off-side deviation |P_off - P0|", "kPa",
      lambda m: metric_text(m.offside_dev_max, 1e-3)),
     ("RMS off-side deviation", "kPa", lambda m: metric_text(m.offside_dev_rms, 1e-3)),
-    ("energy, constant-pressure supply", "kJ", lambda m: metric_text(m.E_cp, 1e-3)),
-    ("energy, load-sensing pump", "kJ", lambda m: metric_text(m.E_ls, 1e-3)),
+    ("max pump pressure", "MPa", lambda m: metric_text(m.max_Pp, 1e-6)),
+    ("supply energy (this scenario's supply, simulated)", "kJ",
+     lambda m: metric_text(m.E_supply, 1e-3)),
+    ("anticipated load-sensing energy (paper's estimate)", "kJ",
+     lambda m: metric_text(m.E_ls_anticipated, 1e-3)),
     ("mechanical work", "kJ", lambda m: metric_text(m.W_mech, 1e-3)),
     ("throttling loss", "kJ", lambda m: metric_text(m.E_thr, 1e-3)),
+    ("compression work", "J", lambda m: metric_text(m.E_compw)),
+    ("energy balance error", "%", lambda m: fmt_sig(100 * m.energy_balance_error, 2)),
     (f"time in energy-free modes ({', '.join(ENERGY_FREE)})", "s",
      lambda m: metric_text(m.energy_free_time)),
     ("mode changes", "-", lambda m: metric_text(m.n_switches)),
 )
-#: The supply energies compared by the savings (J): constant-pressure supply, load-sensing
-#: pump.
-SUPPLY_ENERGIES: tuple[Callable[[RunMetrics], float], ...] = (lambda m: m.E_cp,
-                                                              lambda m: m.E_ls)
+#: The conventional baselines the savings compare against (registry names), in order.
+BASELINES = ("conventional", "conventional-matched")
+#: The paper's comparison: the anticipated load-sensing energy against the symmetric valve
+#: on the constant supply (Figs. 4-7).
+PAPER_BASELINE = "conventional"
 
 
 def saving_percent(E: float, E_conv: float) -> float | None:
@@ -133,47 +140,111 @@ def scenario_table(sc: Scenario) -> Table:
             disturbance_note(sc.disturbance)) if x))
 
 
+def _baselines(matrix: RunMatrix) -> tuple[str, ...]:
+    return tuple(b for b in BASELINES if b in matrix.controllers)
+
+
+def _savings(sc: Scenario, c: str, baselines: tuple[str, ...]) -> list[str]:
+    """Supply-energy savings (%) of controller ``c`` against each baseline on ``sc``."""
+    m = sc.runs[c].metrics
+    return [DASH if c == b else fmt_fixed(saving_percent(m.E_supply,
+                                                         sc.runs[b].metrics.E_supply), 1)
+            for b in baselines]
+
+
+def _anticipated_saving(sc: Scenario, c: str) -> str:
+    """The paper's figure: anticipated load-sensing energy of ``c`` against the symmetric
+    valve's, on the constant supply only (a dash on a load-sensing run, where the pump is
+    simulated)."""
+    if sc.supply != "constant" or c == PAPER_BASELINE or PAPER_BASELINE not in sc.runs:
+        return DASH
+    return fmt_fixed(saving_percent(sc.runs[c].metrics.E_ls_anticipated,
+                                    sc.runs[PAPER_BASELINE].metrics.E_ls_anticipated), 1)
+
+
 def savings_table(matrix: RunMatrix) -> Table:
-    """Energy saving of each non-conventional controller against ``conventional``."""
-    others = [c for c in matrix.controllers if c != "conventional"]
+    """Supply-energy saving of each programmable-valve controller against each
+    conventional baseline, on each scenario's simulated supply, and the paper's
+    anticipated load-sensing saving on the constant supply."""
+    bases = _baselines(matrix)
+    others = [c for c in matrix.controllers if c not in bases]
     cols = ["scenario"]
     for c in others:
-        cols += [f"{controller_label(c)}, constant pressure (%)",
-                 f"{controller_label(c)}, load sensing (%)"]
+        cols += [f"{controller_label(c)} vs {controller_label(b)} (%)" for b in bases]
+        cols.append(f"{controller_label(c)}, anticipated LS vs {PAPER_BASELINE} (%)")
     rows = []
     for sc in matrix.scenarios:
-        conv = sc.runs["conventional"].metrics
         cells = [sc.short]
         for c in others:
-            m = sc.runs[c].metrics
-            for energy in SUPPLY_ENERGIES:
-                cells.append(fmt_fixed(saving_percent(energy(m), energy(conv)), 1))
+            cells += [*_savings(sc, c, bases), _anticipated_saving(sc, c)]
         rows.append(tuple(cells))
-    return Table(key="savings", title="Energy savings against the conventional valve",
+    return Table(key="savings", title="Energy savings against the conventional valves",
                  columns=tuple(cols), rows=tuple(rows),
-                 note="100 (E_conventional - E) / E_conventional on the same scenario; "
-                      "positive = less supply energy.")
+                 note="100 (E_baseline - E) / E_baseline of the simulated supply energy on "
+                      "the same scenario and supply (rows 'LS': a load-sensing pump "
+                      "simulated with its dynamics; the others: the paper's constant "
+                      "supply); baselines: the symmetric four-way valve ('conventional "
+                      "valve') and one with its B-port orifices matched to the cylinder's "
+                      "area ratio ('matched ports'). 'Anticipated LS': the paper's "
+                      "after-the-fact estimate, (fed chamber pressure + 500 kPa) x supply "
+                      "flow over the constant-supply run, against the symmetric valve; it "
+                      "is biased against the conventional valve, whose fed-chamber pressure "
+                      "a load-sensing pump would lower. Positive = less supply energy.")
 
 
 def summary_table(matrix: RunMatrix) -> Table:
-    """One row per scenario and controller: tracking error, energies and savings."""
+    """One row per scenario and controller: tracking error, supply energy and savings
+    against each baseline."""
+    bases = _baselines(matrix)
     rows = []
     for sc in matrix.scenarios:
-        conv = sc.runs["conventional"].metrics
         for c, run in sc.runs.items():
             m = run.metrics
-            sav = [DASH, DASH] if c == "conventional" else [
-                fmt_fixed(saving_percent(energy(m), energy(conv)), 1)
-                for energy in SUPPLY_ENERGIES]
             rows.append((sc.short, controller_label(c), metric_text(m.max_abs_z1, 1e3),
-                         metric_text(m.final_abs_z1, 1e3), metric_text(m.E_cp, 1e-3),
-                         metric_text(m.E_ls, 1e-3), *sav))
+                         metric_text(m.final_abs_z1, 1e3), metric_text(m.E_supply, 1e-3),
+                         *_savings(sc, c, bases)))
     return Table(key="summary", title="Summary",
                  columns=("scenario", "controller", "max |z1| (mrad)", "final |z1| (mrad)",
-                          "E const. pressure (kJ)", "E load sensing (kJ)",
-                          "saving const. pressure (%)", "saving load sensing (%)"),
+                          "supply energy (kJ)",
+                          *(f"saving vs {controller_label(b)} (%)" for b in bases)),
                  rows=tuple(rows),
-                 note="Savings in % of the conventional valve on the same scenario.")
+                 note="Supply energy of the scenario's supply (LS: load-sensing pump, "
+                      "simulated; otherwise constant pressure); savings in % of each "
+                      "conventional baseline on the same scenario and supply.")
+
+
+#: Columns of the energy breakdown: (heading, the term of a PhaseEnergy in display units).
+BREAKDOWN_COLUMNS: tuple[tuple[str, Callable[[PhaseEnergy], str]], ...] = (
+    ("supply (kJ)", lambda p: metric_text(p.E_supply, 1e-3)),
+    ("mech. work (kJ)", lambda p: metric_text(p.W_mech, 1e-3)),
+    *((f"thr. v{i} (kJ)", lambda p, i=i: metric_text(getattr(p, f"E_thr{i}"), 1e-3))
+      for i in range(1, 6)),
+    ("thr. check valves (kJ)", lambda p: metric_text(p.E_thr_check, 1e-3)),
+    ("compression (kJ)", lambda p: metric_text(p.E_compw, 1e-3)),
+    ("regen. volume (L)", lambda p: metric_text(p.V_regen, 1e3)),
+    ("potential energy change (kJ)", lambda p: metric_text(p.dE_pot, 1e-3)),
+    ("balance residual (J)", lambda p: fmt_sig(p.residual, 2)),
+)
+
+
+def energy_breakdown_table(sc: Scenario) -> Table:
+    """Where the energy goes on one scenario: per controller and phase (raise, hold,
+    lower, whole run) the supply energy, mechanical work, throttling loss per valve,
+    compression work, regeneration volume and potential energy change."""
+    rows = []
+    for c, run in sc.runs.items():
+        for p in run.metrics.energy_phases:
+            rows.append((controller_label(c), p.phase, *(f(p) for _, f in BREAKDOWN_COLUMNS)))
+    return Table(key=f"energy-{sc.key}", title=f"{sc.title}: where the energy goes",
+                 columns=("controller", "phase", *(h for h, _ in BREAKDOWN_COLUMNS)),
+                 rows=tuple(rows),
+                 note="Phases by the desired velocity (raise > 0, lower < 0, hold = 0). "
+                      "Supply = mechanical work + throttling (v1 head->tank, v2 "
+                      "supply->head, v3 cross-port, v4 supply->rod, v5 rod->tank, check "
+                      "valves) + compression; the residual is what does not close "
+                      "(RK4 error). The potential energy change is part of the mechanical "
+                      "work (negative: released by the lowering load, then throttled or "
+                      "regenerated through v3).")
 
 
 def comparison_table(matrix: RunMatrix, controllers: tuple[str, ...] = ("offside", "constp0")

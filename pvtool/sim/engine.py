@@ -98,9 +98,10 @@ class SimRun:
     notes: list[str] = field(default_factory=list)
 
 
-def measurements(xp: ca.SX) -> ca.SX:
-    """Measured signals ``[q, qd, P1, P2]`` from the plant state (ideal sensors)."""
-    return xp[0:4]
+def measurements(xp: ca.SX, plant: Plant) -> ca.SX:
+    """Measured signals ``[q, qd, P1, P2, Ps]`` from the plant state (ideal sensors):
+    the supply pressure is the pump's (:attr:`~pvtool.model.plant.Plant.i_Pp`)."""
+    return ca.vertcat(xp[0:4], xp[plant.i_Pp])
 
 
 def _chain(name: str, parts: list[tuple[ca.Function, int]]) -> ca.Function:
@@ -250,7 +251,7 @@ class Engine:
         xc = ca.SX.sym("xc", len(ctrl.state_names))
         tw = ca.SX.sym("tw", 1 + len(ctrl.exo_names))
         t, w = tw[0], tw[1:]
-        u, c_next, log = ctrl.step(t, measurements(xp), xc, w, pcd_obj)
+        u, c_next, log = ctrl.step(t, measurements(xp, plant), xc, w, pcd_obj)
         clog = ordered_log(ctrl, log)
         c_next = ca.vertcat(*c_next) if c_next else ca.SX(0, 1)
         clog = ca.vertcat(*clog) if clog else ca.SX(0, 1)

@@ -8,12 +8,14 @@ plus ``mode_name``; labels of :mod:`pvtool.sim.scenario`, ``slow_25kg_offside``)
     {"pvtool_version": str,
      "model": {"path": str, "sha256": str}, "plant": {...} or null,
      "runs": [{"label", "file", "scenario", "name", "trajectory", "payload_kg", "payload",
-               "disturbance", "controller", "metrics": run_metrics(frame)}]}
+               "disturbance", "supply", "controller", "metrics": run_metrics(frame)}]}
 
 ``scenario`` is the label without the controller, ``name`` what the scenario shows (""
 for the paper's), ``payload_kg`` the payload at t = 0 (kg), ``payload`` the payload
 schedule (kg @ s) and ``disturbance`` the disturbance torque schedule (N m @ s) in the
-text form of :mod:`pvtool.sim.schedule` (``"25"``, ``"0@0,25@4.8"``).
+text form of :mod:`pvtool.sim.schedule` (``"25"``, ``"0@0,25@4.8"``), ``supply`` the
+supply model of the run (``constant`` or ``load-sensing``: every scenario runs on each
+supply of :attr:`MatrixSpec.supplies`).
 
 Nothing in it depends on the machine or the clock: the same inputs give the same bytes.
 """
@@ -45,6 +47,9 @@ from pvtool.sim.schedule import Schedule
 MATRIX_CONTROLLERS = matrix_controllers()
 #: Payloads of the paper's matrix, kg.
 MATRIX_PAYLOADS = (0.0, 25.0)
+#: Supplies every scenario of the matrix runs on: the paper's constant supply and a
+#: load-sensing pump.
+MATRIX_SUPPLIES = ("constant", "load-sensing")
 
 
 @dataclass(frozen=True)
@@ -96,6 +101,7 @@ class MatrixSpec:
     cases: tuple[MatrixCase, ...] = ()
     settings: ControllerSettings | None = None
     settings_path: Path | None = None
+    supplies: tuple[str, ...] = MATRIX_SUPPLIES
 
     def all_cases(self) -> tuple[MatrixCase, ...]:
         """Every trajectory with every payload, then :attr:`cases`."""
@@ -119,14 +125,15 @@ class MatrixRun:
     name: str = ""
     payload: str = "0"
     disturbance: str = "0"
+    supply: str = "constant"
 
     def to_dict(self) -> dict:
         """The run's entry in metrics.json."""
         return {"label": self.label, "file": self.file, "scenario": self.scenario,
                 "name": self.name, "trajectory": self.trajectory,
                 "payload_kg": self.payload_kg, "payload": self.payload,
-                "disturbance": self.disturbance, "controller": self.controller,
-                "metrics": self.metrics.to_dict()}
+                "disturbance": self.disturbance, "supply": self.supply,
+                "controller": self.controller, "metrics": self.metrics.to_dict()}
 
 
 @dataclass(frozen=True)
@@ -158,14 +165,15 @@ def write_run_csv(frame, path: Path, comments: tuple[str, ...] = ()) -> None:
 
 def run_matrix(spec: MatrixSpec, out_dir: Path,
                progress: Callable[[str], None] | None = None) -> MatrixResult:
-    """Run every scenario of ``spec`` (:meth:`MatrixSpec.all_cases`) for every
-    controller; write the CSVs and metrics.json into ``out_dir``; ``progress(label)``
+    """Run every scenario of ``spec`` (:meth:`MatrixSpec.all_cases`) on every supply for
+    every controller; write the CSVs and metrics.json into ``out_dir``; ``progress(label)``
     after each run. Two cases with the same label are refused (``ValueError``)."""
     out_dir = Path(out_dir)
     scenarios = [Scenario(model=spec.model, trajectory=case.trajectory, payload=case.payload,
                           controller=name, plant=spec.plant, disturbance=case.disturbance,
-                          name=case.name, settings=spec.settings)
-                 for case in spec.all_cases() for name in spec.controllers]
+                          name=case.name, settings=spec.settings, supply=supply)
+                 for case in spec.all_cases() for supply in spec.supplies
+                 for name in spec.controllers]
     labels = [sc.label for sc in scenarios]
     if len(set(labels)) < len(labels):
         dup = next(x for x in labels if labels.count(x) > 1)
@@ -183,7 +191,8 @@ def run_matrix(spec: MatrixSpec, out_dir: Path,
                               controller=sc.controller, metrics=run_metrics(run.frame),
                               scenario=sc.key, name=sc.name,
                               payload=sc.payload_schedule.text,
-                              disturbance=sc.disturbance_schedule.text))
+                              disturbance=sc.disturbance_schedule.text,
+                              supply=sc.supply_model))
         if progress:
             progress(sc.label)
     doc = {

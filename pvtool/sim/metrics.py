@@ -16,6 +16,7 @@ import pandas as pd
 
 from pvtool.control.modes import MODE_NAMES, R3, WORKING_P2  # ids 1..8: T1..T5, R1..R3
 from pvtool.control.settings import RegulatorSettings
+from pvtool.sim.energy import PhaseEnergy, balance_error, energy_breakdown
 
 #: Off-side chamber of each mode: "P2", "P1" or None (R3: all valves closed).
 OFFSIDE = {name: None if i == R3 else "P1" if i in WORKING_P2 else "P2"
@@ -47,10 +48,21 @@ class RunMetrics:
     duration: float = field(metadata={"unit": "s", "doc": "simulated time"})
     max_P1: float = field(metadata={"unit": "Pa", "doc": "highest head chamber pressure"})
     max_P2: float = field(metadata={"unit": "Pa", "doc": "highest rod chamber pressure"})
-    E_cp: float = field(metadata={"unit": "J", "doc": "supply energy, constant pressure"})
-    E_ls: float = field(metadata={"unit": "J", "doc": "supply energy, load-sensing pump"})
+    E_supply: float = field(metadata={"unit": "J", "doc": "supply energy of the simulated "
+                                                        "supply, integral of (Pp - Pt) Qs"})
+    E_ls_anticipated: float = field(metadata={
+        "unit": "J", "doc": "the paper's anticipated load-sensing energy: (fed chamber "
+                            "pressure + margin, at most Ps) x Qs over this run"})
     W_mech: float = field(metadata={"unit": "J", "doc": "mechanical work on the load"})
     E_thr: float = field(metadata={"unit": "J", "doc": "valve throttling loss"})
+    E_compw: float = field(metadata={"unit": "J", "doc": "compression work stored in the "
+                                                       "fluid"})
+    energy_balance_error: float = field(metadata={
+        "unit": "-", "doc": "|E_supply - (W_mech + E_thr + E_compw)| / E_supply"})
+    max_Pp: float = field(metadata={"unit": "Pa", "doc": "highest pump pressure"})
+    energy_phases: tuple[PhaseEnergy, ...] = field(default=(), metadata={
+        "unit": "J", "doc": "energy terms of the whole run and of each phase "
+                            "(pvtool.sim.energy)"})
     max_abs_z1: float | None = _m("rad", "max |z1|, z1 = q - q_d")
     rms_z1: float | None = _m("rad", "RMS of z1")
     final_abs_z1: float | None = _m("rad", "|z1| at the end of the run")
@@ -70,15 +82,25 @@ class RunMetrics:
     offside_dev_rms: float | None = _m("Pa", "RMS of |P_off - P0| while tracking (same)")
 
     def to_dict(self) -> dict[str, Any]:
-        """The ``metrics`` object of metrics.json: every field that is not None."""
-        return {f.name: getattr(self, f.name) for f in fields(self)
-                if getattr(self, f.name) is not None}
+        """The ``metrics`` object of metrics.json: every field that is not None (the
+        phases as a list of objects)."""
+        out = {f.name: getattr(self, f.name) for f in fields(self)
+               if getattr(self, f.name) is not None}
+        out["energy_phases"] = [p.to_dict() for p in self.energy_phases]
+        return out
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> RunMetrics:
         """A :class:`RunMetrics` from :meth:`to_dict` output (unknown keys ignored)."""
         names = {f.name for f in fields(cls)}
-        return cls(**{k: v for k, v in d.items() if k in names})
+        kw = {k: v for k, v in d.items() if k in names}
+        kw["energy_phases"] = tuple(PhaseEnergy.from_dict(p)
+                                    for p in d.get("energy_phases") or ())
+        return cls(**kw)
+
+    def phase(self, name: str) -> PhaseEnergy | None:
+        """The energy terms of phase ``name`` (``run`` for the whole run), if present."""
+        return next((p for p in self.energy_phases if p.phase == name), None)
 
 
 def _mode_metrics(frame: pd.DataFrame, t: np.ndarray, dt: float, z1: np.ndarray | None,
@@ -121,8 +143,12 @@ def run_metrics(frame: pd.DataFrame, *, P0: float = P0_DEFAULT,
         out["final_abs_z1"] = float(abs(z1[-1]))
     out["max_P1"] = float(frame["P1"].max())
     out["max_P2"] = float(frame["P2"].max())
-    for k in ("E_cp", "E_ls", "W_mech", "E_thr"):
-        out[k] = float(frame[k].iloc[-1] - frame[k].iloc[0])
+    out["max_Pp"] = float(frame["Pp"].max())
+    phases = energy_breakdown(frame)
+    run = phases[0]
+    out.update(E_supply=run.E_supply, E_ls_anticipated=run.E_ls_anticipated,
+               W_mech=run.W_mech, E_thr=run.E_thr, E_compw=run.E_compw,
+               energy_balance_error=balance_error(run), energy_phases=phases)
     if "mode" in frame or "mode_name" in frame:
         out.update(_mode_metrics(frame, t, dt, z1, P0, window))
     return RunMetrics(**out)
@@ -134,7 +160,8 @@ def summary_line(label: str, m: RunMetrics, wall: float) -> str:
     if m.max_abs_z1 is not None:
         parts.append(f"max|z1| = {m.max_abs_z1 * 1e3:.3g} mrad, "
                      f"final |z1| = {m.final_abs_z1 * 1e3:.3g} mrad")
-    parts.append(f"E_cp = {m.E_cp / 1e3:.3g} kJ, E_ls = {m.E_ls / 1e3:.3g} kJ")
+    parts.append(f"E_supply = {m.E_supply / 1e3:.3g} kJ (E_ls_anticipated = "
+                 f"{m.E_ls_anticipated / 1e3:.3g} kJ)")
     rtf = m.duration / wall if wall > 0 else float("inf")
     parts.append(f"{m.duration:.3g} s simulated in {wall:.3g} s ({rtf:.0f}x real time)")
     return "; ".join(parts)

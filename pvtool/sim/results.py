@@ -18,17 +18,30 @@ Qc1, Qc2                make-up flows of the anti-cavitation check valves from t
 Q1, Q2                  net flow into the head / out of the rod chamber, m^3/s: Eq. (4)
                         with the make-up flows, Q1 = Qv2 - Qv1 - Qv3 + Qc1,
                         Q2 = -Qv3 - Qv4 + Qv5 - Qc2
-Qs                      supply flow Qv2 + Qv4, m^3/s
-P_LS                    load-sensing pump pressure, Pa
-P_cp, P_ls              supply power, constant-pressure / load-sensing, W
+Qs                      supply flow Qv2 + Qv4, m^3/s (the pump's flow)
+Pp                      pump pressure, Pa: Ps for the constant supply, the load-sensing
+                        pump's pressure state otherwise
+P_fed, P_ref            load-sense pressure (highest fed chamber, Pt when none) and the
+                        load-sensing pump's reference pressure, Pa
+P_LS                    pressure of the paper's anticipated load-sensing figure (fed
+                        chamber + margin, at most Ps), Pa
+P_supply                supply power (Pp - Pt) Qs, W
+P_ls_anticipated        the paper's anticipated load-sensing power (P_LS - Pt) Qs, W
 P_mech, P_thr           mechanical power PL x' qd and throttling loss of the valves and
                         the check valves, W
+P_comp                  power stored in the fluid (P1 V1 dP1 + P2 V2 dP2) / beta, W
 qdd, dP1, dP2           rad/s^2, Pa/s
 mL, T_dist              the plant's payload (kg) and disturbance torque (N m, positive
                         raising the boom) in the period: the plant inputs of the run's
                         schedules (:mod:`pvtool.sim.schedule`), unknown to the controller
-E_cp, E_ls              supply energy since t = 0, constant-pressure / load-sensing, J
-W_mech, E_thr           mechanical work and throttling loss since t = 0, J
+E_pot                   potential energy of boom and payload, J
+E_supply                supply energy since t = 0, J
+E_ls_anticipated        the paper's anticipated load-sensing energy since t = 0, J
+W_mech                  mechanical work on the load since t = 0, J
+E_thr1..E_thr5          throttling loss of each valve since t = 0, J
+E_thr_check             throttling loss of the anti-cavitation check valves, J
+E_thr                   their sum, J
+E_compw                 compression work int P_comp dt since t = 0, J
 Vin1, Vin2              integrals of Q1 and Q2 since t = 0, m^3
 E_comp                  stored compression energy (V1 P1^2 + V2 P2^2)/(2 beta), J
 (controller logs)       whatever the controller logs (mode, q_d, z1, estimates, ...)
@@ -44,10 +57,14 @@ import pandas as pd
 from pvtool.model.plant import QUADRATURES, PlantParams, compression_energy
 from pvtool.model.valves import spool_openings
 
+#: The throttling-loss quadratures, one per valve and the check valves' (J).
+THROTTLING = ("E_thr1", "E_thr2", "E_thr3", "E_thr4", "E_thr5", "E_thr_check")
+
 SIGNALS = (
     "x_L", "xp", "V1", "V2", "x1", "x2", "x3", "x4", "x5",
-    "Qv1", "Qv2", "Qv3", "Qv4", "Qv5", "Qc1", "Qc2", "Q1", "Q2", "Qs", "P_LS",
-    "P_cp", "P_ls", "P_mech", "P_thr", "qdd", "dP1", "dP2", "mL", "T_dist",
+    "Qv1", "Qv2", "Qv3", "Qv4", "Qv5", "Qc1", "Qc2", "Q1", "Q2", "Qs", "P_fed", "P_ref",
+    "P_LS", "P_supply", "P_ls_anticipated", "P_mech", "P_thr", "P_comp", "qdd", "dP1", "dP2",
+    "mL", "T_dist", "E_pot",
 )
 
 
@@ -62,7 +79,7 @@ def assemble_frame(t: np.ndarray, L: np.ndarray, plant, controller,
     S = L[n_x + n_u:n_x + n_u + len(SIGNALS)]
     C = L[n_x + n_u + len(SIGNALS):]
     cols: dict[str, np.ndarray] = {"t": t}
-    for k in ("q", "qd", "P1", "P2"):
+    for k in ("q", "qd", "P1", "P2", "Pp"):
         cols[k] = X[names.index(k)]
     if plant.kind == "conventional":
         u = U[0]
@@ -77,6 +94,7 @@ def assemble_frame(t: np.ndarray, L: np.ndarray, plant, controller,
         cols[k] = S[i]
     for k in QUADRATURES:
         cols[k] = X[names.index(k)]
+    cols["E_thr"] = sum(cols[k] for k in THROTTLING)
     cols["E_comp"] = compression_energy(cols["P1"], cols["P2"], cols["V1"], cols["V2"],
                                         plant_params.rig.fluid.beta)
     for i, k in enumerate(controller.log_names):

@@ -1,19 +1,20 @@
 """Scenarios: a trajectory, a payload (or payload schedule), a disturbance torque and a
 controller on a rig, ready to run.
 
-A scenario's key names the plant side (trajectory, payload, disturbance) and its label
-adds the controller; both are file-name safe: ``slow_25kg``, ``slow_0kg@0s+25kg@4.8s`` (a
-payload schedule), ``slow_0kg_T0Nm@0s+900Nm@3s`` (a disturbance torque; none when it is
-zero throughout) or, for a named scenario, the name instead of the torque
-(``slow_0kg_overrunning-load``), then ``_offside`` in the label (:func:`scenario_key`,
-:func:`run_label`). Unnamed keys differ whenever the numbers do; a named scenario's name
-must be unique where it is used (the matrix checks).
+A scenario's key names the plant side (trajectory, payload, disturbance, supply) and its
+label adds the controller; both are file-name safe: ``slow_25kg``, ``slow_0kg@0s+25kg@4.8s``
+(a payload schedule), ``slow_0kg_T0Nm@0s+900Nm@3s`` (a disturbance torque; none when it
+is zero throughout) or, for a named scenario, the name instead of the torque
+(``slow_0kg_overrunning-load``), then ``_ls`` for a load-sensing pump (nothing for the
+constant supply) and ``_offside`` in the label (:func:`scenario_key`, :func:`run_label`).
+Unnamed keys differ whenever the numbers do; a named scenario's name must be unique where
+it is used (the matrix checks).
 """
 
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from pvtool.control import registry
 from pvtool.control.base import Controller
@@ -43,24 +44,39 @@ def name_slug(name: str) -> str:
     return re.sub(r"[^a-z0-9]+", "-", name.lower()).strip("-")
 
 
+#: Label part of each supply model (the constant supply, the paper's, has none).
+SUPPLY_TAGS = {"constant": "", "load-sensing": "ls"}
+
+
 def scenario_key(trajectory: str, payload: Schedule, disturbance: Schedule,
-                 name: str = "") -> str:
+                 name: str = "", supply: str = "constant") -> str:
     """``{trajectory}_{payload}``, then the scenario's name (:func:`name_slug`) when it
-    has one, else ``_T{disturbance}`` when there is a disturbance: ``slow_25kg``,
-    ``slow_0kg@0s+25kg@4.8s``, ``slow_0kg_T0Nm@0s+900Nm@3s``, ``slow_0kg_overrunning-load``.
+    has one, else ``_T{disturbance}`` when there is a disturbance, then ``_ls`` for the
+    load-sensing supply: ``slow_25kg``, ``slow_0kg@0s+25kg@4.8s``,
+    ``slow_0kg_T0Nm@0s+900Nm@3s``, ``slow_0kg_overrunning-load``, ``fast_25kg_ls``.
     """
     key = f"{trajectory}_{payload.label('kg')}"
     if name_slug(name):
         key += f"_{name_slug(name)}"
     elif has_disturbance(disturbance):
         key += f"_T{disturbance.label('Nm')}"
+    if SUPPLY_TAGS.get(supply):
+        key += f"_{SUPPLY_TAGS[supply]}"
     return key
 
 
 def run_label(trajectory: str, payload: Schedule, disturbance: Schedule, controller: str,
-              name: str = "") -> str:
+              name: str = "", supply: str = "constant") -> str:
     """``{scenario_key}_{controller}``: a run's label and file stem."""
-    return f"{scenario_key(trajectory, payload, disturbance, name)}_{controller}"
+    return f"{scenario_key(trajectory, payload, disturbance, name, supply)}_{controller}"
+
+
+def with_supply(rig: Rig, supply: str) -> Rig:
+    """``rig`` with the supply model ``supply`` (``constant`` or ``load-sensing``; "" for
+    the rig's own)."""
+    if not supply or supply == rig.supply.model:
+        return rig
+    return replace(rig, supply=replace(rig.supply, model=supply))
 
 
 @dataclass(frozen=True)
@@ -69,8 +85,10 @@ class Scenario:
     to the model), trajectory, payload (kg, or a ``step`` :class:`Schedule`), controller
     (a name of :mod:`pvtool.control.registry`), disturbance torque (N m, or a ``linear``
     :class:`Schedule`), ``name``, what the scenario shows in reports (e.g.
-    ``"overrunning load"``; empty for the paper's) and the ARC ``settings`` (None: the
-    defaults). The controller knows neither the payload nor the disturbance."""
+    ``"overrunning load"``; empty for the paper's), the ARC ``settings`` (None: the
+    defaults) and the ``supply`` model (``constant`` or ``load-sensing``; "" for the
+    model rig's ``[supply] model``), which plant and controller both get. The controller
+    knows neither the payload nor the disturbance."""
 
     model: Rig
     trajectory: TrajectorySpec
@@ -80,6 +98,26 @@ class Scenario:
     disturbance: float | Schedule = 0.0
     name: str = ""
     settings: ControllerSettings | None = None
+    supply: str = ""
+
+    @property
+    def supply_model(self) -> str:
+        """The supply model this scenario runs with."""
+        return self.supply or self.model.supply.model
+
+    @property
+    def model_rig(self) -> Rig:
+        """The controller's model with the supply of :attr:`supply_model` (the registry
+        applies the controller's valve variant when it builds the controller)."""
+        return with_supply(self.model, self.supply_model)
+
+    @property
+    def plant_rig(self) -> Rig:
+        """The simulated rig as this run uses it: the supply of :attr:`supply_model` and
+        the controller's valve variant
+        (:meth:`~pvtool.control.registry.ControllerSpec.rig_for`)."""
+        return registry.get_spec(self.controller).rig_for(
+            with_supply(self.plant or self.model, self.supply_model))
 
     @property
     def payload_schedule(self) -> Schedule:
@@ -100,7 +138,7 @@ class Scenario:
     def key(self) -> str:
         """The plant side of the label (:func:`scenario_key`)."""
         return scenario_key(self.trajectory.name, self.payload_schedule,
-                            self.disturbance_schedule, self.name)
+                            self.disturbance_schedule, self.name, self.supply_model)
 
     @property
     def label(self) -> str:
@@ -110,17 +148,17 @@ class Scenario:
 
 def build_controller(sc: Scenario) -> Controller:
     """The controller object of a scenario (``InputError`` for an unknown name)."""
-    return registry.build_controller(sc.controller, sc.model, sc.trajectory, sc.settings)
+    return registry.build_controller(sc.controller, sc.model_rig, sc.trajectory, sc.settings)
 
 
 def run_scenario(sc: Scenario, config: SimConfig | None = None) -> SimRun:
     """Simulate a scenario from rest at the trajectory's start (the lower chamber at
     200 kPa, the other holding the load at t = 0), with its payload and disturbance
-    schedules as plant inputs."""
+    schedules as plant inputs, on :attr:`Scenario.plant_rig`."""
     ctrl = build_controller(sc)
     plant = make_plant(ctrl.plant_kind)
     sched = sc.plant_schedule
-    pp = PlantParams(sc.plant or sc.model, mL=sched.payload.initial,
+    pp = PlantParams(sc.plant_rig, mL=sched.payload.initial,
                      T0=sched.disturbance.initial)
     engine = Engine(plant, ctrl, pp, config or SimConfig())
     x0 = plant.initial_state(sc.trajectory.q0, pp)

@@ -23,14 +23,17 @@ def test_demo_then_the_same_inputs_give_the_same_bytes(tmp_path, monkeypatch):
         assert (a / f).stat().st_size > 0, f
     assert f"open {a / 'report.html'}" in res.output
     runs = json.loads((a / "runs" / "metrics.json").read_text())["runs"]
-    # the paper's 12 runs and the 3 of the overrunning-load scenario (issue 10)
-    assert len(runs) == 15
-    assert sum(r["name"] == "overrunning load" for r in runs) == 3
-    # identified model: offside ARC keeps the paper's accuracy bound on every scenario,
-    # the overrunning load included
+    # the paper's 4 scenarios and the overrunning-load one (issue 10) for 4 controllers on
+    # both supplies (issue 11)
+    assert len(runs) == 40
+    assert sum(r["name"] == "overrunning load" for r in runs) == 8
+    # identified model: offside ARC keeps the paper's accuracy bound on every scenario of
+    # the paper's constant supply, the overrunning load included; every run's energy
+    # balance closes
     for r in runs:
-        if r["controller"] == "offside":
+        if r["controller"] == "offside" and r["supply"] == "constant":
             assert r["metrics"]["max_abs_z1"] < 0.01, r["label"]
+        assert r["metrics"]["energy_balance_error"] < 0.005, r["label"]
     assert 'date = "2023-11-14"' in (a / "model.toml").read_text()
 
     b = tmp_path / "b"

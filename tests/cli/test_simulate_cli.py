@@ -39,7 +39,8 @@ def test_simulate_writes_csv_and_summary(tmp_path):
     assert "fast_0kg_position" in res.output and "max|z1|" in res.output
     df = pd.read_csv(out, comment="#")
     assert len(df) == 6000
-    for col in ("t", "q", "qd", "P1", "P2", "x1", "v5", "Qv3", "Qs", "E_cp", "E_ls", "z1"):
+    for col in ("t", "q", "qd", "P1", "P2", "Pp", "x1", "v5", "Qv3", "Qs", "E_supply",
+                "E_ls_anticipated", "z1"):
         assert col in df
     assert df["t"].iloc[-1] == pytest.approx(5.999)
     # the boom went up and came back (the run did something physical)

@@ -274,10 +274,10 @@ def test_offside_lowers_for_free_on_the_slow_move(mL):
     start, end = moving_intervals(PRESETS["slow"])[1]
     low = f[(f.t >= start) & (f.t <= end)]
     assert set(np.unique(low["mode"])) <= ENERGY_FREE_IDS
-    assert low["E_cp"].iloc[-1] - low["E_cp"].iloc[0] == pytest.approx(0.0, abs=1e-6)
+    assert low["E_supply"].iloc[-1] - low["E_supply"].iloc[0] == pytest.approx(0.0, abs=1e-6)
     assert low["Qs"].abs().max() == 0.0
     # while raising the same controller does draw from the supply
-    assert f["E_cp"].iloc[-1] > 100.0
+    assert f["E_supply"].iloc[-1] > 100.0
 
 
 def _offside_deviation(f):
@@ -397,9 +397,9 @@ def test_offside_smaller_error_than_constp0_after_mode_changes(traj, mL):
 
 @pytest.mark.parametrize("traj,mL", SCENARIOS)
 def test_programmable_valve_saves_supply_energy(traj, mL):
-    e_conv = _run("conventional", traj, mL)["E_cp"].iloc[-1]
+    e_conv = _run("conventional", traj, mL)["E_supply"].iloc[-1]
     for name in ("offside", "constp0"):
-        e = _run(name, traj, mL)["E_cp"].iloc[-1]
+        e = _run(name, traj, mL)["E_supply"].iloc[-1]
         assert e < 0.8 * e_conv
 
 

@@ -23,10 +23,25 @@ RIG = load_rig(Path(__file__).resolve().parents[2] / "data" / "rig.toml")
 
 
 def test_names_and_order():
-    assert controller_names() == ("offside", "constp0", "conventional", "position",
-                                  "position-conventional")
+    assert controller_names() == ("offside", "constp0", "conventional", "conventional-matched",
+                                  "position", "position-conventional")
     assert tuple(REGISTRY) == controller_names()
-    assert matrix_controllers() == ("offside", "constp0", "conventional")
+    assert matrix_controllers() == ("offside", "constp0", "conventional",
+                                    "conventional-matched")
+
+
+def test_matched_baseline_runs_on_matched_ports():
+    """The matched baseline's controller (and, through the scenario, its plant) has the
+    B-port gain A2/A1; the symmetric one keeps the rig's."""
+    from pvtool.sim.scenario import Scenario
+
+    c = RIG.cylinder
+    m = build_controller("conventional-matched", RIG, PRESETS["slow"])
+    assert m.params.model.conventional.port_ratio == pytest.approx(c.A2 / c.A1)
+    s = build_controller("conventional", RIG, PRESETS["slow"])
+    assert s.params.model.conventional.port_ratio == 1.0
+    sc = Scenario(RIG, PRESETS["slow"], controller="conventional-matched")
+    assert sc.plant_rig.conventional.port_ratio == pytest.approx(c.A2 / c.A1)
 
 
 @pytest.mark.parametrize("name", controller_names())

@@ -100,7 +100,7 @@ def test_chamber_driven_towards_vacuum_stays_on_the_check_valve(rig: Rig, loweri
     assert f.P2.min() >= Pt - cv.P_crack - swept / cv.G
     assert f.P2.min() > -1e5 and (f.P2[~flowing] >= Pt - cv.P_crack - 1e-6).all()
     # the supply valves are shut: the make-up oil comes from tank, not from the supply
-    assert (f.Qs == 0).all() and f.E_cp.iloc[-1] == 0.0
+    assert (f.Qs == 0).all() and f.E_supply.iloc[-1] == 0.0
 
 
 def test_make_up_flow_closes_the_mass_balance(rig: Rig, lowering) -> None:

@@ -82,17 +82,17 @@ def _mass_balance(f: pd.DataFrame, rig: Rig) -> dict[str, float]:
 
 
 def _energy_balance(f: pd.DataFrame, rig: Rig) -> dict[str, float]:
-    """E_cp - (W_mech + E_thr + dE_comp), and against the exact compression work
-    int (P1 V1 dP1 + P2 V2 dP2) / beta, both relative to E_cp at the end."""
+    """E_supply - (W_mech + E_thr + dE_comp), and against the exact compression work
+    int (P1 V1 dP1 + P2 V2 dP2) / beta, both relative to E_supply at the end."""
     beta = rig.fluid.beta
     e = f.iloc[-1]
     stored = e.E_comp - f.E_comp.iloc[0]
     work = (_stieltjes((f.P1 * f.V1).to_numpy(), f.P1.to_numpy())[-1]
             + _stieltjes((f.P2 * f.V2).to_numpy(), f.P2.to_numpy())[-1]) / beta
     return {
-        "stored": float((e.E_cp - e.W_mech - e.E_thr - stored) / e.E_cp),
-        "exact": float((e.E_cp - e.W_mech - e.E_thr - work) / e.E_cp),
-        "E_cp": float(e.E_cp),
+        "stored": float((e.E_supply - e.W_mech - e.E_thr - stored) / e.E_supply),
+        "exact": float((e.E_supply - e.W_mech - e.E_thr - work) / e.E_supply),
+        "E_supply": float(e.E_supply),
     }
 
 
@@ -109,7 +109,9 @@ def test_initial_state_holds_the_boom(rig: Rig, mL: float, q0: float) -> None:
     for P2 in (2e5, 1e6):
         x0 = plant.initial_state(q0, PlantParams(rig, mL=mL), P2=P2)
         assert x0[0] == q0 and x0[1] == 0.0 and x0[3] == P2
-        assert np.all(x0[4:] == 0.0), "valves closed, at rest, quadratures zero"
+        assert np.all(np.delete(x0[4:], plant.i_Pp - 4) == 0.0), \
+            "valves closed, at rest, quadratures zero"
+        assert x0[plant.i_Pp] == rig.supply.Ps, "the constant supply at Ps"
         PL = x0[2] * c.A1 - x0[3] * c.A2
         assert PL == pytest.approx(_holding_torque(q0, rig, mL) / _x_prime(q0, rig), rel=1e-8)
         # and the plant agrees: no acceleration, no pressure change
@@ -143,7 +145,7 @@ def test_boom_stays_put_with_closed_valves(rig: Rig, closed_engine: Engine, mL: 
     f = closed_engine.run(x0, 2.0, pp).frame
     assert np.abs(f.q - q0).max() < 1e-9, f"boom drifted by {np.abs(f.q - q0).max():.3g} rad"
     assert np.abs(f.P1 - x0[2]).max() < 1e-3 and np.abs(f.P2 - x0[3]).max() < 1e-3
-    assert f.E_cp.abs().max() == 0.0 and f.Vin1.abs().max() == 0.0
+    assert f.E_supply.abs().max() == 0.0 and f.Vin1.abs().max() == 0.0
 
 
 @pytest.mark.parametrize("mL", [0.0, 25.0])
@@ -219,11 +221,11 @@ def test_energy_bookkeeping_closes(gentle_run) -> None:
     f, rig = gentle_run.frame, gentle_run.pp.rig
     assert rig.supply.Pt == 0.0  # with Pt != 0 the balance gains a Pt (Q1 - Q2) term
     e = _energy_balance(f, rig)
-    assert e["E_cp"] > 100.0
-    assert abs(e["stored"]) < 0.01, f"E_cp != W_mech + E_thr + dE_comp: {e}"
-    assert abs(e["exact"]) < 1e-4, f"E_cp != W_mech + E_thr + int P V/beta dP: {e}"
+    assert e["E_supply"] > 100.0
+    assert abs(e["stored"]) < 0.01, f"E_supply != W_mech + E_thr + dE_comp: {e}"
+    assert abs(e["exact"]) < 1e-4, f"E_supply != W_mech + E_thr + int P V/beta dP: {e}"
     assert f.P_thr.min() >= -1e-9, "throttling must dissipate"
-    assert np.allclose(f.P_cp, (rig.supply.Ps - rig.supply.Pt) * (f.Qv2 + f.Qv4), rtol=1e-12)
+    assert np.allclose(f.P_supply, (rig.supply.Ps - rig.supply.Pt) * (f.Qv2 + f.Qv4), rtol=1e-12)
 
 
 # --------------------------------------------------------------------------------------

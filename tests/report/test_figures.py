@@ -86,10 +86,12 @@ def test_scenario_figure_panels_in_paper_order(matrix, matrix_dir):
     np.testing.assert_allclose(p0.get_ydata(), [0.2, 0.2])  # 200 kPa in MPa
     energy = {ln.get_label(): ln for ln in axes[3].get_lines()}
     np.testing.assert_allclose(energy["constant pressure"].get_ydata()[-1],
-                               f["E_cp"].iloc[-1] / 1e3)
+                               f["E_supply"].iloc[-1] / 1e3)
+    np.testing.assert_allclose(energy["anticipated load sensing (paper)"].get_ydata()[-1],
+                               f["E_ls_anticipated"].iloc[-1] / 1e3)
     conv = _csv(matrix_dir, "fast_25kg_conventional")
-    base = energy["load sensing, conventional"]
-    np.testing.assert_allclose(base.get_ydata()[-1], conv["E_ls"].iloc[-1] / 1e3)
+    base = energy["constant pressure, conventional"]
+    np.testing.assert_allclose(base.get_ydata()[-1], conv["E_supply"].iloc[-1] / 1e3)
     assert _hex(base.get_color()) == CONTROLLER_COLORS["conventional"].lower()
     mode = axes[4].get_lines()[0]
     np.testing.assert_array_equal(mode.get_ydata(), f["mode"].to_numpy())
@@ -115,18 +117,42 @@ def test_comparison_marks_every_mode_change(matrix, matrix_dir):
 def test_energy_bars_heights_and_colours(matrix, matrix_dir):
     fig = F.energy_bars_figure(matrix)
     _check_legible(fig)
-    for ax, key in zip(fig.axes, ("E_cp", "E_ls"), strict=True):
+    ctrls = ("offside", "constp0", "conventional", "conventional-matched")
+    assert len(fig.axes) == 2
+    for ax, supply in zip(fig.axes, ("constant", "load-sensing"), strict=True):
         assert ax.get_ylabel() == "energy (kJ)"
+        scs = [sc for sc in matrix.scenarios if sc.supply == supply]
         bars = ax.patches
-        assert len(bars) == len(matrix.scenarios) * 3
+        assert len(bars) == len(scs) * len(ctrls) and scs
         k = 0
-        for ctrl in ("offside", "constp0", "conventional"):
-            for sc in matrix.scenarios:
+        for ctrl in ctrls:
+            for sc in scs:
                 f = _csv(matrix_dir, f"{sc.key}_{ctrl}")
-                expect = (f[key].iloc[-1] - f[key].iloc[0]) / 1e3
+                expect = (f["E_supply"].iloc[-1] - f["E_supply"].iloc[0]) / 1e3
                 assert bars[k].get_height() == pytest.approx(expect, rel=1e-9)
                 assert _hex(bars[k].get_facecolor()) == CONTROLLER_COLORS[ctrl].lower()
                 k += 1
+
+
+def test_energy_flow_bars_add_up_to_the_supply_energy(matrix, matrix_dir):
+    """The stacked segments of each controller are the run's terms from its CSV and add
+    up to its supply energy (the balance)."""
+    sc = next(s for s in matrix.scenarios if s.key == "slow_25kg_ls")
+    fig = F.energy_flow_figure(sc)
+    _check_legible(fig)
+    ax = fig.axes[0]
+    n = len(sc.controllers)
+    segs = ax.patches
+    assert len(segs) == n * len(F.FLOW_SEGMENTS)
+    for i, ctrl in enumerate(sc.controllers):
+        f = _csv(matrix_dir, f"{sc.key}_{ctrl}")
+        mine = segs[i::n]
+        for bar, (col, _, _) in zip(mine, F.FLOW_SEGMENTS, strict=True):
+            expect = (f[col].iloc[-1] - f[col].iloc[0]) / 1e3
+            assert bar.get_width() == pytest.approx(abs(expect), rel=1e-9, abs=1e-12)
+        total = sum(np.sign(b.get_x() + b.get_width()) * b.get_width() for b in mine)
+        supply = (f["E_supply"].iloc[-1] - f["E_supply"].iloc[0]) / 1e3
+        assert total == pytest.approx(supply, rel=5e-3)
 
 
 def test_flow_map_band_and_unexcited_shading(ident):

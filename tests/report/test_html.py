@@ -20,9 +20,11 @@ from pvtool.commands.report import ReportOptions, run_report
 
 CHROMIUM = "/usr/bin/chromium"
 SCENARIO_TITLES = ("Slow trajectory, no payload", "Slow trajectory, 25 kg payload",
-                   "Fast trajectory, no payload", "Fast trajectory, 25 kg payload")
-#: 4 scenario figures, 2 comparisons, 3 identification figures.
-N_FIGURES = 9
+                   "Fast trajectory, no payload", "Fast trajectory, 25 kg payload",
+                   "Slow trajectory, 25 kg payload, load-sensing pump")
+#: 8 scenarios (4 on each supply) with a figure and an energy-flow figure each, 2
+#: comparisons, 3 identification figures.
+N_FIGURES = 8 * 2 + 2 + 3
 needs_chromium = pytest.mark.skipif(
     not Path(CHROMIUM).exists(),
     reason=f"{CHROMIUM} not installed (Debian package 'chromium'); .ci/run installs it")

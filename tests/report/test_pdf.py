@@ -15,7 +15,7 @@ from pvtool.commands.report import ReportOptions, run_report
 from pvtool.report.build import load_inputs
 from pvtool.report.pdf import contents, write_pdf
 
-N_SCENARIOS = 4
+N_SCENARIOS = 8  # the paper's four on each supply
 needs_poppler = pytest.mark.skipif(
     shutil.which("pdftoppm") is None or shutil.which("pdftotext") is None,
     reason="pdftoppm/pdftotext not installed (Debian package 'poppler-utils'); .ci/run "
@@ -32,8 +32,8 @@ def _pages(pdf: Path) -> int:
 
 def test_page_count_and_a4(built_report):
     pdf = built_report["pdf"]
-    # title + one per scenario + 2 comparisons + 3 identification + inputs
-    assert _pages(pdf) == 1 + N_SCENARIOS + 2 + 3 + 1
+    # title + two per scenario (figures, energy) + 2 comparisons + 3 identification + inputs
+    assert _pages(pdf) == 1 + 2 * N_SCENARIOS + 2 + 3 + 1
     boxes = set(re.findall(rb"/MediaBox \[ ([^\]]+) \]", pdf.read_bytes()))
     assert len(boxes) == 1
     w, h = (float(v) for v in boxes.pop().split()[2:])
@@ -44,7 +44,7 @@ def test_without_identification(matrix_dir, tmp_path):
     inputs = load_inputs(matrix_dir, None, "2024-01-02", "test")
     pdf = tmp_path / "r.pdf"
     n = write_pdf(inputs, pdf)
-    assert n == _pages(pdf) == 1 + N_SCENARIOS + 2 + 1 == len(contents(inputs))
+    assert n == _pages(pdf) == 1 + 2 * N_SCENARIOS + 2 + 1 == len(contents(inputs))
 
 
 def test_deterministic(matrix_dir, ident_summary, built_report, tmp_path):
@@ -69,12 +69,12 @@ def test_first_page_png_and_text(built_report, tmp_path):
     text = subprocess.run(["pdftotext", "-layout", "-f", "1", "-l", "1", str(pdf), "-"],
                           capture_output=True, text=True, timeout=60).stdout
     assert "simulation report" in text and "generated:" in text and "2024-01-02" in text
-    assert "Summary" in text and "saving load" in text
+    assert "Summary" in text and "saving vs" in text
     for c in ("off-side ARC", "constant-P0 ARC", "conventional valve"):
         assert c in text
     rows = [ln for ln in text.splitlines() if ln.strip().startswith(("slow, ", "fast, "))]
     assert len(rows) >= 3 * N_SCENARIOS  # summary table (and savings table) rows
-    scen = subprocess.run(["pdftotext", "-f", "5", "-l", "5", str(pdf), "-"],
+    scen = subprocess.run(["pdftotext", "-f", "8", "-l", "8", str(pdf), "-"],
                           capture_output=True, text=True, timeout=60).stdout
     assert "Fast trajectory, 25 kg payload" in scen and "working mode" in scen
     assert "time (s)" in scen and "figures of merit" in scen

@@ -45,7 +45,7 @@ def _merge(dirs: list[Path], dst: Path) -> Path:
 def overrun_dir(tmp_path_factory) -> Path:
     """The overrunning-load scenario alone, as `simulate --matrix` writes it."""
     out = tmp_path_factory.mktemp("overrun")
-    run_matrix(MatrixSpec(load_rig(RIG), (), model_path=RIG,
+    run_matrix(MatrixSpec(load_rig(RIG), (), model_path=RIG, supplies=("constant",),
                           cases=(overrunning_case(PRESETS["slow"]),)), out)
     return out
 
@@ -58,12 +58,17 @@ def full_dir(tmp_path_factory, matrix_dir, overrun_dir) -> Path:
 
 def test_scenarios_grouped_and_ordered(full_dir) -> None:
     m = load_matrix(full_dir)
+    # the constant supply's scenarios first, then the load-sensing pump's
     assert [sc.key for sc in m.scenarios] == ["slow_0kg", "slow_25kg", OVERRUN, "fast_0kg",
-                                              "fast_25kg"]
+                                              "fast_25kg", "slow_0kg_ls", "slow_25kg_ls",
+                                              "fast_0kg_ls", "fast_25kg_ls"]
     sc = m.scenarios[2]
     assert sc.title == TITLE and sc.short == "slow, 0 kg, overrunning load"
     assert sc.name == "overrunning load" and sc.disturbance.values[2] == 1000.0
-    assert sc.controllers == ("offside", "constp0", "conventional")
+    assert sc.controllers == ("offside", "constp0", "conventional", "conventional-matched")
+    ls = m.scenarios[6]
+    assert ls.supply == "load-sensing" and ls.short == "slow, 25 kg, LS"
+    assert ls.title == "Slow trajectory, 25 kg payload, load-sensing pump"
     assert [r.label for r in sc.runs.values()] == [f"{OVERRUN}_{c}" for c in sc.controllers]
     assert m.scenarios[0].title == "Slow trajectory, no payload"  # the paper's unchanged
 
@@ -90,11 +95,11 @@ def test_report_shows_the_overrunning_scenario(full_dir, tmp_path) -> None:
     assert shown == pytest.approx(np.abs(f["z1"]).max() * 1e3, rel=5e-3)
     assert "1000@2" in tab.note and "R1-R3" in tab.note
     comp = T.comparison_table(m)
-    assert len(comp.rows) == 5 * 2 and "T1-T5" in comp.note
+    assert len(comp.rows) == 9 * 2 and "T1-T5" in comp.note
     short = "slow, 0 kg, overrunning load"
     n = int(_cell(comp, "off-side ARC", "mode changes", first=short))
     assert n == np.count_nonzero(np.diff(f["mode"].to_numpy()))
-    assert len(T.summary_table(m).rows) == 5 * 3
+    assert len(T.summary_table(m).rows) == 9 * 4
 
 
 def test_scenario_figure_shows_the_plant_inputs_only_when_they_change(full_dir) -> None:
@@ -119,7 +124,7 @@ def test_payload_schedule_is_its_own_scenario(matrix_dir, tmp_path) -> None:
     doc = json.loads((matrix_dir / "metrics.json").read_text())
     for p in matrix_dir.glob("*.csv"):
         (d / p.name).symlink_to(p)
-    for c in ("offside", "constp0", "conventional"):
+    for c in ("offside", "constp0", "conventional", "conventional-matched"):
         src = matrix_dir / f"slow_25kg_{c}.csv"
         label = f"slow_0kg@0s+25kg@4.8s_{c}"
         (d / f"{label}.csv").symlink_to(src)
@@ -130,7 +135,8 @@ def test_payload_schedule_is_its_own_scenario(matrix_dir, tmp_path) -> None:
     (d / "metrics.json").write_text(json.dumps(doc))
     m = load_matrix(d)
     keys = [sc.key for sc in m.scenarios]
-    assert keys == ["slow_0kg", "slow_0kg@0s+25kg@4.8s", "slow_25kg", "fast_0kg", "fast_25kg"]
+    assert keys[:5] == ["slow_0kg", "slow_0kg@0s+25kg@4.8s", "slow_25kg", "fast_0kg",
+                        "fast_25kg"]
     sc = m.scenarios[1]
     assert sc.title == "Slow trajectory, payload 0 kg \u2192 25 kg at 4.8 s"
     assert sc.payload_kg == 0.0 and sc.payload.values == (0.0, 25.0)
@@ -138,11 +144,12 @@ def test_payload_schedule_is_its_own_scenario(matrix_dir, tmp_path) -> None:
     bad = json.loads((d / "metrics.json").read_text())
     bad["runs"][-1]["payload_kg"] = 25.0
     (d / "metrics.json").write_text(json.dumps(bad))
-    with pytest.raises(InputError, match=r"runs\[14\]\.payload_kg"):
+    last = len(bad["runs"]) - 1
+    with pytest.raises(InputError, match=rf"runs\[{last}\]\.payload_kg"):
         load_matrix(d)
     bad["runs"][-1].update(payload_kg=0.0, payload="0@0,25")
     (d / "metrics.json").write_text(json.dumps(bad))
-    with pytest.raises(InputError, match=r"runs\[14\]\.payload"):
+    with pytest.raises(InputError, match=rf"runs\[{last}\]\.payload"):
         load_matrix(d)
 
 
@@ -152,9 +159,9 @@ def test_metrics_json_without_the_scenario_keys_still_loads(full_dir, tmp_path) 
     d = tmp_path / "old"
     d.mkdir()
     doc = json.loads((full_dir / "metrics.json").read_text())
-    doc["runs"] = [r for r in doc["runs"] if not r["name"]]
+    doc["runs"] = [r for r in doc["runs"] if not r["name"] and r["supply"] == "constant"]
     for r in doc["runs"]:
-        for k in ("scenario", "name", "payload", "disturbance"):
+        for k in ("scenario", "name", "payload", "disturbance", "supply"):
             r.pop(k)
         (d / r["file"]).symlink_to((full_dir / r["file"]).resolve())
     (d / "metrics.json").write_text(json.dumps(doc))

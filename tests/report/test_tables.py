@@ -18,8 +18,11 @@ from pvtool.commands.report import ReportOptions, run_report
 from pvtool.errors import InputError
 
 CONTROLLER_NAMES = {"offside": "off-side ARC", "constp0": "constant-P0 ARC",
-                    "conventional": "conventional valve"}
-SCENARIOS = ("slow_0kg", "slow_25kg", "fast_0kg", "fast_25kg")
+                    "conventional": "conventional valve",
+                    "conventional-matched": "conventional valve, matched ports"}
+BASELINES = ("conventional", "conventional-matched")
+SCENARIOS = ("slow_0kg", "slow_25kg", "fast_0kg", "fast_25kg", "slow_0kg_ls", "slow_25kg_ls",
+             "fast_0kg_ls", "fast_25kg_ls")
 P0 = 2.0e5
 
 
@@ -91,8 +94,9 @@ def assert_shown(text: str, value: float, *, sig: int | None = 3) -> None:
     unit = 10.0 ** -decimals
     assert abs(shown - value) <= 0.5 * unit * (1 + 1e-9) + 1e-15, (text, value)
     if sig is not None and value != 0:
-        assert unit <= 10 ** (math.floor(math.log10(abs(value))) - sig + 1) * (1 + 1e-9), \
-            (text, value)
+        # the magnitude of what is shown (0.99987 rounds up to 1.00, still 3 digits)
+        mag = math.floor(math.log10(max(abs(value), abs(shown))))
+        assert unit <= 10 ** (mag - sig + 1) * (1 + 1e-9), (text, value)
 
 
 def recompute(path: Path) -> dict[str, float]:
@@ -111,8 +115,11 @@ def recompute(path: Path) -> dict[str, float]:
            "dev_rms": None if "xs" in f else np.sqrt(np.mean(dev**2)) / 1e3,
            "free": np.isin(mode, (3, 6, 8)).sum() * dt,
            "changes": np.count_nonzero(np.diff(mode))}
-    for k in ("E_cp", "E_ls", "W_mech", "E_thr"):
+    for k in ("E_supply", "E_ls_anticipated", "W_mech"):
         out[k] = (f[k].iloc[-1] - f[k].iloc[0]) / 1e3
+    out["E_compw"] = f["E_compw"].iloc[-1] - f["E_compw"].iloc[0]  # J
+    thr = sum(f[f"E_thr{i}"] for i in range(1, 6)) + f["E_thr_check"]
+    out["E_thr"] = (thr.iloc[-1] - thr.iloc[0]) / 1e3
     return out
 
 
@@ -131,8 +138,10 @@ ROWS = (("max |z1|", "max_z1"), ("RMS z1", "rms_z1"), ("final |z1|", "final_z1")
         ("max P1", "max_P1"), ("max P2", "max_P2"),
         ("max off-side deviation |P_off - P0|", "dev_max"),
         ("RMS off-side deviation", "dev_rms"),
-        ("energy, constant-pressure supply", "E_cp"), ("energy, load-sensing pump", "E_ls"),
+        ("supply energy (this scenario's supply, simulated)", "E_supply"),
+        ("anticipated load-sensing energy (paper's estimate)", "E_ls_anticipated"),
         ("mechanical work", "W_mech"), ("throttling loss", "E_thr"),
+        ("compression work", "E_compw"),  # in J
         ("time in energy-free modes (T3, R1, R3)", "free"))
 
 
@@ -154,33 +163,41 @@ def test_scenario_tables_match_the_csvs(tables, truth, sc):
 
 def test_summary_and_savings_match_the_csvs(tables, truth):
     summ, sav = tables["table-summary"], tables["table-savings"]
-    assert len(summ["rows"]) == len(SCENARIOS) * 3
+    assert len(summ["rows"]) == len(SCENARIOS) * len(CONTROLLER_NAMES)
     for sc in SCENARIOS:
-        traj, kg = sc.split("_")
-        short = f"{traj}, {kg[:-2]} kg"
-        conv = truth[(sc, "conventional")]
+        traj, kg, *ls = sc.split("_")
+        short = f"{traj}, {kg[:-2]} kg" + (", LS" if ls else "")
         for c, name in CONTROLLER_NAMES.items():
             m = truth[(sc, c)]
             assert_shown(cell(summ, name, "max |z1| (mrad)", first=short), m["max_z1"])
-            assert_shown(cell(summ, name, "E const. pressure (kJ)", first=short), m["E_cp"])
-            assert_shown(cell(summ, name, "E load sensing (kJ)", first=short), m["E_ls"])
-            if c == "conventional":
-                assert cell(summ, name, "saving const. pressure (%)", first=short) == "\u2014"
+            assert_shown(cell(summ, name, "supply energy (kJ)", first=short), m["E_supply"])
+            for b in BASELINES:
+                col = f"saving vs {CONTROLLER_NAMES[b]} (%)"
+                if c == b:
+                    assert cell(summ, name, col, first=short) == "\u2014"
+                    continue
+                base = truth[(sc, b)]["E_supply"]
+                saving = 100 * (base - m["E_supply"]) / base
+                assert_shown(cell(summ, name, col, first=short), saving, sig=None)
+                if c not in BASELINES:
+                    assert_shown(cell(sav, short, f"{name} vs {CONTROLLER_NAMES[b]} (%)"),
+                                 saving, sig=None)
+            if c in BASELINES:
                 continue
-            for key, col in (("E_cp", "constant pressure"), ("E_ls", "load sensing")):
-                saving = 100 * (conv[key] - m[key]) / conv[key]
-                assert_shown(cell(sav, short, f"{name}, {col} (%)"), saving, sig=None)
-                text = cell(summ, name, f"saving {'const.' if key == 'E_cp' else 'load'} "
-                            f"{'pressure' if key == 'E_cp' else 'sensing'} (%)", first=short)
-                assert_shown(text, saving, sig=None)
+            paper = cell(sav, short, f"{name}, anticipated LS vs conventional (%)")
+            if ls:  # the pump is simulated there: no after-the-fact figure
+                assert paper == "\u2014"
+            else:
+                conv = truth[(sc, "conventional")]["E_ls_anticipated"]
+                assert_shown(paper, 100 * (conv - m["E_ls_anticipated"]) / conv, sig=None)
 
 
 def test_comparison_table_match_the_csvs(tables, truth):
     tab = tables["table-comparison"]
     assert len(tab["rows"]) == len(SCENARIOS) * 2
     for sc in SCENARIOS:
-        traj, kg = sc.split("_")
-        short = f"{traj}, {kg[:-2]} kg"
+        traj, kg, *ls = sc.split("_")
+        short = f"{traj}, {kg[:-2]} kg" + (", LS" if ls else "")
         for c in ("offside", "constp0"):
             name = CONTROLLER_NAMES[c]
             assert_shown(cell(tab, name, "max |z1| (mrad)", first=short), truth[(sc, c)]["max_z1"])
@@ -351,14 +368,14 @@ def test_report_uses_csv_numbers_not_stored_ones(matrix_dir, tmp_path, truth):
     def tamper(doc):
         for r in doc["runs"]:
             if r["label"] == "slow_25kg_offside":
-                r["metrics"]["E_cp"] = 999e3
+                r["metrics"]["E_supply"] = 999e3
     _edit_metrics(d, tamper)
     out = tmp_path / "r.html"
     res = run_report(ReportOptions(d, (out,), None, "2024-01-02", False))
-    assert any("slow_25kg_offside" in n and "E_cp" in n for n in res.notices)
+    assert any("slow_25kg_offside" in n and "E_supply" in n for n in res.notices)
     tab = html_tables(out)["table-scenario-slow_25kg"]
-    assert_shown(cell(tab, "energy, constant-pressure supply", "off-side ARC"),
-                 truth[("slow_25kg", "offside")]["E_cp"])
+    assert_shown(cell(tab, "supply energy (this scenario's supply, simulated)", "off-side ARC"),
+                 truth[("slow_25kg", "offside")]["E_supply"])
     assert "slow_25kg_offside" in out.read_text()  # the notice is in the report
     # an existing output is replaced only with force
     with pytest.raises(InputError):

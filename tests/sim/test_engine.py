@@ -15,7 +15,7 @@ from pvtool.control.simple import PositionController, PositionGains
 from pvtool.control.trajectory import PRESETS
 from pvtool.errors import NumericalError
 from pvtool.model.params import Rig
-from pvtool.model.plant import PlantParams, make_plant
+from pvtool.model.plant import QUADRATURES, PlantParams, make_plant
 from pvtool.model.valves import flow_gain, reg_sqrt
 from pvtool.sim.engine import Engine, SimConfig
 from pvtool.sim.results import SIGNALS
@@ -192,7 +192,7 @@ def test_compiled_and_interpreted_runs_agree(rig: Rig, raise_engine: Engine) -> 
     run_vm = vm.run(x0, 0.5, pp)
     assert run_vm.compile.mode in ("interpreted", "loaded")
     run_c = raise_engine.run(x0, 0.5, pp)
-    for col in ("q", "qd", "P1", "P2", "x2", "E_cp"):
+    for col in ("q", "qd", "P1", "P2", "x2", "E_supply"):
         a, b = run_vm.frame[col].to_numpy(), run_c.frame[col].to_numpy()
         assert np.allclose(a, b, rtol=1e-10, atol=1e-12 * np.abs(b).max()), col
 
@@ -211,8 +211,8 @@ def test_chunks_join_seamlessly(rig: Rig, raise_engine: Engine) -> None:
 def test_frame_has_the_documented_columns(gentle_run) -> None:
     f = gentle_run.frame
     expected = {"t", "q", "qd", "P1", "P2", *(f"v{i}" for i in range(1, 6)),
-                *(f"x{i}" for i in range(1, 6)), *SIGNALS, "E_cp", "E_ls", "W_mech", "E_thr",
-                "Vin1", "Vin2", "E_comp"}
+                *(f"x{i}" for i in range(1, 6)), *SIGNALS, "Pp", *QUADRATURES, "E_thr",
+                "E_comp"}
     assert expected <= set(f.columns), expected - set(f.columns)
     assert np.allclose(np.diff(f.t), 1e-3) and f.t.iloc[0] == 0.0
     # commands are the zero-order-held schedule, the openings lag behind them

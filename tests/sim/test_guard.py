@@ -43,7 +43,7 @@ def test_plausible_states_pass() -> None:
     check_states(X, t, NAMES)
 
 
-@pytest.mark.parametrize("name", ["q", "qd", "P1", "P2", "x3", "xd5", "E_thr", "Vin2"])
+@pytest.mark.parametrize("name", ["q", "qd", "P1", "P2", "x3", "xd5", "Pp", "E_thr3", "Vin2"])
 @pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
 def test_non_finite_state_names_time_and_state(name: str, bad: float) -> None:
     X, t = _states()

@@ -23,18 +23,20 @@ RIG = Path(__file__).resolve().parents[2] / "data" / "rig.toml"
 def fast_matrix(tmp_path_factory):
     out = tmp_path_factory.mktemp("m1")
     res = run_matrix(MatrixSpec(load_rig(RIG), (PRESETS["fast"],), model_path=RIG,
-                                payloads=(0.0,)), out)
+                                payloads=(0.0,), supplies=("constant",)), out)
     return out, res
 
 
 def test_files_and_metrics_document(fast_matrix):
     out, res = fast_matrix
     names = sorted(p.name for p in out.iterdir())
-    assert names == ["fast_0kg_constp0.csv", "fast_0kg_conventional.csv",
-                     "fast_0kg_offside.csv", "metrics.json"]
+    assert names == ["fast_0kg_constp0.csv", "fast_0kg_conventional-matched.csv",
+                     "fast_0kg_conventional.csv", "fast_0kg_offside.csv", "metrics.json"]
     doc = json.loads((out / "metrics.json").read_text())
     assert doc["model"]["path"] == str(RIG) and len(doc["model"]["sha256"]) == 64
-    assert [r["controller"] for r in doc["runs"]] == ["offside", "constp0", "conventional"]
+    assert [r["controller"] for r in doc["runs"]] == ["offside", "constp0", "conventional",
+                                                      "conventional-matched"]
+    assert {r["supply"] for r in doc["runs"]} == {"constant"}
     for r in doc["runs"]:
         frame = pd.read_csv(out / r["file"])
         for col in ("q_d", "z1", "P_Ld", "mode", "mode_name", "Q_off", "th1", "th6", "thp1"):
@@ -45,15 +47,15 @@ def test_files_and_metrics_document(fast_matrix):
         assert m["max_abs_z1"] == pytest.approx(np.abs(z1).max(), rel=1e-8)
         assert m["final_abs_z1"] == pytest.approx(abs(z1[-1]), rel=1e-6, abs=1e-15)
         E = np.trapezoid(6.895e6 * (frame["Qv2"] + frame["Qv4"]), frame["t"])
-        assert m["E_cp"] == pytest.approx(E, rel=2e-3)
+        assert m["E_supply"] == pytest.approx(E, rel=2e-3)
         assert sum(m["time_in_mode"].values()) == pytest.approx(m["duration"], rel=1e-9)
         assert set(frame["mode_name"]) <= set(m["time_in_mode"])
 
 
 def test_identical_inputs_give_identical_bytes(fast_matrix, tmp_path):
     out, _ = fast_matrix
-    run_matrix(MatrixSpec(load_rig(RIG), (PRESETS["fast"],), model_path=RIG, payloads=(0.0,)),
-               tmp_path)
+    run_matrix(MatrixSpec(load_rig(RIG), (PRESETS["fast"],), model_path=RIG, payloads=(0.0,),
+                          supplies=("constant",)), tmp_path)
     for p in out.iterdir():
         assert (tmp_path / p.name).read_bytes() == p.read_bytes(), p.name
 
@@ -72,17 +74,23 @@ def test_cli_matrix_writes_every_run(tmp_path):
     res = CliRunner().invoke(app, ["simulate", "--model", str(RIG), "--matrix", "--out",
                                    str(out)], catch_exceptions=False)
     assert res.exit_code == 0, res.output
-    # the paper's 12 runs and the overrunning-load scenario (issue 10) for 3 controllers
-    assert "15 runs in" in res.output and "fast_25kg_conventional" in res.output
+    # the paper's 4 scenarios and the overrunning-load one (issue 10) for 4 controllers,
+    # on both supplies (issue 11)
+    assert "40 runs in" in res.output and "fast_25kg_conventional" in res.output
     assert "slow_0kg_overrunning-load_offside" in res.output
+    assert "fast_25kg_ls_conventional-matched" in res.output
     doc = json.loads((out / "metrics.json").read_text())
     assert sorted(r["file"] for r in doc["runs"]) == sorted(
         p.name for p in out.glob("*.csv"))
-    assert len(doc["runs"]) == 15
+    assert len(doc["runs"]) == 40
     over = [r for r in doc["runs"] if r["name"] == "overrunning load"]
-    assert [r["controller"] for r in over] == ["offside", "constp0", "conventional"]
+    assert [r["controller"] for r in over] == 2 * ["offside", "constp0", "conventional",
+                                                   "conventional-matched"]
+    assert [r["supply"] for r in over] == 4 * ["constant"] + 4 * ["load-sensing"]
     for r in over:
-        assert r["scenario"] == "slow_0kg_overrunning-load" and r["trajectory"] == "slow"
+        assert r["scenario"] == ("slow_0kg_overrunning-load"
+                                 + ("_ls" if r["supply"] == "load-sensing" else ""))
+        assert r["trajectory"] == "slow"
         assert r["payload"] == "0" and r["payload_kg"] == 0.0
         assert r["disturbance"] == "0@0,0@1,1000@2,1000@3,0@4,0@5.5,1000@6.5,1000@7.5,0@8.5"
         frame = pd.read_csv(out / r["file"])

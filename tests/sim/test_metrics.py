@@ -20,8 +20,11 @@ def _frame(modes: list[tuple[float, str]], spikes: dict[float, float],
     for ts, v in spikes.items():
         z1[int(round(ts / 1e-3))] = v
     zeros = np.zeros(len(t))
+    energy = {k: zeros for k in ("E_supply", "E_ls_anticipated", "W_mech", "E_thr1", "E_thr2",
+                                 "E_thr3", "E_thr4", "E_thr5", "E_thr_check", "E_compw",
+                                 "E_pot", "Qv3")}
     return pd.DataFrame({"t": t, "mode": ids, "z1": z1, "P1": zeros + 1e6, "P2": zeros + 2e5,
-                         "E_cp": zeros, "E_ls": zeros, "W_mech": zeros, "E_thr": zeros})
+                         "Pp": zeros + 6.9e6, **energy})
 
 
 def test_only_switches_into_tracking_modes_open_a_window() -> None:

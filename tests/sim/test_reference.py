@@ -21,7 +21,8 @@ def _compare(run: pd.DataFrame, ref: pd.DataFrame, Ps: float) -> dict[str, float
         "dq": float(np.abs(run.q - ref.q).max()),
         "dP1": float(np.abs(run.P1 - ref.P1).max() / Ps),
         "dP2": float(np.abs(run.P2 - ref.P2).max() / Ps),
-        "dE_cp": float(abs(run.E_cp.iloc[-1] - ref.E_cp.iloc[-1]) / max(ref.E_cp.iloc[-1], 1.0)),
+        "dE_cp": float(abs(run.E_supply.iloc[-1] - ref.E_supply.iloc[-1])
+                       / max(ref.E_supply.iloc[-1], 1.0)),
         "dVin1": float(np.abs(run.Vin1 - ref.Vin1).max() / np.abs(ref.Vin1).max()),
     }
 
