@@ -2,8 +2,9 @@
 
 The cache key is the SHA-256 of the generated C code, the compiler command and the
 CasADi version, so a second run of the same structure loads the library at once. The
-cache lives in ``$PVTOOL_CACHE_DIR`` or ``~/.cache/pvtool/casadi``. Without a C compiler
-the function runs in CasADi's virtual machine instead, with a notice.
+cache lives in ``$PVTOOL_CACHE_DIR`` or ``~/.cache/pvtool/casadi``; its layout and
+integrity rule are in :mod:`pvtool.sim.cache`. Without a C compiler the function runs in
+CasADi's virtual machine instead, with a notice.
 """
 
 from __future__ import annotations
@@ -14,14 +15,16 @@ import logging
 import os
 import platform
 import shutil
-import subprocess
-import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
+
+from pvtool.sim.cache import Store, check_entry, fallback, open_store
+from pvtool.sim.cache import cache_dir as cache_dir  # noqa: F401  (its old home)
+from pvtool.sim.compiler import run_compiler
 
 log = logging.getLogger("pvtool")
 
@@ -122,12 +125,6 @@ class CompileInfo:
     path: Path | None
 
 
-def cache_dir() -> Path:
-    """Folder of the compiled-function cache."""
-    env = os.environ.get("PVTOOL_CACHE_DIR")
-    return Path(env) if env else Path.home() / ".cache" / "pvtool" / "casadi"
-
-
 def find_compiler() -> str | None:
     """Path of the C compiler (``$CC``, gcc, cc) or None."""
     for cand in (os.environ.get("CC"), "gcc", "cc"):
@@ -141,7 +138,10 @@ def compile_function(fn: ca.Function, *, use_compiler: bool = True
     """Return a compiled (or cached) equivalent of ``fn`` and how it was obtained.
 
     The compiled equivalent is a :class:`NativeFunction` returning numpy arrays; without
-    a compiler it is ``fn`` itself (CasADi's virtual machine, returning DM).
+    a compiler, or without any usable cache folder, it is ``fn`` itself (CasADi's
+    virtual machine, returning DM), with a notice. The cache and its integrity rule are
+    described in :mod:`pvtool.sim.cache`: a damaged library is rebuilt with a notice, an
+    unusable folder is replaced by a private temporary one with a notice.
     """
     cc = find_compiler() if use_compiler else None
     if cc is None:
@@ -155,20 +155,56 @@ def compile_function(fn: ca.Function, *, use_compiler: bool = True
     key = hashlib.sha256(
         "\n".join([src, cc, " ".join(CFLAGS), ca.__version__, _cpu_id()]).encode()
     ).hexdigest()[:24]
-    folder = cache_dir()
-    so_path = folder / f"{fn.name()}_{key}.so"
-    if so_path.exists():
-        return NativeFunction(fn, so_path), CompileInfo("cached", 0.0, so_path)
-    folder.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=folder) as tmp:
-        c_file = Path(tmp) / f"{fn.name()}.c"
-        c_file.write_text(src)
-        out = Path(tmp) / "out.so"
-        cmd = [cc, *CFLAGS, "-o", str(out), str(c_file), "-lm"]
-        res = subprocess.run(cmd, capture_output=True, text=True)
-        if res.returncode != 0:
-            log.warning("C compiler failed (%s); running uncompiled", res.stderr.strip()[:200])
+    store = open_store()
+    if store is not None:
+        so_path = store.library(fn.name(), key)
+        why = check_entry(so_path)
+        if why is None:
+            try:
+                return NativeFunction(fn, so_path), CompileInfo("cached", 0.0, so_path)
+            except (OSError, AttributeError) as err:
+                why = f"cannot be loaded ({err})"
+        if why != "missing":
+            log.warning("compile cache: %s is damaged (%s); rebuilding it", so_path, why)
+    for _ in range(2):
+        if store is None:
             return fn, CompileInfo("interpreted", time.perf_counter() - t0, None)
-        os.replace(out, so_path)
+        try:
+            build = store.build_dir()
+        except OSError as err:
+            store = fallback(store.folder, f"is not writable ({err.strerror or err})")
+            continue
+        try:
+            return _build(fn, src, cc, store, build, t0, key)
+        finally:
+            shutil.rmtree(build, ignore_errors=True)
+    return fn, CompileInfo("interpreted", time.perf_counter() - t0, None)
+
+
+def _build(fn: ca.Function, src: str, cc: str, store: Store, build: Path, t0: float,
+           key: str) -> tuple[NativeFunction | ca.Function, CompileInfo]:
+    """Compile ``src`` in the build folder ``build`` of ``store`` and move the library
+    to its final name (loaded from the build folder when that fails, e.g. a full
+    disk)."""
+    c_name = f"{fn.name()}.c"
+    try:
+        (build / c_name).write_text(src)
+    except OSError as err:
+        log.warning("compile cache %s: cannot write the C file (%s); running uncompiled",
+                    store.folder, err.strerror or err)
+        return fn, CompileInfo("interpreted", time.perf_counter() - t0, None)
+    # Relative names: the library's bytes do not depend on the build folder's name.
+    code, err_text = run_compiler([cc, *CFLAGS, "-o", "out.so", c_name, "-lm"], build)
+    if code != 0:
+        log.warning("C compiler failed (%s); running uncompiled", err_text.strip()[:200])
+        return fn, CompileInfo("interpreted", time.perf_counter() - t0, None)
+    so_path = store.library(fn.name(), key)
+    try:
+        store.commit(build / "out.so", so_path)
+    except OSError as err:
+        log.warning("compile cache %s: cannot store the library (%s); using it uncached",
+                    store.folder, err.strerror or err)
+        compiled = NativeFunction(fn, build / "out.so")
+        return compiled, CompileInfo("compiled", time.perf_counter() - t0, None)
     compiled = NativeFunction(fn, so_path)
     return compiled, CompileInfo("compiled", time.perf_counter() - t0, so_path)

@@ -1,0 +1,243 @@
+"""The on-disk store of compiled CasADi libraries, and its integrity rule.
+
+Layout of the cache folder (``$PVTOOL_CACHE_DIR``, default ``~/.cache/pvtool/casadi``,
+created mode 700)::
+
+    NAME_KEY.so      a compiled library (KEY: 24 hex digits of the cache key)
+    NAME_KEY.json    its integrity record: {"format": 1, "size": bytes, "sha256": hex}
+    .build-HOST-PID-XXXX/   a compilation under way (the C file and the library)
+
+Integrity rule: a library is loaded only when its record exists and the file's size and
+SHA-256 match it, and only from a folder (and files) owned by the user and not writable
+by group or others (as ssh treats keys). A library that fails the check is rebuilt,
+with a notice. A library reaches its final name only through ``os.replace`` of a
+complete file (then its record, the same way), so concurrent writers never expose a
+partial file. A build folder whose process is gone (same host) is removed by the next
+process that uses the cache.
+
+When the folder cannot be used (not writable, not creatable, unsafe), compilation goes
+to a private temporary cache of this process (removed at exit), with a notice naming
+the folder; :func:`open_store` returns None when even that is impossible (then the
+caller runs CasADi's virtual machine).
+"""
+
+from __future__ import annotations
+
+import atexit
+import hashlib
+import json
+import logging
+import os
+import re
+import shutil
+import socket
+import stat
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+log = logging.getLogger("pvtool")
+
+#: Version of the integrity record's layout.
+RECORD_FORMAT = 1
+#: File names of the store: libraries and their records.
+ENTRY_RE = re.compile(r"^(?P<stem>[A-Za-z0-9_]+_[0-9a-f]{24})\.(?P<ext>so|json)$")
+#: Build folders: ``.build-HOST-PID-random``.
+BUILD_PREFIX = ".build-"
+BUILD_RE = re.compile(r"^\.build-(?P<host>.+)-(?P<pid>\d+)-[^-]+$")
+#: Folders that pvtool 0.1 left from killed compilations (``tmpXXXX``) are removed once
+#: they are this old (s); their process cannot be known.
+LEGACY_BUILD_AGE = 3600.0
+
+
+def cache_dir() -> Path:
+    """Folder of the compiled-function cache: ``$PVTOOL_CACHE_DIR`` or
+    ``~/.cache/pvtool/casadi``."""
+    env = os.environ.get("PVTOOL_CACHE_DIR")
+    return Path(env) if env else Path.home() / ".cache" / "pvtool" / "casadi"
+
+
+def unsafe_reason(path: Path) -> str | None:
+    """Why ``path`` must not be trusted (None: it may be): not owned by the user, or
+    writable by group or others, or (for a file) not a regular file."""
+    st = os.stat(path) if path.is_dir() else os.lstat(path)
+    if not (stat.S_ISDIR(st.st_mode) or stat.S_ISREG(st.st_mode)):
+        return "not a regular file or folder"
+    if st.st_uid != os.getuid():
+        return f"owned by uid {st.st_uid}, not by this user (uid {os.getuid()})"
+    if st.st_mode & 0o022:
+        return f"writable by group or others (mode {stat.S_IMODE(st.st_mode):03o})"
+    return None
+
+
+def file_digest(path: Path) -> tuple[int, str]:
+    """Size (bytes) and SHA-256 hex digest of a file."""
+    h = hashlib.sha256()
+    size = 0
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+            size += len(block)
+    return size, h.hexdigest()
+
+
+def record_path(so_path: Path) -> Path:
+    """The integrity record of a library."""
+    return so_path.with_suffix(".json")
+
+
+def check_entry(so_path: Path) -> str | None:
+    """None when ``so_path`` passes the integrity rule, else why not (one phrase);
+    ``"missing"`` when there is no library."""
+    if not os.path.lexists(so_path):
+        return "missing"
+    rec = record_path(so_path)
+    try:
+        bad = unsafe_reason(so_path) or (unsafe_reason(rec) if rec.exists() else None)
+        if bad:
+            return bad
+        doc = json.loads(rec.read_text(encoding="utf-8"))
+        size, digest = file_digest(so_path)
+    except FileNotFoundError:
+        return "no integrity record"
+    except (OSError, ValueError) as err:
+        return f"unreadable ({getattr(err, 'strerror', None) or err})"
+    if not isinstance(doc, dict) or doc.get("format") != RECORD_FORMAT:
+        return "integrity record of an unknown format"
+    if doc.get("size") != size:
+        return f"size {size} B, recorded {doc.get('size')} B"
+    if doc.get("sha256") != digest:
+        return "SHA-256 differs from the record"
+    return None
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def clean_stale(folder: Path) -> list[Path]:
+    """Remove the build folders (and temporary files) of processes that are gone (same
+    host), and pvtool 0.1's ``tmp*`` folders older than :data:`LEGACY_BUILD_AGE`;
+    return what was removed."""
+    host = socket.gethostname()
+    removed = []
+    try:
+        entries = list(os.scandir(folder))
+    except OSError:
+        return removed
+    for ent in entries:
+        m = BUILD_RE.match(ent.name)
+        stale = bool(m and m["host"] == host and not _pid_alive(int(m["pid"])))
+        if not m and ent.name.startswith("tmp") and ent.is_dir(follow_symlinks=False):
+            try:
+                stale = time.time() - ent.stat(follow_symlinks=False).st_mtime \
+                    > LEGACY_BUILD_AGE
+            except OSError:
+                stale = False
+        if stale:
+            if ent.is_dir(follow_symlinks=False):
+                shutil.rmtree(ent.path, ignore_errors=True)
+            else:
+                Path(ent.path).unlink(missing_ok=True)
+            removed.append(Path(ent.path))
+    return removed
+
+
+@dataclass
+class Store:
+    """A usable cache folder; ``private`` for this process's temporary one."""
+
+    folder: Path
+    private: bool = False
+    notices: list[str] = field(default_factory=list)
+
+    def library(self, name: str, key: str) -> Path:
+        """Final path of the library of function ``name`` with cache key ``key``."""
+        return self.folder / f"{name}_{key}.so"
+
+    def build_dir(self) -> Path:
+        """A new build folder (mode 700) named after this host and process."""
+        prefix = f"{BUILD_PREFIX}{socket.gethostname()}-{os.getpid()}-"
+        return Path(tempfile.mkdtemp(prefix=prefix, dir=self.folder))
+
+    def commit(self, built: Path, so_path: Path) -> None:
+        """Move the complete library ``built`` (in a build folder of this store) to
+        ``so_path`` and write its integrity record, each by ``os.replace``."""
+        os.chmod(built, 0o700)
+        size, digest = file_digest(built)
+        tmp_rec = built.with_name("record.json")
+        tmp_rec.write_text(json.dumps({"format": RECORD_FORMAT, "size": size,
+                                       "sha256": digest}) + "\n", encoding="utf-8")
+        os.chmod(tmp_rec, 0o600)
+        os.replace(built, so_path)
+        os.replace(tmp_rec, record_path(so_path))
+
+
+#: Folders already opened by this process (path -> Store or None), and the private one.
+_OPENED: dict[str, Store | None] = {}
+_PRIVATE: list[Store] = []
+
+
+def private_store() -> Store | None:
+    """This process's private temporary cache (mode 700, removed at exit), or None
+    when no temporary folder can be made."""
+    if not _PRIVATE:
+        try:
+            folder = Path(tempfile.mkdtemp(prefix="pvtool-cache-"))
+        except OSError:
+            return None
+        atexit.register(shutil.rmtree, folder, True)
+        _PRIVATE.append(Store(folder, private=True))
+    return _PRIVATE[0]
+
+
+def _usable(folder: Path, writable: bool) -> str | None:
+    """None when ``folder`` can serve as the cache (created mode 700 if missing), else
+    why not."""
+    try:
+        folder.mkdir(mode=0o700, parents=True, exist_ok=True)
+        bad = unsafe_reason(folder)
+    except OSError as err:
+        return f"cannot be created ({err.strerror or err})"
+    if bad:
+        return bad
+    if writable and not os.access(folder, os.W_OK | os.X_OK):
+        return "not writable"
+    return None
+
+
+def fallback(folder: Path, reason: str) -> Store | None:
+    """The private store, with a notice that ``folder`` is not used and why."""
+    store = private_store()
+    what = ("compiling into a private temporary cache" if store is not None
+            else "running the simulation uncompiled (slower)")
+    log.warning("compile cache %s %s: %s", folder, reason, what)
+    return store
+
+
+def open_store(folder: Path | None = None) -> Store | None:
+    """The store to use for ``folder`` (default :func:`cache_dir`): that folder when it
+    is safe, else the private one with a notice (once per process), None when neither
+    can be used. Stale build folders are removed on the first use."""
+    folder = cache_dir() if folder is None else Path(folder)
+    k = str(folder)
+    if k not in _OPENED:
+        reason = _usable(folder, writable=False)
+        if reason is None:
+            clean_stale(folder)
+            _OPENED[k] = Store(folder)
+        else:
+            _OPENED[k] = fallback(folder, reason)
+    return _OPENED[k]
+
+
+def forget() -> None:
+    """Forget the folders this process opened (tests and ``pvtool cache clear``)."""
+    _OPENED.clear()
