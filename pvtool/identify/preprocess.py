@@ -27,6 +27,7 @@ import numpy as np
 from scipy.linalg import expm
 from scipy.signal import lfilter, lfilter_zi, savgol_filter, ss2tf
 
+from pvtool.errors import InputError
 from pvtool.identify.readers.riglog import RigLog
 from pvtool.model.chambers import chamber_volumes
 from pvtool.model.kinematics import cylinder_position
@@ -104,6 +105,13 @@ def sg_window(dt: float, seconds: float = SG_WINDOW_S) -> int:
     return n if n % 2 else n + 1
 
 
+def min_rows(dt: float) -> int:
+    """Fewest samples a log needs for identification at sample time ``dt`` (s): the
+    :data:`EDGE_S` and smoothing window trimmed at each end plus one usable sample
+    (131 at 1 kHz). The log reader's own floor (10 rows) only makes a file readable."""
+    return 2 * (int(round(EDGE_S / dt)) + sg_window(dt)) + 1
+
+
 def smooth(y: np.ndarray, window: int, deriv: int = 0, dt: float = 1.0) -> np.ndarray:
     """Savitzky-Golay smoothing (``deriv = 0``) or derivative (``deriv = 1``, per s)
     along the last axis."""
@@ -143,10 +151,21 @@ def _dilate(bad: np.ndarray, width: int) -> np.ndarray:
 
 
 def prepare(log: RigLog, rig: Rig) -> Prepared:
-    """Preprocess a rig log for identification (see module docstring)."""
+    """Preprocess a rig log for identification (see module docstring).
+
+    Raises
+    ------
+    InputError
+        The log has fewer rows than :func:`min_rows` needs.
+    """
     d = log.data
     dt = float(log.sample_time)
     n = len(d)
+    need = min_rows(dt)
+    if n < need:
+        raise InputError(f"{log.path}: too short to identify: {n} rows, need {need} (at "
+                         f"{1.0 / dt:.4g} Hz: {EDGE_S:g} s and the {sg_window(dt)}-sample "
+                         "smoothing window are trimmed at each end)")
     t = d["t"].to_numpy(dtype=float)
     q = d["q2"].to_numpy(dtype=float)
     window = sg_window(dt)

@@ -158,12 +158,22 @@ def load_rig(path: str | Path) -> Rig:
 # -------------------------------------------------------------------------- validation
 
 
+#: Most knots (opening_grid points) a flow table may have. The tables are unrolled into
+#: the compiled engine, whose compile time grows linearly with them (first run of a
+#: rig, gcc -O2, 2 shared cores: 10 knots 15 s, 50 knots 42 s, 100 knots 85 s, 200 knots
+#: 177 s; BENCHMARKS.md): 50 knots (a point every 0.16 V over 8 V) bounds it below a
+#: minute. A table above it is refused (exit 2) before any work.
+MAX_KNOTS = 50
+
+
 def _check(cond: bool, src: str, msg: str) -> None:
     if not cond:
         raise InputError(f"{src}: {msg}")
 
 
 def _check_table(src: str, key: str, grid: tuple[float, ...], K: tuple[float, ...]) -> None:
+    _check(len(grid) <= MAX_KNOTS, src, f"{key}.opening_grid has {len(grid)} knots; at most "
+           f"{MAX_KNOTS} are supported (compile time grows with the knots)")
     _check(len(grid) == len(K), src, f"{key}.K has {len(K)} values but opening_grid has "
            f"{len(grid)}")
     _check(len(grid) >= 2, src, f"{key}.opening_grid needs at least 2 points")

@@ -1,0 +1,99 @@
+"""Inputs that real machines produce (issue 13), through the real CLI: rig tables with
+huge knot counts, logs too short to identify, run CSVs cut short."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+from typer.testing import CliRunner
+
+from pvtool.cli import app
+from pvtool.identify.preprocess import min_rows
+from pvtool.model.rigfile import MAX_KNOTS, load_rig
+
+DATA = Path(__file__).resolve().parents[2] / "data"
+RIG = DATA / "rig.toml"
+runner = CliRunner()
+
+#: The v1 table of data/rig.toml.
+V1_GRID = re.compile(r"^(\[valves\.v1\].*?\nopening_grid = )\[[^\]]*\](.*?\nK = )\[[^\]]*\]",
+                     re.S | re.M)
+
+
+def _rig_with_knots(tmp: Path, n: int) -> Path:
+    grid = [8.0 * i / (n - 1) for i in range(n)]
+    K = [6e-7 * g / 8.0 for g in grid]
+    text, count = V1_GRID.subn(lambda m: m[1] + "[" + ", ".join(f"{g:.9g}" for g in grid)
+                               + "]" + m[2] + "[" + ", ".join(f"{k:.9g}" for k in K) + "]",
+                               RIG.read_text())
+    assert count == 1
+    p = tmp / f"rig_{n}.toml"
+    p.write_text(text)
+    return p
+
+
+def _one_error(res) -> str:
+    assert "Traceback" not in res.output
+    errors = [ln for ln in res.output.splitlines() if ln.startswith("error:")]
+    assert len(errors) == 1, res.output
+    return errors[0]
+
+
+def test_valve_table_with_200001_knots_is_refused_before_any_work(tmp_path):
+    rig = _rig_with_knots(tmp_path, 200_001)
+    out = tmp_path / "run.csv"
+    res = runner.invoke(app, ["simulate", "--model", str(rig), "--out", str(out)])
+    assert res.exit_code == 2, res.output
+    err = _one_error(res)
+    assert str(rig) in err and "valves.v1.opening_grid" in err
+    assert "200001 knots" in err and f"at most {MAX_KNOTS}" in err
+    assert not out.exists()
+
+
+def test_knot_limit_is_inclusive(tmp_path):
+    assert len(load_rig(_rig_with_knots(tmp_path, MAX_KNOTS)).valves[0].K) == MAX_KNOTS
+    res = runner.invoke(app, ["simulate", "--model", str(_rig_with_knots(tmp_path,
+                                                                         MAX_KNOTS + 1)),
+                              "--out", str(tmp_path / "run.csv")])
+    assert res.exit_code == 2 and f"{MAX_KNOTS + 1} knots" in _one_error(res)
+
+
+HEADER = "t,q2[rad],P1[bar],P2[bar],Ps[bar],Pt[bar],v1,v2,v3,v4,v5"
+
+
+def _log(tmp: Path, n: int) -> Path:
+    rows = [f"{i * 0.001:.4f},-0.1,18.7,3.0,68.0,1.0,0,3.8,0,0,2.0" for i in range(n)]
+    p = tmp / f"log_{n}.csv"
+    p.write_text("\n".join([HEADER, *rows]) + "\n")
+    return p
+
+
+def test_identify_on_10_and_11_row_logs(tmp_path):
+    need = min_rows(0.001)
+    for n in (10, 11, need - 1):
+        log = _log(tmp_path, n)
+        res = runner.invoke(app, ["identify", str(log), "--rig", str(RIG),
+                                  "--out", str(tmp_path / "m.toml")])
+        assert res.exit_code == 2, res.output
+        err = _one_error(res)
+        assert str(log) in err and f"too short to identify: {n} rows, need {need}" in err
+        assert not (tmp_path / "m.toml").exists()
+
+
+def test_validate_on_a_10_row_log(tmp_path):
+    held = _log(tmp_path, 10)
+    res = runner.invoke(app, ["identify", str(_log(tmp_path, 400)), "--validate", str(held),
+                              "--rig", str(RIG), "--out", str(tmp_path / "m.toml")])
+    assert res.exit_code == 2, res.output
+    err = _one_error(res)
+    assert str(held) in err and "too short to identify: 10 rows" in err
+
+
+def test_the_stated_minimum_is_enough_to_be_identified(tmp_path):
+    # min_rows rows pass the length check: what stops this log is its lack of excitation.
+    res = runner.invoke(app, ["identify", str(_log(tmp_path, min_rows(0.001))),
+                              "--rig", str(RIG), "--out", str(tmp_path / "m.toml")])
+    assert res.exit_code == 2
+    assert "no valve is opened" in _one_error(res)
+    assert "Warning" not in res.output
