@@ -19,6 +19,7 @@ from pvtool import __version__
 from pvtool.commands import Output
 from pvtool.control.registry import controller_names, matrix_controllers
 from pvtool.errors import PvtoolError
+from pvtool.fileio import NO_SPACE
 
 app = typer.Typer(
     name="pvtool",
@@ -110,14 +111,25 @@ def _guarded(fn: Callable[..., Any]) -> Callable[..., Any]:
         except KeyboardInterrupt:
             typer.echo("interrupted", err=True)
             raise typer.Exit(130) from None
-        except Exception as err:  # internal failure: short message unless --debug
+        except OSError as err:
+            if err.errno not in NO_SPACE:
+                raise _internal(err, debug) from None
             if debug:
                 traceback.print_exc()
-            typer.echo(f"internal error: {type(err).__name__}: {err} (rerun with --debug)",
-                       err=True)
+            typer.echo(f"error: no space left writing {err.filename or 'an output'}", err=True)
             raise typer.Exit(1) from None
+        except Exception as err:  # internal failure: short message unless --debug
+            raise _internal(err, debug) from None
 
     return wrapper
+
+
+def _internal(err: Exception, debug: bool) -> typer.Exit:
+    """Print an internal failure (a short line unless ``debug``); the exit to raise."""
+    if debug:
+        traceback.print_exception(err)
+    typer.echo(f"internal error: {type(err).__name__}: {err} (rerun with --debug)", err=True)
+    return typer.Exit(1)
 
 
 @app.command()

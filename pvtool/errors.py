@@ -2,7 +2,8 @@
 
 ``InputError`` (exit code 2) is for anything the user gave that is wrong: a file, a key,
 a column, a row. ``NumericalError`` (exit code 1) is for a simulation or fit that fails
-numerically, e.g. a diverging closed loop.
+numerically, e.g. a diverging closed loop. ``WriteError`` (exit code 1) is for an output
+the machine cannot take, e.g. a full disk.
 """
 
 
@@ -19,6 +20,12 @@ class InputError(PvtoolError):
     """Bad user input (file, key, column, row): exit code 2."""
 
     exit_code = 2
+
+
+class WriteError(PvtoolError):
+    """An output that cannot be written, e.g. a full disk: exit code 1."""
+
+    exit_code = 1
 
 
 class NumericalError(PvtoolError):

@@ -1,14 +1,174 @@
-"""Safe output writing: write to a temporary name in the target folder, then rename."""
+"""Safe output writing: write to a temporary name in the target folder, then rename.
+
+A command's outputs form an :class:`OutputSet`: each is written to a temporary name
+``.NAME.pPIDhHOST.XXXXXXXX.tmp`` next to it, and all are renamed onto their names at the
+end (:func:`output_set`), or none when anything fails. Temporary files of processes that
+are gone (killed runs) are removed by the next run writing into that folder. Only
+regular files are ever replaced: a device node, a FIFO or a socket at an output path is
+refused, ``--force`` or not. A full disk is a one-line :class:`~pvtool.errors.WriteError`
+naming the file.
+"""
 
 from __future__ import annotations
 
+import errno
+import hashlib
 import os
+import re
+import socket
 import tempfile
+import time
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 
-from pvtool.errors import InputError
+from pvtool.errors import InputError, WriteError
+
+#: errno values of a full disk or quota.
+NO_SPACE = (errno.ENOSPC, errno.EDQUOT)
+#: Temporary output names of this pvtool: ``.NAME.p{pid}h{host}.{random}.tmp``.
+TEMP_RE = re.compile(r"^\..+\.p(?P<pid>\d+)h(?P<host>[0-9a-f]{6})\.[^.]+\.tmp$")
+#: Temporary names of pvtool 0.1 (``.NAME.{random}.tmp``, no process id): removed once
+#: this old (s).
+LEGACY_TEMP_RE = re.compile(r"^\..+\.[A-Za-z0-9_]{8}\.tmp$")
+LEGACY_TEMP_AGE = 3600.0
+
+
+def host_tag() -> str:
+    """Six hex digits naming this host in temporary names."""
+    return hashlib.sha1(socket.gethostname().encode()).hexdigest()[:6]
+
+
+def process_alive(pid: int) -> bool:
+    """Whether a process ``pid`` exists on this host."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def clean_stale_temps(folder: Path) -> list[Path]:
+    """Remove the temporary outputs in ``folder`` left by pvtool processes of this host
+    that are gone (and pvtool 0.1's older than :data:`LEGACY_TEMP_AGE`); return them."""
+    removed: list[Path] = []
+    try:
+        entries = list(os.scandir(folder))
+    except OSError:
+        return removed
+    host = host_tag()
+    for ent in entries:
+        if not ent.is_file(follow_symlinks=False):
+            continue
+        m = TEMP_RE.match(ent.name)
+        if m:
+            stale = m["host"] == host and not process_alive(int(m["pid"]))
+        elif LEGACY_TEMP_RE.match(ent.name):
+            stale = time.time() - ent.stat(follow_symlinks=False).st_mtime > LEGACY_TEMP_AGE
+        else:
+            continue
+        if stale:
+            try:
+                os.unlink(ent.path)
+                removed.append(Path(ent.path))
+            except OSError:
+                pass
+    return removed
+
+
+def check_target(out: Path, force: bool) -> None:
+    """Refuse an output path that cannot be written safely: under a path component that
+    is not a folder, a folder, a file that is not a regular file (always), or an existing
+    file without ``force``.
+
+    Raises
+    ------
+    InputError
+        One line naming the output.
+    """
+    out = Path(out)
+    for parent in out.parents:
+        if os.path.lexists(parent) or parent.exists():
+            if not parent.is_dir():
+                raise InputError(f"{out}: {parent} is not a folder")
+            break
+    if out.is_dir():
+        raise InputError(f"{out}: is a directory, expected a file name")
+    if out.exists() and not out.is_file():
+        raise InputError(f"{out}: exists and is not a regular file (a device, FIFO or "
+                         "socket); pvtool never replaces it, --force or not")
+    if out.exists() and not force:
+        raise InputError(f"{out}: output exists; pass --force to replace it")
+
+
+class OutputSet:
+    """Outputs of one command, written to temporary names and renamed together.
+
+    Parameters
+    ----------
+    force : bool
+        Replace existing regular files (never anything else).
+    """
+
+    def __init__(self, force: bool = True) -> None:
+        self.force = force
+        self.staged: list[tuple[Path, Path]] = []
+        self.current: Path | None = None
+        self._cleaned: set[Path] = set()
+
+    def stage(self, target: str | os.PathLike) -> Path:
+        """A new temporary file next to ``target`` (folders created) to write it into;
+        renamed onto ``target`` by :meth:`commit`."""
+        target = Path(target)
+        check_target(target, self.force)
+        self.current = target
+        target.parent.mkdir(parents=True, exist_ok=True)
+        if target.parent not in self._cleaned:
+            clean_stale_temps(target.parent)
+            self._cleaned.add(target.parent)
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.p{os.getpid()}h{host_tag()}.",
+                                   suffix=".tmp", dir=target.parent)
+        os.close(fd)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; outputs get the usual mode
+        self.staged.append((Path(tmp), target))
+        return Path(tmp)
+
+    def commit(self) -> None:
+        """Rename every staged file onto its target (checked again just before)."""
+        for _, target in self.staged:
+            check_target(target, self.force)
+        for tmp, target in self.staged:
+            self.current = target
+            os.replace(tmp, target)
+        self.staged = []
+
+    def discard(self) -> None:
+        """Remove the staged files that were not committed."""
+        for tmp, _ in self.staged:
+            tmp.unlink(missing_ok=True)
+        self.staged = []
+
+
+@contextmanager
+def output_set(force: bool = True) -> Iterator[OutputSet]:
+    """An :class:`OutputSet` committed when the block ends normally, discarded
+    otherwise; a full disk becomes :class:`~pvtool.errors.WriteError` naming the file
+    being written."""
+    outs = OutputSet(force)
+    try:
+        yield outs
+        outs.commit()
+    except OSError as err:
+        if err.errno in NO_SPACE:
+            raise WriteError(f"no space left writing {outs.current or err.filename}") \
+                from err
+        raise
+    finally:
+        outs.discard()
 
 
 @contextmanager
@@ -22,22 +182,8 @@ def atomic_path(target: str | os.PathLike, *, force: bool = True) -> Iterator[Pa
     force : bool
         When False and ``target`` exists, raise ``InputError`` instead of replacing it.
     """
-    target = Path(target)
-    if target.exists() and not force:
-        raise InputError(f"{target}: output exists; pass --force to replace it")
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
-    os.close(fd)
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; outputs get the usual mode
-    tmp_path = Path(tmp)
-    try:
-        yield tmp_path
-        os.replace(tmp_path, target)
-    finally:
-        if tmp_path.exists():
-            tmp_path.unlink()
+    with output_set(force) as outs:
+        yield outs.stage(target)
 
 
 def write_text_atomic(target: str | os.PathLike, text: str, *, force: bool = True) -> None:
@@ -55,7 +201,8 @@ def _same(a: Path, b: Path) -> bool:
 
 def check_outputs(outputs: Sequence[Path], inputs: Sequence[Path | None], force: bool) -> None:
     """Refuse, before anything is written, an output that is an input, the same output
-    given twice, an output that is a directory, or an existing output without ``force``.
+    given twice, or what :func:`check_target` refuses (a path under a file, a folder, a
+    special file, an existing output without ``force``).
 
     Raises
     ------
@@ -71,7 +218,4 @@ def check_outputs(outputs: Sequence[Path], inputs: Sequence[Path | None], force:
         for other in outputs[:i]:
             if _same(out, Path(other)):
                 raise InputError(f"{out}: the same file given twice, as two different outputs")
-        if out.is_dir():
-            raise InputError(f"{out}: is a directory, expected a file name")
-        if out.exists() and not force:
-            raise InputError(f"{out}: output exists; pass --force to replace it")
+        check_target(out, force)

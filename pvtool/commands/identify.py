@@ -9,8 +9,8 @@ from pathlib import Path
 
 from pvtool.commands import Output
 from pvtool.errors import InputError
-from pvtool.fileio import atomic_path, check_outputs
-from pvtool.identify.pipeline import IdentifyResult, identify, n_progress_steps, save_model
+from pvtool.fileio import check_outputs, output_set
+from pvtool.identify.pipeline import IdentifyResult, identify, model_toml, n_progress_steps
 from pvtool.model.params import VALVE_NAMES
 from pvtool.model.rigfile import load_rig
 from pvtool.model.valves import full_open_gain
@@ -108,11 +108,13 @@ def run_identify(opts: IdentifyOptions, progress: ProgressFactory = silent
         result = identify(list(opts.logs), rig, opts.validate,
                           drop_bad_rows=opts.drop_bad_rows, progress=advance,
                           rig_path=opts.rig)
-    save_model(result, opts.out, force=True, date=opts.date)
-    if opts.summary is not None:
-        with atomic_path(opts.summary, force=True) as tmp:
-            tmp.write_text(json.dumps(result.summary.to_dict(), indent=1, allow_nan=False)
-                           + "\n", encoding="utf-8")
+    # Both outputs renamed at the end, or neither (e.g. a full disk).
+    with output_set(force=opts.force) as outs:
+        outs.stage(opts.out).write_text(model_toml(result, opts.date), encoding="utf-8")
+        if opts.summary is not None:
+            outs.stage(opts.summary).write_text(
+                json.dumps(result.summary.to_dict(), indent=1, allow_nan=False) + "\n",
+                encoding="utf-8")
     lines = result_table(result)
     lines.append(f"wrote {opts.out}" + (f" and {opts.summary}" if opts.summary is not None
                                          else ""))

@@ -10,7 +10,7 @@ from pathlib import Path
 from pvtool import __version__
 from pvtool.commands import Output
 from pvtool.errors import InputError
-from pvtool.fileio import atomic_path, check_outputs
+from pvtool.fileio import check_outputs, output_set
 from pvtool.report.build import load_inputs
 
 #: Output formats by file suffix.
@@ -89,8 +89,9 @@ def run_report(opts: ReportOptions) -> ReportResult:
     formats = _check_outputs(outs, input_paths, force)
     result = ReportResult(notices=list(inputs.notices))
     html_text = None
-    for out, fmt in zip(outs, formats, strict=True):
-        with atomic_path(out, force=force) as tmp:
+    with output_set(force=force) as staged:  # every output renamed at the end, or none
+        for out, fmt in zip(outs, formats, strict=True):
+            tmp = staged.stage(out)
             if fmt == "html":
                 if html_text is None:
                     from pvtool.report.html import render_html
@@ -101,5 +102,5 @@ def run_report(opts: ReportOptions) -> ReportResult:
                 from pvtool.report.pdf import write_pdf
                 pages = write_pdf(inputs, tmp)
                 detail = f"{pages} pages"
-        result.outputs.append((out, fmt, detail))
+            result.outputs.append((out, fmt, detail))
     return result

@@ -26,6 +26,7 @@ from pvtool.sim.engine import SimConfig
 from pvtool.sim.matrix import (
     MatrixResult,
     MatrixSpec,
+    matrix_files,
     overrunning_case,
     run_matrix,
     write_run_csv,
@@ -109,7 +110,7 @@ def run_simulate(opts: SimulateOptions, progress: ProgressFactory = silent) -> O
                   payload=payload, controller=opts.controller, plant=plant_rig,
                   disturbance=disturbance, settings=settings)
     run = run_scenario(sc, config)
-    write_run_csv(run.frame, opts.out, run_comments(sc, opts))
+    write_run_csv(run.frame, opts.out, run_comments(sc, opts), force=opts.force)
     return Output([summary_line(sc.label, run_metrics(run.frame), run.wall_time)])
 
 
@@ -134,12 +135,15 @@ def run_paper_matrix(model_rig: Rig, model: Path, out: Path, force: bool,
     ``plant`` is the simulated rig and its file when it differs from the model,
     ``gains`` the ARC settings and the gains file they came from (metrics.json records
     both)."""
-    check_outputs([out / "metrics.json"], [model, plant[1], gains[1]], force)
     trajs = tuple(get_trajectory(name) for name in MATRIX_TRAJECTORIES)
     spec = MatrixSpec(model=model_rig, trajectories=trajs, model_path=model,
                       plant=plant[0], plant_path=plant[1], config=config,
                       cases=(overrunning_case(get_trajectory(OVERRUNNING_TRAJECTORY)),),
                       settings=gains[0], settings_path=gains[1])
+    if out.exists() and not out.is_dir():
+        raise InputError(f"{out}: exists and is not a folder (--matrix writes a folder)")
+    # Every file the matrix writes (the run CSVs first), before any work.
+    check_outputs(matrix_files(spec, out), [model, plant[1], gains[1]], force)
     n = len(spec.all_cases()) * len(spec.controllers)
     with progress(n, "simulating") as advance:
         return run_matrix(spec, out, progress=advance)

@@ -46,7 +46,7 @@ import numpy as np
 import pandas as pd
 
 from pvtool.control.base import Controller
-from pvtool.fileio import atomic_path
+from pvtool.fileio import atomic_path, output_set
 from pvtool.identify.truth_plant import TruthParams, TruthPlant, TruthPlantParams, tank_pressure
 from pvtool.identify.units import UNIT_FACTORS
 from pvtool.model import ops
@@ -308,11 +308,17 @@ def log_csv_text(data: pd.DataFrame, spec: LogSpec, metadata: dict[str, str],
     return "\n".join(lines) + "\n" + text
 
 
-def write_gzip_text(path: Path, text: str, *, force: bool = True) -> None:
-    """Write ``text`` gzip-compressed, atomically, without a time stamp (reproducible)."""
-    with atomic_path(path, force=force) as tmp, open(tmp, "wb") as raw, \
+def write_gzip_to(path: Path, text: str) -> None:
+    """Write ``text`` gzip-compressed into ``path``, without a time stamp (reproducible)."""
+    with open(path, "wb") as raw, \
             gzip.GzipFile(filename="", mode="wb", fileobj=raw, mtime=0, compresslevel=9) as gz:
         gz.write(text.encode("utf-8"))
+
+
+def write_gzip_text(path: Path, text: str, *, force: bool = True) -> None:
+    """Write ``text`` gzip-compressed, atomically, without a time stamp (reproducible)."""
+    with atomic_path(path, force=force) as tmp:
+        write_gzip_to(tmp, text)
 
 
 @dataclass(frozen=True)
@@ -354,22 +360,27 @@ def synthesize_logs(rig: Rig, truth: Rig, out_dir: str | Path,
         The paths written, in the order of ``options.specs``.
     """
     opt = options or SynthSettings()
-    seed, sensors = opt.seed, opt.sensors
     out_dir = Path(out_dir)
     paths = []
-    for spec in opt.specs:
-        rng = np.random.default_rng([int(seed), zlib.crc32(spec.name.encode("utf-8"))])
-        data = simulate_log(rig, truth, spec, rng, sensors=sensors, extra=opt.extra)
-        meta = {"rig": f"{truth.name} (synthetic)"}
-        if spec.write_payload:
-            meta["payload_kg"] = f"{spec.payload:g}"
-        meta["note"] = (f"pvtool synth seed {seed}: {spec.duration:g} s at {spec.rate:g} Hz, "
-                        f"pairs up {'+'.join(spec.up)}, down {'+'.join(spec.down)}; noise "
-                        f"{sensors.pressure_noise:g} Pa, encoder {sensors.encoder_counts} "
-                        "counts/rev")
-        path = out_dir / spec.name
-        write_gzip_text(path, log_csv_text(data, spec, meta, sensors), force=opt.force)
-        paths.append(path)
-        if progress is not None:
-            progress(spec.name)
+    with output_set(force=opt.force) as outs:  # all logs renamed at the end, or none
+        for spec in opt.specs:
+            _synth_one(rig, truth, spec, opt, outs.stage(out_dir / spec.name))
+            paths.append(out_dir / spec.name)
+            if progress is not None:
+                progress(spec.name)
     return paths
+
+
+def _synth_one(rig: Rig, truth: Rig, spec: LogSpec, opt: SynthSettings, tmp: Path) -> None:
+    """Simulate the log ``spec`` and write it gzip-compressed into ``tmp``."""
+    seed, sensors = opt.seed, opt.sensors
+    rng = np.random.default_rng([int(seed), zlib.crc32(spec.name.encode("utf-8"))])
+    data = simulate_log(rig, truth, spec, rng, sensors=sensors, extra=opt.extra)
+    meta = {"rig": f"{truth.name} (synthetic)"}
+    if spec.write_payload:
+        meta["payload_kg"] = f"{spec.payload:g}"
+    meta["note"] = (f"pvtool synth seed {seed}: {spec.duration:g} s at {spec.rate:g} Hz, "
+                    f"pairs up {'+'.join(spec.up)}, down {'+'.join(spec.down)}; noise "
+                    f"{sensors.pressure_noise:g} Pa, encoder {sensors.encoder_counts} "
+                    "counts/rev")
+    write_gzip_to(tmp, log_csv_text(data, spec, meta, sensors))

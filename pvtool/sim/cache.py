@@ -37,6 +37,8 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from pvtool.fileio import process_alive
+
 log = logging.getLogger("pvtool")
 
 #: Version of the integrity record's layout.
@@ -112,16 +114,6 @@ def check_entry(so_path: Path) -> str | None:
     return None
 
 
-def _pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
 def clean_stale(folder: Path) -> list[Path]:
     """Remove the build folders (and temporary files) of processes that are gone (same
     host), and pvtool 0.1's ``tmp*`` folders older than :data:`LEGACY_BUILD_AGE`;
@@ -134,7 +126,7 @@ def clean_stale(folder: Path) -> list[Path]:
         return removed
     for ent in entries:
         m = BUILD_RE.match(ent.name)
-        stale = bool(m and m["host"] == host and not _pid_alive(int(m["pid"])))
+        stale = bool(m and m["host"] == host and not process_alive(int(m["pid"])))
         if not m and ent.name.startswith("tmp") and ent.is_dir(follow_symlinks=False):
             try:
                 stale = time.time() - ent.stat(follow_symlinks=False).st_mtime \

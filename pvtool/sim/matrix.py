@@ -33,7 +33,7 @@ from pvtool.control.gainsfile import settings_record
 from pvtool.control.registry import matrix_controllers
 from pvtool.control.settings import ControllerSettings
 from pvtool.control.trajectory import TrajectorySpec
-from pvtool.fileio import atomic_path, write_text_atomic
+from pvtool.fileio import OutputSet, atomic_path, output_set
 from pvtool.model.params import Rig
 from pvtool.sim.engine import SimConfig
 from pvtool.sim.metrics import MODE_NAMES, RunMetrics, run_metrics
@@ -145,23 +145,25 @@ def file_sha256(path: Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
-def write_run_csv(frame, path: Path, comments: tuple[str, ...] = ()) -> None:
-    """Write a run frame (plus ``mode_name`` when it has ``mode``) atomically, with
-    ``comments`` as ``# `` lines before the header."""
+def write_run_csv(frame, path: Path, comments: tuple[str, ...] = (), *,
+                  outputs: OutputSet | None = None, force: bool = True) -> None:
+    """Write a run frame (plus ``mode_name`` when it has ``mode``) with ``comments`` as
+    ``# `` lines before the header: staged in ``outputs`` (renamed with the command's
+    other outputs), or atomically on its own."""
     frame = frame.copy()
     if "mode" in frame:
         ids = np.clip(np.rint(frame["mode"].to_numpy()).astype(int), 1, len(MODE_NAMES))
         frame["mode_name"] = np.asarray(MODE_NAMES)[ids - 1]
-    with atomic_path(path) as tmp:
+    if outputs is not None:
+        write_frame_csv(frame, outputs.stage(path), comments)
+        return
+    with atomic_path(path, force=force) as tmp:
         write_frame_csv(frame, tmp, comments)
 
 
-def run_matrix(spec: MatrixSpec, out_dir: Path,
-               progress: Callable[[str], None] | None = None) -> MatrixResult:
-    """Run every scenario of ``spec`` (:meth:`MatrixSpec.all_cases`) for every
-    controller; write the CSVs and metrics.json into ``out_dir``; ``progress(label)``
-    after each run. Two cases with the same label are refused (``ValueError``)."""
-    out_dir = Path(out_dir)
+def matrix_scenarios(spec: MatrixSpec) -> list[Scenario]:
+    """The runs of ``spec``: every case of :meth:`MatrixSpec.all_cases` for every
+    controller. Two with the same label are refused (``ValueError``)."""
     scenarios = [Scenario(model=spec.model, trajectory=case.trajectory, payload=case.payload,
                           controller=name, plant=spec.plant, disturbance=case.disturbance,
                           name=case.name, settings=spec.settings)
@@ -170,31 +172,49 @@ def run_matrix(spec: MatrixSpec, out_dir: Path,
     if len(set(labels)) < len(labels):
         dup = next(x for x in labels if labels.count(x) > 1)
         raise ValueError(f"matrix scenarios share the label {dup!r}")
-    out_dir.mkdir(parents=True, exist_ok=True)
+    return scenarios
+
+
+def matrix_files(spec: MatrixSpec, out_dir: Path) -> list[Path]:
+    """The files :func:`run_matrix` writes into ``out_dir``: a CSV per run, then
+    metrics.json."""
+    return [out_dir / f"{sc.label}.csv" for sc in matrix_scenarios(spec)] \
+        + [out_dir / "metrics.json"]
+
+
+def run_matrix(spec: MatrixSpec, out_dir: Path,
+               progress: Callable[[str], None] | None = None) -> MatrixResult:
+    """Run every scenario of ``spec`` (:func:`matrix_scenarios`); write the CSVs and
+    metrics.json into ``out_dir``, all renamed onto their names at the end (none if a
+    run fails); ``progress(label)`` after each run."""
+    out_dir = Path(out_dir)
+    scenarios = matrix_scenarios(spec)
     runs = []
     total = 0.0
-    for sc in scenarios:
-        run = run_scenario(sc, spec.config)
-        total += run.wall_time
-        fname = f"{sc.label}.csv"
-        write_run_csv(run.frame, out_dir / fname)
-        runs.append(MatrixRun(label=sc.label, file=fname, trajectory=sc.trajectory.name,
-                              payload_kg=sc.payload_schedule.initial,
-                              controller=sc.controller, metrics=run_metrics(run.frame),
-                              scenario=sc.key, name=sc.name,
-                              payload=sc.payload_schedule.text,
-                              disturbance=sc.disturbance_schedule.text))
-        if progress:
-            progress(sc.label)
-    doc = {
-        "pvtool_version": __version__,
-        "model": _file_info(spec.model_path),
-        "plant": _file_info(spec.plant_path) if spec.plant_path else None,
-        "runs": [r.to_dict() for r in runs],
-        "settings": settings_record(spec.settings or ControllerSettings()),
-        "gains": _file_info(spec.settings_path),
-    }
-    write_text_atomic(out_dir / "metrics.json", json.dumps(doc, indent=1, sort_keys=True))
+    with output_set() as outs:
+        for sc in scenarios:
+            run = run_scenario(sc, spec.config)
+            total += run.wall_time
+            fname = f"{sc.label}.csv"
+            write_run_csv(run.frame, out_dir / fname, outputs=outs)
+            runs.append(MatrixRun(label=sc.label, file=fname, trajectory=sc.trajectory.name,
+                                  payload_kg=sc.payload_schedule.initial,
+                                  controller=sc.controller, metrics=run_metrics(run.frame),
+                                  scenario=sc.key, name=sc.name,
+                                  payload=sc.payload_schedule.text,
+                                  disturbance=sc.disturbance_schedule.text))
+            if progress:
+                progress(sc.label)
+        doc = {
+            "pvtool_version": __version__,
+            "model": _file_info(spec.model_path),
+            "plant": _file_info(spec.plant_path) if spec.plant_path else None,
+            "runs": [r.to_dict() for r in runs],
+            "settings": settings_record(spec.settings or ControllerSettings()),
+            "gains": _file_info(spec.settings_path),
+        }
+        outs.stage(out_dir / "metrics.json").write_text(
+            json.dumps(doc, indent=1, sort_keys=True), encoding="utf-8")
     return MatrixResult(out_dir, tuple(runs), doc, total)
 
 

@@ -1,0 +1,141 @@
+"""Outputs on real machines (issue 13), through the real CLI: special files, run
+folders that are not what they seem, paths under a file, a full disk, killed runs."""
+
+from __future__ import annotations
+
+import os
+import signal
+import stat
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from pvtool.cli import app
+from pvtool.errors import WriteError
+from pvtool.fileio import output_set
+
+DATA = Path(__file__).resolve().parents[2] / "data"
+RIG = DATA / "rig.toml"
+runner = CliRunner()
+
+
+def _one_error(res) -> str:
+    assert "Traceback" not in res.output
+    errors = [ln for ln in res.output.splitlines() if ln.startswith("error:")]
+    assert len(errors) == 1, res.output
+    return errors[0]
+
+
+def _simulate(out: Path, *extra: str):
+    return runner.invoke(app, ["simulate", "--model", str(RIG), "--out", str(out), *extra])
+
+
+@pytest.mark.parametrize("force", [False, True])
+def test_fifo_output_is_never_replaced(tmp_path, force):
+    fifo = tmp_path / "run.csv"
+    os.mkfifo(fifo)
+    res = _simulate(fifo, *(["--force"] if force else []))
+    assert res.exit_code == 2, res.output
+    err = _one_error(res)
+    assert str(fifo) in err and "not a regular file" in err
+    assert stat.S_ISFIFO(os.lstat(fifo).st_mode)  # still the FIFO, never opened
+    assert not list(tmp_path.glob(".*.tmp"))
+
+
+def test_device_node_output_is_never_replaced(tmp_path):
+    node = tmp_path / "report.html"
+    os.mknod(node, 0o666 | stat.S_IFCHR, os.makedev(1, 3))  # a /dev/null-like node
+    res = runner.invoke(app, ["report", str(tmp_path), "--out",
+                              str(tmp_path / "report.html"), "--force"])
+    assert res.exit_code == 2 and "not a regular file" in _one_error(res)
+    assert stat.S_ISCHR(os.lstat(node).st_mode)
+
+
+def test_matrix_folder_with_run_csvs_but_no_metrics(tmp_path):
+    runs = tmp_path / "runs"
+    runs.mkdir()
+    first = runs / "slow_0kg_offside.csv"
+    first.write_text("a user's file\n")
+    (runs / "fast_25kg_conventional.csv").write_text("another\n")
+    res = runner.invoke(app, ["simulate", "--model", str(RIG), "--matrix", "--out", str(runs)])
+    assert res.exit_code == 2, res.output
+    err = _one_error(res)
+    assert str(first) in err and "--force" in err
+    assert first.read_text() == "a user's file\n"
+    assert not (runs / "metrics.json").exists()
+
+
+def test_matrix_with_force_replaces_the_run_csvs(tmp_path):
+    runs = tmp_path / "runs"
+    runs.mkdir()
+    (runs / "slow_0kg_offside.csv").write_text("old\n")
+    res = runner.invoke(app, ["-q", "simulate", "--model", str(RIG), "--matrix", "--out",
+                              str(runs), "--force"])
+    assert res.exit_code == 0, res.output
+    assert (runs / "metrics.json").exists()
+    assert (runs / "slow_0kg_offside.csv").read_text().startswith("t,")
+    assert not list(runs.glob(".*.tmp"))
+
+
+def test_out_under_a_regular_file_is_refused_before_any_work(tmp_path):
+    blocker = tmp_path / "results"
+    blocker.write_text("a file\n")
+    for args in (["--out", str(blocker / "run.csv")],
+                 ["--matrix", "--out", str(blocker / "runs")],
+                 ["--matrix", "--out", str(blocker)]):
+        res = runner.invoke(app, ["simulate", "--model", str(RIG), *args])
+        assert res.exit_code == 2, res.output
+        err = _one_error(res)
+        assert str(blocker) in err and "not a folder" in err
+        assert "simulated" not in res.output
+    assert blocker.read_text() == "a file\n"
+
+
+def test_disk_full_while_writing_a_run(small_disk):
+    out = small_disk / "run.csv"
+    res = _simulate(out)
+    assert res.exit_code == 1, res.output
+    err = _one_error(res)
+    assert err == f"error: no space left writing {out}"
+    assert "internal error" not in res.output
+    assert os.listdir(small_disk) == []  # no partial file, no temporary file
+
+
+def test_outputs_are_committed_together_or_none(small_disk):
+    (small_disk / "filler").write_bytes(b"x" * (200 * 1024 - 3 * 4096))
+    model, summary = small_disk / "model.toml", small_disk / "summary.json"
+    with pytest.raises(WriteError, match=f"no space left writing {summary}"):
+        with output_set() as outs:
+            outs.stage(model).write_text("m" * 6000)  # fits
+            outs.stage(summary).write_text("s" * 9000)  # does not
+    assert sorted(os.listdir(small_disk)) == ["filler"]
+
+
+def _wait_for(cond, what: str, limit: float = 300.0) -> None:
+    end = time.monotonic() + limit
+    while not cond():
+        assert time.monotonic() < end, what
+        time.sleep(0.05)
+
+
+def test_sigkill_during_matrix_leaves_nothing_the_next_run_keeps(tmp_path):
+    runs = tmp_path / "runs"
+    cmd = [sys.executable, "-m", "pvtool.cli", "-q", "simulate", "--model", str(RIG),
+           "--matrix", "--out", str(runs)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        _wait_for(lambda: len(list(runs.glob(".*.csv.*.tmp"))) >= 2, "no run was written")
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    stray = list(runs.glob(".*.tmp"))
+    assert stray  # what the killed run was writing
+    assert not list(runs.glob("*.csv"))  # nothing committed: outputs go all together
+    res = _simulate(runs / "one.csv")  # the next run into that folder
+    assert res.exit_code == 0, res.output
+    assert not list(runs.glob(".*.tmp"))
+    assert sorted(p.name for p in runs.iterdir()) == ["one.csv"]
