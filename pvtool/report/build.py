@@ -21,20 +21,17 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Any
 
-import numpy as np
 import pandas as pd
 
 from pvtool.errors import InputError
 from pvtool.identify.summary import IdentificationSummary
 from pvtool.jsondoc import key, read_json
+from pvtool.report.runfile import REQUIRED_COLUMNS, load_run_csv  # noqa: F401
 from pvtool.report.style import CONTROLLERS, scenario_short, scenario_title
-from pvtool.sim.metrics import MODE_NAMES, RunMetrics, run_metrics
+from pvtool.sim.metrics import RunMetrics, run_metrics
 from pvtool.sim.scenario import has_disturbance, run_label, scenario_key
 from pvtool.sim.schedule import Schedule, parse_schedule
 
-#: Columns every run CSV must have (plant frame and controller logs used by the report).
-REQUIRED_COLUMNS = ("t", "q", "qd", "P1", "P2", "q_d", "qd_d", "z1", "mode",
-                    "E_cp", "E_ls", "W_mech", "E_thr")
 #: Trajectories in report order (others follow alphabetically).
 TRAJECTORY_ORDER = ("slow", "fast")
 #: Relative tolerance when comparing metrics.json numbers with recomputed ones.
@@ -174,51 +171,6 @@ class ReportInputs:
 
 # ------------------------------------------------------------------------- run files
 
-def load_run_csv(path: Path) -> pd.DataFrame:
-    """Read and check one run CSV (columns :data:`REQUIRED_COLUMNS`, SI units)."""
-    try:
-        frame = pd.read_csv(path, comment="#")
-    except FileNotFoundError as err:
-        raise InputError(f"{path}: run file not found") from err
-    except OSError as err:
-        raise InputError(f"{path}: cannot read ({err.strerror or err})") from err
-    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as err:
-        msg = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
-        raise InputError(f"{path}: not a readable CSV ({msg})") from err
-    missing = [c for c in REQUIRED_COLUMNS if c not in frame.columns]
-    if missing:
-        raise InputError(f"{path}: missing column {missing[0]!r}")
-    if len(frame) < 2:
-        raise InputError(f"{path}: needs at least 2 data rows, has {len(frame)}")
-    for c in REQUIRED_COLUMNS:
-        col = frame[c]
-        if not pd.api.types.is_numeric_dtype(col) or pd.api.types.is_bool_dtype(col):
-            num = pd.to_numeric(col, errors="coerce")
-            bad = int(np.flatnonzero(num.isna().to_numpy())[0])
-            raise InputError(f"{path}: column {c!r}, line {bad + 2}: not a number "
-                             f"({str(col.iloc[bad])[:30]!r})")
-        vals = col.to_numpy(dtype=float)
-        nonfinite = np.flatnonzero(~np.isfinite(vals))
-        if nonfinite.size:
-            i = int(nonfinite[0])
-            raise InputError(f"{path}: column {c!r}, line {i + 2}: not a finite number "
-                             f"({vals[i]!r})")
-    t = frame["t"].to_numpy(dtype=float)
-    back = np.flatnonzero(np.diff(t) <= 0)
-    if back.size:
-        i = int(back[0]) + 1
-        raise InputError(f"{path}: column 't', line {i + 2}: time does not increase "
-                         f"({t[i]:.6g} s after {t[i - 1]:.6g} s)")
-    mode = frame["mode"].to_numpy(dtype=float)
-    bad = np.flatnonzero((np.abs(mode - np.rint(mode)) > 1e-9) | (mode < 1)
-                         | (mode > len(MODE_NAMES)))
-    if bad.size:
-        i = int(bad[0])
-        raise InputError(f"{path}: column 'mode', line {i + 2}: {mode[i]!r} is not a mode "
-                         f"id 1..{len(MODE_NAMES)}")
-    return frame
-
-
 def _trajectory_rank(name: str) -> tuple[int, str]:
     return (TRAJECTORY_ORDER.index(name), "") if name in TRAJECTORY_ORDER \
         else (len(TRAJECTORY_ORDER), name)
@@ -297,6 +249,7 @@ def _read_run(runs_dir: Path, mpath: Path, i: int, entry: Any, seen: dict[str, i
         raise InputError(f"{path}: listed in {mpath.name} ({where}) but not found")
     frame = load_run_csv(path)
     metrics = run_metrics(frame)
+    _check_duration(path, mpath, _stored_metrics(entry.get("metrics")), metrics)
     stale = _compare_stored(_stored_metrics(entry.get("metrics")), metrics)
     if stale:
         notices.append(f"{mpath.name}: stored metrics of {label} differ from the CSV "
@@ -304,6 +257,19 @@ def _read_run(runs_dir: Path, mpath: Path, i: int, entry: Any, seen: dict[str, i
     return RunData(label=label, path=path, sha256=sha256_file(path), trajectory=traj,
                    payload_kg=payload_kg, controller=ctrl, frame=frame, metrics=metrics,
                    payload=payload, disturbance=disturbance, name=name)
+
+
+def _check_duration(path: Path, mpath: Path, stored: RunMetrics | None,
+                    fresh: RunMetrics) -> None:
+    """Refuse a run CSV that covers less time than metrics.json says it ran (a file cut
+    at a line boundary: readable, but half a run)."""
+    want = stored.duration if stored is not None else None
+    if isinstance(want, bool) or not isinstance(want, int | float):
+        return
+    if fresh.duration < float(want) * (1.0 - STORED_RTOL) - 1e-9:
+        raise InputError(f"{path}: run file shorter than its metrics say ({fresh.duration:.4g} "
+                         f"s of the {float(want):.4g} s in {mpath.name}); it looks truncated: "
+                         "rerun pvtool simulate --matrix")
 
 
 def _plant_side(mpath: Path, entry: dict, where: str,

@@ -4,8 +4,10 @@ huge knot counts, logs too short to identify, run CSVs cut short."""
 from __future__ import annotations
 
 import re
+import shutil
 from pathlib import Path
 
+import pytest
 from typer.testing import CliRunner
 
 from pvtool.cli import app
@@ -97,3 +99,60 @@ def test_the_stated_minimum_is_enough_to_be_identified(tmp_path):
     assert res.exit_code == 2
     assert "no valve is opened" in _one_error(res)
     assert "Warning" not in res.output
+
+
+@pytest.fixture(scope="module")
+def matrix_dir(tmp_path_factory) -> Path:
+    """A run matrix written by the real CLI (once for this module)."""
+    runs = tmp_path_factory.mktemp("matrix") / "runs"
+    res = runner.invoke(app, ["-q", "simulate", "--model", str(RIG), "--matrix",
+                              "--out", str(runs)])
+    assert res.exit_code == 0, res.output
+    return runs
+
+
+def _copy(matrix_dir: Path, tmp: Path) -> tuple[Path, Path]:
+    runs = tmp / "runs"
+    shutil.copytree(matrix_dir, runs)
+    return runs, runs / "slow_25kg_offside.csv"
+
+
+def _report(runs: Path, tmp: Path):
+    return runner.invoke(app, ["report", str(runs), "--out", str(tmp / "report.html")])
+
+
+def test_report_on_a_run_cut_at_a_line_boundary(matrix_dir, tmp_path):
+    runs, run = _copy(matrix_dir, tmp_path)
+    lines = run.read_bytes().splitlines(keepends=True)
+    run.write_bytes(b"".join(lines[:len(lines) // 2]))  # half the run, whole lines
+    res = _report(runs, tmp_path)
+    assert res.exit_code == 2, res.output  # was exit 0 and a report on half a run
+    err = _one_error(res)
+    assert str(run) in err and "run file shorter than its metrics say" in err
+    assert not (tmp_path / "report.html").exists()
+
+
+def test_report_on_a_run_cut_mid_line(matrix_dir, tmp_path):
+    runs, run = _copy(matrix_dir, tmp_path)
+    data = run.read_bytes()
+    for cut in (len(data) // 2, len(data) - 3):
+        run.write_bytes(data[:cut])
+        res = _report(runs, tmp_path)
+        assert res.exit_code == 2, res.output
+        err = _one_error(res)
+        assert str(run) in err and "looks truncated" in err
+        assert "np.float64" not in err and "nan" not in err
+    assert not (tmp_path / "report.html").exists()
+
+
+def test_a_non_finite_number_is_plain_text(matrix_dir, tmp_path):
+    runs, run = _copy(matrix_dir, tmp_path)
+    lines = run.read_text().splitlines(keepends=True)
+    header = lines[0].rstrip("\n").split(",")
+    row = lines[5].split(",")
+    row[header.index("P1")] = "nan"
+    lines[5] = ",".join(row)
+    run.write_text("".join(lines))
+    err = _one_error(_report(runs, tmp_path))
+    assert "column 'P1', line 6: not a finite number (nan)" in err
+    assert "np.float64" not in err
