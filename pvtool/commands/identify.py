@@ -47,7 +47,7 @@ def result_table(result: IdentifyResult) -> list[str]:
     s = result.summary
     b = s.beta
     lines = [
-        f"beta  {b.value:.4g} Pa +- {b.stderr:.2g}  (nominal {b.nominal:.4g})"
+        f"beta  {b.text('.4g')} Pa  (nominal {b.nominal:.4g})"
         + ("" if b.identified else "  NOT IDENTIFIED"),
         f"{'valve':<6}{'status':<16}{'deadband V':<20}{'K full open m^3/s/sqrt(Pa)':<30}"
         "knots identified",
@@ -73,8 +73,8 @@ def _valve_row(name: str, v, kfull: float) -> str:
     """One valve's line of :func:`result_table`."""
     n_knots = len(v.K) - 1
     if v.identified:
-        db = (f"{v.deadband.value:.3f} +- {v.deadband.stderr:.1g}"
-              if v.deadband.identified else f"{v.deadband.value:.3f} (nominal)")
+        db = (v.deadband.text(".3f") if v.deadband.identified
+              else f"{v.deadband.value:.3f} (nominal)")
         missing = [g for g, k in zip(v.opening_grid, v.knot_identified, strict=True)
                    if not k]
         knots = f"{sum(v.knot_identified[1:])}/{n_knots}" + (

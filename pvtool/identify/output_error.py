@@ -40,6 +40,7 @@ from pvtool.identify.shooting import (
     Window,
     determined,
     freeze,
+    parameter_status,
     parametrise,
     shooting_windows,
 )
@@ -61,7 +62,9 @@ class Stage2Result:
     m^3/s/sqrt(Pa) squared), the free parameters theta of the
     :class:`~pvtool.identify.shooting.Parametrisation` and their covariance, the residual
     RMS of P1, P2 (Pa) and fit % on the identification data, the iterations and the
-    samples used."""
+    samples used, and the status of each entry of p
+    (:func:`~pvtool.identify.shooting.parameter_status`: estimated, at bound, not
+    determined)."""
 
     p: np.ndarray
     cov_p: np.ndarray
@@ -72,6 +75,7 @@ class Stage2Result:
     iterations: int
     n_samples: int
     converged: bool
+    status_p: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True, eq=False)
@@ -328,8 +332,8 @@ def output_error(preps: Sequence[Prepared], rig: Rig, s1: Stage1Result,
     cov_th, cov_p = _covariances(sh, cur, H, par.M)
     rms, fit, n_samples = _fit(sh, cur)
     return Stage2Result(p=cur.p, cov_p=cov_p, theta=cur.theta, cov_theta=cov_th, rms=rms,
-                        fit=fit, iterations=it, n_samples=n_samples,
-                        converged=converged), par
+                        fit=fit, iterations=it, n_samples=n_samples, converged=converged,
+                        status_p=tuple(parameter_status(par, cur.theta, H))), par
 
 
 def _bounded_step(H: np.ndarray, g: np.ndarray, lam: float, theta: np.ndarray,

@@ -4,7 +4,8 @@
 them (:mod:`~pvtool.identify.preprocess`), runs the equation-error stage
 (:mod:`~pvtool.identify.equation_error`) and the output-error stage
 (:mod:`~pvtool.identify.output_error`), and validates the result on a held-out log
-(:mod:`~pvtool.identify.validate`). :func:`save_model` writes the model TOML.
+(:mod:`~pvtool.identify.validate`). :mod:`~pvtool.identify.modelfile` writes the model
+TOML.
 
 The model is the rig schema with the identified values: ``fluid.beta``, each identified
 valve's ``deadband`` and ``K`` (over the nominal ``opening_grid``; knots not identified
@@ -19,21 +20,16 @@ The summary (summary.json) is an :class:`~pvtool.identify.summary.Identification
 from __future__ import annotations
 
 import dataclasses
-import datetime as _dt
 import hashlib
-import math
-import os
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from pvtool import __version__
 from pvtool.errors import InputError
-from pvtool.fileio import write_text_atomic
 from pvtool.identify.continuity import stack
 from pvtool.identify.equation_error import (
     KNOT_REL_STDERR_MAX,
@@ -42,12 +38,14 @@ from pvtool.identify.equation_error import (
     equation_error,
 )
 from pvtool.identify.knots import fill_table
+from pvtool.identify.modelfile import model_toml, provenance_date, save_model  # noqa: F401
 from pvtool.identify.output_error import Stage2Result, output_error
 from pvtool.identify.preprocess import Prepared, prepare
 from pvtool.identify.pressure_model import Layout, PressureModel
 from pvtool.identify.readers import read_log
 from pvtool.identify.shooting import DB_BOUND
 from pvtool.identify.summary import (
+    ESTIMATED,
     Autocorrelation,
     EquationErrorFit,
     Estimate,
@@ -63,8 +61,7 @@ from pvtool.identify.summary import (
 )
 from pvtool.identify.validate import Validation, validate
 from pvtool.model.params import VALVE_NAMES, Rig
-from pvtool.model.rigfile import rig_to_toml, validate_rig
-from pvtool.tomlfile import table_lines
+from pvtool.model.rigfile import validate_rig
 
 Progress = Callable[[str], None]
 
@@ -296,23 +293,32 @@ def _valve_summaries(rig: Rig, ident_rig: Rig, est: _Estimates) -> dict[str, Val
         ident = s1.free.valves[i]
         kid = _knots_identified(s1, i)
         sl = est.layout.knot_slice(i)
-        kse = [0.0] + [float(se_p[sl][j - 1]) if kid[j] else None
+        kst = [ESTIMATED] + [_status(est.s2, sl.start + j - 1) if kid[j] else None
+                             for j in range(1, len(v.opening_grid))]
+        kse = [0.0] + [float(se_p[sl][j - 1]) if kst[j] == ESTIMATED else None
                        for j in range(1, len(v.opening_grid))]
         db_ident = bool(ident and s1.deadband_identified[i])
-        db_se = float(se_p[1 + i]) if db_ident else None
+        db_st = _status(est.s2, 1 + i) if db_ident else ESTIMATED
+        db_se = float(se_p[1 + i]) if db_ident and db_st == ESTIMATED else None
         valve = ident_rig.valves[i]
         out[name] = ValveSummary(
             identified=bool(ident),
             deadband=Estimate(value=float(valve.deadband), stderr=db_se,
-                              nominal=float(v.deadband), identified=db_ident),
+                              nominal=float(v.deadband), identified=db_ident, status=db_st),
             opening_grid=tuple(float(g) for g in v.opening_grid),
             K=tuple(float(k) for k in valve.K),
             K_stderr=tuple(kse),
             K_nominal=tuple(float(k) for k in v.K),
             knot_identified=tuple(kid),
             knot_samples=tuple(int(c) for c in s1.knot_samples[i]),
+            K_status=tuple(kst),
         )
     return out
+
+
+def _status(s2: Stage2Result, j: int) -> str:
+    """Status of entry ``j`` of the parameter vector (estimated when not recorded)."""
+    return s2.status_p[j] if j < len(s2.status_p) else ESTIMATED
 
 
 def _inputs(logs: _Logs, rig_path: str | Path | None) -> list[InputFile]:
@@ -344,11 +350,13 @@ def _summary(rig: Rig, ident_rig: Rig, est: _Estimates, logs: _Logs,
         acf = None
         vsummary = None
     beta, beta_se = ident_rig.fluid.beta, float(est.stderr_p[0])
+    beta_st = _status(s2, 0)
     t0, t_read, t_s1, t_s2, t_val = clock
     return IdentificationSummary(
         pvtool_version=__version__,
         inputs=tuple(inputs),
-        beta=Estimate(value=float(beta), stderr=beta_se, nominal=float(rig.fluid.beta),
+        beta=Estimate(value=float(beta), stderr=beta_se if beta_st == ESTIMATED else None,
+                      nominal=float(rig.fluid.beta), status=beta_st,
                       identified=bool(beta_se <= KNOT_REL_STDERR_MAX * beta)),
         valves=_valve_summaries(rig, ident_rig, est),
         supply=SupplySummary(Ps=ident_rig.supply.Ps, Pt=ident_rig.supply.Pt,
@@ -368,76 +376,3 @@ def _summary(rig: Rig, ident_rig: Rig, est: _Estimates, logs: _Logs,
         timing_s=Timing(read=t_read - t0, stage1=t_s1 - t_read, stage2=t_s2 - t_s1,
                         validation=t_val - t_s2, total=time.perf_counter() - t0),
     )
-
-
-def _toml_value(x: Any) -> Any:
-    if x is None:
-        return math.nan
-    if isinstance(x, list):
-        return [_toml_value(v) for v in x]
-    return x
-
-
-def provenance_date(date: str | None = None) -> str:
-    """Date written into a model's provenance: ``date`` if given, else the UTC day of
-    ``$SOURCE_DATE_EPOCH`` if set, else today's UTC date (``YYYY-MM-DD``; a day, not a
-    time, so that reruns of the same inputs give the same bytes)."""
-    if date is not None:
-        return date
-    epoch = os.environ.get("SOURCE_DATE_EPOCH")
-    if epoch and epoch.strip().isdigit():
-        return _dt.datetime.fromtimestamp(int(epoch), _dt.UTC).date().isoformat()
-    return _dt.datetime.now(_dt.UTC).date().isoformat()
-
-
-def model_toml(result: IdentifyResult, date: str | None = None) -> str:
-    """The model TOML text: the rig tables plus ``[identification]`` and ``[provenance]``.
-
-    ``[identification]``: ``beta_identified``, ``beta_stderr`` (Pa) and per valve
-    ``[identification.valves.vN]`` with ``identified``, ``deadband_identified``,
-    ``deadband_stderr`` (V),
-    ``knot_identified``, ``K_stderr`` (m^3/s/sqrt(Pa)) and ``knot_samples``; ``nan`` means
-    not estimated. ``[provenance]``: pvtool version, date (:func:`provenance_date`), the
-    input files with their SHA-256 and the fit figures (%).
-    """
-    s = result.summary
-    ident: dict[str, Any] = {
-        "note": "standard errors sigma^2 (J^T J)^-1 of the output-error stage; nan = not "
-                "estimated; values not identified are nominal",
-        "beta_identified": s.beta.identified,
-        "beta_stderr": s.beta.stderr,
-        "valves": {},
-    }
-    for name, v in s.valves.items():
-        ident["valves"][name] = {
-            "identified": v.identified,
-            "deadband_identified": v.deadband.identified,
-            "deadband_stderr": _toml_value(v.deadband.stderr),
-            "knot_identified": list(v.knot_identified),
-            "K_stderr": _toml_value(list(v.K_stderr)),
-            "knot_samples": list(v.knot_samples),
-        }
-    val = s.validation
-    eq = s.equation_error
-    prov: dict[str, Any] = {
-        "pvtool_version": s.pvtool_version,
-        "date": provenance_date(date),
-        "inputs": [dataclasses.asdict(i) for i in s.inputs],
-        "validation_file": val.file if val else "",
-        "validation_fit_P1": _toml_value(val.fit_P1 if val else None),
-        "validation_fit_P2": _toml_value(val.fit_P2 if val else None),
-        "validation_horizon_s": _toml_value(val.horizon_s if val else None),
-        "equation_error_fit_P1": _toml_value(eq.fit_P1 if eq else None),
-        "equation_error_fit_P2": _toml_value(eq.fit_P2 if eq else None),
-    }
-    extra = ["# Identification results and provenance (ignored when the model is loaded)"]
-    extra += table_lines("identification", ident)
-    extra += table_lines("provenance", prov)
-    return rig_to_toml(result.model, extra="\n".join(extra))
-
-
-def save_model(result: IdentifyResult, path: str | Path, *, force: bool = True,
-               date: str | None = None) -> None:
-    """Write the identified model TOML (see :func:`model_toml`) atomically; ``date`` pins
-    the provenance date (see :func:`provenance_date`)."""
-    write_text_atomic(path, model_toml(result, date), force=force)

@@ -282,3 +282,45 @@ def freeze(par: Parametrisation, theta: np.ndarray, keep: np.ndarray
     new = Parametrisation(p0=p0, M=par.M[:, keep], lb=par.lb[keep], ub=par.ub[keep],
                           theta0=theta[keep], kind=par.kind[keep], valve=par.valve[keep])
     return new, theta[keep]
+
+
+#: Status of an estimate: determined by the data with a standard error, pinned at a bound
+#: of :class:`Parametrisation` (the standard error says nothing then), or not determined
+#: (frozen at its stage-1 value, or in the null space of the information matrix).
+ESTIMATED, AT_BOUND, NOT_DETERMINED = "estimated", "at bound", "not determined"
+
+
+def parameter_status(par: Parametrisation, theta: np.ndarray, H: np.ndarray) -> list[str]:
+    """Status (:data:`ESTIMATED`, :data:`AT_BOUND`, :data:`NOT_DETERMINED`) of each entry
+    of ``p``.
+
+    Parameters
+    ----------
+    par : Parametrisation
+        The final parametrisation (frozen parameters are not in it).
+    theta : numpy.ndarray
+        The final free parameters.
+    H : numpy.ndarray
+        Gauss-Newton (information) matrix in ``theta``.
+
+    Returns
+    -------
+    list of str
+        Per entry of ``p``: the status of the free parameter that sets it (for a knot, its
+        own increment); entries no free parameter sets are :data:`NOT_DETERMINED`.
+    """
+    status = [NOT_DETERMINED] * par.M.shape[0]
+    if theta.size == 0:
+        return status
+    span = np.maximum(par.ub - par.lb, 1e-300)
+    at_bound = (np.abs(theta - par.lb) <= 1e-9 * span) | (np.abs(par.ub - theta) <= 1e-9 * span)
+    w, V = np.linalg.eigh(0.5 * (H + H.T))
+    null = w <= 1e-12 * max(float(w.max()), 0.0) if w.size else np.zeros(0, dtype=bool)
+    singular = np.any(np.abs(V[:, null]) > 1e-6, axis=1) if null.any() \
+        else np.zeros(theta.size, dtype=bool)
+    for c in range(theta.size):
+        col = np.abs(par.M[:, c])
+        owner = int(np.flatnonzero(col >= (1.0 - 1e-12) * col.max())[0])
+        status[owner] = AT_BOUND if at_bound[c] else NOT_DETERMINED if singular[c] \
+            else ESTIMATED
+    return status

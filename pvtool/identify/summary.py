@@ -44,15 +44,39 @@ class InputFile:
     role: str
 
 
+#: Status of an estimate with a standard error, pinned at a bound of the fit, or not
+#: determined by the data (frozen, or a singular information matrix): only the first
+#: has a standard error; the others print their status instead, never "+- 0".
+ESTIMATED, AT_BOUND, NOT_DETERMINED = "estimated", "at bound", "not determined"
+STATUSES = (ESTIMATED, AT_BOUND, NOT_DETERMINED)
+
+
 @dataclass(frozen=True)
 class Estimate:
     """An estimated scalar: value and standard error (None: not estimated), the nominal
-    value and whether it was identified (else the nominal value is used)."""
+    value, whether it was identified (else the nominal value is used) and its status
+    (:data:`STATUSES`; a standard error only when ``estimated``)."""
 
     value: float | None
     stderr: float | None
     nominal: float | None
     identified: bool
+    status: str = ESTIMATED
+
+    def text(self, fmt: str = ".3f", scale: float = 1.0) -> str:
+        """``value +- stderr`` or ``value (at bound)`` / ``(not determined)``."""
+        v = f"{self.value * scale:{fmt}}" if self.value is not None else "-"
+        if self.status != ESTIMATED or not self.stderr:  # never "+- 0"
+            return f"{v} ({self.status if self.status != ESTIMATED else NOT_DETERMINED})"
+        return f"{v} +- {self.stderr * scale:.2g}"
+
+
+def status_of(stderr: float | None, status: str | None) -> str:
+    """The status of an estimate read from a file: ``status`` when recorded, else
+    (files without it) not determined for a zero standard error."""
+    if status is not None:
+        return status
+    return NOT_DETERMINED if stderr == 0.0 else ESTIMATED
 
 
 @dataclass(frozen=True)
@@ -70,6 +94,7 @@ class ValveSummary:
     K_nominal: tuple[float, ...] = _u("m^3/s/sqrt(Pa)")
     knot_identified: tuple[bool, ...] = ()
     knot_samples: tuple[int, ...] = ()
+    K_status: tuple[str | None, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -207,11 +232,36 @@ def _format(doc: dict, src: str) -> int:
     return check_format(src, "format", doc.get("format", 1), SUMMARY_FORMAT)
 
 
+def _status(src: str, d: Any, where: str) -> str | None:
+    if "status" not in d:
+        return None
+    st = key(src, d, "status", str, where)
+    if st not in STATUSES:
+        raise InputError(f"{src}: key '{where}.status' must be one of {', '.join(STATUSES)}")
+    return st
+
+
 def _estimate(src: str, d: Any, where: str) -> Estimate:
+    se = num_or_none(src, d, "stderr", where)
+    status = status_of(se, _status(src, d, where))
     return Estimate(value=num_or_none(src, d, "value", where),
-                    stderr=num_or_none(src, d, "stderr", where),
+                    stderr=se if status == ESTIMATED else None,
                     nominal=num_or_none(src, d, "nominal", where),
-                    identified=key(src, d, "identified", bool, where))
+                    identified=key(src, d, "identified", bool, where), status=status)
+
+
+def _knot_status(src: str, v: dict, w: str, se: tuple, kid: list) -> tuple:
+    """Per knot: its status (None where not identified); files without ``K_status``:
+    from the standard errors (:func:`status_of`)."""
+    st = v.get("K_status")
+    if st is None:
+        return tuple(None if not k else ESTIMATED if j == 0 else status_of(e, None)
+                     for j, (e, k) in enumerate(zip(se, kid, strict=True)))
+    if not isinstance(st, list) or len(st) != len(kid) or any(
+            x is not None and x not in STATUSES for x in st):
+        raise InputError(f"{src}: key '{w}.K_status' must be {len(kid)} entries of "
+                         f"{', '.join(STATUSES)} or null")
+    return tuple(st)
 
 
 def _valve(src: str, valves: Any, name: str) -> ValveSummary:
@@ -226,15 +276,18 @@ def _valve(src: str, valves: Any, name: str) -> ValveSummary:
     if len(kid) != n or not all(isinstance(b, bool) for b in kid):
         raise InputError(f"{src}: key '{w}.knot_identified' must be {n} true/false entries")
     samples = num_list(src, v, "knot_samples", w, length=n)
+    se = num_list(src, v, "K_stderr", w, nullable=True, length=n)
+    kst = _knot_status(src, v, w, se, kid)
     return ValveSummary(
         identified=key(src, v, "identified", bool, w),
         deadband=_estimate(src, key(src, v, "deadband", dict, w), f"{w}.deadband"),
         opening_grid=grid,
         K=num_list(src, v, "K", w, nullable=True, length=n),
-        K_stderr=num_list(src, v, "K_stderr", w, nullable=True, length=n),
+        K_stderr=tuple(e if st == ESTIMATED else None for e, st in zip(se, kst,
+                                                                         strict=True)),
         K_nominal=num_list(src, v, "K_nominal", w, length=n),
         knot_identified=tuple(kid),
-        knot_samples=tuple(int(s) for s in samples))
+        knot_samples=tuple(int(s) for s in samples), K_status=kst)
 
 
 def _validation(src: str, d: Any) -> ValidationSummary | None:

@@ -23,7 +23,7 @@ from matplotlib.figure import Figure, SubFigure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
-from pvtool.identify.summary import IdentificationSummary
+from pvtool.identify.summary import ESTIMATED, IdentificationSummary
 from pvtool.report.build import RunData, RunMatrix, Scenario
 from pvtool.report.style import (
     A4_WIDTH_IN,
@@ -320,7 +320,7 @@ def flow_map_figure(ident: IdentificationSummary,
     b = ident.beta
     beta = ("bulk modulus: not identified" if not b.identified or b.value is None
             else f"bulk modulus \u03b2 = {fmt_sig(b.value * 1e-6)} MPa"
-                 + ("" if b.stderr is None
+                 + (f" ({b.status})" if b.status != ESTIMATED else "" if b.stderr is None
                     else f" \u00b1 {fmt_sig(b.stderr * 1e-6, 2)} MPa (1 SE)"))
     legend_ax.text(0.5, 0.06, beta, transform=legend_ax.transAxes, ha="center", fontsize=8.5)
     return fig

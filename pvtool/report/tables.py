@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pvtool.identify.summary import IdentificationSummary, ValveSummary
+from pvtool.identify.summary import ESTIMATED, IdentificationSummary, ValveSummary
 from pvtool.report.build import NOT_RECORDED, ReportInputs, RunMatrix, Scenario
 from pvtool.report.style import controller_label, disturbance_note, fmt_fixed, fmt_sig
 from pvtool.sim.metrics import ENERGY_FREE, RunMetrics
@@ -198,10 +198,19 @@ def comparison_table(matrix: RunMatrix, controllers: tuple[str, ...] = ("offside
 
 # ------------------------------------------------------------------ identification
 
-def _pm(value: float | None, se: float | None, scale: float, ok: bool) -> tuple[str, str]:
+def _pm(value: float | None, se: float | None, scale: float, ok: bool,
+        status: str | None = ESTIMATED) -> tuple[str, str]:
+    """Value and standard error cells; an estimate at a bound or not determined shows
+    that instead of a standard error (never 0)."""
     if not ok or value is None or not math.isfinite(value):
         return NOT_IDENTIFIED, DASH
+    if status not in (None, ESTIMATED):
+        return fmt_sig(value * scale), str(status)
     return fmt_sig(value * scale), fmt_sig(None if se is None else se * scale, 2)
+
+
+def _knot_status(v: ValveSummary, j: int) -> str | None:
+    return v.K_status[j] if j < len(v.K_status) else ESTIMATED
 
 
 def valve_gains(v: ValveSummary) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -222,15 +231,16 @@ def ident_parameter_table(ident: IdentificationSummary) -> Table:
     """Bulk modulus, deadbands and full-open flow gains with standard errors."""
     rows = []
     beta = ident.beta
-    val, se = _pm(beta.value, beta.stderr, 1e-6, beta.identified)
+    val, se = _pm(beta.value, beta.stderr, 1e-6, beta.identified, beta.status)
     rows.append(("bulk modulus beta", "MPa", val, se, fmt_sig(_mul(beta.nominal, 1e-6))))
     for name, v in ident.valves.items():
         db = v.deadband
-        val, se = _pm(db.value, db.stderr, 1.0, v.identified and db.value is not None)
+        val, se = _pm(db.value, db.stderr, 1.0, v.identified and db.value is not None,
+                      db.status)
         rows.append((f"{name} deadband", "V", val, se, fmt_sig(db.nominal)))
     for name, v in ident.valves.items():
         K, Kse, Kn, ok = full_open_gain(v)
-        val, se = _pm(K, Kse, K_TO_LPM_AT_1MPA, ok)
+        val, se = _pm(K, Kse, K_TO_LPM_AT_1MPA, ok, _knot_status(v, len(v.K) - 1))
         rows.append((f"{name} flow gain, full open ({fmt_sig(v.opening_grid[-1])} V)",
                      "L/min at 1 MPa", val, se, fmt_sig(Kn * K_TO_LPM_AT_1MPA)))
     return Table(key="ident-parameters", title="Identified parameters",
@@ -252,7 +262,7 @@ def ident_knot_table(name: str, v: ValveSummary) -> Table:
     rows = []
     for j, s in enumerate(v.opening_grid):
         ok = bool(v.identified and v.knot_identified[j])
-        val, se = _pm(float(K[j]), float(K_se[j]), K_TO_LPM_AT_1MPA, ok)
+        val, se = _pm(float(K[j]), float(K_se[j]), K_TO_LPM_AT_1MPA, ok, _knot_status(v, j))
         rows.append((fmt_sig(float(s)), val, se, fmt_sig(float(K_nominal[j]) * K_TO_LPM_AT_1MPA),
                      str(int(v.knot_samples[j]))))
     status = "" if v.identified else " (valve not identified: nominal kept)"

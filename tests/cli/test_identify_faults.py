@@ -1,0 +1,108 @@
+"""Identification results on a short real log (issue 13), through the real CLI: an
+estimate the data do not determine says so (never "+- 0"), and a full disk leaves
+neither model.toml nor summary.json."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from pvtool.cli import app
+from pvtool.identify.shooting import (
+    AT_BOUND,
+    ESTIMATED,
+    NOT_DETERMINED,
+    Parametrisation,
+    parameter_status,
+)
+from pvtool.identify.summary import IdentificationSummary
+from pvtool.identify.synth import LogSpec, SynthSettings, synthesize_logs
+from pvtool.model.rigfile import load_rig
+
+DATA = Path(__file__).resolve().parents[2] / "data"
+RIG = DATA / "rig.toml"
+runner = CliRunner()
+#: 6 s of the synthetic excitation: too little for some deadbands (v5 is 0.4 V off).
+SHORT = LogSpec("short.csv.gz", 6.0, 25.0, q0=-0.2)
+
+
+@pytest.fixture(scope="module")
+def short_log(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("short")
+    (path,) = synthesize_logs(load_rig(RIG), load_rig(DATA / "truth.toml"), out,
+                              SynthSettings(specs=(SHORT,)))
+    return path
+
+
+def _identify(log: Path, out: Path, summary: Path):
+    return runner.invoke(app, ["identify", str(log), "--rig", str(RIG), "--out", str(out),
+                               "--summary", str(summary)])
+
+
+def test_disk_full_leaves_neither_output(short_log, small_disk):
+    (small_disk / "filler").write_bytes(b"x" * (200 * 1024 - 3 * 4096))
+    model, summary = small_disk / "model.toml", small_disk / "summary.json"
+    res = _identify(short_log, model, summary)
+    assert res.exit_code == 1, res.output
+    errors = [ln for ln in res.output.splitlines() if ln.startswith("error:")]
+    assert errors == [f"error: no space left writing {summary}"], res.output
+    assert sorted(os.listdir(small_disk)) == ["filler"]  # model.toml was not left alone
+
+
+def test_undetermined_estimates_say_so(short_log, tmp_path):
+    model, summary = tmp_path / "model.toml", tmp_path / "summary.json"
+    res = _identify(short_log, model, summary)
+    assert res.exit_code == 0, res.output
+    assert not re.search(r"\+- 0(?![.\d])", res.output), res.output
+    v5 = next(ln for ln in res.output.splitlines() if ln.startswith("v5"))
+    assert "2.640 (not determined)" in v5  # the truth is 2.25 V; it printed "+- 0"
+    doc = json.loads(summary.read_text())
+    assert doc["valves"]["v5"]["deadband"]["status"] == NOT_DETERMINED
+    assert doc["valves"]["v5"]["deadband"]["stderr"] is None
+    s = IdentificationSummary.from_dict(doc, summary)
+    for v in s.valves.values():
+        for st, se in zip(v.K_status, v.K_stderr, strict=True):
+            assert st != ESTIMATED or se is not None
+            assert st == ESTIMATED or se is None
+    ident = tomllib.loads(model.read_text())["identification"]
+    assert ident["valves"]["v5"]["deadband_status"] == NOT_DETERMINED
+    assert np.isnan(ident["valves"]["v5"]["deadband_stderr"])
+    # The report's parameter table shows the status, not a standard error of 0.
+    from pvtool.report.tables import ident_parameter_table
+    rows = {r[0]: r for r in ident_parameter_table(s).rows}
+    assert rows["v5 deadband"][3] == NOT_DETERMINED
+
+
+def _par(lb, ub, M=None) -> Parametrisation:
+    n = len(lb)
+    return Parametrisation(p0=np.zeros(n), M=np.eye(n) if M is None else M,
+                           lb=np.asarray(lb, float), ub=np.asarray(ub, float),
+                           theta0=np.zeros(n), kind=np.zeros(n, int), valve=np.zeros(n, int))
+
+
+def test_parameter_status_at_bound_singular_and_estimated():
+    par = _par([0.0, 0.0, 0.0], [1.0, 1.0, 1.0])
+    H = np.array([[2.0, 0.0, 0.0], [0.0, 1.0, 1.0], [0.0, 1.0, 1.0]])  # 2 and 3 collinear
+    assert parameter_status(par, np.array([0.5, 0.5, 0.5]), H) == [ESTIMATED,
+                                                                    NOT_DETERMINED,
+                                                                    NOT_DETERMINED]
+    assert parameter_status(par, np.array([1.0, 0.5, 0.5]), np.eye(3))[0] == AT_BOUND
+    assert parameter_status(par, np.array([0.0, 0.5, 0.5]), np.eye(3))[0] == AT_BOUND
+    # An entry of p no free parameter sets (frozen) is not determined.
+    par2 = _par([0.0], [1.0], M=np.array([[1.0], [0.0]]))
+    assert parameter_status(par2, np.array([0.5]), np.eye(1)) == [ESTIMATED, NOT_DETERMINED]
+
+
+def test_summary_without_status_reads_a_zero_error_as_not_determined(tmp_path):
+    from pvtool.identify.summary import Estimate, status_of
+    assert status_of(0.0, None) == NOT_DETERMINED and status_of(0.1, None) == ESTIMATED
+    assert Estimate(1.94, 0.0, 2.0, True).text() == "1.940 (not determined)"
+    assert Estimate(1.94, None, 2.0, True, AT_BOUND).text() == "1.940 (at bound)"
+    assert Estimate(1.94, 0.012, 2.0, True).text() == "1.940 +- 0.012"
