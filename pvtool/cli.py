@@ -292,5 +292,34 @@ def demo(
              terminal(quiet, lines=False), emit=_printer(ctx))
 
 
+cache_app = typer.Typer(name="cache", no_args_is_help=True,
+                        help="The compiled-engine cache: show or clear it.")
+app.add_typer(cache_app)
+
+
+@cache_app.command("info")
+@_guarded
+def cache_info(ctx: typer.Context) -> None:
+    """Show the cache folder, its libraries (size, integrity) and build folders.
+
+    Example: pvtool cache info
+    """
+    from pvtool.commands.cache import run_cache_info
+
+    _print(ctx, run_cache_info())
+
+
+@cache_app.command("clear")
+@_guarded
+def cache_clear(ctx: typer.Context) -> None:
+    """Remove the compiled libraries and the build folders of killed runs.
+
+    Example: pvtool cache clear
+    """
+    from pvtool.commands.cache import run_cache_clear
+
+    _print(ctx, run_cache_clear())
+
+
 if __name__ == "__main__":  # pragma: no cover
     app()

@@ -233,3 +233,58 @@ def open_store(folder: Path | None = None) -> Store | None:
 def forget() -> None:
     """Forget the folders this process opened (tests and ``pvtool cache clear``)."""
     _OPENED.clear()
+
+
+@dataclass(frozen=True)
+class CacheContents:
+    """What a cache folder holds: its libraries (path, size in bytes, None or why it
+    fails the integrity rule), build folders (path, whether its process is gone) and
+    why the folder itself is not used (None: it is)."""
+
+    folder: Path
+    libraries: tuple[tuple[Path, int, str | None], ...]
+    builds: tuple[tuple[Path, bool], ...]
+    unsafe: str | None
+
+
+def contents(folder: Path | None = None) -> CacheContents:
+    """The libraries and build folders of ``folder`` (default :func:`cache_dir`); empty
+    when the folder does not exist."""
+    folder = cache_dir() if folder is None else Path(folder)
+    if not folder.is_dir():
+        return CacheContents(folder, (), (), None if not folder.exists() else "not a folder")
+    libs, builds = [], []
+    host = socket.gethostname()
+    for p in sorted(folder.iterdir()):
+        m = ENTRY_RE.match(p.name)
+        if m and m["ext"] == "so":
+            libs.append((p, p.lstat().st_size, check_entry(p)))
+        b = BUILD_RE.match(p.name)
+        if b:
+            builds.append((p, b["host"] == host and not process_alive(int(b["pid"]))))
+    return CacheContents(folder, tuple(libs), tuple(builds), unsafe_reason(folder))
+
+
+def clear(folder: Path | None = None) -> tuple[int, int]:
+    """Remove the libraries, their records and the build folders of processes that are
+    gone from ``folder`` (default :func:`cache_dir`); other files are left alone.
+    Returns how many entries and bytes were removed."""
+    c = contents(folder)
+    n = size = 0
+    for p, sz, _ in c.libraries:
+        for q in (p, record_path(p)):
+            if os.path.lexists(q):
+                size += q.lstat().st_size if q != p else sz
+                q.unlink()
+                n += 1
+    for p in c.folder.glob("*.json") if c.folder.is_dir() else ():
+        if ENTRY_RE.match(p.name):  # records whose library is gone
+            size += p.stat().st_size
+            p.unlink()
+            n += 1
+    for p, stale in c.builds:
+        if stale:
+            shutil.rmtree(p, ignore_errors=True)
+            n += 1
+    forget()
+    return n, size

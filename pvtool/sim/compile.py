@@ -164,7 +164,10 @@ def compile_function(fn: ca.Function, *, use_compiler: bool = True
                 return NativeFunction(fn, so_path), CompileInfo("cached", 0.0, so_path)
             except (OSError, AttributeError) as err:
                 why = f"cannot be loaded ({err})"
-        if why != "missing":
+        if why == "no integrity record":
+            log.warning("compile cache: %s has no integrity record (an older pvtool's?); "
+                        "rebuilding it", so_path)
+        elif why != "missing":
             log.warning("compile cache: %s is damaged (%s); rebuilding it", so_path, why)
     for _ in range(2):
         if store is None:
