@@ -15,6 +15,8 @@ import textwrap
 import time
 from pathlib import Path
 
+import pytest
+
 from pvtool.sim.cache import check_entry
 
 #: A process that compiles a toy function (2 x) and prints how, and its value at 3.
@@ -96,6 +98,23 @@ def test_unwritable_empty_cache_falls_back_to_a_private_one(tmp_path):
     assert str(cache) in res.stderr and "private temporary cache" in res.stderr
     private = Path(res.stdout.split()[2])
     assert not private.exists()  # the private cache is removed at exit
+
+
+def test_read_only_mount_empty_cache_falls_back(tmp_path):
+    mnt = tmp_path / "ro"
+    mnt.mkdir()
+    res = subprocess.run(["mount", "-t", "tmpfs", "-o", "ro,size=64k,mode=700", "tmpfs",
+                          str(mnt)], capture_output=True, text=True)
+    if res.returncode != 0:
+        pytest.fail(f"cannot mount a read-only tmpfs: {res.stderr}")
+    try:
+        toy = run_toy(mnt)  # root cannot write a read-only file system either
+    finally:
+        subprocess.run(["umount", "-l", str(mnt)], check=False)
+    assert toy.returncode == 0, toy.stderr  # was exit 1, PermissionError
+    assert toy.stdout.split()[:2] == ["compiled", "6.0"]
+    assert str(mnt) in toy.stderr and "not writable" in toy.stderr
+    assert "private temporary cache" in toy.stderr
 
 
 def _fake_toy_library(cache: Path, lib: Path, tmp_path: Path) -> None:
