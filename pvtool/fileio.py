@@ -103,6 +103,15 @@ def check_target(out: Path, force: bool) -> None:
         raise InputError(f"{out}: output exists; pass --force to replace it")
 
 
+def check_folder(folder: Path) -> None:
+    """Refuse an output folder that exists as something else, or lies under a path
+    component that is not a folder (``InputError`` naming it)."""
+    folder = Path(folder)
+    if folder.exists() and not folder.is_dir():
+        raise InputError(f"{folder}: exists and is not a folder")
+    check_target(folder / "_", force=True)
+
+
 class OutputSet:
     """Outputs of one command, written to temporary names and renamed together.
 

@@ -13,6 +13,7 @@ from pvtool.commands.report import ReportOptions, run_report
 from pvtool.commands.simulate import matrix_lines, run_paper_matrix
 from pvtool.control.gainsfile import load_settings
 from pvtool.errors import InputError
+from pvtool.fileio import check_folder
 from pvtool.model.rigfile import load_rig
 from pvtool.progress import ProgressFactory, silent
 
@@ -45,6 +46,7 @@ def run_demo(opts: DemoOptions, progress: ProgressFactory = silent,
         raise InputError(f"{data}: expected rig.toml, logs/ident_*.csv.gz and "
                          "logs/validation.csv.gz (run from the repository root or pass "
                          "--data)")
+    check_folder(out)
     out.mkdir(parents=True, exist_ok=True)
     model, summary = out / "model.toml", out / "summary.json"
     total = Output()

@@ -18,7 +18,7 @@ from pvtool.control.registry import controller_names
 from pvtool.control.settings import ControllerSettings
 from pvtool.control.trajectory import get_trajectory
 from pvtool.errors import InputError
-from pvtool.fileio import check_outputs
+from pvtool.fileio import check_folder, check_outputs
 from pvtool.model.params import Rig
 from pvtool.model.rigfile import load_rig
 from pvtool.progress import ProgressFactory, silent
@@ -140,8 +140,7 @@ def run_paper_matrix(model_rig: Rig, model: Path, out: Path, force: bool,
                       plant=plant[0], plant_path=plant[1], config=config,
                       cases=(overrunning_case(get_trajectory(OVERRUNNING_TRAJECTORY)),),
                       settings=gains[0], settings_path=gains[1])
-    if out.exists() and not out.is_dir():
-        raise InputError(f"{out}: exists and is not a folder (--matrix writes a folder)")
+    check_folder(out)  # --matrix writes a folder
     # Every file the matrix writes (the run CSVs first), before any work.
     check_outputs(matrix_files(spec, out), [model, plant[1], gains[1]], force)
     n = len(spec.all_cases()) * len(spec.controllers)

@@ -6,8 +6,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from pvtool.commands import Output
-from pvtool.errors import InputError
-from pvtool.fileio import check_outputs
+from pvtool.fileio import check_folder, check_outputs
 from pvtool.identify.synth import DEFAULT_LOGS, LogSpec, SynthSettings, synthesize_logs
 from pvtool.model.rigfile import load_rig
 from pvtool.progress import ProgressFactory, silent
@@ -39,8 +38,7 @@ def run_synth(opts: SynthOptions, progress: ProgressFactory = silent) -> SynthOu
     """Write the logs of ``opts.specs`` into ``opts.out_dir``."""
     rig = load_rig(opts.rig)
     truth = load_rig(opts.truth)
-    if opts.out_dir.exists() and not opts.out_dir.is_dir():
-        raise InputError(f"{opts.out_dir}: exists and is not a directory")
+    check_folder(opts.out_dir)
     outputs = [opts.out_dir / spec.name for spec in opts.specs]
     check_outputs(outputs, [opts.rig, opts.truth], opts.force)
     with progress(len(opts.specs), "synth") as advance:

@@ -92,6 +92,12 @@ def test_out_under_a_regular_file_is_refused_before_any_work(tmp_path):
         err = _one_error(res)
         assert str(blocker) in err and "not a folder" in err
         assert "simulated" not in res.output
+    for args in (["demo", "--data", str(DATA), "--out", str(blocker / "out")],
+                 ["synth", "--rig", str(RIG), "--truth", str(DATA / "truth.toml"),
+                  "--out", str(blocker / "logs")]):
+        res = runner.invoke(app, args)
+        assert res.exit_code == 2, res.output
+        assert str(blocker) in _one_error(res) and "not a folder" in _one_error(res)
     assert blocker.read_text() == "a file\n"
 
 
