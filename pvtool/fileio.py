@@ -28,9 +28,9 @@ from pvtool.errors import InputError, WriteError
 NO_SPACE = (errno.ENOSPC, errno.EDQUOT)
 #: Temporary output names of this pvtool: ``.NAME.p{pid}h{host}.{random}.tmp``.
 TEMP_RE = re.compile(r"^\..+\.p(?P<pid>\d+)h(?P<host>[0-9a-f]{6})\.[^.]+\.tmp$")
-#: Temporary names of pvtool 0.1 (``.NAME.{random}.tmp``, no process id): removed once
-#: this old (s).
-LEGACY_TEMP_RE = re.compile(r"^\..+\.[A-Za-z0-9_]{8}\.tmp$")
+#: Temporary names of pvtool 0.1 (``.NAME.{random}.tmp``, no process id, NAME one of
+#: pvtool's output kinds): removed once this old (s).
+LEGACY_TEMP_RE = re.compile(r"^\..+\.(csv|csv\.gz|json|toml|html|htm|pdf)\.[A-Za-z0-9_]{8}\.tmp$")
 LEGACY_TEMP_AGE = 3600.0
 
 

@@ -69,7 +69,8 @@ def unsafe_reason(path: Path) -> str | None:
     if st.st_uid != os.getuid():
         return f"owned by uid {st.st_uid}, not by this user (uid {os.getuid()})"
     if st.st_mode & 0o022:
-        return f"writable by group or others (mode {stat.S_IMODE(st.st_mode):03o})"
+        return (f"writable by group or others (mode {stat.S_IMODE(st.st_mode):03o}; "
+                f"chmod go-w {path} if that is safe)")
     return None
 
 

@@ -169,12 +169,14 @@ def compile_function(fn: ca.Function, *, use_compiler: bool = True
                         "rebuilding it", so_path)
         elif why != "missing":
             log.warning("compile cache: %s is damaged (%s); rebuilding it", so_path, why)
-    for _ in range(2):
-        if store is None:
-            return fn, CompileInfo("interpreted", time.perf_counter() - t0, None)
+    while store is not None:
         try:
             build = store.build_dir()
         except OSError as err:
+            if store.private:
+                log.warning("private compile cache %s is not writable (%s): running the "
+                            "simulation uncompiled (slower)", store.folder, err.strerror or err)
+                break
             store = fallback(store.folder, f"is not writable ({err.strerror or err})")
             continue
         try:

@@ -57,7 +57,7 @@ def test_info_names_an_unsafe_folder_and_clear_refuses_a_foreign_one(tmp_path, m
     monkeypatch.setenv("PVTOOL_CACHE_DIR", str(cache))
     os.chmod(cache, 0o777)
     res = runner.invoke(app, ["cache", "info"])
-    assert "not used: writable by group or others (mode 777)" in res.output
+    assert "not used: writable by group or others (mode 777;" in res.output
     os.chown(cache, 65534, 65534)
     res = runner.invoke(app, ["cache", "clear"])
     assert res.exit_code == 2 and "owned by uid 65534" in res.output
