@@ -263,6 +263,8 @@ def ident_knot_table(name: str, v: ValveSummary) -> Table:
     for j, s in enumerate(v.opening_grid):
         ok = bool(v.identified and v.knot_identified[j])
         val, se = _pm(float(K[j]), float(K_se[j]), K_TO_LPM_AT_1MPA, ok, _knot_status(v, j))
+        if j == 0 and ok:
+            se = "exact (closed)"  # K = 0 at the deadband edge by definition, no estimate
         rows.append((fmt_sig(float(s)), val, se, fmt_sig(float(K_nominal[j]) * K_TO_LPM_AT_1MPA),
                      str(int(v.knot_samples[j]))))
     status = "" if v.identified else " (valve not identified: nominal kept)"

@@ -78,6 +78,10 @@ def test_undetermined_estimates_say_so(short_log, tmp_path):
     from pvtool.report.tables import ident_parameter_table
     rows = {r[0]: r for r in ident_parameter_table(s).rows}
     assert rows["v5 deadband"][3] == NOT_DETERMINED
+    from pvtool.report.tables import ident_knot_table
+    for name, v in s.valves.items():
+        for row in ident_knot_table(name, v).rows:
+            assert row[2] not in ("0", "0.0"), (name, row)  # no standard error of 0
 
 
 def _par(lb, ub, M=None) -> Parametrisation:
