@@ -19,6 +19,7 @@ from pvtool import __version__
 from pvtool.commands import Output
 from pvtool.control.registry import controller_names, matrix_controllers
 from pvtool.errors import PvtoolError
+from pvtool.fileio import NO_SPACE
 
 app = typer.Typer(
     name="pvtool",
@@ -110,14 +111,25 @@ def _guarded(fn: Callable[..., Any]) -> Callable[..., Any]:
         except KeyboardInterrupt:
             typer.echo("interrupted", err=True)
             raise typer.Exit(130) from None
-        except Exception as err:  # internal failure: short message unless --debug
+        except OSError as err:
+            if err.errno not in NO_SPACE:
+                raise _internal(err, debug) from None
             if debug:
                 traceback.print_exc()
-            typer.echo(f"internal error: {type(err).__name__}: {err} (rerun with --debug)",
-                       err=True)
+            typer.echo(f"error: no space left writing {err.filename or 'an output'}", err=True)
             raise typer.Exit(1) from None
+        except Exception as err:  # internal failure: short message unless --debug
+            raise _internal(err, debug) from None
 
     return wrapper
+
+
+def _internal(err: Exception, debug: bool) -> typer.Exit:
+    """Print an internal failure (a short line unless ``debug``); the exit to raise."""
+    if debug:
+        traceback.print_exception(err)
+    typer.echo(f"internal error: {type(err).__name__}: {err} (rerun with --debug)", err=True)
+    return typer.Exit(1)
 
 
 @app.command()
@@ -283,6 +295,35 @@ def demo(
     quiet = _state(ctx).quiet
     run_demo(DemoOptions(out=out, data=data, force=force, gains=gains), terminal(quiet),
              terminal(quiet, lines=False), emit=_printer(ctx))
+
+
+cache_app = typer.Typer(name="cache", no_args_is_help=True,
+                        help="The compiled-engine cache: show or clear it.")
+app.add_typer(cache_app)
+
+
+@cache_app.command("info")
+@_guarded
+def cache_info(ctx: typer.Context) -> None:
+    """Show the cache folder, its libraries (size, integrity) and build folders.
+
+    Example: pvtool cache info
+    """
+    from pvtool.commands.cache import run_cache_info
+
+    _print(ctx, run_cache_info())
+
+
+@cache_app.command("clear")
+@_guarded
+def cache_clear(ctx: typer.Context) -> None:
+    """Remove the compiled libraries and the build folders of killed runs.
+
+    Example: pvtool cache clear
+    """
+    from pvtool.commands.cache import run_cache_clear
+
+    _print(ctx, run_cache_clear())
 
 
 if __name__ == "__main__":  # pragma: no cover

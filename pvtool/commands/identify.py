@@ -9,8 +9,8 @@ from pathlib import Path
 
 from pvtool.commands import Output
 from pvtool.errors import InputError
-from pvtool.fileio import atomic_path, check_outputs
-from pvtool.identify.pipeline import IdentifyResult, identify, n_progress_steps, save_model
+from pvtool.fileio import check_outputs, output_set
+from pvtool.identify.pipeline import IdentifyResult, identify, model_toml, n_progress_steps
 from pvtool.model.params import VALVE_NAMES
 from pvtool.model.rigfile import load_rig
 from pvtool.model.valves import full_open_gain
@@ -47,7 +47,7 @@ def result_table(result: IdentifyResult) -> list[str]:
     s = result.summary
     b = s.beta
     lines = [
-        f"beta  {b.value:.4g} Pa +- {b.stderr:.2g}  (nominal {b.nominal:.4g})"
+        f"beta  {b.text('.4g')} Pa  (nominal {b.nominal:.4g})"
         + ("" if b.identified else "  NOT IDENTIFIED"),
         f"{'valve':<6}{'status':<16}{'deadband V':<20}{'K full open m^3/s/sqrt(Pa)':<30}"
         "knots identified",
@@ -73,8 +73,8 @@ def _valve_row(name: str, v, kfull: float) -> str:
     """One valve's line of :func:`result_table`."""
     n_knots = len(v.K) - 1
     if v.identified:
-        db = (f"{v.deadband.value:.3f} +- {v.deadband.stderr:.1g}"
-              if v.deadband.identified else f"{v.deadband.value:.3f} (nominal)")
+        db = (v.deadband.text(".3f") if v.deadband.identified
+              else f"{v.deadband.value:.3f} (nominal)")
         missing = [g for g, k in zip(v.opening_grid, v.knot_identified, strict=True)
                    if not k]
         knots = f"{sum(v.knot_identified[1:])}/{n_knots}" + (
@@ -108,11 +108,13 @@ def run_identify(opts: IdentifyOptions, progress: ProgressFactory = silent
         result = identify(list(opts.logs), rig, opts.validate,
                           drop_bad_rows=opts.drop_bad_rows, progress=advance,
                           rig_path=opts.rig)
-    save_model(result, opts.out, force=True, date=opts.date)
-    if opts.summary is not None:
-        with atomic_path(opts.summary, force=True) as tmp:
-            tmp.write_text(json.dumps(result.summary.to_dict(), indent=1, allow_nan=False)
-                           + "\n", encoding="utf-8")
+    # Both outputs renamed at the end, or neither (e.g. a full disk).
+    with output_set(force=opts.force) as outs:
+        outs.stage(opts.out).write_text(model_toml(result, opts.date), encoding="utf-8")
+        if opts.summary is not None:
+            outs.stage(opts.summary).write_text(
+                json.dumps(result.summary.to_dict(), indent=1, allow_nan=False) + "\n",
+                encoding="utf-8")
     lines = result_table(result)
     lines.append(f"wrote {opts.out}" + (f" and {opts.summary}" if opts.summary is not None
                                          else ""))

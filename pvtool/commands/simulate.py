@@ -18,7 +18,7 @@ from pvtool.control.registry import controller_names
 from pvtool.control.settings import ControllerSettings
 from pvtool.control.trajectory import get_trajectory
 from pvtool.errors import InputError
-from pvtool.fileio import check_outputs
+from pvtool.fileio import check_folder, check_outputs
 from pvtool.model.params import SUPPLY_MODELS, Rig
 from pvtool.model.rigfile import load_rig
 from pvtool.progress import ProgressFactory, silent
@@ -27,6 +27,7 @@ from pvtool.sim.matrix import (
     MATRIX_SUPPLIES,
     MatrixResult,
     MatrixSpec,
+    matrix_files,
     overrunning_case,
     run_matrix,
     write_run_csv,
@@ -115,7 +116,7 @@ def run_simulate(opts: SimulateOptions, progress: ProgressFactory = silent) -> O
                   payload=payload, controller=opts.controller, plant=plant_rig,
                   disturbance=disturbance, settings=settings, supply=opts.supply)
     run = run_scenario(sc, config)
-    write_run_csv(run.frame, opts.out, run_comments(sc, opts))
+    write_run_csv(run.frame, opts.out, run_comments(sc, opts), force=opts.force)
     return Output([summary_line(sc.label, run_metrics(run.frame), run.wall_time)])
 
 
@@ -151,13 +152,15 @@ def run_paper_matrix(model_rig: Rig, model: Path, out: Path, force: bool,
     controllers on each supply of ``extras``, on ``model_rig`` (read from ``model``) into
     the folder ``out``."""
     e = extras
-    check_outputs([out / "metrics.json"], [model, e.plant_path, e.settings_path], force)
     trajs = tuple(get_trajectory(name) for name in MATRIX_TRAJECTORIES)
     spec = MatrixSpec(model=model_rig, trajectories=trajs, model_path=model,
                       plant=e.plant, plant_path=e.plant_path, config=e.config,
                       cases=(overrunning_case(get_trajectory(OVERRUNNING_TRAJECTORY)),),
                       settings=e.settings, settings_path=e.settings_path,
                       supplies=e.supplies)
+    check_folder(out)  # --matrix writes a folder
+    # Every file the matrix writes (the run CSVs first), before any work.
+    check_outputs(matrix_files(spec, out), [model, e.plant_path, e.settings_path], force)
     n = len(spec.all_cases()) * len(spec.controllers) * len(spec.supplies)
     with progress(n, "simulating") as advance:
         return run_matrix(spec, out, progress=advance)
