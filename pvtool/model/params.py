@@ -142,10 +142,29 @@ class Friction:
                                                     "below which the friction fades to 0"})
 
 
+#: Sensor tolerance below vacuum, Pa: a chamber at vacuum (-1 bar gauge) read by a
+#: pressure transducer of 0.1-0.25 % accuracy on a 250-400 bar range (+-0.25-1 bar) with a
+#: few kPa of noise reads a little below -1 bar; 0.5 bar accepts that and still refuses a
+#: unit mistake (a kPa log read as bar reads -100 bar at vacuum). An assumption.
+VACUUM_TOLERANCE_DEFAULT = 0.5e5
+
+
+@dataclass(frozen=True)
+class Sensors:
+    """The rig's measurement chain as the log reader needs it: pressure readings down to
+    -1 bar gauge minus ``vacuum_tolerance`` are taken as readings at vacuum (cavitation
+    samples, excluded from fitting and reported); lower readings are refused."""
+
+    vacuum_tolerance: float = field(
+        default=VACUUM_TOLERANCE_DEFAULT,
+        metadata={"unit": "Pa", "doc": "pressure readings accepted below -1 bar gauge "
+                                       "(sensor tolerance at vacuum)"})
+
+
 @dataclass(frozen=True)
 class Rig:
-    """The whole rig: mechanics, hydraulics, the five valves, the baseline valve and the
-    anti-cavitation check valves."""
+    """The whole rig: mechanics, hydraulics, the five valves, the baseline valve, the
+    anti-cavitation check valves and the sensors."""
 
     name: str
     dPt: float = field(metadata={"unit": "Pa", "doc": "laminar transition of reg_sqrt"})
@@ -159,3 +178,4 @@ class Rig:
     conventional: ConventionalValve = None  # type: ignore[assignment]
     check_valves: CheckValves = CheckValves()
     friction: Friction = Friction()
+    sensors: Sensors = Sensors()

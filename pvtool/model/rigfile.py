@@ -3,9 +3,10 @@
 The TOML layout mirrors the dataclasses of :mod:`pvtool.model.params`: one table per part
 (``[cylinder]``, ``[geometry]``, ``[arm]``, ``[fluid]``, ``[supply]``,
 ``[valve_dynamics]``, ``[valves.v1]`` .. ``[valves.v5]``, ``[conventional]``,
-``[check_valves]``) plus ``[rig]`` with the name, the orifice regularisation ``dPt`` and
-the file layout version ``format``. ``[check_valves]`` is optional: files written before
-it existed load with the defaults of :class:`~pvtool.model.params.CheckValves`.
+``[check_valves]``, ``[friction]``, ``[sensors]``) plus ``[rig]`` with the name, the
+orifice regularisation ``dPt`` and the file layout version ``format``.
+``[check_valves]``, ``[friction]`` and ``[sensors]`` are optional: files written before
+they existed load with the defaults of their dataclasses.
 :func:`save_rig` writes each field's unit as a comment; :func:`load_rig` reads it back
 exactly. Every problem is an ``InputError`` naming the file and the key.
 """
@@ -32,6 +33,7 @@ from pvtool.model.params import (
     Friction,
     Geometry,
     Rig,
+    Sensors,
     Supply,
     Valve,
     ValveDynamics,
@@ -43,7 +45,8 @@ __all__ = ["FORMAT_VERSION", "load_rig", "read_toml", "rig_from_dict", "rig_to_t
 
 #: Optional tables: name -> (dataclass, used when the table is absent).
 _OPTIONAL: dict[str, tuple[type, Any]] = {"check_valves": (CheckValves, CheckValves()),
-                                          "friction": (Friction, Friction())}
+                                          "friction": (Friction, Friction()),
+                                          "sensors": (Sensors, Sensors())}
 
 #: Version of the rig/model file layout this pvtool writes and reads (``rig.format``).
 FORMAT_VERSION = 1
@@ -234,6 +237,9 @@ def validate_rig(rig: Rig, src: str = "<rig>") -> None:
     fr = rig.friction
     _check(fr.Tc >= 0, src, f"friction.Tc = {fr.Tc} must be >= 0 (0: none)")
     _check(fr.qd_eps > 0, src, f"friction.qd_eps = {fr.qd_eps} must be > 0")
+    tol = rig.sensors.vacuum_tolerance
+    _check(0 <= tol <= 1e6, src, f"sensors.vacuum_tolerance = {tol} must lie in [0, 1e6] Pa "
+           "(0 to 10 bar)")
 
 
 # ------------------------------------------------------------------------------ saving
@@ -256,6 +262,7 @@ def rig_to_toml(rig: Rig, extra: str = "") -> str:
     out += ["[conventional]", *dataclass_lines(rig.conventional), ""]
     out += ["[check_valves]", *dataclass_lines(rig.check_valves), ""]
     out += ["[friction]", *dataclass_lines(rig.friction), ""]
+    out += ["[sensors]", *dataclass_lines(rig.sensors), ""]
     text = "\n".join(out)
     if extra:
         text += "\n" + extra.rstrip("\n") + "\n"
