@@ -227,7 +227,9 @@ def synth(
 @_guarded
 def identify(
     ctx: typer.Context,
-    logs: Annotated[list[Path], typer.Argument(help="Rig logs (.csv or .csv.gz).")],
+    logs: Annotated[list[Path], typer.Argument(
+        help="Rig logs: text (.csv, .csv.gz, TSV; separator and decimal mark detected), "
+             "MATLAB .mat, TDMS, MDF4 or Parquet (RIG_LOG_FORMAT.md).")],
     rig: Annotated[Path, typer.Option(help="Nominal rig TOML (start values, fixed data).")],
     out: Annotated[Path, typer.Option(help="Output model TOML.")],
     validate: Annotated[Path | None, typer.Option(help="Held-out log for validation.")
@@ -239,6 +241,13 @@ def identify(
     date: Annotated[str | None, typer.Option(help="Date recorded in the model's provenance "
                                                   "(default: $SOURCE_DATE_EPOCH or today).")
                     ] = None,
+    columns: Annotated[Path | None, typer.Option(
+        help="Channel map TOML: which channel of the logs is which signal, with units "
+             "(default: columns.toml beside each log, if any).")] = None,
+    separator: Annotated[str | None, typer.Option(
+        help="Field separator of text logs: ',', ';' or tab (default: detected).")] = None,
+    decimal: Annotated[str | None, typer.Option(
+        help="Decimal mark of text logs: '.' or ',' (default: detected).")] = None,
     force: Annotated[bool, typer.Option(help="Replace existing outputs.")] = False,
 ) -> None:
     """Identify the valve flow maps and the bulk modulus from rig logs.
@@ -252,7 +261,8 @@ def identify(
 
     opts = IdentifyOptions(logs=tuple(logs), rig=rig, out=out, validate=validate,
                            summary=summary, drop_bad_rows=drop_bad_rows, force=force,
-                           date=date)
+                           date=date, columns=columns, separator=separator,
+                           decimal=decimal)
     _print(ctx, run_identify(opts, terminal(_state(ctx).quiet)).output)
 
 

@@ -11,6 +11,8 @@ from pvtool.commands import Output
 from pvtool.errors import InputError
 from pvtool.fileio import atomic_path, check_outputs
 from pvtool.identify.pipeline import IdentifyResult, identify, n_progress_steps, save_model
+from pvtool.identify.readers import ReadOptions
+from pvtool.identify.readers.channelmap import check_dialect
 from pvtool.model.params import VALVE_NAMES
 from pvtool.model.rigfile import load_rig
 from pvtool.model.valves import full_open_gain
@@ -21,8 +23,10 @@ from pvtool.progress import ProgressFactory, silent
 class IdentifyOptions:
     """Inputs of ``pvtool identify``: the identification logs, the nominal rig TOML, the
     model TOML to write, an optional held-out log and summary JSON to write, whether to
-    drop rows with missing values, whether to replace existing outputs, and the date of
-    the model's provenance (None: ``$SOURCE_DATE_EPOCH`` or today)."""
+    drop rows with missing values, whether to replace existing outputs, the date of
+    the model's provenance (None: ``$SOURCE_DATE_EPOCH`` or today), the channel map of
+    the logs (None: ``columns.toml`` beside each log, if any) and the text dialect
+    (None: detected)."""
 
     logs: tuple[Path, ...]
     rig: Path
@@ -32,6 +36,9 @@ class IdentifyOptions:
     drop_bad_rows: bool = False
     force: bool = False
     date: str | None = None
+    columns: Path | None = None
+    separator: str | None = None
+    decimal: str | None = None
 
 
 @dataclass(frozen=True)
@@ -101,13 +108,15 @@ def run_identify(opts: IdentifyOptions, progress: ProgressFactory = silent
     if not opts.logs:
         raise InputError("identify: give at least one log file")
     outputs = [opts.out] + ([opts.summary] if opts.summary is not None else [])
-    check_outputs(outputs, [*opts.logs, opts.rig, opts.validate], opts.force)
+    check_outputs(outputs, [*opts.logs, opts.rig, opts.validate, opts.columns], opts.force)
+    sep, decimal = check_dialect("identify", opts.separator, opts.decimal)
+    read = ReadOptions(columns=opts.columns, separator=sep, decimal=decimal)
     rig = load_rig(opts.rig)
     steps = n_progress_steps(len(opts.logs), opts.validate is not None)
     with progress(steps, "identify") as advance:
         result = identify(list(opts.logs), rig, opts.validate,
                           drop_bad_rows=opts.drop_bad_rows, progress=advance,
-                          rig_path=opts.rig)
+                          rig_path=opts.rig, read=read)
     save_model(result, opts.out, force=True, date=opts.date)
     if opts.summary is not None:
         with atomic_path(opts.summary, force=True) as tmp:

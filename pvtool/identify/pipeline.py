@@ -45,7 +45,7 @@ from pvtool.identify.knots import fill_table
 from pvtool.identify.output_error import Stage2Result, output_error
 from pvtool.identify.preprocess import Prepared, prepare
 from pvtool.identify.pressure_model import Layout, PressureModel
-from pvtool.identify.readers import read_log
+from pvtool.identify.readers import ReadOptions, read_log
 from pvtool.identify.shooting import DB_BOUND
 from pvtool.identify.summary import (
     Autocorrelation,
@@ -94,7 +94,8 @@ def n_progress_steps(n_logs: int, validation: bool) -> int:
 
 def identify(log_paths: Sequence[str | Path], rig: Rig, validation_path: str | Path | None,
              drop_bad_rows: bool = False, progress: Progress | None = None, *,
-             rig_path: str | Path | None = None) -> IdentifyResult:
+             rig_path: str | Path | None = None, read: ReadOptions | None = None
+             ) -> IdentifyResult:
     """Identify beta, the deadbands and the flow tables from rig logs.
 
     Parameters
@@ -106,6 +107,7 @@ def identify(log_paths: Sequence[str | Path], rig: Rig, validation_path: str | P
     drop_bad_rows : drop rows with missing values instead of refusing the file
     progress : called with a label after each step (:func:`n_progress_steps` times)
     rig_path : file ``rig`` was read from, listed among the inputs
+    read : channel map and text dialect of the logs (the range checks come from ``rig``)
 
     Raises
     ------
@@ -123,7 +125,8 @@ def identify(log_paths: Sequence[str | Path], rig: Rig, validation_path: str | P
             progress(label)
 
     val_path = Path(validation_path) if validation_path is not None else None
-    logs = _read_logs(log_paths, val_path, rig, drop_bad_rows, step)
+    read = dataclasses.replace(read or ReadOptions(), drop_bad_rows=drop_bad_rows)
+    logs = _read_logs(log_paths, val_path, rig, read, step)
     clock.append(time.perf_counter())
     s1 = _stage1(logs, rig)
     step("equation error")
@@ -157,14 +160,16 @@ class _Logs:
     notices: list[str]
 
 
-def _read_logs(paths: list[Path], val_path: Path | None, rig: Rig, drop_bad_rows: bool,
+def _read_logs(paths: list[Path], val_path: Path | None, rig: Rig, read: ReadOptions,
                step: Progress) -> _Logs:
     """Read and preprocess the logs (``step`` after each), with their notices."""
-    v_range = (min(v.v_min for v in rig.valves), max(v.v_max for v in rig.valves))
+    read = dataclasses.replace(
+        read, v_range=(min(v.v_min for v in rig.valves), max(v.v_max for v in rig.valves)),
+        vacuum_tolerance=rig.sensors.vacuum_tolerance)
     notices: list[str] = []
     preps: list[Prepared] = []
     for path in [*paths, *([val_path] if val_path is not None else [])]:
-        log = read_log(path, drop_bad_rows=drop_bad_rows, v_range=v_range)
+        log = read_log(path, options=read)
         notices += [f"{path.name}: {n}" for n in log.notices]
         preps.append(prepare(log, rig))
         step(f"read {path.name}")

@@ -444,10 +444,15 @@ def test_malformed_column_name(log_path: Path, name: str) -> None:
         read_log(write_log(log_path, cols))
 
 
-def test_semicolon_separated(log_path: Path) -> None:
-    log_path.write_text(";".join(COLUMNS) + "\n" + ";".join(["1"] * 11) + "\n", encoding="utf-8")
-    with pytest.raises(InputError, match=re.escape(log_path.name) + ".*line 1.*commas"):
-        read_log(log_path)
+def test_semicolon_separated_is_read(log_path: Path) -> None:
+    """A semicolon-separated log was refused before issue 12; now the separator is
+    detected (tests/identify/test_dialects.py has the dialects)."""
+    cols = base_columns()
+    write_log(log_path, cols)
+    log_path.write_text(log_path.read_text().replace(",", ";"), encoding="utf-8")
+    log = read_log(log_path)
+    for name in COLUMNS:
+        np.testing.assert_allclose(log.data[name], cols[name], rtol=1e-15)
 
 
 def test_non_numeric_run(log_path: Path) -> None:

@@ -1,10 +1,16 @@
-"""Reader of rig logs in CSV text (``.csv`` / ``.csv.gz``), the format of ``RIG_LOG_FORMAT.md``.
+"""Reader of rig logs in text (``.csv`` / ``.csv.gz``, TSV), the format of
+``RIG_LOG_FORMAT.md`` and the dialects data acquisition systems write.
 
-The text is decoded (gzip recognised by its content, UTF-8 with an optional BOM), the
-``# key = value`` metadata lines before the header collected, the header and the body
-parsed as comma-separated values; the checked log comes from
+The text is decoded (gzip recognised by its content; UTF-8 with an optional BOM, or
+UTF-16), the ``# key = value`` metadata lines before the header collected (with a channel
+map, title lines before the header naming its channels are skipped), the separator
+(``,`` ``;`` tab) found from the header and the decimal mark from the first rows (unless
+the options or the map's ``[format]`` give them), a row of units under the header read as
+the channels' units, and the body parsed; the channels are resolved
+(:mod:`~pvtool.identify.readers.channels`) and the checked log comes from
 :func:`~pvtool.identify.readers.riglog.checked_log`. Messages name the data rows as
-numbered from 1 after the header, blank lines not counted, with their file lines.
+numbered from 1 after the header (and a units row), blank lines not counted, with their
+file lines.
 """
 
 from __future__ import annotations
@@ -22,41 +28,107 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
-from pvtool.identify.readers.riglog import (
-    RigLog,
-    Table,
-    check_v_range,
-    checked_columns,
-    checked_log,
-    payload_of,
-)
+from pvtool.errors import InputError
+from pvtool.identify.readers.channelmap import ChannelMap, check_dialect
+from pvtool.identify.readers.channels import FileChannels, resolve, select, table_of
+from pvtool.identify.readers.options import ReadOptions
+from pvtool.identify.readers.riglog import RigLog, check_v_range, checked_log, payload_of
 from pvtool.identify.readers.source import Source
+from pvtool.identify.readers.textdialect import (
+    decode,
+    detect_decimal,
+    detect_separator,
+    fields_of,
+    is_number,
+    units_row,
+)
 
 _GZIP_MAGIC = b"\x1f\x8b"
 _META_RE = re.compile(r"^#+\s*(?P<key>[A-Za-z_][A-Za-z0-9_.\-]*)\s*=\s*(?P<value>.*?)\s*$")
 _TOKENIZE_RE = re.compile(r"Expected (?P<want>\d+) fields in line (?P<line>\d+), saw (?P<saw>\d+)")
+#: Most title lines searched for the header naming a channel map's channels.
+_MAX_TITLE_LINES = 50
 
 
-def read_csv_log(
-    path: str | os.PathLike[str],
-    *,
-    drop_bad_rows: bool = False,
-    v_range: tuple[float, float] = (0.0, 10.0),
-) -> RigLog:
-    """Read and check a CSV rig log (``.csv``, or gzip-compressed ``.csv.gz``, gzip
-    recognised by its content); the parameters, the result and the errors are those of
-    :func:`pvtool.identify.readers.read_log`."""
-    v_range = check_v_range(v_range)
+def read_csv_log(path: str | os.PathLike[str], options: ReadOptions,
+                 chmap: ChannelMap | None = None) -> RigLog:
+    """Read and check a text rig log (``.csv``, ``.tsv``, ``.txt``, or gzip-compressed,
+    gzip recognised by its content) with the reading ``options`` and the channel map
+    ``chmap`` (None: the log names pvtool's columns); the result and the errors are those
+    of :func:`pvtool.identify.readers.read_log`."""
+    v_range = check_v_range(options.v_range)
     path = Path(path)
     src = _CsvSource(path)
-    text = _decode(src, _read_bytes(src, path))
-    metadata, meta_lines, header, body = _split_preamble(src, text)
+    text, notice = decode(src, _read_bytes(src, path))
+    notices = [notice] if notice else []
+    sep, decimal = _dialect(options, chmap)
+    wanted = [] if chmap is None else [e.channel for e in chmap.entries.values() if e.channel]
+    metadata, meta_lines, header, body = _split_preamble(src, text, wanted, sep, notices)
     payload_kg = payload_of(src, metadata, {k: f"line {n}" for k, n in meta_lines.items()})
-    names, bases, units = checked_columns(src, _header_fields(src, header))
-    frame = _read_body(src, body, names)
-    table = Table(frame=frame, names=names, bases=bases, units=units, metadata=metadata,
-                  payload_kg=payload_kg)
-    return checked_log(src, table, drop_bad_rows=drop_bad_rows, v_range=v_range)
+    sep = sep or detect_separator(header)
+    fields = _header_fields(src, header, sep, decimal or ".")
+    head = [s for s in body[:65536].split("\n")[:60] if s.strip()]
+    decimal = decimal or detect_decimal(head, sep)
+    found = FileChannels(names=_channel_names(fields, mangle=chmap is not None))
+    body = _units_row(src, found, body, sep, decimal)
+    sel = resolve(src, found, chmap)
+    frame = _read_body(src, body, found.names, sep, decimal)
+    frame, _ = select(src, sel, frame, found)
+    table = table_of(src, sel, frame, metadata, payload_kg, notices)
+    return checked_log(src, table, drop_bad_rows=options.drop_bad_rows, v_range=v_range,
+                       vacuum_tolerance=options.vacuum_tolerance)
+
+
+def _dialect(options: ReadOptions, chmap: ChannelMap | None) -> tuple[str | None, str | None]:
+    """Separator and decimal mark given by the options, else by the map (None: detect)."""
+    sep, decimal = check_dialect("reading options", options.separator, options.decimal)
+    if chmap is not None:
+        sep, decimal = sep or chmap.separator, decimal or chmap.decimal
+    if sep == "," and decimal == ",":
+        raise InputError("reading options: separator and decimal mark cannot both be ','")
+    return sep, decimal
+
+
+def _channel_names(fields: list[str], mangle: bool) -> list[str]:
+    """The header's names, stripped; with a channel map, empty and repeated names (of
+    channels the map cannot mean) are made unique as ``(field N)``."""
+    names = [f.strip() for f in fields]
+    if not mangle:
+        return names
+    seen: set[str] = set()
+    out = []
+    for i, name in enumerate(names, start=1):
+        out.append(name if name and name not in seen else f"{name} (field {i})".strip())
+        seen.add(name)
+    return out
+
+
+def _units_row(src: _CsvSource, found: FileChannels, body: str, sep: str, decimal: str
+               ) -> str:
+    """Read a row of units right under the header into ``found.units``; return the body
+    after it."""
+    end = 0
+    while end < len(body):
+        nxt = body.find("\n", end)
+        nxt = len(body) if nxt < 0 else nxt
+        line = body[end:nxt]
+        if line.strip():
+            break
+        end = nxt + 1
+    else:
+        return body
+    try:
+        units = units_row(fields_of(line, sep), decimal)
+    except csv.Error:
+        units = None
+    if units is None:
+        return body
+    line_no = src.header_line + body.count("\n", 0, end) + 1
+    found.units = {n: u for n, u in zip(found.names, units, strict=False) if u is not None}
+    found.unit_where = f"the units row (line {line_no})"
+    rest = body[nxt + 1:]
+    src.set_header(src.header_line, rest, body_line=line_no)
+    return rest
 
 
 class _CsvSource(Source):
@@ -68,11 +140,13 @@ class _CsvSource(Source):
         self.body = ""
         self._lines: NDArray[np.int64] | None = None
 
-    def set_header(self, line: int, body: str) -> None:
-        """The header is file line ``line``; ``body`` is the text after it."""
-        self.header_line = line
+    def set_header(self, line: int, body: str, body_line: int | None = None) -> None:
+        """The header is file line ``line``; ``body`` is the text of the data rows, after
+        file line ``body_line`` (default: the header; a units row may come between)."""
+        self.header_line = line if body_line is None else body_line
         self.header = f"header (line {line})"
         self.body = body
+        self._lines = None
 
     def line_of(self, pos: int) -> int:
         """File line (1-based) of data row position ``pos`` (0-based)."""
@@ -112,28 +186,16 @@ def _read_bytes(src: Source, path: Path) -> bytes:
     return raw
 
 
-def _decode(src: Source, raw: bytes) -> str:
-    if not raw.strip():
-        raise src.error(None, None, "empty file")
-    if b"\x00" in raw:
-        line = raw.count(b"\n", 0, raw.index(b"\x00")) + 1
-        raise src.error(
-            None, f"line {line}", "binary data (NUL byte); expected a UTF-8 CSV text file"
-        )
-    try:
-        return raw.decode("utf-8-sig")
-    except UnicodeDecodeError as err:
-        line = raw.count(b"\n", 0, err.start) + 1
-        raise src.error(
-            None, f"line {line}", f"not valid UTF-8 (byte offset {err.start}): {err.reason}"
-        ) from None
-
-
-def _split_preamble(src: _CsvSource, text: str
-                    ) -> tuple[dict[str, str], dict[str, int], str, str]:
-    """Return metadata, the line of each metadata key, the header line and the text after it."""
+def _split_preamble(src: _CsvSource, text: str, wanted: list[str], sep: str | None,
+                    notices: list[str]) -> tuple[dict[str, str], dict[str, int], str, str]:
+    """Return metadata, the line of each metadata key, the header line and the text after
+    it. With ``wanted`` channels (a channel map's), the header is the first line that
+    names them all (the lines before it are a DAQ's title lines, skipped with a notice);
+    when none does, the first line that is not a comment."""
     metadata: dict[str, str] = {}
     meta_line: dict[str, int] = {}
+    first: tuple[int, int, str] | None = None
+    titles = 0
     pos, line_no = 0, 0
     while pos < len(text):
         end = text.find("\n", pos)
@@ -143,32 +205,58 @@ def _split_preamble(src: _CsvSource, text: str
         if not line:
             continue
         if not line.startswith("#"):
-            src.set_header(line_no, text[pos:])
-            return metadata, meta_line, line, src.body
-        match = _META_RE.match(line)
-        if match is None:
+            first = first or (line_no, pos, line)
+            if not wanted or _names_all(line, wanted, sep) or titles >= _MAX_TITLE_LINES:
+                break
+            titles += 1
             continue
-        key, value = match.group("key"), match.group("value")
-        if key in metadata:
-            raise src.error(
-                None,
-                f"line {line_no}",
-                f"metadata key {key!r} given twice (lines {meta_line[key]} and {line_no})",
-            )
-        metadata[key], meta_line[key] = value, line_no
-    raise src.error(None, None, "no header row (the file has only comments or blank lines)")
+        _metadata_line(src, line, line_no, metadata, meta_line)
+    else:
+        if first is None:
+            raise src.error(None, None,
+                            "no header row (the file has only comments or blank lines)")
+    if wanted and (first is None or not _names_all(line, wanted, sep)):
+        line_no, pos, line = first  # the map's channels are not all there: its message
+    elif titles:
+        notices.append(f"skipped {titles} title {'line' if titles == 1 else 'lines'} "
+                       f"before the header (line {line_no})")
+    src.set_header(line_no, text[pos:])
+    return metadata, meta_line, line, src.body
 
 
-def _header_fields(src: Source, header: str) -> list[str]:
-    """The fields of the header line (comma-separated, not numbers)."""
+def _names_all(line: str, wanted: list[str], sep: str | None) -> bool:
+    """Whether ``line`` has a field for each of the ``wanted`` channel names."""
+    try:
+        names = {f.strip() for f in fields_of(line, sep or detect_separator(line))}
+    except csv.Error:
+        return False
+    return all(w in names for w in wanted)
+
+
+def _metadata_line(src: Source, line: str, line_no: int, metadata: dict[str, str],
+                   meta_line: dict[str, int]) -> None:
+    """Collect a ``# key = value`` comment line (other comments are ignored)."""
+    match = _META_RE.match(line)
+    if match is None:
+        return
+    key, value = match.group("key"), match.group("value")
+    if key in metadata:
+        raise src.error(
+            None,
+            f"line {line_no}",
+            f"metadata key {key!r} given twice (lines {meta_line[key]} and {line_no})",
+        )
+    metadata[key], meta_line[key] = value, line_no
+
+
+def _header_fields(src: Source, header: str, sep: str, decimal: str) -> list[str]:
+    """The fields of the header line (not numbers)."""
     where = src.header
     try:
-        fields = next(csv.reader([header]))
+        fields = fields_of(header, sep)
     except csv.Error as err:
         raise src.error(None, where, f"cannot parse the header: {err}") from None
-    if len(fields) == 1 and any(sep in fields[0] for sep in ";\t"):
-        raise src.error(None, where, "columns must be separated by commas")
-    if all(_is_number(f) for f in fields):
+    if all(is_number(f, decimal) for f in fields):
         raise src.error(
             None,
             where,
@@ -177,14 +265,15 @@ def _header_fields(src: Source, header: str) -> list[str]:
     return fields
 
 
-def _read_body(src: _CsvSource, body: str, names: list[str]) -> pd.DataFrame:
+def _read_body(src: _CsvSource, body: str, names: list[str], sep: str, decimal: str
+               ) -> pd.DataFrame:
     head = body[:65536].split("\n")
     if len(body) > 65536:
         head.pop()  # possibly cut
     first = next((s for s in head if s.strip()), None)
     if first is not None:
         try:
-            n_fields = len(next(csv.reader([first])))
+            n_fields = len(fields_of(first, sep))
         except csv.Error as err:
             raise src.error(None, src.rows(0), f"cannot parse the row: {err}") from None
         if n_fields > len(names):
@@ -200,6 +289,8 @@ def _read_body(src: _CsvSource, body: str, names: list[str]) -> pd.DataFrame:
                 StringIO(body),
                 header=None,
                 names=names,
+                sep=sep,
+                decimal=decimal,
                 index_col=False,
                 skip_blank_lines=True,
                 low_memory=False,
@@ -219,11 +310,3 @@ def _read_body(src: _CsvSource, body: str, names: list[str]) -> pd.DataFrame:
         if issubclass(w.category, pd.errors.ParserWarning):
             raise src.error(None, None, f"cannot parse CSV: {w.message}")
     return frame
-
-
-def _is_number(text: str) -> bool:
-    try:
-        float(text)
-    except ValueError:
-        return False
-    return True

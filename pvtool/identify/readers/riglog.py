@@ -24,6 +24,7 @@ import pandas as pd
 from numpy.typing import NDArray
 
 from pvtool.errors import InputError
+from pvtool.identify.readers.ranges import check_range, pressure_bounds, vacuum_notice
 from pvtool.identify.readers.source import Source, plural
 from pvtool.identify.units import (
     COLUMN_QUANTITIES,
@@ -37,9 +38,6 @@ COLUMNS: tuple[str, ...] = ("t", "q2", "P1", "P2", "Ps", "Pt", "v1", "v2", "v3",
 
 REQUIRED_COLUMNS: tuple[str, ...] = tuple(c for c in COLUMNS if c != "Pt")
 """Columns a rig log must have (``Pt`` is optional and defaults to 0 Pa)."""
-
-PRESSURE_BOUNDS: tuple[float, float] = (-1e5, 1e8)
-"""Open interval of physical gauge pressures, Pa (above -1 bar, below 100 MPa)."""
 
 MIN_ROWS = 10
 """Fewest data rows a usable log has."""
@@ -99,7 +97,8 @@ class Table:
     ``frame``: one column per name, values as read (numbers or text); ``names``: the
     column names as in the file, ``bases`` and ``units`` as :func:`checked_columns`
     returns them; ``metadata``: the file's ``key = value`` metadata; ``payload_kg``: as
-    :func:`payload_of` returns it (kg or None).
+    :func:`payload_of` returns it (kg or None); ``notices``: the reader's notices (e.g.
+    channels resampled).
     """
 
     frame: pd.DataFrame
@@ -108,6 +107,7 @@ class Table:
     units: dict[str, str | None]
     metadata: dict[str, str]
     payload_kg: float | None
+    notices: tuple[str, ...] = ()
 
 
 def check_v_range(v_range: tuple[float, float]) -> tuple[float, float]:
@@ -226,12 +226,12 @@ def checked_columns(src: Source, fields: Sequence[str]
 
 
 def checked_log(src: Source, table: Table, *, drop_bad_rows: bool,
-                v_range: tuple[float, float]) -> RigLog:
+                v_range: tuple[float, float], vacuum_tolerance: float) -> RigLog:
     """Check a parsed log against the contract and convert it to SI units.
 
-    ``src`` is the file (for the messages), ``table`` the parsed log; ``drop_bad_rows``
-    and ``v_range`` (V, floats, see :func:`check_v_range`) and the result and errors are
-    those of :func:`pvtool.identify.readers.read_log`.
+    ``src`` is the file (for the messages), ``table`` the parsed log; ``drop_bad_rows``,
+    ``v_range`` (V, floats, see :func:`check_v_range`), ``vacuum_tolerance`` (Pa) and the
+    result and errors are those of :func:`pvtool.identify.readers.read_log`.
     """
     frame, names, units = table.frame, table.names, table.units
     n_rows = len(frame)
@@ -242,7 +242,7 @@ def checked_log(src: Source, table: Table, *, drop_bad_rows: bool,
     keep = _bad_rows(src, raw, col_of, drop_bad_rows)
     extras = tuple(n for n, b in zip(names, table.bases, strict=True)
                    if b not in COLUMN_QUANTITIES)
-    notices = _column_notices(extras, "Pt" in col_of)
+    notices = [*table.notices, *_column_notices(extras, "Pt" in col_of)]
     if keep is not None:
         notices.append(_dropped_rows(src, n_rows, keep))
         raw = {c: v[keep] for c, v in raw.items()}
@@ -258,9 +258,16 @@ def checked_log(src: Source, table: Table, *, drop_bad_rows: bool,
         )
     for c in present:
         quantity = COLUMN_QUANTITIES[c]
-        bounds = {"pressure": PRESSURE_BOUNDS, "voltage": v_range}.get(quantity)
+        bounds = {"pressure": pressure_bounds(vacuum_tolerance), "voltage": v_range
+                  }.get(quantity)
         if bounds is not None:
-            _check_range(src, (si[c], raw[c]), rows, col_of[c], units, bounds, quantity)
+            check_range(src, si[c], raw[c], rows, col_of[c], units[col_of[c]], bounds,
+                        quantity)
+    for c in present:
+        if COLUMN_QUANTITIES[c] == "pressure":
+            note = vacuum_notice(src.column(col_of[c]), si[c], raw[c], units[col_of[c]],
+                                 vacuum_tolerance)
+            notices += [note] if note else []
     columns: dict[str, object] = {}
     for c in COLUMNS:
         columns[c] = si[c] if c in si else np.zeros(rows.size)
@@ -386,38 +393,6 @@ def _check_time(
             f"> {100 * JITTER_ERROR:.0f}%); {plural(int(over.sum()), 'such step')}",
         )
     return median, jitter
-
-
-def _check_range(
-    src: Source,
-    values: tuple[NDArray[np.float64], NDArray[np.float64]],
-    rows: NDArray[np.intp],
-    name: str,
-    units: dict[str, str | None],
-    bounds: tuple[float, float],
-    quantity: str,
-) -> None:
-    """Check the SI values (``values[0]``; ``values[1]`` as read) against ``bounds``
-    (open for pressure, closed for voltage)."""
-    si, raw = values
-    low, high = bounds
-    if quantity == "pressure":
-        ok = (si > low) & (si < high)
-        text = "outside the physical range ({lo} {u}, {hi} {u}) gauge"
-    else:
-        ok = (si >= low) & (si <= high)
-        text = "outside the valve command range [{lo} {u}, {hi} {u}]"
-    if ok.all():
-        return
-    unit = units[name] or SI_UNITS[quantity]
-    factor = unit_factor(quantity, units[name])
-    k = int(np.argmax(~ok))
-    where = text.format(lo=f"{low / factor:.6g}", hi=f"{high / factor:.6g}", u=unit)
-    raise src.error(
-        name,
-        src.rows(int(rows[k])),
-        f"{quantity} {raw[k]:.9g} {unit} {where}; {plural(int((~ok).sum()), 'row')} out of range",
-    )
 
 
 def _run_end(mask: NDArray[np.bool_], first: int) -> int:

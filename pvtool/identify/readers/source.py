@@ -12,12 +12,20 @@ from pvtool.errors import InputError
 
 class Source:
     """A log file for the messages: its label, where its header is, how its data rows
-    are described (``data row 3``; a reader may add where they are in the file)."""
+    are described (``data row 3``; a reader may add where they are in the file), and
+    the pvtool signal of each channel a channel map renamed (``signals``)."""
 
     def __init__(self, path: Path) -> None:
         self.path = path
         self.label = str(path)
         self.header = "header"
+        self.signals: dict[str, str] = {}
+
+    def column(self, name: str) -> str:
+        """``column 'name'``, with the pvtool signal of a mapped channel:
+        ``column 'Boom_P_head' (P1)``."""
+        signal = self.signals.get(name)
+        return f"column {name!r}" + (f" ({signal})" if signal and signal != name else "")
 
     def error(self, column: str | list[str] | None, where: str | None, problem: str) -> InputError:
         """Build the one-line error ``file: column 'c', where: problem``."""
@@ -28,7 +36,7 @@ class Source:
             column = ", ".join(repr(c) for c in column)
             parts.append(f"columns {column}" + (f", {where}" if where else ""))
         elif column is not None:
-            parts.append(f"column {column!r}" + (f", {where}" if where else ""))
+            parts.append(self.column(column) + (f", {where}" if where else ""))
         elif where:
             parts.append(where)
         return InputError(one_line(": ".join([*parts, problem])))

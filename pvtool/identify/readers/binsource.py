@@ -1,0 +1,63 @@
+"""What the binary readers share: the file as a message source, reading its bytes'
+errors as one line, and the channel values as float vectors."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from pvtool.identify.readers.source import Source
+
+
+class BinarySource(Source):
+    """A binary log file for the messages: its channels stand for the header."""
+
+    def __init__(self, path: Path, what: str) -> None:
+        super().__init__(path)
+        self.what = what
+        self.header = "channels"
+
+
+def check_readable(src: BinarySource) -> None:
+    """The one-line errors of a file that cannot be opened (missing, a directory, no read
+    permission, under a regular file), before a library tries."""
+    path = src.path
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(1)
+    except FileNotFoundError:
+        raise src.error(None, None, "file not found") from None
+    except IsADirectoryError:
+        raise src.error(None, None, "is a directory, not a rig log file") from None
+    except OSError as err:
+        raise src.error(None, None, f"cannot read file: {err.strerror or err}") from None
+    if not head:
+        raise src.error(None, None, f"empty file (expected a {src.what} file)")
+
+
+def library_error(src: BinarySource, err: BaseException) -> Exception:
+    """The one-line error of a library that could not read the file."""
+    text = str(err).strip() or type(err).__name__
+    return src.error(None, None, f"cannot read the {src.what} file (truncated or not "
+                     f"{src.what}?): {text}")
+
+
+def vector(values: object) -> np.ndarray | None:
+    """``values`` as a 1-D array when it is a vector (N, 1xN, Nx1) of numbers or of text;
+    None otherwise (scalars, matrices, structs)."""
+    arr = np.asarray(values)
+    if arr.ndim == 2 and 1 in arr.shape:
+        arr = arr.reshape(-1)
+    if arr.ndim != 1 or arr.size < 2 or arr.dtype.kind not in "fiubUSO":
+        return None
+    return arr
+
+
+def size_of(path: Path) -> int:
+    """File size in bytes (0 when it cannot be read)."""
+    try:
+        return os.path.getsize(path)
+    except OSError:
+        return 0

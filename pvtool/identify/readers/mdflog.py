@@ -1,0 +1,52 @@
+"""Reader of rig logs in ASAM MDF4 (asammdf, ``pip install 'pvtool[mdf]'``), as vehicle
+and test-bench loggers write them.
+
+Every channel (master channels aside) is a channel, named as in the file (``name
+(group N)`` when two groups have one of the same name), with its unit and its own time
+stamps; channels at different rates are resampled onto the fastest
+(:mod:`~pvtool.identify.readers.timebase`).
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+
+from pvtool.identify.readers.binsource import BinarySource, check_readable, library_error
+from pvtool.identify.readers.channelmap import ChannelMap
+from pvtool.identify.readers.channels import FileChannels, checked_channels
+from pvtool.identify.readers.extras import require
+from pvtool.identify.readers.options import ReadOptions
+from pvtool.identify.readers.riglog import RigLog
+
+
+def read_mdf_log(path: Path, options: ReadOptions, chmap: ChannelMap | None) -> RigLog:
+    """Read and check an MDF4 rig log (see :func:`pvtool.identify.readers.read_log`)."""
+    src = BinarySource(path, "MDF4")
+    check_readable(src)
+    asammdf = require("asammdf", path, "MDF4")
+    try:
+        with asammdf.MDF(path) as mdf:
+            signals = []
+            for g, group in enumerate(mdf.groups):
+                master = mdf.masters_db.get(g)
+                for i, ch in enumerate(group.channels):
+                    if i != master:
+                        signals.append((g, mdf.get(ch.name, group=g, index=i)))
+    except Exception as err:  # asammdf raises MdfException, struct.error, ...
+        raise library_error(src, err) from None
+    if not signals:
+        raise src.error(None, None, "no channels")
+    count = Counter(s.name for _, s in signals)
+    found = FileChannels(names=[], unit_where="the channel units")
+    values = {}
+    for g, sig in signals:
+        name = sig.name if count[sig.name] == 1 else f"{sig.name} (group {g})"
+        found.names.append(name)
+        values[name] = np.asarray(sig.samples)
+        if sig.unit and sig.unit.strip():
+            found.units[name] = sig.unit.strip()
+        found.times[name] = np.asarray(sig.timestamps, dtype=np.float64)
+    return checked_channels(src, found, values, chmap, options, {})
