@@ -3,12 +3,11 @@ errors as one line, and the channel values as float vectors."""
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
 
-from pvtool.identify.readers.source import Source
+from pvtool.identify.readers.source import Source, read_bytes
 
 
 class BinarySource(Source):
@@ -21,19 +20,10 @@ class BinarySource(Source):
 
 
 def check_readable(src: BinarySource) -> None:
-    """The one-line errors of a file that cannot be opened (missing, a directory, no read
-    permission, under a regular file), before a library tries."""
-    path = src.path
-    try:
-        with open(path, "rb") as fh:
-            head = fh.read(1)
-    except FileNotFoundError:
-        raise src.error(None, None, "file not found") from None
-    except IsADirectoryError:
-        raise src.error(None, None, "is a directory, not a rig log file") from None
-    except OSError as err:
-        raise src.error(None, None, f"cannot read file: {err.strerror or err}") from None
-    if not head:
+    """The one-line errors of a file that cannot be opened (missing, a directory, not a
+    regular file, no read permission, under a regular file) or is empty, before a library
+    tries."""
+    if not read_bytes(src, 1):
         raise src.error(None, None, f"empty file (expected a {src.what} file)")
 
 
@@ -53,11 +43,3 @@ def vector(values: object) -> np.ndarray | None:
     if arr.ndim != 1 or arr.size < 2 or arr.dtype.kind not in "fiubUSO":
         return None
     return arr
-
-
-def size_of(path: Path) -> int:
-    """File size in bytes (0 when it cannot be read)."""
-    try:
-        return os.path.getsize(path)
-    except OSError:
-        return 0

@@ -33,7 +33,7 @@ from pvtool.identify.readers.channelmap import ChannelMap, check_dialect
 from pvtool.identify.readers.channels import FileChannels, resolve, select, table_of
 from pvtool.identify.readers.options import ReadOptions
 from pvtool.identify.readers.riglog import RigLog, check_v_range, checked_log, payload_of
-from pvtool.identify.readers.source import Source
+from pvtool.identify.readers.source import Source, read_bytes
 from pvtool.identify.readers.textdialect import (
     decode,
     detect_decimal,
@@ -59,7 +59,7 @@ def read_csv_log(path: str | os.PathLike[str], options: ReadOptions,
     v_range = check_v_range(options.v_range)
     path = Path(path)
     src = _CsvSource(path)
-    text, notice = decode(src, _read_bytes(src, path))
+    text, notice = decode(src, _read_bytes(src))
     notices = [notice] if notice else []
     sep, decimal = _dialect(options, chmap)
     wanted = [] if chmap is None else [e.channel for e in chmap.entries.values() if e.channel]
@@ -169,15 +169,8 @@ class _CsvSource(Source):
         )
 
 
-def _read_bytes(src: Source, path: Path) -> bytes:
-    try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise src.error(None, None, "file not found") from None
-    except IsADirectoryError:
-        raise src.error(None, None, "is a directory, not a rig log file") from None
-    except OSError as err:
-        raise src.error(None, None, f"cannot read file: {err.strerror or err}") from None
+def _read_bytes(src: Source) -> bytes:
+    raw = read_bytes(src)
     if raw[:2] == _GZIP_MAGIC:
         try:
             raw = gzip.decompress(raw)
@@ -194,7 +187,7 @@ def _split_preamble(src: _CsvSource, text: str, wanted: list[str], sep: str | No
     when none does, the first line that is not a comment."""
     metadata: dict[str, str] = {}
     meta_line: dict[str, int] = {}
-    first: tuple[int, int, str] | None = None
+    best: tuple[int, int, int, str] | None = None  # (-channels named, line, pos, text)
     titles = 0
     pos, line_no = 0, 0
     while pos < len(text):
@@ -204,33 +197,34 @@ def _split_preamble(src: _CsvSource, text: str, wanted: list[str], sep: str | No
         pos, line_no = end + 1, line_no + 1
         if not line:
             continue
-        if not line.startswith("#"):
-            first = first or (line_no, pos, line)
-            if not wanted or _names_all(line, wanted, sep) or titles >= _MAX_TITLE_LINES:
-                break
-            titles += 1
+        if line.startswith("#"):
+            _metadata_line(src, line, line_no, metadata, meta_line)
             continue
-        _metadata_line(src, line, line_no, metadata, meta_line)
-    else:
-        if first is None:
-            raise src.error(None, None,
-                            "no header row (the file has only comments or blank lines)")
-    if wanted and (first is None or not _names_all(line, wanted, sep)):
-        line_no, pos, line = first  # the map's channels are not all there: its message
-    elif titles:
+        named = _names_count(line, wanted, sep) if wanted else 0
+        if best is None or -named < best[0]:
+            best = (-named, line_no, pos, line)
+        if named == len(wanted) or titles >= _MAX_TITLE_LINES:
+            break
+        titles += 1
+    if best is None:
+        raise src.error(None, None, "no header row (the file has only comments or blank lines)")
+    named, line_no, pos, line = best  # all the map's channels, else the most of them
+    titles = sum(1 for s in text[:pos].split("\n")[:line_no - 1] if s.strip()
+                 and not s.strip().startswith("#"))
+    if titles and -named == len(wanted):
         notices.append(f"skipped {titles} title {'line' if titles == 1 else 'lines'} "
                        f"before the header (line {line_no})")
     src.set_header(line_no, text[pos:])
     return metadata, meta_line, line, src.body
 
 
-def _names_all(line: str, wanted: list[str], sep: str | None) -> bool:
-    """Whether ``line`` has a field for each of the ``wanted`` channel names."""
+def _names_count(line: str, wanted: list[str], sep: str | None) -> int:
+    """How many of the ``wanted`` channel names ``line`` has as fields."""
     try:
         names = {f.strip() for f in fields_of(line, sep or detect_separator(line))}
     except csv.Error:
-        return False
-    return all(w in names for w in wanted)
+        return 0
+    return sum(w in names for w in wanted)
 
 
 def _metadata_line(src: Source, line: str, line_no: int, metadata: dict[str, str],

@@ -3,6 +3,8 @@ its suffix (so that a truncated binary file gets its format's message), else tex
 
 from __future__ import annotations
 
+import os
+import stat
 from pathlib import Path
 
 _SIGNATURES: tuple[tuple[bytes, str], ...] = (
@@ -21,6 +23,8 @@ def detect_format(path: Path) -> str:
     """``"text"``, ``"mat"``, ``"tdms"``, ``"mdf"`` or ``"parquet"`` for the file ``path``
     (an unreadable file is ``"text"``: that reader words the error)."""
     try:
+        if not stat.S_ISREG(os.stat(path).st_mode):
+            return "text"  # never open a FIFO here: it would block
         with open(path, "rb") as fh:
             head = fh.read(16)
     except OSError:

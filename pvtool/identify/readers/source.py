@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import stat
 from pathlib import Path
 
 import numpy as np
@@ -58,6 +60,26 @@ class Source:
         ]
         more = len(parts) - limit
         return ", ".join(parts[:limit]) + (f" and {more} more runs" if more > 0 else "")
+
+
+def read_bytes(src: Source, size: int = -1) -> bytes:
+    """The first ``size`` bytes (all: -1) of the file ``src.path``; InputError when it is
+    missing, a directory, not a regular file (a FIFO would block) or unreadable."""
+    try:
+        mode = os.stat(src.path).st_mode
+        if stat.S_ISDIR(mode):
+            raise IsADirectoryError
+        if not stat.S_ISREG(mode):
+            raise src.error(None, None, "not a regular file (a FIFO, device or socket); "
+                            "give a rig log file")
+        with open(src.path, "rb") as fh:
+            return fh.read(size)
+    except FileNotFoundError:
+        raise src.error(None, None, "file not found") from None
+    except IsADirectoryError:
+        raise src.error(None, None, "is a directory, not a rig log file") from None
+    except OSError as err:
+        raise src.error(None, None, f"cannot read file: {err.strerror or err}") from None
 
 
 def plural(n: int, noun: str, numbered: bool = True) -> str:
