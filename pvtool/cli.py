@@ -271,8 +271,9 @@ def identify(
 def demo(
     ctx: typer.Context,
     out: Annotated[Path, typer.Option(help="Output folder.")] = Path("out"),
-    data: Annotated[Path, typer.Option(help="Folder with rig.toml and logs/ (the bundled "
-                                            "data).")] = Path("data"),
+    data: Annotated[Path | None, typer.Option(
+        help="Folder with rig.toml and logs/ (default: the data shipped with pvtool, "
+             "the repository's data/).")] = None,
     gains: Annotated[Path | None, typer.Option(
         help="Gains file (TOML) of the ARC settings; see simulate --print-gains.")] = None,
     force: Annotated[bool, typer.Option(help="Replace existing outputs.")] = False,

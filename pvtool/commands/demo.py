@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from importlib import resources
 from pathlib import Path
 
 from pvtool.commands import Output
@@ -20,13 +21,20 @@ from pvtool.progress import ProgressFactory, silent
 @dataclass(frozen=True)
 class DemoOptions:
     """Inputs of ``pvtool demo``: the output folder, the data folder (``rig.toml`` and
-    ``logs/ident_*.csv*``, ``logs/validation.csv.gz``), whether to replace outputs and a
-    gains file of the ARC settings (None: the defaults)."""
+    ``logs/ident_*.csv*``, ``logs/validation.csv.gz``; None: the data shipped in the
+    package, :func:`packaged_data`), whether to replace outputs and a gains file of the
+    ARC settings (None: the defaults)."""
 
     out: Path = Path("out")
-    data: Path = Path("data")
+    data: Path | None = None
     force: bool = False
     gains: Path | None = None
+
+
+def packaged_data() -> Path:
+    """The demo data installed with pvtool (the repository's ``data/rig.toml`` and
+    ``data/logs``, linked into the package as ``pvtool/demodata``)."""
+    return Path(str(resources.files("pvtool").joinpath("demodata")))
 
 
 def run_demo(opts: DemoOptions, progress: ProgressFactory = silent,
@@ -37,14 +45,13 @@ def run_demo(opts: DemoOptions, progress: ProgressFactory = silent,
     ``emit``, when given, receives each step's text as soon as the step is done (the CLI
     prints it, so the user sees the steps as they happen).
     """
-    out, data = opts.out, opts.data
+    out, data = opts.out, opts.data if opts.data is not None else packaged_data()
     rig = data / "rig.toml"
     logs = tuple(sorted((data / "logs").glob("ident_*.csv*")))
     heldout = data / "logs" / "validation.csv.gz"
     if not rig.exists() or not logs or not heldout.exists():
         raise InputError(f"{data}: expected rig.toml, logs/ident_*.csv.gz and "
-                         "logs/validation.csv.gz (run from the repository root or pass "
-                         "--data)")
+                         "logs/validation.csv.gz (pass --data DIR)")
     out.mkdir(parents=True, exist_ok=True)
     model, summary = out / "model.toml", out / "summary.json"
     total = Output()
