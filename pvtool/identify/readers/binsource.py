@@ -3,6 +3,11 @@ errors as one line, and the channel values as float vectors."""
 
 from __future__ import annotations
 
+import gc
+import logging
+import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -32,6 +37,36 @@ def library_error(src: BinarySource, err: BaseException) -> Exception:
     text = str(err).strip() or type(err).__name__
     return src.error(None, None, f"cannot read the {src.what} file (truncated or not "
                      f"{src.what}?): {text}")
+
+
+@contextmanager
+def quiet_library(logger: str) -> Iterator[list[str]]:
+    """Collect the warnings a library logs on ``logger`` (instead of printing them) and
+    silence the exceptions its destructors raise on a half-read file (asammdf's on a
+    truncated file): the reader turns what matters into its one-line message."""
+    caught: list[str] = []
+
+    class _Collect(logging.Handler):
+        def emit(self, record: logging.LogRecord) -> None:
+            caught.append(record.getMessage())
+
+    names = [logger] + [n for n in logging.root.manager.loggerDict
+                        if n.startswith(logger + ".")]
+    saved = {}
+    for name in names:  # npTDMS gives each of its loggers its own stream handler
+        log = logging.getLogger(name)
+        saved[name] = (log.handlers[:], log.propagate)
+        log.handlers, log.propagate = [_Collect(level=logging.WARNING)], False
+    hook = sys.unraisablehook
+    sys.unraisablehook = lambda _unraisable: None
+    try:
+        yield caught
+    finally:
+        gc.collect()  # half-built objects of a failed read go now, with the hook silenced
+        sys.unraisablehook = hook
+        for name, (handlers, propagate) in saved.items():
+            log = logging.getLogger(name)
+            log.handlers, log.propagate = handlers, propagate
 
 
 def vector(values: object) -> np.ndarray | None:

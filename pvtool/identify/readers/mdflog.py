@@ -11,10 +11,17 @@ from __future__ import annotations
 
 from collections import Counter
 from pathlib import Path
+from types import ModuleType
+from typing import Any
 
 import numpy as np
 
-from pvtool.identify.readers.binsource import BinarySource, check_readable, library_error
+from pvtool.identify.readers.binsource import (
+    BinarySource,
+    check_readable,
+    library_error,
+    quiet_library,
+)
 from pvtool.identify.readers.channelmap import ChannelMap
 from pvtool.identify.readers.channels import FileChannels, checked_channels
 from pvtool.identify.readers.extras import require
@@ -27,16 +34,14 @@ def read_mdf_log(path: Path, options: ReadOptions, chmap: ChannelMap | None) -> 
     src = BinarySource(path, "MDF4")
     check_readable(src)
     asammdf = require("asammdf", path, "MDF4")
-    try:
-        with asammdf.MDF(path) as mdf:
-            signals = []
-            for g, group in enumerate(mdf.groups):
-                master = mdf.masters_db.get(g)
-                for i, ch in enumerate(group.channels):
-                    if i != master:
-                        signals.append((g, mdf.get(ch.name, group=g, index=i)))
-    except Exception as err:  # asammdf raises MdfException, struct.error, ...
-        raise library_error(src, err) from None
+    failure = None
+    with quiet_library("asammdf"):
+        try:
+            signals = _signals(asammdf, path)
+        except Exception as err:  # asammdf raises MdfException, struct.error, ...
+            failure = library_error(src, err)
+    if failure is not None:
+        raise failure
     if not signals:
         raise src.error(None, None, "no channels")
     count = Counter(s.name for _, s in signals)
@@ -50,3 +55,15 @@ def read_mdf_log(path: Path, options: ReadOptions, chmap: ChannelMap | None) -> 
             found.units[name] = sig.unit.strip()
         found.times[name] = np.asarray(sig.timestamps, dtype=np.float64)
     return checked_channels(src, found, values, chmap, options, {})
+
+
+def _signals(asammdf: ModuleType, path: Path) -> list[tuple[int, Any]]:
+    """``(group, Signal)`` of every channel but the masters."""
+    with asammdf.MDF(path) as mdf:
+        signals = []
+        for g, group in enumerate(mdf.groups):
+            master = mdf.masters_db.get(g)
+            for i, ch in enumerate(group.channels):
+                if i != master:
+                    signals.append((g, mdf.get(ch.name, group=g, index=i)))
+    return signals

@@ -15,7 +15,12 @@ from pathlib import Path
 
 import numpy as np
 
-from pvtool.identify.readers.binsource import BinarySource, check_readable, library_error
+from pvtool.identify.readers.binsource import (
+    BinarySource,
+    check_readable,
+    library_error,
+    quiet_library,
+)
 from pvtool.identify.readers.channelmap import ChannelMap
 from pvtool.identify.readers.channels import FileChannels, checked_channels
 from pvtool.identify.readers.extras import require
@@ -28,12 +33,19 @@ def read_tdms_log(path: Path, options: ReadOptions, chmap: ChannelMap | None) ->
     src = BinarySource(path, "TDMS")
     check_readable(src)
     nptdms = require("nptdms", path, "TDMS")
-    try:
-        tdms = nptdms.TdmsFile.read(path)
-        channels = [(g.name, c) for g in tdms.groups() for c in g.channels()]
-        data = [np.asarray(c[:]) for _, c in channels]
-    except Exception as err:  # npTDMS raises ValueError, EOFError, struct.error, ...
-        raise library_error(src, err) from None
+    failure = None
+    with quiet_library("nptdms") as warned:
+        try:
+            tdms = nptdms.TdmsFile.read(path)
+            channels = [(g.name, c) for g in tdms.groups() for c in g.channels()]
+            data = [np.asarray(c[:]) for _, c in channels]
+        except Exception as err:  # npTDMS raises ValueError, EOFError, struct.error, ...
+            failure = library_error(src, err)
+    if failure is not None:
+        raise failure
+    short = [w for w in warned if "less data than expected" in w or "not a multiple" in w]
+    if short:
+        raise src.error(None, None, f"truncated TDMS file: {short[0]}")
     if not channels:
         raise src.error(None, None, "no channels (every group is empty)")
     count = Counter(c.name for _, c in channels)
