@@ -222,9 +222,9 @@ def test_tdms_empty_group_missing_channel_wrong_type(tmp_path):
 
 def test_tdms_truncated(tmp_path):
     tdms_map(tmp_path)
-    path = truncated(tdms(tmp_path / "log.tdms", si_data()), keep=0.3)
-    message = error_of(path)
-    assert "TDMS" in message or "samples" in message
+    for keep in (0.3, 0.9):
+        path = truncated(tdms(tmp_path / "log.tdms", si_data()), keep=keep)
+        assert "truncated TDMS file: its last segment has less data" in error_of(path)
 
 
 # --- MDF4 -------------------------------------------------------------------------------

@@ -45,7 +45,8 @@ def read_tdms_log(path: Path, options: ReadOptions, chmap: ChannelMap | None) ->
         raise failure
     short = [w for w in warned if "less data than expected" in w or "not a multiple" in w]
     if short:
-        raise src.error(None, None, f"truncated TDMS file: {short[0]}")
+        raise src.error(None, None, "truncated TDMS file: its last segment has less data "
+                        "than its header says")
     if not channels:
         raise src.error(None, None, "no channels (every group is empty)")
     count = Counter(c.name for _, c in channels)
