@@ -1,0 +1,96 @@
+"""Benchmark: time and peak memory of identification against the log length (issue 12,
+part 4).
+
+Usage::
+
+    python benchmarks/bench_long_log.py [SECONDS ...]   # default: 50 100 200
+
+Each log is data/logs/ident_1.csv.gz repeated (its time stamps continued) to the given
+length, so the excitation per second is that of the bundled log; the joins are steps
+in the signals, which does not matter for time and memory. Each length runs in a fresh
+process; the peak resident memory of every stage is sampled from /proc every 20 ms.
+"""
+
+from __future__ import annotations
+
+import gzip
+import json
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def tiled_log(seconds: float, out: Path) -> Path:
+    """ident_1 repeated to ``seconds`` s, written as a plain CSV."""
+    lines = gzip.decompress((ROOT / "data/logs/ident_1.csv.gz").read_bytes()).decode()
+    lines = lines.splitlines()
+    head = [ln for ln in lines if ln.startswith("#")] + [lines[len(
+        [ln for ln in lines if ln.startswith("#")])]]
+    rows = [ln.split(",", 1) for ln in lines[len(head):]]
+    dt = float(rows[1][0]) - float(rows[0][0])
+    n = int(round(seconds / dt))
+    body = [f"{k * dt:.4f},{rows[k % len(rows)][1]}" for k in range(n)]
+    out.write_text("\n".join(head + body) + "\n")
+    return out
+
+
+def rss_mb() -> float:
+    with open("/proc/self/statm") as fh:
+        return int(fh.read().split()[1]) * 4096 / 1e6
+
+
+def one(seconds: float) -> dict:
+    """Identify a tiled log of ``seconds`` s in this process; stage times and peaks."""
+    from pvtool.identify.pipeline import identify
+    from pvtool.model.rigfile import load_rig
+
+    rig = load_rig(ROOT / "data/rig.toml")
+    with tempfile.TemporaryDirectory() as tmp:
+        log = tiled_log(seconds, Path(tmp) / "long.csv")
+        peaks: list[tuple[str, float, float]] = []
+        state = {"stage": "read", "peak": rss_mb(), "t": time.perf_counter(), "run": True}
+
+        def sample() -> None:
+            while state["run"]:
+                state["peak"] = max(state["peak"], rss_mb())
+                time.sleep(0.02)
+
+        def step(label: str) -> None:
+            now = time.perf_counter()
+            peaks.append((label, now - state["t"], max(state["peak"], rss_mb())))
+            state["t"], state["peak"] = now, rss_mb()
+
+        thread = threading.Thread(target=sample, daemon=True)
+        thread.start()
+        t0 = time.perf_counter()
+        identify([log], rig, None, progress=step)
+        wall = time.perf_counter() - t0
+        state["run"] = False
+    return {"seconds": seconds, "wall_s": wall,
+            "stages": [{"stage": s, "s": round(d, 2), "peak_MB": round(p)} for s, d, p in
+                       peaks]}
+
+
+def main(argv: list[str]) -> int:
+    if argv[:1] == ["--one"]:
+        print(json.dumps(one(float(argv[1]))))
+        return 0
+    for seconds in [float(a) for a in argv] or [50.0, 100.0, 200.0]:
+        res = subprocess.run([sys.executable, __file__, "--one", str(seconds)],
+                             capture_output=True, text=True, check=True)
+        r = json.loads(res.stdout.strip().splitlines()[-1])
+        peak = max(s["peak_MB"] for s in r["stages"])
+        stages = ", ".join(f"{s['stage']} {s['s']:.1f} s / {s['peak_MB']} MB"
+                           for s in r["stages"])
+        print(f"{seconds:6.0f} s log: {r['wall_s']:6.1f} s wall, peak {peak} MB ({stages})",
+              flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
