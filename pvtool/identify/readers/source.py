@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import stat
 from pathlib import Path
 
 import numpy as np
@@ -12,12 +14,20 @@ from pvtool.errors import InputError
 
 class Source:
     """A log file for the messages: its label, where its header is, how its data rows
-    are described (``data row 3``; a reader may add where they are in the file)."""
+    are described (``data row 3``; a reader may add where they are in the file), and
+    the pvtool signal of each channel a channel map renamed (``signals``)."""
 
     def __init__(self, path: Path) -> None:
         self.path = path
         self.label = str(path)
         self.header = "header"
+        self.signals: dict[str, str] = {}
+
+    def column(self, name: str) -> str:
+        """``column 'name'``, with the pvtool signal of a mapped channel:
+        ``column 'Boom_P_head' (P1)``."""
+        signal = self.signals.get(name)
+        return f"column {name!r}" + (f" ({signal})" if signal and signal != name else "")
 
     def error(self, column: str | list[str] | None, where: str | None, problem: str) -> InputError:
         """Build the one-line error ``file: column 'c', where: problem``."""
@@ -28,7 +38,7 @@ class Source:
             column = ", ".join(repr(c) for c in column)
             parts.append(f"columns {column}" + (f", {where}" if where else ""))
         elif column is not None:
-            parts.append(f"column {column!r}" + (f", {where}" if where else ""))
+            parts.append(self.column(column) + (f", {where}" if where else ""))
         elif where:
             parts.append(where)
         return InputError(one_line(": ".join([*parts, problem])))
@@ -50,6 +60,26 @@ class Source:
         ]
         more = len(parts) - limit
         return ", ".join(parts[:limit]) + (f" and {more} more runs" if more > 0 else "")
+
+
+def read_bytes(src: Source, size: int = -1) -> bytes:
+    """The first ``size`` bytes (all: -1) of the file ``src.path``; InputError when it is
+    missing, a directory, not a regular file (a FIFO would block) or unreadable."""
+    try:
+        mode = os.stat(src.path).st_mode
+        if stat.S_ISDIR(mode):
+            raise IsADirectoryError
+        if not stat.S_ISREG(mode):
+            raise src.error(None, None, "not a regular file (a FIFO, device or socket); "
+                            "give a rig log file")
+        with open(src.path, "rb") as fh:
+            return fh.read(size)
+    except FileNotFoundError:
+        raise src.error(None, None, "file not found") from None
+    except IsADirectoryError:
+        raise src.error(None, None, "is a directory, not a rig log file") from None
+    except OSError as err:
+        raise src.error(None, None, f"cannot read file: {err.strerror or err}") from None
 
 
 def plural(n: int, noun: str, numbered: bool = True) -> str:
