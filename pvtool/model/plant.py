@@ -296,10 +296,11 @@ class Plant:
         payload (:func:`~pvtool.model.arm.potential_energy`).
 
         Q1 and Q2 are Eq. (4) with the make-up flows: Q1 = Qv2 - Qv1 - Qv3 + Qc1 into the
-        head chamber, Q2 = -Qv3 - Qv4 + Qv5 - Qc2 out of the rod chamber. The supply
-        valves (v2, v4; the spool's P edges) pass no flow back into the pump: the pump
-        line has a check valve, which matters when a load-sensing pump at standby meets a
-        chamber at a higher pressure.
+        head chamber, Q2 = -Qv3 - Qv4 + Qv5 - Qc2 out of the rod chamber. With the
+        load-sensing pump the supply valves (v2, v4; the spool's P edges) pass no flow
+        back into the pump: its line has a check valve, which matters when the pump at
+        standby meets a chamber at a higher pressure. The constant supply (the paper's
+        rig, and the model identification fits) keeps the orifice law in both directions.
         """
         rig = p.rig
         c = rig.cylinder
@@ -308,7 +309,10 @@ class Plant:
         xp = lever_arm(q, rig.geometry)
         V1, V2 = chamber_volumes(x_L, c)
         openings, Qv = self._valve_flows(x, p, Pp)
-        Qv = tuple(ops.fmax(Q, 0.0 * Q) if i in SUPPLY_VALVES else Q for i, Q in enumerate(Qv))
+        # the load-sensing pump's line check valve (ls = 1); a constant supply (ls = 0)
+        # keeps the orifice law both ways, as identification assumes
+        Qv = tuple(ops.fmax(Q, (1.0 - p.ls) * Q) if i in SUPPLY_VALVES else Q
+                   for i, Q in enumerate(Qv))
         Qc = (check_valve_flow(P1, rig.supply.Pt, rig.check_valves),
               check_valve_flow(P2, rig.supply.Pt, rig.check_valves))
         Q1, Q2 = chamber_flows(Qv)

@@ -43,12 +43,11 @@ def test_demo_then_the_same_inputs_give_the_same_bytes(tmp_path, monkeypatch):
                               "--out", str(b / "model.toml")], catch_exceptions=False)
     assert res.exit_code == 0, res.output
     assert (b / "model.toml").read_bytes() == (a / "model.toml").read_bytes()
+    # (the PDF's byte-for-byte determinism is tests/report/test_pdf.py::test_deterministic)
     res = runner.invoke(app, ["report", str(a / "runs"), "--identify", str(a / "summary.json"),
-                              "--out", str(b / "report.html"), "--out", str(b / "report.pdf")],
-                        catch_exceptions=False)
+                              "--out", str(b / "report.html")], catch_exceptions=False)
     assert res.exit_code == 0, res.output
     assert (b / "report.html").read_bytes() == (a / "report.html").read_bytes()
-    assert (b / "report.pdf").read_bytes() == (a / "report.pdf").read_bytes()
     # the demo refuses to overwrite its outputs without --force
     res = runner.invoke(app, ["--quiet", "demo", "--out", str(a), "--data", str(DATA)])
     assert res.exit_code == 2 and "--force" in res.output
