@@ -83,7 +83,7 @@ class Supply:
     ``model = "constant"``: the pump holds Ps. ``"load-sensing"``: the pump pressure Pp
     follows the highest load-sense pressure of the fed chambers plus ``margin`` with a
     first-order lag ``tau_p``, at least ``P_standby`` and at most the relief setting
-    ``P_max`` (:func:`pvtool.model.plant.pump_pressure_rate`). Either is selected per run
+    ``P_max`` (:func:`pvtool.model.supply.pump_pressure_rate`). Either is selected per run
     too (``pvtool simulate --supply``). Ps is also the ceiling of the paper's anticipated
     load-sensing figure (``E_ls_anticipated``).
     """

@@ -49,7 +49,8 @@ from pvtool.model.arm import (
 )
 from pvtool.model.chambers import chamber_flows, chamber_volumes, pressure_rates
 from pvtool.model.kinematics import cylinder_position, lever_arm
-from pvtool.model.params import Rig, Supply
+from pvtool.model.params import Rig
+from pvtool.model.supply import pump_pressure_rate, pump_reference
 from pvtool.model.valves import (
     SUPPLY_VALVES,
     check_valve_flow,
@@ -118,20 +119,6 @@ def with_inputs(p: PlantParams, e: Any) -> PlantParams:
     """``p`` with the payload and disturbance torque of the plant input vector ``e``
     (:data:`PLANT_INPUTS`: ``e[0]`` kg, ``e[1]`` N m; numbers or symbols)."""
     return replace(p, mL=e[0], T0=e[1])
-
-
-def pump_reference(P_fed: Any, supply: Supply) -> Any:
-    """Pressure (Pa) a load-sensing pump settles at: the load-sense pressure ``P_fed``
-    (highest pressure of the chambers fed now, Pt when none is) plus the margin, at least
-    the standby pressure and at most the relief setting (DESIGN.md section 8)."""
-    return ops.fmax(ops.fmin(P_fed + supply.margin, supply.P_max), supply.P_standby)
-
-
-def pump_pressure_rate(Pp: Any, P_fed: Any, supply: Supply, ls: Any) -> Any:
-    """dPp/dt (Pa/s) of the pump pressure ``Pp``: ``(P_ref - Pp) / tau_p`` for the
-    load-sensing pump (``ls = 1``, :func:`pump_reference`), 0 for the constant supply
-    (``ls = 0``, Pp stays at Ps)."""
-    return ls * (pump_reference(P_fed, supply) - Pp) / supply.tau_p
 
 
 def energy_powers(P1: Any, P2: Any, Pp: Any, x_vel: Any, Qv: tuple[Any, ...], rig: Rig,
