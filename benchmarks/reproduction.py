@@ -48,6 +48,8 @@ def _matrix_table(model: Path, settings) -> None:
 def _savings_table(res) -> None:
     """Savings of offside against each baseline on each supply, and the paper's
     anticipated figure (constant-supply runs against the symmetric valve)."""
+    from pvtool.report.tables import saving_percent
+
     by = {(r.scenario, r.controller): r.metrics for r in res.runs}
     motions = sorted({r.scenario.replace("_ls", "") for r in res.runs},
                      key=[r.scenario for r in res.runs].index)
@@ -59,8 +61,9 @@ def _savings_table(res) -> None:
         ls = s + "_ls"
 
         def sav(scen, base, attr="E_supply"):
-            a, b = getattr(by[(scen, "offside")], attr), getattr(by[(scen, base)], attr)
-            return f"{100 * (b - a) / b:.1f}"
+            saving = saving_percent(getattr(by[(scen, "offside")], attr),
+                                    getattr(by[(scen, base)], attr))
+            return "-" if saving is None else f"{saving:.1f}"
         ratio = by[(ls, "conventional")].E_supply / by[(s, "conventional")].E_ls_anticipated
         print(f"| {s} | {sav(s, 'conventional')} | {sav(s, 'conventional-matched')} | "
               f"{sav(s, 'conventional', 'E_ls_anticipated')} | {sav(ls, 'conventional')} | "

@@ -247,7 +247,8 @@ def planned_drops(P1: Any, P2: Any, supply: Supply, ls: Any) -> tuple[Any, ...]:
     valve opens (and stays at standby until it does, so the measured drop alone would
     never open it). The pump's lag is not modelled here; it shows in the tracking error.
     A constant supply (``ls = 0``) plans with the measured drops, those of the supply
-    valves at least 0 (the pump line's check valve).
+    valves floored at 0 (a reversed drop plans no flow; the plant's orifice law does let
+    it reverse, only the load-sensing pump line has a check valve).
     """
     d = valve_pressure_drops(P1, P2, supply.Ps, supply.Pt)
     floor = ls * supply.margin

@@ -78,8 +78,8 @@ CHECK_GUARD = 0.2e5
 #: supply energy int (Pp - Pt) Qs dt; the paper's anticipated load-sensing energy (fed
 #: chamber + margin, at most Ps, over a run); mechanical work int PL x' qd dt; the
 #: throttling loss of v1..v5 and of the check valves; the compression work
-#: int (P1 V1 dP1 + P2 V2 dP2) / beta dt; int Q1 dt, int Q2 dt. With Pt = 0 they close
-#: the balance E_supply = W_mech + sum of E_thr* + E_compw exactly (see
+#: int (P1 V1 dP1 + P2 V2 dP2) / beta dt; int Q1 dt, int Q2 dt. They close the balance
+#: E_supply = W_mech + sum of E_thr* + E_compw - Pt (Vin1 - Vin2) exactly (see
 #: :func:`energy_powers`).
 QUADRATURES = ("E_supply", "E_ls_anticipated", "W_mech", "E_thr1", "E_thr2", "E_thr3",
                "E_thr4", "E_thr5", "E_thr_check", "E_compw", "Vin1", "Vin2")
@@ -135,9 +135,11 @@ def energy_powers(P1: Any, P2: Any, Pp: Any, x_vel: Any, Qv: tuple[Any, ...], ri
     power), their sum ``P_thr``, and ``P_comp`` = ``compression`` (P1 V1 dP1 + P2 V2 dP2)
     / beta, the power stored in the fluid.
 
-    With Pt = 0 they balance exactly: P_supply = P_mech + P_thr + P_comp (the chamber flows
-    of Eq. (4) carry the supply power to the valves and the chambers, Eq. (3) splits the
-    chambers' share into piston work and compression).
+    They balance exactly: P_supply = P_mech + P_thr + P_comp - Pt (Q1 - Q2), with Q1 the
+    flow into the head and Q2 the flow out of the rod chamber of Eq. (4) (the chamber
+    flows carry the supply power to the valves and the chambers, Eq. (3) splits the
+    chambers' share into piston work and compression; the last term is there because the
+    supply power counts from Pt and the chambers' from 0 Pa gauge: 0 with Pt = 0).
     """
     Ps, Pt, margin = rig.supply.Ps, rig.supply.Pt, rig.supply.margin
     Qs = Qv[1] + Qv[3]

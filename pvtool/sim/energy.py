@@ -2,13 +2,16 @@
 
 The plant integrates every power of :func:`pvtool.model.plant.energy_powers` as a state
 (:data:`pvtool.model.plant.QUADRATURES`), so the terms here are differences of those
-cumulative columns of the run frame, not a second integration of sampled signals; with
-tank at Pt = 0 they balance exactly (up to the RK4 error of the states):
+cumulative columns of the run frame, not a second integration of sampled signals; they
+balance exactly (up to the RK4 error of the states):
 
-    E_supply = W_mech + E_thr1 + ... + E_thr5 + E_thr_check + E_compw
+    E_supply = W_mech + E_thr1 + ... + E_thr5 + E_thr_check + E_compw - E_tank
 
 (supply energy = mechanical work on the load + throttling loss of each valve and of the
-check valves + compression work stored in the fluid). The regeneration volume (flow
+check valves + compression work stored in the fluid - the tank pressure's share
+E_tank = Pt (Vin1 - Vin2) of the chambers' work on their net inflow: the supply energy
+counts from Pt, the chambers' work from 0 Pa gauge; E_tank is 0 with Pt = 0). A frame
+without ``E_tank`` (a run file of pvtool before it) counts it as 0. The regeneration volume (flow
 through the cross-port valve v3) and the potential energy of boom and payload are shown
 with them; they are not further terms of the balance (the potential energy is part of
 ``W_mech``, which also covers kinetic energy, damping and friction).
@@ -33,7 +36,8 @@ from pvtool.sim.results import THROTTLING
 PHASES = ("raise", "hold", "lower")
 
 #: Cumulative frame columns whose increments are the phase's terms.
-_CUMULATIVE = ("E_supply", "E_ls_anticipated", "W_mech", *THROTTLING, "E_compw", "E_pot")
+_CUMULATIVE = ("E_supply", "E_ls_anticipated", "W_mech", *THROTTLING, "E_compw", "E_tank",
+               "E_pot")
 
 
 def _e(unit: str, doc: str) -> Any:
@@ -57,6 +61,8 @@ class PhaseEnergy:
     E_thr5: float = _e("J", "throttling loss of v5 (rod -> tank)")
     E_thr_check: float = _e("J", "throttling loss of the anti-cavitation check valves")
     E_compw: float = _e("J", "compression work stored in the fluid")
+    E_tank: float = _e("J", "the tank pressure's share of the chambers' work, "
+                            "Pt (Vin1 - Vin2) (0 with Pt = 0)")
     V_regen: float = _e("m^3", "volume through the cross-port valve v3 (regeneration)")
     dE_pot: float = _e("J", "change of the potential energy of boom and payload "
                             "(negative: released by a lowering load)")
@@ -68,8 +74,9 @@ class PhaseEnergy:
 
     @property
     def residual(self) -> float:
-        """E_supply - (W_mech + E_thr + E_compw) (J): zero when the balance closes."""
-        return self.E_supply - (self.W_mech + self.E_thr + self.E_compw)
+        """E_supply - (W_mech + E_thr + E_compw - E_tank) (J): zero when the balance
+        closes."""
+        return self.E_supply - (self.W_mech + self.E_thr + self.E_compw - self.E_tank)
 
     def to_dict(self) -> dict[str, Any]:
         """All fields, for metrics.json."""
@@ -94,7 +101,8 @@ def energy_breakdown(frame: pd.DataFrame) -> tuple[PhaseEnergy, ...]:
     columns (module docstring)."""
     t = frame["t"].to_numpy()
     dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
-    inc = {k: np.diff(frame[k].to_numpy()) for k in _CUMULATIVE}
+    zero = np.zeros(len(t))
+    inc = {k: np.diff(frame[k].to_numpy() if k in frame else zero) for k in _CUMULATIVE}
     regen = np.abs(frame["Qv3"].to_numpy()[:-1]) * dt
     masks = [("run", np.ones(len(t) - 1, dtype=bool))]
     if "qd_d" in frame:

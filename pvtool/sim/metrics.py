@@ -58,7 +58,8 @@ class RunMetrics:
     E_compw: float = field(metadata={"unit": "J", "doc": "compression work stored in the "
                                                        "fluid"})
     energy_balance_error: float = field(metadata={
-        "unit": "-", "doc": "|E_supply - (W_mech + E_thr + E_compw)| / E_supply"})
+        "unit": "-", "doc": "|E_supply - (W_mech + E_thr + E_compw - E_tank)| / "
+                            "E_supply (pvtool.sim.energy)"})
     max_Pp: float = field(metadata={"unit": "Pa", "doc": "highest pump pressure"})
     energy_phases: tuple[PhaseEnergy, ...] = field(default=(), metadata={
         "unit": "J", "doc": "energy terms of the whole run and of each phase "

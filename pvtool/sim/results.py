@@ -43,6 +43,9 @@ E_thr_check             throttling loss of the anti-cavitation check valves, J
 E_thr                   their sum, J
 E_compw                 compression work int P_comp dt since t = 0, J
 Vin1, Vin2              integrals of Q1 and Q2 since t = 0, m^3
+E_tank                  Pt (Vin1 - Vin2), J: the tank pressure's share of the chambers'
+                        work on their net inflow Q1 - Q2 (the term that closes the energy
+                        balance when Pt is not 0; zero with Pt = 0)
 E_comp                  stored compression energy (V1 P1^2 + V2 P2^2)/(2 beta), J
 (controller logs)       whatever the controller logs (mode, q_d, z1, estimates, ...)
 n_sub                   RK4 substeps used in the period (compiled engine only)
@@ -95,6 +98,8 @@ def assemble_frame(t: np.ndarray, L: np.ndarray, plant, controller,
     for k in QUADRATURES:
         cols[k] = X[names.index(k)]
     cols["E_thr"] = sum(cols[k] for k in THROTTLING)
+    Pt = plant_params.rig.supply.Pt
+    cols["E_tank"] = Pt * (cols["Vin1"] - cols["Vin2"])
     cols["E_comp"] = compression_energy(cols["P1"], cols["P2"], cols["V1"], cols["V2"],
                                         plant_params.rig.fluid.beta)
     for i, k in enumerate(controller.log_names):
