@@ -15,7 +15,8 @@ from pvtool.model.plant import PlantParams, make_plant
 from pvtool.model.rigfile import load_rig
 from pvtool.sim.engine import Engine
 
-RIG_TOML = Path(__file__).resolve().parents[1] / "data" / "rig.toml"
+ROOT = Path(__file__).resolve().parents[1]
+RIG_TOML = ROOT / "data" / "rig.toml"
 
 #: A 2 s programmable-valve sequence (t in s, v1..v5 in V; deadbands are 2 V): hold,
 #: raise on v2 + v5 (meter-in / meter-out), close in steps, hold, lower in regeneration
@@ -34,6 +35,16 @@ GENTLE_STEPS = (
 )
 GENTLE_Q0 = -0.2  # rad
 GENTLE_T_END = 2.0  # s
+
+
+def pytest_collection_modifyitems(config, items) -> None:
+    """Groups for pytest-xdist's ``--dist loadgroup`` (pyproject's addopts): each test file
+    runs on one worker, so its module fixtures are built once, and the report tests
+    (tests/report, sharing the session's matrix and report fixtures) all on one."""
+    for item in items:
+        rel = Path(item.path).resolve().relative_to(ROOT)
+        group = "tests/report" if rel.parts[:2] == ("tests", "report") else rel.as_posix()
+        item.add_marker(pytest.mark.xdist_group(group))
 
 
 @dataclass(frozen=True)

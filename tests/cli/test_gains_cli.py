@@ -74,8 +74,8 @@ def test_gains_change_the_run_and_are_recorded(tmp_path):
 def test_matrix_records_gains(tmp_path):
     gains = tmp_path / "g.toml"
     gains.write_text("[regulator]\nkp = 70.0\n")
-    res = _invoke("simulate", "--model", str(RIG), "--matrix", "--out",
-                  str(tmp_path / "runs"), "--gains", str(gains))
+    res = _invoke("simulate", "--model", str(RIG), "--matrix", "--supply", "constant",
+                  "--out", str(tmp_path / "runs"), "--gains", str(gains))
     assert res.exit_code == 0, res.output
     doc = json.loads((tmp_path / "runs" / "metrics.json").read_text())
     assert doc["settings"]["regulator"]["kp"] == 70.0

@@ -103,10 +103,11 @@ def test_the_stated_minimum_is_enough_to_be_identified(tmp_path):
 
 @pytest.fixture(scope="module")
 def matrix_dir(tmp_path_factory) -> Path:
-    """A run matrix written by the real CLI (once for this module)."""
+    """A run matrix written by the real CLI (once for this module; constant supply only,
+    which halves its time)."""
     runs = tmp_path_factory.mktemp("matrix") / "runs"
     res = runner.invoke(app, ["-q", "simulate", "--model", str(RIG), "--matrix",
-                              "--out", str(runs)])
+                              "--supply", "constant", "--out", str(runs)])
     assert res.exit_code == 0, res.output
     return runs
 

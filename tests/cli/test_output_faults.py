@@ -73,8 +73,8 @@ def test_matrix_with_force_replaces_the_run_csvs(tmp_path):
     runs = tmp_path / "runs"
     runs.mkdir()
     (runs / "slow_0kg_offside.csv").write_text("old\n")
-    res = runner.invoke(app, ["-q", "simulate", "--model", str(RIG), "--matrix", "--out",
-                              str(runs), "--force"])
+    res = runner.invoke(app, ["-q", "simulate", "--model", str(RIG), "--matrix", "--supply",
+                              "constant", "--out", str(runs), "--force"])
     assert res.exit_code == 0, res.output
     assert (runs / "metrics.json").exists()
     assert (runs / "slow_0kg_offside.csv").read_text().startswith("t,")

@@ -1,7 +1,11 @@
 """Fixtures of the report tests: the real run matrix and an identification summary.
 
 The matrix is what ``pvtool simulate --matrix`` writes (:func:`pvtool.sim.matrix.run_matrix`
-on the nominal rig: slow and fast, 0 and 25 kg, offside, constp0 and conventional ARC).
+on the nominal rig, every matrix controller): the paper's four scenarios (slow and fast,
+0 and 25 kg) on the constant supply and, to keep the suite's time down, one of them (slow,
+25 kg) on the load-sensing pump instead of all four. Tests that build the whole report
+again (determinism, no identification, tampered metrics) use the two slow 25 kg scenarios
+alone (:func:`small_matrix_dir`).
 The identification summary is synthetic but follows the schema of
 :mod:`pvtool.identify.summary`, with cases the bundled data may not have (a valve not
 identified, unexcited knots).
@@ -23,19 +27,40 @@ from pvtool.sim.matrix import MatrixSpec, run_matrix
 
 REPO = Path(__file__).resolve().parents[2]
 RIG = REPO / "data" / "rig.toml"
-#: Scenarios of the matrix: (trajectory, payload kg).
-SCENARIOS = (("slow", 0.0), ("slow", 25.0), ("fast", 0.0), ("fast", 25.0))
-CONTROLLERS = ("offside", "constp0", "conventional")
+#: Scenario keys of :func:`small_matrix_dir`.
+SMALL_KEYS = ("slow_25kg", "slow_25kg_ls")
 
 
 def sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
+def merge_matrices(dirs: list[Path], dst: Path, keep=lambda run: True) -> Path:
+    """One matrix directory from several: the CSVs of the runs ``keep`` accepts linked,
+    their run lists concatenated (the rest of metrics.json from the last)."""
+    dst.mkdir()
+    runs = []
+    for d in dirs:
+        doc = json.loads((d / "metrics.json").read_text())
+        for r in doc["runs"]:
+            if keep(r):
+                (dst / r["file"]).symlink_to((d / r["file"]).resolve())
+                runs.append(r)
+    doc["runs"] = runs
+    (dst / "metrics.json").write_text(json.dumps(doc))
+    return dst
+
+
 def write_matrix(out: Path) -> Path:
-    """Write the run matrix directory with the real `simulate --matrix` code."""
-    run_matrix(MatrixSpec(load_rig(RIG), (PRESETS["slow"], PRESETS["fast"]), model_path=RIG), out)
-    return out
+    """Write the run matrix directory with the real `simulate --matrix` code: the four
+    scenarios on the constant supply, slow 25 kg also on the load-sensing pump."""
+    rig = load_rig(RIG)
+    const, ls = out.with_name(out.name + "-constant"), out.with_name(out.name + "-ls")
+    run_matrix(MatrixSpec(rig, (PRESETS["slow"], PRESETS["fast"]), model_path=RIG,
+                          supplies=("constant",)), const)
+    run_matrix(MatrixSpec(rig, (PRESETS["slow"],), model_path=RIG, payloads=(25.0,),
+                          supplies=("load-sensing",)), ls)
+    return merge_matrices([const, ls], out)
 
 
 def write_identify_summary(path: Path, matrix_dir: Path) -> Path:
@@ -109,9 +134,23 @@ def write_identify_summary(path: Path, matrix_dir: Path) -> Path:
 
 
 @pytest.fixture(scope="session")
+def merge_dirs():
+    """:func:`merge_matrices`, for tests that combine matrix directories."""
+    return merge_matrices
+
+
+@pytest.fixture(scope="session")
 def matrix_dir(tmp_path_factory) -> Path:
-    """A run matrix directory (12 real runs: slow and fast, 0 and 25 kg, 3 controllers)."""
-    return write_matrix(tmp_path_factory.mktemp("matrix"))
+    """A run matrix directory (20 real runs: slow_0kg, slow_25kg, fast_0kg, fast_25kg,
+    slow_25kg_ls, 4 controllers each)."""
+    return write_matrix(tmp_path_factory.mktemp("matrix") / "runs")
+
+
+@pytest.fixture(scope="session")
+def small_matrix_dir(tmp_path_factory, matrix_dir) -> Path:
+    """The runs of :data:`SMALL_KEYS` alone (8 runs, both supplies)."""
+    return merge_matrices([matrix_dir], tmp_path_factory.mktemp("small") / "runs",
+                          keep=lambda r: r["scenario"] in SMALL_KEYS)
 
 
 @pytest.fixture(scope="session")
@@ -129,4 +168,16 @@ def built_report(tmp_path_factory, matrix_dir, ident_summary) -> dict[str, Path]
     out = tmp_path_factory.mktemp("report")
     html, pdf = out / "report.html", out / "report.pdf"
     run_report(ReportOptions(matrix_dir, (html, pdf), ident_summary, "2024-01-02", False))
+    return {"html": html, "pdf": pdf, "dir": out}
+
+
+@pytest.fixture(scope="session")
+def small_report(tmp_path_factory, small_matrix_dir, ident_summary) -> dict[str, Path]:
+    """The HTML and PDF report of :func:`small_matrix_dir` with identification."""
+    from pvtool.commands.report import ReportOptions, run_report
+
+    out = tmp_path_factory.mktemp("small-report")
+    html, pdf = out / "report.html", out / "report.pdf"
+    run_report(ReportOptions(small_matrix_dir, (html, pdf), ident_summary, "2024-01-02",
+                             False))
     return {"html": html, "pdf": pdf, "dir": out}

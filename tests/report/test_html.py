@@ -22,9 +22,11 @@ CHROMIUM = "/usr/bin/chromium"
 SCENARIO_TITLES = ("Slow trajectory, no payload", "Slow trajectory, 25 kg payload",
                    "Fast trajectory, no payload", "Fast trajectory, 25 kg payload",
                    "Slow trajectory, 25 kg payload, load-sensing pump")
-#: 8 scenarios (4 on each supply) with a figure and an energy-flow figure each, 2
-#: comparisons, 3 identification figures.
-N_FIGURES = 8 * 2 + 2 + 3
+#: 5 scenarios (the paper's 4 on the constant supply, slow 25 kg on the LS pump) with a
+#: figure and an energy-flow figure each, 2 comparisons, 3 identification figures.
+N_FIGURES = 5 * 2 + 2 + 3
+#: small_matrix_dir: 2 scenarios (slow 25 kg on each supply).
+N_SMALL_FIGURES = 2 * 2 + 2 + 3
 needs_chromium = pytest.mark.skipif(
     not Path(CHROMIUM).exists(),
     reason=f"{CHROMIUM} not installed (Debian package 'chromium'); .ci/run installs it")
@@ -67,17 +69,17 @@ def test_provenance_shown(html, matrix_dir):
     assert dates == {"2024-01-02"}  # ... and no other date
 
 
-def test_deterministic_and_generated_default(matrix_dir, ident_summary, built_report,
+def test_deterministic_and_generated_default(small_matrix_dir, ident_summary, small_report,
                                              tmp_path):
     again = tmp_path / "again.html"
-    run_report(ReportOptions(matrix_dir, (again,), ident_summary, "2024-01-02", False))
-    assert again.read_bytes() == built_report["html"].read_bytes()
+    run_report(ReportOptions(small_matrix_dir, (again,), ident_summary, "2024-01-02", False))
+    assert again.read_bytes() == small_report["html"].read_bytes()
     today = tmp_path / "today.html"
     before = datetime.date.today().isoformat()
-    run_report(ReportOptions(matrix_dir, (today,), None, None, False))
+    run_report(ReportOptions(small_matrix_dir, (today,), None, None, False))
     text = today.read_text(encoding="utf-8")
     assert before in text or datetime.date.today().isoformat() in text
-    assert text.count("<svg") == N_FIGURES - 3  # no identification section
+    assert text.count("<svg") == N_SMALL_FIGURES - 3  # no identification section
     assert ">Identification</h2>" not in text
 
 

@@ -15,7 +15,8 @@ from pvtool.commands.report import ReportOptions, run_report
 from pvtool.report.build import load_inputs
 from pvtool.report.pdf import contents, write_pdf
 
-N_SCENARIOS = 8  # the paper's four on each supply
+N_SCENARIOS = 5  # the paper's four on the constant supply, slow 25 kg on the LS pump
+N_SMALL = 2  # small_matrix_dir: slow 25 kg on each supply
 needs_poppler = pytest.mark.skipif(
     shutil.which("pdftoppm") is None or shutil.which("pdftotext") is None,
     reason="pdftoppm/pdftotext not installed (Debian package 'poppler-utils'); .ci/run "
@@ -40,17 +41,17 @@ def test_page_count_and_a4(built_report):
     assert abs(w - 595.3) < 1 and abs(h - 841.9) < 1  # A4 in points
 
 
-def test_without_identification(matrix_dir, tmp_path):
-    inputs = load_inputs(matrix_dir, None, "2024-01-02", "test")
+def test_without_identification(small_matrix_dir, tmp_path):
+    inputs = load_inputs(small_matrix_dir, None, "2024-01-02", "test")
     pdf = tmp_path / "r.pdf"
     n = write_pdf(inputs, pdf)
-    assert n == _pages(pdf) == 1 + 2 * N_SCENARIOS + 2 + 1 == len(contents(inputs))
+    assert n == _pages(pdf) == 1 + 2 * N_SMALL + 2 + 1 == len(contents(inputs))
 
 
-def test_deterministic(matrix_dir, ident_summary, built_report, tmp_path):
+def test_deterministic(small_matrix_dir, ident_summary, small_report, tmp_path):
     again = tmp_path / "again.pdf"
-    run_report(ReportOptions(matrix_dir, (again,), ident_summary, "2024-01-02", False))
-    assert again.read_bytes() == built_report["pdf"].read_bytes()
+    run_report(ReportOptions(small_matrix_dir, (again,), ident_summary, "2024-01-02", False))
+    assert again.read_bytes() == small_report["pdf"].read_bytes()
     assert b"CreationDate" not in again.read_bytes()
 
 

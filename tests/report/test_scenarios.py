@@ -27,20 +27,6 @@ OVERRUN = "slow_0kg_overrunning-load"
 TITLE = "Slow trajectory, no payload, overrunning load"
 
 
-def _merge(dirs: list[Path], dst: Path) -> Path:
-    """One matrix directory from several: CSVs linked, the run lists concatenated."""
-    dst.mkdir()
-    runs = []
-    for d in dirs:
-        for p in d.glob("*.csv"):
-            (dst / p.name).symlink_to(p.resolve())
-        doc = json.loads((d / "metrics.json").read_text())
-        runs += doc["runs"]
-    doc["runs"] = runs
-    (dst / "metrics.json").write_text(json.dumps(doc))
-    return dst
-
-
 @pytest.fixture(scope="module")
 def overrun_dir(tmp_path_factory) -> Path:
     """The overrunning-load scenario alone, as `simulate --matrix` writes it."""
@@ -51,22 +37,21 @@ def overrun_dir(tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="module")
-def full_dir(tmp_path_factory, matrix_dir, overrun_dir) -> Path:
-    """The paper's 12 runs and the overrunning-load scenario (what the CLI's matrix is)."""
-    return _merge([matrix_dir, overrun_dir], tmp_path_factory.mktemp("full") / "runs")
+def full_dir(tmp_path_factory, matrix_dir, overrun_dir, merge_dirs) -> Path:
+    """The fixture matrix and the overrunning-load scenario (as in the CLI's matrix)."""
+    return merge_dirs([matrix_dir, overrun_dir], tmp_path_factory.mktemp("full") / "runs")
 
 
 def test_scenarios_grouped_and_ordered(full_dir) -> None:
     m = load_matrix(full_dir)
     # the constant supply's scenarios first, then the load-sensing pump's
     assert [sc.key for sc in m.scenarios] == ["slow_0kg", "slow_25kg", OVERRUN, "fast_0kg",
-                                              "fast_25kg", "slow_0kg_ls", "slow_25kg_ls",
-                                              "fast_0kg_ls", "fast_25kg_ls"]
+                                              "fast_25kg", "slow_25kg_ls"]
     sc = m.scenarios[2]
     assert sc.title == TITLE and sc.short == "slow, 0 kg, overrunning load"
     assert sc.name == "overrunning load" and sc.disturbance.values[2] == 1000.0
     assert sc.controllers == ("offside", "constp0", "conventional", "conventional-matched")
-    ls = m.scenarios[6]
+    ls = m.scenarios[5]
     assert ls.supply == "load-sensing" and ls.short == "slow, 25 kg, LS"
     assert ls.title == "Slow trajectory, 25 kg payload, load-sensing pump"
     assert [r.label for r in sc.runs.values()] == [f"{OVERRUN}_{c}" for c in sc.controllers]
@@ -81,9 +66,9 @@ def _cell(table: T.Table, row: str, column: str, first: str | None = None) -> st
     raise KeyError(row)
 
 
-def test_report_shows_the_overrunning_scenario(full_dir, tmp_path) -> None:
+def test_report_shows_the_overrunning_scenario(full_dir, overrun_dir, tmp_path) -> None:
     out = tmp_path / "r.html"
-    res = run_report(ReportOptions(full_dir, (out,), None, "2024-01-02", False))
+    res = run_report(ReportOptions(overrun_dir, (out,), None, "2024-01-02", False))
     assert not res.notices, res.notices  # stored metrics equal the recomputed ones
     text = out.read_text()
     assert f'id="scenario-{OVERRUN}"' in text and f'id="table-scenario-{OVERRUN}"' in text
@@ -95,11 +80,11 @@ def test_report_shows_the_overrunning_scenario(full_dir, tmp_path) -> None:
     assert shown == pytest.approx(np.abs(f["z1"]).max() * 1e3, rel=5e-3)
     assert "1000@2" in tab.note and "R1-R3" in tab.note
     comp = T.comparison_table(m)
-    assert len(comp.rows) == 9 * 2 and "T1-T5" in comp.note
+    assert len(comp.rows) == len(m.scenarios) * 2 == 6 * 2 and "T1-T5" in comp.note
     short = "slow, 0 kg, overrunning load"
     n = int(_cell(comp, "off-side ARC", "mode changes", first=short))
     assert n == np.count_nonzero(np.diff(f["mode"].to_numpy()))
-    assert len(T.summary_table(m).rows) == 9 * 4
+    assert len(T.summary_table(m).rows) == 6 * 4
 
 
 def test_scenario_figure_shows_the_plant_inputs_only_when_they_change(full_dir) -> None:

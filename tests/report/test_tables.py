@@ -21,8 +21,8 @@ CONTROLLER_NAMES = {"offside": "off-side ARC", "constp0": "constant-P0 ARC",
                     "conventional": "conventional valve",
                     "conventional-matched": "conventional valve, matched ports"}
 BASELINES = ("conventional", "conventional-matched")
-SCENARIOS = ("slow_0kg", "slow_25kg", "fast_0kg", "fast_25kg", "slow_0kg_ls", "slow_25kg_ls",
-             "fast_0kg_ls", "fast_25kg_ls")
+#: The fixture matrix's scenarios (tests/report/conftest.py).
+SCENARIOS = ("slow_0kg", "slow_25kg", "fast_0kg", "fast_25kg", "slow_25kg_ls")
 P0 = 2.0e5
 
 
@@ -362,8 +362,8 @@ def test_outputs_are_checked_before_anything_is_written(matrix_dir, ident_summar
     _fails(matrix_dir, tmp_path, "twice", outs=[tmp_path / "r.html", tmp_path / "r.html"])
 
 
-def test_report_uses_csv_numbers_not_stored_ones(matrix_dir, tmp_path, truth):
-    d = _clone(matrix_dir, tmp_path / "a")
+def test_report_uses_csv_numbers_not_stored_ones(small_matrix_dir, tmp_path, truth):
+    d = _clone(small_matrix_dir, tmp_path / "a")
 
     def tamper(doc):
         for r in doc["runs"]:

@@ -212,7 +212,7 @@ def test_frame_has_the_documented_columns(gentle_run) -> None:
     f = gentle_run.frame
     expected = {"t", "q", "qd", "P1", "P2", *(f"v{i}" for i in range(1, 6)),
                 *(f"x{i}" for i in range(1, 6)), *SIGNALS, "Pp", *QUADRATURES, "E_thr",
-                "E_comp"}
+                "E_comp", "E_tank"}
     assert expected <= set(f.columns), expected - set(f.columns)
     assert np.allclose(np.diff(f.t), 1e-3) and f.t.iloc[0] == 0.0
     # commands are the zero-order-held schedule, the openings lag behind them
