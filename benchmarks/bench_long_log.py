@@ -8,13 +8,17 @@ Usage::
 Each log is data/logs/ident_1.csv.gz repeated (its time stamps continued) to the given
 length, so the excitation per second is that of the bundled log; the joins are steps
 in the signals, which does not matter for time and memory. Each length runs in a fresh
-process; the peak resident memory of every stage is sampled from /proc every 20 ms.
+process (the log written before by the parent); the peak resident memory of every stage
+is sampled from /proc every 20 ms, and the memory per sample is the peak above the
+process's memory after its imports. Wall and CPU time (the process's, all threads) are
+both printed: on a shared machine the wall time depends on the load (printed too).
 """
 
 from __future__ import annotations
 
 import gzip
 import json
+import os
 import subprocess
 import sys
 import tempfile
@@ -44,51 +48,61 @@ def rss_mb() -> float:
         return int(fh.read().split()[1]) * 4096 / 1e6
 
 
-def one(seconds: float) -> dict:
-    """Identify a tiled log of ``seconds`` s in this process; stage times and peaks."""
+def one(seconds: float, log: Path) -> dict:
+    """Identify the tiled log ``log`` (``seconds`` s) in this process; stage times and
+    peaks."""
     from pvtool.identify.pipeline import identify
     from pvtool.model.rigfile import load_rig
 
     rig = load_rig(ROOT / "data/rig.toml")
-    with tempfile.TemporaryDirectory() as tmp:
-        log = tiled_log(seconds, Path(tmp) / "long.csv")
-        peaks: list[tuple[str, float, float]] = []
-        state = {"stage": "read", "peak": rss_mb(), "t": time.perf_counter(), "run": True}
+    n_samples = sum(1 for ln in log.open() if ln[:1].isdigit() or ln[:1] == "-")
+    peaks: list[tuple[str, float, float]] = []
+    base = rss_mb()  # after the imports, before reading the log
+    state = {"peak": base, "t": time.perf_counter(), "cpu": time.process_time(), "run": True}
 
-        def sample() -> None:
-            while state["run"]:
-                state["peak"] = max(state["peak"], rss_mb())
-                time.sleep(0.02)
+    def sample() -> None:
+        while state["run"]:
+            state["peak"] = max(state["peak"], rss_mb())
+            time.sleep(0.02)
 
-        def step(label: str) -> None:
-            now = time.perf_counter()
-            peaks.append((label, now - state["t"], max(state["peak"], rss_mb())))
-            state["t"], state["peak"] = now, rss_mb()
+    def step(label: str) -> None:
+        now, cpu = time.perf_counter(), time.process_time()
+        peaks.append((label, now - state["t"], cpu - state["cpu"],
+                      max(state["peak"], rss_mb())))
+        state["t"], state["cpu"], state["peak"] = now, cpu, rss_mb()
 
-        thread = threading.Thread(target=sample, daemon=True)
-        thread.start()
-        t0 = time.perf_counter()
-        identify([log], rig, None, progress=step)
-        wall = time.perf_counter() - t0
-        state["run"] = False
-    return {"seconds": seconds, "wall_s": wall,
-            "stages": [{"stage": s, "s": round(d, 2), "peak_MB": round(p)} for s, d, p in
-                       peaks]}
+    thread = threading.Thread(target=sample, daemon=True)
+    thread.start()
+    t0 = state["t"] = time.perf_counter()
+    cpu0 = state["cpu"] = time.process_time()
+    load0 = os.getloadavg()[0]
+    identify([log], rig, None, progress=step)
+    step("rest (full-log validation, summary)")
+    wall, cpu = time.perf_counter() - t0, time.process_time() - cpu0
+    state["run"] = False
+    return {"seconds": seconds, "wall_s": wall, "cpu_s": cpu, "base_MB": base,
+            "samples": n_samples, "load": (load0 + os.getloadavg()[0]) / 2,
+            "stages": [{"stage": s, "s": round(d, 2), "cpu_s": round(c, 2),
+                        "peak_MB": round(p)} for s, d, c, p in peaks]}
 
 
 def main(argv: list[str]) -> int:
     if argv[:1] == ["--one"]:
-        print(json.dumps(one(float(argv[1]))))
+        print(json.dumps(one(float(argv[1]), Path(argv[2]))))
         return 0
     for seconds in [float(a) for a in argv] or [50.0, 100.0, 200.0]:
-        res = subprocess.run([sys.executable, __file__, "--one", str(seconds)],
-                             capture_output=True, text=True, check=True)
+        with tempfile.TemporaryDirectory() as tmp:
+            log = tiled_log(seconds, Path(tmp) / "long.csv")
+            res = subprocess.run([sys.executable, __file__, "--one", str(seconds),
+                                  str(log)], capture_output=True, text=True, check=True)
         r = json.loads(res.stdout.strip().splitlines()[-1])
         peak = max(s["peak_MB"] for s in r["stages"])
-        stages = ", ".join(f"{s['stage']} {s['s']:.1f} s / {s['peak_MB']} MB"
-                           for s in r["stages"])
-        print(f"{seconds:6.0f} s log: {r['wall_s']:6.1f} s wall, peak {peak} MB ({stages})",
-              flush=True)
+        stages = ", ".join(f"{s['stage']} {s['s']:.1f} s ({s['cpu_s']:.1f} s CPU) / "
+                           f"{s['peak_MB']} MB" for s in r["stages"])
+        per_sample = (peak - r["base_MB"]) * 1e6 / r["samples"]
+        print(f"{seconds:6.0f} s log: {r['wall_s']:6.1f} s wall, {r['cpu_s']:6.1f} s CPU "
+              f"(load average {r['load']:.1f}), peak {peak} MB, {per_sample:.0f} B per "
+              f"sample above the imports ({stages})", flush=True)
     return 0
 
 

@@ -68,6 +68,14 @@ def result_table(result: IdentifyResult) -> list[str]:
                      f" P2 {val.fit_P2:.1f} % (free run over {val.n_stretches} "
                      f"cavitation-free stretches, longest {val.horizon_s:.2f} s, each "
                      "from its measured first sample)")
+    sub = s.subset
+    if sub is not None and sub.used:
+        fits = ", ".join(f"{f} P1 {a:.1f} % P2 {b:.1f} %" for f, a, b in zip(
+            sub.files, sub.full_log_fit_P1, sub.full_log_fit_P2, strict=True)
+            if a is not None and b is not None)
+        lines.append(f"fitted on {sum(sub.seconds_used):.0f} s of "
+                     f"{sum(sub.seconds_total):.0f} s chosen by excitation; free-run fit "
+                     f"on the full identification logs: {fits}")
     eq = s.equation_error
     if eq.fit_P1 is not None:
         lines.append(f"equation-error fit ({eq.data} data): P1 rate {eq.fit_P1:.1f} %, "

@@ -8,12 +8,14 @@ import dataclasses
 import datetime as _dt
 import math
 import os
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from pvtool.errors import InputError
 from pvtool.fileio import write_text_atomic
 from pvtool.model.rigfile import rig_to_toml
-from pvtool.tomlfile import table_lines
+from pvtool.tomlfile import read_toml, table_lines
 
 
 def _toml_value(x: Any) -> Any:
@@ -43,7 +45,9 @@ def model_toml(result: Any, date: str | None = None) -> str:
     ``[identification]``: ``beta_identified``, ``beta_stderr`` (Pa), ``beta_status`` and
     per valve ``[identification.valves.vN]`` with ``identified``, ``deadband_identified``,
     ``deadband_stderr`` (V), ``deadband_status``, ``knot_identified``, ``K_stderr``
-    (m^3/s/sqrt(Pa)), ``K_status`` and ``knot_samples``; ``nan`` means not estimated, a
+    (m^3/s/sqrt(Pa)), ``K_status``, ``knot_samples`` and the 95 % intervals
+    ``beta_ci95``, ``deadband_ci95``, ``K_ci95_low``/``K_ci95_high`` (read back by
+    :func:`load_identification`); ``nan`` means not estimated, a
     status ``at bound`` or ``not determined`` means the value has no standard error
     (:mod:`pvtool.identify.summary`; ``""`` for a knot not identified).
     ``[provenance]``: pvtool version, date (:func:`provenance_date`), the
@@ -51,12 +55,14 @@ def model_toml(result: Any, date: str | None = None) -> str:
     """
     s = result.summary
     ident: dict[str, Any] = {
-        "note": "standard errors sigma^2 (J^T J)^-1 of the output-error stage; nan = not "
-                "estimated (status: at bound or not determined); values not identified "
-                "are nominal",
+        "note": "standard errors of the output-error stage, robust to correlated residuals "
+                "(cluster sandwich over blocks of shooting windows); *_ci95: 95 % "
+                "intervals value +- 1.96 SE; nan = not estimated (status: at bound or not "
+                "determined); values not identified are nominal",
         "beta_identified": s.beta.identified,
         "beta_stderr": _toml_value(s.beta.stderr),
         "beta_status": s.beta.status,
+        "beta_ci95": _toml_value(list(s.beta.ci95 or (None, None))),
         "valves": {},
     }
     for name, v in s.valves.items():
@@ -69,6 +75,9 @@ def model_toml(result: Any, date: str | None = None) -> str:
             "K_stderr": _toml_value(list(v.K_stderr)),
             "K_status": [st or "" for st in v.K_status],
             "knot_samples": list(v.knot_samples),
+            "deadband_ci95": _toml_value(list(v.deadband.ci95 or (None, None))),
+            "K_ci95_low": _toml_value(list(v.K_ci95_low)),
+            "K_ci95_high": _toml_value(list(v.K_ci95_high)),
         }
     val = s.validation
     eq = s.equation_error
@@ -94,3 +103,96 @@ def save_model(result: Any, path: str | Path, *, force: bool = True,
     """Write the identified model TOML (see :func:`model_toml`) atomically; ``date`` pins
     the provenance date (see :func:`provenance_date`)."""
     write_text_atomic(path, model_toml(result, date), force=force)
+
+
+@dataclass(frozen=True)
+class ValveIdentification:
+    """``[identification.valves.vN]`` of a model file (see :func:`model_toml`; None
+    for ``nan``: not estimated; intervals None/empty in files written before them)."""
+
+    identified: bool
+    deadband_identified: bool
+    deadband_stderr: float | None
+    deadband_status: str
+    deadband_ci95: tuple[float, float] | None
+    knot_identified: tuple[bool, ...]
+    K_stderr: tuple[float | None, ...]
+    K_status: tuple[str, ...]
+    knot_samples: tuple[int, ...]
+    K_ci95_low: tuple[float | None, ...] = ()
+    K_ci95_high: tuple[float | None, ...] = ()
+
+
+@dataclass(frozen=True)
+class ModelIdentification:
+    """``[identification]`` of a model file: beta's standard error (Pa), status and
+    95 % interval, and the valves by name."""
+
+    beta_identified: bool
+    beta_stderr: float | None
+    beta_status: str
+    beta_ci95: tuple[float, float] | None
+    valves: dict[str, ValveIdentification]
+
+
+def _num(src: str, where: str, x: Any) -> float | None:
+    if isinstance(x, bool) or not isinstance(x, int | float):
+        raise InputError(f"{src}: key '{where}' must be a number, got {x!r}")
+    return None if math.isnan(x) else float(x)
+
+
+def _get(src: str, d: dict, name: str, where: str, kind: type | None = None) -> Any:
+    if name not in d:
+        raise InputError(f"{src}: missing key '{where}.{name}'")
+    if kind is not None and not isinstance(d[name], kind):
+        raise InputError(f"{src}: key '{where}.{name}' must be a {kind.__name__}")
+    return d[name]
+
+
+def _nums(src: str, d: dict, name: str, where: str, optional: bool = False
+          ) -> tuple[float | None, ...]:
+    if optional and name not in d:
+        return ()
+    return tuple(_num(src, f"{where}.{name}", x) for x in _get(src, d, name, where, list))
+
+
+def _pair(src: str, d: dict, name: str, where: str) -> tuple[float, float] | None:
+    if name not in d:
+        return None
+    v = _nums(src, d, name, where)
+    if len(v) != 2:
+        raise InputError(f"{src}: key '{where}.{name}' must be [low, high]")
+    return None if v[0] is None or v[1] is None else (v[0], v[1])
+
+
+def load_identification(path: str | Path) -> ModelIdentification | None:
+    """The ``[identification]`` table of a model file written by :func:`model_toml`, or
+    None for a plain rig file without it; one-line ``InputError`` naming the key."""
+    src = str(path)
+    doc = read_toml(path).get("identification")
+    if doc is None:
+        return None
+    w = "identification"
+    valves = {}
+    for name, v in _get(src, doc, "valves", w, dict).items():
+        vw = f"{w}.valves.{name}"
+        if not isinstance(v, dict):
+            raise InputError(f"{src}: key '{vw}' must be a table")
+        valves[name] = ValveIdentification(
+            identified=_get(src, v, "identified", vw, bool),
+            deadband_identified=_get(src, v, "deadband_identified", vw, bool),
+            deadband_stderr=_num(src, f"{vw}.deadband_stderr",
+                                 _get(src, v, "deadband_stderr", vw)),
+            deadband_status=_get(src, v, "deadband_status", vw, str),
+            deadband_ci95=_pair(src, v, "deadband_ci95", vw),
+            knot_identified=tuple(_get(src, v, "knot_identified", vw, list)),
+            K_stderr=_nums(src, v, "K_stderr", vw),
+            K_status=tuple(_get(src, v, "K_status", vw, list)),
+            knot_samples=tuple(int(x) for x in _get(src, v, "knot_samples", vw, list)),
+            K_ci95_low=_nums(src, v, "K_ci95_low", vw, optional=True),
+            K_ci95_high=_nums(src, v, "K_ci95_high", vw, optional=True))
+    return ModelIdentification(
+        beta_identified=_get(src, doc, "beta_identified", w, bool),
+        beta_stderr=_num(src, f"{w}.beta_stderr", _get(src, doc, "beta_stderr", w)),
+        beta_status=_get(src, doc, "beta_status", w, str),
+        beta_ci95=_pair(src, doc, "beta_ci95", w), valves=valves)

@@ -17,8 +17,19 @@ the defects) and the parameter bounds of the
 (:func:`_bounded_step`). After the first iteration the parameters the output error
 hardly determines keep their stage-1 values (:func:`~pvtool.identify.shooting.determined`).
 
-Standard errors: ``sigma^2 (J^T J)^-1`` of the condensed problem at the optimum, with
-``sigma^2`` the residual variance (zero for the frozen parameters).
+Covariance (issue 12, part 5): the residuals are far from white (their autocorrelation
+is about 0.95 at 10 ms: sensor noise is white, but model error and the free-run drift
+within a window are not), so ``sigma^2 (J^T J)^-1`` understates the uncertainty many
+times over. The covariance is the cluster-robust sandwich with the shooting windows as
+clusters, ``G/(G-1) H^-1 (sum_w s_w s_w^T) H^-1`` (``H`` the condensed Gauss-Newton
+matrix, ``s_w`` window w's score of theta with its initial states profiled out, ``G``
+windows), evaluated at the optimum (:func:`_covariances`). Why windows and not a
+Newey-West kernel over samples: each 2 s window is its own free run from estimated
+initial pressures, so the correlation lives within a window (the validation
+autocorrelation has decayed by 0.25 s) and the windows' scores are close to independent;
+the sandwich needs no bandwidth choice and stays valid for any correlation inside a
+window. It is the analytic counterpart of a block bootstrap over windows, without its
+refits. Zero for the frozen parameters.
 """
 
 from __future__ import annotations
@@ -53,6 +64,12 @@ DEFECT_WEIGHT = 100.0
 #: Gauss-Newton iterations at most, and relative merit decrease that stops them.
 MAX_ITER = 8
 TOL = 1.0e-3
+#: Shooting intervals whose sensitivities are computed together (bounds the memory of a
+#: Gauss-Newton iteration independently of the log length).
+BATCH_INTERVALS = 600
+#: Length (s of fitted data) of the blocks of consecutive shooting windows whose scores
+#: the robust covariance treats as independent (see the module docstring).
+CLUSTER_S = 2.0
 
 
 @dataclass(frozen=True)
@@ -62,9 +79,10 @@ class Stage2Result:
     m^3/s/sqrt(Pa) squared), the free parameters theta of the
     :class:`~pvtool.identify.shooting.Parametrisation` and their covariance, the residual
     RMS of P1, P2 (Pa) and fit % on the identification data, the iterations and the
-    samples used, and the status of each entry of p
+    samples used, the status of each entry of p
     (:func:`~pvtool.identify.shooting.parameter_status`: estimated, at bound, not
-    determined)."""
+    determined) and, for comparison only, the covariance of p that white residuals would
+    give (``sigma^2 H^-1``)."""
 
     p: np.ndarray
     cov_p: np.ndarray
@@ -76,6 +94,7 @@ class Stage2Result:
     n_samples: int
     converged: bool
     status_p: tuple[str, ...] = ()
+    cov_p_white: np.ndarray | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -85,6 +104,17 @@ class _Shooting:
     model: PressureModel
     wins: list[Window]
     U: np.ndarray
+
+    def batches(self) -> list[tuple[int, int, int, int]]:
+        """Consecutive groups of windows of about :data:`BATCH_INTERVALS` intervals:
+        (first window, end window, first interval, end interval)."""
+        out, w0, c0, c = [], 0, 0, 0
+        for j, w in enumerate(self.wins):
+            c += w.K
+            if c - c0 >= BATCH_INTERVALS or j == len(self.wins) - 1:
+                out.append((w0, j + 1, c0, c))
+                w0, c0 = j + 1, c
+        return out
 
     @property
     def n_res(self) -> int:
@@ -146,11 +176,12 @@ class _Condensed:
     Hwt: np.ndarray
     gw: np.ndarray
     recs: list[tuple[np.ndarray, np.ndarray, np.ndarray]]
+    score: np.ndarray
 
     def restricted(self, keep: np.ndarray) -> _Condensed:
         """The same with only the parameters ``keep``."""
         return _Condensed(self.Hinv, self.Hwt[:, keep], self.gw,
-                          [(a, B, D[:, keep]) for a, B, D in self.recs])
+                          [(a, B, D[:, keep]) for a, B, D in self.recs], self.score[keep])
 
     def state_step(self, dth: np.ndarray) -> np.ndarray:
         """Step (2, K) of the window's shooting states for the parameter step ``dth``."""
@@ -162,7 +193,9 @@ def _condense_window(w: Window, s: np.ndarray, sens: tuple[np.ndarray, ...],
                      Hq: np.ndarray, gq: np.ndarray) -> _Condensed:
     """Condense window ``w`` with shooting states ``s``; ``sens``: its simulated
     pressures, d P / d P0 and d P / d theta per step. Adds the window's part of the
-    reduced Gauss-Newton matrix and gradient to ``Hq`` and ``gq`` (in place)."""
+    reduced Gauss-Newton matrix and gradient to ``Hq`` and ``gq`` (in place); the
+    window's part of the gradient is its ``score`` (the profiled score of theta, what
+    :func:`_covariances` sums over the windows)."""
     Pk, Sx, St = sens
     K = w.K
     L = Pk.shape[0] // K
@@ -173,6 +206,7 @@ def _condense_window(w: Window, s: np.ndarray, sens: tuple[np.ndarray, ...],
     Hww = np.zeros((2, 2))
     Hwt = np.zeros((2, n_th))
     gw = np.zeros(2)
+    gt = np.zeros(n_th)  # the window's gradient in theta before condensing
     recs = []
     for k in range(K):
         sl = slice(k * L, (k + 1) * L)
@@ -190,7 +224,7 @@ def _condense_window(w: Window, s: np.ndarray, sens: tuple[np.ndarray, ...],
         Hwt += Jw2.T @ Jt2
         gw += Jw2.T @ e2
         Hq += Jt2.T @ Jt2
-        gq += Jt2.T @ e2
+        gt += Jt2.T @ e2
         recs.append((a.copy(), B.copy(), D.copy()))
         if k < K - 1:
             c_def = pk[-1] - s[:, k + 1]
@@ -199,8 +233,9 @@ def _condense_window(w: Window, s: np.ndarray, sens: tuple[np.ndarray, ...],
             D = sx[-1] @ D + st_[-1]
     Hinv = np.linalg.inv(Hww + 1e-12 * np.eye(2))
     Hq -= Hwt.T @ Hinv @ Hwt
-    gq -= Hwt.T @ Hinv @ gw
-    return _Condensed(Hinv, Hwt, gw, recs)
+    score = gt - Hwt.T @ Hinv @ gw
+    gq += score
+    return _Condensed(Hinv, Hwt, gw, recs, score)
 
 
 def _gauss_newton(sh: _Shooting, cur: _Iterate, M: np.ndarray
@@ -208,17 +243,22 @@ def _gauss_newton(sh: _Shooting, cur: _Iterate, M: np.ndarray
     """Reduced Gauss-Newton matrix and gradient in theta (``p = p0 + M theta``) at
     ``cur``, and the condensed windows."""
     L = sh.model.L
-    Pk, Sx, Sp = sh.model.sensitivities(np.hstack(cur.S), sh.U, cur.p)
-    St = Sp @ M  # (M L, 2, n_th)
     n_th = M.shape[1]
     Hq = np.zeros((n_th, n_th))
     gq = np.zeros(n_th)
     cond = []
-    col = 0
-    for w, s in zip(sh.wins, cur.S, strict=True):
-        sl = slice(col * L, (col + w.K) * L)
-        cond.append(_condense_window(w, s, (Pk[sl], Sx[sl], St[sl]), Hq, gq))
-        col += w.K
+    for w0, w1, c0, c1 in sh.batches():
+        # The sensitivities of one batch of windows at a time: memory stays bounded by
+        # the batch, not the log (2 (3 + n_p) floats per sample).
+        Pk, Sx, Sp = sh.model.sensitivities(np.hstack(cur.S[w0:w1]),
+                                            sh.U[:, c0 * L:c1 * L], cur.p)
+        St = Sp @ M  # (batch intervals L, 2, n_th)
+        col = 0
+        for w, s in zip(sh.wins[w0:w1], cur.S[w0:w1], strict=True):
+            sl = slice(col * L, (col + w.K) * L)
+            cond.append(_condense_window(w, s, (Pk[sl], Sx[sl], St[sl]), Hq, gq))
+            col += w.K
+        del Pk, Sx, Sp, St
     return Hq, gq, cond
 
 
@@ -242,13 +282,33 @@ def _line_search(sh: _Shooting, par: Parametrisation, cur: _Iterate, H: np.ndarr
     return None, lam
 
 
-def _covariances(sh: _Shooting, cur: _Iterate, H: np.ndarray, M: np.ndarray
+def clusters(sh: _Shooting) -> np.ndarray:
+    """Cluster of each window for the covariance: consecutive windows (log by log, in
+    time order) grouped into blocks of :data:`CLUSTER_S` s of fitted data."""
+    start = np.cumsum([0] + [w.K for w in sh.wins])[:-1] * sh.model.L * sh.model.dt
+    return (start // CLUSTER_S).astype(int)
+
+
+def _covariances(sh: _Shooting, cond: list[_Condensed], H: np.ndarray, M: np.ndarray
                  ) -> tuple[np.ndarray, np.ndarray]:
-    """Covariance of theta from the condensed Gauss-Newton matrix, then of p."""
-    dof = max(1, sh.n_res - cur.theta.size - 2 * len(sh.wins))
-    s2 = cur.rss / dof
-    cov_th = s2 * np.linalg.pinv(H)
+    """Covariance of theta, then of p: the cluster-robust sandwich of the module
+    docstring, ``G/(G-1) H^-1 (sum_c s_c s_c^T) H^-1`` with the clusters' profiled
+    scores ``s_c`` at the optimum."""
+    cid = clusters(sh)
+    S = np.zeros((int(cid.max()) + 1, H.shape[0]))
+    np.add.at(S, cid, np.array([c.score for c in cond]))
+    G = S.shape[0]
+    Hinv = np.linalg.pinv(H)
+    meat = S.T @ S * (G / max(1, G - 1))
+    cov_th = Hinv @ meat @ Hinv
     return cov_th, M @ cov_th @ M.T
+
+
+def _white_covariance(sh: _Shooting, cur: _Iterate, H: np.ndarray, M: np.ndarray
+                      ) -> np.ndarray:
+    """Covariance of p if the residuals were white, ``sigma^2 H^-1`` (for comparison)."""
+    dof = max(1, sh.n_res - cur.theta.size - 2 * len(sh.wins))
+    return M @ (cur.rss / dof * np.linalg.pinv(H)) @ M.T
 
 
 def _fit(sh: _Shooting, cur: _Iterate) -> tuple[tuple[float, ...], tuple[float, ...], int]:
@@ -329,11 +389,14 @@ def output_error(preps: Sequence[Prepared], rig: Rig, s1: Stage1Result,
         if rel < TOL:
             converged = True
             break
-    cov_th, cov_p = _covariances(sh, cur, H, par.M)
+    # Information and window scores at the optimum for the covariance.
+    H, _, cond = _gauss_newton(sh, cur, par.M)
+    cov_th, cov_p = _covariances(sh, cond, H, par.M)
     rms, fit, n_samples = _fit(sh, cur)
     return Stage2Result(p=cur.p, cov_p=cov_p, theta=cur.theta, cov_theta=cov_th, rms=rms,
                         fit=fit, iterations=it, n_samples=n_samples, converged=converged,
-                        status_p=tuple(parameter_status(par, cur.theta, H))), par
+                        status_p=tuple(parameter_status(par, cur.theta, H)),
+                        cov_p_white=_white_covariance(sh, cur, H, par.M)), par
 
 
 def _bounded_step(H: np.ndarray, g: np.ndarray, lam: float, theta: np.ndarray,

@@ -44,9 +44,11 @@ from pvtool.identify.preprocess import Prepared, prepare
 from pvtool.identify.pressure_model import Layout, PressureModel
 from pvtool.identify.readers import ReadOptions, read_log
 from pvtool.identify.shooting import DB_BOUND
+from pvtool.identify.subset import Subset, select
 from pvtool.identify.summary import (
     ESTIMATED,
     Autocorrelation,
+    CrossCorrelation,
     EquationErrorFit,
     Estimate,
     Excitation,
@@ -54,9 +56,11 @@ from pvtool.identify.summary import (
     InputFile,
     Stage1Summary,
     Stage2Summary,
+    SubsetSummary,
     SupplySummary,
     Timing,
     ValveSummary,
+    ci95,
     finite_or_none,
 )
 from pvtool.identify.validate import Validation, validate
@@ -124,12 +128,14 @@ def identify(log_paths: Sequence[str | Path], rig: Rig, validation_path: str | P
     val_path = Path(validation_path) if validation_path is not None else None
     read = dataclasses.replace(read or ReadOptions(), drop_bad_rows=drop_bad_rows)
     logs = _read_logs(log_paths, val_path, rig, read, step)
+    fit_preps, subset = select(logs.preps, rig)
     clock.append(time.perf_counter())
-    s1 = _stage1(logs, rig)
+    s1 = _stage1(logs, rig, fit_preps)
     step("equation error")
     clock.append(time.perf_counter())
     model = PressureModel(rig, logs.preps[0].dt)
-    s2, _ = output_error(logs.preps, rig, s1, model)
+    s2, _ = output_error(fit_preps, rig, s1, model)
+    del fit_preps
     step("output error")
     clock.append(time.perf_counter())
     ident_rig = identified_rig(rig, s1, s2, model.layout, logs.preps)
@@ -137,11 +143,15 @@ def identify(log_paths: Sequence[str | Path], rig: Rig, validation_path: str | P
     if logs.val_prep is not None:
         val = _validation(logs.val_prep, ident_rig, model)
         step("validation")
+    full = _full_log_fits(logs, ident_rig, model) if subset.used else None
     clock.append(time.perf_counter())
     notices = [*logs.notices, *_model_notices(rig, ident_rig, s1, s2)]
+    if subset.used:
+        notices.insert(0, subset.text([p.name for p in logs.paths]))
     est = _Estimates(s1=s1, s2=s2, layout=model.layout)
     summary = _summary(rig, ident_rig, est, logs, val, notices,
                        _inputs(logs, rig_path), clock)
+    summary = dataclasses.replace(summary, subset=_subset_summary(subset, logs.paths, full))
     return IdentifyResult(model=ident_rig, summary=summary, notices=tuple(notices))
 
 
@@ -181,9 +191,10 @@ def _read_logs(paths: list[Path], val_path: Path | None, rig: Rig, read: ReadOpt
                  notices=notices)
 
 
-def _stage1(logs: _Logs, rig: Rig) -> Stage1Result:
-    """The equation-error stage; InputError when it can identify no valve."""
-    s1 = equation_error(stack(logs.preps, rig), rig)
+def _stage1(logs: _Logs, rig: Rig, fit_preps: list[Prepared]) -> Stage1Result:
+    """The equation-error stage on ``fit_preps`` (the logs or their subset); InputError
+    when it can identify no valve."""
+    s1 = equation_error(stack(fit_preps, rig), rig)
     if not any(s1.free.valves):
         raise InputError(
             "identify: no valve is opened beyond its deadband at a varying pressure drop "
@@ -241,6 +252,25 @@ def _validation(val_prep: Prepared, ident_rig: Rig, model: PressureModel) -> Val
     return validate(val_prep, ident_rig, p_model, vmodel)
 
 
+def _full_log_fits(logs: _Logs, ident_rig: Rig, model: PressureModel
+                   ) -> list[tuple[float, float]]:
+    """Free-run NRMSE fit % (P1, P2) of the identified model on each identification log
+    in full (validation of a model fitted on a subset)."""
+    return [(v.fit_P1, v.fit_P2) for v in (_validation(p, ident_rig, model)
+                                           for p in logs.preps)]
+
+
+def _subset_summary(subset: Subset, paths: list[Path],
+                    full: list[tuple[float, float]] | None) -> SubsetSummary:
+    """The ``subset`` entry of the summary."""
+    return SubsetSummary(
+        used=subset.used, budget_s=subset.budget_s, segment_s=subset.segment_s,
+        files=tuple(p.name for p in paths), seconds_used=subset.seconds_used,
+        seconds_total=subset.seconds_total, segments=subset.segments,
+        full_log_fit_P1=tuple(finite_or_none(f[0]) for f in full) if full else (),
+        full_log_fit_P2=tuple(finite_or_none(f[1]) for f in full) if full else ())
+
+
 def _knots_identified(s1: Stage1Result, i: int) -> list[bool]:
     """Which knots of valve ``i`` are identified (K[0] = 0 is exact and counts)."""
     ident = s1.free.valves[i]
@@ -287,7 +317,8 @@ class _Estimates:
 
     @property
     def stderr_p(self) -> np.ndarray:
-        """Standard errors of the parameter vector (Pa, V, m^3/s/sqrt(Pa))."""
+        """Robust standard errors of the parameter vector (Pa, V, m^3/s/sqrt(Pa); the
+        cluster sandwich of :mod:`~pvtool.identify.output_error`)."""
         return np.sqrt(np.maximum(np.diag(self.s2.cov_p), 0.0))
 
 
@@ -302,6 +333,8 @@ def _valve_summaries(rig: Rig, ident_rig: Rig, est: _Estimates) -> dict[str, Val
                              for j in range(1, len(v.opening_grid))]
         kse = [0.0] + [float(se_p[sl][j - 1]) if kst[j] == ESTIMATED else None
                        for j in range(1, len(v.opening_grid))]
+        cis = [None] + [ci95(float(k), e) for k, e in zip(ident_rig.valves[i].K[1:],
+                                                           kse[1:], strict=True)]
         db_ident = bool(ident and s1.deadband_identified[i])
         db_st = _status(est.s2, 1 + i) if db_ident else ESTIMATED
         db_se = float(se_p[1 + i]) if db_ident and db_st == ESTIMATED else None
@@ -309,7 +342,8 @@ def _valve_summaries(rig: Rig, ident_rig: Rig, est: _Estimates) -> dict[str, Val
         out[name] = ValveSummary(
             identified=bool(ident),
             deadband=Estimate(value=float(valve.deadband), stderr=db_se,
-                              nominal=float(v.deadband), identified=db_ident, status=db_st),
+                              nominal=float(v.deadband), identified=db_ident, status=db_st,
+                              ci95=ci95(float(valve.deadband), db_se)),
             opening_grid=tuple(float(g) for g in v.opening_grid),
             K=tuple(float(k) for k in valve.K),
             K_stderr=tuple(kse),
@@ -317,6 +351,8 @@ def _valve_summaries(rig: Rig, ident_rig: Rig, est: _Estimates) -> dict[str, Val
             knot_identified=tuple(kid),
             knot_samples=tuple(int(c) for c in s1.knot_samples[i]),
             K_status=tuple(kst),
+            K_ci95_low=tuple(None if c is None else c[0] for c in cis),
+            K_ci95_high=tuple(None if c is None else c[1] for c in cis),
         )
     return out
 
@@ -349,10 +385,14 @@ def _summary(rig: Rig, ident_rig: Rig, est: _Estimates, logs: _Logs,
                               tuple(float(x) for x in val.acf_P1),
                               tuple(float(x) for x in val.acf_P2))
         vsummary = val.summary(str(logs.val_path))
+        ccf = CrossCorrelation("xLd (cylinder velocity)",
+                               *(tuple(float(x) for x in a) for a in (
+                                   val.ccf_lags_s, val.ccf_P1, val.ccf_P2)),
+                               band=val.ccf_band)
     else:
         eq = EquationErrorFit(finite_or_none(s1.fit[0]), finite_or_none(s1.fit[1]),
                               "identification")
-        acf = None
+        acf = ccf = None
         vsummary = None
     beta, beta_se = ident_rig.fluid.beta, float(est.stderr_p[0])
     beta_st = _status(s2, 0)
@@ -362,13 +402,14 @@ def _summary(rig: Rig, ident_rig: Rig, est: _Estimates, logs: _Logs,
         inputs=tuple(inputs),
         beta=Estimate(value=float(beta), stderr=beta_se if beta_st == ESTIMATED else None,
                       nominal=float(rig.fluid.beta), status=beta_st,
-                      identified=bool(beta_se <= KNOT_REL_STDERR_MAX * beta)),
+                      identified=bool(beta_se <= KNOT_REL_STDERR_MAX * beta),
+                      ci95=ci95(float(beta), beta_se) if beta_st == ESTIMATED else None),
         valves=_valve_summaries(rig, ident_rig, est),
         supply=SupplySummary(Ps=ident_rig.supply.Ps, Pt=ident_rig.supply.Pt,
                              Ps_nominal=float(rig.supply.Ps), Pt_nominal=float(rig.supply.Pt)),
         validation=vsummary,
         equation_error=eq,
-        residual_autocorr=acf,
+        residual_autocorr=acf, residual_crosscorr=ccf,
         stage1=Stage1Summary(beta=s1.beta, deadbands=tuple(s1.deadbands),
                              fit_head=finite_or_none(s1.fit[0]),
                              fit_rod=finite_or_none(s1.fit[1])),

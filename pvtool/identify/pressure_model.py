@@ -108,10 +108,12 @@ def valve_coefficients(rig: Rig, dt: float, n_sub: int) -> np.ndarray:
     return np.array([expm(A * dt * m / n_sub)[0] for m in range(n_sub + 1)])
 
 
-def model_inputs(prep: Prepared) -> np.ndarray:
-    """Inputs of the sample steps k -> k+1 for k = 0..n-2, shape (N_IN, n - 1):
-    x (5), xd (5), v (5) at k; x_L, xLd, Ps, Pt at k and k+1 (each pair adjacent)."""
-    a, b = slice(0, -1), slice(1, None)
+def model_inputs(prep: Prepared, start: int = 0, stop: int | None = None) -> np.ndarray:
+    """Inputs of the sample steps k -> k+1 for k = start..stop-2 (default: the whole
+    log), shape (N_IN, stop - start - 1): x (5), xd (5), v (5) at k; x_L, xLd, Ps, Pt
+    at k and k+1 (each pair adjacent)."""
+    stop = prep.n if stop is None else stop
+    a, b = slice(start, stop - 1), slice(start + 1, stop)
     rows = [prep.x[:, a], prep.xd[:, a], prep.v[:, a]]
     for s in (prep.x_L, prep.xLd, prep.Ps, prep.Pt):
         rows += [s[None, a], s[None, b]]

@@ -51,17 +51,31 @@ ESTIMATED, AT_BOUND, NOT_DETERMINED = "estimated", "at bound", "not determined"
 STATUSES = (ESTIMATED, AT_BOUND, NOT_DETERMINED)
 
 
+#: Two-sided 95 % quantile of the normal distribution: intervals are value +- Z95 SE.
+Z95 = 1.959964
+
+
+def ci95(value: float | None, stderr: float | None) -> tuple[float, float] | None:
+    """The 95 % interval ``value +- Z95 stderr``, or None without a standard error."""
+    if value is None or stderr is None or not math.isfinite(stderr):
+        return None
+    return (float(value - Z95 * stderr), float(value + Z95 * stderr))
+
+
 @dataclass(frozen=True)
 class Estimate:
     """An estimated scalar: value and standard error (None: not estimated), the nominal
-    value, whether it was identified (else the nominal value is used) and its status
-    (:data:`STATUSES`; a standard error only when ``estimated``)."""
+    value, whether it was identified (else the nominal value is used), its status
+    (:data:`STATUSES`; a standard error only when ``estimated``) and its 95 % interval
+    (:func:`ci95` of the robust standard error; None when not estimated or in a file
+    written before intervals existed)."""
 
     value: float | None
     stderr: float | None
     nominal: float | None
     identified: bool
     status: str = ESTIMATED
+    ci95: tuple[float, float] | None = None
 
     def text(self, fmt: str = ".3f", scale: float = 1.0) -> str:
         """``value +- stderr`` or ``value (at bound)`` / ``(not determined)``."""
@@ -83,8 +97,9 @@ def status_of(stderr: float | None, status: str | None) -> str:
 class ValveSummary:
     """One valve: whether identified, its deadband (V), its table K over ``opening_grid``
     (V above the deadband) in m^3/s/sqrt(Pa) with standard errors and nominal values,
-    which knots were identified (K[0] = 0 counts as identified) and how many usable
-    samples informed each knot."""
+    which knots were identified (K[0] = 0 counts as identified), how many usable
+    samples informed each knot and the 95 % interval of each knot (None where not
+    estimated; empty in a file written before intervals existed)."""
 
     identified: bool
     deadband: Estimate
@@ -95,6 +110,10 @@ class ValveSummary:
     knot_identified: tuple[bool, ...] = ()
     knot_samples: tuple[int, ...] = ()
     K_status: tuple[str | None, ...] = ()
+    K_ci95_low: tuple[float | None, ...] = field(default=(),
+                                                 metadata={"unit": "m^3/s/sqrt(Pa)"})
+    K_ci95_high: tuple[float | None, ...] = field(default=(),
+                                                  metadata={"unit": "m^3/s/sqrt(Pa)"})
 
 
 @dataclass(frozen=True)
@@ -148,6 +167,19 @@ class Autocorrelation:
 
 
 @dataclass(frozen=True)
+class CrossCorrelation:
+    """Normalised cross-correlation of the free-run pressure residuals with the input
+    ``input`` at ``lags_s`` (s; positive: the residual after the input), and the 95 %
+    band of independent signals."""
+
+    input: str
+    lags_s: tuple[float, ...]
+    P1: tuple[float, ...]
+    P2: tuple[float, ...]
+    band: float
+
+
+@dataclass(frozen=True)
 class Stage1Summary:
     """Equation-error stage: beta (Pa), deadbands (V), fit % of the two equations."""
 
@@ -176,6 +208,25 @@ class Excitation:
     """Samples with a chamber pressure near vapour pressure, per identification log."""
 
     cavitation_samples: dict[str, int]
+
+
+@dataclass(frozen=True)
+class SubsetSummary:
+    """What the estimator fitted of long logs (:mod:`pvtool.identify.subset`): whether a
+    subset was used (else all of the logs), the budget and segment length (s), per
+    identification log its name, seconds used and total and segments chosen, and the
+    free-run NRMSE fit % of the identified model on each log in full (empty without a
+    subset)."""
+
+    used: bool
+    budget_s: float
+    segment_s: float
+    files: tuple[str, ...]
+    seconds_used: tuple[float, ...]
+    seconds_total: tuple[float, ...]
+    segments: tuple[int, ...]
+    full_log_fit_P1: tuple[float | None, ...] = ()
+    full_log_fit_P2: tuple[float | None, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -211,6 +262,8 @@ class IdentificationSummary:
     excitation: Excitation | None = None
     notices: tuple[str, ...] = ()
     timing_s: Timing | None = None
+    subset: SubsetSummary | None = None
+    residual_crosscorr: CrossCorrelation | None = None
     format: int = SUMMARY_FORMAT
 
     def to_dict(self) -> dict[str, Any]:
@@ -241,13 +294,24 @@ def _status(src: str, d: Any, where: str) -> str | None:
     return st
 
 
+def _interval(src: str, d: Any, where: str) -> tuple[float, float] | None:
+    """The optional ``ci95`` of an estimate: null/absent or two numbers low <= high."""
+    if d.get("ci95") is None:
+        return None
+    lo, hi = num_list(src, d, "ci95", where, length=2)
+    if not lo <= hi:
+        raise InputError(f"{src}: key '{where}.ci95' must be [low, high] with low <= high")
+    return (lo, hi)
+
+
 def _estimate(src: str, d: Any, where: str) -> Estimate:
     se = num_or_none(src, d, "stderr", where)
     status = status_of(se, _status(src, d, where))
     return Estimate(value=num_or_none(src, d, "value", where),
                     stderr=se if status == ESTIMATED else None,
                     nominal=num_or_none(src, d, "nominal", where),
-                    identified=key(src, d, "identified", bool, where), status=status)
+                    identified=key(src, d, "identified", bool, where), status=status,
+                    ci95=_interval(src, d, where) if status == ESTIMATED else None)
 
 
 def _knot_status(src: str, v: dict, w: str, se: tuple, kid: list) -> tuple:
@@ -287,7 +351,9 @@ def _valve(src: str, valves: Any, name: str) -> ValveSummary:
                                                                          strict=True)),
         K_nominal=num_list(src, v, "K_nominal", w, length=n),
         knot_identified=tuple(kid),
-        knot_samples=tuple(int(s) for s in samples), K_status=kst)
+        knot_samples=tuple(int(s) for s in samples), K_status=kst,
+        **{k: num_list(src, v, k, w, nullable=True, length=n) if v.get(k) is not None
+           else () for k in ("K_ci95_low", "K_ci95_high")})
 
 
 def _validation(src: str, d: Any) -> ValidationSummary | None:
@@ -362,4 +428,7 @@ def _parse(doc: Any, src: str) -> IdentificationSummary:
         excitation=Excitation(dict(exc.get("cavitation_samples", {})))
         if isinstance(exc, dict) else None,
         notices=tuple(str(n) for n in doc.get("notices", ())),
-        timing_s=_plain(Timing, src, timing, "timing_s"), format=fmt)
+        timing_s=_plain(Timing, src, timing, "timing_s"),
+        subset=_plain(SubsetSummary, src, doc.get("subset"), "subset"),
+        residual_crosscorr=_plain(CrossCorrelation, src, doc.get("residual_crosscorr"),
+                                  "residual_crosscorr"), format=fmt)

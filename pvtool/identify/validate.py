@@ -12,7 +12,11 @@
   simulated samples.
 * Equation-error fit: the chamber pressure rates predicted by the model from the
   measured pressures, motion and openings against the Savitzky-Golay rates.
-* Normalised autocorrelation of the free-run residuals (pooled over the stretches).
+* Normalised autocorrelation of the free-run residuals (pooled over the stretches), and
+  their cross-correlation with the input that drives both chamber equations, the
+  cylinder velocity ``xLd`` (Eq. (3)), at negative and positive lags, with the 95 % band
+  ``+-1.96/sqrt(N)`` of independent signals: a model that has caught the input's effect
+  leaves residuals uncorrelated with the past input (positive lags).
 """
 
 from __future__ import annotations
@@ -26,7 +30,7 @@ from pvtool.identify.fit import nrmse_fit
 from pvtool.identify.preprocess import Prepared, smooth
 from pvtool.identify.pressure_model import PressureModel, model_inputs
 from pvtool.identify.shooting import stretches
-from pvtool.identify.summary import ValidationSummary, finite_or_none
+from pvtool.identify.summary import Z95, ValidationSummary, finite_or_none
 from pvtool.model.chambers import chamber_flows, pressure_rates
 from pvtool.model.params import Rig
 from pvtool.model.valves import programmable_valve_flows
@@ -61,6 +65,10 @@ class Validation:
     lags_s: np.ndarray
     acf_P1: np.ndarray
     acf_P2: np.ndarray
+    ccf_lags_s: np.ndarray
+    ccf_P1: np.ndarray
+    ccf_P2: np.ndarray
+    ccf_band: float
 
     def summary(self, file: str) -> ValidationSummary:
         """The ``validation`` entry of summary.json (series downsampled, NaN -> None)."""
@@ -112,18 +120,35 @@ def _acf(res: list[np.ndarray], n_lags: int) -> np.ndarray:
     return num / num[0] if num[0] > 0 else num
 
 
+def _ccf(res: list[np.ndarray], inp: list[np.ndarray], n_lags: int) -> np.ndarray:
+    """Normalised cross-correlation ``sum_t r[t + k] u[t] / sqrt(sum r^2 sum u^2)`` of
+    residual and input, pooled over the stretches, at lags k = -(n_lags-1)..n_lags-1."""
+    num = np.zeros(2 * n_lags - 1)
+    rr = uu = 0.0
+    for r, u in zip(res, inp, strict=True):
+        r, u = r - r.mean(), u - u.mean()
+        n = r.size
+        if n < n_lags:
+            continue
+        c = np.fft.irfft(np.fft.rfft(r, 2 * n) * np.conj(np.fft.rfft(u, 2 * n)))
+        num += np.concatenate([c[-(n_lags - 1):], c[:n_lags]])
+        rr += float(r @ r)
+        uu += float(u @ u)
+    return num / np.sqrt(rr * uu) if rr > 0 and uu > 0 else num
+
+
 def validate(prep: Prepared, rig: Rig, p: np.ndarray, model: PressureModel | None = None
              ) -> Validation:
     """Validate the model ``rig`` (parameter vector ``p`` of its layout) on ``prep``."""
     model = model or PressureModel(rig, prep.dt)
-    U = model_inputs(prep)
     n = prep.n
     sim = np.full((2, n), np.nan)
     meas = np.vstack([prep.P1, prep.P2])
     min_len = max(2, int(round(MIN_STRETCH_S / prep.dt)))
     runs = stretches(prep.mask, min_len)
     for a, b in runs:
-        sim[:, a:b] = model.run(meas[:, a], U[:, a:b - 1], p)
+        # inputs stretch by stretch: memory of one stretch, not of the log
+        sim[:, a:b] = model.run(meas[:, a], model_inputs(prep, a, b), p)
     ok = np.isfinite(sim[0])
     if not ok.any():
         raise InputError(f"{prep.path}: no cavitation-free stretch of at least "
@@ -138,6 +163,8 @@ def validate(prep: Prepared, rig: Rig, p: np.ndarray, model: PressureModel | Non
     n_lags = (N_LAGS - 1) * step + 1
     acfs = [_acf([meas[i, a:b] - sim[i, a:b] for a, b in runs], n_lags)[::step]
             for i in range(2)]
+    ccfs = [_ccf([meas[i, a:b] - sim[i, a:b] for a, b in runs],
+                 [prep.xLd[a:b] for a, b in runs], n_lags)[::step] for i in range(2)]
     lengths = [(b - a) * prep.dt for a, b in runs]
     t = prep.t
     return Validation(
@@ -146,4 +173,6 @@ def validate(prep: Prepared, rig: Rig, p: np.ndarray, model: PressureModel | Non
         simulated_s=float(sum(lengths)), excluded_s=float((n - ok.sum()) * prep.dt),
         t=t, P1_meas=np.where(ok, meas[0], np.nan), P1_sim=sim[0],
         P2_meas=np.where(ok, meas[1], np.nan), P2_sim=sim[1],
-        lags_s=np.arange(N_LAGS) * step * prep.dt, acf_P1=acfs[0], acf_P2=acfs[1])
+        lags_s=np.arange(N_LAGS) * step * prep.dt, acf_P1=acfs[0], acf_P2=acfs[1],
+        ccf_lags_s=np.arange(-(N_LAGS - 1), N_LAGS) * step * prep.dt, ccf_P1=ccfs[0],
+        ccf_P2=ccfs[1], ccf_band=float(Z95 / np.sqrt(ok.sum())))

@@ -39,7 +39,7 @@ from pvtool.report.style import (
     fmt_fixed,
     fmt_sig,
 )
-from pvtool.report.tables import K_TO_LPM_AT_1MPA, valve_gains
+from pvtool.report.tables import K_TO_LPM_AT_1MPA, knot_band, valve_gains
 from pvtool.sim.metrics import ENERGY_FREE, MODE_NAMES, P0_DEFAULT, mode_names
 
 #: Roles of the five cartridges (DESIGN.md §1).
@@ -327,7 +327,8 @@ def _unexcited_spans(grid: np.ndarray, ok: np.ndarray) -> list[tuple[float, floa
 
 def flow_map_figure(ident: IdentificationSummary,
                     fig: Figure | SubFigure | None = None) -> Figure | SubFigure:
-    """Identified against nominal flow table of each valve, with a +-2 SE band and the
+    """Identified against nominal flow table of each valve, with the 95 % interval band
+    (robust to correlated residuals; +-2 SE for summaries without intervals) and the
     openings the logs did not excite shaded."""
     fig = _figure(fig, 8.0)
     axes = fig.subplots(3, 2).ravel()
@@ -345,9 +346,8 @@ def flow_map_figure(ident: IdentificationSummary,
                 markersize=4, label="nominal")
         if v.identified:
             K = np.where(ok, K_id, np.nan) * s
-            se = np.where(ok & np.isfinite(K_se), K_se, np.nan) * s
-            ax.fill_between(g, K - 2 * se, K + 2 * se, color=IDENTIFIED_COLOR, alpha=0.25,
-                            lw=0)
+            lo, hi = knot_band(v, ok)
+            ax.fill_between(g, lo * s, hi * s, color=IDENTIFIED_COLOR, alpha=0.25, lw=0)
             ax.plot(g, K, color=IDENTIFIED_COLOR, marker="o", markersize=3.5, lw=1.3)
         else:
             ax.text(0.5, 0.5, "not identified\n(nominal kept)", transform=ax.transAxes,
@@ -367,7 +367,7 @@ def flow_map_figure(ident: IdentificationSummary,
     legend_ax.axis("off")
     handles = [Line2D([], [], color=IDENTIFIED_COLOR, marker="o", markersize=3.5,
                       label="identified"),
-               Patch(color=IDENTIFIED_COLOR, alpha=0.25, label="\u00b12 standard errors"),
+               Patch(color=IDENTIFIED_COLOR, alpha=0.25, label="95 % interval"),
                Line2D([], [], color=NOMINAL_COLOR, ls="--", marker=".", label="nominal"),
                Patch(color=UNEXCITED_SHADE, label="not excited (nominal kept)")]
     legend_ax.legend(handles=handles, loc="center", fontsize=8.5, frameon=False)
@@ -375,7 +375,9 @@ def flow_map_figure(ident: IdentificationSummary,
     beta = ("bulk modulus: not identified" if not b.identified or b.value is None
             else f"bulk modulus \u03b2 = {fmt_sig(b.value * 1e-6)} MPa"
                  + (f" ({b.status})" if b.status != ESTIMATED else "" if b.stderr is None
-                    else f" \u00b1 {fmt_sig(b.stderr * 1e-6, 2)} MPa (1 SE)"))
+                    else f" \u00b1 {fmt_sig(b.stderr * 1e-6, 2)} MPa (1 SE)"
+                    + ("" if b.ci95 is None else f", 95 % [{fmt_sig(b.ci95[0] * 1e-6, 5)}, "
+                       f"{fmt_sig(b.ci95[1] * 1e-6, 5)}]")))
     legend_ax.text(0.5, 0.06, beta, transform=legend_ax.transAxes, ha="center", fontsize=8.5)
     return fig
 
@@ -409,21 +411,29 @@ def validation_figure(ident: IdentificationSummary,
 
 def autocorr_figure(ident: IdentificationSummary,
                     fig: Figure | SubFigure | None = None) -> Figure | SubFigure:
-    """Autocorrelation of the pressure residuals against lag."""
-    ac = ident.residual_autocorr
+    """Autocorrelation of the pressure residuals against lag and, when the summary has
+    it, their cross-correlation with the input (cylinder velocity) with its 95 % band."""
+    ac, cc = ident.residual_autocorr, ident.residual_crosscorr
     assert ac is not None
-    lags = np.asarray(ac.lags_s, float) * 1e3
-    fig = _figure(fig, 2.6)
-    ax = fig.subplots()
-    ax.plot(lags, np.asarray(ac.P1, float), color=IDENTIFIED_COLOR, marker=".",
-            markersize=3, label="P1 residual")
-    ax.plot(lags, np.asarray(ac.P2, float), color="#CC79A7", ls="--", marker=".",
-            markersize=3, label="P2 residual")
-    ax.axhline(0.0, color="#888888", lw=0.6)
-    ax.set_xlabel("lag (ms)")
-    ax.set_ylabel("autocorrelation (\u2013)")
-    ax.set_ylim(-1.05, 1.05)
-    ax.set_xlim(lags[0], lags[-1])
-    ax.set_title("Residual autocorrelation", loc="left")
-    _legend_above(ax)
+    fig = _figure(fig, 2.6 if cc is None else 4.8)
+    axes = [fig.subplots()] if cc is None else list(fig.subplots(2, 1))
+    panels = [(axes[0], ac.lags_s, ac.P1, ac.P2, "autocorrelation",
+               "Residual autocorrelation")]
+    if cc is not None:
+        panels.append((axes[1], cc.lags_s, cc.P1, cc.P2, "cross-correlation",
+                       f"Residual cross-correlation with the input {cc.input}"))
+        axes[1].axhspan(-cc.band, cc.band, color=UNEXCITED_SHADE, lw=0, zorder=0)
+    for ax, lags_s, p1, p2, what, title in panels:
+        lags = np.asarray(lags_s, float) * 1e3
+        ax.plot(lags, np.asarray(p1, float), color=IDENTIFIED_COLOR, marker=".",
+                markersize=3, label="P1 residual")
+        ax.plot(lags, np.asarray(p2, float), color="#CC79A7", ls="--", marker=".",
+                markersize=3, label="P2 residual")
+        ax.axhline(0.0, color="#888888", lw=0.6)
+        ax.set_xlabel("lag (ms)")
+        ax.set_ylabel(f"{what} (\u2013)")
+        ax.set_ylim(-1.05, 1.05)
+        ax.set_xlim(lags[0], lags[-1])
+        ax.set_title(title, loc="left")
+        _legend_above(ax)
     return fig

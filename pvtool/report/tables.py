@@ -291,6 +291,21 @@ def valve_gains(v: ValveSummary) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
             np.asarray(v.K_nominal, dtype=float))
 
 
+def knot_band(v: ValveSummary, ok: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Lower and upper edge (m^3/s/sqrt(Pa), NaN where none) of the band around a
+    valve's identified knots ``ok``: the 95 % intervals, or +-2 SE in a summary written
+    before them."""
+    K, K_se, _ = valve_gains(v)
+    if len(v.K_ci95_low) == len(K):
+        lo = np.array([np.nan if x is None else x for x in v.K_ci95_low], dtype=float)
+        hi = np.array([np.nan if x is None else x for x in v.K_ci95_high], dtype=float)
+        lo[0] = hi[0] = 0.0  # K[0] = 0 exactly
+    else:
+        se = np.where(np.isfinite(K_se), K_se, np.nan)
+        lo, hi = K - 2 * se, K + 2 * se
+    return np.where(ok, lo, np.nan), np.where(ok, hi, np.nan)
+
+
 def full_open_gain(v: ValveSummary) -> tuple[float, float, float, bool]:
     """Last-knot gain (identified, SE, nominal) in m^3/s/sqrt(Pa) and whether identified."""
     K, K_se, K_nominal = valve_gains(v)
@@ -317,7 +332,9 @@ def ident_parameter_table(ident: IdentificationSummary) -> Table:
     return Table(key="ident-parameters", title="Identified parameters",
                  columns=("parameter", "unit", "identified", "standard error", "nominal"),
                  rows=tuple(rows),
-                 note=("Standard errors from sigma^2 (J^T J)^-1. 'not identified': the logs "
+                 note=("Standard errors robust to correlated residuals (cluster sandwich "
+                       "over blocks of shooting windows; 95 % intervals +- 1.96 SE in "
+                       "summary.json and model.toml). 'not identified': the logs "
                        "do not excite it and the nominal value is kept. Flow gains are "
                        "shown as the flow at a 1 MPa drop (1e-7 m^3/s/sqrt(Pa) = "
                        f"{fmt_sig(1e-7 * K_TO_LPM_AT_1MPA)} L/min)."))

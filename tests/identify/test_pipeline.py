@@ -25,6 +25,7 @@ import pytest
 
 from pvtool.commands.identify import IdentifyOptions, run_identify
 from pvtool.errors import InputError
+from pvtool.identify.modelfile import load_identification
 from pvtool.identify.pipeline import IdentifyResult, identify, model_toml, save_model
 from pvtool.identify.preprocess import prepare
 from pvtool.identify.readers import read_log
@@ -210,6 +211,37 @@ def test_model_file(bundled: IdentifyResult, tmp_path: Path) -> None:
     # the same result gives the same bytes; the date can be pinned
     assert model_toml(bundled, "2020-01-01") == model_toml(bundled, "2020-01-01")
     assert 'date = "2020-01-01"' in model_toml(bundled, "2020-01-01")
+
+
+def test_intervals_in_summary_and_model_file(bundled: IdentifyResult, tmp_path: Path
+                                             ) -> None:
+    """The 95 % intervals are value +- 1.96 robust SE in the summary, survive its JSON
+    round trip and the model file's TOML round trip; a model file written before them
+    still loads (intervals None / empty)."""
+    s = bundled.summary
+    lo, hi = s.beta.ci95
+    assert lo < s.beta.value < hi
+    assert hi - lo == pytest.approx(2 * 1.959964 * s.beta.stderr, rel=1e-9)
+    for v in s.valves.values():
+        for k, se, a, b in zip(v.K, v.K_stderr, v.K_ci95_low, v.K_ci95_high, strict=True):
+            assert (a is None) == (se is None or se == 0.0)
+            if a is not None:
+                assert a == pytest.approx(k - 1.959964 * se) and b > a
+    back = IdentificationSummary.from_dict(_doc(bundled), "summary.json")
+    assert back.beta.ci95 == s.beta.ci95 and back.valves["v3"].K_ci95_high == \
+        s.valves["v3"].K_ci95_high
+    path = tmp_path / "model.toml"
+    save_model(bundled, path)
+    rec = load_identification(path)
+    assert rec.beta_ci95 == pytest.approx(s.beta.ci95, rel=1e-15)
+    assert rec.valves["v2"].deadband_ci95 == s.valves["v2"].deadband.ci95
+    assert rec.valves["v2"].K_ci95_low == s.valves["v2"].K_ci95_low
+    old = "\n".join(ln for ln in path.read_text().splitlines() if "_ci95" not in ln)
+    (tmp_path / "old.toml").write_text(old + "\n")
+    rec_old = load_identification(tmp_path / "old.toml")
+    assert rec_old.beta_ci95 is None and rec_old.valves["v2"].K_ci95_low == ()
+    assert rec_old.beta_stderr == rec.beta_stderr
+    assert load_identification(DATA / "rig.toml") is None
 
 
 # ------------------------------------------------------------------- robustness

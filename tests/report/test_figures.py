@@ -175,6 +175,20 @@ def test_flow_map_band_and_unexcited_shading(ident):
     assert len(v3.get_lines()) == 1  # nominal only
 
 
+def test_flow_map_band_is_the_95_percent_interval(ident):
+    """With intervals in the summary the band is the interval, not +-2 SE."""
+    import dataclasses
+    v1 = ident.valves["v1"]
+    K = np.array(v1.K, float)
+    se = np.array(v1.K_stderr, float)
+    lo = [None if not np.isfinite(k) else k - 3 * e for k, e in zip(K, se, strict=True)]
+    hi = [None if not np.isfinite(k) else k + 3 * e for k, e in zip(K, se, strict=True)]
+    v1 = dataclasses.replace(v1, K_ci95_low=tuple(lo), K_ci95_high=tuple(hi))
+    fig = F.flow_map_figure(dataclasses.replace(ident, valves={**ident.valves, "v1": v1}))
+    band = fig.axes[0].collections[0].get_paths()[0].vertices
+    assert band[:, 1].max() == pytest.approx(np.nanmax(K + 3 * se) * 6e7)
+
+
 def test_identification_figures_units(ident):
     for fig in (F.validation_figure(ident), F.autocorr_figure(ident)):
         _check_legible(fig)
