@@ -137,7 +137,7 @@ def select(preps: Sequence[Prepared], rig: Rig, budget_s: float | None = None
     """
     budget_s = BUDGET_S if budget_s is None else budget_s
     totals = tuple(p.n * p.dt for p in preps)
-    if sum(totals) <= budget_s:
+    if sum(totals) <= budget_s * (1.0 + 1e-9):  # n dt is not exact in floating point
         return list(preps), Subset(False, budget_s, SEGMENT_S, totals, totals,
                                    tuple(0 for _ in preps))
     seg = max(1, int(round(SEGMENT_S / preps[0].dt)))
