@@ -112,7 +112,7 @@ def model_inputs(prep: Prepared, start: int = 0, stop: int | None = None) -> np.
     """Inputs of the sample steps k -> k+1 for k = start..stop-2 (default: the whole
     log), shape (N_IN, stop - start - 1): x (5), xd (5), v (5) at k; x_L, xLd, Ps, Pt
     at k and k+1 (each pair adjacent)."""
-    stop = prep.n if stop is None else stop
+    stop = prep.x.shape[1] if stop is None else stop
     a, b = slice(start, stop - 1), slice(start + 1, stop)
     rows = [prep.x[:, a], prep.xd[:, a], prep.v[:, a]]
     for s in (prep.x_L, prep.xLd, prep.Ps, prep.Pt):

@@ -21,7 +21,7 @@ import os
 import re
 import warnings
 import zlib
-from io import StringIO
+from io import BytesIO
 from pathlib import Path
 
 import numpy as np
@@ -64,6 +64,7 @@ def read_csv_log(path: str | os.PathLike[str], options: ReadOptions,
     sep, decimal = _dialect(options, chmap)
     wanted = [] if chmap is None else [e.channel for e in chmap.entries.values() if e.channel]
     metadata, meta_lines, header, body = _split_preamble(src, text, wanted, sep, notices)
+    del text  # the body is a copy: one copy of a long log's text less in memory
     payload_kg = payload_of(src, metadata, {k: f"line {n}" for k, n in meta_lines.items()})
     sep = sep or detect_separator(header)
     fields = _header_fields(src, header, sep, decimal or ".")
@@ -279,8 +280,11 @@ def _read_body(src: _CsvSource, body: str, names: list[str], sep: str, decimal: 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
+            # bytes, not StringIO (which holds 4 bytes per character): a long log's
+            # parse then needs about half the memory
             frame = pd.read_csv(
-                StringIO(body),
+                BytesIO(body.encode("utf-8")),
+                encoding="utf-8",
                 header=None,
                 names=names,
                 sep=sep,
