@@ -90,7 +90,7 @@ def sha256_of(path: str | Path) -> str:
 
 def n_progress_steps(n_logs: int, validation: bool) -> int:
     """How many times :func:`identify` calls ``progress``."""
-    return n_logs + (1 if validation else 0) + 2 + (1 if validation else 0)
+    return n_logs + (1 if validation else 0) + 2 + (1 if validation else 0) + 1
 
 
 def identify(log_paths: Sequence[str | Path], rig: Rig, validation_path: str | Path | None,
@@ -144,6 +144,7 @@ def identify(log_paths: Sequence[str | Path], rig: Rig, validation_path: str | P
         val = _validation(logs.val_prep, ident_rig, model)
         step("validation")
     full = _full_log_fits(logs, ident_rig, model) if subset.used else None
+    step("validation on the full logs" if subset.used else "summary")
     clock.append(time.perf_counter())
     notices = [*logs.notices, *_model_notices(rig, ident_rig, s1, s2)]
     if subset.used:
