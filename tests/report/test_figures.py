@@ -189,6 +189,24 @@ def test_flow_map_band_is_the_95_percent_interval(ident):
     assert band[:, 1].max() == pytest.approx(np.nanmax(K + 3 * se) * 6e7)
 
 
+def test_residual_figure_with_cross_correlation(ident):
+    """With a cross-correlation in the summary the residual figure gets its panel, with
+    the 95 % band of independent signals."""
+    import dataclasses
+
+    from pvtool.identify.summary import CrossCorrelation
+    lags = tuple(float(x) for x in np.linspace(-0.25, 0.25, 51))
+    cc = CrossCorrelation("xLd (cylinder velocity)", lags, tuple(0.5 * np.sin(lags)),
+                          tuple(0.1 * np.cos(lags)), band=0.04)
+    fig = F.autocorr_figure(dataclasses.replace(ident, residual_crosscorr=cc))
+    _check_legible(fig)
+    top, bottom = fig.axes[:2]
+    assert "autocorrelation" in top.get_title().lower()
+    assert "cross-correlation" in bottom.get_title() and UNIT.search(bottom.get_xlabel())
+    span = bottom.patches[0]  # the axhspan of the band (data units in y)
+    assert (span.get_y(), span.get_y() + span.get_height()) == pytest.approx((-0.04, 0.04))
+
+
 def test_identification_figures_units(ident):
     for fig in (F.validation_figure(ident), F.autocorr_figure(ident)):
         _check_legible(fig)
