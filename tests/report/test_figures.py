@@ -201,8 +201,9 @@ def test_residual_figure_with_cross_correlation(ident):
     fig = F.autocorr_figure(dataclasses.replace(ident, residual_crosscorr=cc))
     _check_legible(fig)
     top, bottom = fig.axes[:2]
-    assert "autocorrelation" in top.get_title().lower()
-    assert "cross-correlation" in bottom.get_title() and UNIT.search(bottom.get_xlabel())
+    assert "autocorrelation" in top.get_title(loc="left").lower()
+    assert "cross-correlation" in bottom.get_title(loc="left")
+    assert UNIT.search(bottom.get_xlabel())
     span = bottom.patches[0]  # the axhspan of the band (data units in y)
     assert (span.get_y(), span.get_y() + span.get_height()) == pytest.approx((-0.04, 0.04))
 
