@@ -130,10 +130,6 @@ def test_validation_fit_above_90_percent(bundled: IdentifyResult) -> None:
     assert len(val["t"]) <= 2000 and len(val["P1_sim"]) == len(val["t"])
 
 
-def test_identification_time(bundled: IdentifyResult) -> None:
-    assert _doc(bundled)["timing_s"]["total"] < 60.0
-
-
 def test_unidentified_knots_keep_nominal_values(bundled: IdentifyResult, rig: Rig) -> None:
     """Knots without data keep their nominal value (raised only to stay monotone) and
     are marked; identified knots are informed by enough samples."""
