@@ -198,6 +198,41 @@ def simulate(
 
 @app.command()
 @_guarded
+def sweep(
+    ctx: typer.Context,
+    model: Annotated[Path, typer.Option("--model", "--rig", help="Identified model or rig "
+                                        "TOML: the controller's model; the plant is it "
+                                        "with each sample's parameters.")],
+    spec: Annotated[Path, typer.Option(help="Sweep spec TOML (README; data/sweeps/).")],
+    out: Annotated[Path, typer.Option(help="Output folder.")],
+    workers: Annotated[int | None, typer.Option(help="Local worker processes (default: "
+                                                     "the number of cores).")] = None,
+    scheduler: Annotated[str | None, typer.Option(
+        help="Dask scheduler: 'local' (a LocalCluster of --workers processes) or "
+             "tcp://host:8786 (needs pvtool[dask]).")] = None,
+    samples: Annotated[int | None, typer.Option(help="Override the spec's samples.")] = None,
+    seed: Annotated[int | None, typer.Option(help="Override the spec's seed.")] = None,
+    resume: Annotated[bool, typer.Option(help="Go on from the chunks already written.")
+                      ] = False,
+    force: Annotated[bool, typer.Option(help="Start again, replacing an earlier sweep.")
+                     ] = False,
+) -> None:
+    """Run a Monte Carlo or Sobol sensitivity sweep over uncertain plant parameters.
+
+    Example: pvtool sweep --model data/rig.toml --spec data/sweeps/robustness.toml
+    --out sweep/
+    """
+    from pvtool.commands.sweep import SweepOptions, run_sweep, sweep_output
+    from pvtool.progress import terminal
+
+    opts = SweepOptions(model=model, spec=spec, out=out, workers=workers,
+                        scheduler=scheduler, samples=samples, seed=seed, resume=resume,
+                        force=force)
+    _print(ctx, sweep_output(run_sweep(opts, terminal(_state(ctx).quiet)), out))
+
+
+@app.command()
+@_guarded
 def report(
     ctx: typer.Context,
     runs_dir: Annotated[Path, typer.Argument(help="Folder written by simulate --matrix.")],

@@ -1,0 +1,67 @@
+"""The sweep's tasks on a Dask distributed cluster (optional extra ``pvtool[dask]``).
+
+``local`` starts a :class:`distributed.LocalCluster` of worker processes on this machine;
+``tcp://host:8786`` connects to a running scheduler (its workers need pvtool installed,
+and compile the engine once per worker process into their own cache). Each chunk is one
+Dask task with a key naming the sweep and the chunk; a worker lost mid-task has its tasks
+rescheduled on the others by the scheduler, and since each chunk's result is written
+once, under its chunk number, no run is lost or counted twice.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from contextlib import ExitStack
+
+from pvtool.errors import InputError
+from pvtool.sweep.run import ChunkResult, ChunkTask, Executor, run_chunk
+
+#: Install line named when dask.distributed is missing.
+DASK_EXTRA = "pip install 'pvtool[dask]'"
+
+
+def _distributed():
+    try:
+        import distributed
+    except ImportError:
+        raise InputError(f"--scheduler needs dask.distributed: {DASK_EXTRA}") from None
+    return distributed
+
+
+def check_scheduler(address: str) -> None:
+    """Refuse a ``--scheduler`` that is neither ``local`` nor a ``tcp://`` / ``tls://``
+    address, or dask.distributed missing (``InputError``)."""
+    if address != "local" and not address.startswith(("tcp://", "tls://")):
+        raise InputError(f"--scheduler {address}: give 'local' or an address like "
+                         "tcp://host:8786")
+    _distributed()
+
+
+def dask_executor(address: str, workers: int, tag: str) -> Executor:
+    """Run the tasks on the Dask scheduler at ``address`` (``local``: a LocalCluster of
+    ``workers`` single-threaded processes); ``tag`` makes the task keys unique to the
+    sweep."""
+    distributed = _distributed()
+
+    def run(tasks: tuple[ChunkTask, ...]) -> Iterator[ChunkResult]:
+        with ExitStack() as stack:
+            if address == "local":
+                cluster = stack.enter_context(distributed.LocalCluster(
+                    n_workers=max(workers, 1), threads_per_worker=1, processes=True,
+                    dashboard_address=None))
+                client = stack.enter_context(distributed.Client(cluster))
+            else:
+                try:
+                    client = stack.enter_context(distributed.Client(address, timeout=30))
+                except OSError as err:
+                    raise InputError(f"--scheduler {address}: cannot connect ({err})") \
+                        from None
+            futures = [client.submit(run_chunk, t, key=f"pvtool-sweep-{tag}-{t.index}",
+                                     pure=False) for t in tasks]
+            try:
+                for fut in distributed.as_completed(futures):
+                    yield fut.result()
+            finally:
+                client.cancel(futures)
+
+    return run

@@ -1,0 +1,58 @@
+"""A sample's parameters applied to the simulated rig (the controller keeps the model).
+
+The meaning of each name (factor, shift or value) is
+:data:`pvtool.sweep.spec.PARAMETERS`; ``payload`` is not a rig parameter and goes to the
+scenario instead (:func:`payload_of`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import replace
+
+from pvtool.model.params import Rig, Valve
+
+#: Parameters that are not part of the rig (they change the scenario).
+SCENARIO_PARAMETERS = ("payload",)
+
+
+def _scaled(v, factor: float):
+    return replace(v, K=tuple(k * factor for k in v.K))
+
+
+def _valves(rig: Rig, values: Mapping[str, float]) -> tuple[Valve, ...]:
+    out = []
+    for i, v in enumerate(rig.valves, start=1):
+        f = values.get("K", 1.0) * values.get(f"K{i}", 1.0)
+        if f != 1.0:
+            v = _scaled(v, f)
+        if f"db{i}" in values:
+            v = replace(v, deadband=v.deadband + values[f"db{i}"])
+        out.append(v)
+    return tuple(out)
+
+
+def perturbed_plant(rig: Rig, values: Mapping[str, float]) -> Rig:
+    """``rig`` with the sample ``values`` (name -> number, :data:`PARAMETERS` meanings)
+    applied: beta, flow tables (K, K1..K5, Kc), deadband shifts (db1..db5, V), Gc0 and
+    Df factors, Coulomb friction Tc (N m), supply pressure factor Ps (with a finite relief
+    P_max). Names it does not know (``payload``) are left to the caller."""
+    arm = replace(rig.arm, Gc0=rig.arm.Gc0 * values.get("Gc0", 1.0),
+                  Df=rig.arm.Df * values.get("Df", 1.0))
+    fluid = replace(rig.fluid, beta=rig.fluid.beta * values.get("beta", 1.0))
+    fc = values.get("K", 1.0) * values.get("Kc", 1.0)
+    conventional = _scaled(rig.conventional, fc) if fc != 1.0 else rig.conventional
+    supply = rig.supply
+    if "Ps" in values:
+        f = values["Ps"]
+        P_max = supply.P_max * f if math.isfinite(supply.P_max) else supply.P_max
+        supply = replace(supply, Ps=supply.Ps * f, P_max=P_max)
+    friction = replace(rig.friction, Tc=values["Tc"]) if "Tc" in values else rig.friction
+    return replace(rig, arm=arm, fluid=fluid, valves=_valves(rig, values),
+                   conventional=conventional, supply=supply, friction=friction)
+
+
+def payload_of(values: Mapping[str, float]) -> float | None:
+    """The sample's payload (kg), None when the sweep does not vary it."""
+    return values.get("payload")

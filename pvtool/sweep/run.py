@@ -1,0 +1,198 @@
+"""Running a sweep: its runs grouped in tasks (chunks) of a few seconds, on this process,
+on local worker processes or on a Dask cluster.
+
+A run is one parameter set of the design on one scenario with one controller. Runs are
+numbered scenario by scenario, controller by controller, set by set, and cut into chunks
+of ``spec.chunk`` consecutive runs, so that a chunk uses one engine structure: a worker
+builds and loads (or compiles) it once, from the shared on-disk compile cache
+(:mod:`pvtool.sim.cache`), and keeps it for the next chunks. Workers return metrics
+only (:class:`RunRow`), never time series. A run that fails (the divergence guard, any
+exception) is a row with status ``failed`` and the reason; the sweep goes on.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass
+
+from pvtool.model.params import Rig
+from pvtool.model.plant import PlantParams, make_plant
+from pvtool.sim.engine import Engine, SimConfig
+from pvtool.sim.metrics import RunMetrics, run_metrics
+from pvtool.sim.scenario import Scenario, build_controller, run_scenario
+from pvtool.sim.schedule import Schedule
+from pvtool.sweep.design import Design
+from pvtool.sweep.plant import payload_of, perturbed_plant
+from pvtool.sweep.spec import SweepScenario, SweepSpec
+
+#: Metrics of a run kept in the results (fields of :class:`RunMetrics`, SI units).
+METRICS = ("max_abs_z1", "final_abs_z1", "rms_z1", "max_abs_z1_after_switch", "E_supply",
+           "E_ls_anticipated", "max_P1", "max_P2", "max_Pp", "energy_balance_error")
+
+
+@dataclass(frozen=True)
+class RunPlan:
+    """One run: its number, parameter set, scenario index and controller."""
+
+    run: int
+    set: int
+    scenario: int
+    controller: str
+
+
+@dataclass(frozen=True)
+class RunRow:
+    """What a worker returns for a run: its number, ``ok`` or ``failed`` and why, the
+    :data:`METRICS` (NaN when failed or not defined) and the engine time (s)."""
+
+    run: int
+    status: str
+    reason: str
+    metrics: tuple[float, ...]
+    wall: float
+
+
+@dataclass(frozen=True)
+class ChunkTask:
+    """A task: chunk number, the controller's model, the sweep's scenarios, the runs with
+    their parameter sets (name -> value) and the engine settings."""
+
+    index: int
+    model: Rig
+    scenarios: tuple[SweepScenario, ...]
+    runs: tuple[RunPlan, ...]
+    values: tuple[dict[str, float], ...]
+    config: SimConfig | None = None
+
+
+@dataclass(frozen=True)
+class ChunkResult:
+    """A finished task: chunk number, its rows and the time it took on its worker (s)."""
+
+    index: int
+    rows: tuple[RunRow, ...]
+    seconds: float
+
+
+def plan_runs(spec: SweepSpec, design: Design) -> tuple[RunPlan, ...]:
+    """Every run of the sweep in run-number order (module docstring)."""
+    out = []
+    for si, sc in enumerate(spec.scenarios):
+        for ctrl in sc.controllers:
+            for k in range(design.n_sets):
+                out.append(RunPlan(len(out), k, si, ctrl))
+    return tuple(out)
+
+
+def make_tasks(spec: SweepSpec, design: Design, model: Rig,
+               config: SimConfig | None = None) -> tuple[ChunkTask, ...]:
+    """The sweep's runs cut into chunks of ``spec.chunk`` runs (a chunk never spans two
+    controllers or scenarios, so each uses one engine structure)."""
+    tasks: list[ChunkTask] = []
+    runs = plan_runs(spec, design)
+    group: list[RunPlan] = []
+
+    def flush() -> None:
+        if group:
+            tasks.append(ChunkTask(len(tasks), model, spec.scenarios, tuple(group),
+                                   tuple(design.set_values(r.set) for r in group), config))
+            group.clear()
+
+    for r in runs:
+        if group and (len(group) >= spec.chunk or (group[-1].scenario, group[-1].controller)
+                      != (r.scenario, r.controller)):
+            flush()
+        group.append(r)
+    flush()
+    return tuple(tasks)
+
+
+def run_scenario_of(model: Rig, sc: SweepScenario, controller: str,
+                    values: dict[str, float]) -> Scenario:
+    """The :class:`~pvtool.sim.scenario.Scenario` of one run: the model for the
+    controller, the perturbed plant, the sample's payload (kg) if it has one."""
+    mL = payload_of(values)
+    payload = sc.payload if mL is None else Schedule.constant(mL, "step")
+    return Scenario(model=model, trajectory=sc.trajectory, payload=payload,
+                    controller=controller, plant=perturbed_plant(model, values),
+                    disturbance=sc.disturbance, supply=sc.supply)
+
+
+def _metric_values(m: RunMetrics) -> tuple[float, ...]:
+    return tuple(float("nan") if getattr(m, k) is None else float(getattr(m, k))
+                 for k in METRICS)
+
+
+def _one_line(err: BaseException) -> str:
+    text = " ".join(str(err).split()) or type(err).__name__
+    return f"{type(err).__name__}: {text}"[:300]
+
+
+def run_chunk(task: ChunkTask) -> ChunkResult:
+    """Run a task's runs one after the other (what a worker executes); a failing run
+    becomes a ``failed`` row with its reason."""
+    t0 = time.perf_counter()
+    rows = []
+    nan = (float("nan"),) * len(METRICS)
+    for plan, values in zip(task.runs, task.values, strict=True):
+        sc = run_scenario_of(task.model, task.scenarios[plan.scenario], plan.controller,
+                             values)
+        try:
+            run = run_scenario(sc, task.config)
+            m = _metric_values(run_metrics(run.frame))
+            rows.append(RunRow(plan.run, "ok", "", m, run.wall_time))
+        except Exception as err:  # recorded, never stops the sweep
+            rows.append(RunRow(plan.run, "failed", _one_line(err), nan, 0.0))
+    return ChunkResult(task.index, tuple(rows), time.perf_counter() - t0)
+
+
+def warm_engines(tasks: Iterable[ChunkTask]) -> None:
+    """Build and compile (or load) the engine of every structure the tasks use, once,
+    in this process, so that local workers load the compiled library from the cache
+    instead of compiling it side by side."""
+    seen: set[tuple[int, str]] = set()
+    for t in tasks:
+        first = t.runs[0]
+        if (first.scenario, first.controller) in seen:
+            continue
+        seen.add((first.scenario, first.controller))
+        sc = run_scenario_of(t.model, t.scenarios[first.scenario], first.controller,
+                             t.values[0])
+        ctrl = build_controller(sc)
+        pp = PlantParams(sc.plant_rig, mL=sc.payload_schedule.initial,
+                         T0=sc.disturbance_schedule.initial)
+        Engine(make_plant(ctrl.plant_kind), ctrl, pp, t.config or SimConfig()).prepare()
+
+
+#: ``executor(tasks)``: yields each task's result as it finishes (any order).
+Executor = Callable[[tuple[ChunkTask, ...]], Iterator[ChunkResult]]
+
+
+def inline_executor(tasks: tuple[ChunkTask, ...]) -> Iterator[ChunkResult]:
+    """Run the tasks in this process, in order."""
+    for t in tasks:
+        yield run_chunk(t)
+
+
+def process_executor(workers: int) -> Executor:
+    """Run the tasks on ``workers`` local processes (spawned, each keeping its engines
+    for its next tasks); one worker runs them in this process."""
+    if workers <= 1:
+        return inline_executor
+
+    def run(tasks: tuple[ChunkTask, ...]) -> Iterator[ChunkResult]:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+            futures = [pool.submit(run_chunk, t) for t in tasks]
+            try:
+                for f in as_completed(futures):
+                    yield f.result()
+            finally:
+                for f in futures:
+                    f.cancel()
+
+    return run
