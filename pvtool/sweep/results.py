@@ -153,7 +153,9 @@ def read_table(folder: Path) -> SweepTable:
     path = Path(folder) / RESULTS_CSV
     if not path.is_file():
         raise InputError(f"{path}: no such file (not a finished sweep folder)")
-    frame = pd.read_csv(path, keep_default_na=False, na_values=[""])
+    frame = pd.read_csv(path, keep_default_na=False, na_values=[""],
+                        dtype={"reason": str, "supply": str, "payload_schedule": str,
+                               "disturbance_schedule": str})
     need = {"run", "set", "controller", "trajectory", "status", *METRICS}
     missing = sorted(need - set(frame.columns))
     if missing:

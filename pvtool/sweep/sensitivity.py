@@ -30,8 +30,6 @@ from pvtool.sweep.spec import SweepSpec
 SOBOL_METRICS = ("max_abs_z1", "final_abs_z1", "E_supply")
 SENSITIVITY_CSV = "sensitivity.csv"
 SENSITIVITY_JSON = "sensitivity.json"
-#: Bootstrap resamples of the intervals.
-N_RESAMPLES = 999
 
 
 def _indices(f_A: np.ndarray, f_B: np.ndarray, f_AB: np.ndarray) -> np.ndarray:
@@ -45,7 +43,7 @@ def _indices(f_A: np.ndarray, f_B: np.ndarray, f_AB: np.ndarray) -> np.ndarray:
 
 
 def group_indices(f: np.ndarray, d: int, seed: int,
-                  n_resamples: int = N_RESAMPLES) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                  n_resamples: int = 999) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Indices and their 95 % bootstrap bounds for one metric: ``f`` has shape
     ``(d + 2, n)`` (blocks A, B, AB_1..AB_d). Returns ``(est, low, high)``, each
     ``[S1_1..S1_d, ST_1..ST_d]``."""
@@ -66,10 +64,9 @@ def group_indices(f: np.ndarray, d: int, seed: int,
     return est, np.asarray(ci.low), np.asarray(ci.high)
 
 
-def sobol_table(table: SweepTable, spec: SweepSpec,
-                n_resamples: int = N_RESAMPLES) -> pd.DataFrame:
+def sobol_table(table: SweepTable, spec: SweepSpec) -> pd.DataFrame:
     """The indices of every scenario, controller, metric and sampled parameter (module
-    docstring) of a ``sobol`` sweep's results."""
+    docstring) of a ``sobol`` sweep's results (``spec.bootstrap`` resamples)."""
     names = [p.name for p in spec.sampled]
     d, n = len(names), spec.samples
     recs = []
@@ -82,7 +79,7 @@ def sobol_table(table: SweepTable, spec: SweepSpec,
             if n_failed or not np.isfinite(f).all():
                 est = low = high = np.full(2 * d, np.nan)
             else:
-                est, low, high = group_indices(f, d, spec.seed, n_resamples)
+                est, low, high = group_indices(f, d, spec.seed, spec.bootstrap)
             for j, name in enumerate(names):
                 recs.append({"scenario": int(si), "trajectory": sc.trajectory.name,
                              "controller": ctrl, "supply": g["supply"].iloc[0], "metric": metric,

@@ -10,6 +10,7 @@ code 2)::
     samples = 64            # random/lhs: parameter sets; sobol: base points, a power of 2
     seed = 1                # same spec and seed: the same results
     chunk = 8               # runs per task (optional; a task should take a few seconds)
+    bootstrap = 999         # resamples of the Sobol indices' intervals (optional)
 
     [[scenario]]            # one or more; every parameter set runs on each
     trajectory = "slow"     # preset or trajectory TOML (relative to the spec file)
@@ -64,10 +65,13 @@ PARAMETERS = {
     "payload": ("payload (value; replaces the scenario's)", "kg"),
     "Ps": ("factor on the supply pressure Ps (and the pump's relief P_max)", "-"),
 }
-_SWEEP_KEYS = {"format", "name", "design", "samples", "seed", "chunk"}
+_SWEEP_KEYS = {"format", "name", "design", "samples", "seed", "chunk", "bootstrap"}
 _SCENARIO_KEYS = {"trajectory", "controllers", "supply", "payload", "disturbance"}
 #: Runs per task when the spec does not say (about 3 s of the slow move).
 DEFAULT_CHUNK = 8
+#: Bootstrap resamples of the Sobol indices' confidence intervals when the spec does not
+#: say.
+DEFAULT_BOOTSTRAP = 999
 
 
 @dataclass(frozen=True)
@@ -109,7 +113,8 @@ class SweepScenario:
 @dataclass(frozen=True)
 class SweepSpec:
     """A whole sweep (module docstring): where it came from, its name, design, sample
-    count, seed, runs per task, scenarios and parameters (in file order)."""
+    count, seed, runs per task, scenarios, parameters (in file order) and bootstrap
+    resamples of the Sobol intervals."""
 
     source: str
     name: str
@@ -119,6 +124,7 @@ class SweepSpec:
     chunk: int
     scenarios: tuple[SweepScenario, ...]
     parameters: tuple[Parameter, ...]
+    bootstrap: int = DEFAULT_BOOTSTRAP
 
     @property
     def sampled(self) -> tuple[Parameter, ...]:
@@ -225,13 +231,15 @@ def load_spec(path: str | Path, samples: int | None = None,
     if design not in DESIGNS:
         raise InputError(f"{src}: sweep.design: {design!r}; choose one of {', '.join(DESIGNS)}")
     n = samples if samples is not None else head.get("samples")
-    n = _int(src, "--samples" if samples is not None else "sweep.samples", n, 1)
+    n_key = "--samples" if samples is not None else "sweep.samples"
+    n = _int(src, n_key, n, 1)
     if design == "sobol" and n & (n - 1):
-        raise InputError(f"{src}: sweep.samples = {n}: the sobol design needs a power of 2 "
+        raise InputError(f"{src}: {n_key} = {n}: the sobol design needs a power of 2 "
                          f"(Sobol' balance properties; e.g. {1 << n.bit_length()})")
     s = seed if seed is not None else head.get("seed", 0)
     s = _int(src, "--seed" if seed is not None else "sweep.seed", s, 0)
     chunk = _int(src, "sweep.chunk", head.get("chunk", DEFAULT_CHUNK), 1)
+    boot = _int(src, "sweep.bootstrap", head.get("bootstrap", DEFAULT_BOOTSTRAP), 9)
     scen = doc.get("scenario")
     if not isinstance(scen, list) or not scen:
         raise InputError(f"{src}: [[scenario]]: at least one scenario is needed")
@@ -247,14 +255,14 @@ def load_spec(path: str | Path, samples: int | None = None,
     if not any(p.dist.sampled for p in params):
         raise InputError(f"{src}: [parameters]: no sampled parameter (only fixed values)")
     name = _str(src, "sweep.name", head.get("name", path.stem))
-    return SweepSpec(src, name, design, n, s, chunk, scenarios, params)
+    return SweepSpec(src, name, design, n, s, chunk, scenarios, params, boot)
 
 
 def spec_record(spec: SweepSpec) -> dict[str, Any]:
     """The spec as ``sweep.json`` records it (and as its fingerprint hashes it)."""
     return {
         "name": spec.name, "design": spec.design, "samples": spec.samples,
-        "seed": spec.seed, "chunk": spec.chunk,
+        "seed": spec.seed, "chunk": spec.chunk, "bootstrap": spec.bootstrap,
         "scenarios": [{"trajectory": s.trajectory_ref, "trajectory_spec":
                        {k: getattr(s.trajectory, k) for k in s.trajectory.__dataclass_fields__},
                        "controllers": list(s.controllers), "supply": s.supply,

@@ -1,0 +1,1 @@
+"""Fixtures of the sweep tests: the nominal rig comes from tests/conftest.py."""

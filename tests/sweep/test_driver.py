@@ -1,0 +1,108 @@
+"""Whole sweeps of the tiny spec through the real CLI and :func:`execute`: identical
+reruns, resume after an interruption, failed runs recorded, folder rules."""
+
+from __future__ import annotations
+
+import json
+
+import pandas as pd
+import pytest
+from sweepcase import RIG, TINY_SPEC, write_spec
+from typer.testing import CliRunner
+
+from pvtool.cli import app
+from pvtool.errors import InputError
+from pvtool.model.rigfile import load_rig
+from pvtool.sweep.driver import SweepJob, execute
+from pvtool.sweep.results import CHUNK_DIR, read_table
+from pvtool.sweep.run import inline_executor
+from pvtool.sweep.spec import load_spec
+
+runner = CliRunner()
+
+
+def _sweep(*args: str):
+    return runner.invoke(app, ["--quiet", "sweep", "--model", str(RIG), *args])
+
+
+@pytest.fixture(scope="module")
+def first(tmp_path_factory):
+    """The tiny sweep run once through the CLI with one worker: (spec path, folder)."""
+    folder = tmp_path_factory.mktemp("sweep")
+    spec = write_spec(folder)
+    res = _sweep("--spec", str(spec), "--out", str(folder / "a"), "--workers", "1")
+    assert res.exit_code == 0, res.output
+    return spec, folder / "a"
+
+
+def test_outputs_and_identical_rerun(first, tmp_path):
+    spec, a = first
+    f = read_table(a).frame
+    assert len(f) == 20 and list(f["run"]) == list(range(20))
+    assert (f["status"] == "ok").all() and f["max_abs_z1"].gt(0).all()
+    assert (f["Tc"] == 30.0).all() and f["payload"].between(0, 25).all()
+    doc = json.loads((a / "sweep.json").read_text())
+    assert doc["runs"] == 20 and doc["seed"] == 3 and doc["design"] == "sobol"
+    assert set(doc["versions"]) >= {"pvtool", "numpy", "scipy", "casadi"}
+    assert doc["timings"]["run_s"] > 0
+    sens = pd.read_csv(a / "sensitivity.csv")
+    assert set(sens["parameter"]) == {"beta", "K", "payload"} and len(sens) == 9
+    res = _sweep("--spec", str(spec), "--out", str(tmp_path / "b"), "--workers", "1")
+    assert res.exit_code == 0, res.output
+    for name in ("results.csv", "sensitivity.csv", "results.parquet"):
+        assert (tmp_path / "b" / name).read_bytes() == (a / name).read_bytes(), name
+
+
+def test_existing_folder_needs_resume_or_force(first):
+    spec, a = first
+    res = _sweep("--spec", str(spec), "--out", str(a))
+    assert res.exit_code == 2 and "--resume" in res.output and "--force" in res.output
+    other = write_spec(spec.parent, TINY_SPEC.replace("seed = 3", "seed = 4"), "other.toml")
+    res = _sweep("--spec", str(other), "--out", str(a), "--resume")
+    assert res.exit_code == 2 and "another sweep" in res.output
+
+
+class _Stop(Exception):
+    pass
+
+
+def test_resume_after_interruption(first, tmp_path):
+    spec_path, a = first
+    spec, model = load_spec(spec_path), load_rig(RIG)
+    job = SweepJob(spec=spec, model=model, model_path=RIG, out=tmp_path / "c")
+
+    def stop_after_two(index: int) -> None:
+        if index == 1:
+            raise _Stop
+
+    with pytest.raises(_Stop):
+        execute(job, inline_executor, on_chunk=stop_after_two)
+    assert len(list((tmp_path / "c" / CHUNK_DIR).glob("chunk_*.json"))) == 2
+    assert not (tmp_path / "c" / "results.csv").exists()
+    ran = []
+
+    def counting(tasks):
+        ran.extend(t.index for t in tasks)
+        return inline_executor(tasks)
+
+    with pytest.raises(InputError, match="--resume"):
+        execute(job, counting)
+    out = execute(SweepJob(spec=spec, model=model, model_path=RIG, out=tmp_path / "c",
+                           resume=True), counting)
+    assert ran == [2, 3, 4] and (out.ran, out.resumed) == (12, 8)
+    assert (tmp_path / "c" / "results.csv").read_bytes() == (a / "results.csv").read_bytes()
+
+
+def test_failed_runs_recorded_sweep_goes_on(tmp_path):
+    text = (TINY_SPEC.replace('"sobol"', '"random"').replace("samples = 4", "samples = 6")
+            .replace("beta = {uniform = [0.7, 1.3]}", "beta = {loguniform = [1.0, 3000.0]}"))
+    spec = write_spec(tmp_path, text)
+    res = _sweep("--spec", str(spec), "--out", str(tmp_path / "d"), "--workers", "1")
+    assert res.exit_code == 0, res.output
+    f = read_table(tmp_path / "d").frame
+    bad, good = f[f["status"] == "failed"], f[f["status"] == "ok"]
+    assert len(bad) and len(good) and len(f) == 6
+    assert bad["reason"].str.contains("diverged").all()
+    assert bad["beta"].min() > good["beta"].max()  # the stiff plants fail, not others
+    assert bad["max_abs_z1"].isna().all()
+    assert f"{len(bad)} failed" in res.output
