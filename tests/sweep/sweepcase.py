@@ -1,5 +1,5 @@
-"""Shared pieces of the sweep tests (imported by them): a 2 s trajectory and tiny spec files (a few runs of
-0.05 s each), written into a test's folder."""
+"""Shared pieces of the sweep tests (imported by them): a 2 s trajectory and tiny spec
+files (a few runs of 0.05 s each), written into a test's folder."""
 
 from __future__ import annotations
 

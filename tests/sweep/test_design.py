@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 from scipy.stats._sensitivity_analysis import sample_A_B, sample_AB
+from sweepcase import TINY_SPEC, write_spec
 
 from pvtool.sweep.design import make_design, unit_points
 from pvtool.sweep.spec import load_spec
-
-from sweepcase import TINY_SPEC, write_spec
 
 
 class _Unit:

@@ -6,12 +6,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from sweepcase import write_spec
 
 from pvtool.sweep.design import make_design
 from pvtool.sweep.sensitivity import group_indices
 from pvtool.sweep.spec import load_spec
-
-from sweepcase import write_spec
 
 ISHIGAMI_SPEC = """[sweep]
 format = 1

@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import pytest
+from sweepcase import RIG, TINY_SPEC, write_spec
 from typer.testing import CliRunner
 
 from pvtool.cli import app
 from pvtool.errors import InputError
 from pvtool.sweep.spec import load_spec
-
-from sweepcase import RIG, TINY_SPEC, write_spec
 
 runner = CliRunner()
 

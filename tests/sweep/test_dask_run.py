@@ -1,0 +1,67 @@
+"""The Dask path: a LocalCluster gives the local path's results, even with a worker killed
+mid-sweep: no run lost, none counted twice (its tasks are rescheduled). One sweep, since
+starting the workers (each builds the engine once) is most of the cost."""
+
+from __future__ import annotations
+
+import os
+import signal
+
+import pytest
+from sweepcase import RIG, TINY_SPEC, write_spec
+
+from pvtool.model.rigfile import load_rig
+from pvtool.sweep.dask_run import dask_executor
+from pvtool.sweep.driver import SweepJob, execute
+from pvtool.sweep.results import read_table
+from pvtool.sweep.run import inline_executor
+from pvtool.sweep.spec import load_spec
+
+distributed = pytest.importorskip("distributed")
+
+#: The tiny spec in chunks of 2 runs: 10 tasks, so that a worker dies with work left.
+SPEC = TINY_SPEC.replace("chunk = 4", "chunk = 2")
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as c:
+        yield c
+
+
+@pytest.fixture(scope="module")
+def local(tmp_path_factory):
+    """The sweep on the local (in-process) path: (spec, model, its folder)."""
+    folder = tmp_path_factory.mktemp("dask")
+    spec = load_spec(write_spec(folder, SPEC))
+    model = load_rig(RIG)
+    execute(SweepJob(spec=spec, model=model, model_path=RIG, out=folder / "local"),
+            inline_executor)
+    return spec, model, folder
+
+
+def test_local_cluster_equals_local_path_with_a_worker_killed(cluster, local):
+    """One sweep on a 2-worker LocalCluster (through its tcp:// address), one worker
+    killed (SIGKILL) after the first chunk: every run once, the local path's bytes."""
+    spec, model, folder = local
+    killed = []
+
+    def kill_one(index: int) -> None:
+        if killed:
+            return
+        with distributed.Client(cluster) as c:
+            pids = c.run(os.getpid)
+        pid = sorted(pids.values())[0]
+        os.kill(pid, signal.SIGKILL)
+        killed.append(pid)
+
+    out = execute(SweepJob(spec=spec, model=model, model_path=RIG, out=folder / "kill",
+                           warm=False, execution="dask"),
+                  dask_executor(cluster.scheduler_address, 0, "kill"), on_chunk=kill_one)
+    assert killed
+    f = read_table(folder / "kill").frame
+    assert sorted(f["run"]) == list(range(20)) and out.ran == 20
+    assert (f["status"] == "ok").all()
+    for name in ("results.csv", "sensitivity.csv"):
+        assert (folder / "kill" / name).read_bytes() == (folder / "local" / name).read_bytes()
