@@ -24,6 +24,7 @@ from pvtool.sweep.design import make_design
 from pvtool.sweep.run import ChunkTask, Executor, RunRow, make_tasks, plan_runs, warm_engines
 from pvtool.sweep.sensitivity import SENSITIVITY_CSV, SENSITIVITY_JSON, sobol_table
 from pvtool.sweep.spec import SweepSpec, spec_record
+from pvtool.sweep.worst import WORST_DIR, plant_file, worst_plants
 
 
 @dataclass(frozen=True)
@@ -77,7 +78,7 @@ def _check_folder(job: SweepJob) -> None:
     check_outputs(_final_files(out, job.spec.design), [job.model_path, Path(job.spec.source)],
                   force=True)
     if job.force:
-        for c in chunks:
+        for c in [*chunks, *sorted((out / WORST_DIR).glob("run_*.toml"))]:
             c.unlink()
 
 
@@ -160,6 +161,8 @@ def _write(job: SweepJob, table: rs.SweepTable, doc: dict, spec: SweepSpec) -> l
             sens.to_csv(outs.stage(out / SENSITIVITY_CSV), index=False)
             outs.stage(out / SENSITIVITY_JSON).write_text(
                 sens.to_json(orient="records", indent=1), encoding="utf-8")
+        for run, text in worst_plants(spec, job.model, table.frame).items():
+            outs.stage(plant_file(out, run)).write_text(text, encoding="utf-8")
         outs.stage(out / rs.SWEEP_JSON).write_text(json.dumps(doc, indent=1, sort_keys=True),
                                                     encoding="utf-8")
     return notices

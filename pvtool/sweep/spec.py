@@ -100,7 +100,8 @@ class Parameter:
 @dataclass(frozen=True)
 class SweepScenario:
     """One scenario of the sweep: trajectory, the controllers run on it, supply (""
-    for the model's), payload and disturbance schedules."""
+    for the model's), payload and disturbance schedules, and the trajectory as given to
+    ``pvtool simulate --trajectory`` (a preset name or the file's path)."""
 
     trajectory: TrajectorySpec
     controllers: tuple[str, ...]
@@ -211,7 +212,7 @@ def _scenario(src: str, i: int, table: Any, base: Path) -> SweepScenario:
                              "step", unit="kg", nonnegative=True)
     dist = parse_schedule(str(table.get("disturbance", "0")), f"{src}: {where}disturbance",
                           "linear", unit="N m")
-    return SweepScenario(traj, tuple(ctrls), supply, payload, dist, ref)
+    return SweepScenario(traj, tuple(ctrls), supply, payload, dist, path)
 
 
 def load_spec(path: str | Path, samples: int | None = None,

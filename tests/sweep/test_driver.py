@@ -4,6 +4,7 @@ reruns, resume after an interruption, failed runs recorded, folder rules."""
 from __future__ import annotations
 
 import json
+import shlex
 
 import pandas as pd
 import pytest
@@ -17,6 +18,7 @@ from pvtool.sweep.driver import SweepJob, execute
 from pvtool.sweep.results import CHUNK_DIR, read_table
 from pvtool.sweep.run import inline_executor
 from pvtool.sweep.spec import load_spec
+from pvtool.sweep.worst import rerun_command, worst_runs
 
 runner = CliRunner()
 
@@ -106,3 +108,19 @@ def test_failed_runs_recorded_sweep_goes_on(tmp_path):
     assert bad["beta"].min() > good["beta"].max()  # the stiff plants fail, not others
     assert bad["max_abs_z1"].isna().all()
     assert f"{len(bad)} failed" in res.output
+
+
+def test_worst_run_reruns_as_one_simulate(first, tmp_path, monkeypatch):
+    spec_path, a = first
+    spec = load_spec(spec_path)
+    f = read_table(a).frame
+    worst = worst_runs(f)
+    assert len(worst) == 3 and worst["max_abs_z1"].iloc[0] == f["max_abs_z1"].max()
+    row = worst.iloc[0]
+    cmd = shlex.split(rerun_command(spec, row, str(RIG), a))
+    assert cmd[:2] == ["pvtool", "simulate"]
+    monkeypatch.chdir(tmp_path)
+    res = runner.invoke(app, cmd[1:])
+    assert res.exit_code == 0, res.output
+    run = pd.read_csv(tmp_path / cmd[-1], comment="#")
+    assert run["z1"].abs().max() == pytest.approx(row["max_abs_z1"], rel=1e-9)
