@@ -235,7 +235,8 @@ def sweep(
 @_guarded
 def report(
     ctx: typer.Context,
-    runs_dir: Annotated[Path, typer.Argument(help="Folder written by simulate --matrix.")],
+    runs_dir: Annotated[Path, typer.Argument(help="Folder written by simulate --matrix "
+                                                  "or by sweep.")],
     out: Annotated[list[Path], typer.Option("--out", help="report.html and/or report.pdf "
                                                           "(the suffix picks the format).")],
     identify: Annotated[Path | None, typer.Option(help="summary.json of pvtool identify.")

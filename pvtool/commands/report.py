@@ -1,5 +1,6 @@
-"""``pvtool report``: read a run matrix (and an identification summary), write HTML
-and/or PDF reports (the format follows each output's suffix)."""
+"""``pvtool report``: read a run matrix (and an identification summary), or a sweep
+folder (``pvtool sweep --out DIR``: :mod:`pvtool.report.sweep_pages`), write HTML and/or
+PDF reports (the format follows each output's suffix)."""
 
 from __future__ import annotations
 
@@ -70,6 +71,10 @@ def run_report(opts: ReportOptions) -> ReportResult:
         Bad or inconsistent inputs, or an output that exists (without ``force``), is an
         input, or has an unknown suffix. Nothing is written then.
     """
+    from pvtool.report.sweep_pages import is_sweep_folder
+
+    if is_sweep_folder(opts.runs_dir):
+        return run_sweep_report(opts)
     runs_dir, outs, identify, force = (opts.runs_dir, list(opts.outs), opts.identify,
                                        opts.force)
     generated = opts.generated
@@ -78,12 +83,7 @@ def run_report(opts: ReportOptions) -> ReportResult:
     if identify is not None:
         candidates.append(identify)
     _check_outputs(outs, candidates, force)
-    if generated is None:
-        generated = datetime.date.today().isoformat()
-    generated = str(generated).strip()
-    if not generated or "\n" in generated:
-        raise InputError(f"generated {generated!r}: must be a non-empty single line "
-                         "(e.g. 2024-05-01)")
+    generated = _generated(generated)
     inputs = load_inputs(runs_dir, identify, generated, __version__)
     input_paths = [Path(p) for _, p, _ in inputs.input_files()]
     formats = _check_outputs(outs, input_paths, force)
@@ -102,5 +102,41 @@ def run_report(opts: ReportOptions) -> ReportResult:
                 from pvtool.report.pdf import write_pdf
                 pages = write_pdf(inputs, tmp)
                 detail = f"{pages} pages"
+            result.outputs.append((out, fmt, detail))
+    return result
+
+
+def _generated(generated: str | None) -> str:
+    """The report's date text: ``generated`` checked, or today (ISO)."""
+    if generated is None:
+        generated = datetime.date.today().isoformat()
+    generated = str(generated).strip()
+    if not generated or "\n" in generated:
+        raise InputError(f"generated {generated!r}: must be a non-empty single line "
+                         "(e.g. 2024-05-01)")
+    return generated
+
+
+def run_sweep_report(opts: ReportOptions) -> ReportResult:
+    """The report of a sweep folder (no ``--identify``): the same output rules."""
+    from pvtool.report.sweep_pages import load_sweep
+    from pvtool.report.sweep_render import render_sweep_html, write_sweep_pdf
+
+    if opts.identify is not None:
+        raise InputError("--identify: not with a sweep folder (its report has no "
+                         "identification pages)")
+    outs = list(opts.outs)
+    formats = _check_outputs(outs, sorted(opts.runs_dir.glob("*.*")), opts.force)
+    inputs = load_sweep(opts.runs_dir, _generated(opts.generated), __version__)
+    result = ReportResult(notices=list(inputs.notices))
+    with output_set(force=opts.force) as staged:
+        for out, fmt in zip(outs, formats, strict=True):
+            tmp = staged.stage(out)
+            if fmt == "html":
+                text = render_sweep_html(inputs)
+                tmp.write_text(text, encoding="utf-8")
+                detail = f"{len(text.encode('utf-8')) / 1e6:.1f} MB"
+            else:
+                detail = f"{write_sweep_pdf(inputs, tmp)} pages"
             result.outputs.append((out, fmt, detail))
     return result

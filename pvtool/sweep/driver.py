@@ -13,6 +13,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+import pandas as pd
+
 from pvtool.errors import InputError
 from pvtool.fileio import check_folder, check_outputs, output_set
 from pvtool.model.params import Rig
@@ -24,7 +26,7 @@ from pvtool.sweep.design import make_design
 from pvtool.sweep.run import ChunkTask, Executor, RunRow, make_tasks, plan_runs, warm_engines
 from pvtool.sweep.sensitivity import SENSITIVITY_CSV, SENSITIVITY_JSON, sobol_table
 from pvtool.sweep.spec import SweepSpec, spec_record
-from pvtool.sweep.worst import WORST_DIR, plant_file, worst_plants
+from pvtool.sweep.worst import WORST_CSV, WORST_DIR, plant_file, rerun_command, worst_plants
 
 
 @dataclass(frozen=True)
@@ -58,7 +60,8 @@ class SweepOutcome:
 
 
 def _final_files(out: Path, design_kind: str) -> list[Path]:
-    files = [out / rs.RESULTS_CSV, out / rs.RESULTS_PARQUET, out / rs.SWEEP_JSON]
+    files = [out / rs.RESULTS_CSV, out / rs.RESULTS_PARQUET, out / rs.SWEEP_JSON,
+             out / WORST_CSV]
     if design_kind == "sobol":
         files += [out / SENSITIVITY_CSV, out / SENSITIVITY_JSON]
     return files
@@ -161,8 +164,14 @@ def _write(job: SweepJob, table: rs.SweepTable, doc: dict, spec: SweepSpec) -> l
             sens.to_csv(outs.stage(out / SENSITIVITY_CSV), index=False)
             outs.stage(out / SENSITIVITY_JSON).write_text(
                 sens.to_json(orient="records", indent=1), encoding="utf-8")
-        for run, text in worst_plants(spec, job.model, table.frame).items():
+        plants = worst_plants(spec, job.model, table.frame)
+        for run, text in plants.items():
             outs.stage(plant_file(out, run)).write_text(text, encoding="utf-8")
+        worst = table.frame.set_index("run").loc[list(plants)].reset_index()
+        cmds = pd.DataFrame({"run": list(plants), "plant": [
+            str(plant_file(out, r)) for r in plants], "command": [
+            rerun_command(spec, row, str(job.model_path), out) for _, row in worst.iterrows()]})
+        cmds.to_csv(outs.stage(out / WORST_CSV), index=False)
         outs.stage(out / rs.SWEEP_JSON).write_text(json.dumps(doc, indent=1, sort_keys=True),
                                                     encoding="utf-8")
     return notices

@@ -5,7 +5,7 @@ Per scenario and controller: the failed runs and the :data:`N_WORST` runs of lar
 max |z1| (at most :data:`N_WORST` failed ones). Their plants are written as rig files
 ``DIR/worst/run_NNNNN.toml`` (the model with the run's parameters,
 :func:`pvtool.sweep.plant.perturbed_plant`; floats written exactly), so the command
-reproduces the run's numbers.
+reproduces the run's numbers; ``DIR/worst.csv`` lists them with their commands.
 """
 
 from __future__ import annotations
@@ -23,6 +23,8 @@ from pvtool.sweep.spec import SweepSpec
 #: Runs kept per scenario and controller (worst ones, and failed ones).
 N_WORST = 3
 WORST_DIR = "worst"
+#: Table of the worst runs' plant files and rerun commands: columns run, plant, command.
+WORST_CSV = "worst.csv"
 
 
 def worst_runs(frame: pd.DataFrame) -> pd.DataFrame:
