@@ -10,6 +10,7 @@ once, under its chunk number, no run is lost or counted twice.
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Iterator
 from contextlib import ExitStack
 
@@ -44,11 +45,15 @@ def dask_executor(address: str, workers: int, tag: str) -> Executor:
     distributed = _distributed()
 
     def run(tasks: tuple[ChunkTask, ...]) -> Iterator[ChunkResult]:
+        # distributed logs every start and connection at INFO; pvtool prints warnings only
+        logging.getLogger("distributed").setLevel(logging.WARNING)
         with ExitStack() as stack:
             if address == "local":
+                # on this host only; the dashboard on a free port (None does not
+                # disable it: dask/distributed#8136)
                 cluster = stack.enter_context(distributed.LocalCluster(
                     n_workers=max(workers, 1), threads_per_worker=1, processes=True,
-                    dashboard_address=None))
+                    host="127.0.0.1", dashboard_address="127.0.0.1:0"))
                 client = stack.enter_context(distributed.Client(cluster))
             else:
                 try:
