@@ -124,3 +124,16 @@ def test_worst_run_reruns_as_one_simulate(first, tmp_path, monkeypatch):
     assert res.exit_code == 0, res.output
     run = pd.read_csv(tmp_path / cmd[-1], comment="#")
     assert run["z1"].abs().max() == pytest.approx(row["max_abs_z1"], rel=1e-9)
+
+
+@pytest.mark.parametrize(("args", "needle"), [
+    (["--workers", "0"], "--workers"),
+    (["--scheduler", "host:8786"], "--scheduler"),
+    (["--scheduler", "tcp://127.0.0.1:1", "--workers", "2"], "--workers"),
+    (["--resume", "--force"], "--resume"),
+])
+def test_bad_execution_options(first, tmp_path, args, needle):
+    spec, _ = first
+    res = _sweep("--spec", str(spec), "--out", str(tmp_path / "e"), *args)
+    assert res.exit_code == 2, res.output
+    assert needle in res.output and "Traceback" not in res.output
