@@ -62,9 +62,11 @@ def sweep(folder: Path, n: int, extra: list[str]) -> tuple[float, dict]:
 
 def line(name: str, wall: float, doc: dict, cores: int) -> str:
     run_s = doc["timings"]["run_s"]
+    t = doc["timings"]
     rtf = doc["simulated_s"] / run_s / cores
     return (f"{name:<28} {doc['runs']:5d} runs  {run_s:7.1f} s running  {wall:7.1f} s "
             f"command  {doc['runs'] / run_s:6.1f} runs/s  {rtf:6.1f}x real time per core  "
+            f"engine {t['engine_s'] / t['task_s']:.0%} of the task time  "
             f"({doc['failed']} failed)")
 
 
