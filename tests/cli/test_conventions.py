@@ -11,7 +11,7 @@ from pvtool import __version__
 from pvtool.cli import app
 
 runner = CliRunner()
-COMMANDS = ("simulate", "report", "synth", "identify", "demo")
+COMMANDS = ("simulate", "sweep", "report", "synth", "identify", "demo")
 
 
 @pytest.mark.parametrize("command", COMMANDS)
