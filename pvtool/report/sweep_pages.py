@@ -38,6 +38,9 @@ Z1_BOUND = 0.01
 #: Metrics shown: column, axis label, scale to the shown unit.
 SHOWN = (("max_abs_z1", "max |z1| (mrad)", 1e3), ("final_abs_z1", "final |z1| (mrad)", 1e3),
          ("E_supply", "supply energy (kJ)", 1e-3))
+#: Axis range of the Sobol bars: indices lie in [0, 1]; estimates beyond are sampling
+#: noise of a small design (the table has every number).
+SOBOL_YLIM = (-0.25, 1.25)
 #: Title of the sweep report.
 SWEEP_TITLE = "Programmable-valve boom: sweep report"
 
@@ -197,6 +200,7 @@ def sobol_figure(inputs: SweepInputs, fig: Figure | SubFigure | None = None):
                        error_kw={"lw": 0.6, "capsize": 1.5})
             ax.set_xticks(x, d["parameter"], fontsize=6, rotation=90)
             ax.axhline(0, color="#000000", lw=0.5)
+            ax.set_ylim(*SOBOL_YLIM)
             ax.set_title(f"{d['trajectory'].iloc[0]}, {controller_label(ctrl)}: "
                          f"{metric}", fontsize=7)
     axes[0, 0].legend(fontsize=6.5)
@@ -265,7 +269,9 @@ def sweep_sections(inputs: SweepInputs) -> tuple[Section, ...]:
             Page("Sobol indices", (FigureItem(
                 "sweep-sobol", partial(sobol_figure, inputs),
                 "First-order (solid) and total (light) Sobol indices of each parameter "
-                "with 95 % bootstrap intervals.", min(0.8 + 1.7 * n_groups, 9.8)),)),
+                "with 95 % bootstrap intervals; axis cut at -0.25 and 1.25 (indices lie "
+                "in 0..1, estimates beyond are sampling noise; the tables have them all).",
+                min(0.8 + 1.7 * n_groups, 9.8)),)),
             *(Page(f"Sobol indices: {t.title}", (TableItem(t, fontsize=6.5, max_chars=40),),
                    layout="tables", heading="Sobol indices") for t in sobol_tables(inputs)))))
     secs.append(Section("inputs", "Inputs", (Page(
