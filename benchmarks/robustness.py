@@ -42,7 +42,7 @@ def main() -> None:
     if args.workers:
         cmd += ["--workers", str(args.workers)]
     t0 = time.perf_counter()
-    subprocess.run(cmd, check=True)
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
     wall = time.perf_counter() - t0
     f = pd.read_csv(out / "results.csv")
     print(f"{'trajectory':<10} {'controller':<22} {'runs':>5} {'failed':>6} "
