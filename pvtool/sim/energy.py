@@ -61,11 +61,12 @@ class PhaseEnergy:
     E_thr5: float = _e("J", "throttling loss of v5 (rod -> tank)")
     E_thr_check: float = _e("J", "throttling loss of the anti-cavitation check valves")
     E_compw: float = _e("J", "compression work stored in the fluid")
-    E_tank: float = _e("J", "the tank pressure's share of the chambers' work, "
-                            "Pt (Vin1 - Vin2) (0 with Pt = 0)")
     V_regen: float = _e("m^3", "volume through the cross-port valve v3 (regeneration)")
     dE_pot: float = _e("J", "change of the potential energy of boom and payload "
                             "(negative: released by a lowering load)")
+    E_tank: float = field(default=0.0, metadata={
+        "unit": "J", "doc": "the tank pressure's share of the chambers' work, Pt (Vin1 - "
+                            "Vin2) (0 with Pt = 0 and in metrics.json files without it)"})
 
     @property
     def E_thr(self) -> float:
