@@ -130,7 +130,7 @@ def table_html(table: T.Table) -> str:
     return "\n".join(out)
 
 
-class _Doc:
+class Doc:
     """Collects the body of the document and numbers the figures."""
 
     def __init__(self) -> None:
@@ -154,24 +154,29 @@ def render_html(inputs: ReportInputs) -> str:
         return _render(inputs)
 
 
-def _header(doc: _Doc, inputs: ReportInputs) -> None:
+def swatches(controllers) -> str:
+    """Each controller's colour swatch, label and name, as inline HTML."""
+    return " ".join(
+        f'<span class="swatch" style="background:{CONTROLLER_COLORS[c]}"></span>'
+        f"{escape(controller_label(c))} (<code>{escape(c)}</code>)"
+        for c in controllers if c in CONTROLLER_COLORS)
+
+
+def _header(doc: Doc, inputs: ReportInputs) -> None:
     """Title, provenance, the controllers' colours and the notices."""
     doc.add(f"<header><h1>{escape(REPORT_TITLE)}</h1>")
     meta = T.provenance_rows(inputs)
     doc.add('<dl class="meta">' + "".join(
         f"<dt>{escape(k)}:</dt><dd{_HASH_CLASS if 'sha256' in k else ''}>{escape(v)}</dd>"
         for k, v in meta) + "</dl>")
-    swatches = " ".join(
-        f'<span class="swatch" style="background:{CONTROLLER_COLORS[c]}"></span>'
-        f"{escape(controller_label(c))} (<code>{escape(c)}</code>)"
-        for c in inputs.matrix.controllers if c in CONTROLLER_COLORS)
-    doc.add(f'<p class="meta">Controllers and their colours in all figures: {swatches}.</p>')
+    doc.add('<p class="meta">Controllers and their colours in all figures: '
+            f"{swatches(inputs.matrix.controllers)}.</p>")
     doc.add("</header>")
     for n in inputs.notices:
         doc.add(f'<p class="notice">{escape(n)}</p>')
 
 
-def _section(doc: _Doc, section: Section, first: bool) -> None:
+def _section(doc: Doc, section: Section, first: bool) -> None:
     """One ``<section>``: its heading, then the items of its pages in order."""
     h2 = ' class="first"' if first else ""
     doc.add(f'<section id="{escape(section.key)}"><h2{h2}>{escape(section.title)}</h2>')
@@ -189,9 +194,14 @@ def _section(doc: _Doc, section: Section, first: bool) -> None:
 
 
 def _render(inputs: ReportInputs) -> str:
-    doc = _Doc()
+    doc = Doc()
     _header(doc, inputs)
-    sections = report_sections(inputs)
+    return html_document(doc, report_sections(inputs), REPORT_TITLE, inputs.report_version)
+
+
+def html_document(doc: Doc, sections: list[Section], title: str, version: str) -> str:
+    """The HTML document: the header already in ``doc``, then the contents and
+    ``sections``; call inside :func:`~pvtool.report.style.report_style`."""
     doc.add("<nav><strong>Contents</strong><ul>" + "".join(
         f'<li><a href="#{s.key}">{escape(s.title)}</a></li>' for s in sections)
         + "</ul></nav>")
@@ -200,6 +210,6 @@ def _render(inputs: ReportInputs) -> str:
     body = "\n".join(doc.parts)
     return ("<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n"
             '<meta name="viewport" content="width=device-width, initial-scale=1">\n'
-            f'<meta name="generator" content="pvtool {escape(inputs.report_version)}">\n'
-            f"<title>{escape(REPORT_TITLE)}</title>\n<style>{CSS}</style>\n</head>\n<body>\n<main>\n"
+            f'<meta name="generator" content="pvtool {escape(version)}">\n'
+            f"<title>{escape(title)}</title>\n<style>{CSS}</style>\n</head>\n<body>\n<main>\n"
             f"{body}\n</main>\n</body>\n</html>\n")

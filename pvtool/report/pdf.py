@@ -12,7 +12,7 @@ inputs must give the same report bytes (they stay in summary.json).
 from __future__ import annotations
 
 import textwrap
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from dataclasses import replace
 from pathlib import Path
 
@@ -323,6 +323,11 @@ def contents(inputs: ReportInputs) -> list[str]:
     return _contents(_pages(inputs))
 
 
+def page_figure(spec: Page) -> Figure:
+    """The A4 figure of a ``tables`` or ``figures`` page."""
+    return _tables_page(spec) if spec.layout == "tables" else _figures_page(spec)
+
+
 def report_pages(inputs: ReportInputs) -> Iterator[Figure]:
     """Yield the report's pages (A4 figures) in order, one per
     :class:`~pvtool.report.sections.Page`; build and save them inside
@@ -330,24 +335,27 @@ def report_pages(inputs: ReportInputs) -> Iterator[Figure]:
     pages = _pages(inputs)
     lines = _contents(pages)
     for spec in pages:
-        if spec.layout == "title":
-            yield _title_page(inputs, spec, lines)
-        elif spec.layout == "tables":
-            yield _tables_page(spec)
-        else:
-            yield _figures_page(spec)
+        yield _title_page(inputs, spec, lines) if spec.layout == "title" \
+            else page_figure(spec)
 
 
 def write_pdf(inputs: ReportInputs, path: Path) -> int:
     """Write the PDF report to ``path``; return the number of pages."""
-    n = 0
     with report_style():
-        meta = {"Title": REPORT_TITLE,
-                "Creator": f"pvtool {inputs.report_version}", "CreationDate": None}
-        with PdfPages(path, metadata=meta) as pdf:
-            for page in report_pages(inputs):
-                n += 1
-                _footer(page, inputs, n)
-                freeze_layout(page)
-                pdf.savefig(page)
+        return save_pages(report_pages(inputs), path, REPORT_TITLE, inputs)
+
+
+def save_pages(pages: Iterable[Figure], path: Path, title: str, inputs) -> int:
+    """Save ``pages`` as a PDF titled ``title`` to ``path``, each with the footer of
+    ``inputs`` (its ``report_version`` and ``generated``); the number of pages. Call
+    inside :func:`~pvtool.report.style.report_style`."""
+    n = 0
+    meta = {"Title": title, "Creator": f"pvtool {inputs.report_version}",
+            "CreationDate": None}
+    with PdfPages(path, metadata=meta) as pdf:
+        for page in pages:
+            n += 1
+            _footer(page, inputs, n)
+            freeze_layout(page)
+            pdf.savefig(page)
     return n
