@@ -198,6 +198,34 @@ def simulate(
 
 @app.command()
 @_guarded
+def floor(
+    ctx: typer.Context,
+    model: Annotated[Path, typer.Option("--model", "--rig", help="Rig or model TOML.")],
+    out: Annotated[Path, typer.Option("--out", help="Output JSON (floor.json).")],
+    trajectory: Annotated[str, typer.Option(help="Preset (slow, fast) or a trajectory TOML.")
+                          ] = "slow",
+    payload: Annotated[str, typer.Option(help="Payload in kg (constant).")] = "0",
+    max_iter: Annotated[int, typer.Option(help="IPOPT iteration limit per warm start.")
+                        ] = 300,
+    starts: Annotated[str, typer.Option(help="Warm starts, comma separated: warm (the "
+                                             "offside run), regeneration (its raises in "
+                                             "regeneration).")] = "warm,regeneration",
+    force: Annotated[bool, typer.Option(help="Replace existing outputs.")] = False,
+) -> None:
+    """The energy floor of a move on the constant supply: least supply energy of a
+    programmable-valve schedule tracking within 1 mrad (CasADi + IPOPT), re-simulated.
+
+    Example: pvtool floor --model data/rig.toml --trajectory fast --payload 25 --out floor.json
+    """
+    from pvtool.commands.floor import FloorOptions, run_floor
+
+    _print(ctx, run_floor(FloorOptions(model=model, out=out, trajectory=trajectory,
+                                       payload=payload, max_iter=max_iter, starts=starts,
+                                       force=force)))
+
+
+@app.command()
+@_guarded
 def report(
     ctx: typer.Context,
     runs_dir: Annotated[Path, typer.Argument(help="Folder written by simulate --matrix.")],
