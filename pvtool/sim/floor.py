@@ -20,11 +20,16 @@ Formulation (direct multiple shooting on the plant's own equations,
   Ps int Qs dt; :func:`solve_floor` accepts only the constant supply (the load-sensing
   pump's load-sense selection switches on the openings, a non-smooth objective this
   formulation does not handle);
-* warm start: a simulated run of the scenario's controller (``offside``), its states at
-  the nodes and its commands averaged over each interval.
+* warm starts (:data:`START_NAMES`): a simulated run of the scenario's controller
+  (``offside``), its states at the nodes and its commands averaged over each interval,
+  with v3 lifted just above its deadband (a shut valve has no gradient); and the same
+  with every raise in regeneration (v3 open, v5 shut), the basin where a raise draws
+  only (A1 - A2) x' qd from the supply. IPOPT (limited-memory Hessian) runs from each;
+  the floor is the least re-simulated energy among the schedules that track.
 
-The optimum is local (IPOPT from the warm start), so ``E_floor`` is the least energy found
-for a schedule that tracks, not a proven global minimum. The schedule is re-simulated
+The optimum is local, and IPOPT may stop at its iteration limit with a schedule that
+tracks: ``E_floor`` is the least energy found for a schedule that tracks, an upper bound
+of the true minimum, not a proof of it (``status`` and ``iterations`` say how it ended). The schedule is re-simulated
 open loop (:class:`~pvtool.control.openloop.OpenLoopController`) with the engine on its
 adaptive step, and that run's tracking error and energy are reported: the re-simulated
 run must track within ``tolerance`` (1 mrad, the issue's) at every engine period.
@@ -32,6 +37,8 @@ run must track within ``tolerance`` (1 mrad, the issue's) at every engine period
 
 from __future__ import annotations
 
+import os
+import tempfile
 import time
 from dataclasses import dataclass, replace
 
@@ -138,8 +145,10 @@ def _jit() -> dict:
     cc = find_compiler()
     if cc is None:
         return {}
-    return {"jit": True, "compiler": "shell",
-            "jit_options": {"compiler": cc, "flags": ["-O1"], "verbose": False}}
+    # sources and objects in the temporary folder (CasADi's default is the working one)
+    return {"jit": True, "compiler": "shell", "jit_name": "pvtool_floor",
+            "jit_options": {"compiler": cc, "flags": ["-O1"], "verbose": False,
+                            "directory": tempfile.gettempdir() + os.sep}}
 
 
 def core_states(plant: Plant) -> tuple[int, ...]:
@@ -264,7 +273,8 @@ def _build_problem(plant: Plant, p: PlantParams, x0: np.ndarray, q_d: np.ndarray
     lbx[:n_x] = ubx[:n_x] = x0[core] / S
     opts = {"ipopt.max_iter": settings.max_iter, "ipopt.tol": settings.tol,
             "ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
-            "ipopt.hessian_approximation": "limited-memory"}
+            "ipopt.hessian_approximation": "limited-memory",
+            "ipopt.mu_strategy": "adaptive"}
     solver = ca.nlpsol("floor", "ipopt", {"x": w, "f": f, "g": g}, opts)
     return _Problem(solver, lbx, ubx, lbg, ubg, S, n_x, n_int,
                     ca.Function("floor_q", [w], [q]), q_d)

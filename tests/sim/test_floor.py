@@ -1,19 +1,18 @@
 """The energy floor (issue 11, part 4) on a short move: its schedule, re-simulated open
 loop with the engine, tracks within the issue's 1 mrad and uses no more supply energy
-than any of the matrix's controllers on the same move; and it is not below the work the
-lift needs (an independent bound: an energy balance, not the optimiser)."""
+than any of the matrix's controllers on the same move; and it is not below the supply
+volume a raise in full regeneration needs (an independent bound from Eqs. (3)-(4), not
+the optimiser)."""
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from pvtool.control import registry
 from pvtool.control.trajectory import TrajectorySpec
 from pvtool.errors import InputError
-from pvtool.model.arm import potential_energy
-from pvtool.model.chambers import chamber_volumes
-from pvtool.model.kinematics import cylinder_position
-from pvtool.sim.floor import FloorSettings, solve_floor
+from pvtool.sim.floor import FloorSettings, resimulate, solve_floor
 from pvtool.sim.metrics import run_metrics
 from pvtool.sim.scenario import Scenario, run_scenario
 
@@ -21,7 +20,7 @@ from pvtool.sim.scenario import Scenario, run_scenario
 MOVE = TrajectorySpec(name="short", q0=-0.2, dq=0.04, vmax=0.3, amax=1.5, jmax=20.0,
                       t_up=0.1, t_down=0.6, t_end=1.2)
 PAYLOAD = 25.0
-SETTINGS = FloorSettings(max_iter=100, starts=("regeneration",), jit=False)
+SETTINGS = FloorSettings(max_iter=100, starts=("regeneration",))
 
 
 @pytest.fixture(scope="module")
@@ -50,18 +49,31 @@ def test_floor_at_most_every_controller(floor, controller_energy):
         assert floor.E_resim <= E, name
 
 
-def test_floor_at_least_the_lift_work(floor, rig):
-    """Supply energy of the raise >= potential energy gained minus the compression
-    energy both chambers can give back from at most Ps (the balance E_supply = W_mech +
-    E_thr + E_compw with E_thr >= 0 and W_mech >= dE_pot at rest)."""
-    raise_ = next(ph for ph in floor.phases if ph.phase == "raise")
-    dE_pot = (potential_energy(MOVE.q0 + MOVE.dq, rig.arm, PAYLOAD)
-              - potential_energy(MOVE.q0, rig.arm, PAYLOAD))
-    V1, V2 = chamber_volumes(cylinder_position(MOVE.q0 + MOVE.dq, rig.geometry),
-                             rig.cylinder)
-    stored = (V1 + V2) * rig.supply.Ps**2 / (2.0 * rig.fluid.beta)
-    assert dE_pot > stored
-    assert raise_.E_supply >= dE_pot - stored
+def test_floor_at_least_the_regeneration_limit(floor, rig):
+    """The supply volume of a raise is at least (A1 - A2) dx_L less what the chambers'
+    compressed oil gives back (Eqs. (3)-(4): Qs = Q1 - Q2 + Qv1 + Qv5 - Qc1 - Qc2, and
+    Qv1, Qv5 >= 0, Qc = 0 while both chambers stay above tank pressure, and
+    int Q1 - Q2 dt = (A1 - A2) dx_L + int V1 dP1 + V2 dP2 dt / beta): even a raise in
+    full regeneration needs Ps (A1 - A2) dx_L from a constant supply. Checked on the
+    engine's re-simulation of the floor's schedule."""
+    sc = Scenario(model=rig, trajectory=MOVE, payload=PAYLOAD)
+    fr = resimulate(sc, floor.schedule).frame
+    c = rig.cylinder
+    up = np.flatnonzero(fr["qd_d"].to_numpy() > 0.0)
+    i0, i1 = up[0], up[-1] + 1
+    assert fr["P1"].iloc[i0:i1].min() > rig.supply.Pt
+    assert fr["P2"].iloc[i0:i1].min() > rig.supply.Pt
+    dx_L = fr["x_L"].iloc[i1] - fr["x_L"].iloc[i0]
+    # int V dP = [V P] - int P dV >= -V(0) P(0) - max P * A * (travel of x_L)
+    sl = slice(i0, i1 + 1)
+    travel = np.abs(np.diff(fr["x_L"].iloc[sl].to_numpy())).sum()
+    give_back = (fr["V1"].iloc[i0] * fr["P1"].iloc[i0] + fr["V2"].iloc[i0] * fr["P2"].iloc[i0]
+                 + (fr["P1"].iloc[sl].max() * c.A1 + fr["P2"].iloc[sl].max() * c.A2) * travel
+                 ) / rig.fluid.beta
+    Vs_min = (c.A1 - c.A2) * dx_L - give_back
+    assert Vs_min > 0.0
+    E_raise = fr["E_supply"].iloc[i1] - fr["E_supply"].iloc[i0]
+    assert E_raise >= (rig.supply.Ps - rig.supply.Pt) * Vs_min
 
 
 def test_load_sensing_supply_is_refused(rig):
