@@ -12,7 +12,14 @@ import pytest
 from pvtool.control import registry
 from pvtool.control.trajectory import TrajectorySpec
 from pvtool.errors import InputError
-from pvtool.sim.floor import FloorSettings, resimulate, solve_floor
+from pvtool.model.plant import make_plant
+from pvtool.sim.floor import (
+    FloorSettings,
+    core_states,
+    interval_function,
+    resimulate,
+    solve_floor,
+)
 from pvtool.sim.metrics import run_metrics
 from pvtool.sim.scenario import Scenario, run_scenario
 
@@ -74,6 +81,28 @@ def test_floor_at_least_the_regeneration_limit(floor, rig):
     assert Vs_min > 0.0
     E_raise = fr["E_supply"].iloc[i1] - fr["E_supply"].iloc[i0]
     assert E_raise >= (rig.supply.Ps - rig.supply.Pt) * Vs_min
+
+
+def test_problem_integrator_matches_engine(gentle_run, gentle_schedule):
+    """The problem's fixed-step RK4 (2 steps per 1 ms period) follows the engine's
+    adaptive one on an open-loop run that opens every valve, within the margin the path
+    constraint keeps for that difference (cheap: no optimisation)."""
+    plant = make_plant("programmable")
+    interval = FloorSettings().interval
+    n_per = int(round(interval / 1e-3))
+    F = interval_function(plant, gentle_run.pp, 1e-3, n_per, FloorSettings().substeps)
+    core = list(core_states(plant))
+    x, qs = gentle_run.x0[core], []
+    for k in range(len(gentle_run.frame) // n_per):
+        u = gentle_schedule.sample(np.array([k * interval + 1e-4]))[:, 0]
+        x, q = F(x, u)
+        qs.append(np.asarray(q).ravel())
+    q = np.concatenate(qs)[:-1]  # the ends of periods 1..n-1: the frame's rows 1..n-1
+    q_engine = gentle_run.frame["q"].to_numpy()[1:len(q) + 1]
+    assert np.max(np.abs(q - q_engine)) <= FloorSettings().margin
+    i_E = core.index(plant.state_names.index("E_supply"))
+    E_engine = gentle_run.frame["E_supply"].iloc[-1]
+    assert abs(float(x[i_E]) - E_engine) <= 0.01 * E_engine
 
 
 def test_load_sensing_supply_is_refused(rig):
