@@ -50,6 +50,7 @@ def floor_document(sc: Scenario, res: FloorResult, settings: FloorSettings,
         "settings": asdict(settings),
         "E_floor": res.E_floor, "E_resim": res.E_resim, "E_warm": res.E_warm,
         "warm_above_floor": res.E_warm / res.E_resim - 1.0,
+        "valid": res.max_error_resim <= settings.tolerance,
         "start": res.start, "status": res.status, "success": res.success,
         "iterations": res.iterations, "max_error_nodes": res.max_error_nodes,
         "max_error_resim": res.max_error_resim, "wall_time": res.wall_time,
@@ -76,13 +77,14 @@ def run_floor(opts: FloorOptions) -> Output:
     res = solve_floor(sc, settings)
     doc = floor_document(sc, res, settings, opts.model)
     write_text_atomic(opts.out, json.dumps(doc, indent=1) + "\n", force=opts.force)
-    out = Output([f"{sc.key}: floor {res.E_resim:.1f} J (re-simulated; {res.E_floor:.1f} J "
+    valid = res.max_error_resim <= settings.tolerance
+    what = "floor" if valid else "no valid floor (the schedule does not track), best"
+    out = Output([f"{sc.key}: {what} {res.E_resim:.1f} J (re-simulated; {res.E_floor:.1f} J "
                   f"in the problem), {sc.controller} {res.E_warm:.1f} J = "
-                  f"{doc['warm_above_floor'] * 100:.1f} % above the floor; tracking "
+                  f"{doc['warm_above_floor'] * 100:.1f} % above it; tracking "
                   f"{res.max_error_resim * 1e3:.3f} mrad; IPOPT {res.status} after "
                   f"{res.iterations} iterations ({res.start} start)"])
-    if res.max_error_resim > settings.tolerance:
-        out.notices.append(f"the floor's schedule tracks within "
-                           f"{res.max_error_resim * 1e3:.3f} mrad, not "
-                           f"{settings.tolerance * 1e3:.1f} mrad: not a valid floor")
+    if not valid:
+        out.notices.append(f"the schedule tracks within {res.max_error_resim * 1e3:.3f} mrad,"
+                           f" not {settings.tolerance * 1e3:.1f} mrad: raise --max-iter")
     return out

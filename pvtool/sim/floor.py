@@ -29,10 +29,11 @@ Formulation (direct multiple shooting on the plant's own equations,
 
 The optimum is local, and IPOPT may stop at its iteration limit with a schedule that
 tracks: ``E_floor`` is the least energy found for a schedule that tracks, an upper bound
-of the true minimum, not a proof of it (``status`` and ``iterations`` say how it ended). The schedule is re-simulated
-open loop (:class:`~pvtool.control.openloop.OpenLoopController`) with the engine on its
-adaptive step, and that run's tracking error and energy are reported: the re-simulated
-run must track within ``tolerance`` (1 mrad, the issue's) at every engine period.
+of the true minimum, not a proof of it (``status`` and ``iterations`` say how it ended).
+The schedule is re-simulated open loop
+(:class:`~pvtool.control.openloop.OpenLoopController`) with the engine on its adaptive
+step, and that run's tracking error and energy are reported: the re-simulated run must
+track within ``tolerance`` (1 mrad, the issue's) at every engine period.
 """
 
 from __future__ import annotations
