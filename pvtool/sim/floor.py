@@ -95,7 +95,7 @@ class FloorResult:
 
     Attributes
     ----------
-    E_floor : supply energy (J) of the optimal schedule in the problem's discretisation
+    E_floor : supply energy (J) of the schedule found, in the problem's discretisation
     E_resim : supply energy (J) of that schedule re-simulated with the engine, counted as
         a run's ``E_supply`` is (:class:`~pvtool.sim.metrics.RunMetrics`)
     E_warm : supply energy (J) of the warm-start run (the scenario's controller)
@@ -196,8 +196,7 @@ def _plant_params(sc: Scenario) -> PlantParams:
     if not sched.payload.is_constant or has_disturbance(sched.disturbance):
         raise InputError("floor: needs a constant payload and no disturbance torque")
     if sc.plant_rig.supply.load_sensing:
-        raise InputError("floor: the energy floor is defined for the constant supply only "
-                         "(use --supply constant)")
+        raise InputError("floor: the energy floor is defined for the constant supply only")
     return PlantParams(sc.plant_rig, mL=sched.payload.initial, T0=0.0)
 
 
