@@ -35,7 +35,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     rig = load_rig(ROOT / "data" / "rig.toml")
     settings = FloorSettings(max_iter=args.max_iter, starts=tuple(args.starts.split(",")))
-    print("| scenario | floor (J) | tracking (mrad) | IPOPT | start | "
+    print("| scenario | floor (J) | tracking (mrad), valid | IPOPT | start | "
           + " | ".join(f"{c} (J, % above)" for c in matrix_controllers()) + " | time (s) |")
     print("|---|---|---|---|---|" + "---|" * len(matrix_controllers()) + "---|")
     for traj in args.trajectory or ["fast"]:
@@ -50,7 +50,8 @@ def main(argv: list[str] | None = None) -> int:
                                             payload=mL, controller=name))
                 E = run_metrics(run.frame).E_supply
                 cells.append(f"{E:.0f}, {(E / res.E_resim - 1) * 100:+.0f} %")
-            print(f"| {sc.key} | {res.E_resim:.0f} | {res.max_error_resim * 1e3:.3f} | "
+            valid = "yes" if res.max_error_resim <= settings.tolerance else "NO (not a floor)"
+            print(f"| {sc.key} | {res.E_resim:.0f} | {res.max_error_resim * 1e3:.3f}, {valid} | "
                   f"{res.status}, {res.iterations} it | {res.start} | "
                   + " | ".join(cells) + f" | {wall:.0f} |", flush=True)
     return 0
