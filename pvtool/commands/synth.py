@@ -7,6 +7,7 @@ from pathlib import Path
 
 from pvtool.commands import Output
 from pvtool.fileio import check_folder, check_outputs
+from pvtool.identify.acquisition import load_synth_effects
 from pvtool.identify.synth import DEFAULT_LOGS, LogSpec, SynthSettings, synthesize_logs
 from pvtool.model.rigfile import load_rig
 from pvtool.progress import ProgressFactory, silent
@@ -14,7 +15,8 @@ from pvtool.progress import ProgressFactory, silent
 
 @dataclass(frozen=True)
 class SynthOptions:
-    """Inputs of ``pvtool synth``: the nominal rig and the truth rig TOML, the output
+    """Inputs of ``pvtool synth``: the nominal rig and the truth rig TOML (with its
+    ``[synth.plant]`` and ``[synth.sensors]`` settings, see ``data/truth.toml``), the output
     folder, the seed (the same seed gives the same bytes), the logs to write and whether
     to replace existing files."""
 
@@ -38,12 +40,14 @@ def run_synth(opts: SynthOptions, progress: ProgressFactory = silent) -> SynthOu
     """Write the logs of ``opts.specs`` into ``opts.out_dir``."""
     rig = load_rig(opts.rig)
     truth = load_rig(opts.truth)
+    extra, sensors = load_synth_effects(opts.truth)
     check_folder(opts.out_dir)
     outputs = [opts.out_dir / spec.name for spec in opts.specs]
     check_outputs(outputs, [opts.rig, opts.truth], opts.force)
     with progress(len(opts.specs), "synth") as advance:
         paths = synthesize_logs(rig, truth, opts.out_dir,
-                                SynthSettings(seed=opts.seed, specs=opts.specs, force=True),
+                                SynthSettings(seed=opts.seed, specs=opts.specs, force=True,
+                                              sensors=sensors, extra=extra),
                                 progress=advance)
     width = max(len(str(p)) for p in paths) + 2
     lines = [f"{'file':<{width}}{'duration':>9} {'payload':>8} {'rate':>8} {'size':>9}"]

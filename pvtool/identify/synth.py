@@ -22,9 +22,13 @@ a joystick would. This rig's valves are large for its cylinder, so the boom is f
 and, as on a real rig, chambers still cavitate now and then (a few % of the samples);
 identification excludes those samples.
 
-The logged signals get what sensors add: Gaussian pressure noise on every pressure
-channel and an angle quantised to the encoder's counts; the commands are logged as
-sent (1 mV resolution).
+The logged signals get what a data acquisition adds
+(:mod:`pvtool.identify.acquisition`): Gaussian noise and a zero offset on every pressure
+channel, an angle quantised to the encoder's counts, sample-time jitter and a few
+dropped samples; the commands are logged as held at each sampling instant (1 mV
+resolution). The truth plant (:mod:`pvtool.identify.truth_plant`) adds friction, a
+tank-pressure ripple and entrained air. The settings of both are the ``[synth.plant]``
+and ``[synth.sensors]`` tables of the truth rig file (``data/truth.toml``).
 
 Everything is seeded (:class:`numpy.random.Generator` from the seed and the CRC-32 of the
 log's file name) and the gzip files carry no time stamp, so a seed gives byte-identical
@@ -47,32 +51,27 @@ import pandas as pd
 
 from pvtool.control.base import Controller
 from pvtool.fileio import atomic_path, output_set
+from pvtool.identify.acquisition import SensorSpec, sensor_readings
 from pvtool.identify.truth_plant import TruthParams, TruthPlant, TruthPlantParams, tank_pressure
 from pvtool.identify.units import UNIT_FACTORS
 from pvtool.model import ops
 from pvtool.model.params import Rig
 from pvtool.sim.engine import Engine, SimConfig
 
-#: Valve pairs of the excitation (indices 0..4 = v1..v5) and, for each, the valves that
-#: may restrict the motion (the other one of the pair is opened wide). Lowering is an
-#: overrunning load: only the head-side outlet (v1, v3) may restrict it, else the rod
-#: chamber cannot be filled fast enough and cavitates.
-UP_PAIRS = {"extend": ((1, 4), (1, 4)), "regen_extend": ((1, 2), (1, 2))}
-DOWN_PAIRS = {"retract": ((0, 3), (0,)), "regen_lower": ((2, 4), (2, 4))}
+#: Valve groups of the excitation (indices 0..4 = v1..v5): for each, its valves, the ones
+#: that may restrict the motion and the ones held fully open; the others are opened wide
+#: (swept over the valve range, or held at full opening). Lowering is an overrunning
+#: load: only the head-side outlet (v1, v3) may restrict it, else the rod chamber cannot
+#: be filled fast enough and cavitates. So that v1 also opens fully, ``bleed_extend``
+#: extends with v1 bleeding the head chamber to tank while v2 feeds it fully open (v1 at
+#: most as large as v2 keeps the head pressure above half the supply) and v5 meters out.
+UP_PAIRS = {"extend": ((1, 4), (1, 4), ()), "regen_extend": ((1, 2), (1, 2), ()),
+            "bleed_extend": ((0, 1, 4), (4,), (1,))}
+DOWN_PAIRS = {"retract": ((0, 3), (0,), ()), "regen_lower": ((2, 4), (2, 4), ())}
+#: Share of the segments in which a wide-open valve is held at full opening (v_max).
+FULL_OPEN_SHARE = 0.25
 #: Substep of the truth simulation's RK4 integration, s.
 SUBSTEP = 1.0e-4
-
-
-@dataclass(frozen=True)
-class SensorSpec:
-    """What the logged signals get: pressure noise std (Pa, every pressure channel),
-    encoder counts per revolution (the angle is quantised to 2 pi / counts), and the
-    resolution the numbers are written with (command in V, pressure in Pa)."""
-
-    pressure_noise: float = 3.0e3
-    encoder_counts: int = 2**16
-    command_resolution: float = 1.0e-3
-    pressure_resolution: float = 100.0
 
 
 @dataclass(frozen=True)
@@ -110,7 +109,7 @@ class LogSpec:
     duration: float
     payload: float
     rate: float = 1000.0
-    up: tuple[str, ...] = ("extend", "regen_extend")
+    up: tuple[str, ...] = ("extend", "regen_extend", "bleed_extend")
     down: tuple[str, ...] = ("retract", "regen_lower")
     pressure_unit: str = "Pa"
     angle_unit: str = "rad"
@@ -187,11 +186,13 @@ def excitation_schedule(rng: np.random.Generator, n: int, dt: float, spec: LogSp
     """Up and down command schedules and their restricting valves, ``(12, n)``.
 
     Rows 0-4: commands for moving up, 5-9: for moving down (V); rows 10, 11: index of
-    the restricting valve of each. Segments of 0.4..1.6 s each draw one up pair and one
-    down pair; in each pair the restricting valve is held or swept between two levels in
-    [1.5 V, 5.5 V] (around and just above the deadbands), the other one is swept
-    between two levels in [1 V, v_max]; one segment in seven is an all-closed hold of
-    0.15..0.5 s. Commands cross-fade over 40 ms.
+    the restricting valve of each. Segments of 0.4..1.6 s each draw one up group and one
+    down group (:data:`UP_PAIRS`, :data:`DOWN_PAIRS`); in each the restricting valve is
+    held or swept between two levels in [1.5 V, 5.5 V] (around and just above the
+    deadbands), the others are held at ``v_max`` (the group's fully open valves, and in
+    :data:`FULL_OPEN_SHARE` of the segments a wide one) or swept between two levels in
+    [1 V, v_max]; one segment in seven is an all-closed hold of 0.15..0.5 s. Commands
+    cross-fade over 40 ms.
     """
     out = np.zeros((12, n))
     k = 0
@@ -203,11 +204,13 @@ def excitation_schedule(rng: np.random.Generator, n: int, dt: float, spec: LogSp
         m = min(n - k, m_full)
         ramp = np.linspace(0.0, 1.0, m_full)[:m]  # a log's end cuts, not squeezes, it
         for base, names, pairs in ((0, spec.up, UP_PAIRS), (5, spec.down, DOWN_PAIRS)):
-            pair, restrictors = pairs[names[int(rng.integers(len(names)))]]
+            group, restrictors, full = pairs[names[int(rng.integers(len(names)))]]
             restrictor = restrictors[int(rng.integers(len(restrictors)))]
-            wide = pair[1] if pair[0] == restrictor else pair[0]
-            a, b = rng.uniform(1.0, v_max, 2)
-            out[base + wide, k:k + m] = a + (b - a) * ramp
+            for wide in (i for i in group if i != restrictor):
+                a, b = rng.uniform(1.0, v_max, 2)
+                if wide in full or rng.random() < FULL_OPEN_SHARE:
+                    a = b = v_max
+                out[base + wide, k:k + m] = a + (b - a) * ramp
             lo = rng.uniform(1.5, 5.5)
             hi = lo if rng.random() < 0.5 else rng.uniform(1.5, 5.5)
             out[base + restrictor, k:k + m] = lo + (hi - lo) * ramp
@@ -235,7 +238,8 @@ def simulate_log(rig: Rig, truth: Rig, spec: LogSpec, rng: np.random.Generator, 
 
     Returns
     -------
-    DataFrame with columns t (s), q2 (rad), P1, P2, Ps, Pt (Pa gauge), v1..v5 (V).
+    DataFrame with columns t (s), q2 (rad), P1, P2, Ps, Pt (Pa gauge), v1..v5 (V), as
+    :func:`sensor_readings` records them (jittered times, a few rows dropped).
     """
     sensors = sensors or SensorSpec()
     extra = extra or TruthParams()
@@ -255,23 +259,7 @@ def simulate_log(rig: Rig, truth: Rig, spec: LogSpec, rng: np.random.Generator, 
                                                chunk=1000))
     x0 = plant.initial_state(spec.q0, pp, P2=truth.supply.Pt + 2.0e5)
     frame = engine.run(x0, spec.duration, pp).frame
-    res_q = 2.0 * np.pi / sensors.encoder_counts
-    sig = sensors.pressure_noise
-
-    def noisy(p: np.ndarray) -> np.ndarray:
-        return p + sig * rng.standard_normal(p.shape)
-
-    out = {
-        "t": t,
-        "q2": np.round(frame["q"].to_numpy() / res_q) * res_q,
-        "P1": noisy(frame["P1"].to_numpy()),
-        "P2": noisy(frame["P2"].to_numpy()),
-        "Ps": noisy(np.full(n, truth.supply.Ps)),
-        "Pt": noisy(Pt_true),
-    }
-    for i in range(1, 6):
-        out[f"v{i}"] = frame[f"v{i}"].to_numpy()
-    return pd.DataFrame(out)
+    return sensor_readings(frame, t, truth, extra, sensors, rng)
 
 
 def _decimals(step: float) -> int:
@@ -290,7 +278,7 @@ def log_csv_text(data: pd.DataFrame, spec: LogSpec, metadata: dict[str, str],
     af = UNIT_FACTORS["angle"][spec.angle_unit]
     dq = 2.0 * np.pi / sensors.encoder_counts / af
     cols: dict[str, tuple[str, np.ndarray, int]] = {
-        "t": ("t", data["t"].to_numpy(), _decimals(1.0 / spec.rate) + 1),
+        "t": ("t", data["t"].to_numpy(), _decimals(sensors.time_resolution)),
         "q2": (f"q2[{spec.angle_unit}]", data["q2"].to_numpy() / af, _decimals(dq) + 2),
     }
     pdec = _decimals(sensors.pressure_resolution / pf)
@@ -382,5 +370,7 @@ def _synth_one(rig: Rig, truth: Rig, spec: LogSpec, opt: SynthSettings, tmp: Pat
     meta["note"] = (f"pvtool synth seed {seed}: {spec.duration:g} s at {spec.rate:g} Hz, "
                     f"pairs up {'+'.join(spec.up)}, down {'+'.join(spec.down)}; noise "
                     f"{sensors.pressure_noise:g} Pa, encoder {sensors.encoder_counts} "
-                    "counts/rev")
+                    f"counts/rev, time jitter {sensors.time_jitter:g} s, "
+                    f"{sensors.dropped_per_minute:g} dropped samples/min; air "
+                    f"{opt.extra.alpha0:g} by volume at 1 atm")
     write_gzip_to(tmp, log_csv_text(data, spec, meta, sensors))

@@ -9,9 +9,12 @@ layout, same signal keys, runs in :class:`pvtool.sim.engine.Engine`) with
 * a tank pressure that is an *input*: the sixth command ``u[5]`` is the tank pressure
   at the valve block (Pa gauge), so the caller can feed a ripple
   (:func:`tank_pressure` gives ``Pt + amplitude sin(2 pi f t)``);
-* a pressure floor near the vapour pressure: as a chamber pressure approaches
-  ``P_vap`` (gauge) its falling rate is faded out smoothly, so the pressure cannot
-  drop below about ``P_vap`` (cavitation); rising rates are untouched.
+* entrained (undissolved) air in the oil: the chamber pressure rates of the model,
+  written with the oil's bulk modulus ``beta``, are scaled by
+  ``beta_e(P) / beta`` (:func:`effective_bulk_modulus`), which is close to 1 at
+  working pressures and falls to 0 at vacuum, so a chamber that expands faster than it
+  is filled drops towards absolute zero (-1.013 bar gauge) without crossing it
+  (cavitation) and recovers when it is filled again.
 
 Its numbers are :class:`TruthParams`, carried in :class:`TruthPlantParams` (a
 :class:`~pvtool.model.plant.PlantParams` with one more field), so that the engine passes
@@ -41,10 +44,12 @@ class TruthParams:
         Coulomb friction force of the cylinder seals, N.
     v_eps : float
         Rod velocity below which the friction fades linearly to zero, m/s.
-    P_vap : float
-        Pressure floor (vapour / air-release pressure), Pa gauge.
-    floor_width : float
-        Width of the smooth transition of the floor, Pa.
+    alpha0 : float
+        Volume fraction of undissolved air at atmospheric pressure, -.
+    n_air : float
+        Polytropic exponent of the air (1 isothermal, 1.4 adiabatic), -.
+    P_atm : float
+        Atmospheric pressure (gauge 0), Pa absolute.
     Pt_ripple : float
         Amplitude of the tank-pressure ripple, Pa.
     ripple_hz : float
@@ -53,8 +58,9 @@ class TruthParams:
 
     Fc: float = 180.0
     v_eps: float = 2.0e-3
-    P_vap: float = -0.85e5
-    floor_width: float = 4.0e4
+    alpha0: float = 1.0e-4
+    n_air: float = 1.4
+    P_atm: float = 101325.0
     Pt_ripple: float = 2.0e4
     ripple_hz: float = 23.0
 
@@ -66,15 +72,33 @@ class TruthPlantParams(PlantParams):
     extra: TruthParams = field(default_factory=TruthParams)
 
 
-def floored_rate(P: Any, dP: Any, P_vap: Any, width: Any) -> Any:
-    """Pressure rate (Pa/s) with falling rates faded out as ``P`` nears ``P_vap`` (Pa).
+def effective_bulk_modulus(P: Any, beta: Any, alpha0: Any, n_air: Any, P_atm: Any) -> Any:
+    """Effective bulk modulus (Pa) of oil with undissolved air at gauge pressure ``P`` (Pa).
 
-    The fade factor is the cubic smoothstep of ``(P - P_vap) / width`` clipped to [0, 1]:
-    1 above ``P_vap + width``, 0 at and below ``P_vap``, continuously differentiable.
+    ``beta_e = beta (1 + X) / (1 + X beta / (n_air p))``, ``X = alpha0 / (1 - alpha0)
+    (P_atm / p)^(1 / n_air)`` the air-to-oil volume ratio at the absolute pressure
+    ``p = P + P_atm`` (floored at 1 Pa): the series compliance of oil (``beta``) and air
+    compressed polytropically (``n_air p``, its volume ``X`` times the oil's), Merritt,
+    *Hydraulic Control Systems* (Wiley 1967) section 2.6, in the form without air
+    dissolving of Gholizadeh, Burton and Schoenau, "Fluid bulk modulus: comparison of
+    low pressure models", Int. J. Fluid Power 13(1), 2012. ``beta_e`` tends to ``beta``
+    at high pressure and to 0 (as ``n_air p``) at vacuum. Floats, numpy or CasADi.
     """
-    z = ops.clip((P - P_vap) / width, 0.0, 1.0)
-    fade = z * z * (3.0 - 2.0 * z)
-    return ops.fmax(dP, 0.0) + fade * ops.fmin(dP, 0.0)
+    p = ops.fmax(P + P_atm, 1.0)
+    X = alpha0 / (1.0 - alpha0) * (P_atm / p) ** (1.0 / n_air)
+    return beta * (1.0 + X) / (1.0 + X * beta / (n_air * p))
+
+
+def _air_factor_slope(P: Any, e: TruthParams, beta: Any) -> Any:
+    """|d(beta_e / beta)/dP| (1/Pa) of :func:`effective_bulk_modulus`, in closed form:
+    with ``f = (1 + X) / (1 + Y)``, ``Y = X beta / (n p)``, ``dX/dp = -X / (n p)`` and
+    ``dY/dp = -Y (1 + 1/n) / p``."""
+    p = ops.fmax(P + e.P_atm, 1.0)
+    X = e.alpha0 / (1.0 - e.alpha0) * (e.P_atm / p) ** (1.0 / e.n_air)
+    Y = X * beta / (e.n_air * p)
+    f = (1.0 + X) / (1.0 + Y)
+    dlog = -X / (e.n_air * p * (1.0 + X)) + Y * (1.0 + 1.0 / e.n_air) / (p * (1.0 + Y))
+    return ops.fabs(f * dlog)
 
 
 def tank_pressure(t: np.ndarray, Pt_mean: float, extra: TruthParams) -> np.ndarray:
@@ -84,7 +108,7 @@ def tank_pressure(t: np.ndarray, Pt_mean: float, extra: TruthParams) -> np.ndarr
 
 
 class TruthPlant(ProgrammableValvePlant):
-    """Programmable-valve plant with friction, tank-pressure input and pressure floor.
+    """Programmable-valve plant with friction, tank-pressure input and entrained air.
 
     Commands: ``v1..v5`` (V) and ``Pt`` (tank pressure at the valve block, Pa gauge; it
     replaces ``rig.supply.Pt``). Parameters: a :class:`TruthPlantParams`.
@@ -104,28 +128,29 @@ class TruthPlant(ProgrammableValvePlant):
 
     def signals(self, x: Any, u: Any, p: TruthPlantParams) -> dict[str, Any]:
         """Signals of the base plant with the tank pressure ``u[5]``, friction in ``qdd``
-        and the pressure floor in ``dP1``, ``dP2`` (same keys and units)."""
+        and the entrained air in ``dP1``, ``dP2`` (same keys and units)."""
         s = super().signals(x, u, self._with_tank(p, u))
         e = p.extra
         v_rod = s["xp"] * x[1]
         s["qdd"] = s["qdd"] - s["xp"] * coulomb(v_rod, e.Fc, e.v_eps) / inertia(
             p.rig.arm, p.mL)
-        s["dP1"] = floored_rate(x[2], s["dP1"], e.P_vap, e.floor_width)
-        s["dP2"] = floored_rate(x[3], s["dP2"], e.P_vap, e.floor_width)
+        beta = p.rig.fluid.beta
+        for key, P in (("dP1", x[2]), ("dP2", x[3])):
+            s[key] = s[key] * effective_bulk_modulus(P, beta, e.alpha0, e.n_air,
+                                                     e.P_atm) / beta
         return s
 
     def stiffness_bound(self, x: Any, u: Any, p: TruthPlantParams, dx: Any = None,
                         h: Any = None) -> Any:
-        """The base plant's bound (with the tank pressure input; ``dx``, ``h`` as there)
-        raised by the floor's fade slope times the falling rate and by the friction slope
-        at rest (1/s)."""
+        """The base plant's bound (with the tank pressure input; ``dx``, ``h`` as there;
+        the air only lowers the modulus, beta_e <= beta) raised by the slope of the air
+        factor beta_e / beta times the model's pressure rate and by the friction slope at
+        rest (1/s)."""
         p_in = self._with_tank(p, u)
         lam = super().stiffness_bound(x, u, p_in, dx, h)
         raw = super().signals(x, u, p_in)
         e = p.extra
         for P, dP in ((x[2], raw["dP1"]), (x[3], raw["dP2"])):
-            z = ops.clip((P - e.P_vap) / e.floor_width, 0.0, 1.0)
-            lam = ops.fmax(lam, 6.0 * z * (1.0 - z) / e.floor_width * ops.fabs(
-                ops.fmin(dP, 0.0)))
+            lam = ops.fmax(lam, _air_factor_slope(P, e, p.rig.fluid.beta) * ops.fabs(dP))
         lam_f = e.Fc / e.v_eps * raw["xp"] ** 2 / inertia(p.rig.arm, p.mL)
         return ops.fmax(lam, lam_f)

@@ -124,7 +124,9 @@ def rig_from_dict(doc: dict[str, Any], src: str = "<rig>") -> Rig:
         One line naming ``src`` and the offending key.
     """
     expected = {"rig", "valves", *_SECTIONS}
-    unknown = sorted(set(doc) - expected - set(_OPTIONAL) - {"identification", "provenance"})
+    # [synth]: a truth rig's synthetic-log settings (pvtool.identify.acquisition)
+    ignored = {"identification", "provenance", "synth"}
+    unknown = sorted(set(doc) - expected - set(_OPTIONAL) - ignored)
     if unknown:
         raise InputError(f"{src}: unknown table [{unknown[0]}]")
     for name in sorted(expected):

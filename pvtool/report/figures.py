@@ -355,10 +355,12 @@ def flow_map_figure(ident: IdentificationSummary,
                     bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.85})
         db = ""
         if v.identified and v.deadband.value is not None:
-            db = f", deadband {fmt_sig(v.deadband.value)} V"
+            db = f"deadband {fmt_sig(v.deadband.value)} V"
             if v.deadband.nominal is not None:
                 db += f" (nominal {fmt_sig(v.deadband.nominal)})"
-        ax.set_title(f"{name}: {VALVE_ROLES.get(name, '')}{db}", loc="left")
+        # role and deadband on two lines: on one, the titles of v3 and v4 overlapped
+        ax.set_title(f"{name}: {VALVE_ROLES.get(name, '')}\n{db}".rstrip(), loc="left",
+                     fontsize=9)
         ax.set_xlabel("opening above deadband (V)")
         ax.set_ylabel("flow at 1 MPa (L/min)")
         ax.set_xlim(g[0], g[-1])

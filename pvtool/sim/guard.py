@@ -1,4 +1,5 @@
-"""Divergence guard: stop a run on NaN/Inf or a pressure outside [-1 bar, 100 MPa]."""
+"""Divergence guard: stop a run on NaN/Inf or a pressure outside [-1.01325 bar (absolute
+vacuum), 100 MPa]."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ import numpy as np
 
 from pvtool.errors import NumericalError
 
-P_MIN = -1.0e5  #: Pa, lowest plausible gauge pressure
+P_MIN = -101325.0  #: Pa, lowest possible gauge pressure (absolute vacuum, 1 standard atm)
 P_MAX = 1.0e8  #: Pa, highest plausible pressure
 
 

@@ -130,7 +130,9 @@ def test_fill_table_keeps_nominal_and_monotone(rig: Rig) -> None:
 def exact_case(rig: Rig, tmp_path_factory):
     """A truth on the model's own grid, logged without noise: the stages must recover
     it. Friction and tank ripple stay (motion and Pt are measured); cavitation samples
-    are excluded. No anti-cavitation check valves (G = 0, as data/truth.toml): the
+    are excluded; little air (1e-5: beta_e within 10 % of beta down to -0.3 bar gauge),
+    which stops the pressure at vacuum; no sensor offsets, jitter or dropped samples.
+    No anti-cavitation check valves (G = 0, as data/truth.toml): the
     identification model has none, and their make-up flow (at Pt - P_crack, far above the
     cavitation floor the preprocessing excludes) would not be representable."""
     u = np.array(rig.valves[0].opening_grid) / 8.0
@@ -141,10 +143,12 @@ def exact_case(rig: Rig, tmp_path_factory):
     truth = dataclasses.replace(rig, fluid=dataclasses.replace(rig.fluid, beta=8.0e8),
                                 supply=dataclasses.replace(rig.supply, Pt=1e5),
                                 valves=valves, check_valves=CheckValves(G=0.0))
-    sensors = SensorSpec(pressure_noise=0.0, encoder_counts=2**26,
-                         pressure_resolution=1.0)
+    sensors = SensorSpec(pressure_noise=0.0, encoder_counts=2**26, pressure_resolution=1.0,
+                         offset_P1=0.0, offset_P2=0.0, offset_Ps=0.0, offset_Pt=0.0,
+                         time_jitter=0.0, dropped_per_minute=0.0)
     spec = LogSpec("exact.csv.gz", 25.0, 10.0, q0=-0.2)
-    opts = SynthSettings(seed=11, specs=(spec,), sensors=sensors, extra=TruthParams())
+    opts = SynthSettings(seed=11, specs=(spec,), sensors=sensors,
+                         extra=TruthParams(alpha0=1e-5))
     path = synthesize_logs(rig, truth, tmp_path_factory.mktemp("exact"), opts)[0]
     prep = prepare(read_log(path), rig)
     s1 = equation_error(stack([prep], rig), rig)

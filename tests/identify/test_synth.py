@@ -8,13 +8,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from pvtool.errors import InputError
+from pvtool.identify.acquisition import load_synth_effects
 from pvtool.identify.readers import read_log
 from pvtool.identify.synth import DEFAULT_LOGS, LogSpec, SensorSpec, SynthSettings, synthesize_logs
 from pvtool.identify.truth_plant import (
     TruthParams,
     TruthPlant,
     TruthPlantParams,
-    floored_rate,
+    effective_bulk_modulus,
     tank_pressure,
 )
 from pvtool.model.arm import coulomb
@@ -49,9 +51,9 @@ def _state(plant, q=0.1, qd=0.3, P1=3e6, P2=1.5e6, x=(2.5, 3.0, 0.0, 0.0, 4.0)):
 
 
 def test_truth_plant_without_extras_is_the_model(truth: Rig) -> None:
-    """No friction, no ripple, floor far away: the truth plant's derivative is the
-    model plant's, with the tank pressure input equal to the rig's Pt."""
-    extra = TruthParams(Fc=0.0, P_vap=-1e9, Pt_ripple=0.0)
+    """No friction, no ripple, no air: the truth plant's derivative is the model plant's,
+    with the tank pressure input equal to the rig's Pt."""
+    extra = TruthParams(Fc=0.0, alpha0=0.0, Pt_ripple=0.0)
     tp, mp = TruthPlant(), ProgrammableValvePlant()
     x = _state(tp)
     u = [2.5, 3.0, 0.0, 0.0, 4.0]
@@ -74,13 +76,54 @@ def test_coulomb_friction_opposes_motion() -> None:
     assert up < no  # friction decelerates a rising boom
 
 
-def test_pressure_floor_stops_falling_pressure_only() -> None:
-    e = TruthParams()
-    assert floored_rate(e.P_vap, -1e9, e.P_vap, e.floor_width) == 0.0
-    assert floored_rate(e.P_vap, 1e9, e.P_vap, e.floor_width) == 1e9
-    assert floored_rate(1e6, -1e9, e.P_vap, e.floor_width) == -1e9
-    mid = floored_rate(e.P_vap + 0.5 * e.floor_width, -1e9, e.P_vap, e.floor_width)
-    assert -1e9 < mid < 0.0
+def test_effective_bulk_modulus_is_the_mixture_compliance() -> None:
+    """Independent check: -V dp/dV of oil (modulus beta) plus air at p V^n = const, by a
+    central difference of the mixture volume; beta_e -> beta at high pressure and -> 0 at
+    vacuum."""
+    beta, a0, n, p0 = 8.3e8, 1e-4, 1.4, 101325.0
+
+    def volume(p: float) -> float:  # 1 m^3 of mixture at p0: oil + air
+        return (1 - a0) * np.exp(-(p - p0) / beta) + a0 * (p0 / p) ** (1 / n)
+
+    for P in (-0.99e5, -0.5e5, 0.0, 5e5, 5e6):
+        p, h = P + p0, 1e-3 * (P + p0)
+        numeric = -volume(p) * 2 * h / (volume(p + h) - volume(p - h))
+        assert effective_bulk_modulus(P, beta, a0, n, p0) == pytest.approx(numeric, rel=2e-3)
+    assert effective_bulk_modulus(2e7, beta, a0, n, p0) == pytest.approx(beta, rel=1e-3)
+    assert effective_bulk_modulus(-p0 + 1.0, beta, a0, n, p0) < 1e-6 * beta
+    assert effective_bulk_modulus(1e6, beta, 0.0, n, p0) == beta
+
+
+def test_entrained_air_slows_the_pressure_near_vacuum(truth: Rig) -> None:
+    """The truth plant's chamber pressure rates are the model's times beta_e / beta."""
+    tp, pp = TruthPlant(), TruthPlantParams(truth)
+    e = pp.extra
+    u = [2.5, 3.0, 0.0, 0.0, 4.0, truth.supply.Pt]
+    for P1 in (-0.95e5, 2e6):
+        x = _state(tp, P1=P1)
+        air = tp.signals(x, u, pp)["dP1"]
+        none = tp.signals(x, u, dataclasses.replace(pp, extra=dataclasses.replace(
+            e, alpha0=0.0)))["dP1"]
+        ratio = effective_bulk_modulus(P1, truth.fluid.beta, e.alpha0, e.n_air,
+                                       e.P_atm) / truth.fluid.beta
+        assert air == pytest.approx(none * ratio, rel=1e-9)
+    assert ratio > 0.99
+
+
+def test_synth_effects_from_the_truth_file(tmp_path: Path) -> None:
+    """data/truth.toml documents every setting, at the defaults; bad keys exit 2."""
+    extra, sensors = load_synth_effects(DATA / "truth.toml")
+    assert (extra, sensors) == (TruthParams(), SensorSpec())
+    text = (DATA / "truth.toml").read_text()
+    for f in (*dataclasses.fields(TruthParams), *dataclasses.fields(SensorSpec)):
+        assert f"\n{f.name} = " in text, f.name
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[synth.sensors]\ntime_jiter = 1e-5\n")
+    with pytest.raises(InputError, match="bad.toml: unknown key synth.sensors.time_jiter"):
+        load_synth_effects(bad)
+    bad.write_text("[synth.sensors]\nencoder_counts = 1.5\n")
+    with pytest.raises(InputError, match="encoder_counts must be an integer"):
+        load_synth_effects(bad)
 
 
 def test_tank_pressure_input_drives_the_tank_valves(truth: Rig) -> None:
@@ -107,22 +150,33 @@ def test_log_follows_the_format(short_log: Path, truth: Rig) -> None:
     assert "seed 3" in log.metadata["note"]
     assert log.sample_time == pytest.approx(1e-3)
     d = log.data
-    assert len(d) == 6000
+    n_drop = round(SensorSpec().dropped_per_minute * 6.0 / 60.0)
+    assert len(d) == 6000 - n_drop
     g = truth.geometry
     assert g.q_min < d["q2"].min() and d["q2"].max() < g.q_max  # inside the stroke
-    assert (d[["P1", "P2"]] > -1e5).all().all()
     assert ((d[[f"v{i}" for i in range(1, 6)]] >= 0) & (d[[f"v{i}" for i in range(1, 6)]]
                                                         <= 10)).all().all()
 
 
 def test_sensor_effects(short_log: Path, truth: Rig) -> None:
-    """Encoder counts and pressure noise as specified."""
-    d = read_log(short_log).data
-    counts = d["q2"].to_numpy() / (2 * np.pi / SensorSpec().encoder_counts)
+    """Encoder counts, pressure noise and offset, sample-time jitter and dropped samples
+    as specified; chambers at vacuum read below -1 bar (within the reader's tolerance)."""
+    sp = SensorSpec()
+    log = read_log(short_log)
+    d = log.data
+    counts = d["q2"].to_numpy() / (2 * np.pi / sp.encoder_counts)
     np.testing.assert_allclose(counts, np.round(counts), atol=1e-3)
     noise = d["Ps"].to_numpy() - truth.supply.Ps
-    assert noise.std() == pytest.approx(SensorSpec().pressure_noise, rel=0.1)
-    assert abs(noise.mean()) < 300.0
+    assert noise.std() == pytest.approx(sp.pressure_noise, rel=0.1)
+    assert noise.mean() == pytest.approx(sp.offset_Ps, abs=300.0)
+    dt = np.diff(d["t"].to_numpy())
+    gaps = dt > 1.5e-3
+    assert gaps.sum() == round(sp.dropped_per_minute * 6.0 / 60.0) == 6000 - len(d)
+    np.testing.assert_allclose(dt[gaps], 2e-3, atol=0.5e-3)
+    jitter = dt[~gaps] - 1e-3
+    assert jitter.std() == pytest.approx(np.sqrt(2) * sp.time_jitter, rel=0.15)
+    assert (d[["P1", "P2"]] < -1e5).any().any()
+    assert any("below vacuum" in n for n in log.notices)
 
 
 def test_excitation_opens_every_valve(truth: Rig) -> None:

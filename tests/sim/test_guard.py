@@ -1,4 +1,4 @@
-"""Tests of the divergence guard: NaN/Inf or a pressure outside [-1 bar, 100 MPa] stops
+"""Tests of the divergence guard: NaN/Inf or a pressure outside [vacuum, 100 MPa] stops
 a run with a NumericalError naming the time and the state."""
 
 from __future__ import annotations
@@ -72,7 +72,7 @@ def test_pressure_out_of_range_names_time_and_state(name: str, value: float) -> 
     assert _shown_pressure(msg, name) == pytest.approx(value, rel=1e-3), msg
 
 
-@pytest.mark.parametrize("value", [-1.0001e5, 1.00001e8])
+@pytest.mark.parametrize("value", [-1.01335e5, 1.00001e8])  # just beyond P_MIN, P_MAX
 def test_reported_pressure_is_visibly_outside_the_range(value: float) -> None:
     X, t = _states()
     X[NAMES.index("P1"), 2] = value

@@ -48,6 +48,13 @@ JITTER_ERROR = 0.5
 JITTER_NOTICE = 0.01
 """Jitter above which a notice is given."""
 
+MAX_GAP_SAMPLES = 10
+"""Most samples missing in a row that a time step may skip (dropped by the acquisition):
+a step within ``GAP_TOLERANCE`` of 2 to ``MAX_GAP_SAMPLES + 1`` sample times is a gap."""
+
+GAP_TOLERANCE = 0.25
+"""Largest deviation (in sample times) of a gap from a whole number of sample times."""
+
 
 @dataclass(frozen=True, eq=False)
 class RigLog:
@@ -250,7 +257,12 @@ def checked_log(src: Source, table: Table, *, drop_bad_rows: bool,
     else:
         rows = np.arange(n_rows)
     si = {c: raw[c] * unit_factor(COLUMN_QUANTITIES[c], units[col_of[c]]) for c in present}
-    sample_time, jitter = _check_time(src, si["t"], raw["t"], rows, col_of["t"], units)
+    sample_time, jitter, n_gaps = _check_time(src, si["t"], raw["t"], rows, col_of["t"],
+                                              units)
+    if n_gaps:
+        notices.append(f"{plural(n_gaps, 'gap')} of up to {MAX_GAP_SAMPLES} missing samples "
+                       "in the time stamps (dropped by the acquisition): the samples around "
+                       "them are left out of the fits")
     if jitter > JITTER_NOTICE:
         notices.append(
             f"timing jitter: time steps deviate up to {100 * jitter:.3g}% from the median "
@@ -361,8 +373,13 @@ def _check_time(
     rows: NDArray[np.intp],
     name: str,
     units: dict[str, str | None],
-) -> tuple[float, float]:
-    """Check that ``t`` (s) strictly increases and is close to uniform; return (dt, jitter)."""
+) -> tuple[float, float, int]:
+    """Check that ``t`` (s) strictly increases and is close to uniform; return (dt, jitter,
+    number of gaps).
+
+    Steps over rows dropped by ``--drop-bad-rows`` and gaps of a few missing samples
+    (see :data:`MAX_GAP_SAMPLES`; the preprocessing leaves the samples around them out of
+    the fits) are not counted as jitter."""
     unit = units[name] or SI_UNITS["time"]
     dt = np.diff(t)
     nonpos = dt <= 0.0
@@ -377,10 +394,15 @@ def _check_time(
     steps = np.flatnonzero(np.diff(rows) == 1)
     if steps.size == 0:
         steps = np.arange(dt.size)
+    median = float(np.median(dt[steps]))
+    ratio = dt / median
+    whole = np.round(ratio)
+    gaps = (whole >= 2) & (whole <= MAX_GAP_SAMPLES + 1) & (np.abs(ratio - whole)
+                                                             <= GAP_TOLERANCE)
+    steps = steps[~gaps[steps]]
     dts = dt[steps]
-    median = float(np.median(dts))
     deviation = np.abs(dts - median) / median
-    jitter = float(deviation.max())
+    jitter = float(deviation.max()) if dts.size else 0.0
     if jitter > JITTER_ERROR:
         over = deviation > JITTER_ERROR
         k = int(steps[int(np.argmax(over))])
@@ -392,7 +414,7 @@ def _check_time(
             f"{median / factor:.6g} {unit} (deviation {100 * deviation[np.argmax(over)]:.4g}% "
             f"> {100 * JITTER_ERROR:.0f}%); {plural(int(over.sum()), 'such step')}",
         )
-    return median, jitter
+    return median, jitter, int(gaps.sum())
 
 
 def _run_end(mask: NDArray[np.bool_], first: int) -> int:
