@@ -221,6 +221,27 @@ def report(
 
 @app.command()
 @_guarded
+def export(
+    ctx: typer.Context,
+    model: Annotated[Path, typer.Argument(help="Model TOML written by pvtool identify.")],
+    format: Annotated[str, typer.Option("--format", help="mat (MATLAB struct) or csv.")],
+    out: Annotated[Path | None, typer.Option(help="Output file (default: the model path "
+                                                  "with .mat / .csv).")] = None,
+    force: Annotated[bool, typer.Option(help="Replace an existing output.")] = False,
+) -> None:
+    """Export an identified model's flow tables, deadbands, bulk modulus and their
+    standard errors (SI units) for MATLAB/Simulink.
+
+    Example: pvtool export model.toml --format mat --out model.mat
+    """
+    from pvtool.commands.export import ExportOptions, run_export
+
+    opts = ExportOptions(model=model, format=format, out=out, force=force)
+    _print(ctx, run_export(opts).output)
+
+
+@app.command()
+@_guarded
 def synth(
     ctx: typer.Context,
     rig: Annotated[Path, typer.Option(help="Nominal rig TOML.")],

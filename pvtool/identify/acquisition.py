@@ -52,10 +52,10 @@ class SensorSpec:
     encoder_counts: int = 2**16
     command_resolution: float = 1.0e-3
     pressure_resolution: float = 100.0
-    offset_P1: float = -5.0e3
-    offset_P2: float = 4.0e3
-    offset_Ps: float = 1.2e4
-    offset_Pt: float = 2.0e3
+    offset_P1: float = 3.0e3
+    offset_P2: float = -2.0e3
+    offset_Ps: float = 2.0e3
+    offset_Pt: float = -1.0e3
     time_jitter: float = 2.0e-5
     time_resolution: float = 1.0e-6
     dropped_per_minute: float = 6.0

@@ -15,7 +15,8 @@ From a :class:`~pvtool.identify.readers.riglog.RigLog` (SI units) and the rig's 
   gap in the time stamps (rows dropped with ``--drop-bad-rows``).
 
 The sampling is taken as uniform with the log's median time step (the reader has checked
-that the jitter is small).
+that the jitter is small); the angle and the chamber pressures, sampled at jittered
+instants, are first interpolated onto the nominal ones (:func:`sampling_grid`).
 """
 
 from __future__ import annotations
@@ -150,6 +151,23 @@ def _dilate(bad: np.ndarray, width: int) -> np.ndarray:
     return np.convolve(bad.astype(float), kernel, mode="same") > 0
 
 
+def sampling_grid(t: np.ndarray, dt: float):
+    """A function that moves a signal sampled at the (jittered) times ``t`` (s) onto the
+    nominal instants ``t[0] + dt round((t - t[0]) / dt)`` by linear interpolation, so that
+    the filters, which take the sampling as uniform, see it at the instants they assume;
+    gaps of missing samples stay gaps. Samples already on their instant are kept as they
+    are (bit for bit)."""
+    nominal = t[0] + dt * np.round((t - t[0]) / dt)
+    off = np.abs(t - nominal) > 1e-9 * dt
+
+    def on_grid(y: np.ndarray) -> np.ndarray:
+        if not off.any():
+            return y
+        return np.where(off, np.interp(nominal, t, y), y)
+
+    return on_grid
+
+
 def prepare(log: RigLog, rig: Rig) -> Prepared:
     """Preprocess a rig log for identification (see module docstring).
 
@@ -167,14 +185,15 @@ def prepare(log: RigLog, rig: Rig) -> Prepared:
                          f"{1.0 / dt:.4g} Hz: {EDGE_S:g} s and the {sg_window(dt)}-sample "
                          "smoothing window are trimmed at each end)")
     t = d["t"].to_numpy(dtype=float)
-    q = d["q2"].to_numpy(dtype=float)
+    on_grid = sampling_grid(t, dt)
+    q = on_grid(d["q2"].to_numpy(dtype=float))
     window = sg_window(dt)
     x_L_raw = np.asarray(cylinder_position(q, rig.geometry), dtype=float)
     x_L = smooth(x_L_raw, window)
     xLd = smooth(x_L_raw, window, 1, dt)
     V1, V2 = chamber_volumes(x_L, rig.cylinder)
-    P1 = d["P1"].to_numpy(dtype=float)
-    P2 = d["P2"].to_numpy(dtype=float)
+    P1 = on_grid(d["P1"].to_numpy(dtype=float))
+    P2 = on_grid(d["P2"].to_numpy(dtype=float))
     dP1 = smooth(P1, window, 1, dt)
     dP2 = smooth(P2, window, 1, dt)
     v = np.vstack([np.clip(d[f"v{i + 1}"].to_numpy(dtype=float), val.v_min, val.v_max)

@@ -1,0 +1,143 @@
+"""``pvtool export``: an identified model's tables, deadbands, bulk modulus and their
+uncertainties as a MATLAB ``.mat`` file or CSV, for MATLAB/Simulink users.
+
+* ``--format mat``: one struct ``pvtool_model`` (:func:`scipy.io.savemat`) with the bulk
+  modulus and the supply, and a struct per valve (``pvtool_model.v1`` ... ``v5``) with its
+  deadband, table (``opening_grid``, ``command`` = deadband + opening, ``K``) and every
+  field of the model file's ``[identification]`` record of it
+  (:class:`~pvtool.identify.modelinfo.ValveUncertainty`); each struct has a ``units``
+  struct naming the SI unit of every field. ``nan``: not estimated.
+* ``--format csv``: one row per valve and table knot, the same fields as columns (unit in
+  the column name), the bulk modulus and supply in ``#`` comment lines above the header
+  (``pandas.read_csv(path, comment="#")``).
+
+The default output is the model path with ``.mat`` / ``.csv``.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pvtool.commands import Output
+from pvtool.errors import InputError
+from pvtool.fileio import atomic_path, check_outputs, write_text_atomic
+from pvtool.identify.modelinfo import ModelUncertainty, load_identified_model
+from pvtool.model.params import VALVE_NAMES, Rig
+
+FORMATS = ("mat", "csv")
+K_UNIT = "m^3/s/sqrt(Pa)"
+#: Unit of a field by the quantity its name starts with (``K_stderr`` -> ``K``).
+_UNITS = {"K": K_UNIT, "deadband": "V", "opening": "V", "command": "V", "v": "V",
+          "beta": "Pa", "Ps": "Pa", "Pt": "Pa", "dPt": "Pa", "knot": "-"}
+
+
+@dataclass(frozen=True)
+class ExportOptions:
+    """Inputs of ``pvtool export``: the model file, the format (:data:`FORMATS`), the
+    output path (None: the model path with the format's suffix) and whether to replace
+    an existing output."""
+
+    model: Path
+    format: str
+    out: Path | None = None
+    force: bool = False
+
+
+@dataclass(frozen=True)
+class ExportOutcome:
+    """The path written and the text to print."""
+
+    path: Path
+    output: Output
+
+
+def _unit(name: str, value: Any) -> str:
+    if isinstance(value, bool | str) or name.endswith(("_identified", "_status")):
+        return "-"
+    if name == "knot_samples":
+        return "samples"
+    return _UNITS.get(name.split("_")[0], "-")
+
+
+def _num(x: Any) -> Any:
+    """None (not estimated) as nan, tuples as arrays."""
+    if isinstance(x, tuple):
+        if x and isinstance(x[0], str):
+            return np.array(x, dtype=object)  # a cell array in MATLAB
+        return np.array([_num(v) for v in x])
+    return float("nan") if x is None else x
+
+
+def valve_fields(rig: Rig, unc: ModelUncertainty, i: int) -> dict[str, Any]:
+    """Valve ``i``'s exported fields (SI units): deadband, table and the identification
+    record, in that order."""
+    v, u = rig.valves[i], unc.valves[i]
+    grid = np.asarray(v.opening_grid, dtype=float)
+    out: dict[str, Any] = {"deadband": v.deadband, "v_min": v.v_min, "v_max": v.v_max,
+                           "opening_grid": grid, "command": v.deadband + grid,
+                           "K": np.asarray(v.K, dtype=float)}
+    out.update({k: _num(x) for k, x in asdict(u).items()})
+    return out
+
+
+def model_fields(rig: Rig, unc: ModelUncertainty) -> dict[str, Any]:
+    """The model's scalar fields: bulk modulus with its record, supply, laminar limit."""
+    out: dict[str, Any] = {"beta": rig.fluid.beta}
+    out.update({k: _num(x) for k, x in asdict(unc).items() if k != "valves"})
+    out.update({"Ps": rig.supply.Ps, "Pt": rig.supply.Pt, "dPt": rig.dPt})
+    return out
+
+
+def _mat(rig: Rig, unc: ModelUncertainty, path: Path) -> None:
+    from scipy.io import savemat
+
+    top = model_fields(rig, unc)
+    struct: dict[str, Any] = {**top, "units": {k: _unit(k, x) for k, x in top.items()}}
+    for i, name in enumerate(VALVE_NAMES):
+        vf = valve_fields(rig, unc, i)
+        struct[name] = {**vf, "units": {k: _unit(k, x) for k, x in vf.items()}}
+    with atomic_path(path, force=True) as tmp, open(tmp, "wb") as fh:
+        savemat(fh, {"pvtool_model": struct}, oned_as="column")
+
+
+def _csv_text(rig: Rig, unc: ModelUncertainty, source: Path) -> str:
+    buf = io.StringIO()
+    buf.write(f"# pvtool model export of {source}\n")
+    for k, x in model_fields(rig, unc).items():
+        buf.write(f"# {k} [{_unit(k, x)}] = {x}\n")
+    rows, header = [], None
+    for i, name in enumerate(VALVE_NAMES):
+        vf = valve_fields(rig, unc, i)
+        scalars = {k: x for k, x in vf.items() if np.ndim(x) == 0 and not isinstance(x, list)}
+        per_knot = {k: x for k, x in vf.items() if k not in scalars}
+        cols = ["valve", "knot", *[f"{k} [{_unit(k, x)}]" for k, x in per_knot.items()],
+                *[f"{k} [{_unit(k, x)}]" for k, x in scalars.items()]]
+        header = header or cols
+        for j in range(len(vf["opening_grid"])):
+            rows.append([name, j, *[x[j] for x in per_knot.values()], *scalars.values()])
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(header)
+    writer.writerows([[repr(float(x)) if isinstance(x, float | np.floating) else x
+                       for x in r] for r in rows])
+    return buf.getvalue()
+
+
+def run_export(opts: ExportOptions) -> ExportOutcome:
+    """Write the model ``opts.model`` as ``opts.format`` (see the module docstring)."""
+    if opts.format not in FORMATS:
+        raise InputError(f"--format {opts.format!r}: expected one of {', '.join(FORMATS)}")
+    rig, unc = load_identified_model(opts.model)
+    out = opts.out or opts.model.with_suffix(f".{opts.format}")
+    check_outputs([out], [opts.model], opts.force)
+    if opts.format == "mat":
+        _mat(rig, unc, out)
+    else:
+        write_text_atomic(out, _csv_text(rig, unc, opts.model), force=True)
+    what = "struct pvtool_model" if opts.format == "mat" else "one row per valve and knot"
+    return ExportOutcome(out, Output([f"wrote {out} ({what}; SI units)"]))

@@ -1,0 +1,111 @@
+"""``pvtool export`` (pvtool.commands.export) through the real CLI: a model file written
+by the identification's own writer (pvtool.identify.modelfile) read back from the .mat
+with scipy.io.loadmat and from the CSV with pandas."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pandas as pd
+import pytest
+import scipy.io as sio
+from typer.testing import CliRunner
+
+from pvtool.cli import app
+from pvtool.identify.modelfile import model_toml
+from pvtool.identify.summary import AT_BOUND, ESTIMATED, NOT_DETERMINED, Estimate, ValveSummary
+from pvtool.model.params import VALVE_NAMES
+from pvtool.model.rigfile import load_rig
+
+DATA = Path(__file__).resolve().parents[2] / "data"
+runner = CliRunner()
+
+
+def _valve(i: int, v) -> ValveSummary:
+    n = len(v.opening_grid)
+    ident = tuple(j < n - 2 for j in range(n))  # the two top knots not identified
+    se = tuple(None if not ident[j] else (0.0 if j == 0 else 1e-9 * (i + 1) * j)
+               for j in range(n))
+    status = tuple(None if not ident[j] else (AT_BOUND if j == 3 else ESTIMATED)
+                   for j in range(n))
+    return ValveSummary(identified=True, deadband=Estimate(v.deadband, 0.01 * (i + 1),
+                                                           2.0, True),
+                        opening_grid=v.opening_grid, K=v.K, K_stderr=se, K_nominal=v.K,
+                        knot_identified=ident, knot_samples=tuple(range(n)),
+                        K_status=status)
+
+
+@pytest.fixture(scope="module")
+def model(tmp_path_factory) -> Path:
+    """A model file as pvtool identify writes it (beta not determined, v5 not identified)."""
+    rig = load_rig(DATA / "truth.toml")
+    valves = {name: _valve(i, v) for i, (name, v) in enumerate(zip(VALVE_NAMES, rig.valves,
+                                                                    strict=True))}
+    valves["v5"] = dataclasses.replace(valves["v5"], identified=False, deadband=Estimate(
+        rig.valves[4].deadband, None, 2.0, False, NOT_DETERMINED))
+    summary = SimpleNamespace(beta=Estimate(rig.fluid.beta, None, 7e8, True, NOT_DETERMINED),
+                              valves=valves, validation=None, equation_error=None,
+                              pvtool_version="test", inputs=[])
+    path = tmp_path_factory.mktemp("export") / "model.toml"
+    path.write_text(model_toml(SimpleNamespace(summary=summary, model=rig), "2026-01-01"))
+    return path
+
+
+def test_mat_export_reads_back(model: Path, tmp_path: Path) -> None:
+    out = tmp_path / "m.mat"
+    res = runner.invoke(app, ["export", str(model), "--format", "mat", "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    m = sio.loadmat(out, simplify_cells=True)["pvtool_model"]
+    rig = load_rig(model)
+    assert m["beta"] == rig.fluid.beta and math.isnan(m["beta_stderr"])
+    assert m["beta_status"] == NOT_DETERMINED and m["units"]["beta"] == "Pa"
+    for i, name in enumerate(VALVE_NAMES):
+        v, tv = m[name], rig.valves[i]
+        np.testing.assert_array_equal(v["K"], tv.K)
+        np.testing.assert_allclose(v["command"], tv.deadband + np.array(tv.opening_grid))
+        assert v["units"]["K_stderr"] == "m^3/s/sqrt(Pa)" and v["units"]["deadband"] == "V"
+    v1 = m["v1"]
+    assert v1["deadband_stderr"] == pytest.approx(0.01)
+    assert v1["K_stderr"][2] == pytest.approx(2e-9) and np.isnan(v1["K_stderr"][-1])
+    assert list(v1["K_status"])[3] == AT_BOUND and not v1["knot_identified"][-1]
+    assert not m["v5"]["identified"] and np.isnan(m["v5"]["deadband_stderr"])
+
+
+def test_csv_export_reads_back(model: Path) -> None:
+    res = runner.invoke(app, ["export", str(model), "--format", "csv"])
+    assert res.exit_code == 0, res.output
+    out = model.with_suffix(".csv")
+    df = pd.read_csv(out, comment="#")
+    rig = load_rig(model)
+    assert len(df) == sum(len(v.opening_grid) for v in rig.valves)
+    v2 = df[df["valve"] == "v2"]
+    np.testing.assert_allclose(v2["K [m^3/s/sqrt(Pa)]"], rig.valves[1].K)
+    assert v2["deadband_stderr [V]"].iloc[0] == pytest.approx(0.02)
+    assert v2["K_stderr [m^3/s/sqrt(Pa)]"].isna().sum() == 2
+    assert f"# beta [Pa] = {rig.fluid.beta}" in out.read_text()
+    again = runner.invoke(app, ["export", str(model), "--format", "csv"])
+    assert again.exit_code == 2 and "--force" in again.output  # never replaced silently
+
+
+@pytest.mark.parametrize("case", ["format", "nominal rig", "missing", "bad key"])
+def test_bad_inputs_exit_2(case: str, model: Path, tmp_path: Path) -> None:
+    path = model
+    if case == "nominal rig":
+        path = DATA / "rig.toml"
+    elif case == "missing":
+        path = tmp_path / "none.toml"
+    elif case == "bad key":
+        path = tmp_path / "bad.toml"
+        path.write_text(model.read_text().replace("beta_status = ", "beta_status = 3 #"))
+    fmt = "xlsx" if case == "format" else "mat"
+    res = runner.invoke(app, ["export", str(path), "--format", fmt, "--out",
+                              str(tmp_path / "o.mat")])
+    assert res.exit_code == 2, res.output
+    expected = {"format": "expected one of mat, csv", "nominal rig": "no [identification]",
+                "missing": "no such file", "bad key": "beta_status must be str"}[case]
+    assert expected in res.output and "Traceback" not in res.output
+    assert not (tmp_path / "o.mat").exists()
