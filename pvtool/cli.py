@@ -224,7 +224,8 @@ def report(
 def export(
     ctx: typer.Context,
     model: Annotated[Path, typer.Argument(help="Model TOML written by pvtool identify.")],
-    format: Annotated[str, typer.Option("--format", help="mat (MATLAB struct) or csv.")],
+    format: Annotated[str, typer.Option("--format", help="mat (MATLAB struct), csv (the "
+                                        "tables) or flowmap (CSV of Q(dP, command)).")],
     out: Annotated[Path | None, typer.Option(help="Output file (default: the model path "
                                                   "with .mat / .csv).")] = None,
     force: Annotated[bool, typer.Option(help="Replace an existing output.")] = False,

@@ -11,7 +11,14 @@ uncertainties as a MATLAB ``.mat`` file or CSV, for MATLAB/Simulink users.
   the column name), the bulk modulus and supply in ``#`` comment lines above the header
   (``pandas.read_csv(path, comment="#")``).
 
-The default output is the model path with ``.mat`` / ``.csv``.
+* ``--format flowmap``: the steady-state flow surfaces Q(dP, command) of the five valves
+  (the model's orifice law, Eq. (5), ``K(command) sqrt(dP)`` with the laminar
+  transition below ``dPt``) as CSV, one row per valve, command and pressure drop:
+  commands every :data:`COMMAND_STEP` V over the valve range, the pressure drops of
+  :data:`FLOWMAP_DP` up to the model's supply pressure (``pivot`` it for a 2-D lookup
+  table).
+
+The default output is the model path with ``.mat`` / ``.csv`` / ``.flowmap.csv``.
 """
 
 from __future__ import annotations
@@ -29,8 +36,15 @@ from pvtool.errors import InputError
 from pvtool.fileio import atomic_path, check_outputs, write_text_atomic
 from pvtool.identify.modelinfo import ModelUncertainty, load_identified_model
 from pvtool.model.params import VALVE_NAMES, Rig
+from pvtool.model.valves import orifice_flow
 
-FORMATS = ("mat", "csv")
+FORMATS = ("mat", "csv", "flowmap")
+#: Command spacing of the flow-map CSV, V.
+COMMAND_STEP = 0.25
+#: Pressure drops of the flow-map CSV, Pa (those below the model's supply pressure, and
+#: the supply pressure itself).
+FLOWMAP_DP = (0.0, 5.0e4, 1.0e5, 2.0e5, 5.0e5, 1.0e6, 2.0e6, 3.0e6, 4.0e6, 5.0e6, 6.0e6,
+              8.0e6, 1.0e7, 1.5e7, 2.0e7, 2.5e7, 3.0e7)
 K_UNIT = "m^3/s/sqrt(Pa)"
 #: Unit of a field by the quantity its name starts with (``K_stderr`` -> ``K``).
 _UNITS = {"K": K_UNIT, "deadband": "V", "opening": "V", "command": "V", "v": "V",
@@ -128,16 +142,36 @@ def _csv_text(rig: Rig, unc: ModelUncertainty, source: Path) -> str:
     return buf.getvalue()
 
 
+def flowmap_csv_text(rig: Rig, source: Path) -> str:
+    """The flow-map CSV (see the module docstring) of ``rig``."""
+    Ps = rig.supply.Ps
+    dps = np.array([d for d in FLOWMAP_DP if d < Ps] + [Ps])
+    lines = [f"# pvtool steady-state flow map of {source}: Q = K(command) sqrt(dP) "
+             f"(laminar below dPt = {rig.dPt} Pa), Eq. (5)",
+             "valve,command [V],dP [Pa],Q [m^3/s]"]
+    for name, v in zip(VALVE_NAMES, rig.valves, strict=True):
+        n = int(round((v.v_max - v.v_min) / COMMAND_STEP))
+        for u in np.linspace(v.v_min, v.v_max, n + 1).tolist():
+            Q = np.asarray(orifice_flow(dps, u, v, rig.dPt), dtype=float)
+            lines += [f"{name},{u!r},{d!r},{q!r}" for d, q in zip(dps.tolist(), Q.tolist(),
+                                                                  strict=True)]
+    return "\n".join(lines) + "\n"
+
+
 def run_export(opts: ExportOptions) -> ExportOutcome:
     """Write the model ``opts.model`` as ``opts.format`` (see the module docstring)."""
     if opts.format not in FORMATS:
         raise InputError(f"--format {opts.format!r}: expected one of {', '.join(FORMATS)}")
     rig, unc = load_identified_model(opts.model)
-    out = opts.out or opts.model.with_suffix(f".{opts.format}")
+    suffix = {"flowmap": ".flowmap.csv"}.get(opts.format, f".{opts.format}")
+    out = opts.out or opts.model.with_suffix(suffix)
     check_outputs([out], [opts.model], opts.force)
     if opts.format == "mat":
         _mat(rig, unc, out)
-    else:
+    elif opts.format == "csv":
         write_text_atomic(out, _csv_text(rig, unc, opts.model), force=True)
-    what = "struct pvtool_model" if opts.format == "mat" else "one row per valve and knot"
+    else:
+        write_text_atomic(out, flowmap_csv_text(rig, opts.model), force=True)
+    what = {"mat": "struct pvtool_model", "csv": "one row per valve and knot",
+            "flowmap": "Q(dP, command), one row per valve, command and dP"}[opts.format]
     return ExportOutcome(out, Output([f"wrote {out} ({what}; SI units)"]))

@@ -67,7 +67,8 @@ def sensor_readings(frame: pd.DataFrame, t: np.ndarray, truth: Rig, extra: Truth
 
     Each sample is taken at ``t + e`` (jitter ``e``, see :class:`SensorSpec`): the angle
     and the chamber pressures interpolated there (linear), the tank pressure evaluated
-    there, the commands as held by the controller at that instant; then the angle is
+    there; the commands as the controller sent them for that control period (logged by
+    the controller, not sampled); then the angle is
     quantised and the pressures get their transducer offsets and noise; finally
     ``dropped_per_minute`` single samples are removed. SI units, columns as
     :func:`simulate_log`.
@@ -84,7 +85,6 @@ def sensor_readings(frame: pd.DataFrame, t: np.ndarray, truth: Rig, extra: Truth
     def at(name: str) -> np.ndarray:
         return np.interp(ts, t, frame[name].to_numpy())
 
-    held = np.clip(np.floor(ts / dt + 1e-9).astype(int), 0, n - 1)
     out = {
         "t": ts,
         "q2": np.round(at("q") / res_q) * res_q,
@@ -94,7 +94,7 @@ def sensor_readings(frame: pd.DataFrame, t: np.ndarray, truth: Rig, extra: Truth
         "Pt": read(tank_pressure(ts, truth.supply.Pt, extra), sensors.offset_Pt),
     }
     for i in range(1, 6):
-        out[f"v{i}"] = frame[f"v{i}"].to_numpy()[held]
+        out[f"v{i}"] = frame[f"v{i}"].to_numpy()
     n_drop = int(round(sensors.dropped_per_minute * n * dt / 60.0))
     inner = np.arange(n // 20, n - n // 20)
     drop = rng.choice(inner, size=min(n_drop, inner.size // 10), replace=False)

@@ -31,6 +31,7 @@ from matplotlib.figure import Figure, SubFigure
 from pvtool.report import figures as F
 from pvtool.report import tables as T
 from pvtool.report.build import ReportInputs, Scenario
+from pvtool.report.flowsurface import flow_surface_figure
 from pvtool.report.style import controller_label, disturbance_note
 
 #: Title of the report (HTML and PDF).
@@ -151,7 +152,13 @@ def _identification_section(inputs: ReportInputs) -> Section:
         "of \u00b12 standard errors; grey: openings the logs did not excite, where the "
         "nominal table is kept.", 7.3)
     pages = [Page("Identification: flow maps and parameters",
-                  (flow, TableItem(T.ident_parameter_table(ident))))]
+                  (flow, TableItem(T.ident_parameter_table(ident)))),
+             Page("Identification: flow surfaces", (FigureItem(
+                 "flow-surfaces", partial(flow_surface_figure, ident),
+                 "Steady-state flow Q(\u0394P, command) = K(command - deadband) "
+                 "sqrt(\u0394P) (Eq. (5)) of each valve's model table: identified knots, "
+                 "nominal where not identified; pvtool export --format flowmap writes it "
+                 "as CSV.", 8.0),))]
     fit: list[Item] = []
     if ident.validation is not None:
         fit.append(FigureItem("validation", partial(F.validation_figure, ident),

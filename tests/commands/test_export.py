@@ -109,3 +109,21 @@ def test_bad_inputs_exit_2(case: str, model: Path, tmp_path: Path) -> None:
                 "missing": "no such file", "bad key": "beta_status must be str"}[case]
     assert expected in res.output and "Traceback" not in res.output
     assert not (tmp_path / "o.mat").exists()
+
+
+def test_flowmap_export_is_the_orifice_law(model: Path, tmp_path: Path) -> None:
+    """Q(dP, command) rows against K interpolated by hand from the table times sqrt(dP)
+    (above the laminar transition), over the whole command range."""
+    out = tmp_path / "fm.csv"
+    res = runner.invoke(app, ["export", str(model), "--format", "flowmap", "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    df = pd.read_csv(out, comment="#")
+    rig = load_rig(model)
+    v = rig.valves[2]
+    v3 = df[(df["valve"] == "v3") & (df["dP [Pa]"] == 1e6)]
+    assert v3["command [V]"].min() == v.v_min and v3["command [V]"].max() == v.v_max
+    K = np.interp(v3["command [V]"] - v.deadband, v.opening_grid, v.K, left=0.0)
+    # at dP = 100 dPt the laminar regularisation of sqrt is below 1e-4 relative
+    np.testing.assert_allclose(v3["Q [m^3/s]"], K * 1e3, rtol=1e-4, atol=1e-15)
+    assert df["dP [Pa]"].max() == rig.supply.Ps
+    assert set(df["valve"]) == set(VALVE_NAMES)
