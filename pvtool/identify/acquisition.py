@@ -44,21 +44,25 @@ class SensorSpec:
     time_resolution : float
         Resolution the time column is written with, s.
     dropped_per_minute : float
-        Single samples the acquisition drops per minute of log (missing rows, so a
-        time step of two sample times), at random positions.
+        Single samples the acquisition drops per minute of log on average (missing
+        rows, so a time step of two sample times), at random instants.
     """
 
     pressure_noise: float = 3.0e3
     encoder_counts: int = 2**16
     command_resolution: float = 1.0e-3
     pressure_resolution: float = 100.0
-    offset_P1: float = 3.0e3
-    offset_P2: float = -2.0e3
-    offset_Ps: float = 2.0e3
-    offset_Pt: float = -1.0e3
+    offset_P1: float = 2.0e3
+    offset_P2: float = 1.5e3
+    offset_Ps: float = 1.0e3
+    offset_Pt: float = 0.0
     time_jitter: float = 2.0e-5
     time_resolution: float = 1.0e-6
     dropped_per_minute: float = 6.0
+
+
+#: No sample is dropped this close to either end of a log, s.
+DROP_MARGIN_S = 0.5
 
 
 def sensor_readings(frame: pd.DataFrame, t: np.ndarray, truth: Rig, extra: TruthParams,
@@ -70,17 +74,19 @@ def sensor_readings(frame: pd.DataFrame, t: np.ndarray, truth: Rig, extra: Truth
     there; the commands as the controller sent them for that control period (logged by
     the controller, not sampled); then the angle is
     quantised and the pressures get their transducer offsets and noise; finally
-    ``dropped_per_minute`` single samples are removed. SI units, columns as
-    :func:`simulate_log`.
+    single samples are removed (:func:`dropped_samples`). Jitter, noise and drops draw
+    from their own streams spawned from ``rng``, so the first seconds of a log do not
+    depend on its duration. SI units, columns as :func:`simulate_log`.
     """
     n, dt = len(t), float(t[1] - t[0])
-    e = np.clip(sensors.time_jitter * rng.standard_normal(n), -0.2 * dt, 0.2 * dt)
+    jitter_rng, noise_rng, drop_rng = rng.spawn(3)
+    e = np.clip(sensors.time_jitter * jitter_rng.standard_normal(n), -0.2 * dt, 0.2 * dt)
     e[0] = max(e[0], 0.0)
     ts = t + e
     res_q = 2.0 * np.pi / sensors.encoder_counts
 
     def read(p: np.ndarray, offset: float) -> np.ndarray:
-        return p + offset + sensors.pressure_noise * rng.standard_normal(p.shape)
+        return p + offset + sensors.pressure_noise * noise_rng.standard_normal(p.shape)
 
     def at(name: str) -> np.ndarray:
         return np.interp(ts, t, frame[name].to_numpy())
@@ -95,10 +101,25 @@ def sensor_readings(frame: pd.DataFrame, t: np.ndarray, truth: Rig, extra: Truth
     }
     for i in range(1, 6):
         out[f"v{i}"] = frame[f"v{i}"].to_numpy()
-    n_drop = int(round(sensors.dropped_per_minute * n * dt / 60.0))
-    inner = np.arange(n // 20, n - n // 20)
-    drop = rng.choice(inner, size=min(n_drop, inner.size // 10), replace=False)
+    drop = dropped_samples(n, dt, sensors.dropped_per_minute, drop_rng)
     return pd.DataFrame(out).drop(index=drop).reset_index(drop=True)
+
+
+def dropped_samples(n: int, dt: float, per_minute: float, rng: np.random.Generator
+                    ) -> np.ndarray:
+    """Rows (of ``n`` at ``dt`` s) the acquisition drops: a Poisson process of
+    ``per_minute`` drops per minute, none in the first and last :data:`DROP_MARGIN_S`,
+    at most one in a row (no two adjacent)."""
+    if per_minute <= 0.0:
+        return np.zeros(0, dtype=int)
+    times, t = [], DROP_MARGIN_S
+    while True:
+        t += rng.exponential(60.0 / per_minute)
+        if t > n * dt - DROP_MARGIN_S:
+            break
+        times.append(t)
+    rows = np.unique(np.round(np.asarray(times) / dt).astype(int))
+    return rows[np.concatenate([[True], np.diff(rows) > 1])] if rows.size else rows
 
 
 def _settings(cls: type, table: Any, src: str, prefix: str) -> Any:

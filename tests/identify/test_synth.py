@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from pvtool.errors import InputError
-from pvtool.identify.acquisition import load_synth_effects
+from pvtool.identify.acquisition import dropped_samples, load_synth_effects
 from pvtool.identify.readers import read_log
 from pvtool.identify.synth import DEFAULT_LOGS, LogSpec, SensorSpec, SynthSettings, synthesize_logs
 from pvtool.identify.truth_plant import (
@@ -150,8 +150,7 @@ def test_log_follows_the_format(short_log: Path, truth: Rig) -> None:
     assert "seed 3" in log.metadata["note"]
     assert log.sample_time == pytest.approx(1e-3)
     d = log.data
-    n_drop = round(SensorSpec().dropped_per_minute * 6.0 / 60.0)
-    assert len(d) == 6000 - n_drop
+    assert 6000 - 5 <= len(d) <= 6000  # a few dropped samples at most
     g = truth.geometry
     assert g.q_min < d["q2"].min() and d["q2"].max() < g.q_max  # inside the stroke
     assert ((d[[f"v{i}" for i in range(1, 6)]] >= 0) & (d[[f"v{i}" for i in range(1, 6)]]
@@ -171,7 +170,7 @@ def test_sensor_effects(short_log: Path, truth: Rig) -> None:
     assert noise.mean() == pytest.approx(sp.offset_Ps, abs=300.0)
     dt = np.diff(d["t"].to_numpy())
     gaps = dt > 1.5e-3
-    assert gaps.sum() == round(sp.dropped_per_minute * 6.0 / 60.0) == 6000 - len(d)
+    assert gaps.sum() == 6000 - len(d)
     np.testing.assert_allclose(dt[gaps], 2e-3, atol=0.5e-3)
     jitter = dt[~gaps] - 1e-3
     assert jitter.std() == pytest.approx(np.sqrt(2) * sp.time_jitter, rel=0.15)
@@ -222,17 +221,34 @@ def test_bundled_logs(rig: Rig) -> None:
     assert sum(n.startswith("ident") for n in names) >= 2 and "validation.csv.gz" in names
     payloads = {log.payload_kg for log in logs}
     assert 0.0 in payloads and max(payloads) > 0.0
+    for log in logs:  # a few dropped samples (Poisson, 6 per minute: 3 or 5 expected)
+        gaps = np.diff(log.data["t"].to_numpy()) > 1.5 * log.sample_time
+        assert 1 <= gaps.sum() <= 15 and any(" gap" in n for n in log.notices), log.path
+
+
+def test_dropped_samples_rate() -> None:
+    """An hour at 1 kHz drops 360 samples on average (Poisson: within 4 sigma), singly,
+    none near the ends."""
+    rows = dropped_samples(3_600_000, 1e-3, 6.0, np.random.default_rng(0))
+    assert abs(rows.size - 360) < 4 * np.sqrt(360)
+    assert np.diff(rows).min() > 1 and rows.min() >= 500 and rows.max() <= 3_600_000 - 500
 
 
 def test_bundled_logs_regenerate(rig: Rig, truth: Rig, tmp_path: Path) -> None:
     """The bundled validation log is what synth makes with seed 1 (first 5 s compared,
-    so the test does not depend on the last bit of a long chaotic run)."""
+    so the test does not depend on the last bit of a long chaotic run; rows matched by
+    their time stamps, since the short log drops no sample in its last 0.5 s)."""
     spec = DEFAULT_LOGS[2]
     short = dataclasses.replace(spec, duration=5.0)
     new = read_log(synthesize_logs(rig, truth, tmp_path,
                                    SynthSettings(seed=1, specs=(short,)))[0]).data
-    old = read_log(DATA / "logs" / spec.name).data.iloc[:len(new)]
+    old = read_log(DATA / "logs" / spec.name).data
     assert "seed 1" in read_log(DATA / "logs" / spec.name).metadata["note"]
+    old = old[old["t"] <= new["t"].iloc[-1]].reset_index(drop=True)
+    both = np.intersect1d(new["t"], old["t"])
+    assert both.size >= len(new) - 2 and both.size >= len(old) - 2  # same jitter, drops
+    new = new[new["t"].isin(both)].reset_index(drop=True)
+    old = old[old["t"].isin(both)].reset_index(drop=True)
     for c in ("q2", "v1", "v2", "v3", "v4", "v5"):
         np.testing.assert_allclose(new[c], old[c], atol=1e-6)
     # pressures: the noise draws depend on the duration, the physics does not
