@@ -146,7 +146,7 @@ def exact_case(rig: Rig, tmp_path_factory):
     sensors = SensorSpec(pressure_noise=0.0, encoder_counts=2**26, pressure_resolution=1.0,
                          offset_P1=0.0, offset_P2=0.0, offset_Ps=0.0, offset_Pt=0.0,
                          time_jitter=0.0, dropped_per_minute=0.0)
-    spec = LogSpec("exact.csv.gz", 25.0, 10.0, q0=-0.2)
+    spec = LogSpec("exact.csv.gz", 25.0, 10.0, up=("extend", "regen_extend"), q0=-0.2)
     opts = SynthSettings(seed=11, specs=(spec,), sensors=sensors,
                          extra=TruthParams(alpha0=1e-5))
     path = synthesize_logs(rig, truth, tmp_path_factory.mktemp("exact"), opts)[0]

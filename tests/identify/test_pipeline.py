@@ -218,8 +218,11 @@ def test_model_file(bundled: IdentifyResult, tmp_path: Path) -> None:
 def rewrite(src: Path, dst: Path, *, units: dict[str, str] | None = None,
             order: list[str] | None = None, payload: bool = True, stride: int = 1) -> Path:
     """Write the log ``src`` again: column units (e.g. {"P1": "psi", "t": "ms"}),
-    column order, with or without the payload metadata, every ``stride``-th row."""
+    column order, with or without the payload metadata, every ``stride``-th sample (by
+    its sampling instant, so that a dropped sample stays a dropped one)."""
     log = read_log(src)
+    t = log.data["t"].to_numpy()
+    keep = np.round((t - t[0]) / log.sample_time).astype(int) % stride == 0
     units = units or {}
     cols = order or ["t", "q2", "P1", "P2", "Ps", "Pt", "v1", "v2", "v3", "v4", "v5"]
     quantity = {"t": "time", "q2": "angle", "P1": "pressure", "P2": "pressure",
@@ -229,7 +232,7 @@ def rewrite(src: Path, dst: Path, *, units: dict[str, str] | None = None,
         u = units.get(c)
         header.append(f"{c}[{u}]" if u else c)
         f = UNIT_FACTORS[quantity[c]][u] if u else 1.0
-        data.append(log.data[c].to_numpy()[::stride] / f)
+        data.append(log.data[c].to_numpy()[keep] / f)
     lines = [f"# {k} = {v}" for k, v in log.metadata.items()
              if payload or k != "payload_kg"]
     lines.append(",".join(header))
@@ -307,9 +310,11 @@ def test_identify_at_2_khz(rig: Rig, truth: Rig, tmp_path: Path) -> None:
 
 
 def test_unexcited_valves_are_not_identified(rig: Rig, truth: Rig, tmp_path: Path) -> None:
-    """Without retraction v1 and v4 are never opened: marked not identified everywhere
-    (summary, model file, command output), nominal maps kept; the rest identified."""
-    spec = LogSpec("no_retract.csv.gz", 30.0, 10.0, down=("regen_lower",), q0=0.0)
+    """Without retraction and bleed-off v1 and v4 are never opened: marked not identified
+    everywhere (summary, model file, command output), nominal maps kept; the rest
+    identified."""
+    spec = LogSpec("no_retract.csv.gz", 30.0, 10.0, up=("extend", "regen_extend"),
+                   down=("regen_lower",), q0=0.0)
     log = synthesize_logs(rig, truth, tmp_path, SynthSettings(seed=8, specs=(spec,)))[0]
     d = read_log(log).data
     assert d["v1"].max() == 0.0 and d["v4"].max() == 0.0
