@@ -23,8 +23,9 @@ SCENARIO_TITLES = ("Slow trajectory, no payload", "Slow trajectory, 25 kg payloa
                    "Fast trajectory, no payload", "Fast trajectory, 25 kg payload",
                    "Slow trajectory, 25 kg payload, load-sensing pump")
 #: 8 scenarios (4 on each supply) with a figure and an energy-flow figure each, 2
-#: comparisons, 3 identification figures.
-N_FIGURES = 8 * 2 + 2 + 3
+#: comparisons, 4 identification figures (flow maps, flow surfaces, validation, residual
+#: autocorrelation).
+N_FIGURES = 8 * 2 + 2 + 4
 needs_chromium = pytest.mark.skipif(
     not Path(CHROMIUM).exists(),
     reason=f"{CHROMIUM} not installed (Debian package 'chromium'); .ci/run installs it")
@@ -77,7 +78,7 @@ def test_deterministic_and_generated_default(matrix_dir, ident_summary, built_re
     run_report(ReportOptions(matrix_dir, (today,), None, None, False))
     text = today.read_text(encoding="utf-8")
     assert before in text or datetime.date.today().isoformat() in text
-    assert text.count("<svg") == N_FIGURES - 3  # no identification section
+    assert text.count("<svg") == N_FIGURES - 4  # no identification section
     assert ">Identification</h2>" not in text
 
 
