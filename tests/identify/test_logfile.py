@@ -534,6 +534,22 @@ def test_non_uniform_sampling(log_path: Path) -> None:
         read_log(write_log(log_path, cols))
 
 
+def test_dropped_samples_are_gaps_not_jitter(log_path: Path) -> None:
+    """Rows missing from the file (a DAQ's dropped samples: a step of 2 or 3 sample
+    times) are read with a notice and left out of the jitter; 1.6 steps are an error."""
+    cols = base_columns()
+    for c in cols:
+        cols[c] = [v for i, v in enumerate(cols[c]) if i not in (20, 31, 32)]
+    log = read_log(write_log(log_path, cols))
+    assert len(log.data) == N - 3 and log.sample_time == pytest.approx(DT)
+    assert log.jitter < 1e-9
+    assert any("2 gaps" in n and "missing samples" in n for n in log.notices), log.notices
+    cols = base_columns()
+    cols["t"] = [v + (0.6 * DT if i >= 24 else 0.0) for i, v in enumerate(cols["t"])]
+    with pytest.raises(InputError, match="non-uniform sampling"):
+        read_log(write_log(log_path, cols))
+
+
 @pytest.mark.parametrize(
     ("name", "value", "shown"),
     [
