@@ -23,10 +23,11 @@ SCENARIO_TITLES = ("Slow trajectory, no payload", "Slow trajectory, 25 kg payloa
                    "Fast trajectory, no payload", "Fast trajectory, 25 kg payload",
                    "Slow trajectory, 25 kg payload, load-sensing pump")
 #: 5 scenarios (the paper's 4 on the constant supply, slow 25 kg on the LS pump) with a
-#: figure and an energy-flow figure each, 2 comparisons, 3 identification figures.
-N_FIGURES = 5 * 2 + 2 + 3
+#: figure and an energy-flow figure each, 2 comparisons, 4 identification figures (flow
+#: maps, flow surfaces, validation, residual autocorrelation).
+N_FIGURES = 5 * 2 + 2 + 4
 #: small_matrix_dir: 2 scenarios (slow 25 kg on each supply).
-N_SMALL_FIGURES = 2 * 2 + 2 + 3
+N_SMALL_FIGURES = 2 * 2 + 2 + 4
 needs_chromium = pytest.mark.skipif(
     not Path(CHROMIUM).exists(),
     reason=f"{CHROMIUM} not installed (Debian package 'chromium'); .ci/run installs it")
@@ -79,7 +80,7 @@ def test_deterministic_and_generated_default(small_matrix_dir, ident_summary, sm
     run_report(ReportOptions(small_matrix_dir, (today,), None, None, False))
     text = today.read_text(encoding="utf-8")
     assert before in text or datetime.date.today().isoformat() in text
-    assert text.count("<svg") == N_SMALL_FIGURES - 3  # no identification section
+    assert text.count("<svg") == N_SMALL_FIGURES - 4  # no identification section
     assert ">Identification</h2>" not in text
 
 
