@@ -29,8 +29,10 @@ from pvtool.model.rigfile import load_rig
 DATA = Path(__file__).resolve().parents[2] / "data"
 RIG = DATA / "rig.toml"
 runner = CliRunner()
-#: 6 s of the synthetic excitation: too little for some deadbands (v5 is 0.4 V off).
-SHORT = LogSpec("short.csv.gz", 6.0, 25.0, q0=-0.2)
+#: 5 s of the synthetic excitation: too little for some estimates (with the synthetic
+#: logs of issue 12 part 6, knots of v2 and v3 are not determined; on the earlier logs
+#: a 6 s log left the v5 deadband so).
+SHORT = LogSpec("short.csv.gz", 5.0, 25.0, q0=-0.2)
 
 
 @pytest.fixture(scope="module")
@@ -61,24 +63,30 @@ def test_undetermined_estimates_say_so(short_log, tmp_path):
     res = _identify(short_log, model, summary)
     assert res.exit_code == 0, res.output
     assert not re.search(r"\+- 0(?![.\d])", res.output), res.output
-    v5 = next(ln for ln in res.output.splitlines() if ln.startswith("v5"))
-    assert "2.640 (not determined)" in v5  # the truth is 2.25 V; it printed "+- 0"
     doc = json.loads(summary.read_text())
-    assert doc["valves"]["v5"]["deadband"]["status"] == NOT_DETERMINED
-    assert doc["valves"]["v5"]["deadband"]["stderr"] is None
     s = IdentificationSummary.from_dict(doc, summary)
+    dead = [n for n, v in s.valves.items() if v.deadband.status == NOT_DETERMINED]
+    knots = [(n, j) for n, v in s.valves.items() for j, st in enumerate(v.K_status)
+             if st == NOT_DETERMINED]
+    assert dead or knots, "the short log was meant to leave an estimate not determined"
     for v in s.valves.values():
         for st, se in zip(v.K_status, v.K_stderr, strict=True):
             assert st != ESTIMATED or se is not None
             assert st == ESTIMATED or se is None
     ident = tomllib.loads(model.read_text())["identification"]
-    assert ident["valves"]["v5"]["deadband_status"] == NOT_DETERMINED
-    assert np.isnan(ident["valves"]["v5"]["deadband_stderr"])
-    # The report's parameter table shows the status, not a standard error of 0.
-    from pvtool.report.tables import ident_parameter_table
+    from pvtool.report.tables import ident_knot_table, ident_parameter_table
     rows = {r[0]: r for r in ident_parameter_table(s).rows}
-    assert rows["v5 deadband"][3] == NOT_DETERMINED
-    from pvtool.report.tables import ident_knot_table
+    for name in dead:  # the command line, model file and report say so; "+- 0" before
+        line = next(ln for ln in res.output.splitlines() if ln.startswith(name))
+        assert f"{s.valves[name].deadband.value:.3f} (not determined)" in line
+        assert s.valves[name].deadband.stderr is None
+        assert ident["valves"][name]["deadband_status"] == NOT_DETERMINED
+        assert np.isnan(ident["valves"][name]["deadband_stderr"])
+        assert rows[f"{name} deadband"][3] == NOT_DETERMINED
+    for name, j in knots:
+        assert ident["valves"][name]["K_status"][j] == NOT_DETERMINED
+        assert np.isnan(ident["valves"][name]["K_stderr"][j])
+        assert ident_knot_table(name, s.valves[name]).rows[j][2] == NOT_DETERMINED
     for name, v in s.valves.items():
         for row in ident_knot_table(name, v).rows:
             assert row[2] not in ("0", "0.0"), (name, row)  # no standard error of 0

@@ -4,8 +4,10 @@ intervals on synthetic logs with a known truth, over a few seeds.
 The logs come from ``pvtool synth``'s generator and truth plant (data/truth.toml; a
 simulator written apart from the estimator, with effects the identification model does
 not have). The issue asks for about 95 % coverage over many seeds (measured by
-benchmarks/coverage.py, README "Reproduction"); over three short logs this checks that
-it is not near 0 %, as the white-residual intervals were (beta +- 0.016 MPa on 830 MPa).
+benchmarks/coverage.py, README "Reproduction"); over three 20 s logs (as the benchmark's;
+12 s leave too few of the targets estimated with the excitation of issue 12 part 6) this
+checks that it is not near 0 %, as the white-residual intervals were (beta +- 0.016 MPa
+on 830 MPa).
 """
 
 from __future__ import annotations
@@ -36,7 +38,7 @@ def fits(rig: Rig, tmp_path_factory) -> list[tuple[np.ndarray, np.ndarray, np.nd
     out = []
     truth = load_rig(DATA / "truth.toml")
     for seed in SEEDS:
-        spec = LogSpec("ident.csv.gz", 12.0, 0.0)
+        spec = LogSpec("ident.csv.gz", 20.0, 0.0)
         path = synthesize_logs(rig, truth, tmp_path_factory.mktemp(f"seed{seed}"),
                                SynthSettings(seed=seed, specs=(spec,)))[0]
         prep = prepare(read_log(path), rig)
