@@ -10,6 +10,7 @@ structure, not numbers, and are kept as they are.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from collections.abc import Sequence
 from typing import Any
 
@@ -17,10 +18,20 @@ import casadi as ca
 import numpy as np
 
 
+@functools.cache
+def _field_names(cls: type) -> tuple[str, ...] | None:
+    """Field names of a dataclass type, None for other types (cached per type: the
+    engine flattens the parameters of every run)."""
+    if dataclasses.is_dataclass(cls):
+        return tuple(f.name for f in dataclasses.fields(cls))
+    return None
+
+
 def _walk(obj: Any, prefix: str, out: list[tuple[str, Any]]) -> None:
-    if dataclasses.is_dataclass(obj):
-        for f in dataclasses.fields(obj):
-            _walk(getattr(obj, f.name), f"{prefix}{f.name}.", out)
+    names = _field_names(type(obj))
+    if names is not None:
+        for name in names:
+            _walk(getattr(obj, name), f"{prefix}{name}.", out)
     elif isinstance(obj, tuple):
         for i, v in enumerate(obj):
             _walk(v, f"{prefix}{i}.", out)

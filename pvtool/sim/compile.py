@@ -14,6 +14,7 @@ import hashlib
 import logging
 import os
 import platform
+import re
 import shutil
 import time
 from dataclasses import dataclass
@@ -39,12 +40,21 @@ CFLAGS = ("-O2", "-fno-math-errno", "-march=native", "-fPIC", "-shared")
 _MINMAX = (("return fmin(x, y);", "return x<y ? x : y;"),
            ("return fmax(x, y);", "return x>y ? x : y;"))
 
+#: CasADi's auxiliary functions (``casadi_fmin``, ``casadi_sq``, ``casadi_copy`` ...) are
+#: global, so in a shared library every call goes through the PLT and cannot be inlined;
+#: each call also makes the caller spill its floating-point registers. Made
+#: ``static inline`` they inline (the slow move 2-3x faster, BENCHMARKS.md). The
+#: generated functions are static already and the entry points are marked
+#: CASADI_SYMBOL_EXPORT, so neither matches.
+_HELPER = re.compile(r"^(casadi_real|casadi_int|void|int) (casadi_\w+)\(", re.M)
 
-def _inline_minmax(src: str) -> str:
-    """``src`` with CasADi's fmin/fmax helpers in their branch form (:data:`_MINMAX`)."""
+
+def _inline_helpers(src: str) -> str:
+    """``src`` with CasADi's fmin/fmax helpers in their branch form (:data:`_MINMAX`)
+    and its auxiliary functions ``static inline`` (:data:`_HELPER`)."""
     for old, new in _MINMAX:
         src = src.replace(old, new)
-    return src
+    return _HELPER.sub(r"static inline \1 \2(", src)
 
 
 def _cpu_id() -> str:
@@ -94,8 +104,14 @@ class NativeFunction:
         self._w = np.zeros(n_w)
         self.name = name
 
-    def __call__(self, *inputs: np.ndarray) -> list[np.ndarray]:
-        """Evaluate; inputs are broadcast like CasADi does for repeated columns."""
+    def __call__(self, *inputs: np.ndarray, out: dict[int, np.ndarray] | None = None
+                 ) -> list[np.ndarray]:
+        """Evaluate; inputs are broadcast like CasADi does for repeated columns.
+
+        ``out`` maps output numbers to arrays to write them into (Fortran-contiguous, of
+        the output's shape, float64), e.g. column blocks of a larger log; the others are
+        allocated.
+        """
         keep = []
         for i, (shape, x) in enumerate(zip(self.shapes_in, inputs, strict=True)):
             a = np.asarray(x, dtype=float)
@@ -106,6 +122,12 @@ class NativeFunction:
             keep.append(a)
             self._arg[i] = a.ctypes.data
         outs = [np.empty(shape, order="F") for shape in self.shapes_out]
+        for i, o in (out or {}).items():
+            if o.shape != self.shapes_out[i] or o.dtype != np.float64 or \
+                    not o.flags.f_contiguous:
+                raise ValueError(f"output {i} of {self.name}: needs a Fortran-contiguous "
+                                 f"float64 array of shape {self.shapes_out[i]}")
+            outs[i] = o
         for i, o in enumerate(outs):
             self._res[i] = o.ctypes.data
         flag = self._fn(self._arg, self._res, self._iw.ctypes.data_as(ctypes.c_void_p),
@@ -151,7 +173,7 @@ def compile_function(fn: ca.Function, *, use_compiler: bool = True
     t0 = time.perf_counter()
     cg = ca.CodeGenerator(f"{fn.name()}.c", {"with_header": False})
     cg.add(fn)
-    src = _inline_minmax(cg.dump())
+    src = _inline_helpers(cg.dump())
     key = hashlib.sha256(
         "\n".join([src, cc, " ".join(CFLAGS), ca.__version__, _cpu_id()]).encode()
     ).hexdigest()[:24]

@@ -38,6 +38,8 @@ PHASES = ("raise", "hold", "lower")
 #: Cumulative frame columns whose increments are the phase's terms.
 _CUMULATIVE = ("E_supply", "E_ls_anticipated", "W_mech", *THROTTLING, "E_compw", "E_tank",
                "E_pot")
+#: The frame columns :func:`energy_breakdown` reads.
+FRAME_COLUMNS = ("t", "qd_d", "Qv3", *_CUMULATIVE)
 
 
 def _e(unit: str, doc: str) -> Any:

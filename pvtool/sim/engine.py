@@ -23,6 +23,7 @@ empties those caches.
 from __future__ import annotations
 
 import time
+from collections.abc import Collection
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -32,7 +33,7 @@ import pandas as pd
 from pvtool.control.base import Controller, ordered_log
 from pvtool.model.pack import flatten, leaves, symbolic
 from pvtool.model.plant import PLANT_INPUTS, Plant, PlantParams, with_inputs
-from pvtool.sim.compile import CompileInfo, compile_function
+from pvtool.sim.compile import CompileInfo, NativeFunction, compile_function
 from pvtool.sim.guard import check_states
 from pvtool.sim.results import SIGNALS, assemble_frame
 from pvtool.sim.schedule import PlantSchedule
@@ -216,10 +217,17 @@ class Engine:
         self.controller = controller
         self.config = config or SimConfig()
         self._pp_template = plant_params
-        key = self.structure_key()
-        if key not in _BUILT:
-            _BUILT[key] = self._build()
-        self.functions = _BUILT[key]
+        # the parameters' names (structure) and the controller's numbers, once per engine
+        self._pp_names = flatten(plant_params)[0]
+        pc_names, self._pc = flatten(controller.params)
+        self._key = "|".join([
+            plant.kind, controller.structure_key(), "/".join(self._pp_names),
+            "/".join(pc_names), str(self.config.substeps), str(self.config.chunk),
+            str(self.config.compile), str(self.config.adaptive), str(self.config.stability),
+            str(self.config.substep_options)])
+        if self._key not in _BUILT:
+            _BUILT[self._key] = self._build()
+        self.functions = _BUILT[self._key]
         self._chunk_fn: ca.Function | None = None
         self.compile_info = None
 
@@ -352,12 +360,7 @@ class Engine:
 
     def structure_key(self) -> str:
         """Text identifying the generated code: plant, controller, sizes, settings."""
-        cfg = self.config
-        return "|".join([
-            self.plant.kind, self.controller.structure_key(),
-            "/".join(flatten(self._pp_template)[0]), "/".join(flatten(self.controller.params)[0]),
-            str(cfg.substeps), str(cfg.chunk), str(cfg.compile), str(cfg.adaptive),
-            str(cfg.stability), str(cfg.substep_options)])
+        return self._key
 
     def prepare(self) -> CompileInfo:
         """Build and compile (or load from the cache) the chunk function.
@@ -365,7 +368,7 @@ class Engine:
         Within a process, engines of the same structure share the compiled function.
         """
         if self._chunk_fn is None:
-            key = self.structure_key()
+            key = self._key
             if key not in _LOADED:
                 _LOADED[key] = compile_function(self.functions.chunk_fn,
                                                 use_compiler=self.config.compile)
@@ -392,21 +395,22 @@ class Engine:
         return t, W
 
     def run(self, x0: np.ndarray, t_end: float, plant_params: PlantParams,
-            c0: np.ndarray | None = None, schedule: PlantSchedule | None = None) -> SimRun:
+            c0: np.ndarray | None = None, schedule: PlantSchedule | None = None, *,
+            columns: Collection[str] | None = None) -> SimRun:
         """Simulate from plant state ``x0`` over [0, ``t_end``) s.
 
         ``schedule`` gives the plant's payload and disturbance torque per period (default:
         ``plant_params.mL`` and ``T0`` throughout); ``x0`` should match its values at
         t = 0. Returns a :class:`SimRun` whose frame has one row per control period (see
-        :mod:`pvtool.sim.results` for the columns). Raises ``NumericalError`` if the
-        divergence guard trips.
+        :mod:`pvtool.sim.results` for the columns; only ``columns`` of them, in their
+        usual order, when given). Raises ``NumericalError`` if the divergence guard trips.
         """
         first = self._chunk_fn is None
         info = self.prepare()
         if not first:
             info = CompileInfo("loaded", 0.0, info.path)
-        names = flatten(plant_params)[0]
-        if names != flatten(self._pp_template)[0]:
+        names, pp = flatten(plant_params)
+        if names != self._pp_names:
             raise ValueError("plant_params do not have the structure the engine was built for")
         ctrl, cfg = self.controller, self.config
         t, W = self.exogenous(t_end, plant_params, schedule)
@@ -416,22 +420,24 @@ class Engine:
         if pad:
             W = np.hstack([W, np.repeat(W[:, -1:], pad, axis=1)])
             W[-1, n:] = 1.0  # no qd jump in the padding
-        pp = flatten(plant_params)[1]
-        pc = flatten(ctrl.params)[1]
+        pc = self._pc
         xp = np.asarray(x0, dtype=float)
         xc = ctrl.initial_state(xp[:4]) if c0 is None else np.asarray(c0, dtype=float)
-        logs = []
+        fn = self._chunk_fn
+        # the whole log, written in place chunk by chunk (its column blocks are contiguous)
+        L = np.empty((fn.size_out(2)[0] if isinstance(fn, ca.Function) else
+                      fn.shapes_out[2][0], n_chunks * cfg.chunk), order="F")
         t0 = time.perf_counter()
         for k in range(n_chunks):
             sl = slice(k * cfg.chunk, (k + 1) * cfg.chunk)
-            xs, cs, lg = (np.asarray(a) for a in self._chunk_fn(xp, xc, W[:, sl], cfg.dt, pp,
-                                                                   pc))
-            lg = lg[:, : n - sl.start]
-            logs.append(lg)
-            check_states(lg, t[sl], self.plant.state_names)
+            if isinstance(fn, NativeFunction):
+                xs, cs, _ = fn(xp, xc, W[:, sl], cfg.dt, pp, pc, out={2: L[:, sl]})
+            else:  # CasADi's virtual machine (no C compiler)
+                xs, cs, lg = (np.asarray(a) for a in fn(xp, xc, W[:, sl], cfg.dt, pp, pc))
+                L[:, sl] = lg
+            check_states(L[:, sl.start:min(sl.stop, n)], t[sl], self.plant.state_names)
             xp = xs[:, -1]
             xc = cs[:, -1] if cs.size else xc
         wall = time.perf_counter() - t0
-        L = np.hstack(logs)
-        frame = assemble_frame(t, L, self.plant, ctrl, plant_params)
+        frame = assemble_frame(t, L[:, :n], self.plant, ctrl, plant_params, columns)
         return SimRun(frame=frame, compile=info, wall_time=wall)

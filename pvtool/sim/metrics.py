@@ -16,11 +16,17 @@ import pandas as pd
 
 from pvtool.control.modes import MODE_NAMES, R3, WORKING_P2  # ids 1..8: T1..T5, R1..R3
 from pvtool.control.settings import RegulatorSettings
+from pvtool.sim.energy import FRAME_COLUMNS as ENERGY_COLUMNS
 from pvtool.sim.energy import PhaseEnergy, balance_error, energy_breakdown
 
 #: Off-side chamber of each mode: "P2", "P1" or None (R3: all valves closed).
 OFFSIDE = {name: None if i == R3 else "P1" if i in WORKING_P2 else "P2"
            for i, name in enumerate(MODE_NAMES, start=1)}
+#: The frame columns :func:`run_metrics` reads (``mode_name`` and ``xs`` when present):
+#: a frame of only these gives the same metrics (a sweep keeps no more).
+FRAME_COLUMNS = (*ENERGY_COLUMNS, "z1", "P1", "P2", "Pp", "mode", "mode_name", "xs")
+#: Modes whose off-side chamber is the head end (P1).
+_OFFSIDE_P1 = tuple(m for m in MODE_NAMES if OFFSIDE[m] == "P1")
 #: Modes that draw no supply flow.
 ENERGY_FREE = ("T3", "R1", "R3")
 #: Tracking modes (the desired velocity is not zero); the others are regulation modes.
@@ -123,7 +129,7 @@ def _mode_metrics(frame: pd.DataFrame, t: np.ndarray, dt: float, z1: np.ndarray 
             else 0.0
         out["rms_z1_after_switch"] = float(np.sqrt(np.mean(z1[near] ** 2))) if near.any() \
             else 0.0
-    P_off = np.where([OFFSIDE[m] == "P1" for m in names], frame["P1"], frame["P2"])
+    P_off = np.where(np.isin(names, _OFFSIDE_P1), frame["P1"], frame["P2"])
     if tracking.any() and "xs" not in frame:
         dev = np.abs(P_off[tracking] - P0)
         out["offside_dev_max"] = float(dev.max())

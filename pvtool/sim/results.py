@@ -54,6 +54,8 @@ n_sub                   RK4 substeps used in the period (compiled engine only)
 
 from __future__ import annotations
 
+from collections.abc import Collection
+
 import numpy as np
 import pandas as pd
 
@@ -72,9 +74,11 @@ SIGNALS = (
 
 
 def assemble_frame(t: np.ndarray, L: np.ndarray, plant, controller,
-                   plant_params: PlantParams) -> pd.DataFrame:
+                   plant_params: PlantParams,
+                   columns: Collection[str] | None = None) -> pd.DataFrame:
     """Frame from the engine log matrix ``L`` (rows: plant state, clipped commands,
-    :data:`SIGNALS`, controller logs; one column per period)."""
+    :data:`SIGNALS`, controller logs; one column per period); only the ``columns`` that
+    it has, in its usual order, when given (a sweep keeps what its metrics read)."""
     names = plant.state_names
     n_x, n_u = len(names), plant.n_u
     X = L[:n_x]
@@ -106,7 +110,10 @@ def assemble_frame(t: np.ndarray, L: np.ndarray, plant, controller,
         cols[k] = C[i]
     if len(C) > len(controller.log_names):  # the engine logs its RK4 substep count
         cols["n_sub"] = C[len(controller.log_names)]
-    return pd.DataFrame(cols)
+    if columns is not None:
+        cols = {k: v for k, v in cols.items() if k in columns}
+    # one float block built at once (pandas would stack ~110 separate columns)
+    return pd.DataFrame(np.vstack(list(cols.values())).T, columns=list(cols))
 
 
 def write_frame_csv(frame: pd.DataFrame, path, comments: tuple[str, ...] = ()) -> None:

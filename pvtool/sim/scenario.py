@@ -14,6 +14,7 @@ it is used (the matrix checks).
 from __future__ import annotations
 
 import re
+from collections.abc import Collection
 from dataclasses import dataclass, replace
 
 from pvtool.control import registry
@@ -151,10 +152,12 @@ def build_controller(sc: Scenario) -> Controller:
     return registry.build_controller(sc.controller, sc.model_rig, sc.trajectory, sc.settings)
 
 
-def run_scenario(sc: Scenario, config: SimConfig | None = None) -> SimRun:
+def run_scenario(sc: Scenario, config: SimConfig | None = None, *,
+                 columns: Collection[str] | None = None) -> SimRun:
     """Simulate a scenario from rest at the trajectory's start (the lower chamber at
     200 kPa, the other holding the load at t = 0), with its payload and disturbance
-    schedules as plant inputs, on :attr:`Scenario.plant_rig`."""
+    schedules as plant inputs, on :attr:`Scenario.plant_rig`; the frame keeps only
+    ``columns`` when given (:meth:`~pvtool.sim.engine.Engine.run`)."""
     ctrl = build_controller(sc)
     plant = make_plant(ctrl.plant_kind)
     sched = sc.plant_schedule
@@ -162,4 +165,4 @@ def run_scenario(sc: Scenario, config: SimConfig | None = None) -> SimRun:
                      T0=sched.disturbance.initial)
     engine = Engine(plant, ctrl, pp, config or SimConfig())
     x0 = plant.initial_state(sc.trajectory.q0, pp)
-    return engine.run(x0, sc.trajectory.t_end, pp, schedule=sched)
+    return engine.run(x0, sc.trajectory.t_end, pp, schedule=sched, columns=columns)

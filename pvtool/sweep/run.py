@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from pvtool.model.params import Rig
 from pvtool.model.plant import PlantParams, make_plant
 from pvtool.sim.engine import Engine, SimConfig
-from pvtool.sim.metrics import RunMetrics, run_metrics
+from pvtool.sim.metrics import FRAME_COLUMNS, RunMetrics, run_metrics
 from pvtool.sim.scenario import Scenario, build_controller, run_scenario
 from pvtool.sim.schedule import Schedule
 from pvtool.sweep.design import Design
@@ -139,7 +139,7 @@ def run_chunk(task: ChunkTask) -> ChunkResult:
         sc = run_scenario_of(task.model, task.scenarios[plan.scenario], plan.controller,
                              values)
         try:
-            run = run_scenario(sc, task.config)
+            run = run_scenario(sc, task.config, columns=FRAME_COLUMNS)
             m = _metric_values(run_metrics(run.frame))
             rows.append(RunRow(plan.run, "ok", "", m, run.wall_time))
         except Exception as err:  # recorded, never stops the sweep

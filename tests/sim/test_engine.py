@@ -233,3 +233,13 @@ def test_clear_empties_the_process_caches(rig: Rig, monkeypatch: pytest.MonkeyPa
     again = _engine(rig)
     assert again.functions is not eng.functions
     assert again.prepare().mode in ("cached", "compiled")
+
+
+def test_columns_keep_part_of_the_frame_unchanged(rig: Rig, raise_engine: Engine) -> None:
+    plant = make_plant("programmable")
+    pp = PlantParams(rig, mL=25.0)
+    x0 = plant.initial_state(-0.2, pp)
+    full = raise_engine.run(x0, 1.5, pp).frame  # two chunks, the second padded
+    part = raise_engine.run(x0, 1.5, pp, columns=("E_supply", "q", "t", "no_such")).frame
+    assert list(part.columns) == ["t", "q", "E_supply"]
+    assert part.equals(full[["t", "q", "E_supply"]])

@@ -1,4 +1,5 @@
-"""Run metrics: the error after mode changes counts switches into tracking modes only."""
+"""Run metrics: the error after mode changes counts switches into tracking modes only;
+the frame columns a sweep keeps give the same metrics as the whole frame."""
 
 from __future__ import annotations
 
@@ -6,7 +7,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pvtool.sim.metrics import MODE_NAMES, TRACKING_MODES, RunMetrics, run_metrics
+from pvtool.control.trajectory import PRESETS
+from pvtool.sim.metrics import FRAME_COLUMNS, MODE_NAMES, TRACKING_MODES, RunMetrics, run_metrics
+from pvtool.sim.scenario import Scenario, run_scenario
 
 
 def _frame(modes: list[tuple[float, str]], spikes: dict[float, float],
@@ -63,3 +66,15 @@ def test_offside_deviation_only_for_the_programmable_valve() -> None:
     f["xs"] = 0.0
     m = run_metrics(f)
     assert m.offside_dev_max is None and m.offside_dev_rms is None
+
+
+@pytest.mark.parametrize("controller", ["offside", "conventional-matched"])
+def test_the_frame_columns_give_the_metrics_of_the_whole_frame(rig, controller) -> None:
+    # a sweep keeps only FRAME_COLUMNS of each run (pvtool.sweep.run); nothing run_metrics
+    # reads may be missing from them
+    sc = Scenario(rig, PRESETS["fast"], payload=25.0, controller=controller)
+    full = run_scenario(sc).frame
+    kept = run_scenario(sc, columns=FRAME_COLUMNS).frame
+    assert list(kept.columns) == [c for c in full.columns if c in FRAME_COLUMNS]
+    assert len(kept.columns) < len(full.columns) / 3
+    assert run_metrics(kept).to_dict() == run_metrics(full).to_dict()
