@@ -49,12 +49,12 @@ _MINMAX = (("return fmin(x, y);", "return x<y ? x : y;"),
 _HELPER = re.compile(r"^(casadi_real|casadi_int|void|int) (casadi_\w+)\(", re.M)
 
 
-def _inline_helpers(src: str) -> str:
+def _inline_helpers(src: str, static: bool = True) -> str:
     """``src`` with CasADi's fmin/fmax helpers in their branch form (:data:`_MINMAX`)
-    and its auxiliary functions ``static inline`` (:data:`_HELPER`)."""
+    and, with ``static``, its auxiliary functions ``static inline`` (:data:`_HELPER`)."""
     for old, new in _MINMAX:
         src = src.replace(old, new)
-    return _HELPER.sub(r"static inline \1 \2(", src)
+    return _HELPER.sub(r"static inline \1 \2(", src) if static else src
 
 
 def _cpu_id() -> str:
@@ -155,9 +155,13 @@ def find_compiler() -> str | None:
     return None
 
 
-def compile_function(fn: ca.Function, *, use_compiler: bool = True
+def compile_function(fn: ca.Function, *, use_compiler: bool = True,
+                     static_helpers: bool = True
                      ) -> tuple[NativeFunction | ca.Function, CompileInfo]:
     """Return a compiled (or cached) equivalent of ``fn`` and how it was obtained.
+
+    ``static_helpers=False`` keeps CasADi's auxiliary functions global, as CasADi
+    generates them (:data:`_HELPER`; for benchmarks/bench_codegen.py's comparison).
 
     The compiled equivalent is a :class:`NativeFunction` returning numpy arrays; without
     a compiler, or without any usable cache folder, it is ``fn`` itself (CasADi's
@@ -173,7 +177,7 @@ def compile_function(fn: ca.Function, *, use_compiler: bool = True
     t0 = time.perf_counter()
     cg = ca.CodeGenerator(f"{fn.name()}.c", {"with_header": False})
     cg.add(fn)
-    src = _inline_helpers(cg.dump())
+    src = _inline_helpers(cg.dump(), static_helpers)
     key = hashlib.sha256(
         "\n".join([src, cc, " ".join(CFLAGS), ca.__version__, _cpu_id()]).encode()
     ).hexdigest()[:24]

@@ -1,0 +1,95 @@
+"""Benchmark: the compiled closed loop with CasADi's auxiliary functions (casadi_fmin,
+casadi_fmax, casadi_fabs, casadi_sq, casadi_copy) global, as CasADi generates them, and
+``static inline``, as pvtool compiles them (pvtool/sim/compile.py, ``_HELPER``).
+
+Usage: python benchmarks/bench_codegen.py [--controller offside] [--trajectory slow]
+                                          [--payload 0] [--repeat 15]
+
+Both libraries are built from the same generated code in this process (a fresh compile
+cache), then run the same scenario from the same inputs, alternately; prints each one's
+compile time, best and median run time, their ratio, and how far the two runs' logs lie
+apart (inlined, the compiler may fuse a few more multiply-adds). Nothing is asserted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--controller", default="offside")
+    ap.add_argument("--trajectory", default="slow")
+    ap.add_argument("--payload", type=float, default=0.0)
+    ap.add_argument("--repeat", type=int, default=15)
+    args = ap.parse_args()
+    os.environ["PVTOOL_CACHE_DIR"] = tempfile.mkdtemp(prefix="pvtool-bench-cache-")
+
+    from pvtool.control.trajectory import get_trajectory
+    from pvtool.model.pack import flatten
+    from pvtool.model.plant import PlantParams, make_plant
+    from pvtool.model.rigfile import load_rig
+    from pvtool.sim.compile import compile_function
+    from pvtool.sim.engine import Engine, SimConfig
+    from pvtool.sim.scenario import Scenario, build_controller
+
+    rig = load_rig(Path(__file__).resolve().parents[1] / "data" / "rig.toml")
+    traj = get_trajectory(args.trajectory)
+    sc = Scenario(model=rig, trajectory=traj, payload=args.payload,
+                  controller=args.controller)
+    ctrl = build_controller(sc)
+    plant = make_plant(ctrl.plant_kind)
+    pp = PlantParams(rig, mL=args.payload)
+    cfg = SimConfig()
+    eng = Engine(plant, ctrl, pp, cfg)
+    t, W = eng.exogenous(traj.t_end, pp, sc.plant_schedule)
+    x0 = plant.initial_state(traj.q0, pp)
+    inputs = (flatten(pp)[1], flatten(ctrl.params)[1])
+    n_chunks = len(t) // cfg.chunk
+
+    def run(fn) -> np.ndarray:
+        xp, xc, logs = x0, ctrl.initial_state(x0[:4]), []
+        for k in range(n_chunks):
+            xs, cs, lg = fn(xp, xc, W[:, k * cfg.chunk:(k + 1) * cfg.chunk], cfg.dt, *inputs)
+            xp, xc = xs[:, -1], cs[:, -1] if cs.size else xc
+            logs.append(lg)
+        return np.hstack(logs)
+
+    variants = {}
+    for static in (False, True):
+        fn, info = compile_function(eng.functions.chunk_fn, static_helpers=static)
+        if info.mode != "compiled":
+            raise SystemExit(f"no compiled library ({info.mode}): needs a C compiler")
+        variants["static inline" if static else "global (CasADi)"] = (fn, info.seconds)
+    walls: dict[str, list[float]] = {k: [] for k in variants}
+    logs = {k: run(fn) for k, (fn, _) in variants.items()}
+    for _ in range(args.repeat):
+        for k, (fn, _) in variants.items():
+            t0 = time.perf_counter()
+            run(fn)
+            walls[k].append(time.perf_counter() - t0)
+    print(f"scenario {sc.label}: {traj.t_end:g} s simulated, {n_chunks} chunks of "
+          f"{cfg.chunk} periods, best and median of {args.repeat}, alternating")
+    for k, (_, seconds) in variants.items():
+        w = sorted(walls[k])
+        print(f"helpers {k:<16} compile {seconds:6.1f} s   run {w[0] * 1e3:7.1f} ms best, "
+              f"{w[len(w) // 2] * 1e3:7.1f} ms median   {traj.t_end / w[0]:5.0f}x real time")
+    a, b = (sorted(v)[0] for v in walls.values())
+    print(f"global / static inline: {a / b:.2f}x (best), "
+          f"{np.median(walls['global (CasADi)']) / np.median(walls['static inline']):.2f}x "
+          "(median)")
+    ref, new = logs["global (CasADi)"], logs["static inline"]
+    scale = np.maximum(np.abs(ref).max(axis=1, keepdims=True), 1e-300)
+    diff = (np.abs(new - ref) / scale).max(axis=1)
+    print(f"logs: {int((diff > 0).sum())} of {len(diff)} signals differ at all; largest "
+          f"difference {diff.max():.2e} of the signal's range")
+
+
+if __name__ == "__main__":
+    main()
