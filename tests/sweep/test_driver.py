@@ -55,6 +55,17 @@ def test_outputs_and_identical_rerun(first, tmp_path):
         assert (tmp_path / "b" / name).read_bytes() == (a / name).read_bytes(), name
 
 
+def test_two_local_workers_give_the_same_results(first, tmp_path):
+    # spawned worker processes, each loading the engine from the shared compile cache
+    spec, a = first
+    res = _sweep("--spec", str(spec), "--out", str(tmp_path / "w2"), "--workers", "2")
+    assert res.exit_code == 0, res.output
+    doc = json.loads((tmp_path / "w2" / "sweep.json").read_text())
+    assert doc["execution"] == "local, 2 workers", doc["execution"]
+    for name in ("results.csv", "sensitivity.csv", "results.parquet"):
+        assert (tmp_path / "w2" / name).read_bytes() == (a / name).read_bytes(), name
+
+
 def test_existing_folder_needs_resume_or_force(first):
     spec, a = first
     res = _sweep("--spec", str(spec), "--out", str(a))
