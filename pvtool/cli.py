@@ -351,6 +351,9 @@ def identify(
         help="Field separator of text logs: ',', ';' or tab (default: detected).")] = None,
     decimal: Annotated[str | None, typer.Option(
         help="Decimal mark of text logs: '.' or ',' (default: detected).")] = None,
+    cross_validate: Annotated[bool, typer.Option(
+        help="With two or more logs, refit without each log in turn and validate on it "
+             "(leave-one-log-out; one more fit per log).")] = True,
     force: Annotated[bool, typer.Option(help="Replace existing outputs.")] = False,
 ) -> None:
     """Identify the valve flow maps and the bulk modulus from rig logs.
@@ -365,7 +368,7 @@ def identify(
     opts = IdentifyOptions(logs=tuple(logs), rig=rig, out=out, validate=validate,
                            summary=summary, drop_bad_rows=drop_bad_rows, force=force,
                            date=date, columns=columns, separator=separator,
-                           decimal=decimal)
+                           decimal=decimal, cross_validate=cross_validate)
     _print(ctx, run_identify(opts, terminal(_state(ctx).quiet)).output)
 
 

@@ -64,8 +64,10 @@ def run_demo(opts: DemoOptions, progress: ProgressFactory = silent,
             emit(text)
 
     step(Output([f"== identify ({len(logs)} logs, validated on {heldout.name})"]))
+    # no leave-one-log-out folds: they would double the identification time of the demo
     step(run_identify(IdentifyOptions(logs=logs, rig=rig, out=model, validate=heldout,
-                                      summary=summary, force=opts.force), progress).output)
+                                      summary=summary, force=opts.force,
+                                      cross_validate=False), progress).output)
     step(Output(["== simulate the paper's matrix on the identified model"]))
     settings = load_settings(opts.gains) if opts.gains else None
     step(matrix_lines(run_paper_matrix(load_rig(model), model, out / "runs", opts.force,

@@ -13,6 +13,7 @@ from pvtool.fileio import check_outputs, output_set
 from pvtool.identify.pipeline import IdentifyResult, identify, model_toml, n_progress_steps
 from pvtool.identify.readers import ReadOptions
 from pvtool.identify.readers.channelmap import check_dialect
+from pvtool.identify.summary import CrossValidationFold
 from pvtool.model.params import VALVE_NAMES
 from pvtool.model.rigfile import load_rig
 from pvtool.model.valves import full_open_gain
@@ -25,8 +26,9 @@ class IdentifyOptions:
     model TOML to write, an optional held-out log and summary JSON to write, whether to
     drop rows with missing values, whether to replace existing outputs, the date of
     the model's provenance (None: ``$SOURCE_DATE_EPOCH`` or today), the channel map of
-    the logs (None: ``columns.toml`` beside each log, if any) and the text dialect
-    (None: detected)."""
+    the logs (None: ``columns.toml`` beside each log, if any), the text dialect
+    (None: detected) and whether to cross-validate leaving one log out (with two or
+    more logs; one more fit per log)."""
 
     logs: tuple[Path, ...]
     rig: Path
@@ -39,6 +41,7 @@ class IdentifyOptions:
     columns: Path | None = None
     separator: str | None = None
     decimal: str | None = None
+    cross_validate: bool = True
 
 
 @dataclass(frozen=True)
@@ -68,6 +71,7 @@ def result_table(result: IdentifyResult) -> list[str]:
                      f" P2 {val.fit_P2:.1f} % (free run over {val.n_stretches} "
                      f"cavitation-free stretches, longest {val.horizon_s:.2f} s, each "
                      "from its measured first sample)")
+    lines += cross_validation_lines(s.cross_validation)
     sub = s.subset
     if sub is not None and sub.used:
         fits = ", ".join(f"{f} P1 {a:.1f} % P2 {b:.1f} %" for f, a, b in zip(
@@ -82,6 +86,31 @@ def result_table(result: IdentifyResult) -> list[str]:
                      f"P2 rate {eq.fit_P2:.1f} %")
     lines.append(f"identification time {s.timing_s.total:.1f} s")
     return lines
+
+
+def cross_validation_lines(folds: tuple[CrossValidationFold, ...] | None) -> list[str]:
+    """The leave-one-log-out folds of :func:`result_table`: per left-out log its fit and
+    the fold's beta and deadbands, or why the fold has none; nothing without folds."""
+    if folds is None:
+        return []
+    lines = ["leave-one-log-out cross-validation (fitted on the other logs, free run on "
+             "the log left out):"]
+    for f in folds:
+        parts = []
+        if f.reason is None:
+            parts.append(f"NRMSE fit P1 {_pct(f.fit_P1)} %, P2 {_pct(f.fit_P2)} %")
+        if f.beta is not None:
+            dbs = " ".join("-" if d is None else f"{d:.3f}" for d in f.deadbands)
+            parts.append(f"beta {f.beta:.4g} Pa, deadbands v1..v5 {dbs} V")
+        if f.reason is not None:
+            parts.append(f"not {'validated' if f.beta is not None else 'identified'}: "
+                         f"{f.reason}")
+        lines.append(f"  without {f.file}: " + "; ".join(parts))
+    return lines
+
+
+def _pct(x: float | None) -> str:
+    return "-" if x is None else f"{x:.1f}"
 
 
 def _valve_row(name: str, v, kfull: float) -> str:
@@ -120,11 +149,11 @@ def run_identify(opts: IdentifyOptions, progress: ProgressFactory = silent
     sep, decimal = check_dialect("identify", opts.separator, opts.decimal)
     read = ReadOptions(columns=opts.columns, separator=sep, decimal=decimal)
     rig = load_rig(opts.rig)
-    steps = n_progress_steps(len(opts.logs), opts.validate is not None)
+    steps = n_progress_steps(len(opts.logs), opts.validate is not None, opts.cross_validate)
     with progress(steps, "identify") as advance:
         result = identify(list(opts.logs), rig, opts.validate,
                           drop_bad_rows=opts.drop_bad_rows, progress=advance,
-                          rig_path=opts.rig, read=read)
+                          rig_path=opts.rig, read=read, cross_validate=opts.cross_validate)
     # Both outputs renamed at the end, or neither (e.g. a full disk).
     with output_set(force=opts.force) as outs:
         outs.stage(opts.out).write_text(model_toml(result, opts.date), encoding="utf-8")

@@ -3,8 +3,10 @@
 :func:`identify` reads the logs (:func:`pvtool.identify.readers.read_log`), preprocesses
 them (:mod:`~pvtool.identify.preprocess`), runs the equation-error stage
 (:mod:`~pvtool.identify.equation_error`) and the output-error stage
-(:mod:`~pvtool.identify.output_error`), and validates the result on a held-out log
-(:mod:`~pvtool.identify.validate`). :mod:`~pvtool.identify.modelfile` writes the model
+(:mod:`~pvtool.identify.output_error`; both in :func:`~pvtool.identify.stages.fit_logs`),
+validates the result on a held-out log (:mod:`~pvtool.identify.validate`) and, with two
+or more identification logs, by leave-one-log-out cross-validation
+(:mod:`~pvtool.identify.crossval`). :mod:`~pvtool.identify.modelfile` writes the model
 TOML.
 
 The model is the rig schema with the identified values: ``fluid.beta``, each identified
@@ -22,7 +24,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -30,21 +32,22 @@ import numpy as np
 
 from pvtool import __version__
 from pvtool.errors import InputError
-from pvtool.identify.continuity import stack
-from pvtool.identify.equation_error import (
-    KNOT_REL_STDERR_MAX,
-    VALVE_SECONDS_MIN,
-    Stage1Result,
-    equation_error,
-)
-from pvtool.identify.knots import fill_table
+from pvtool.identify.crossval import leave_one_log_out
+from pvtool.identify.equation_error import KNOT_REL_STDERR_MAX, Stage1Result
 from pvtool.identify.modelfile import model_toml, provenance_date, save_model  # noqa: F401
-from pvtool.identify.output_error import Stage2Result, output_error
+from pvtool.identify.output_error import Stage2Result
 from pvtool.identify.preprocess import Prepared, prepare
 from pvtool.identify.pressure_model import Layout, PressureModel
 from pvtool.identify.readers import ReadOptions, read_log
 from pvtool.identify.shooting import DB_BOUND
-from pvtool.identify.subset import Subset, select
+from pvtool.identify.stages import (
+    SELECTED,
+    Progress,
+    fit_logs,
+    identified_rig,  # noqa: F401
+    validation,
+)
+from pvtool.identify.subset import Subset
 from pvtool.identify.summary import (
     ESTIMATED,
     Autocorrelation,
@@ -63,11 +66,8 @@ from pvtool.identify.summary import (
     ci95,
     finite_or_none,
 )
-from pvtool.identify.validate import Validation, validate
+from pvtool.identify.validate import Validation
 from pvtool.model.params import VALVE_NAMES, Rig
-from pvtool.model.rigfile import validate_rig
-
-Progress = Callable[[str], None]
 
 
 @dataclass(frozen=True)
@@ -88,15 +88,17 @@ def sha256_of(path: str | Path) -> str:
     return h.hexdigest()
 
 
-def n_progress_steps(n_logs: int, validation: bool) -> int:
-    """How many times :func:`identify` calls ``progress``."""
-    return n_logs + (1 if validation else 0) + 2 + (1 if validation else 0) + 1
+def n_progress_steps(n_logs: int, validation: bool, cross_validate: bool = False) -> int:
+    """How many times :func:`identify` calls ``progress`` (one step per fold of the
+    cross-validation, made with two or more logs)."""
+    folds = n_logs if cross_validate and n_logs >= 2 else 0
+    return n_logs + (1 if validation else 0) + 2 + (1 if validation else 0) + 1 + folds
 
 
 def identify(log_paths: Sequence[str | Path], rig: Rig, validation_path: str | Path | None,
              drop_bad_rows: bool = False, progress: Progress | None = None, *,
-             rig_path: str | Path | None = None, read: ReadOptions | None = None
-             ) -> IdentifyResult:
+             rig_path: str | Path | None = None, read: ReadOptions | None = None,
+             cross_validate: bool = False) -> IdentifyResult:
     """Identify beta, the deadbands and the flow tables from rig logs.
 
     Parameters
@@ -109,6 +111,9 @@ def identify(log_paths: Sequence[str | Path], rig: Rig, validation_path: str | P
     progress : called with a label after each step (:func:`n_progress_steps` times)
     rig_path : file ``rig`` was read from, listed among the inputs
     read : channel map and text dialect of the logs (the range checks come from ``rig``)
+    cross_validate : with two or more logs, also refit the model without each log in turn
+        and validate it on that log (:mod:`~pvtool.identify.crossval`; one more fit per
+        log), in the summary's ``cross_validation``
 
     Raises
     ------
@@ -128,31 +133,34 @@ def identify(log_paths: Sequence[str | Path], rig: Rig, validation_path: str | P
     val_path = Path(validation_path) if validation_path is not None else None
     read = dataclasses.replace(read or ReadOptions(), drop_bad_rows=drop_bad_rows)
     logs = _read_logs(log_paths, val_path, rig, read, step)
-    fit_preps, subset = select(logs.preps, rig)
-    clock.append(time.perf_counter())
-    s1 = _stage1(logs, rig, fit_preps)
-    step("equation error")
-    clock.append(time.perf_counter())
-    model = PressureModel(rig, logs.preps[0].dt)
-    s2, _ = output_error(fit_preps, rig, s1, model)
-    del fit_preps
-    step("output error")
-    clock.append(time.perf_counter())
-    ident_rig = identified_rig(rig, s1, s2, model.layout, logs.preps)
+
+    def mark(label: str) -> None:
+        clock.append(time.perf_counter())
+        if label != SELECTED:
+            step(label)
+
+    fit = fit_logs(logs.preps, rig, mark)
+    s1, s2, model, ident_rig, subset = fit.s1, fit.s2, fit.model, fit.ident_rig, fit.subset
     val = None
     if logs.val_prep is not None:
-        val = _validation(logs.val_prep, ident_rig, model)
+        val = validation(logs.val_prep, ident_rig, model)
         step("validation")
     full = _full_log_fits(logs, ident_rig, model) if subset.used else None
     step("validation on the full logs" if subset.used else "summary")
     clock.append(time.perf_counter())
+    folds, t_folds = None, 0.0
+    if cross_validate and len(logs.preps) >= 2:
+        folds = leave_one_log_out(logs.preps, rig, step)
+        t_folds = time.perf_counter() - clock[-1]
     notices = [*logs.notices, *_model_notices(rig, ident_rig, s1, s2)]
     if subset.used:
         notices.insert(0, subset.text([p.name for p in logs.paths]))
     est = _Estimates(s1=s1, s2=s2, layout=model.layout)
     summary = _summary(rig, ident_rig, est, logs, val, notices,
                        _inputs(logs, rig_path), clock)
-    summary = dataclasses.replace(summary, subset=_subset_summary(subset, logs.paths, full))
+    summary = dataclasses.replace(
+        summary, subset=_subset_summary(subset, logs.paths, full), cross_validation=folds,
+        timing_s=dataclasses.replace(summary.timing_s, cross_validation=t_folds))
     return IdentifyResult(model=ident_rig, summary=summary, notices=tuple(notices))
 
 
@@ -192,72 +200,11 @@ def _read_logs(paths: list[Path], val_path: Path | None, rig: Rig, read: ReadOpt
                  notices=notices)
 
 
-def _stage1(logs: _Logs, rig: Rig, fit_preps: list[Prepared]) -> Stage1Result:
-    """The equation-error stage on ``fit_preps`` (the logs or their subset); InputError
-    when it can identify no valve."""
-    s1 = equation_error(stack(fit_preps, rig), rig)
-    if not any(s1.free.valves):
-        raise InputError(
-            "identify: no valve is opened beyond its deadband at a varying pressure drop "
-            f"for {VALVE_SECONDS_MIN} s in " + ", ".join(p.name for p in logs.paths)
-            + "; nothing can be identified")
-    return s1
-
-
-def identified_rig(rig: Rig, s1: Stage1Result, s2: Stage2Result, layout: Layout,
-                   preps: Sequence[Prepared]) -> Rig:
-    """The identified model (see the module docstring).
-
-    Parameters
-    ----------
-    rig : Rig
-        The nominal rig.
-    s1, s2 : Stage1Result, Stage2Result
-        The results of the two stages (free set; parameter vector of ``layout``).
-    layout : Layout
-        Positions in the parameter vector.
-    preps : sequence of Prepared
-        The identification logs (median supply and tank pressures, Pa).
-
-    Returns
-    -------
-    Rig
-        ``rig`` with the identified beta (Pa), deadbands (V), tables (m^3/s/sqrt(Pa)) and
-        supply pressures (Pa), checked.
-    """
-    beta, dbs, K_fit = layout.unpack(s2.p)
-    valves = []
-    for i, v in enumerate(rig.valves):
-        ident = s1.free.valves[i]
-        K = fill_table(v, K_fit[i], s1.free.knots[i], ident)
-        valves.append(dataclasses.replace(v, K=K, deadband=float(dbs[i]) if ident
-                                          and s1.deadband_identified[i] else v.deadband))
-    Ps = float(np.median(np.concatenate([p.Ps for p in preps])))
-    Pt = float(np.median(np.concatenate([p.Pt for p in preps])))
-    ident_rig = dataclasses.replace(
-        rig, name=f"{rig.name} (identified)",
-        fluid=dataclasses.replace(rig.fluid, beta=float(beta)),
-        supply=dataclasses.replace(rig.supply, Ps=Ps, Pt=Pt), valves=tuple(valves))
-    validate_rig(ident_rig, "identified model")
-    return ident_rig
-
-
-def _validation(val_prep: Prepared, ident_rig: Rig, model: PressureModel) -> Validation:
-    """Validate the identified model on the held-out log (the identification's pressure
-    model when the sample times agree)."""
-    vmodel = model if abs(val_prep.dt - model.dt) <= 1e-9 * model.dt else PressureModel(
-        ident_rig, val_prep.dt)
-    valves = ident_rig.valves
-    p_model = model.layout.pack(ident_rig.fluid.beta, [v.deadband for v in valves],
-                                [v.K for v in valves])
-    return validate(val_prep, ident_rig, p_model, vmodel)
-
-
 def _full_log_fits(logs: _Logs, ident_rig: Rig, model: PressureModel
                    ) -> list[tuple[float, float]]:
     """Free-run NRMSE fit % (P1, P2) of the identified model on each identification log
     in full (validation of a model fitted on a subset)."""
-    return [(v.fit_P1, v.fit_P2) for v in (_validation(p, ident_rig, model)
+    return [(v.fit_P1, v.fit_P2) for v in (validation(p, ident_rig, model)
                                            for p in logs.preps)]
 
 

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from pvtool.errors import InputError, check_format
+from pvtool.identify.foldsummary import CrossValidationFold, parse_folds
 from pvtool.jsondoc import key, num_list, num_or_none
 from pvtool.model.params import VALVE_NAMES
 
@@ -231,13 +232,15 @@ class SubsetSummary:
 
 @dataclass(frozen=True)
 class Timing:
-    """Wall times of the stages, s (they differ from run to run)."""
+    """Wall times of the stages, s (they differ from run to run; the cross-validation
+    folds 0 when not made)."""
 
     read: float
     stage1: float
     stage2: float
     validation: float
     total: float
+    cross_validation: float = 0.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -245,8 +248,11 @@ class IdentificationSummary:
     """Everything ``pvtool identify`` found (see the module docstring).
 
     ``valves`` maps v1..v5 to their :class:`ValveSummary`. ``validation`` and
-    ``residual_autocorr`` are None without a validation log; ``supply``, ``stage1``,
-    ``stage2``, ``excitation`` and ``timing_s`` may be None in a file written by hand.
+    ``residual_autocorr`` are None without a validation log; ``cross_validation`` (the
+    leave-one-log-out folds, :class:`CrossValidationFold`) None with one identification
+    log, when switched off, or in a file written before it existed; ``supply``,
+    ``stage1``, ``stage2``, ``excitation`` and ``timing_s`` may be None in a file written
+    by hand.
     """
 
     pvtool_version: str
@@ -264,6 +270,7 @@ class IdentificationSummary:
     timing_s: Timing | None = None
     subset: SubsetSummary | None = None
     residual_crosscorr: CrossCorrelation | None = None
+    cross_validation: tuple[CrossValidationFold, ...] | None = None
     format: int = SUMMARY_FORMAT
 
     def to_dict(self) -> dict[str, Any]:
@@ -431,4 +438,5 @@ def _parse(doc: Any, src: str) -> IdentificationSummary:
         timing_s=_plain(Timing, src, timing, "timing_s"),
         subset=_plain(SubsetSummary, src, doc.get("subset"), "subset"),
         residual_crosscorr=_plain(CrossCorrelation, src, doc.get("residual_crosscorr"),
-                                  "residual_crosscorr"), format=fmt)
+                                  "residual_crosscorr"),
+        cross_validation=parse_folds(src, doc.get("cross_validation")), format=fmt)

@@ -387,6 +387,40 @@ def ident_fit_table(ident: IdentificationSummary) -> Table | None:
                  note="fit = 100 (1 - ||y - y_hat|| / ||y - mean(y)||).")
 
 
+def ident_crossval_table(ident: IdentificationSummary) -> Table | None:
+    """The leave-one-log-out folds beside the main fit (validated on the held-out log):
+    fit %, beta and deadbands per fold, or why a fold has none; None without folds."""
+    folds = ident.cross_validation
+    if not folds:
+        return None
+
+    def dbs(values: tuple[float | None, ...]) -> str:
+        return " ".join(fmt_fixed(d, 2) for d in values) if values else DASH
+
+    val = ident.validation
+    main = ["all identification logs", fmt_fixed(val.fit_P1 if val else None, 1),
+            fmt_fixed(val.fit_P2 if val else None, 1), fmt_sig(_mul(ident.beta.value, 1e-6)),
+            dbs(tuple(v.deadband.value if v.identified and v.deadband.identified else None
+                      for v in ident.valves.values())),
+            f"main fit, free run on the held-out log {val.file}" if val else
+            "main fit (no held-out log)"]
+    rows = [tuple(main)]
+    for f in folds:
+        note = f"fitted on {', '.join(f.fitted_on)}, free run on {f.file}"
+        if f.reason is not None:
+            note = f"{'not validated' if f.beta is not None else 'not identified'}: {f.reason}"
+        rows.append((f"without {f.file}", fmt_fixed(f.fit_P1, 1), fmt_fixed(f.fit_P2, 1),
+                     fmt_sig(_mul(f.beta, 1e-6)), dbs(f.deadbands), note))
+    return Table(key="ident-crossval", title="Leave-one-log-out cross-validation",
+                 columns=("model", "fit P1 (%)", "fit P2 (%)", "beta (MPa)",
+                          "deadbands v1-v5 (V)", "how"), rows=tuple(rows),
+                 note="Each fold refits the model on the other identification logs (same "
+                      "estimator) and free-runs it on the log left out (NRMSE fit as "
+                      "above); the spread of beta and the deadbands over the folds shows "
+                      "how much they depend on the logs fitted. \u2014: not identified (a "
+                      "deadband) or not computed.")
+
+
 def file_table(key: str, title: str, files: list[tuple[str, str, str]]) -> Table:
     """A list of files: ``(role, path, sha256)`` rows."""
     return Table(key=key, title=title, columns=("role", "file", "sha256"), rows=tuple(files))

@@ -40,7 +40,8 @@ def test_demo_then_the_same_inputs_give_the_same_bytes(tmp_path, monkeypatch):
     logs = sorted(str(p) for p in (DATA / "logs").glob("ident_*.csv.gz"))
     res = runner.invoke(app, ["--quiet", "identify", *logs, "--rig", str(DATA / "rig.toml"),
                               "--validate", str(DATA / "logs" / "validation.csv.gz"),
-                              "--out", str(b / "model.toml")], catch_exceptions=False)
+                              "--out", str(b / "model.toml"), "--no-cross-validate"],
+                         catch_exceptions=False)
     assert res.exit_code == 0, res.output
     assert (b / "model.toml").read_bytes() == (a / "model.toml").read_bytes()
     # (the PDF's byte-for-byte determinism is tests/report/test_pdf.py::test_deterministic)

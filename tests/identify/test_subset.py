@@ -77,7 +77,7 @@ def test_identify_reports_the_subset(tmp_path: Path, monkeypatch: pytest.MonkeyP
     summary = tmp_path / "s.json"
     res = CliRunner().invoke(app, ["identify", *map(str, IDENT), "--rig",
                                    str(DATA / "rig.toml"), "--out", str(tmp_path / "m.toml"),
-                                   "--summary", str(summary)])
+                                   "--summary", str(summary), "--no-cross-validate"])
     assert res.exit_code == 0, res.output
     s = IdentificationSummary.from_dict(json.loads(summary.read_text()), summary)
     assert s.subset is not None and s.subset.used

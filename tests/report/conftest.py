@@ -8,7 +8,7 @@ again (determinism, no identification, tampered metrics) use the two slow 25 kg 
 alone (:func:`small_matrix_dir`).
 The identification summary is synthetic but follows the schema of
 :mod:`pvtool.identify.summary`, with cases the bundled data may not have (a valve not
-identified, unexcited knots).
+identified, unexcited knots, a cross-validation fold that could not be identified).
 """
 
 from __future__ import annotations
@@ -128,6 +128,15 @@ def write_identify_summary(path: Path, matrix_dir: Path) -> Path:
                               "P2": acf(noise2)},
         "timing_s": {"read": 0.5, "stage1": 1.5, "stage2": 21.0, "validation": 0.5,
                      "total": 23.5},
+        # leave-one-log-out folds: one validated, one the other log could not identify
+        "cross_validation": [
+            {"file": "ident_a.csv.gz", "fitted_on": ["ident_b.csv.gz"], "fit_P1": 91.26,
+             "fit_P2": 88.04, "beta": 7.351e8, "deadbands": [1.736, 2.31, None, 1.9, 2.254],
+             "reason": None},
+            {"file": "ident_b.csv.gz", "fitted_on": ["ident_a.csv.gz"], "fit_P1": None,
+             "fit_P2": None, "beta": None, "deadbands": [],
+             "reason": "no valve is opened beyond its deadband at a varying pressure drop "
+                       "for 0.5 s in ident_a.csv.gz; nothing can be identified"}],
     }
     path.write_text(json.dumps(doc), encoding="utf-8")
     return path

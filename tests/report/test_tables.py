@@ -244,6 +244,31 @@ def test_identification_tables_match_the_summary(tables, ident_summary):
     assert "(validation log)" in cell(fit, "equation error, P1", "how")
 
 
+def test_cross_validation_table_matches_the_summary(tables, ident_summary):
+    """One row for the main fit (validated on the held-out log) and one per fold, with
+    the numbers of summary.json; a fold that could not be identified says why."""
+    doc = json.loads(ident_summary.read_text())
+    tab = tables["table-ident-crossval"]
+    assert [r[0] for r in tab["rows"]] == ["all identification logs"] + [
+        f"without {f['file']}" for f in doc["cross_validation"]]
+    main = "all identification logs"
+    assert_shown(cell(tab, main, "fit P1 (%)"), doc["validation"]["fit_P1"], sig=None)
+    assert_shown(cell(tab, main, "beta (MPa)"), doc["beta"]["value"] / 1e6)
+    ok, failed = doc["cross_validation"]
+    row = f"without {ok['file']}"
+    assert_shown(cell(tab, row, "fit P1 (%)"), ok["fit_P1"], sig=None)
+    assert_shown(cell(tab, row, "fit P2 (%)"), ok["fit_P2"], sig=None)
+    assert_shown(cell(tab, row, "beta (MPa)"), ok["beta"] / 1e6)
+    shown = cell(tab, row, "deadbands v1-v5 (V)").split()
+    assert len(shown) == 5 and shown[2] == "\u2014"
+    for text, value in zip(shown, ok["deadbands"], strict=True):
+        if value is not None:
+            assert_shown(text, value, sig=None)
+    row = f"without {failed['file']}"
+    assert cell(tab, row, "fit P1 (%)") == cell(tab, row, "beta (MPa)") == "\u2014"
+    assert cell(tab, row, "how") == f"not identified: {failed['reason']}"
+
+
 def test_inputs_table_lists_every_file_with_its_hash(tables, matrix_dir, ident_summary):
     import hashlib
 
