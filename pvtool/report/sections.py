@@ -10,9 +10,10 @@ In order, with their conditions (:func:`report_sections`):
 3. ``comparisons``: tracking error after switches into tracking modes (figure and
    table), supply energy (figure and savings table);
 4. ``identification``, only with an identification summary: flow maps and the parameter
-   table; the validation figure, the fit table, the leave-one-log-out cross-validation
-   table and the residual autocorrelation figure, each when the summary has it (their
-   PDF page only when one of them is there); the flow table of every valve and, when
+   table; the validation figure, the fit table and the residual autocorrelation figure,
+   each when the summary has it (their PDF page only when one of them is there); the
+   leave-one-log-out cross-validation table when the summary has folds (a PDF page of
+   its own, the table growing with the logs); the flow table of every valve and, when
    the summary lists them, the logs it read;
 5. ``inputs``: every file the report reads, with its sha256.
 
@@ -168,15 +169,17 @@ def _identification_section(inputs: ReportInputs) -> Section:
     fit_table = T.ident_fit_table(ident)
     if fit_table is not None:
         fit.append(TableItem(fit_table, max_chars=80))
-    folds = T.ident_crossval_table(ident)
-    if folds is not None:
-        fit.append(TableItem(folds, fontsize=7.0, max_chars=60))
     if ident.residual_autocorr is not None:
         fit.append(FigureItem("residual-autocorr", partial(F.autocorr_figure, ident),
                               "Autocorrelation of the pressure residuals.", 2.5))
     if fit:
         pages.append(Page("Identification: validation and model fit", tuple(fit),
                           stacked=True))
+    folds = T.ident_crossval_table(ident)
+    if folds is not None:  # a page of its own: one row per identification log
+        pages.append(Page("Identification: cross-validation", (TableItem(
+            folds, fontsize=7.5, max_chars=70),), layout="tables",
+            heading="Cross-validation"))
     tables: list[Item] = [Heading("Flow tables")]
     tables += [TableItem(T.ident_knot_table(name, v), fontsize=7.0, max_chars=30,
                          half_width=True) for name, v in ident.valves.items()]

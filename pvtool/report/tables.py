@@ -399,26 +399,34 @@ def ident_crossval_table(ident: IdentificationSummary) -> Table | None:
 
     val = ident.validation
     main = ["all identification logs", fmt_fixed(val.fit_P1 if val else None, 1),
-            fmt_fixed(val.fit_P2 if val else None, 1), fmt_sig(_mul(ident.beta.value, 1e-6)),
+            fmt_fixed(val.fit_P2 if val else None, 1),
+            fmt_sig(_mul(ident.beta.value, 1e-6), 4),
             dbs(tuple(v.deadband.value if v.identified and v.deadband.identified else None
                       for v in ident.valves.values())),
-            f"main fit, free run on the held-out log {val.file}" if val else
-            "main fit (no held-out log)"]
+            f"the model{_beta_interval(ident)}; fit on the held-out log {val.file}" if val
+            else f"the model{_beta_interval(ident)} (no held-out log)"]
     rows = [tuple(main)]
     for f in folds:
-        note = f"fitted on {', '.join(f.fitted_on)}, free run on {f.file}"
+        note = f"fitted on {', '.join(f.fitted_on)}"
         if f.reason is not None:
             note = f"{'not validated' if f.beta is not None else 'not identified'}: {f.reason}"
         rows.append((f"without {f.file}", fmt_fixed(f.fit_P1, 1), fmt_fixed(f.fit_P2, 1),
-                     fmt_sig(_mul(f.beta, 1e-6)), dbs(f.deadbands), note))
+                     fmt_sig(_mul(f.beta, 1e-6), 4), dbs(f.deadbands), note))
     return Table(key="ident-crossval", title="Leave-one-log-out cross-validation",
                  columns=("model", "fit P1 (%)", "fit P2 (%)", "beta (MPa)",
                           "deadbands v1-v5 (V)", "how"), rows=tuple(rows),
                  note="Each fold refits the model on the other identification logs (same "
-                      "estimator) and free-runs it on the log left out (NRMSE fit as "
-                      "above); the spread of beta and the deadbands over the folds shows "
-                      "how much they depend on the logs fitted. \u2014: not identified (a "
-                      "deadband) or not computed.")
+                      "estimator) and free-runs it on the log left out; fit = NRMSE fit, "
+                      "100 (1 - ||y - y_hat|| / ||y - mean(y)||). The spread of beta and "
+                      "the deadbands over the folds shows how much they depend on the logs "
+                      "fitted. \u2014: not identified (a deadband) or not computed.")
+
+
+def _beta_interval(ident: IdentificationSummary) -> str:
+    """`` (beta 95 % interval lo-hi MPa)``, or nothing without one."""
+    ci = ident.beta.ci95
+    return "" if ci is None else \
+        f" (beta 95 % interval {fmt_sig(ci[0] * 1e-6, 4)}-{fmt_sig(ci[1] * 1e-6, 4)} MPa)"
 
 
 def file_table(key: str, title: str, files: list[tuple[str, str, str]]) -> Table:

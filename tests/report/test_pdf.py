@@ -33,9 +33,9 @@ def _pages(pdf: Path) -> int:
 
 def test_page_count_and_a4(built_report):
     pdf = built_report["pdf"]
-    # title + two per scenario (figures, energy) + 2 comparisons + 4 identification (flow
-    # maps, flow surfaces, validation, tables) + inputs
-    assert _pages(pdf) == 1 + 2 * N_SCENARIOS + 2 + 4 + 1
+    # title + two per scenario (figures, energy) + 2 comparisons + 5 identification (flow
+    # maps, flow surfaces, validation, cross-validation, tables) + inputs
+    assert _pages(pdf) == 1 + 2 * N_SCENARIOS + 2 + 5 + 1
     boxes = set(re.findall(rb"/MediaBox \[ ([^\]]+) \]", pdf.read_bytes()))
     assert len(boxes) == 1
     w, h = (float(v) for v in boxes.pop().split()[2:])
