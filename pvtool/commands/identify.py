@@ -84,7 +84,9 @@ def result_table(result: IdentifyResult) -> list[str]:
     if eq.fit_P1 is not None:
         lines.append(f"equation-error fit ({eq.data} data): P1 rate {eq.fit_P1:.1f} %, "
                      f"P2 rate {eq.fit_P2:.1f} %")
-    lines.append(f"identification time {s.timing_s.total:.1f} s")
+    lines.append(f"identification time {s.timing_s.total:.1f} s" + (
+        f" ({s.timing_s.cross_validation:.1f} s of it cross-validation)"
+        if s.cross_validation is not None else ""))
     return lines
 
 

@@ -88,6 +88,7 @@ def test_summary_json_round_trip_and_printed_folds(cli_run):
     assert [f["file"] for f in doc["cross_validation"]] == ["a.csv.gz", "b.csv.gz"]
     assert json.loads(json.dumps(s.to_dict())) == doc
     assert s.timing_s.cross_validation > 0.0
+    assert f"({s.timing_s.cross_validation:.1f} s of it cross-validation)" in res.stdout
     assert "leave-one-log-out cross-validation" in res.stdout
     for f in s.cross_validation:
         assert f"  without {f.file}: NRMSE fit P1 {f.fit_P1:.1f} %, P2 {f.fit_P2:.1f} %; " \
