@@ -11,8 +11,10 @@ In order, with their conditions (:func:`report_sections`):
    table), supply energy (figure and savings table);
 4. ``identification``, only with an identification summary: flow maps and the parameter
    table; the validation figure, the fit table and the residual autocorrelation figure,
-   each when the summary has it (their PDF page only when one of them is there); the flow
-   table of every valve and, when the summary lists them, the logs it read;
+   each when the summary has it (their PDF page only when one of them is there); the
+   leave-one-log-out cross-validation table when the summary has folds (a PDF page of
+   its own, the table growing with the logs); the flow table of every valve and, when
+   the summary lists them, the logs it read;
 5. ``inputs``: every file the report reads, with its sha256.
 
 Figures are drawn lazily (:attr:`FigureItem.draw`), inside
@@ -173,6 +175,11 @@ def _identification_section(inputs: ReportInputs) -> Section:
     if fit:
         pages.append(Page("Identification: validation and model fit", tuple(fit),
                           stacked=True))
+    folds = T.ident_crossval_table(ident)
+    if folds is not None:  # a page of its own: one row per identification log
+        pages.append(Page("Identification: cross-validation", (TableItem(
+            folds, fontsize=7.5, max_chars=70),), layout="tables",
+            heading="Cross-validation"))
     tables: list[Item] = [Heading("Flow tables")]
     tables += [TableItem(T.ident_knot_table(name, v), fontsize=7.0, max_chars=30,
                          half_width=True) for name, v in ident.valves.items()]
