@@ -383,6 +383,9 @@ def demo(
     gains: Annotated[Path | None, typer.Option(
         help="Gains file (TOML) of the ARC settings; see simulate --print-gains.")] = None,
     force: Annotated[bool, typer.Option(help="Replace existing outputs.")] = False,
+    cross_validate: Annotated[bool, typer.Option(
+        help="Leave-one-log-out cross-validation of the identification (one more fit "
+             "per log).")] = True,
 ) -> None:
     """The main job on the bundled data: identify, simulate the paper's matrix on the
     identified model, write report.html and report.pdf.
@@ -393,7 +396,8 @@ def demo(
     from pvtool.progress import terminal
 
     quiet = _state(ctx).quiet
-    run_demo(DemoOptions(out=out, data=data, force=force, gains=gains), terminal(quiet),
+    run_demo(DemoOptions(out=out, data=data, force=force, gains=gains,
+                         cross_validate=cross_validate), terminal(quiet),
              terminal(quiet, lines=False), emit=_printer(ctx))
 
 

@@ -23,13 +23,15 @@ from pvtool.progress import ProgressFactory, silent
 class DemoOptions:
     """Inputs of ``pvtool demo``: the output folder, the data folder (``rig.toml`` and
     ``logs/ident_*.csv*``, ``logs/validation.csv.gz``; None: the data shipped in the
-    package, :func:`packaged_data`), whether to replace outputs and a gains file of the
-    ARC settings (None: the defaults)."""
+    package, :func:`packaged_data`), whether to replace outputs, a gains file of the
+    ARC settings (None: the defaults) and whether identification cross-validates
+    leave-one-log-out (one more fit per log)."""
 
     out: Path = Path("out")
     data: Path | None = None
     force: bool = False
     gains: Path | None = None
+    cross_validate: bool = True
 
 
 def packaged_data() -> Path:
@@ -64,10 +66,9 @@ def run_demo(opts: DemoOptions, progress: ProgressFactory = silent,
             emit(text)
 
     step(Output([f"== identify ({len(logs)} logs, validated on {heldout.name})"]))
-    # no leave-one-log-out folds: they would double the identification time of the demo
     step(run_identify(IdentifyOptions(logs=logs, rig=rig, out=model, validate=heldout,
                                       summary=summary, force=opts.force,
-                                      cross_validate=False), progress).output)
+                                      cross_validate=opts.cross_validate), progress).output)
     step(Output(["== simulate the paper's matrix on the identified model"]))
     settings = load_settings(opts.gains) if opts.gains else None
     step(matrix_lines(run_paper_matrix(load_rig(model), model, out / "runs", opts.force,

@@ -16,8 +16,10 @@ runner = CliRunner()
 def test_demo_then_the_same_inputs_give_the_same_bytes(tmp_path, monkeypatch):
     monkeypatch.setenv("SOURCE_DATE_EPOCH", "1700000000")
     a = tmp_path / "a"
-    res = runner.invoke(app, ["--quiet", "demo", "--out", str(a), "--data", str(DATA)],
-                        catch_exceptions=False)
+    # (without the leave-one-log-out folds, which double the identification time; they
+    # are tested in tests/identify/test_crossval.py and tests/report/test_tables.py)
+    res = runner.invoke(app, ["--quiet", "demo", "--out", str(a), "--data", str(DATA),
+                              "--no-cross-validate"], catch_exceptions=False)
     assert res.exit_code == 0, res.output
     for f in ("model.toml", "summary.json", "runs/metrics.json", "report.html", "report.pdf"):
         assert (a / f).stat().st_size > 0, f
