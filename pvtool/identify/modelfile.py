@@ -56,7 +56,7 @@ def model_toml(result: Any, date: str | None = None) -> str:
     s = result.summary
     ident: dict[str, Any] = {
         "note": "standard errors of the output-error stage, robust to correlated residuals "
-                "(cluster sandwich over blocks of shooting windows); *_ci95: 95 % "
+                "(HAC sandwich over the shooting intervals); *_ci95: 95 % "
                 "intervals value +- 1.96 SE; nan = not estimated (status: at bound or not "
                 "determined); values not identified are nominal",
         "beta_identified": s.beta.identified,

@@ -20,16 +20,21 @@ hardly determines keep their stage-1 values (:func:`~pvtool.identify.shooting.de
 Covariance (issue 12, part 5): the residuals are far from white (their autocorrelation
 is about 0.95 at 10 ms: sensor noise is white, but model error and the free-run drift
 within a window are not), so ``sigma^2 (J^T J)^-1`` understates the uncertainty many
-times over. The covariance is the cluster-robust sandwich with the shooting windows as
-clusters, ``G/(G-1) H^-1 (sum_w s_w s_w^T) H^-1`` (``H`` the condensed Gauss-Newton
-matrix, ``s_w`` window w's score of theta with its initial states profiled out, ``G``
-windows), evaluated at the optimum (:func:`_covariances`). Why windows and not a
-Newey-West kernel over samples: each 2 s window is its own free run from estimated
-initial pressures, so the correlation lives within a window (the validation
-autocorrelation has decayed by 0.25 s) and the windows' scores are close to independent;
-the sandwich needs no bandwidth choice and stays valid for any correlation inside a
-window. It is the analytic counterpart of a block bootstrap over windows, without its
-refits. Zero for the frozen parameters.
+times over. The covariance is a sandwich ``N/(N-n) H^-1 meat H^-1`` (``H`` the condensed
+Gauss-Newton matrix, ``n`` free parameters, :func:`_covariances`) whose meat is a
+Newey-West (Bartlett kernel) sum over the profiled scores of the ``N`` shooting
+intervals, with a bandwidth of :data:`HAC_S` s inside each window and none across
+windows (:func:`hac_meat`): each window is its own free run from estimated initial
+pressures, so the correlation lives within a window (the validation autocorrelation has
+decayed by 0.25 s). An interval's score is its part of the window's score of theta with
+the window's initial states profiled out (``g_k - H_tw H_ww^-1 g_wk``), so the intervals'
+scores add up to the window's. It replaced a cluster sandwich with blocks of 2 s of
+windows as clusters, which is valid for any correlation inside a block but has rank at
+most G - 1 for G blocks: a 20 s log has 3-8 blocks for 13-31 free parameters, so most
+combinations of parameters got no variance and single standard errors came out up to
+hundreds of times too small (benchmarks/coverage.py, README "Reproduction"). Measured on
+synthetic logs the coverage is insensitive to the bandwidth between 0.1 and 1 s. Zero
+for the frozen parameters.
 """
 
 from __future__ import annotations
@@ -67,9 +72,9 @@ TOL = 1.0e-3
 #: Shooting intervals whose sensitivities are computed together (bounds the memory of a
 #: Gauss-Newton iteration independently of the log length).
 BATCH_INTERVALS = 600
-#: Length (s of fitted data) of the blocks of consecutive shooting windows whose scores
-#: the robust covariance treats as independent (see the module docstring).
-CLUSTER_S = 2.0
+#: Bandwidth (s) of the Bartlett kernel over the shooting intervals' scores inside a
+#: window in the robust covariance (see the module docstring).
+HAC_S = 0.5
 
 
 @dataclass(frozen=True)
@@ -176,12 +181,18 @@ class _Condensed:
     Hwt: np.ndarray
     gw: np.ndarray
     recs: list[tuple[np.ndarray, np.ndarray, np.ndarray]]
-    score: np.ndarray
+    scores: np.ndarray
+
+    @property
+    def score(self) -> np.ndarray:
+        """The window's profiled score of theta (the sum of its intervals')."""
+        return self.scores.sum(axis=0)
 
     def restricted(self, keep: np.ndarray) -> _Condensed:
         """The same with only the parameters ``keep``."""
         return _Condensed(self.Hinv, self.Hwt[:, keep], self.gw,
-                          [(a, B, D[:, keep]) for a, B, D in self.recs], self.score[keep])
+                          [(a, B, D[:, keep]) for a, B, D in self.recs],
+                          self.scores[:, keep])
 
     def state_step(self, dth: np.ndarray) -> np.ndarray:
         """Step (2, K) of the window's shooting states for the parameter step ``dth``."""
@@ -194,8 +205,8 @@ def _condense_window(w: Window, s: np.ndarray, sens: tuple[np.ndarray, ...],
     """Condense window ``w`` with shooting states ``s``; ``sens``: its simulated
     pressures, d P / d P0 and d P / d theta per step. Adds the window's part of the
     reduced Gauss-Newton matrix and gradient to ``Hq`` and ``gq`` (in place); the
-    window's part of the gradient is its ``score`` (the profiled score of theta, what
-    :func:`_covariances` sums over the windows)."""
+    window's part of the gradient is its ``score``, the profiled score of theta, the sum
+    of its intervals' ``scores`` (what :func:`_covariances` uses)."""
     Pk, Sx, St = sens
     K = w.K
     L = Pk.shape[0] // K
@@ -205,8 +216,8 @@ def _condense_window(w: Window, s: np.ndarray, sens: tuple[np.ndarray, ...],
     D = np.zeros((2, n_th))
     Hww = np.zeros((2, 2))
     Hwt = np.zeros((2, n_th))
-    gw = np.zeros(2)
-    gt = np.zeros(n_th)  # the window's gradient in theta before condensing
+    gt = np.zeros((K, n_th))  # each interval's gradient in theta before condensing
+    gwk = np.zeros((K, 2))  # and in the window's first state
     recs = []
     for k in range(K):
         sl = slice(k * L, (k + 1) * L)
@@ -222,9 +233,9 @@ def _condense_window(w: Window, s: np.ndarray, sens: tuple[np.ndarray, ...],
         Jw2, Jt2, e2 = Jw.reshape(-1, 2), Jt.reshape(-1, n_th), e.reshape(-1)
         Hww += Jw2.T @ Jw2
         Hwt += Jw2.T @ Jt2
-        gw += Jw2.T @ e2
+        gwk[k] = Jw2.T @ e2
         Hq += Jt2.T @ Jt2
-        gt += Jt2.T @ e2
+        gt[k] = Jt2.T @ e2
         recs.append((a.copy(), B.copy(), D.copy()))
         if k < K - 1:
             c_def = pk[-1] - s[:, k + 1]
@@ -233,9 +244,10 @@ def _condense_window(w: Window, s: np.ndarray, sens: tuple[np.ndarray, ...],
             D = sx[-1] @ D + st_[-1]
     Hinv = np.linalg.inv(Hww + 1e-12 * np.eye(2))
     Hq -= Hwt.T @ Hinv @ Hwt
-    score = gt - Hwt.T @ Hinv @ gw
-    gq += score
-    return _Condensed(Hinv, Hwt, gw, recs, score)
+    gw = gwk.sum(axis=0)
+    scores = gt - gwk @ Hinv @ Hwt  # (K, n_th): sums to gt - Hwt^T Hinv gw
+    gq += scores.sum(axis=0)
+    return _Condensed(Hinv, Hwt, gw, recs, scores)
 
 
 def _gauss_newton(sh: _Shooting, cur: _Iterate, M: np.ndarray
@@ -282,24 +294,30 @@ def _line_search(sh: _Shooting, par: Parametrisation, cur: _Iterate, H: np.ndarr
     return None, lam
 
 
-def clusters(sh: _Shooting) -> np.ndarray:
-    """Cluster of each window for the covariance: consecutive windows (log by log, in
-    time order) grouped into blocks of :data:`CLUSTER_S` s of fitted data."""
-    start = np.cumsum([0] + [w.K for w in sh.wins])[:-1] * sh.model.L * sh.model.dt
-    return (start // CLUSTER_S).astype(int)
+def hac_meat(scores: Sequence[np.ndarray], bandwidth: int) -> np.ndarray:
+    """Middle of the robust sandwich: ``sum_w sum_{|k-l| <= b} (1 - |k-l|/(b+1))
+    s_wk s_wl^T`` over the windows w and their intervals k, l (Bartlett kernel, positive
+    semi-definite), from each window's interval scores ``s_wk`` (rows)."""
+    n = scores[0].shape[1]
+    out = np.zeros((n, n))
+    for S in scores:
+        out += S.T @ S
+        for d in range(1, min(bandwidth, S.shape[0] - 1) + 1):
+            C = S[:-d].T @ S[d:]
+            out += (1.0 - d / (bandwidth + 1.0)) * (C + C.T)
+    return out
 
 
 def _covariances(sh: _Shooting, cond: list[_Condensed], H: np.ndarray, M: np.ndarray
                  ) -> tuple[np.ndarray, np.ndarray]:
-    """Covariance of theta, then of p: the cluster-robust sandwich of the module
-    docstring, ``G/(G-1) H^-1 (sum_c s_c s_c^T) H^-1`` with the clusters' profiled
-    scores ``s_c`` at the optimum."""
-    cid = clusters(sh)
-    S = np.zeros((int(cid.max()) + 1, H.shape[0]))
-    np.add.at(S, cid, np.array([c.score for c in cond]))
-    G = S.shape[0]
+    """Covariance of theta, then of p: the robust sandwich of the module docstring,
+    ``N/(N-n) H^-1 meat H^-1``, the meat :func:`hac_meat` of the intervals' profiled
+    scores at the optimum with a bandwidth of :data:`HAC_S` s (``N`` intervals, ``n``
+    free parameters)."""
+    n_int = sum(c.scores.shape[0] for c in cond)
+    bandwidth = int(round(HAC_S / INTERVAL_S))
+    meat = hac_meat([c.scores for c in cond], bandwidth) * (n_int / max(1, n_int - H.shape[0]))
     Hinv = np.linalg.pinv(H)
-    meat = S.T @ S * (G / max(1, G - 1))
     cov_th = Hinv @ meat @ Hinv
     return cov_th, M @ cov_th @ M.T
 

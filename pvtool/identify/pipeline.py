@@ -319,7 +319,7 @@ class _Estimates:
     @property
     def stderr_p(self) -> np.ndarray:
         """Robust standard errors of the parameter vector (Pa, V, m^3/s/sqrt(Pa); the
-        cluster sandwich of :mod:`~pvtool.identify.output_error`)."""
+        HAC sandwich of :mod:`~pvtool.identify.output_error`)."""
         return np.sqrt(np.maximum(np.diag(self.s2.cov_p), 0.0))
 
 

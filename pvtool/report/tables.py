@@ -332,8 +332,8 @@ def ident_parameter_table(ident: IdentificationSummary) -> Table:
     return Table(key="ident-parameters", title="Identified parameters",
                  columns=("parameter", "unit", "identified", "standard error", "nominal"),
                  rows=tuple(rows),
-                 note=("Standard errors robust to correlated residuals (cluster sandwich "
-                       "over blocks of shooting windows; 95 % intervals +- 1.96 SE in "
+                 note=("Standard errors robust to correlated residuals (HAC sandwich "
+                       "over the shooting intervals; 95 % intervals +- 1.96 SE in "
                        "summary.json and model.toml). 'not identified': the logs "
                        "do not excite it and the nominal value is kept. Flow gains are "
                        "shown as the flow at a 1 MPa drop (1e-7 m^3/s/sqrt(Pa) = "
