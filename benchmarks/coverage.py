@@ -2,20 +2,39 @@
 
 Usage::
 
-    python benchmarks/coverage.py [--seeds N] [--seconds S] [--cluster-s C]
+    python benchmarks/coverage.py [--seeds N] [--seconds S] [--hac-s B]
+        [--truth RIG.toml] [--effects SYNTH.toml] [--tables-on-grid] [--air-floor-only]
+        [--save OUT.npz]
 
 For each seed a synthetic identification log of S s (``pvtool synth``'s generator with
-its truth plant, data/truth.toml: friction, a pressure floor and a tank ripple the
-identification model does not have) is identified by both stages; the 95 % interval
-``estimate +- 1.96 SE`` of beta, the deadband of v3 and two knots of v3 (a linear table
-in the truth, so the 1 V grid carries no interpolation error) is checked against the
-truth, with the robust (cluster sandwich, blocks of C s) and the white-residual
-standard errors. Prints the fraction of seeds whose interval contains the truth.
+the truth rig ``--truth``, default data/truth.toml, and the truth-plant and sensor
+settings of the ``[synth.plant]`` / ``[synth.sensors]`` tables of ``--effects``,
+default the truth file; benchmarks/coverage/*.toml switch the effects the
+identification model does not have off, or one on at a time) is identified by both
+stages. With ``--tables-on-grid`` the truth's flow tables are first replaced by their
+piecewise-linear interpolation through the nominal rig's knots, so that the model's
+1 V grid represents them exactly; with ``--air-floor-only`` the entrained air is replaced
+by a pressure floor below -0.35 bar gauge (:func:`floor_only_air`: without any, the truth
+crosses absolute zero when a chamber cavitates; with alpha0 small enough not to matter
+above -0.3 bar its RK4 integration diverges). Checked against the truth: beta, the deadband of v3
+and two knots of v3 (a linear table in the truth, so the grid carries no interpolation
+error), and, pooled, every estimated entry of p. Printed per target: the fraction of
+seeds whose interval ``estimate +- 1.96 SE`` contains the truth (with the robust SE of
+identification, the HAC sandwich with a bandwidth of B s; for comparison with the
+white-residual SE and with the window-cluster sandwich over 2 s blocks it replaced),
+the mean error over the seeds in units of the median robust SE (bias / SE), the
+standard deviation of the estimates over the seeds over the median robust SE (SD / SE)
+and the mean and SD of the standardised errors (error / SE, SD about 1 if the SE is
+calibrated: the SE differs up to 100-fold between seeds, so SD / median SE mixes
+seeds). ``--save`` keeps per seed the estimates, the truth, the covariances and the
+windows' and intervals' profiled scores (to compare covariance estimators without
+refitting).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import tempfile
 from pathlib import Path
@@ -24,78 +43,189 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 Z95 = 1.959964
+#: What ``--save`` records of the robust covariance's inputs in the current seed.
+_CAPTURED: dict[str, np.ndarray] = {}
+#: Gauge pressure (Pa) below which ``--air-floor-only`` lowers the truth's modulus.
+FLOOR_TOP = -0.35e5
 
 
-def targets(rig, truth, layout) -> dict[str, tuple[int, float]]:
-    """Entries of the parameter vector checked, with their true values."""
-    v3 = truth.valves[2]
+def on_grid(truth, rig):
+    """``truth`` with each flow table replaced by its piecewise-linear interpolation
+    through the nominal rig's knots (same truth grid, representable by the model)."""
+    valves = []
+    for tv, rv in zip(truth.valves, rig.valves, strict=True):
+        knots = np.interp(rv.opening_grid, tv.opening_grid, tv.K)
+        K = np.interp(tv.opening_grid, rv.opening_grid, knots)
+        valves.append(dataclasses.replace(tv, K=tuple(float(k) for k in K)))
+    return dataclasses.replace(truth, valves=tuple(valves))
+
+
+def true_p(rig, truth, layout) -> np.ndarray:
+    """The truth as the model's parameter vector (its tables at the nominal knots)."""
+    K = [np.interp(rv.opening_grid, tv.opening_grid, tv.K)
+         for tv, rv in zip(truth.valves, rig.valves, strict=True)]
+    return layout.pack(truth.fluid.beta, [v.deadband for v in truth.valves], K)
+
+
+def targets(rig, layout) -> dict[str, int]:
+    """Entries of the parameter vector checked one by one."""
     grid = list(rig.valves[2].opening_grid)
     sl = layout.knot_slice(2)
-    out = {"beta": (0, float(truth.fluid.beta)), "v3 deadband": (3, float(v3.deadband))}
+    out = {"beta": 0, "v3 deadband": 3}
     for g in (2.0, 4.0):
-        out[f"v3 K({g:g} V)"] = (sl.start + grid.index(g) - 1,
-                                 float(np.interp(g, v3.opening_grid, v3.K)))
+        out[f"v3 K({g:g} V)"] = sl.start + grid.index(g) - 1
     return out
 
 
-def one_seed(seed: int, seconds: float, rig, truth) -> dict[str, tuple[float, ...]]:
-    """Estimate, robust and white standard errors and status of each target."""
+def floor_only_air() -> None:
+    """Replace the truth plant's entrained air by a pressure floor only: ``beta_e = beta``
+    above :data:`FLOOR_TOP` (Pa gauge), falling to 0 at vacuum as a smoothstep in the
+    absolute pressure (so the truth stays above absolute zero, as the air keeps it, and
+    the model is exact wherever identification fits: samples below -0.3 bar are
+    cavitation and left out). Halves the truth's RK4 substep for the steeper floor."""
+    from pvtool.identify import synth, truth_plant
+    from pvtool.model import ops
+
+    def floor(P, beta, alpha0, n_air, P_atm):
+        x = ops.clip((P + P_atm) / (P_atm + FLOOR_TOP), 0.0, 1.0)
+        return beta * x * x * (3.0 - 2.0 * x)
+
+    truth_plant.effective_bulk_modulus = floor
+    synth.SUBSTEP = 5.0e-5
+
+
+def _capture(oe):
+    """Wrap the output-error covariance so that its inputs of the last call are kept."""
+    inner = oe._covariances
+
+    def wrapped(sh, cond, H, M):
+        starts = np.cumsum([0] + [w.K for w in sh.wins])[:-1] * sh.model.L * sh.model.dt
+        _CAPTURED.update(starts=starts, scores=np.array([c.score for c in cond]), H=H, M=M,
+                         iscores=np.vstack([c.scores for c in cond]),
+                         win_k=np.array([c.scores.shape[0] for c in cond]))
+        return inner(sh, cond, H, M)
+
+    oe._covariances = wrapped
+
+
+def cluster_covariance(r: dict[str, np.ndarray], block_s: float) -> np.ndarray:
+    """Covariance of p by the previous estimator, for comparison: the cluster sandwich
+    ``G/(G-1) H^-1 (sum_c s_c s_c^T) H^-1`` over blocks of consecutive windows of
+    ``block_s`` s of fitted data (its rank is at most G - 1)."""
+    cid = (r["starts"] // block_s).astype(int)
+    S = np.zeros((int(cid.max()) + 1, r["H"].shape[0]))
+    np.add.at(S, cid, r["scores"])
+    G = S.shape[0]
+    Hinv = np.linalg.pinv(r["H"])
+    return r["M"] @ (Hinv @ (S.T @ S) @ Hinv * (G / max(1, G - 1))) @ r["M"].T
+
+
+def one_seed(seed: int, seconds: float, rig, truth, effects) -> dict[str, np.ndarray]:
+    """Estimate, status, robust and white-residual covariance of p for one seed."""
     from pvtool.identify.continuity import stack
     from pvtool.identify.equation_error import equation_error
     from pvtool.identify.output_error import output_error
     from pvtool.identify.preprocess import prepare
-    from pvtool.identify.pressure_model import Layout
     from pvtool.identify.readers import read_log
     from pvtool.identify.synth import LogSpec, SynthSettings, synthesize_logs
 
+    extra, sensors = effects
     with tempfile.TemporaryDirectory() as tmp:
         spec = LogSpec("ident.csv.gz", seconds, 0.0, pressure_unit="bar")
-        path = synthesize_logs(rig, truth, tmp, SynthSettings(seed=seed, specs=(spec,)))[0]
+        opts = SynthSettings(seed=seed, specs=(spec,), sensors=sensors, extra=extra)
+        path = synthesize_logs(rig, truth, tmp, opts)[0]
         prep = prepare(read_log(path), rig)
-    s1 = equation_error(stack([prep], rig), rig)
-    s2, _ = output_error([prep], rig, s1)
-    layout = Layout(tuple(tuple(v.opening_grid) for v in rig.valves))
-    out = {}
-    for name, (j, true) in targets(rig, truth, layout).items():
-        se = float(np.sqrt(max(s2.cov_p[j, j], 0.0)))
-        se_w = float(np.sqrt(max(s2.cov_p_white[j, j], 0.0)))
-        est = s2.status_p[j] == "estimated" and se > 0.0
-        out[name] = (float(s2.p[j]), se, se_w, true, est)
+    s2, _ = output_error([prep], rig, equation_error(stack([prep], rig), rig))
+    est = np.array([st == "estimated" for st in s2.status_p])
+    out = {"p": s2.p, "cov": s2.cov_p, "cov_white": s2.cov_p_white, "est": est,
+           **{k: v.copy() for k, v in _CAPTURED.items()}}
+    out["cov_cluster"] = cluster_covariance(out, 2.0)
     return out
+
+
+def statistics(err, se, se_w) -> tuple[float, ...]:
+    """Over the seeds where a target is estimated (arrays of its error, robust and
+    comparison SE): coverage (robust, comparison), mean error / median SE, SD of the
+    errors / median SE, and the mean and SD of the standardised errors error / SE."""
+    med = float(np.median(se))
+    z = err / se
+    sd = float(np.std(err, ddof=1)) if len(err) > 1 else float("nan")
+    sd_z = float(np.std(z, ddof=1)) if len(z) > 1 else float("nan")
+    return (float(np.mean(np.abs(z) <= Z95)), float(np.mean(np.abs(err) <= Z95 * se_w)),
+            float(np.mean(err)) / med, sd / med, float(np.mean(z)), sd_z)
+
+
+def report(runs: list[dict[str, np.ndarray]], p_true: np.ndarray, names: dict[str, int]
+           ) -> list[str]:
+    """Lines of the summary over the seeds."""
+    lines = []
+    for name, j in names.items():
+        ok = [r for r in runs if r["est"][j] and r["cov"][j, j] > 0.0]
+        if not ok:
+            lines.append(f"  {name}: not estimated on any seed")
+            continue
+        err = np.array([r["p"][j] - p_true[j] for r in ok])
+        se = np.sqrt([r["cov"][j, j] for r in ok])
+        se_w = np.sqrt([max(r["cov_white"][j, j], 0.0) for r in ok])
+        se_c = np.sqrt([max(r["cov_cluster"][j, j], 0.0) for r in ok])
+        cov, cov_w, bias, ratio, mz, sz = statistics(err, se, se_w)
+        cov_c = statistics(err, se, se_c)[1]
+        lines.append(f"  {name}: coverage {100 * cov:.0f} % of {len(ok)} seeds "
+                     f"(white-residual SE {100 * cov_w:.0f} %, window-cluster sandwich "
+                     f"{100 * cov_c:.0f} %); bias / median SE "
+                     f"{bias:+.2f}, SD / median SE {ratio:.2f}; error / SE: mean {mz:+.2f}, "
+                     f"SD {sz:.2f}")
+    z = np.concatenate([(r["p"] - p_true)[r["est"]] / np.sqrt(np.diag(r["cov"])[r["est"]])
+                        for r in runs])
+    lines.append(f"  all estimated entries of p ({z.size}): coverage "
+                 f"{100 * np.mean(np.abs(z) <= Z95):.0f} %, median |error| / SE "
+                 f"{np.median(np.abs(z)):.2f} (0.67 if calibrated)")
+    return lines
 
 
 def main(argv: list[str]) -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--seconds", type=float, default=20.0)
-    ap.add_argument("--cluster-s", type=float, default=None)
+    ap.add_argument("--hac-s", type=float, default=None)
+    ap.add_argument("--truth", type=Path, default=ROOT / "data/truth.toml")
+    ap.add_argument("--effects", type=Path, default=None)
+    ap.add_argument("--tables-on-grid", action="store_true")
+    ap.add_argument("--air-floor-only", action="store_true")
+    ap.add_argument("--save", type=Path, default=None)
     args = ap.parse_args(argv)
     from pvtool.identify import output_error as oe
+    from pvtool.identify.acquisition import load_synth_effects
+    from pvtool.identify.pressure_model import Layout
     from pvtool.model.rigfile import load_rig
 
-    if args.cluster_s is not None:
-        oe.CLUSTER_S = args.cluster_s
-    rig, truth = load_rig(ROOT / "data/rig.toml"), load_rig(ROOT / "data/truth.toml")
-    hits: dict[str, list[tuple[bool, bool, float]]] = {}
-    for seed in range(args.seeds):
-        res = one_seed(1000 + seed, args.seconds, rig, truth)
-        line = []
-        for name, (p, se, se_w, true, est) in res.items():
-            if not est:
-                line.append(f"{name} not estimated")
-                continue
-            hits.setdefault(name, []).append((abs(p - true) <= Z95 * se,
-                                              abs(p - true) <= Z95 * se_w, se / se_w))
-            line.append(f"{name} {(p - true) / se:+.2f} SE")
-        print(f"seed {1000 + seed}: " + ", ".join(line), flush=True)
-    print(f"{args.seeds} seeds, {args.seconds:g} s logs, clusters of {oe.CLUSTER_S:g} s:")
-    for name, h in hits.items():
-        rob = np.mean([a for a, _, _ in h])
-        white = np.mean([b for _, b, _ in h])
-        ratio = np.median([r for _, _, r in h])
-        print(f"  {name}: 95 % interval contains the truth in {100 * rob:.0f} % of "
-              f"{len(h)} seeds (white-residual SE: {100 * white:.0f} %; robust SE / white "
-              f"SE median {ratio:.1f})")
+    if args.hac_s is not None:
+        oe.HAC_S = args.hac_s
+    _capture(oe)
+    if args.air_floor_only:
+        floor_only_air()
+    rig, truth = load_rig(ROOT / "data/rig.toml"), load_rig(args.truth)
+    if args.tables_on_grid:
+        truth = on_grid(truth, rig)
+    effects = load_synth_effects(args.effects or args.truth)
+    layout = Layout(tuple(tuple(v.opening_grid) for v in rig.valves))
+    p_true, names = true_p(rig, truth, layout), targets(rig, layout)
+    runs = []
+    for seed in range(1000, 1000 + args.seeds):
+        runs.append(one_seed(seed, args.seconds, rig, truth, effects))
+        r = runs[-1]
+        z = [f"{n} {(r['p'][j] - p_true[j]) / np.sqrt(r['cov'][j, j]):+.2f} SE"
+             if r["est"][j] and r["cov"][j, j] > 0 else f"{n} not estimated"
+             for n, j in names.items()]
+        print(f"seed {seed}: " + ", ".join(z), flush=True)
+    print(f"{args.seeds} seeds, {args.seconds:g} s logs, HAC bandwidth {oe.HAC_S:g} s, "
+          f"truth {args.truth.name}{' (tables on the grid)' if args.tables_on_grid else ''}"
+          f", effects {(args.effects or args.truth).name}"
+          f"{' (air: floor only)' if args.air_floor_only else ''}:")
+    print("\n".join(report(runs, p_true, names)))
+    if args.save is not None:
+        np.savez(args.save, p_true=p_true, **{f"{k}_{i}": v for i, r in enumerate(runs)
+                                              for k, v in r.items()})
     return 0
 
 
