@@ -33,8 +33,8 @@ windows as clusters, which is valid for any correlation inside a block but has r
 most G - 1 for G blocks: a 20 s log has 3-8 blocks for 13-31 free parameters, so most
 combinations of parameters got no variance and single standard errors came out up to
 hundreds of times too small (benchmarks/coverage.py, README "Reproduction"). Measured on
-synthetic logs the coverage is insensitive to the bandwidth between 0.1 and 1 s. Zero
-for the frozen parameters.
+synthetic logs, bandwidths between 0.1 and 1 s change the pooled coverage by at most 7
+points (none is a factor on the intervals). Zero for the frozen parameters.
 """
 
 from __future__ import annotations
