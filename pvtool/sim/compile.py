@@ -17,17 +17,23 @@ import platform
 import re
 import shutil
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TypeVar
 
 import casadi as ca
 import numpy as np
 
-from pvtool.sim.cache import Store, check_entry, fallback, open_store
+from pvtool.sim.cache import Store, check_entry, open_store
 from pvtool.sim.cache import cache_dir as cache_dir  # noqa: F401  (its old home)
+from pvtool.sim.cache import fallback as fallback_store
 from pvtool.sim.compiler import run_compiler
 
 log = logging.getLogger("pvtool")
+
+#: What :func:`compile_library`'s ``load`` makes of a library (a NativeFunction, a CDLL).
+T = TypeVar("T")
 
 #: No -ffast-math: it flips flush-to-zero for the whole process (DESIGN.md §6).
 #: -march=native: the library is built for this CPU; the cache key names the CPU.
@@ -174,20 +180,38 @@ def compile_function(fn: ca.Function, *, use_compiler: bool = True,
         if use_compiler:
             log.warning("no C compiler found: running the simulation uncompiled (slower)")
         return fn, CompileInfo("interpreted", 0.0, None)
-    t0 = time.perf_counter()
     cg = ca.CodeGenerator(f"{fn.name()}.c", {"with_header": False})
     cg.add(fn)
-    src = _inline_helpers(cg.dump(), static_helpers)
+    lib, info = compile_library(fn.name(), _inline_helpers(cg.dump(), static_helpers), cc,
+                                lambda path: NativeFunction(fn, path), (ca.__version__,))
+    return (fn if lib is None else lib), info
+
+
+def compile_library(name: str, src: str, cc: str, load: Callable[[Path], T],
+                    key_parts: tuple[str, ...] = (),
+                    fallback: str = "running the simulation uncompiled",
+                    suffix: str = ".c") -> tuple[T | None, CompileInfo]:
+    """Compile the source ``src`` (C; C++ with ``suffix=".cpp"`` and a C++ compiler)
+    into a shared library with ``cc``, cached, and ``load`` it (e.g. ctypes); None when
+    it cannot be built or stored anywhere (then the caller takes its ``fallback``, named
+    in the notice).
+
+    The cache key is the SHA-256 of the source, the compiler and its flags,
+    ``key_parts`` and the CPU; the cache's layout and integrity rule are in
+    :mod:`pvtool.sim.cache` (a damaged library is rebuilt with a notice, an unusable
+    folder replaced by a private temporary one with a notice).
+    """
+    t0 = time.perf_counter()
     key = hashlib.sha256(
-        "\n".join([src, cc, " ".join(CFLAGS), ca.__version__, _cpu_id()]).encode()
+        "\n".join([src, cc, " ".join(CFLAGS), *key_parts, _cpu_id()]).encode()
     ).hexdigest()[:24]
     store = open_store()
     if store is not None:
-        so_path = store.library(fn.name(), key)
+        so_path = store.library(name, key)
         why = check_entry(so_path)
         if why is None:
             try:
-                return NativeFunction(fn, so_path), CompileInfo("cached", 0.0, so_path)
+                return load(so_path), CompileInfo("cached", 0.0, so_path)
             except (OSError, AttributeError) as err:
                 why = f"cannot be loaded ({err})"
         if why == "no integrity record":
@@ -200,42 +224,55 @@ def compile_function(fn: ca.Function, *, use_compiler: bool = True,
             build = store.build_dir()
         except OSError as err:
             if store.private:
-                log.warning("private compile cache %s is not writable (%s): running the "
-                            "simulation uncompiled (slower)", store.folder, err.strerror or err)
+                log.warning("private compile cache %s is not writable (%s): %s (slower)",
+                            store.folder, err.strerror or err, fallback)
                 break
-            store = fallback(store.folder, f"is not writable ({err.strerror or err})")
+            store = fallback_store(store.folder, f"is not writable ({err.strerror or err})")
             continue
         try:
-            return _build(fn, src, cc, store, build, t0, key)
+            return _build(_Source(name + suffix, src, cc, key), load, store, build, t0,
+                          fallback)
         finally:
             shutil.rmtree(build, ignore_errors=True)
-    return fn, CompileInfo("interpreted", time.perf_counter() - t0, None)
+    return None, CompileInfo("interpreted", time.perf_counter() - t0, None)
 
 
-def _build(fn: ca.Function, src: str, cc: str, store: Store, build: Path, t0: float,
-           key: str) -> tuple[NativeFunction | ca.Function, CompileInfo]:
-    """Compile ``src`` in the build folder ``build`` of ``store`` and move the library
-    to its final name (loaded from the build folder when that fails, e.g. a full
-    disk)."""
-    c_name = f"{fn.name()}.c"
+@dataclass(frozen=True)
+class _Source:
+    """What :func:`_build` compiles: the source file's name and text, the compiler
+    and the cache key."""
+
+    file: str
+    text: str
+    cc: str
+    key: str
+
+
+def _build(source: _Source, load: Callable[[Path], T], store: Store, build: Path,
+           t0: float, fallback: str) -> tuple[T | None, CompileInfo]:
+    """Compile ``source`` in the build folder ``build`` of ``store`` and move the
+    library to its final name (loaded from the build folder when that fails, e.g. a
+    full disk)."""
+    c_name, src, cc, key = source.file, source.text, source.cc, source.key
+    name = Path(c_name).stem
     try:
         (build / c_name).write_text(src)
     except OSError as err:
-        log.warning("compile cache %s: cannot write the C file (%s); running uncompiled",
-                    store.folder, err.strerror or err)
-        return fn, CompileInfo("interpreted", time.perf_counter() - t0, None)
+        log.warning("compile cache %s: cannot write the C file (%s); %s",
+                    store.folder, err.strerror or err, fallback)
+        return None, CompileInfo("interpreted", time.perf_counter() - t0, None)
     # Relative names: the library's bytes do not depend on the build folder's name.
     code, err_text = run_compiler([cc, *CFLAGS, "-o", "out.so", c_name, "-lm"], build)
     if code != 0:
-        log.warning("C compiler failed (%s); running uncompiled", err_text.strip()[:200])
-        return fn, CompileInfo("interpreted", time.perf_counter() - t0, None)
-    so_path = store.library(fn.name(), key)
+        log.warning("C compiler failed (%s); %s", err_text.strip()[:200], fallback)
+        return None, CompileInfo("interpreted", time.perf_counter() - t0, None)
+    so_path = store.library(name, key)
     try:
         store.commit(build / "out.so", so_path)
     except OSError as err:
         log.warning("compile cache %s: cannot store the library (%s); using it uncached",
                     store.folder, err.strerror or err)
-        compiled = NativeFunction(fn, build / "out.so")
+        compiled = load(build / "out.so")
         return compiled, CompileInfo("compiled", time.perf_counter() - t0, None)
-    compiled = NativeFunction(fn, so_path)
+    compiled = load(so_path)
     return compiled, CompileInfo("compiled", time.perf_counter() - t0, so_path)

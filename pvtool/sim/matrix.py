@@ -25,6 +25,7 @@ from __future__ import annotations
 import hashlib
 import json
 from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -152,15 +153,22 @@ def file_sha256(path: Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
+def with_mode_names(frame):
+    """A copy of a run frame with ``mode_name`` added when it has ``mode`` (as run CSVs
+    have it)."""
+    frame = frame.copy()
+    if "mode" in frame:
+        ids = np.clip(np.rint(frame["mode"].to_numpy()).astype(int), 1, len(MODE_NAMES))
+        frame["mode_name"] = np.asarray(MODE_NAMES)[ids - 1]
+    return frame
+
+
 def write_run_csv(frame, path: Path, comments: tuple[str, ...] = (), *,
                   outputs: OutputSet | None = None, force: bool = True) -> None:
     """Write a run frame (plus ``mode_name`` when it has ``mode``) with ``comments`` as
     ``# `` lines before the header: staged in ``outputs`` (renamed with the command's
     other outputs), or atomically on its own."""
-    frame = frame.copy()
-    if "mode" in frame:
-        ids = np.clip(np.rint(frame["mode"].to_numpy()).astype(int), 1, len(MODE_NAMES))
-        frame["mode_name"] = np.asarray(MODE_NAMES)[ids - 1]
+    frame = with_mode_names(frame)
     if outputs is not None:
         write_frame_csv(frame, outputs.stage(path), comments)
         return
@@ -194,17 +202,22 @@ def run_matrix(spec: MatrixSpec, out_dir: Path,
                progress: Callable[[str], None] | None = None) -> MatrixResult:
     """Run every scenario of ``spec`` (:func:`matrix_scenarios`); write the CSVs and
     metrics.json into ``out_dir``, all renamed onto their names at the end (none if a
-    run fails); ``progress(label)`` after each run."""
+    run fails); ``progress(label)`` after each run. A run's CSV is written on a thread
+    while the next run simulates (both release the GIL in compiled code)."""
     out_dir = Path(out_dir)
     scenarios = matrix_scenarios(spec)
     runs = []
     total = 0.0
-    with output_set() as outs:
+    with output_set() as outs, ThreadPoolExecutor(1, "pvtool-csv") as writer:
+        writing: Future | None = None
         for sc in scenarios:
             run = run_scenario(sc, spec.config)
             total += run.wall_time
             fname = f"{sc.label}.csv"
-            write_run_csv(run.frame, out_dir / fname, outputs=outs)
+            if writing is not None:
+                writing.result()  # one frame in writing at a time (memory)
+            writing = writer.submit(write_frame_csv, with_mode_names(run.frame),
+                                    outs.stage(out_dir / fname))
             runs.append(MatrixRun(label=sc.label, file=fname, trajectory=sc.trajectory.name,
                                   payload_kg=sc.payload_schedule.initial,
                                   controller=sc.controller, metrics=run_metrics(run.frame),
@@ -214,6 +227,8 @@ def run_matrix(spec: MatrixSpec, out_dir: Path,
                                   supply=sc.supply_model))
             if progress:
                 progress(sc.label)
+        if writing is not None:
+            writing.result()
         doc = {
             "pvtool_version": __version__,
             "model": _file_info(spec.model_path),

@@ -54,6 +54,7 @@ n_sub                   RK4 substeps used in the period (compiled engine only)
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Collection
 
 import numpy as np
@@ -61,6 +62,7 @@ import pandas as pd
 
 from pvtool.model.plant import QUADRATURES, PlantParams, compression_energy
 from pvtool.model.valves import spool_openings
+from pvtool.sim.csvformat import format_rows
 
 #: The throttling-loss quadratures, one per valve and the check valves' (J).
 THROTTLING = ("E_thr1", "E_thr2", "E_thr3", "E_thr4", "E_thr5", "E_thr_check")
@@ -121,13 +123,33 @@ def write_frame_csv(frame: pd.DataFrame, path, comments: tuple[str, ...] = ()) -
     after ``comments`` written as ``# `` lines (read back with ``comment="#"``).
 
     Writes straight to ``path``; callers wrap it in :func:`pvtool.fileio.atomic_path`.
+    The float columns are formatted in C++ where a compiler is available
+    (:mod:`pvtool.sim.csvformat`, the same bytes), the others in Python.
     """
     cols = list(frame.columns)
-    numeric = [pd.api.types.is_numeric_dtype(frame[c]) for c in cols]
-    fmt = ",".join("%.10g" if isnum else "%s" for isnum in numeric)
-    rows = zip(*[frame[c].to_numpy().tolist() for c in cols], strict=True)
-    with open(path, "w", encoding="utf-8", newline="\n") as fh:
-        fh.writelines(f"# {line}".rstrip() + "\n" for line in comments)
-        fh.write(",".join(cols) + "\n")
-        fh.write("\n".join(fmt % row for row in rows))
-        fh.write("\n")
+    with open(path, "wb") as fh:
+        fh.writelines((f"# {line}".rstrip() + "\n").encode() for line in comments)
+        fh.write((",".join(cols) + "\n").encode())
+        fh.writelines(_body(frame) if len(frame) else [b"\n"])
+
+
+def _body(frame: pd.DataFrame) -> list[bytes]:
+    """The rows of a non-empty ``frame`` as CSV text, each ended by a newline: runs of
+    float columns by :func:`~pvtool.sim.csvformat.format_rows`, other columns (and all
+    without the C++ formatter) with ``%.10g`` or ``%s`` in Python."""
+    cols = list(frame.columns)
+    is_float = [frame[c].dtype == np.float64 for c in cols]
+    parts: list[list[str]] = []
+    for flt, group in itertools.groupby(zip(cols, is_float, strict=True), key=lambda g: g[1]):
+        names = [c for c, _ in group]
+        blocks = format_rows(frame[names].to_numpy()) if flt else None
+        if blocks is not None and len(names) == len(cols):
+            return blocks
+        if blocks is not None:
+            parts.append(b"".join(blocks).decode().split("\n")[:-1])
+            continue
+        fmt = ",".join("%.10g" if pd.api.types.is_numeric_dtype(frame[c]) else "%s"
+                       for c in names)
+        parts.append([fmt % row for row in
+                      zip(*[frame[c].to_numpy().tolist() for c in names], strict=True)])
+    return [("\n".join(map(",".join, zip(*parts, strict=True))) + "\n").encode()]

@@ -1,0 +1,113 @@
+"""Numbers of a run frame as CSV text in ``%.10g``, formatted in C.
+
+A run CSV has about 85 columns of 1 ms rows: Python's ``%`` formatting of its million
+numbers took most of a matrix run (BENCHMARKS.md). :func:`format_rows` does the same in a
+small C++ function: ``std::to_chars`` with ``chars_format::general`` and precision 10,
+which the standard defines as printf's ``%.10g`` and which rounds correctly, as Python
+does, so the digits are Python's (NaN is written ``nan``, as Python writes it, whatever
+its sign bit; glibc's own ``snprintf`` was slower than Python). It is compiled once with
+the machine's C++ compiler (``$CXX``, g++, c++) into the engine's compile cache
+(:func:`pvtool.sim.compile.compile_library`) and called through ctypes, which releases
+the GIL. Without a C++ compiler, or when the library cannot be built,
+:func:`format_rows` returns None and the caller formats in Python.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import shutil
+from pathlib import Path
+
+import numpy as np
+
+from pvtool.sim.compile import compile_library
+
+#: Longest text of one number in ``%.10g`` ("-1.234567891e-308") plus its separator.
+MAX_FIELD = 24
+#: Rows formatted per call (bounds the buffer: rows x columns x MAX_FIELD bytes).
+BLOCK_ROWS = 2048
+
+SOURCE = r"""
+#include <charconv>
+#include <cstring>
+
+/* Rows of a column-major block (ld: leading dimension) as "%.10g" text, fields joined
+   by ',' and rows ended by '\n'; returns the number of bytes written, -1 when `cap`
+   would be exceeded. */
+extern "C" long pv_csv_rows(const double* x, long n_rows, long n_cols, long ld,
+                            char* out, long cap) {
+  long pos = 0;
+  for (long i = 0; i < n_rows; ++i) {
+    for (long j = 0; j < n_cols; ++j) {
+      double v = x[i + j * ld];
+      if (cap - pos < 32) return -1;
+      if (v != v) {
+        std::memcpy(out + pos, "nan", 3);
+        pos += 3;
+      } else {
+        pos = std::to_chars(out + pos, out + pos + 31, v, std::chars_format::general,
+                            10).ptr - out;
+      }
+      out[pos++] = j + 1 < n_cols ? ',' : '\n';
+    }
+  }
+  return pos;
+}
+"""
+
+#: The loaded library of this process (None: not tried yet; False: not available).
+_LIB: ctypes.CDLL | bool | None = None
+
+
+def _load(path: Path) -> ctypes.CDLL:
+    lib = ctypes.CDLL(str(path))
+    fn = lib.pv_csv_rows
+    fn.restype = ctypes.c_long
+    fn.argtypes = [ctypes.c_void_p, ctypes.c_long, ctypes.c_long, ctypes.c_long,
+                   ctypes.c_char_p, ctypes.c_long]
+    return lib
+
+
+def find_cxx() -> str | None:
+    """Path of the C++ compiler (``$CXX``, g++, c++) or None."""
+    for cand in (os.environ.get("CXX"), "g++", "c++"):
+        if cand and shutil.which(cand):
+            return shutil.which(cand)
+    return None
+
+
+def _library() -> ctypes.CDLL | None:
+    global _LIB
+    if _LIB is None:
+        cxx = find_cxx()
+        lib = None
+        if cxx is not None:
+            lib, _ = compile_library("pv_csv", SOURCE, cxx, _load,
+                                     fallback="writing CSV numbers in Python", suffix=".cpp")
+        _LIB = lib if lib is not None else False
+    return _LIB or None
+
+
+def format_rows(values: np.ndarray) -> list[bytes] | None:
+    """The rows of the float array ``values`` (rows x columns) as CSV text in ``%.10g``,
+    in blocks of :data:`BLOCK_ROWS` rows (each ends with a newline); None when the C
+    formatter is not available."""
+    lib = _library()
+    if lib is None:
+        return None
+    a = np.asfortranarray(values, dtype=np.float64)
+    n_rows, n_cols = a.shape
+    if n_cols == 0:
+        return None
+    cap = min(BLOCK_ROWS, max(n_rows, 1)) * n_cols * MAX_FIELD
+    buf = ctypes.create_string_buffer(cap)
+    blocks = []
+    for start in range(0, n_rows, BLOCK_ROWS):
+        rows = min(BLOCK_ROWS, n_rows - start)
+        ptr = a.ctypes.data + start * a.itemsize
+        n = lib.pv_csv_rows(ptr, rows, n_cols, n_rows, buf, cap)
+        if n < 0:
+            raise RuntimeError("CSV formatter: buffer too small")
+        blocks.append(buf.raw[:n])
+    return blocks

@@ -1,0 +1,55 @@
+"""The C++ CSV formatter (pvtool.sim.csvformat) writes Python's ``%.10g`` digits, and
+run CSVs come out byte for byte as the Python formatter writes them."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import pvtool.sim.results as results
+from pvtool.sim.csvformat import BLOCK_ROWS, find_cxx, format_rows
+
+pytestmark = pytest.mark.skipif(find_cxx() is None, reason="needs a C++ compiler")
+
+SPECIAL = [0.0, -0.0, np.inf, -np.inf, np.nan, -np.nan, 1e16, 1e15, 123456789012.0, 0.1,
+           1e-5, 1e-4, 9.9999999995, 99999999995.0, 5e-324, 1.7976931348623157e308, 2.5,
+           0.5, 1234567890.5, 1234567891.5, 6.9e6, -2e5, 1e-300]
+
+
+@pytest.fixture(autouse=True)
+def _cache(tmp_path_factory, monkeypatch):
+    monkeypatch.setenv("PVTOOL_CACHE_DIR", str(tmp_path_factory.getbasetemp() / "cache"))
+
+
+def test_digits_are_pythons():
+    rng = np.random.default_rng(5)
+    wide = rng.normal(size=30000) * 10.0 ** rng.integers(-40, 40, 30000)
+    ints = rng.integers(-10**7, 10**7, 3000).astype(float)
+    v = np.concatenate([SPECIAL, wide, ints, np.nextafter(ints, np.inf)])
+    cols = 3
+    v = v[: len(v) // cols * cols].reshape(-1, cols)
+    blocks = format_rows(v)
+    assert blocks is not None and len(blocks) == -(-len(v) // BLOCK_ROWS)
+    want = "".join(",".join(format(x, ".10g") for x in row) + "\n" for row in v.tolist())
+    assert b"".join(blocks).decode() == want
+
+
+def _frame(n: int) -> pd.DataFrame:
+    rng = np.random.default_rng(n)
+    return pd.DataFrame({"t": np.arange(n) * 1e-3, "P1": rng.normal(2e6, 1e5, n),
+                         "mode_name": rng.choice(["T1", "R3"], n),
+                         "n": rng.integers(0, 9, n), "q": rng.normal(size=n) * 1e-7,
+                         "E": np.where(rng.random(n) < 0.1, np.nan, rng.random(n))})
+
+
+@pytest.mark.parametrize("n", [0, 1, BLOCK_ROWS + 7])
+@pytest.mark.parametrize("columns", [None, ["t", "P1", "q", "E"]])
+def test_csv_bytes_as_python_writes_them(tmp_path, monkeypatch, n, columns):
+    frame = _frame(n) if columns is None else _frame(n)[columns]
+    results.write_frame_csv(frame, tmp_path / "c.csv", ("one", "two"))
+    monkeypatch.setattr(results, "format_rows", lambda values: None)
+    results.write_frame_csv(frame, tmp_path / "py.csv", ("one", "two"))
+    assert (tmp_path / "c.csv").read_bytes() == (tmp_path / "py.csv").read_bytes()
+    back = pd.read_csv(tmp_path / "c.csv", comment="#")
+    assert len(back) == n and list(back.columns) == list(frame.columns)
