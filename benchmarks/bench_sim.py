@@ -97,13 +97,18 @@ def _bench_reference(eng, x0, t_end, pp, run, wall) -> None:
 
 
 def _bench_matrix(rig, cfg) -> None:
-    """Wall time of the paper's 12-run matrix, and of the CLI's matrix (the paper's and
-    the overrunning-load scenario), once everything is compiled."""
+    """Wall time of issue 14's 12-run matrix (4 scenarios x the paper's three
+    controllers, constant supply), of the paper's matrix with both baselines and
+    supplies, and of the CLI's matrix (with the overrunning-load scenario), once
+    everything is compiled (CSVs and metrics.json written)."""
     from pvtool.control.trajectory import get_trajectory
     from pvtool.sim.matrix import MatrixSpec, overrunning_case, run_matrix
 
     trajs = (get_trajectory("slow"), get_trajectory("fast"))
-    specs = (("paper", MatrixSpec(rig, trajs, config=cfg)),
+    specs = (("issue 14: the paper's 3 controllers, constant supply",
+              MatrixSpec(rig, trajs, config=cfg, supplies=("constant",),
+                         controllers=("offside", "constp0", "conventional"))),
+             ("paper", MatrixSpec(rig, trajs, config=cfg)),
              ("CLI", MatrixSpec(rig, trajs, config=cfg,
                                 cases=(overrunning_case(get_trajectory("slow")),))))
     with tempfile.TemporaryDirectory() as tmp:
