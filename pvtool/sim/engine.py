@@ -425,8 +425,7 @@ class Engine:
         xc = ctrl.initial_state(xp[:4]) if c0 is None else np.asarray(c0, dtype=float)
         fn = self._chunk_fn
         # the whole log, written in place chunk by chunk (its column blocks are contiguous)
-        L = np.empty((fn.size_out(2)[0] if isinstance(fn, ca.Function) else
-                      fn.shapes_out[2][0], n_chunks * cfg.chunk), order="F")
+        L = np.empty((self.functions.chunk_fn.size1_out(2), n_chunks * cfg.chunk), order="F")
         t0 = time.perf_counter()
         for k in range(n_chunks):
             sl = slice(k * cfg.chunk, (k + 1) * cfg.chunk)
