@@ -49,7 +49,7 @@ _MINMAX = (("return fmin(x, y);", "return x<y ? x : y;"),
 #: CasADi's auxiliary functions (``casadi_fmin``, ``casadi_sq``, ``casadi_copy`` ...) are
 #: global, so in a shared library every call goes through the PLT and cannot be inlined;
 #: each call also makes the caller spill its floating-point registers. Made
-#: ``static inline`` they inline (the slow move 2-3x faster, BENCHMARKS.md). The
+#: ``static inline`` they inline (the slow move 1.7x faster, BENCHMARKS.md). The
 #: generated functions are static already and the entry points are marked
 #: CASADI_SYMBOL_EXPORT, so neither matches.
 _HELPER = re.compile(r"^(casadi_real|casadi_int|void|int) (casadi_\w+)\(", re.M)

@@ -29,17 +29,15 @@ from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
 from pvtool import __version__
 from pvtool.control.gainsfile import settings_record
 from pvtool.control.registry import matrix_controllers
 from pvtool.control.settings import ControllerSettings
 from pvtool.control.trajectory import TrajectorySpec
-from pvtool.fileio import OutputSet, atomic_path, output_set
+from pvtool.fileio import atomic_path, output_set
 from pvtool.model.params import Rig
 from pvtool.sim.engine import SimConfig
-from pvtool.sim.metrics import MODE_NAMES, RunMetrics, run_metrics
+from pvtool.sim.metrics import RunMetrics, mode_names, run_metrics
 from pvtool.sim.results import write_frame_csv
 from pvtool.sim.scenario import Scenario, run_scenario
 from pvtool.sim.schedule import Schedule
@@ -158,20 +156,16 @@ def with_mode_names(frame):
     have it)."""
     frame = frame.copy()
     if "mode" in frame:
-        ids = np.clip(np.rint(frame["mode"].to_numpy()).astype(int), 1, len(MODE_NAMES))
-        frame["mode_name"] = np.asarray(MODE_NAMES)[ids - 1]
+        frame["mode_name"] = mode_names(frame)
     return frame
 
 
 def write_run_csv(frame, path: Path, comments: tuple[str, ...] = (), *,
-                  outputs: OutputSet | None = None, force: bool = True) -> None:
+                  force: bool = True) -> None:
     """Write a run frame (plus ``mode_name`` when it has ``mode``) with ``comments`` as
-    ``# `` lines before the header: staged in ``outputs`` (renamed with the command's
-    other outputs), or atomically on its own."""
+    ``# `` lines before the header, atomically (:func:`run_matrix` stages its CSVs with
+    its other outputs instead)."""
     frame = with_mode_names(frame)
-    if outputs is not None:
-        write_frame_csv(frame, outputs.stage(path), comments)
-        return
     with atomic_path(path, force=force) as tmp:
         write_frame_csv(frame, tmp, comments)
 
