@@ -100,7 +100,8 @@ def format_rows(values: np.ndarray) -> list[bytes] | None:
     n_rows, n_cols = a.shape
     if n_cols == 0:
         return None
-    cap = min(BLOCK_ROWS, max(n_rows, 1)) * n_cols * MAX_FIELD
+    # room for every field at its longest, and the 32 bytes the C loop asks before each
+    cap = min(BLOCK_ROWS, max(n_rows, 1)) * n_cols * MAX_FIELD + 32
     buf = ctypes.create_string_buffer(cap)
     blocks = []
     for start in range(0, n_rows, BLOCK_ROWS):

@@ -35,6 +35,12 @@ def test_digits_are_pythons():
     assert b"".join(blocks).decode() == want
 
 
+def test_a_single_number():
+    for x in (-1.234567891e-308, 0.5, np.nan):
+        blocks = format_rows(np.array([[x]]))
+        assert blocks is not None and b"".join(blocks).decode() == format(x, ".10g") + "\n"
+
+
 def _frame(n: int) -> pd.DataFrame:
     rng = np.random.default_rng(n)
     return pd.DataFrame({"t": np.arange(n) * 1e-3, "P1": rng.normal(2e6, 1e5, n),
