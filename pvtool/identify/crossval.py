@@ -75,7 +75,7 @@ def _estimates(fit: Fit) -> tuple[float, tuple[float | None, ...]]:
     """beta (Pa) and the deadbands (V; None where not identified) of a fold's model."""
     s1, valves = fit.s1, fit.ident_rig.valves
     return float(fit.ident_rig.fluid.beta), tuple(
-        float(v.deadband) if s1.free.valves[i] and s1.deadband_identified[i] else None
+        float(v.deadband) if s1.deadband_estimated(i) else None
         for i, v in enumerate(valves))
 
 

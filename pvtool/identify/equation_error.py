@@ -111,6 +111,11 @@ class Stage1Result:
     fit: tuple[float, float]
     deadband_identified: tuple[bool, ...] = (False,) * 5
 
+    def deadband_estimated(self, i: int) -> bool:
+        """Whether valve ``i``'s deadband is an estimate (the valve identified and its
+        deadband too), not the nominal value."""
+        return bool(self.free.valves[i] and self.deadband_identified[i])
+
 
 @dataclass(frozen=True, eq=False)
 class _DeadbandScan:

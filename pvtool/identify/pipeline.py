@@ -283,7 +283,7 @@ def _valve_summaries(rig: Rig, ident_rig: Rig, est: _Estimates) -> dict[str, Val
                        for j in range(1, len(v.opening_grid))]
         cis = [None] + [ci95(float(k), e) for k, e in zip(ident_rig.valves[i].K[1:],
                                                            kse[1:], strict=True)]
-        db_ident = bool(ident and s1.deadband_identified[i])
+        db_ident = s1.deadband_estimated(i)
         db_st = _status(est.s2, 1 + i) if db_ident else ESTIMATED
         db_se = float(se_p[1 + i]) if db_ident and db_st == ESTIMATED else None
         valve = ident_rig.valves[i]

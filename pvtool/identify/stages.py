@@ -116,8 +116,8 @@ def identified_rig(rig: Rig, s1: Stage1Result, s2: Stage2Result, layout: Layout,
     for i, v in enumerate(rig.valves):
         ident = s1.free.valves[i]
         K = fill_table(v, K_fit[i], s1.free.knots[i], ident)
-        valves.append(dataclasses.replace(v, K=K, deadband=float(dbs[i]) if ident
-                                          and s1.deadband_identified[i] else v.deadband))
+        valves.append(dataclasses.replace(v, K=K, deadband=float(dbs[i])
+                                          if s1.deadband_estimated(i) else v.deadband))
     Ps = float(np.median(np.concatenate([p.Ps for p in preps])))
     Pt = float(np.median(np.concatenate([p.Pt for p in preps])))
     ident_rig = dataclasses.replace(
