@@ -33,10 +33,11 @@ SOURCE = r"""
 #include <cstring>
 
 /* Rows of a column-major block (ld: leading dimension) as "%.10g" text, fields joined
-   by ',' and rows ended by '\n'; returns the number of bytes written, -1 when `cap`
-   would be exceeded. */
+   by ',' and rows ended by '\n', row i with the bytes suffix[soff[i]:soff[i + 1]]
+   before its '\n' when `suffix` is given; returns the number of bytes written, -1 when
+   `cap` would be exceeded. */
 extern "C" long pv_csv_rows(const double* x, long n_rows, long n_cols, long ld,
-                            char* out, long cap) {
+                            char* out, long cap, const char* suffix, const long* soff) {
   long pos = 0;
   for (long i = 0; i < n_rows; ++i) {
     for (long j = 0; j < n_cols; ++j) {
@@ -49,8 +50,15 @@ extern "C" long pv_csv_rows(const double* x, long n_rows, long n_cols, long ld,
         pos = std::to_chars(out + pos, out + pos + 31, v, std::chars_format::general,
                             10).ptr - out;
       }
-      out[pos++] = j + 1 < n_cols ? ',' : '\n';
+      if (j + 1 < n_cols) out[pos++] = ',';
     }
+    if (suffix) {
+      long len = soff[i + 1] - soff[i];
+      if (cap - pos < len + 1) return -1;
+      std::memcpy(out + pos, suffix + soff[i], len);
+      pos += len;
+    }
+    out[pos++] = '\n';
   }
   return pos;
 }
@@ -65,7 +73,7 @@ def _load(path: Path) -> ctypes.CDLL:
     fn = lib.pv_csv_rows
     fn.restype = ctypes.c_long
     fn.argtypes = [ctypes.c_void_p, ctypes.c_long, ctypes.c_long, ctypes.c_long,
-                   ctypes.c_char_p, ctypes.c_long]
+                   ctypes.c_char_p, ctypes.c_long, ctypes.c_char_p, ctypes.c_void_p]
     return lib
 
 
@@ -89,10 +97,12 @@ def _library() -> ctypes.CDLL | None:
     return _LIB or None
 
 
-def format_rows(values: np.ndarray) -> list[bytes] | None:
+def format_rows(values: np.ndarray, suffixes: list[bytes] | None = None
+                ) -> list[bytes] | None:
     """The rows of the float array ``values`` (rows x columns) as CSV text in ``%.10g``,
-    in blocks of :data:`BLOCK_ROWS` rows (each ends with a newline); None when the C
-    formatter is not available."""
+    in blocks of :data:`BLOCK_ROWS` rows (each ends with a newline), row i with
+    ``suffixes[i]`` before its newline when given (the text of the columns after the
+    numbers, with its leading comma); None when the C formatter is not available."""
     lib = _library()
     if lib is None:
         return None
@@ -100,14 +110,24 @@ def format_rows(values: np.ndarray) -> list[bytes] | None:
     n_rows, n_cols = a.shape
     if n_cols == 0:
         return None
+    suffix, soff = None, None
+    if suffixes is not None:
+        if len(suffixes) != n_rows:
+            raise ValueError(f"{len(suffixes)} suffixes for {n_rows} rows")
+        suffix = b"".join(suffixes)
+        soff = np.zeros(n_rows + 1, dtype=np.int64)
+        np.cumsum([len(s) for s in suffixes], out=soff[1:])
     # room for every field at its longest, and the 32 bytes the C loop asks before each
     cap = min(BLOCK_ROWS, max(n_rows, 1)) * n_cols * MAX_FIELD + 32
+    if soff is not None and n_rows:
+        cap += int(np.max(soff[min(BLOCK_ROWS, n_rows):] - soff[:-min(BLOCK_ROWS, n_rows)]))
     buf = ctypes.create_string_buffer(cap)
     blocks = []
     for start in range(0, n_rows, BLOCK_ROWS):
         rows = min(BLOCK_ROWS, n_rows - start)
         ptr = a.ctypes.data + start * a.itemsize
-        n = lib.pv_csv_rows(ptr, rows, n_cols, n_rows, buf, cap)
+        sp = None if soff is None else soff.ctypes.data + start * soff.itemsize
+        n = lib.pv_csv_rows(ptr, rows, n_cols, n_rows, buf, cap, suffix, sp)
         if n < 0:
             raise RuntimeError("CSV formatter: buffer too small")
         blocks.append(buf.raw[:n])

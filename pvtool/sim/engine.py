@@ -35,6 +35,7 @@ from pvtool.model.pack import flatten, leaves, symbolic
 from pvtool.model.plant import PLANT_INPUTS, Plant, PlantParams, with_inputs
 from pvtool.sim.compile import CompileInfo, NativeFunction, compile_function
 from pvtool.sim.guard import check_states
+from pvtool.sim.loop import compile_loop
 from pvtool.sim.results import SIGNALS, assemble_frame
 from pvtool.sim.schedule import PlantSchedule
 
@@ -78,6 +79,9 @@ class SimConfig:
     ``stability`` for the plant's stiffness bound lambda
     (:meth:`~pvtool.model.plant.Plant.stiffness_bound`; RK4 is stable up to 2.78),
     so quiet periods cost one or two RK4 steps and stiff ones get as many as they need.
+    With ``loop`` (and ``compile``) a chunk is a C loop over the compiled period
+    function (:mod:`pvtool.sim.loop`, the same results bit for bit); without it the
+    unrolled chain of :func:`repeat_periods` is compiled.
     """
 
     dt: float = 1.0e-3
@@ -87,6 +91,7 @@ class SimConfig:
     substep_options: tuple[int, ...] = (1, 2, 3, 4, 6, 10, 16, 25, 40)
     chunk: int = 1000
     compile: bool = True
+    loop: bool = True
 
 
 @dataclass
@@ -224,7 +229,7 @@ class Engine:
             plant.kind, controller.structure_key(), "/".join(self._pp_names),
             "/".join(pc_names), str(self.config.substeps), str(self.config.chunk),
             str(self.config.compile), str(self.config.adaptive), str(self.config.stability),
-            str(self.config.substep_options)])
+            str(self.config.substep_options), str(self.config.loop)])
         if self._key not in _BUILT:
             _BUILT[self._key] = self._build()
         self.functions = _BUILT[self._key]
@@ -324,9 +329,9 @@ class Engine:
                                         (("x", n_x), ("k1", n_x), ("u", n_u), ("h", 1),
                                          ("pd", n_pd), ("e", n_e)))
             x1 = pf.rk4_k1(ix, ik1, iu, ih / n, ipd, ie)
-            if n > 1:
-                x1 = pf.substep.mapaccum(f"pv_rk4x{n - 1}", n - 1, [0], [0])(
-                    x1, iu, ih / n, ipd, ie)[:, -1]
+            # calls one after the other, not mapaccum: it would copy pd for every step
+            for _ in range(n - 1):
+                x1 = pf.substep(x1, iu, ih / n, ipd, ie)
             return ca.Function(f"pv_int{n}", [ix, ik1, iu, ih, ipd, ie], [x1])
 
         if cfg.adaptive:
@@ -370,8 +375,11 @@ class Engine:
         if self._chunk_fn is None:
             key = self._key
             if key not in _LOADED:
-                _LOADED[key] = compile_function(self.functions.chunk_fn,
-                                                use_compiler=self.config.compile)
+                fns, cfg = self.functions, self.config
+                _LOADED[key] = (
+                    compile_loop(fns.chunk_fn, fns.step_fn, fns.prep_fn, fns.prepc_fn,
+                                 cfg.chunk, use_compiler=cfg.compile) if cfg.loop else
+                    compile_function(fns.chunk_fn, use_compiler=cfg.compile))
                 self._chunk_fn, self.compile_info = _LOADED[key]
             else:
                 self._chunk_fn, info = _LOADED[key]

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+from collections import deque
 from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
@@ -49,6 +50,8 @@ MATRIX_PAYLOADS = (0.0, 25.0)
 #: Supplies every scenario of the matrix runs on: the paper's constant supply and a
 #: load-sensing pump.
 MATRIX_SUPPLIES = ("constant", "load-sensing")
+#: Threads writing run CSVs beside the simulation (formatting is the slower of the two).
+CSV_WRITERS = 2
 
 
 @dataclass(frozen=True)
@@ -160,6 +163,10 @@ def with_mode_names(frame):
     return frame
 
 
+def _write_csv(frame, path: Path) -> None:
+    write_frame_csv(with_mode_names(frame), path)
+
+
 def write_run_csv(frame, path: Path, comments: tuple[str, ...] = (), *,
                   force: bool = True) -> None:
     """Write a run frame (plus ``mode_name`` when it has ``mode``) with ``comments`` as
@@ -196,22 +203,22 @@ def run_matrix(spec: MatrixSpec, out_dir: Path,
                progress: Callable[[str], None] | None = None) -> MatrixResult:
     """Run every scenario of ``spec`` (:func:`matrix_scenarios`); write the CSVs and
     metrics.json into ``out_dir``, all renamed onto their names at the end (none if a
-    run fails); ``progress(label)`` after each run. A run's CSV is written on a thread
-    while the next run simulates (both release the GIL in compiled code)."""
+    run fails); ``progress(label)`` after each run. The runs' CSVs are written on
+    :data:`CSV_WRITERS` threads while the next runs simulate (both release the GIL in
+    compiled code)."""
     out_dir = Path(out_dir)
     scenarios = matrix_scenarios(spec)
     runs = []
     total = 0.0
-    with output_set() as outs, ThreadPoolExecutor(1, "pvtool-csv") as writer:
-        writing: Future | None = None
+    with output_set() as outs, ThreadPoolExecutor(CSV_WRITERS, "pvtool-csv") as writer:
+        writing: deque[Future] = deque()
         for sc in scenarios:
             run = run_scenario(sc, spec.config)
             total += run.wall_time
             fname = f"{sc.label}.csv"
-            if writing is not None:
-                writing.result()  # one frame in writing at a time (memory)
-            writing = writer.submit(write_frame_csv, with_mode_names(run.frame),
-                                    outs.stage(out_dir / fname))
+            while len(writing) >= CSV_WRITERS:
+                writing.popleft().result()  # a frame per writer at a time (memory)
+            writing.append(writer.submit(_write_csv, run.frame, outs.stage(out_dir / fname)))
             runs.append(MatrixRun(label=sc.label, file=fname, trajectory=sc.trajectory.name,
                                   payload_kg=sc.payload_schedule.initial,
                                   controller=sc.controller, metrics=run_metrics(run.frame),
@@ -221,8 +228,8 @@ def run_matrix(spec: MatrixSpec, out_dir: Path,
                                   supply=sc.supply_model))
             if progress:
                 progress(sc.label)
-        if writing is not None:
-            writing.result()
+        while writing:
+            writing.popleft().result()
         doc = {
             "pvtool_version": __version__,
             "model": _file_info(spec.model_path),

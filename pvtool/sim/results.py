@@ -136,20 +136,35 @@ def write_frame_csv(frame: pd.DataFrame, path, comments: tuple[str, ...] = ()) -
 def _body(frame: pd.DataFrame) -> list[bytes]:
     """The rows of a non-empty ``frame`` as CSV text, each ended by a newline: runs of
     float columns by :func:`~pvtool.sim.csvformat.format_rows`, other columns (and all
-    without the C++ formatter) with ``%.10g`` or ``%s`` in Python."""
+    without the C++ formatter) with ``%.10g`` or ``%s`` in Python. When the floats come
+    first and the others after them (a run CSV's ``mode_name``), the others' text is
+    handed to the C++ formatter as each row's end."""
     cols = list(frame.columns)
     is_float = [frame[c].dtype == np.float64 for c in cols]
+    groups = [[c for c, _ in group] for _, group in
+              itertools.groupby(zip(cols, is_float, strict=True), key=lambda g: g[1])]
+    if is_float[0] and len(groups) == 2:
+        tail = [("," + row).encode() for row in _python_rows(frame, groups[1])]
+        blocks = format_rows(frame[groups[0]].to_numpy(), tail)
+        if blocks is not None:
+            return blocks
     parts: list[list[str]] = []
-    for flt, group in itertools.groupby(zip(cols, is_float, strict=True), key=lambda g: g[1]):
-        names = [c for c, _ in group]
-        blocks = format_rows(frame[names].to_numpy()) if flt else None
+    for names in groups:
+        blocks = format_rows(frame[names].to_numpy()) if is_float[cols.index(names[0])] \
+            else None
         if blocks is not None and len(names) == len(cols):
             return blocks
         if blocks is not None:
             parts.append(b"".join(blocks).decode().split("\n")[:-1])
             continue
-        fmt = ",".join("%.10g" if pd.api.types.is_numeric_dtype(frame[c]) else "%s"
-                       for c in names)
-        parts.append([fmt % row for row in
-                      zip(*[frame[c].to_numpy().tolist() for c in names], strict=True)])
+        parts.append(_python_rows(frame, names))
     return [("\n".join(map(",".join, zip(*parts, strict=True))) + "\n").encode()]
+
+
+def _python_rows(frame: pd.DataFrame, names: list[str]) -> list[str]:
+    """The columns ``names`` of ``frame`` as CSV text per row (no newline), numbers in
+    ``%.10g``, the others in ``%s``."""
+    fmt = ",".join("%.10g" if pd.api.types.is_numeric_dtype(frame[c]) else "%s"
+                   for c in names)
+    return [fmt % row for row in
+            zip(*[frame[c].to_numpy().tolist() for c in names], strict=True)]

@@ -50,11 +50,12 @@ def _frame(n: int) -> pd.DataFrame:
 
 
 @pytest.mark.parametrize("n", [0, 1, BLOCK_ROWS + 7])
-@pytest.mark.parametrize("columns", [None, ["t", "P1", "q", "E"]])
+@pytest.mark.parametrize("columns", [None, ["t", "P1", "q", "E"], ["t", "P1", "E", "mode_name"],
+                                     ["t", "q", "n", "mode_name"]])
 def test_csv_bytes_as_python_writes_them(tmp_path, monkeypatch, n, columns):
     frame = _frame(n) if columns is None else _frame(n)[columns]
     results.write_frame_csv(frame, tmp_path / "c.csv", ("one", "two"))
-    monkeypatch.setattr(results, "format_rows", lambda values: None)
+    monkeypatch.setattr(results, "format_rows", lambda values, suffixes=None: None)
     results.write_frame_csv(frame, tmp_path / "py.csv", ("one", "two"))
     assert (tmp_path / "c.csv").read_bytes() == (tmp_path / "py.csv").read_bytes()
     back = pd.read_csv(tmp_path / "c.csv", comment="#")

@@ -44,13 +44,14 @@ def raise_engine(rig: Rig) -> Engine:
 def compile_calls(raise_engine: Engine, monkeypatch: pytest.MonkeyPatch) -> list[str]:
     """With the RAISE structure warm, record every later call of the compiler."""
     calls: list[str] = []
-    real = engine_module.compile_function
+    for name in ("compile_function", "compile_loop"):  # the unrolled chain, the loop
+        real = getattr(engine_module, name)
 
-    def counting(fn, **kw):
-        calls.append(fn.name())
-        return real(fn, **kw)
+        def counting(fn, *args, _real=real, **kw):
+            calls.append(fn.name())
+            return _real(fn, *args, **kw)
 
-    monkeypatch.setattr(engine_module, "compile_function", counting)
+        monkeypatch.setattr(engine_module, name, counting)
     return calls
 
 
