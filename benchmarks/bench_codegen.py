@@ -1,14 +1,18 @@
-"""Benchmark: the compiled closed loop with CasADi's auxiliary functions (casadi_fmin,
-casadi_fmax, casadi_fabs, casadi_sq, casadi_copy) global, as CasADi generates them, and
-``static inline``, as pvtool compiles them (pvtool/sim/compile.py, ``_HELPER``).
+"""Benchmark: the compiled closed loop built three ways from the same CasADi functions:
+the unrolled chain of periods (pvtool/sim/engine.py, ``repeat_periods``) with CasADi's
+auxiliary functions (casadi_fmin, casadi_fmax, casadi_fabs, casadi_sq, casadi_copy)
+global, as CasADi generates them; the same chain with them ``static inline``
+(pvtool/sim/compile.py, ``_HELPER``); and the chunk as a C loop over the period function
+(pvtool/sim/loop.py, helpers inlined), as pvtool compiles it now.
 
 Usage: python benchmarks/bench_codegen.py [--controller offside] [--trajectory slow]
                                           [--payload 0] [--repeat 15]
 
-Both libraries are built from the same generated code in this process (a fresh compile
-cache), then run the same scenario from the same inputs, alternately; prints each one's
-compile time, best and median run time, their ratio, and how far the two runs' logs lie
-apart (inlined, the compiler may fuse a few more multiply-adds). Nothing is asserted.
+The libraries are built in this process (a fresh compile cache), then run the same
+scenario from the same inputs, alternately; prints each one's compile time, best and
+median run time, the ratios, and how far the runs' logs lie apart (inlined, the compiler
+may fuse a few more multiply-adds; the loop evaluates the same functions in the same
+order). Nothing is asserted.
 """
 
 from __future__ import annotations
@@ -37,6 +41,7 @@ def main() -> None:
     from pvtool.model.rigfile import load_rig
     from pvtool.sim.compile import compile_function
     from pvtool.sim.engine import Engine, SimConfig
+    from pvtool.sim.loop import compile_loop
     from pvtool.sim.scenario import Scenario, build_controller
 
     rig = load_rig(Path(__file__).resolve().parents[1] / "data" / "rig.toml")
@@ -62,11 +67,14 @@ def main() -> None:
         return np.hstack(logs)
 
     variants = {}
-    for static in (False, True):
-        fn, info = compile_function(eng.functions.chunk_fn, static_helpers=static)
+    fns = eng.functions
+    for name in ("global (CasADi)", "static inline", "loop"):
+        fn, info = (compile_loop(fns.chunk_fn, fns.step_fn, fns.prep_fn, fns.prepc_fn,
+                                 cfg.chunk) if name == "loop" else
+                    compile_function(fns.chunk_fn, static_helpers=name == "static inline"))
         if info.mode != "compiled":
             raise SystemExit(f"no compiled library ({info.mode}): needs a C compiler")
-        variants["static inline" if static else "global (CasADi)"] = (fn, info.seconds)
+        variants[name] = (fn, info.seconds)
     walls: dict[str, list[float]] = {k: [] for k in variants}
     logs = {k: run(fn) for k, (fn, _) in variants.items()}
     for _ in range(args.repeat):
@@ -78,17 +86,16 @@ def main() -> None:
           f"{cfg.chunk} periods, best and median of {args.repeat}, alternating")
     for k, (_, seconds) in variants.items():
         w = sorted(walls[k])
-        print(f"helpers {k:<16} compile {seconds:6.1f} s   run {w[0] * 1e3:7.1f} ms best, "
+        print(f"{k:<16} compile {seconds:6.1f} s   run {w[0] * 1e3:7.1f} ms best, "
               f"{w[len(w) // 2] * 1e3:7.1f} ms median   {traj.t_end / w[0]:5.0f}x real time")
-    a, b = (sorted(v)[0] for v in walls.values())
-    print(f"global / static inline: {a / b:.2f}x (best), "
-          f"{np.median(walls['global (CasADi)']) / np.median(walls['static inline']):.2f}x "
-          "(median)")
-    ref, new = logs["global (CasADi)"], logs["static inline"]
-    scale = np.maximum(np.abs(ref).max(axis=1, keepdims=True), 1e-300)
-    diff = (np.abs(new - ref) / scale).max(axis=1)
-    print(f"logs: {int((diff > 0).sum())} of {len(diff)} signals differ at all; largest "
-          f"difference {diff.max():.2e} of the signal's range")
+    for a, b in (("global (CasADi)", "static inline"), ("static inline", "loop")):
+        print(f"{a} / {b}: {min(walls[a]) / min(walls[b]):.2f}x (best), "
+              f"{np.median(walls[a]) / np.median(walls[b]):.2f}x (median)")
+        ref, new = logs[a], logs[b]
+        scale = np.maximum(np.abs(ref).max(axis=1, keepdims=True), 1e-300)
+        diff = (np.abs(new - ref) / scale).max(axis=1)
+        print(f"  logs: {int((diff > 0).sum())} of {len(diff)} signals differ at all; "
+              f"largest difference {diff.max():.2e} of the signal's range")
 
 
 if __name__ == "__main__":

@@ -107,14 +107,17 @@ def energy_breakdown(frame: pd.DataFrame) -> tuple[PhaseEnergy, ...]:
     zero = np.zeros(len(t))
     inc = {k: np.diff(frame[k].to_numpy() if k in frame else zero) for k in _CUMULATIVE}
     regen = np.abs(frame["Qv3"].to_numpy()[:-1]) * dt
-    masks = [("run", np.ones(len(t) - 1, dtype=bool))]
-    if "qd_d" in frame:
-        names = phase_names(frame)[:-1]
-        masks += [(ph, names == ph) for ph in PHASES if np.any(names == ph)]
+    masks: list[tuple[str, np.ndarray | slice]] = [("run", slice(None))]
+    if "qd_d" in frame:  # the rows of phase_names, without its strings
+        qd_d = frame["qd_d"].to_numpy()[:-1]
+        up, down = qd_d > 0.0, qd_d < 0.0
+        phase = {"raise": up, "hold": ~(up | down), "lower": down}
+        masks += [(ph, phase[ph]) for ph in PHASES if np.any(phase[ph])]
     out = []
     for ph, m in masks:
         terms = {k: float(inc[k][m].sum()) for k in _CUMULATIVE if k != "E_pot"}
-        out.append(PhaseEnergy(phase=ph, duration=float(m.sum() * dt), **terms,
+        n = len(t) - 1 if isinstance(m, slice) else int(m.sum())
+        out.append(PhaseEnergy(phase=ph, duration=float(n * dt), **terms,
                                V_regen=float(regen[m].sum()),
                                dE_pot=float(inc["E_pot"][m].sum())))
     return tuple(out)

@@ -24,9 +24,14 @@ def check_states(X: np.ndarray, t: np.ndarray, names: Sequence[str]) -> None:
     """
     n = len(names)
     Xs = X[:n]
+    i1, i2 = names.index("P1"), names.index("P2")
+    # the common case at once: no NaN or Inf (a sum of finite states is finite; an
+    # overflowing one is looked at row by row below) and both pressures in range
+    P = Xs[[i1, i2]]
+    if np.isfinite(Xs.sum()) and P.min() >= P_MIN and P.max() <= P_MAX:
+        return
     bad = ~np.isfinite(Xs)
-    for k in ("P1", "P2"):
-        i = names.index(k)
+    for i in (i1, i2):
         with np.errstate(invalid="ignore"):
             bad[i] |= (Xs[i] < P_MIN) | (Xs[i] > P_MAX)
     if not bad.any():

@@ -43,6 +43,25 @@ def mode_names(frame: pd.DataFrame) -> np.ndarray:
     return np.asarray(MODE_NAMES)[ids - 1]
 
 
+#: Mode id (1..8) of each name of :data:`MODE_NAMES`.
+_MODE_ID = {name: i for i, name in enumerate(MODE_NAMES, start=1)}
+
+
+def mode_ids(frame: pd.DataFrame) -> np.ndarray:
+    """Mode ids per row (1..8 as in :data:`MODE_NAMES`, 0 for a name that is not a mode),
+    the rows of :func:`mode_names` as integers."""
+    if "mode_name" in frame:
+        return np.array([_MODE_ID.get(str(m), 0) for m in frame["mode_name"]], dtype=int)
+    return np.clip(np.rint(frame["mode"].to_numpy()).astype(int), 1, 8)
+
+
+def _in_modes(ids: np.ndarray, names: tuple[str, ...]) -> np.ndarray:
+    """Rows whose mode (:func:`mode_ids`) is one of ``names``."""
+    lut = np.zeros(len(MODE_NAMES) + 1, dtype=bool)
+    lut[[_MODE_ID[m] for m in names]] = True
+    return lut[ids]
+
+
 def _m(unit: str, doc: str) -> Any:
     return field(default=None, metadata={"unit": unit, "doc": doc})
 
@@ -114,12 +133,13 @@ def _mode_metrics(frame: pd.DataFrame, t: np.ndarray, dt: float, z1: np.ndarray 
                   P0: float, window: float) -> dict[str, Any]:
     """The mode-dependent fields of :class:`RunMetrics`."""
     out: dict[str, Any] = {}
-    names = mode_names(frame)
-    switch = np.flatnonzero(names[1:] != names[:-1]) + 1
+    ids = mode_ids(frame)
+    switch = np.flatnonzero(ids[1:] != ids[:-1]) + 1
     out["n_switches"] = int(len(switch))
-    out["time_in_mode"] = {m: float(np.sum(names == m) * dt) for m in MODE_NAMES}
-    out["energy_free_time"] = float(np.isin(names, ENERGY_FREE).sum() * dt)
-    tracking = np.isin(names, TRACKING_MODES)
+    count = np.bincount(ids, minlength=len(MODE_NAMES) + 1)
+    out["time_in_mode"] = {m: float(count[i] * dt) for m, i in _MODE_ID.items()}
+    out["energy_free_time"] = float(_in_modes(ids, ENERGY_FREE).sum() * dt)
+    tracking = _in_modes(ids, TRACKING_MODES)
     if z1 is not None:
         near = np.zeros(len(t), dtype=bool)
         n_win = int(round(window / dt)) if dt > 0 else 0
@@ -129,7 +149,7 @@ def _mode_metrics(frame: pd.DataFrame, t: np.ndarray, dt: float, z1: np.ndarray 
             else 0.0
         out["rms_z1_after_switch"] = float(np.sqrt(np.mean(z1[near] ** 2))) if near.any() \
             else 0.0
-    P_off = np.where(np.isin(names, _OFFSIDE_P1), frame["P1"], frame["P2"])
+    P_off = np.where(_in_modes(ids, _OFFSIDE_P1), frame["P1"], frame["P2"])
     if tracking.any() and "xs" not in frame:
         dev = np.abs(P_off[tracking] - P0)
         out["offside_dev_max"] = float(dev.max())

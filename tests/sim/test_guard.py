@@ -41,6 +41,8 @@ def test_plausible_states_pass() -> None:
     X[NAMES.index("P2"), 4] = P_MAX
     X[-1] = np.nan  # rows beyond the named states are not the guard's business
     check_states(X, t, NAMES)
+    X[NAMES.index("E_thr3")] = X[NAMES.index("Vin2")] = 1.5e308  # their sum overflows
+    check_states(X, t, NAMES)
 
 
 @pytest.mark.parametrize("name", ["q", "qd", "P1", "P2", "x3", "xd5", "Pp", "E_thr3", "Vin2"])
