@@ -274,10 +274,34 @@ def _figures_page(spec: Page) -> Figure:
             f.draw(fig=part)
     W, H = A4_PAGE_IN
     y = H - MARGIN_TOP - height - 0.15
+    if not _tables(spec):  # pages with tables are full; their tables say what is shown
+        _captions(page, figs, y)
     for item in _tables(spec):
         y = draw_table(page, item.table, MARGIN_X, y, W - 2 * MARGIN_X, fontsize=item.fontsize,
                        max_chars=item.max_chars) - 0.2
     return page
+
+
+#: Lowest a caption may reach on a page, in from its bottom (the footer is below it).
+CAPTION_FLOOR = 0.5
+
+
+def _captions(page: Figure, figs: list[FigureItem], y: float, fs: float = 7.5) -> float:
+    """The figures' captions (the HTML report's) from ``y`` (in) down, each where it fits
+    above :data:`CAPTION_FLOOR`, numbered from the top when there are several; return
+    the bottom (in)."""
+    c = _Canvas(page)
+    W, _ = A4_PAGE_IN
+    for k, f in enumerate(figs, start=1):
+        text = f"Figure {k} (from the top): {f.caption}" if len(figs) > 1 else f.caption
+        lines = c.wrap_w(text, W - 2 * MARGIN_X, fs, False)
+        h = len(lines) * 1.2 * fs / 72.0
+        if y - h < CAPTION_FLOOR:
+            break
+        c.text(MARGIN_X, y, "\n".join(lines), fontsize=fs, va="top", color="#444444",
+               linespacing=1.2)
+        y -= h + 0.08
+    return y
 
 
 def _tables_page(spec: Page) -> Figure:

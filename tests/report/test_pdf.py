@@ -80,3 +80,16 @@ def test_first_page_png_and_text(built_report, tmp_path):
                           capture_output=True, text=True, timeout=60).stdout
     assert "Fast trajectory, 25 kg payload" in scen and "working mode" in scen
     assert "time (s)" in scen and "figures of merit" in scen
+
+
+@needs_poppler
+def test_figure_only_pages_have_their_captions(small_report):
+    """A page of figures without tables carries the figures' captions, as the HTML
+    report does (the flow surfaces' page: what is drawn and where the CSV comes from)."""
+    text = subprocess.run(["pdftotext", "-layout", str(small_report["pdf"]), "-"],
+                          capture_output=True, text=True, timeout=60).stdout
+    pages = text.split("\f")
+    surface = [p for p in pages if "Valve flow surfaces" in p]
+    assert len(surface) == 1
+    flat = " ".join(surface[0].split())
+    assert "Steady-state flow Q" in flat and "export --format flowmap" in flat
