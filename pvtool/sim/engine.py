@@ -223,7 +223,7 @@ class Engine:
         self.config = config or SimConfig()
         self._pp_template = plant_params
         # the parameters' names (structure) and the controller's numbers, once per engine
-        self._pp_names = flatten(plant_params)[0]
+        self._pp_names, self._pp_values = flatten(plant_params)
         pc_names, self._pc = flatten(controller.params)
         self._key = "|".join([
             plant.kind, controller.structure_key(), "/".join(self._pp_names),
@@ -417,9 +417,13 @@ class Engine:
         info = self.prepare()
         if not first:
             info = CompileInfo("loaded", 0.0, info.path)
-        names, pp = flatten(plant_params)
-        if names != self._pp_names:
-            raise ValueError("plant_params do not have the structure the engine was built for")
+        if plant_params is self._pp_template:  # frozen: its numbers are the template's
+            pp = self._pp_values
+        else:
+            names, pp = flatten(plant_params)
+            if names != self._pp_names:
+                raise ValueError("plant_params do not have the structure the engine was "
+                                 "built for")
         ctrl, cfg = self.controller, self.config
         t, W = self.exogenous(t_end, plant_params, schedule)
         n = len(t)
