@@ -373,13 +373,12 @@ class Engine:
         Within a process, engines of the same structure share the compiled function.
         """
         if self._chunk_fn is None:
-            key = self._key
+            key, fns, cfg = self._key, self.functions, self.config
             if key not in _LOADED:
-                fns, cfg = self.functions, self.config
-                _LOADED[key] = (
-                    compile_loop(fns.chunk_fn, fns.step_fn, fns.prep_fn, fns.prepc_fn,
-                                 cfg.chunk, use_compiler=cfg.compile) if cfg.loop else
-                    compile_function(fns.chunk_fn, use_compiler=cfg.compile))
+                _LOADED[key] = compile_loop(
+                    fns.chunk_fn, fns.step_fn, fns.prep_fn, fns.prepc_fn, cfg.chunk,
+                    use_compiler=cfg.compile) if cfg.loop else \
+                    compile_function(fns.chunk_fn, use_compiler=cfg.compile)
                 self._chunk_fn, self.compile_info = _LOADED[key]
             else:
                 self._chunk_fn, info = _LOADED[key]
@@ -417,13 +416,10 @@ class Engine:
         info = self.prepare()
         if not first:
             info = CompileInfo("loaded", 0.0, info.path)
-        if plant_params is self._pp_template:  # frozen: its numbers are the template's
-            pp = self._pp_values
-        else:
-            names, pp = flatten(plant_params)
-            if names != self._pp_names:
-                raise ValueError("plant_params do not have the structure the engine was "
-                                 "built for")
+        names, pp = (self._pp_names, self._pp_values) if plant_params is self._pp_template \
+            else flatten(plant_params)  # the template is frozen: its numbers are known
+        if names != self._pp_names:
+            raise ValueError("plant_params do not have the structure the engine was built for")
         ctrl, cfg = self.controller, self.config
         t, W = self.exogenous(t_end, plant_params, schedule)
         n = len(t)
