@@ -273,9 +273,6 @@ def report(
                                                        "field (default: today's date).")
                          ] = None,
     force: Annotated[bool, typer.Option(help="Replace existing outputs.")] = False,
-    floor: Annotated[list[Path] | None, typer.Option(
-        "--floor", help="floor.json of pvtool floor (repeatable): each controller's energy "
-                        "above it.")] = None,
 ) -> None:
     """Write the HTML and/or PDF report of a run matrix (and an identification).
 
@@ -283,8 +280,7 @@ def report(
     """
     from pvtool.commands.report import ReportOptions, run_report
 
-    _print(ctx, run_report(ReportOptions(runs_dir, tuple(out), identify, generated, force,
-                                         tuple(floor or ()))).output)
+    _print(ctx, run_report(ReportOptions(runs_dir, tuple(out), identify, generated, force)).output)
 
 
 @app.command()

@@ -23,15 +23,13 @@ class ReportOptions:
     """Inputs of ``pvtool report``: the run matrix folder (what ``pvtool simulate
     --matrix --out DIR`` wrote), the output files (``.html`` and/or ``.pdf``), the
     identification summary JSON (optional), the text of the report's one date field (None:
-    today, ISO; pin it for byte-identical output), whether to replace outputs, and the
-    floor.json files of ``pvtool floor`` to compare the controllers with (optional)."""
+    today, ISO; pin it for byte-identical output) and whether to replace outputs."""
 
     runs_dir: Path
     outs: tuple[Path, ...]
     identify: Path | None = None
     generated: str | None = None
     force: bool = False
-    floors: tuple[Path, ...] = ()
 
 
 @dataclass
@@ -84,9 +82,9 @@ def run_report(opts: ReportOptions) -> ReportResult:
         if runs_dir.is_dir() else []
     if identify is not None:
         candidates.append(identify)
-    _check_outputs(outs, [*candidates, *opts.floors], force)
+    _check_outputs(outs, candidates, force)
     generated = _generated(generated)
-    inputs = load_inputs(runs_dir, identify, generated, __version__, opts.floors)
+    inputs = load_inputs(runs_dir, identify, generated, __version__)
     input_paths = [Path(p) for _, p, _ in inputs.input_files()]
     formats = _check_outputs(outs, input_paths, force)
     result = ReportResult(notices=list(inputs.notices))
@@ -124,10 +122,9 @@ def run_sweep_report(opts: ReportOptions) -> ReportResult:
     from pvtool.report.sweep_pages import load_sweep
     from pvtool.report.sweep_render import render_sweep_html, write_sweep_pdf
 
-    if opts.identify is not None or opts.floors:
-        raise InputError(f"{'--identify' if opts.identify is not None else '--floor'}: not "
-                         "with a sweep folder (its report has no identification or floor "
-                         "pages)")
+    if opts.identify is not None:
+        raise InputError("--identify: not with a sweep folder (its report has no "
+                         "identification pages)")
     outs = list(opts.outs)
     formats = _check_outputs(outs, sorted(opts.runs_dir.glob("*.*")), opts.force)
     inputs = load_sweep(opts.runs_dir, _generated(opts.generated), __version__)

@@ -26,7 +26,6 @@ from pvtool.errors import InputError
 from pvtool.identify.summary import IdentificationSummary
 from pvtool.jsondoc import key, read_json
 from pvtool.model.params import SUPPLY_MODELS
-from pvtool.report.floorfile import FloorRecord, load_floor, usable_floors
 from pvtool.report.runfile import REQUIRED_COLUMNS, load_run_csv  # noqa: F401
 from pvtool.report.stored import STORED_RTOL, compare_stored, stored_metrics
 from pvtool.report.style import CONTROLLERS, scenario_short, scenario_title
@@ -162,14 +161,10 @@ class ReportInputs:
     ident: IdentificationFile | None
     generated: str
     report_version: str
-    #: floors of the matrix's scenarios (``--floor``), and the notices about the others
-    floors: tuple[FloorRecord, ...] = ()
-    floor_notices: tuple[str, ...] = ()
 
     @property
     def notices(self) -> tuple[str, ...]:
-        return self.matrix.notices + (self.ident.notices if self.ident else ()) \
-            + self.floor_notices
+        return self.matrix.notices + (self.ident.notices if self.ident else ())
 
     def input_files(self) -> list[tuple[str, str, str]]:
         """``(role, path, sha256)`` of every file the report reads."""
@@ -178,7 +173,6 @@ class ReportInputs:
         rows += [(f"run {r.label}", str(r.path), r.sha256) for r in m.runs()]
         if self.ident is not None:
             rows.append(("identification summary", str(self.ident.path), self.ident.sha256))
-        rows += [("energy floor", str(f.path), f.sha256) for f in self.floors]
         return rows
 
 
@@ -379,13 +373,9 @@ def load_identification(path: Path) -> IdentificationFile:
 
 
 def load_inputs(runs_dir: Path, identify: Path | None, generated: str,
-                report_version: str, floors: tuple[Path, ...] = ()) -> ReportInputs:
-    """Read and check all inputs of a report (``floors``: floor.json files)."""
-    records = tuple(load_floor(p) for p in floors)  # small files first: a bad one fails fast
+                report_version: str) -> ReportInputs:
+    """Read and check all inputs of a report."""
     matrix = load_matrix(runs_dir)
     ident = load_identification(identify) if identify is not None else None
-    shown, notices = usable_floors(records,
-                                   {sc.key for sc in matrix.scenarios}, matrix.model_path,
-                                   matrix.model_sha256)
     return ReportInputs(matrix=matrix, ident=ident, generated=generated,
-                        report_version=report_version, floors=shown, floor_notices=notices)
+                        report_version=report_version)

@@ -33,7 +33,6 @@ from matplotlib.figure import Figure, SubFigure
 from pvtool.report import figures as F
 from pvtool.report import tables as T
 from pvtool.report.build import ReportInputs, Scenario
-from pvtool.report.floors import floor_table
 from pvtool.report.flowsurface import flow_surface_figure
 from pvtool.report.style import controller_label, disturbance_note
 
@@ -140,16 +139,10 @@ def _comparisons_section(inputs: ReportInputs) -> Section:
         "energy-bars", partial(F.energy_bars_figure, m),
         "Simulated supply energy per controller and scenario, with the constant-pressure "
         "supply and with a load-sensing pump.", 5.6)
-    pages = [Page("Tracking error after switches into tracking modes",
-                  (tracking, TableItem(T.comparison_table(m)))),
-             Page("Supply energy and savings", (energy, TableItem(T.savings_table(m))))]
-    floors = floor_table(m, inputs.floors)
-    if floors is not None:
-        pages.append(Page("Energy floor", (TableItem(floors, fontsize=7.0, max_chars=30),),
-                          layout="tables", heading="Energy floor",
-                          intro="The least supply energy found for any command schedule "
-                                "of the valve on the same move (pvtool floor)."))
-    return Section("comparisons", "Comparisons", tuple(pages))
+    return Section("comparisons", "Comparisons", (
+        Page("Tracking error after switches into tracking modes",
+             (tracking, TableItem(T.comparison_table(m)))),
+        Page("Supply energy and savings", (energy, TableItem(T.savings_table(m))))))
 
 
 def _identification_section(inputs: ReportInputs) -> Section:
