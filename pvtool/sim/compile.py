@@ -16,6 +16,7 @@ import os
 import platform
 import re
 import shutil
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -80,6 +81,9 @@ class NativeFunction:
     as much as the simulation itself for large logs; this calls the generated C entry
     point directly. All inputs and outputs must be dense (checked).
 
+    Each thread calling it gets its own argument and work buffers (a Dask worker may run
+    several tasks of one process at once; ctypes releases the GIL during the call).
+
     Parameters
     ----------
     fn : the CasADi function that was compiled (for names and shapes)
@@ -103,12 +107,19 @@ class NativeFunction:
                 raise RuntimeError(f"output {i} of {name} is sparse")
         sz = [ctypes.c_longlong() for _ in range(4)]
         self._lib[f"{name}_work"](*[ctypes.byref(v) for v in sz])
-        n_arg, n_res, n_iw, n_w = (max(int(v.value), 1) for v in sz)
-        self._arg = (ctypes.c_void_p * n_arg)()
-        self._res = (ctypes.c_void_p * n_res)()
-        self._iw = np.zeros(n_iw, dtype=np.int64)
-        self._w = np.zeros(n_w)
+        self._sizes = tuple(max(int(v.value), 1) for v in sz)
+        self._local = threading.local()
         self.name = name
+
+    def _buffers(self) -> tuple:
+        """This thread's ``(arg, res, iw, w)`` buffers, made on its first call."""
+        buf = getattr(self._local, "buf", None)
+        if buf is None:
+            n_arg, n_res, n_iw, n_w = self._sizes
+            buf = ((ctypes.c_void_p * n_arg)(), (ctypes.c_void_p * n_res)(),
+                   np.zeros(n_iw, dtype=np.int64), np.zeros(n_w))
+            self._local.buf = buf
+        return buf
 
     def __call__(self, *inputs: np.ndarray, out: dict[int, np.ndarray] | None = None
                  ) -> list[np.ndarray]:
@@ -118,6 +129,7 @@ class NativeFunction:
         the output's shape, float64), e.g. column blocks of a larger log; the others are
         allocated.
         """
+        arg, res, iw, w = self._buffers()
         keep = []
         for i, (shape, x) in enumerate(zip(self.shapes_in, inputs, strict=True)):
             a = np.asarray(x, dtype=float)
@@ -126,7 +138,7 @@ class NativeFunction:
                 a = np.broadcast_to(a, shape)
             a = np.asfortranarray(a)
             keep.append(a)
-            self._arg[i] = a.ctypes.data
+            arg[i] = a.ctypes.data
         outs = [np.empty(shape, order="F") for shape in self.shapes_out]
         for i, o in (out or {}).items():
             if o.shape != self.shapes_out[i] or o.dtype != np.float64 or \
@@ -135,9 +147,9 @@ class NativeFunction:
                                  f"float64 array of shape {self.shapes_out[i]}")
             outs[i] = o
         for i, o in enumerate(outs):
-            self._res[i] = o.ctypes.data
-        flag = self._fn(self._arg, self._res, self._iw.ctypes.data_as(ctypes.c_void_p),
-                        self._w.ctypes.data_as(ctypes.c_void_p), 0)
+            res[i] = o.ctypes.data
+        flag = self._fn(arg, res, iw.ctypes.data_as(ctypes.c_void_p),
+                        w.ctypes.data_as(ctypes.c_void_p), 0)
         if flag:
             raise RuntimeError(f"{self.name} returned error flag {flag}")
         return outs
