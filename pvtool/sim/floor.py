@@ -38,8 +38,6 @@ track within ``tolerance`` (1 mrad, the issue's) at every engine period.
 
 from __future__ import annotations
 
-import os
-import tempfile
 import time
 from dataclasses import dataclass, replace
 
@@ -51,9 +49,9 @@ from pvtool.control.openloop import CommandSchedule, OpenLoopController
 from pvtool.control.trajectory import evaluate
 from pvtool.errors import InputError
 from pvtool.model.plant import QUADRATURES, Plant, PlantParams, make_plant
-from pvtool.sim.compile import find_compiler
 from pvtool.sim.energy import PhaseEnergy, energy_breakdown
 from pvtool.sim.engine import Engine, SimConfig, SimRun
+from pvtool.sim.floorcode import compiled_interval
 from pvtool.sim.scenario import Scenario, build_controller, has_disturbance, run_scenario
 
 #: Warm starts: ``warm``, the scenario's run (v3 lifted to just above its deadband,
@@ -73,9 +71,10 @@ class FloorSettings:
     fixed RK4 step and the engine's adaptive one; ``max_iter`` and ``tol`` IPOPT's;
     ``lift`` (V) how far above its deadband the warm start puts every cartridge command
     (:func:`_lift`); ``starts`` the warm starts IPOPT runs from (:data:`START_NAMES`);
-    ``jit`` compiles the plant's RK4 period and its derivatives with the C compiler
-    (about a minute once per problem; each iteration then 3-5 times faster: worth it
-    for the full moves, not for a short one).
+    ``compiled``: the interval function and its Jacobian as C code compiled once and
+    cached across processes (:mod:`pvtool.sim.floorcode`; about a minute the first time
+    for a plant and payload, then each iteration several times faster than CasADi's
+    virtual machine).
     """
 
     interval: float = 0.02
@@ -86,7 +85,7 @@ class FloorSettings:
     tol: float = 1.0e-6
     lift: float = 0.1
     starts: tuple[str, ...] = START_NAMES
-    jit: bool = True
+    compiled: bool = True
 
 
 @dataclass(frozen=True)
@@ -140,18 +139,6 @@ def state_scales(plant: Plant) -> np.ndarray:
     return np.asarray(out)
 
 
-def _jit() -> dict:
-    """CasADi's just-in-time compilation with the machine's C compiler, or nothing
-    without one."""
-    cc = find_compiler()
-    if cc is None:
-        return {}
-    # sources and objects in the temporary folder (CasADi's default is the working one)
-    return {"jit": True, "compiler": "shell", "jit_name": "pvtool_floor",
-            "jit_options": {"compiler": cc, "flags": ["-O1"], "verbose": False,
-                            "directory": tempfile.gettempdir() + os.sep}}
-
-
 def core_states(plant: Plant) -> tuple[int, ...]:
     """Indices of the states the problem carries: the dynamic states and ``E_supply``
     (the other quadratures feed nothing back and are left out)."""
@@ -160,11 +147,10 @@ def core_states(plant: Plant) -> tuple[int, ...]:
 
 
 def interval_function(plant: Plant, p: PlantParams, dt: float, n_per: int,
-                      substeps: int, jit: bool = False) -> ca.Function:
+                      substeps: int) -> ca.Function:
     """``(x, u) -> (x after the interval, q at the end of each of its n_per periods)``
     on the :func:`core_states` ``x``: ``n_per`` engine periods of ``dt`` (s), each
-    ``substeps`` RK4 steps of the plant's derivative with the commands ``u`` held;
-    ``jit``: compiled (:func:`_jit`)."""
+    ``substeps`` RK4 steps of the plant's derivative with the commands ``u`` held."""
     pe = plant.prepare(p)
     core = core_states(plant)
     x = ca.SX.sym("x", len(core))
@@ -183,7 +169,7 @@ def interval_function(plant: Plant, p: PlantParams, dt: float, n_per: int,
         k3 = ode(xk + h / 2 * k2, u)
         k4 = ode(xk + h * k3, u)
         xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    period = ca.Function("floor_period", [x, u], [xk], {"cse": True, **(_jit() if jit else {})})
+    period = ca.Function("floor_period", [x, u], [xk], {"cse": True})
     acc = period.mapaccum("floor_acc", n_per)
     mx, mu = ca.MX.sym("x", len(core)), ca.MX.sym("u", plant.n_u)
     xs = acc(mx, ca.repmat(mu, 1, n_per))
@@ -249,7 +235,10 @@ def _build_problem(plant: Plant, p: PlantParams, x0: np.ndarray, q_d: np.ndarray
     core = list(core_states(plant))
     n_x, n_u = len(core), plant.n_u
     S = state_scales(plant)[core]
-    F = interval_function(plant, p, dt, n_per, settings.substeps, settings.jit).map(n_int)
+    F = interval_function(plant, p, dt, n_per, settings.substeps)
+    if settings.compiled:
+        F = compiled_interval(F)[0]
+    F = F.map(n_int)
     w = ca.MX.sym("w", n_x * (n_int + 1) + n_u * n_int)
     Xs = ca.reshape(w[:n_x * (n_int + 1)], n_x, n_int + 1)
     U = ca.reshape(w[n_x * (n_int + 1):], n_u, n_int)
