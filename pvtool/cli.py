@@ -273,6 +273,9 @@ def report(
                                                        "field (default: today's date).")
                          ] = None,
     force: Annotated[bool, typer.Option(help="Replace existing outputs.")] = False,
+    floor: Annotated[list[Path] | None, typer.Option(
+        "--floor", help="floor.json of pvtool floor, or a folder of them (repeatable): "
+                        "each controller's energy above its scenario's floor.")] = None,
 ) -> None:
     """Write the HTML and/or PDF report of a run matrix (and an identification).
 
@@ -280,7 +283,8 @@ def report(
     """
     from pvtool.commands.report import ReportOptions, run_report
 
-    _print(ctx, run_report(ReportOptions(runs_dir, tuple(out), identify, generated, force)).output)
+    _print(ctx, run_report(ReportOptions(runs_dir, tuple(out), identify, generated, force,
+                                         tuple(floor or ()))).output)
 
 
 @app.command()

@@ -16,12 +16,15 @@ from pvtool.control.trajectory import get_trajectory
 from pvtool.errors import InputError
 from pvtool.fileio import check_outputs, write_text_atomic
 from pvtool.model.rigfile import load_rig
-from pvtool.sim.floor import START_NAMES, FloorResult, FloorSettings, solve_floor
+from pvtool.sim.floor import (
+    FLOOR_FORMAT,
+    START_NAMES,
+    FloorResult,
+    FloorSettings,
+    solve_floor,
+)
 from pvtool.sim.scenario import Scenario
 from pvtool.sim.schedule import parse_schedule
-
-#: Version of the floor.json layout.
-FLOOR_FORMAT = 1
 
 
 @dataclass(frozen=True)

@@ -23,13 +23,15 @@ class ReportOptions:
     """Inputs of ``pvtool report``: the run matrix folder (what ``pvtool simulate
     --matrix --out DIR`` wrote), the output files (``.html`` and/or ``.pdf``), the
     identification summary JSON (optional), the text of the report's one date field (None:
-    today, ISO; pin it for byte-identical output) and whether to replace outputs."""
+    today, ISO; pin it for byte-identical output), whether to replace outputs, and the
+    energy floors (floor.json files of ``pvtool floor`` or folders of them; optional)."""
 
     runs_dir: Path
     outs: tuple[Path, ...]
     identify: Path | None = None
     generated: str | None = None
     force: bool = False
+    floors: tuple[Path, ...] = ()
 
 
 @dataclass
@@ -82,9 +84,10 @@ def run_report(opts: ReportOptions) -> ReportResult:
         if runs_dir.is_dir() else []
     if identify is not None:
         candidates.append(identify)
+    candidates += [f for f in opts.floors if f.is_file()]
     _check_outputs(outs, candidates, force)
     generated = _generated(generated)
-    inputs = load_inputs(runs_dir, identify, generated, __version__)
+    inputs = load_inputs(runs_dir, identify, generated, __version__, opts.floors)
     input_paths = [Path(p) for _, p, _ in inputs.input_files()]
     formats = _check_outputs(outs, input_paths, force)
     result = ReportResult(notices=list(inputs.notices))
@@ -125,6 +128,8 @@ def run_sweep_report(opts: ReportOptions) -> ReportResult:
     if opts.identify is not None:
         raise InputError("--identify: not with a sweep folder (its report has no "
                          "identification pages)")
+    if opts.floors:
+        raise InputError("--floor: not with a sweep folder (its report has no floor page)")
     outs = list(opts.outs)
     formats = _check_outputs(outs, sorted(opts.runs_dir.glob("*.*")), opts.force)
     inputs = load_sweep(opts.runs_dir, _generated(opts.generated), __version__)

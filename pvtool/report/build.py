@@ -26,6 +26,7 @@ from pvtool.errors import InputError
 from pvtool.identify.summary import IdentificationSummary
 from pvtool.jsondoc import key, read_json
 from pvtool.model.params import SUPPLY_MODELS
+from pvtool.report.floorfile import FloorFile, load_floors
 from pvtool.report.runfile import REQUIRED_COLUMNS, load_run_csv  # noqa: F401
 from pvtool.report.stored import STORED_RTOL, compare_stored, stored_metrics
 from pvtool.report.style import CONTROLLERS, scenario_short, scenario_title
@@ -161,10 +162,14 @@ class ReportInputs:
     ident: IdentificationFile | None
     generated: str
     report_version: str
+    floors: tuple[FloorFile, ...] = ()
 
     @property
     def notices(self) -> tuple[str, ...]:
-        return self.matrix.notices + (self.ident.notices if self.ident else ())
+        keys = {sc.key for sc in self.matrix.scenarios}
+        stray = tuple(f"{f.path.name}: scenario {f.scenario!r} is not in the run folder; "
+                      "floor not shown" for f in self.floors if f.scenario not in keys)
+        return self.matrix.notices + (self.ident.notices if self.ident else ()) + stray
 
     def input_files(self) -> list[tuple[str, str, str]]:
         """``(role, path, sha256)`` of every file the report reads."""
@@ -173,6 +178,7 @@ class ReportInputs:
         rows += [(f"run {r.label}", str(r.path), r.sha256) for r in m.runs()]
         if self.ident is not None:
             rows.append(("identification summary", str(self.ident.path), self.ident.sha256))
+        rows += [(f"energy floor {f.scenario}", str(f.path), f.sha256) for f in self.floors]
         return rows
 
 
@@ -373,9 +379,10 @@ def load_identification(path: Path) -> IdentificationFile:
 
 
 def load_inputs(runs_dir: Path, identify: Path | None, generated: str,
-                report_version: str) -> ReportInputs:
-    """Read and check all inputs of a report."""
+                report_version: str, floors: tuple[Path, ...] = ()) -> ReportInputs:
+    """Read and check all inputs of a report (``floors``: floor.json files or folders
+    of them, :func:`~pvtool.report.floorfile.load_floors`)."""
     matrix = load_matrix(runs_dir)
     ident = load_identification(identify) if identify is not None else None
     return ReportInputs(matrix=matrix, ident=ident, generated=generated,
-                        report_version=report_version)
+                        report_version=report_version, floors=load_floors(floors))

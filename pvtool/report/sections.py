@@ -9,13 +9,15 @@ In order, with their conditions (:func:`report_sections`):
    scenario's table;
 3. ``comparisons``: tracking error after switches into tracking modes (figure and
    table), supply energy (figure and savings table);
-4. ``identification``, only with an identification summary: flow maps and the parameter
+4. ``floor``, only with energy floors (``pvtool report --floor``) of the folder's
+   scenarios: each controller's supply energy above the floor (:mod:`pvtool.report.floors`);
+5. ``identification``, only with an identification summary: flow maps and the parameter
    table; the validation figure, the fit table and the residual autocorrelation figure,
    each when the summary has it (their PDF page only when one of them is there); the
    leave-one-log-out cross-validation table when the summary has folds (a PDF page of
    its own, the table growing with the logs); the flow table of every valve and, when
    the summary lists them, the logs it read;
-5. ``inputs``: every file the report reads, with its sha256.
+6. ``inputs``: every file the report reads, with its sha256.
 
 Figures are drawn lazily (:attr:`FigureItem.draw`), inside
 :func:`pvtool.report.style.report_style`, by the renderer that lays them out.
@@ -33,6 +35,7 @@ from matplotlib.figure import Figure, SubFigure
 from pvtool.report import figures as F
 from pvtool.report import tables as T
 from pvtool.report.build import ReportInputs, Scenario
+from pvtool.report.floors import floor_table
 from pvtool.report.flowsurface import flow_surface_figure
 from pvtool.report.style import controller_label, disturbance_note
 
@@ -200,6 +203,13 @@ def report_sections(inputs: ReportInputs) -> tuple[Section, ...]:
         layout="title"),))
     sections = [summary, *(_scenario_section(sc) for sc in m.scenarios),
                 _comparisons_section(inputs)]
+    floors = floor_table(inputs.floors, m)
+    if floors.rows:
+        sections.append(Section("floor", "Energy floor", (Page(
+            "Energy floor", (TableItem(floors, fontsize=6.5, max_chars=40),),
+            layout="tables", heading="Energy floor",
+            intro="How close each controller gets to the least supply energy found for "
+                  "the same move (an upper bound of the true minimum: see the note)."),)))
     if inputs.ident is not None:
         sections.append(_identification_section(inputs))
     sections.append(Section("inputs", "Inputs", (Page(

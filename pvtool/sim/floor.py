@@ -59,6 +59,9 @@ from pvtool.sim.scenario import Scenario, build_controller, has_disturbance, run
 #: (:func:`regenerative_raise`).
 START_NAMES = ("warm", "regeneration")
 
+#: Version of the floor.json layout (``pvtool floor``; read by ``pvtool report --floor``).
+FLOOR_FORMAT = 1
+
 
 @dataclass(frozen=True)
 class FloorSettings:
