@@ -209,7 +209,7 @@ def report_sections(inputs: ReportInputs) -> tuple[Section, ...]:
             "Energy floor", (TableItem(floors, fontsize=6.5, max_chars=40),),
             layout="tables", heading="Energy floor",
             intro="How close each controller gets to the least supply energy found for "
-                  "the same move (an upper bound of the true minimum: see the note)."),)))
+                  "the same move."),)))
     if inputs.ident is not None:
         sections.append(_identification_section(inputs))
     sections.append(Section("inputs", "Inputs", (Page(
