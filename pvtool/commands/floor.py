@@ -5,6 +5,7 @@ warm-start controller (``offside``) uses."""
 
 from __future__ import annotations
 
+import hashlib
 import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -49,6 +50,7 @@ def floor_document(sc: Scenario, res: FloorResult, settings: FloorSettings,
     """The content of floor.json (SI units: J, rad, s, V)."""
     return {
         "format": FLOOR_FORMAT, "pvtool": __version__, "model": str(model),
+        "model_sha256": hashlib.sha256(Path(model).read_bytes()).hexdigest(),
         "scenario": sc.key, "warm_start_controller": sc.controller,
         "settings": asdict(settings),
         "E_floor": res.E_floor, "E_resim": res.E_resim, "E_warm": res.E_warm,

@@ -26,7 +26,7 @@ from pvtool.errors import InputError
 from pvtool.identify.summary import IdentificationSummary
 from pvtool.jsondoc import key, read_json
 from pvtool.model.params import SUPPLY_MODELS
-from pvtool.report.floorfile import FloorFile, load_floors
+from pvtool.report.floorfile import FloorFile, load_floors, shown_floors
 from pvtool.report.runfile import REQUIRED_COLUMNS, load_run_csv  # noqa: F401
 from pvtool.report.stored import STORED_RTOL, compare_stored, stored_metrics
 from pvtool.report.style import CONTROLLERS, scenario_short, scenario_title
@@ -166,10 +166,9 @@ class ReportInputs:
 
     @property
     def notices(self) -> tuple[str, ...]:
-        keys = {sc.key for sc in self.matrix.scenarios}
-        stray = tuple(f"{f.path.name}: scenario {f.scenario!r} is not in the run folder; "
-                      "floor not shown" for f in self.floors if f.scenario not in keys)
-        return self.matrix.notices + (self.ident.notices if self.ident else ()) + stray
+        _, floors = shown_floors(self.floors, {sc.key for sc in self.matrix.scenarios},
+                                 self.matrix.model_sha256)
+        return self.matrix.notices + (self.ident.notices if self.ident else ()) + floors
 
     def input_files(self) -> list[tuple[str, str, str]]:
         """``(role, path, sha256)`` of every file the report reads."""

@@ -3,6 +3,7 @@ read and checked for ``pvtool report --floor`` (the table: :mod:`pvtool.report.f
 
 from __future__ import annotations
 
+from collections.abc import Collection
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -17,7 +18,9 @@ class FloorFile:
 
     ``scenario`` the scenario key; ``E_resim`` the floor (re-simulated supply energy);
     ``valid`` whether that run tracks within ``tolerance``; ``max_error_resim`` its
-    largest tracking error; ``status`` and ``iterations`` how IPOPT ended.
+    largest tracking error; ``status`` and ``iterations`` how IPOPT ended;
+    ``model_sha256`` the sha256 of the model file it was computed for (None in files
+    written before pvtool recorded it).
     """
 
     path: Path
@@ -29,6 +32,7 @@ class FloorFile:
     max_error_resim: float
     status: str
     iterations: int
+    model_sha256: str | None = None
 
 
 def read_floor(path: Path) -> FloorFile:
@@ -43,7 +47,30 @@ def read_floor(path: Path) -> FloorFile:
         E_resim=key(path, doc, "E_resim", float), valid=key(path, doc, "valid", bool),
         tolerance=key(path, settings, "tolerance", float, "settings"),
         max_error_resim=key(path, doc, "max_error_resim", float),
-        status=key(path, doc, "status", str), iterations=key(path, doc, "iterations", int))
+        status=key(path, doc, "status", str), iterations=key(path, doc, "iterations", int),
+        model_sha256=key(path, doc, "model_sha256", str) if "model_sha256" in doc else None)
+
+
+def shown_floors(floors: tuple[FloorFile, ...], scenario_keys: Collection[str],
+                 model_sha256: str) -> tuple[tuple[FloorFile, ...], tuple[str, ...]]:
+    """The floors a report of a run folder (its scenario keys and the sha256 of its
+    model file) shows, and a notice for each other one: a scenario not in the folder, a
+    floor computed for another model file (another plant); also a notice for a floor
+    shown whose model was not recorded."""
+    shown, notices = [], []
+    for f in floors:
+        if f.scenario not in scenario_keys:
+            notices.append(f"{f.path.name}: scenario {f.scenario!r} is not in the run "
+                           "folder; floor not shown")
+        elif f.model_sha256 is not None and f.model_sha256 != model_sha256:
+            notices.append(f"{f.path.name}: computed for another model file than the run "
+                           "folder's (sha256 differs); floor not shown")
+        else:
+            shown.append(f)
+            if f.model_sha256 is None:
+                notices.append(f"{f.path.name}: its model file is not recorded; check it "
+                               "is the run folder's")
+    return tuple(shown), tuple(notices)
 
 
 def load_floors(paths: tuple[Path, ...]) -> tuple[FloorFile, ...]:

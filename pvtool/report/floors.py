@@ -10,7 +10,7 @@ schedule re-simulated with the engine and counted as every run's ``E_supply`` is
 from __future__ import annotations
 
 from pvtool.report.build import RunMatrix
-from pvtool.report.floorfile import FloorFile
+from pvtool.report.floorfile import FloorFile, shown_floors
 from pvtool.report.style import controller_label
 from pvtool.report.tables import Table, metric_text
 
@@ -19,7 +19,8 @@ def floor_table(floors: tuple[FloorFile, ...], matrix: RunMatrix) -> Table:
     """Per scenario with a floor: the floor (kJ), its tracking and IPOPT's end, each
     controller's supply energy (kJ) and how many % above the floor it is (no rows when
     no floor matches a scenario)."""
-    by_key = {f.scenario: f for f in floors}
+    shown, _ = shown_floors(floors, {sc.key for sc in matrix.scenarios}, matrix.model_sha256)
+    by_key = {f.scenario: f for f in shown}
     cols = ["scenario", "floor (kJ)", "floor tracking (mrad)", "IPOPT"]
     for c in matrix.controllers:
         cols.append(f"{controller_label(c)}: kJ, % above floor")
@@ -35,7 +36,8 @@ def floor_table(floors: tuple[FloorFile, ...], matrix: RunMatrix) -> Table:
                  f"{f.status}, {f.iterations} it"]
         for c in matrix.controllers:
             E = sc.runs[c].metrics.E_supply
-            cells.append(f"{metric_text(E, 1e-3)}, {(E / f.E_resim - 1.0) * 100:+.1f} %")
+            cells.append(f"{metric_text(E, 1e-3)}, {(E / f.E_resim - 1.0) * 100:+.1f} %"
+                         if f.valid else f"{metric_text(E, 1e-3)} (no floor to compare)")
         rows.append(tuple(cells))
     return Table(key="floor", title="Supply energy above the energy floor",
                  columns=tuple(cols), rows=tuple(rows),

@@ -109,3 +109,19 @@ def test_load_sensing_supply_is_refused(rig):
     sc = Scenario(model=rig, trajectory=MOVE, payload=PAYLOAD, supply="load-sensing")
     with pytest.raises(InputError, match="constant supply"):
         solve_floor(sc, SETTINGS)
+
+
+
+def test_floor_json_records_the_model_file(floor, rig, tmp_path):
+    """floor.json names its model file and its sha256, so that a report can leave out a
+    floor of another plant (pvtool.report.floorfile.shown_floors)."""
+    import hashlib
+
+    from pvtool.commands.floor import floor_document
+
+    model = tmp_path / "model.toml"
+    model.write_text("# the model file's bytes\n")
+    doc = floor_document(Scenario(model=rig, trajectory=MOVE, payload=PAYLOAD), floor,
+                         SETTINGS, model)
+    assert doc["model"] == str(model)
+    assert doc["model_sha256"] == hashlib.sha256(model.read_bytes()).hexdigest()
