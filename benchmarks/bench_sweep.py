@@ -5,9 +5,10 @@ the engine is compiled (a first tiny sweep warms the cache). Prints the wall tim
 each path (the sweep's running time, from sweep.json, and the command's wall time),
 runs per second, x real time summed over runs per core, and the Dask / local ratio.
 
-Issue 14's targets (on the issue's 2-core machine, about 3x faster than the one these
-figures are usually measured on): 1024 runs in <= 30 s wall with the local workers
-(>= 400x real time per core), the Dask LocalCluster within 1.3x of the local workers.
+Issue 14's targets on its 2-core machine: 1024 runs in <= 30 s wall with the local
+workers (>= 400x real time summed over the runs: 1024 x 12 s / 30 s = 410x, 205x per
+core), the Dask LocalCluster within 1.3x of the local workers. Two processes get 1.5-2.1x
+the throughput of one on this VM when nothing else runs (benchmarks/bench_scaling.py).
 
 Usage: python benchmarks/bench_sweep.py [--runs 1024] [--workers 2] [--no-dask]
 """

@@ -50,10 +50,14 @@ def dask_executor(address: str, workers: int, tag: str) -> Executor:
         with ExitStack() as stack:
             if address == "local":
                 # on this host only; the dashboard on a free port (None does not
-                # disable it: dask/distributed#8136)
+                # disable it: dask/distributed#8136); the workers' logs silenced below
+                # CRITICAL: at shutdown a worker's last heartbeat may meet the closed
+                # scheduler and log a traceback (dask/distributed#7192), and a failing
+                # run is a row of the results, not a log line
                 cluster = stack.enter_context(distributed.LocalCluster(
                     n_workers=max(workers, 1), threads_per_worker=1, processes=True,
-                    host="127.0.0.1", dashboard_address="127.0.0.1:0"))
+                    host="127.0.0.1", dashboard_address="127.0.0.1:0",
+                    silence_logs=logging.CRITICAL))
                 client = stack.enter_context(distributed.Client(cluster))
             else:
                 try:
