@@ -28,7 +28,9 @@ def check_states(X: np.ndarray, t: np.ndarray, names: Sequence[str]) -> None:
     # the common case at once: no NaN or Inf (a sum of finite states is finite; an
     # overflowing one is looked at row by row below) and both pressures in range
     P = Xs[[i1, i2]]
-    if np.isfinite(Xs.sum()) and P.min() >= P_MIN and P.max() <= P_MAX:
+    with np.errstate(over="ignore", invalid="ignore"):
+        total = Xs.sum()
+    if np.isfinite(total) and P.min() >= P_MIN and P.max() <= P_MAX:
         return
     bad = ~np.isfinite(Xs)
     for i in (i1, i2):
