@@ -174,12 +174,18 @@ def find_compiler() -> str | None:
 
 
 def compile_function(fn: ca.Function, *, use_compiler: bool = True,
-                     static_helpers: bool = True
-                     ) -> tuple[NativeFunction | ca.Function, CompileInfo]:
+                     static_helpers: bool = True, source: Callable[[], str] | None = None,
+                     load: Callable[[Path], T] | None = None, key_parts: tuple[str, ...] = (),
+                     fallback: str = "running the simulation uncompiled"
+                     ) -> tuple[NativeFunction | T | ca.Function, CompileInfo]:
     """Return a compiled (or cached) equivalent of ``fn`` and how it was obtained.
 
     ``static_helpers=False`` keeps CasADi's auxiliary functions global, as CasADi
     generates them (:data:`_HELPER`; for benchmarks/bench_codegen.py's comparison).
+    ``source`` makes the library's C code when it is not CasADi's code of ``fn`` alone
+    (:func:`pvtool.sim.loop.loop_source`, :func:`pvtool.sim.floorcode.interval_source`),
+    ``load`` loads the library (default :class:`NativeFunction`), ``key_parts`` go into
+    the cache key, ``fallback`` names in the notices what happens without a library.
 
     The compiled equivalent is a :class:`NativeFunction` returning numpy arrays; without
     a compiler, or without any usable cache folder, it is ``fn`` itself (CasADi's
@@ -190,12 +196,18 @@ def compile_function(fn: ca.Function, *, use_compiler: bool = True,
     cc = find_compiler() if use_compiler else None
     if cc is None:
         if use_compiler:
-            log.warning("no C compiler found: running the simulation uncompiled (slower)")
+            log.warning("no C compiler found: %s (slower)", fallback)
         return fn, CompileInfo("interpreted", 0.0, None)
-    cg = ca.CodeGenerator(f"{fn.name()}.c", {"with_header": False})
-    cg.add(fn)
-    lib, info = compile_library(fn.name(), _inline_helpers(cg.dump(), static_helpers), cc,
-                                lambda path: NativeFunction(fn, path), (ca.__version__,))
+    if source is None:
+        cg = ca.CodeGenerator(f"{fn.name()}.c", {"with_header": False})
+        cg.add(fn)
+        src = cg.dump()
+    else:
+        src = source()
+    lib, info = compile_library(
+        fn.name(), _inline_helpers(src, static_helpers), cc,
+        load or (lambda path: NativeFunction(fn, path)), (ca.__version__, *key_parts),
+        fallback=fallback)
     return (fn if lib is None else lib), info
 
 

@@ -14,14 +14,9 @@ CasADi's virtual machine, with a notice.
 
 from __future__ import annotations
 
-import logging
-from pathlib import Path
-
 import casadi as ca
 
-from pvtool.sim.compile import CompileInfo, _inline_helpers, compile_library, find_compiler
-
-log = logging.getLogger("pvtool")
+from pvtool.sim.compile import CompileInfo, compile_function
 
 
 def interval_source(F: ca.Function) -> str:
@@ -29,7 +24,7 @@ def interval_source(F: ca.Function) -> str:
     cg = ca.CodeGenerator(f"{F.name()}.c", {"with_header": False})
     cg.add(F)
     cg.add(F.jacobian())
-    return _inline_helpers(cg.dump())
+    return cg.dump()
 
 
 def compiled_interval(F: ca.Function, *, use_compiler: bool = True
@@ -37,17 +32,7 @@ def compiled_interval(F: ca.Function, *, use_compiler: bool = True
     """``F`` (an interval function, :func:`~pvtool.sim.floor.interval_function`) as a
     compiled external with its Jacobian, cached (module docstring); without a compiler
     or a usable cache ``F`` itself, with a notice."""
-    cc = find_compiler() if use_compiler else None
-    if cc is None:
-        if use_compiler:
-            log.warning("no C compiler found: the floor's problem runs uncompiled (slower)")
-        return F, CompileInfo("interpreted", 0.0, None)
-    name = F.name()
-
-    def load(path: Path) -> ca.Function:
-        return ca.external(name, str(path))
-
-    ext, info = compile_library(name, interval_source(F), cc, load,
-                                (ca.__version__, "floor-interval"),
-                                fallback="running the floor's problem uncompiled")
-    return (F if ext is None else ext), info
+    return compile_function(F, use_compiler=use_compiler, key_parts=("floor-interval",),
+                            source=lambda: interval_source(F),
+                            load=lambda path: ca.external(F.name(), str(path)),
+                            fallback="running the floor's problem uncompiled")

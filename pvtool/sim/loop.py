@@ -17,14 +17,7 @@ from __future__ import annotations
 
 import casadi as ca
 
-from pvtool.sim import compile as compiling  # its find_compiler looked up at each call
-from pvtool.sim.compile import (
-    CompileInfo,
-    NativeFunction,
-    _inline_helpers,
-    compile_function,
-    compile_library,
-)
+from pvtool.sim.compile import CompileInfo, NativeFunction, compile_function
 
 #: The driver: ``pv_chunk(arg, res, iw, w, mem)`` with the chunk function's inputs
 #: (xp, xc, W, h, pp, pc) and outputs (xp_end, xc_end, log); its work vector holds the
@@ -98,11 +91,6 @@ def compile_loop(chunk_fn: ca.Function, step_fn: ca.Function, prep_fn: ca.Functi
     :func:`~pvtool.sim.compile.compile_function` and called the same way; without a C
     compiler (or a usable cache) ``chunk_fn`` itself in CasADi's virtual machine, with
     the same notice."""
-    cc = compiling.find_compiler() if use_compiler else None
-    if cc is None:
-        return compile_function(chunk_fn, use_compiler=use_compiler)
-    src = _inline_helpers(loop_source(chunk_fn, step_fn, prep_fn, prepc_fn, n))
-    lib, info = compile_library(chunk_fn.name(), src, cc,
-                                lambda path: NativeFunction(chunk_fn, path),
-                                (ca.__version__, "loop"))
-    return (chunk_fn if lib is None else lib), info
+    return compile_function(
+        chunk_fn, use_compiler=use_compiler, key_parts=("loop",),
+        source=lambda: loop_source(chunk_fn, step_fn, prep_fn, prepc_fn, n))
