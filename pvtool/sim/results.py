@@ -143,13 +143,14 @@ def _body(frame: pd.DataFrame) -> list[bytes]:
     is_float = [frame[c].dtype == np.float64 for c in cols]
     groups = [[c for c, _ in group] for _, group in
               itertools.groupby(zip(cols, is_float, strict=True), key=lambda g: g[1])]
+    done: dict[int, list[str]] = {}  # the text of a group already formatted
     if is_float[0] and len(groups) == 2:
-        tail = [("," + row).encode() for row in _python_rows(frame, groups[1])]
-        blocks = format_rows(frame[groups[0]].to_numpy(), tail)
+        done[1] = _python_rows(frame, groups[1])
+        blocks = format_rows(frame[groups[0]].to_numpy(), [("," + r).encode() for r in done[1]])
         if blocks is not None:
             return blocks
     parts: list[list[str]] = []
-    for names in groups:
+    for k, names in enumerate(groups):
         blocks = format_rows(frame[names].to_numpy()) if is_float[cols.index(names[0])] \
             else None
         if blocks is not None and len(names) == len(cols):
@@ -157,7 +158,7 @@ def _body(frame: pd.DataFrame) -> list[bytes]:
         if blocks is not None:
             parts.append(b"".join(blocks).decode().split("\n")[:-1])
             continue
-        parts.append(_python_rows(frame, names))
+        parts.append(done[k] if k in done else _python_rows(frame, names))
     return [("\n".join(map(",".join, zip(*parts, strict=True))) + "\n").encode()]
 
 
