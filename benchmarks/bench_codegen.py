@@ -1,5 +1,5 @@
 """Benchmark: the compiled closed loop built three ways from the same CasADi functions:
-the unrolled chain of periods (pvtool/sim/engine.py, ``repeat_periods``) with CasADi's
+the unrolled chain of periods (pvtool/sim/chain.py, ``repeat_periods``) with CasADi's
 auxiliary functions (casadi_fmin, casadi_fmax, casadi_fabs, casadi_sq, casadi_copy)
 global, as CasADi generates them; the same chain with them ``static inline``
 (pvtool/sim/compile.py, ``_HELPER``); and the chunk as a C loop over the period function

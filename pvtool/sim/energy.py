@@ -28,9 +28,8 @@ from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
 import numpy as np
-import pandas as pd
 
-from pvtool.sim.results import THROTTLING
+from pvtool.sim.results import THROTTLING, Columns, column
 
 #: Phases of a move, in report order (``run``: the whole run).
 PHASES = ("raise", "hold", "lower")
@@ -92,24 +91,24 @@ class PhaseEnergy:
         return cls(**{k: v for k, v in d.items() if k in names})
 
 
-def phase_names(frame: pd.DataFrame) -> np.ndarray:
+def phase_names(frame: Columns) -> np.ndarray:
     """Phase of each row (:data:`PHASES`) from the desired velocity ``qd_d``."""
-    qd_d = frame["qd_d"].to_numpy()
+    qd_d = column(frame, "qd_d")
     return np.where(qd_d > 0.0, "raise", np.where(qd_d < 0.0, "lower", "hold"))
 
 
-def energy_breakdown(frame: pd.DataFrame) -> tuple[PhaseEnergy, ...]:
+def energy_breakdown(frame: Columns) -> tuple[PhaseEnergy, ...]:
     """The energy terms of the whole run (phase ``run``) and of each phase present
     (:class:`PhaseEnergy`, in the order of :data:`PHASES`), from the frame's cumulative
     columns (module docstring)."""
-    t = frame["t"].to_numpy()
+    t = column(frame, "t")
     dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
     zero = np.zeros(len(t))
-    inc = {k: np.diff(frame[k].to_numpy() if k in frame else zero) for k in _CUMULATIVE}
-    regen = np.abs(frame["Qv3"].to_numpy()[:-1]) * dt
+    inc = {k: np.diff(column(frame, k) if k in frame else zero) for k in _CUMULATIVE}
+    regen = np.abs(column(frame, "Qv3")[:-1]) * dt
     masks: list[tuple[str, np.ndarray | slice]] = [("run", slice(None))]
     if "qd_d" in frame:  # the rows of phase_names, without its strings
-        qd_d = frame["qd_d"].to_numpy()[:-1]
+        qd_d = column(frame, "qd_d")[:-1]
         up, down = qd_d > 0.0, qd_d < 0.0
         phase = {"raise": up, "hold": ~(up | down), "lower": down}
         masks += [(ph, phase[ph]) for ph in PHASES if np.any(phase[ph])]

@@ -22,6 +22,7 @@ empties those caches.
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Collection
 from dataclasses import dataclass, field
@@ -33,10 +34,11 @@ import pandas as pd
 from pvtool.control.base import Controller, ordered_log
 from pvtool.model.pack import flatten, leaves, symbolic
 from pvtool.model.plant import PLANT_INPUTS, Plant, PlantParams, with_inputs
+from pvtool.sim.chain import repeat_periods
 from pvtool.sim.compile import CompileInfo, NativeFunction, compile_function
 from pvtool.sim.guard import check_states
 from pvtool.sim.loop import compile_loop
-from pvtool.sim.results import SIGNALS, assemble_frame
+from pvtool.sim.results import LogRows, assemble_columns, columns_frame
 from pvtool.sim.schedule import PlantSchedule
 
 #: Rows of the plant's part of an exogenous column: :data:`PLANT_INPUTS` and the qd factor.
@@ -96,55 +98,25 @@ class SimConfig:
 
 @dataclass
 class SimRun:
-    """Result of a run: the time-series frame and the timings (s)."""
+    """Result of a run: its time series as columns (name -> one value per control
+    period, see :mod:`pvtool.sim.results`), the timings (s) and notes; :attr:`frame` is
+    the columns as a frame, built when first read (a sweep's metrics read the columns)."""
 
-    frame: pd.DataFrame
+    columns: dict[str, np.ndarray]
     compile: CompileInfo
     wall_time: float
     notes: list[str] = field(default_factory=list)
+
+    @functools.cached_property
+    def frame(self) -> pd.DataFrame:
+        """The time-series frame (:func:`~pvtool.sim.results.columns_frame`)."""
+        return columns_frame(self.columns)
 
 
 def measurements(xp: ca.SX, plant: Plant) -> ca.SX:
     """Measured signals ``[q, qd, P1, P2, Ps]`` from the plant state (ideal sensors):
     the supply pressure is the pump's (:attr:`~pvtool.model.plant.Plant.i_Pp`)."""
     return ca.vertcat(xp[0:4], xp[plant.i_Pp])
-
-
-def _chain(name: str, parts: list[tuple[ca.Function, int]]) -> ca.Function:
-    """Calls of ``parts`` (functions of :func:`repeat_periods`'s signature, each covering
-    ``width`` periods) one after the other, states passed on, logs side by side."""
-    f0 = parts[0][0]
-    width = sum(w for _, w in parts)
-    mxp, mxc = ca.MX.sym("xp", f0.size1_in(0)), ca.MX.sym("xc", f0.size1_in(1))
-    mW, mh = ca.MX.sym("W", f0.size1_in(2), width), ca.MX.sym("h")
-    mpd, mpc = ca.MX.sym("pd", f0.size1_in(4)), ca.MX.sym("pcd", f0.size1_in(5))
-    xp, xc, logs, col = mxp, mxc, [], 0
-    for f, w in parts:
-        xp, xc, lg = f(xp, xc, mW[:, col:col + w], mh, mpd, mpc)
-        logs.append(lg)
-        col += w
-    return ca.Function(name, [mxp, mxc, mW, mh, mpd, mpc], [xp, xc, ca.horzcat(*logs)])
-
-
-def repeat_periods(step_fn: ca.Function, n: int, base: int = 10) -> ca.Function:
-    """``n`` periods of ``step_fn``: ``(xp, xc, W[:, n], h, pd, pcd) -> (xp after n,
-    xc after n, log[:, n])``.
-
-    The same nested, unrolled chain as CasADi's ``mapaccum`` (base 10), but the prepared
-    parameters ``pd`` and ``pcd`` are passed to every call as they are: ``mapaccum``
-    stacks every input it does not accumulate, so each chunk copied them 1000 times
-    (0.8 M numbers, a sixth of the run time), and it kept every period's states, which
-    the engine does not need (they are in the log).
-    """
-    chain: list[tuple[ca.Function, int]] = []
-    c, w = step_fn, 1
-    while n:
-        r = n % base
-        chain += [(c, w)] * r
-        n //= base
-        if n:
-            c, w = _chain(f"{c.name()}_x{base}", [(c, w)] * base), w * base
-    return chain[0][0] if len(chain) == 1 and chain[0][1] == 1 else _chain("pv_acc", chain)
 
 
 @dataclass(frozen=True)
@@ -158,12 +130,13 @@ class EngineFunctions:
         segments), computed once per chunk
     prepc_fn : ``pc -> pcd``, controller parameters as its step uses them
     ctrl_fn : ``(xp, xc, tw, pcd) -> (u, xc_next, log)``, one controller evaluation on
-        the plant state ``xp`` (SX); ``tw = [t, w...]``, ``log`` in the order of the
-        controller's ``log_names``
+        the plant state ``xp`` (SX); ``tw = [t, w...]``, ``log`` the controller logs of
+        the engine's :attr:`Engine.log_rows`
     ode_fn : ``(xp, u, pd, e) -> dx``, the plant's right-hand side with the plant inputs
         ``e`` (:data:`~pvtool.model.plant.PLANT_INPUTS`: mL, T)
     ode_jac_fn : ``(xp, u, pd, e) -> d dx / d xp``
-    sig_fn : ``(xp, u, pd, e) -> [xp, clipped u, SIGNALS]``, the logged plant signals
+    sig_fn : ``(xp, u, pd, e) -> [xp, clipped u, signals]``, the logged plant signals
+        (those of :attr:`Engine.log_rows`)
     step_fn : ``(xp, xc, tw, h, pd, pcd) -> (xp_next, xc_next, log)``, one control
         period of length ``h`` (s) (MX); ``tw`` is a whole exogenous column (module
         docstring)
@@ -206,6 +179,10 @@ class Engine:
     controller : a :class:`pvtool.control.base.Controller`
     plant_params : template :class:`PlantParams` (its numbers are inputs, not constants)
     config : :class:`SimConfig`
+    columns : the frame columns the runs keep (default all, see
+        :mod:`pvtool.sim.results`): the engine then computes and logs only the plant
+        signals and controller logs among them (:class:`~pvtool.sim.results.LogRows`;
+        the plant state always), a separate structure compiled once
     """
 
     #: The CasADi functions of this engine's structure (see :class:`EngineFunctions`).
@@ -214,13 +191,17 @@ class Engine:
     compile_info: CompileInfo | None
 
     def __init__(self, plant: Plant, controller: Controller, plant_params: PlantParams,
-                 config: SimConfig | None = None) -> None:
+                 config: SimConfig | None = None,
+                 columns: Collection[str] | None = None) -> None:
         if controller.plant_kind != plant.kind:
             raise ValueError(f"controller {controller.name!r} drives a {controller.plant_kind}"
                              f" plant, not a {plant.kind} one")
         self.plant = plant
         self.controller = controller
         self.config = config or SimConfig()
+        self.columns = None if columns is None else frozenset(columns)
+        #: What the log matrix holds after the state and commands.
+        self.log_rows = LogRows.keeping(controller.log_names, columns)
         self._pp_template = plant_params
         # the parameters' names (structure) and the controller's numbers, once per engine
         self._pp_names, self._pp_values = flatten(plant_params)
@@ -229,7 +210,10 @@ class Engine:
             plant.kind, controller.structure_key(), "/".join(self._pp_names),
             "/".join(pc_names), str(self.config.substeps), str(self.config.chunk),
             str(self.config.compile), str(self.config.adaptive), str(self.config.stability),
-            str(self.config.substep_options), str(self.config.loop)])
+            str(self.config.substep_options), str(self.config.loop)]
+            + ([] if columns is None else ["/".join(self.log_rows.signals),
+                                            "/".join(self.log_rows.controller),
+                                            str(self.log_rows.n_sub)]))
         if self._key not in _BUILT:
             _BUILT[self._key] = self._build()
         self.functions = _BUILT[self._key]
@@ -265,7 +249,8 @@ class Engine:
         tw = ca.SX.sym("tw", 1 + len(ctrl.exo_names))
         t, w = tw[0], tw[1:]
         u, c_next, log = ctrl.step(t, measurements(xp, plant), xc, w, pcd_obj)
-        clog = ordered_log(ctrl, log)
+        ordered_log(ctrl, log)  # checks the names
+        clog = [log[k] for k in self.log_rows.controller]
         c_next = ca.vertcat(*c_next) if c_next else ca.SX(0, 1)
         clog = ca.vertcat(*clog) if clog else ca.SX(0, 1)
         return ca.Function("pv_ctrl", [xp, xc, tw, pcd], [ca.vertcat(*u), c_next, clog],
@@ -299,7 +284,8 @@ class Engine:
         # Logged signals and the derivative at the period start (shared subexpressions;
         # the derivative is the first RK4 stage of the period).
         sig = plant.signals(xp, uu, pe_obj)
-        sig_vec = ca.vertcat(xp, *plant.clip_commands(uu, pe_obj), *[sig[k] for k in SIGNALS])
+        sig_vec = ca.vertcat(xp, *plant.clip_commands(uu, pe_obj),
+                             *[sig[k] for k in self.log_rows.signals])
         sig_fn = ca.Function("pv_sig", [xp, uu, pd, e], [sig_vec], _CSE)
         sigdx_fn = ca.Function("pv_sigdx", [xp, uu, pd, e], [sig_vec, dx], _CSE)
         # The bound over the period of length h, from the state and its derivative k1.
@@ -346,7 +332,7 @@ class Engine:
             x_next = integrate(cfg.substeps)(mxp, mk1, mu, mh, mpd, me)
             n_sub = ca.MX(cfg.substeps)
         x_next = x_next * (ca.fabs(x_next) > _TINY)
-        log = ca.vertcat(msig, mclog, n_sub)
+        log = ca.vertcat(msig, mclog, *([n_sub] if self.log_rows.n_sub else []))
         return ca.Function("pv_step", [mxp0, mxc, mtw, mh, mpd, mpc], [x_next, mc_next, log],
                            ["xp", "xc", "tw", "h", "pd", "pcd"], ["xp_next", "xc_next", "log"])
 
@@ -402,15 +388,16 @@ class Engine:
         return t, W
 
     def run(self, x0: np.ndarray, t_end: float, plant_params: PlantParams,
-            c0: np.ndarray | None = None, schedule: PlantSchedule | None = None, *,
-            columns: Collection[str] | None = None) -> SimRun:
+            c0: np.ndarray | None = None, schedule: PlantSchedule | None = None
+            ) -> SimRun:
         """Simulate from plant state ``x0`` over [0, ``t_end``) s.
 
         ``schedule`` gives the plant's payload and disturbance torque per period (default:
         ``plant_params.mL`` and ``T0`` throughout); ``x0`` should match its values at
         t = 0. Returns a :class:`SimRun` whose frame has one row per control period (see
-        :mod:`pvtool.sim.results` for the columns; only ``columns`` of them, in their
-        usual order, when given). Raises ``NumericalError`` if the divergence guard trips.
+        :mod:`pvtool.sim.results` for the columns; only the engine's ``columns`` of
+        them, in their usual order, when it has them). Raises ``NumericalError`` if the
+        divergence guard trips.
         """
         first = self._chunk_fn is None
         info = self.prepare()
@@ -446,5 +433,6 @@ class Engine:
             xp = xs[:, -1]
             xc = cs[:, -1] if cs.size else xc
         wall = time.perf_counter() - t0
-        frame = assemble_frame(t, L[:, :n], self.plant, ctrl, plant_params, columns)
-        return SimRun(frame=frame, compile=info, wall_time=wall)
+        cols = assemble_columns(t, L[:, :n], self.plant, self.log_rows, plant_params,
+                                self.columns)
+        return SimRun(columns=cols, compile=info, wall_time=wall)

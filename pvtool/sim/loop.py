@@ -1,6 +1,6 @@
 """The engine's chunk as a C loop over the generated period function.
 
-The chunk function (:func:`~pvtool.sim.engine.repeat_periods`, CasADi's ``mapaccum``
+The chunk function (:func:`~pvtool.sim.chain.repeat_periods`, CasADi's ``mapaccum``
 chain) is unrolled into nested calls of ten, and every level of the nesting copies what it
 passes on: the periods' columns of ``W`` into its work vector, the callee's logs out of
 it, the states from call to call. Those copies were about a third of a run's time in the

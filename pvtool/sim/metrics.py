@@ -12,12 +12,12 @@ from dataclasses import dataclass, field, fields
 from typing import Any
 
 import numpy as np
-import pandas as pd
 
 from pvtool.control.modes import MODE_NAMES, R3, WORKING_P2  # ids 1..8: T1..T5, R1..R3
 from pvtool.control.settings import RegulatorSettings
 from pvtool.sim.energy import FRAME_COLUMNS as ENERGY_COLUMNS
 from pvtool.sim.energy import PhaseEnergy, balance_error, energy_breakdown
+from pvtool.sim.results import Columns, column
 
 #: Off-side chamber of each mode: "P2", "P1" or None (R3: all valves closed).
 OFFSIDE = {name: None if i == R3 else "P1" if i in WORKING_P2 else "P2"
@@ -35,11 +35,11 @@ TRACKING_MODES = ("T1", "T2", "T3", "T4", "T5")
 P0_DEFAULT = RegulatorSettings.P0
 
 
-def mode_names(frame: pd.DataFrame) -> np.ndarray:
+def mode_names(frame: Columns) -> np.ndarray:
     """Mode names per row, from ``mode_name`` or the numeric ``mode`` (1..8) column."""
     if "mode_name" in frame:
-        return frame["mode_name"].astype(str).to_numpy()
-    ids = np.clip(np.rint(frame["mode"].to_numpy()).astype(int), 1, 8)
+        return column(frame, "mode_name").astype(str)
+    ids = np.clip(np.rint(column(frame, "mode")).astype(int), 1, 8)
     return np.asarray(MODE_NAMES)[ids - 1]
 
 
@@ -47,12 +47,12 @@ def mode_names(frame: pd.DataFrame) -> np.ndarray:
 _MODE_ID = {name: i for i, name in enumerate(MODE_NAMES, start=1)}
 
 
-def mode_ids(frame: pd.DataFrame) -> np.ndarray:
+def mode_ids(frame: Columns) -> np.ndarray:
     """Mode ids per row (1..8 as in :data:`MODE_NAMES`, 0 for a name that is not a mode),
     the rows of :func:`mode_names` as integers."""
     if "mode_name" in frame:
         return np.array([_MODE_ID.get(str(m), 0) for m in frame["mode_name"]], dtype=int)
-    return np.clip(np.rint(frame["mode"].to_numpy()).astype(int), 1, 8)
+    return np.clip(np.rint(column(frame, "mode")).astype(int), 1, 8)
 
 
 def _in_modes(ids: np.ndarray, names: tuple[str, ...]) -> np.ndarray:
@@ -129,7 +129,7 @@ class RunMetrics:
         return next((p for p in self.energy_phases if p.phase == name), None)
 
 
-def _mode_metrics(frame: pd.DataFrame, t: np.ndarray, dt: float, z1: np.ndarray | None,
+def _mode_metrics(frame: Columns, t: np.ndarray, dt: float, z1: np.ndarray | None,
                   P0: float, window: float) -> dict[str, Any]:
     """The mode-dependent fields of :class:`RunMetrics`."""
     out: dict[str, Any] = {}
@@ -149,7 +149,7 @@ def _mode_metrics(frame: pd.DataFrame, t: np.ndarray, dt: float, z1: np.ndarray 
             else 0.0
         out["rms_z1_after_switch"] = float(np.sqrt(np.mean(z1[near] ** 2))) if near.any() \
             else 0.0
-    P_off = np.where(_in_modes(ids, _OFFSIDE_P1), frame["P1"], frame["P2"])
+    P_off = np.where(_in_modes(ids, _OFFSIDE_P1), column(frame, "P1"), column(frame, "P2"))
     if tracking.any() and "xs" not in frame:
         dev = np.abs(P_off[tracking] - P0)
         out["offside_dev_max"] = float(dev.max())
@@ -157,20 +157,20 @@ def _mode_metrics(frame: pd.DataFrame, t: np.ndarray, dt: float, z1: np.ndarray 
     return out
 
 
-def run_metrics(frame: pd.DataFrame, *, P0: float = P0_DEFAULT,
+def run_metrics(frame: Columns, *, P0: float = P0_DEFAULT,
                 window: float = 0.3) -> RunMetrics:
-    """Tracking, pressure and energy figures of a run frame (:class:`RunMetrics`)."""
-    t = frame["t"].to_numpy()
+    """Tracking, pressure and energy figures of a run frame, or of its columns
+    (:class:`RunMetrics`)."""
+    t = column(frame, "t")
     dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
     out: dict[str, Any] = {"duration": float(t[-1] - t[0] + dt)}
-    z1 = frame["z1"].to_numpy() if "z1" in frame else None
+    z1 = column(frame, "z1") if "z1" in frame else None
     if z1 is not None:
         out["max_abs_z1"] = float(np.max(np.abs(z1)))
         out["rms_z1"] = float(np.sqrt(np.mean(z1**2)))
         out["final_abs_z1"] = float(abs(z1[-1]))
-    out["max_P1"] = float(frame["P1"].max())
-    out["max_P2"] = float(frame["P2"].max())
-    out["max_Pp"] = float(frame["Pp"].max())
+    for k in ("P1", "P2", "Pp"):  # NaN skipped, as pandas' max does
+        out[f"max_{k}"] = float(np.nanmax(column(frame, k)))
     phases = energy_breakdown(frame)
     run = phases[0]
     out.update(E_supply=run.E_supply, E_ls_anticipated=run.E_ls_anticipated,

@@ -8,6 +8,7 @@ validating the compiled engine, not for production runs.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import numpy as np
@@ -19,7 +20,7 @@ from pvtool.model.plant import PLANT_INPUTS, PlantParams
 from pvtool.sim.compile import CompileInfo
 from pvtool.sim.engine import Engine, SimRun
 from pvtool.sim.guard import check_states
-from pvtool.sim.results import assemble_frame
+from pvtool.sim.results import assemble_columns
 from pvtool.sim.schedule import PlantSchedule
 
 
@@ -86,5 +87,7 @@ def simulate_reference(engine: Engine, x0: np.ndarray, t_end: float,
         xc = np.asarray(c_next).ravel() if c_next.numel() else xc
         check_states(xp[:, None], np.array([t[k] + cfg.dt]), plant.state_names)
     wall = time.perf_counter() - t0  # timed like Engine.run: the loop, not the frame
-    frame = assemble_frame(t, np.array(cols).T, plant, ctrl, plant_params)
-    return SimRun(frame=frame, compile=CompileInfo("reference", 0.0, None), wall_time=wall)
+    rows = dataclasses.replace(engine.log_rows, n_sub=False)  # no substeps here
+    columns = assemble_columns(t, np.array(cols).T, plant, rows, plant_params, engine.columns)
+    return SimRun(columns=columns, compile=CompileInfo("reference", 0.0, None),
+                  wall_time=wall)

@@ -55,7 +55,8 @@ n_sub                   RK4 substeps used in the period (compiled engine only)
 from __future__ import annotations
 
 import itertools
-from collections.abc import Collection
+from collections.abc import Collection, Mapping
+from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
@@ -75,18 +76,58 @@ SIGNALS = (
 )
 
 
-def assemble_frame(t: np.ndarray, L: np.ndarray, plant, controller,
-                   plant_params: PlantParams,
-                   columns: Collection[str] | None = None) -> pd.DataFrame:
-    """Frame from the engine log matrix ``L`` (rows: plant state, clipped commands,
-    :data:`SIGNALS`, controller logs; one column per period); only the ``columns`` that
-    it has, in its usual order, when given (a sweep keeps what its metrics read)."""
+#: A run's time series: its frame, or its columns as :func:`assemble_columns` gives them
+#: (what the metrics accept: a sweep skips building the frame).
+Columns = pd.DataFrame | Mapping[str, np.ndarray]
+
+
+def column(data: Columns, name: str) -> np.ndarray:
+    """Column ``name`` of a frame or of a mapping of columns, as an array."""
+    return np.asarray(data[name])
+
+
+#: Columns computed from others by :func:`assemble_columns`: the signals each needs
+#: (the plant state, the commands and the quadratures are always logged).
+_DERIVED = {"E_comp": ("V1", "V2")}
+
+
+@dataclass(frozen=True)
+class LogRows:
+    """What the rows of an engine log matrix hold after the plant state and the clipped
+    commands: these plant signals (of :data:`SIGNALS`, in its order), these controller
+    logs (in the controller's ``log_names`` order), then the RK4 substep count if
+    ``n_sub``."""
+
+    signals: tuple[str, ...]
+    controller: tuple[str, ...]
+    n_sub: bool = False
+
+    @classmethod
+    def keeping(cls, log_names: tuple[str, ...], columns: Collection[str] | None = None,
+                n_sub: bool = True) -> LogRows:
+        """Every signal and controller log (``columns`` None), or those a frame of only
+        ``columns`` needs: an engine that logs no more computes no more."""
+        if columns is None:
+            return cls(SIGNALS, tuple(log_names), n_sub)
+        need = set(columns).union(*(_DERIVED.get(c, ()) for c in columns))
+        return cls(tuple(k for k in SIGNALS if k in need),
+                   tuple(k for k in log_names if k in need), n_sub and "n_sub" in need)
+
+
+def assemble_columns(t: np.ndarray, L: np.ndarray, plant, rows: LogRows,
+                     plant_params: PlantParams,
+                     columns: Collection[str] | None = None) -> dict[str, np.ndarray]:
+    """The frame's columns (name -> one value per period, in the frame's order) from
+    the engine log matrix ``L`` (rows: plant state, clipped commands, then as ``rows``
+    says; one column per period); only the ``columns`` that it has, in their usual
+    order and each contiguous in memory, when given (a sweep keeps what its metrics
+    read, several times each)."""
     names = plant.state_names
     n_x, n_u = len(names), plant.n_u
     X = L[:n_x]
     U = L[n_x:n_x + n_u]
-    S = L[n_x + n_u:n_x + n_u + len(SIGNALS)]
-    C = L[n_x + n_u + len(SIGNALS):]
+    S = L[n_x + n_u:n_x + n_u + len(rows.signals)]
+    C = L[n_x + n_u + len(rows.signals):]
     cols: dict[str, np.ndarray] = {"t": t}
     for k in ("q", "qd", "P1", "P2", "Pp"):
         cols[k] = X[names.index(k)]
@@ -99,21 +140,27 @@ def assemble_frame(t: np.ndarray, L: np.ndarray, plant, controller,
     else:
         for i in range(5):
             cols[f"v{i + 1}"] = U[i]
-    for i, k in enumerate(SIGNALS):
+    for i, k in enumerate(rows.signals):
         cols[k] = S[i]
     for k in QUADRATURES:
         cols[k] = X[names.index(k)]
     cols["E_thr"] = sum(cols[k] for k in THROTTLING)
     Pt = plant_params.rig.supply.Pt
     cols["E_tank"] = Pt * (cols["Vin1"] - cols["Vin2"])
-    cols["E_comp"] = compression_energy(cols["P1"], cols["P2"], cols["V1"], cols["V2"],
-                                        plant_params.rig.fluid.beta)
-    for i, k in enumerate(controller.log_names):
+    if "V1" in cols:
+        cols["E_comp"] = compression_energy(cols["P1"], cols["P2"], cols["V1"], cols["V2"],
+                                            plant_params.rig.fluid.beta)
+    for i, k in enumerate(rows.controller):
         cols[k] = C[i]
-    if len(C) > len(controller.log_names):  # the engine logs its RK4 substep count
-        cols["n_sub"] = C[len(controller.log_names)]
+    if rows.n_sub:
+        cols["n_sub"] = C[len(rows.controller)]
     if columns is not None:
-        cols = {k: v for k, v in cols.items() if k in columns}
+        cols = {k: np.ascontiguousarray(v) for k, v in cols.items() if k in columns}
+    return cols
+
+
+def columns_frame(cols: dict[str, np.ndarray]) -> pd.DataFrame:
+    """The frame of :func:`assemble_columns`' columns."""
     # one float block built at once (pandas would stack ~110 separate columns)
     return pd.DataFrame(np.vstack(list(cols.values())).T, columns=list(cols))
 

@@ -157,12 +157,12 @@ def run_scenario(sc: Scenario, config: SimConfig | None = None, *,
     """Simulate a scenario from rest at the trajectory's start (the lower chamber at
     200 kPa, the other holding the load at t = 0), with its payload and disturbance
     schedules as plant inputs, on :attr:`Scenario.plant_rig`; the frame keeps only
-    ``columns`` when given (:meth:`~pvtool.sim.engine.Engine.run`)."""
+    ``columns`` when given (the engine then logs no more: :class:`~pvtool.sim.engine.Engine`)."""
     ctrl = build_controller(sc)
     plant = make_plant(ctrl.plant_kind)
     sched = sc.plant_schedule
     pp = PlantParams(sc.plant_rig, mL=sched.payload.initial,
                      T0=sched.disturbance.initial)
-    engine = Engine(plant, ctrl, pp, config or SimConfig())
+    engine = Engine(plant, ctrl, pp, config or SimConfig(), columns)
     x0 = plant.initial_state(sc.trajectory.q0, pp)
-    return engine.run(x0, sc.trajectory.t_end, pp, schedule=sched, columns=columns)
+    return engine.run(x0, sc.trajectory.t_end, pp, schedule=sched)

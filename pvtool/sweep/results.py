@@ -28,6 +28,7 @@ sweep's fingerprint and refuses a folder of another sweep.
 from __future__ import annotations
 
 import hashlib
+import importlib.metadata
 import json
 import math
 import platform
@@ -174,11 +175,9 @@ def versions() -> dict[str, str]:
     out = {"pvtool": __version__, "python": platform.python_version(),
            "numpy": numpy.__version__, "scipy": scipy.__version__,
            "casadi": casadi.__version__, "pandas": pd.__version__}
-    try:
-        import distributed
-
-        out["distributed"] = distributed.__version__
-    except ImportError:
+    try:  # its installed version, without importing it (a second)
+        out["distributed"] = importlib.metadata.version("distributed")
+    except importlib.metadata.PackageNotFoundError:
         pass
     return out
 

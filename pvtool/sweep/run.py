@@ -15,6 +15,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from pvtool.model.params import Rig
 from pvtool.model.plant import PlantParams, make_plant
@@ -22,9 +23,11 @@ from pvtool.sim.engine import Engine, SimConfig
 from pvtool.sim.metrics import FRAME_COLUMNS, RunMetrics, run_metrics
 from pvtool.sim.scenario import Scenario, build_controller, run_scenario
 from pvtool.sim.schedule import Schedule
-from pvtool.sweep.design import Design
 from pvtool.sweep.plant import payload_of, perturbed_plant
 from pvtool.sweep.spec import SweepScenario, SweepSpec
+
+if TYPE_CHECKING:  # a worker never samples a design: scipy.stats stays unimported there
+    from pvtool.sweep.design import Design
 
 #: Metrics of a run kept in the results (fields of :class:`RunMetrics`, SI units).
 METRICS = ("max_abs_z1", "final_abs_z1", "rms_z1", "max_abs_z1_after_switch", "E_supply",
@@ -140,7 +143,7 @@ def run_chunk(task: ChunkTask) -> ChunkResult:
                              values)
         try:
             run = run_scenario(sc, task.config, columns=FRAME_COLUMNS)
-            m = _metric_values(run_metrics(run.frame))
+            m = _metric_values(run_metrics(run.columns))
             rows.append(RunRow(plan.run, "ok", "", m, run.wall_time))
         except Exception as err:  # recorded, never stops the sweep
             rows.append(RunRow(plan.run, "failed", _one_line(err), nan, 0.0))
@@ -162,7 +165,8 @@ def warm_engines(tasks: Iterable[ChunkTask]) -> None:
         ctrl = build_controller(sc)
         pp = PlantParams(sc.plant_rig, mL=sc.payload_schedule.initial,
                          T0=sc.disturbance_schedule.initial)
-        Engine(make_plant(ctrl.plant_kind), ctrl, pp, t.config or SimConfig()).prepare()
+        Engine(make_plant(ctrl.plant_kind), ctrl, pp, t.config or SimConfig(),
+               FRAME_COLUMNS).prepare()
 
 
 #: ``executor(tasks)``: yields each task's result as it finishes (any order).

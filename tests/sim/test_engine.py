@@ -236,11 +236,42 @@ def test_clear_empties_the_process_caches(rig: Rig, monkeypatch: pytest.MonkeyPa
     assert again.prepare().mode in ("cached", "compiled")
 
 
-def test_columns_keep_part_of_the_frame_unchanged(rig: Rig, raise_engine: Engine) -> None:
+#: Part of the frame: E_comp needs the volumes V1 and V2 as logged signals.
+PART = ("E_supply", "q", "t", "Qv3", "E_comp", "no_such")
+
+
+def _part_run(rig: Rig, config: SimConfig) -> tuple[Engine, dict, dict]:
+    """A 1.5 s raise (two chunks, the second padded) on the full engine and on one built
+    for :data:`PART`."""
     plant = make_plant("programmable")
     pp = PlantParams(rig, mL=25.0)
     x0 = plant.initial_state(-0.2, pp)
-    full = raise_engine.run(x0, 1.5, pp).frame  # two chunks, the second padded
-    part = raise_engine.run(x0, 1.5, pp, columns=("E_supply", "q", "t", "no_such")).frame
-    assert list(part.columns) == ["t", "q", "E_supply"]
-    assert part.equals(full[["t", "q", "E_supply"]])
+    full = Engine(plant, OpenLoopController(RAISE), pp, config).run(x0, 1.5, pp)
+    part_engine = Engine(plant, OpenLoopController(RAISE), pp, config, columns=PART)
+    return part_engine, full.frame, part_engine.run(x0, 1.5, pp).columns
+
+
+def test_columns_build_an_engine_that_logs_and_computes_less(rig: Rig,
+                                                             raise_engine: Engine) -> None:
+    """Compiled: the columns of the full frame to rounding (the C compiler fuses
+    multiply-adds differently in the smaller code; the next test shows the arithmetic
+    is the same)."""
+    engine, full, part = _part_run(rig, raise_engine.config)
+    assert list(part) == ["t", "q", "Qv3", "E_supply", "E_comp"]
+    assert engine.log_rows.signals == ("V1", "V2", "Qv3") and engine.log_rows.controller == ()
+    plant = engine.plant
+    rows = engine.functions.chunk_fn.size1_out(2)
+    assert rows == plant.n_x + plant.n_u + 3 < raise_engine.functions.chunk_fn.size1_out(2)
+    assert engine.structure_key() != raise_engine.structure_key()
+    for k, v in part.items():
+        assert v.flags.c_contiguous
+        ref = full[k].to_numpy()
+        assert np.max(np.abs(v - ref)) <= 1e-12 * np.max(np.abs(ref)), k
+
+
+def test_columns_engine_does_the_same_arithmetic(rig: Rig) -> None:
+    """In CasADi's virtual machine (no C compiler in between) the engine built for part
+    of the frame gives the full engine's columns bit for bit."""
+    _, full, part = _part_run(rig, SimConfig(compile=False))
+    for k, v in part.items():
+        assert np.array_equal(v, full[k].to_numpy()), k
