@@ -20,6 +20,15 @@ from pvtool.sweep.run import ChunkResult, ChunkTask, Executor, run_chunk
 #: Install line named when dask.distributed is missing.
 DASK_EXTRA = "pip install 'pvtool[dask]'"
 
+#: Dask settings of a ``local`` cluster's processes (its nannies pass them on to the
+#: workers): no statistical profiler (for the dashboard's profile page, it samples the
+#: task's thread every 10 ms) and the event loops' tick, which only watches for blocked
+#: loops, every second instead of every 20 ms: both cost CPU the runs need, and the
+#: workers share this machine's cores (dask/distributed#2156). A remote cluster keeps
+#: its own configuration.
+LOCAL_CONFIG = {"distributed.worker.profile.enabled": False,
+                "distributed.admin.tick.interval": "1s"}
+
 
 def _distributed():
     try:
@@ -38,6 +47,23 @@ def check_scheduler(address: str) -> None:
     _distributed()
 
 
+def local_cluster(workers: int):
+    """A :class:`distributed.LocalCluster` of ``workers`` single-threaded processes on
+    this host, with :data:`LOCAL_CONFIG` (a context manager)."""
+    import dask
+
+    distributed = _distributed()
+    # on this host only; the dashboard on a free port (None does not disable it:
+    # dask/distributed#8136); the workers' logs silenced below CRITICAL: at shutdown a
+    # worker's last heartbeat may meet the closed scheduler and log a traceback
+    # (dask/distributed#7192), and a failing run is a row of the results, not a log line
+    with dask.config.set(LOCAL_CONFIG):
+        return distributed.LocalCluster(
+            n_workers=max(workers, 1), threads_per_worker=1, processes=True,
+            host="127.0.0.1", dashboard_address="127.0.0.1:0",
+            silence_logs=logging.CRITICAL)
+
+
 def dask_executor(address: str, workers: int, tag: str) -> Executor:
     """Run the tasks on the Dask scheduler at ``address`` (``local``: a LocalCluster of
     ``workers`` single-threaded processes); ``tag`` makes the task keys unique to the
@@ -49,15 +75,7 @@ def dask_executor(address: str, workers: int, tag: str) -> Executor:
         logging.getLogger("distributed").setLevel(logging.WARNING)
         with ExitStack() as stack:
             if address == "local":
-                # on this host only; the dashboard on a free port (None does not
-                # disable it: dask/distributed#8136); the workers' logs silenced below
-                # CRITICAL: at shutdown a worker's last heartbeat may meet the closed
-                # scheduler and log a traceback (dask/distributed#7192), and a failing
-                # run is a row of the results, not a log line
-                cluster = stack.enter_context(distributed.LocalCluster(
-                    n_workers=max(workers, 1), threads_per_worker=1, processes=True,
-                    host="127.0.0.1", dashboard_address="127.0.0.1:0",
-                    silence_logs=logging.CRITICAL))
+                cluster = stack.enter_context(local_cluster(workers))
                 client = stack.enter_context(distributed.Client(cluster))
             else:
                 try:

@@ -11,7 +11,7 @@ import pytest
 from sweepcase import RIG, TINY_SPEC, write_spec
 
 from pvtool.model.rigfile import load_rig
-from pvtool.sweep.dask_run import dask_executor
+from pvtool.sweep.dask_run import LOCAL_CONFIG, dask_executor, local_cluster
 from pvtool.sweep.driver import SweepJob, execute
 from pvtool.sweep.results import read_table
 from pvtool.sweep.run import inline_executor
@@ -25,9 +25,20 @@ SPEC = TINY_SPEC.replace("chunk = 4", "chunk = 2")
 
 @pytest.fixture(scope="module")
 def cluster():
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  host="127.0.0.1", dashboard_address="127.0.0.1:0") as c:
+    with local_cluster(2) as c:
         yield c
+
+
+def test_local_cluster_workers_have_its_settings(cluster):
+    """The settings of LOCAL_CONFIG reach the worker processes (through their nannies),
+    and the host's own configuration is left as it was."""
+    import dask
+
+    with distributed.Client(cluster) as c:
+        seen = c.run(lambda: {k: dask.config.get(k) for k in LOCAL_CONFIG})
+    assert len(seen) == 2
+    assert all(v == LOCAL_CONFIG for v in seen.values())
+    assert dask.config.get("distributed.worker.profile.enabled") is True
 
 
 @pytest.fixture(scope="module")
