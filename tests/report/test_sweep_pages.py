@@ -10,51 +10,23 @@ import subprocess
 from pathlib import Path
 
 import pytest
+from sweepcase import RIG, TINY_SPEC, write_spec
 from typer.testing import CliRunner
 
 from pvtool.cli import app
 
-RIG = Path(__file__).resolve().parents[2] / "data" / "rig.toml"
 CHROMIUM = "/usr/bin/chromium"
 runner = CliRunner()
 
-TRAJECTORY = """[trajectory]
-name = "short"
-q0 = -0.2
-dq = 0.1
-vmax = 0.2
-amax = 1.0
-jmax = 10.0
-t_up = 0.1
-t_down = 1.0
-t_end = 2.0
-"""
-SPEC = """[sweep]
-format = 1
-name = "tiny"
-design = "sobol"
-samples = 4
-seed = 3
-chunk = 10
-bootstrap = 99
-
-[[scenario]]
-trajectory = "short.toml"
-controllers = ["offside"]
-
-[parameters]
-beta = {uniform = [0.7, 1.3]}
-K = {uniform = [0.85, 1.15]}
-payload = {uniform = [0.0, 25.0]}
-"""
+#: The sweep tests' tiny Sobol spec in one chunk per worker task of 10 runs, nothing fixed.
+SPEC = TINY_SPEC.replace("chunk = 4", "chunk = 10").replace("Tc = {value = 30.0}\n", "")
 
 
 @pytest.fixture(scope="module")
 def report(tmp_path_factory):
     """The tiny sweep and its report: (sweep folder, html path, pdf path)."""
     d = tmp_path_factory.mktemp("sweep_report")
-    (d / "short.toml").write_text(TRAJECTORY)
-    (d / "spec.toml").write_text(SPEC)
+    write_spec(d, SPEC)
     res = runner.invoke(app, ["-q", "sweep", "--model", str(RIG), "--spec", str(d / "spec.toml"),
                               "--out", str(d / "sw"), "--workers", "1"])
     assert res.exit_code == 0, res.output

@@ -1,11 +1,12 @@
-"""Shared pieces of the sweep tests (imported by them): a 2 s trajectory and tiny spec
+"""Shared pieces of the sweep tests and the sweep report tests (imported by them; tests/ is
+on the path through its conftest.py): a 2 s trajectory and tiny spec
 files (a few runs of 0.05 s each), written into a test's folder."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-DATA = Path(__file__).resolve().parents[2] / "data"
+DATA = Path(__file__).resolve().parents[1] / "data"
 RIG = DATA / "rig.toml"
 
 #: A short move (raise 0.1 rad and back in 2 s).
