@@ -415,6 +415,7 @@ class Engine:
         if pad:
             W = np.hstack([W, np.repeat(W[:, -1:], pad, axis=1)])
             W[-1, n:] = 1.0  # no qd jump in the padding
+        W = np.asfortranarray(W)  # each chunk's columns one block: passed without a copy
         pc = self._pc
         xp = np.asarray(x0, dtype=float)
         xc = ctrl.initial_state(xp[:4]) if c0 is None else np.asarray(c0, dtype=float)
