@@ -12,39 +12,19 @@ Usage: python benchmarks/bench_columns.py [--controller offside] [--trajectory s
 
 from __future__ import annotations
 
-import argparse
-import os
-import tempfile
-
 import numpy as np
+from engine_case import engine_case, parse_args
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--controller", default="offside")
-    ap.add_argument("--trajectory", default="slow")
-    ap.add_argument("--payload", type=float, default=0.0)
-    ap.add_argument("--repeat", type=int, default=15)
-    args = ap.parse_args()
-    os.environ["PVTOOL_CACHE_DIR"] = tempfile.mkdtemp(prefix="pvtool-bench-cache-")
+    args = parse_args(__doc__)
 
-    from pathlib import Path
-
-    from pvtool.control.trajectory import get_trajectory
-    from pvtool.model.plant import PlantParams, make_plant
-    from pvtool.model.rigfile import load_rig
     from pvtool.sim.engine import Engine, SimConfig
     from pvtool.sim.metrics import FRAME_COLUMNS
-    from pvtool.sim.scenario import Scenario, build_controller
 
-    rig = load_rig(Path(__file__).resolve().parents[1] / "data" / "rig.toml")
-    traj = get_trajectory(args.trajectory)
-    sc = Scenario(model=rig, trajectory=traj, payload=args.payload,
-                  controller=args.controller)
-    ctrl = build_controller(sc)
-    plant = make_plant(ctrl.plant_kind)
-    pp = PlantParams(rig, mL=args.payload)
-    x0 = plant.initial_state(traj.q0, pp)
+    case = engine_case(args)
+    sc, ctrl, plant, pp, x0 = case.sc, case.ctrl, case.plant, case.pp, case.x0
+    traj = sc.trajectory
     engines = {"full": Engine(plant, ctrl, pp, SimConfig()),
                "sweep columns": Engine(plant, ctrl, pp, SimConfig(), FRAME_COLUMNS)}
     for eng in engines.values():
