@@ -28,6 +28,20 @@ DASK_EXTRA = "pip install 'pvtool[dask]'"
 #: its own configuration.
 LOCAL_CONFIG = {"distributed.worker.profile.enabled": False,
                 "distributed.admin.tick.interval": "1s"}
+#: The variable Dask's nannies set for their workers that ``local`` leaves out: glibc
+#: then hands freed memory back to the OS above 64 KiB, and a run's arrays fault their
+#: pages in again (measured: the engine 20 % slower in one process with it).
+MALLOC_TRIM = "MALLOC_TRIM_THRESHOLD_"
+
+
+def local_config() -> dict:
+    """:data:`LOCAL_CONFIG`, and the nannies' worker environment of the current Dask
+    configuration without :data:`MALLOC_TRIM` (the thread limits kept)."""
+    import dask
+
+    env = dask.config.get("distributed.nanny.pre-spawn-environ", default={}) or {}
+    return {**LOCAL_CONFIG, "distributed.nanny.pre-spawn-environ":
+            {k: v for k, v in env.items() if k != MALLOC_TRIM}}
 
 
 def _distributed():
@@ -49,7 +63,7 @@ def check_scheduler(address: str) -> None:
 
 def local_cluster(workers: int):
     """A :class:`distributed.LocalCluster` of ``workers`` single-threaded processes on
-    this host, with :data:`LOCAL_CONFIG` (a context manager)."""
+    this host, with :func:`local_config` (a context manager)."""
     import dask
 
     distributed = _distributed()
@@ -57,7 +71,7 @@ def local_cluster(workers: int):
     # dask/distributed#8136); the workers' logs silenced below CRITICAL: at shutdown a
     # worker's last heartbeat may meet the closed scheduler and log a traceback
     # (dask/distributed#7192), and a failing run is a row of the results, not a log line
-    with dask.config.set(LOCAL_CONFIG):
+    with dask.config.set(local_config()):
         return distributed.LocalCluster(
             n_workers=max(workers, 1), threads_per_worker=1, processes=True,
             host="127.0.0.1", dashboard_address="127.0.0.1:0",

@@ -11,7 +11,7 @@ import pytest
 from sweepcase import RIG, TINY_SPEC, write_spec
 
 from pvtool.model.rigfile import load_rig
-from pvtool.sweep.dask_run import LOCAL_CONFIG, dask_executor, local_cluster
+from pvtool.sweep.dask_run import LOCAL_CONFIG, MALLOC_TRIM, dask_executor, local_cluster
 from pvtool.sweep.driver import SweepJob, execute
 from pvtool.sweep.results import read_table
 from pvtool.sweep.run import inline_executor
@@ -31,14 +31,21 @@ def cluster():
 
 def test_local_cluster_workers_have_its_settings(cluster):
     """The settings of LOCAL_CONFIG reach the worker processes (through their nannies),
-    and the host's own configuration is left as it was."""
+    their environment has Dask's thread limits but not its malloc trim threshold, and
+    the host's own configuration is left as it was."""
     import dask
 
+    def worker_side():
+        return ({k: dask.config.get(k) for k in LOCAL_CONFIG},
+                {k: os.environ.get(k) for k in (MALLOC_TRIM, "OMP_NUM_THREADS")})
+
     with distributed.Client(cluster) as c:
-        seen = c.run(lambda: {k: dask.config.get(k) for k in LOCAL_CONFIG})
+        seen = c.run(worker_side)
     assert len(seen) == 2
-    assert all(v == LOCAL_CONFIG for v in seen.values())
+    assert all(cfg == LOCAL_CONFIG and env == {MALLOC_TRIM: None, "OMP_NUM_THREADS": "1"}
+               for cfg, env in seen.values())
     assert dask.config.get("distributed.worker.profile.enabled") is True
+    assert MALLOC_TRIM in dask.config.get("distributed.nanny.pre-spawn-environ")
 
 
 @pytest.fixture(scope="module")
