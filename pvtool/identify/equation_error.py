@@ -82,8 +82,8 @@ VALVE_SECONDS_MIN = 0.5
 DB_RANGE = 1.2
 DB_COARSE = 0.1
 DB_FINE = 0.02
-#: Block-coordinate sweeps of the deadband search.
-DB_SWEEPS = 2
+#: Most block-coordinate sweeps of the deadband search (it stops when no deadband moves).
+DB_SWEEPS = 4
 #: Every how many samples are used while scoring deadband candidates.
 DB_STRIDE = 2
 
@@ -117,6 +117,16 @@ class Stage1Result:
         return bool(self.free.valves[i] and self.deadband_identified[i])
 
 
+@dataclass(eq=False)
+class _State:
+    """The current values of the deadband search: beta (Pa), the tables (one array per
+    valve over its grid, m^3/s/sqrt(Pa)) and the deadbands (V)."""
+
+    beta: float
+    K: list[np.ndarray]
+    dbs: list[float]
+
+
 @dataclass(frozen=True, eq=False)
 class _DeadbandScan:
     """What scoring the deadband candidates of one valve needs: the valve's openings and
@@ -135,24 +145,24 @@ class _DeadbandScan:
     g2: float
     rr: float
 
-    def score(self, db: float) -> float:
-        """Residual sum of squares with deadband ``db`` (V), inf for an invalid start."""
+    def fit(self, db: float) -> tuple[float, np.ndarray]:
+        """Residual sum of squares with deadband ``db`` (V), inf for an invalid start, and
+        the valve's table fitted for it (m^3/s/sqrt(Pa))."""
         W = np.vstack(table_basis(self.x_ext - db, self.grid)) * self.rs_ext
         B = convolve1d(W, self.kernel, axis=1, mode="constant")[:, self.pos]
         Rm = (self.TL[1:].T @ B) * K_SCALE
         z, ss = nnls_normal(self.g2 * (Rm @ Rm.T), Rm @ self.comb, self.rr)
-        if not valid_start(self.TL @ z, self.grid):
-            return np.inf
-        return ss
+        K = self.TL @ z * K_SCALE
+        return (ss if valid_start(K, self.grid) else np.inf), K
 
 
-def _deadband_scan(prob: Problem, i: int, dbs: list[float], free: FreeSet,
-                   sol: np.ndarray, blocks, lo_db: float) -> _DeadbandScan:
+def _deadband_scan(prob: Problem, i: int, state: _State, free: FreeSet, lo_db: float
+                   ) -> _DeadbandScan:
     """The scan of valve ``i``'s deadband candidates from ``lo_db`` (V) up, every other
-    parameter fixed at ``sol``."""
+    parameter fixed at ``state``."""
     st, rig = prob.st, prob.rig
     grid = tuple(rig.valves[i].opening_grid)
-    beta, K = unpack_solution(sol, blocks, rig, prob.beta0)
+    beta, K, dbs = state.beta, state.K, state.dbs
     w = np.array(prob.weights)
     sg = np.array(VALVE_SIGNS[i])
     # The same rows for every candidate: beyond-top samples of valve i for the lowest.
@@ -184,25 +194,35 @@ def _deadband_scan(prob: Problem, i: int, dbs: list[float], free: FreeSet,
                          kernel=st.kernel, grid=grid, TL=TL, comb=comb, g2=g2, rr=rr)
 
 
-def _search_deadband(prob: Problem, i: int, dbs: list[float], free: FreeSet,
-                     sol: np.ndarray, blocks, center: float) -> float:
+def _search_deadband(prob: Problem, i: int, state: _State, free: FreeSet, center: float
+                     ) -> tuple[float, np.ndarray]:
     """Best deadband (V) of valve ``i`` within :data:`DB_RANGE` V of ``center``, with
-    every other parameter fixed at ``sol``: a coarse grid, then a fine one."""
+    every other parameter fixed at ``state``, and the valve's table fitted for it: a
+    coarse grid, then a fine one around each local minimum of the coarse one (the
+    residual is not unimodal in the deadband: a table whose first segment is nearly flat
+    fits almost as well a grid step lower, and the minimum at the deadband is narrower
+    than the coarse step above it)."""
     valve = prob.rig.valves[i]
-    half = DB_RANGE
-    lo_db = max(valve.v_min, center - half - DB_COARSE)
-    hi_db = min(valve.v_max - valve.opening_grid[1], center + half + DB_COARSE)
-    scan = _deadband_scan(prob, i, dbs, free, sol, blocks, lo_db)
+    lo_db = max(valve.v_min, center - DB_RANGE - DB_COARSE)
+    hi_db = min(valve.v_max - valve.opening_grid[1], center + DB_RANGE + DB_COARSE)
+    scan = _deadband_scan(prob, i, state, free, lo_db)
 
-    def best(cands: np.ndarray, keep: float) -> float:
+    def scores(cands: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         cands = cands[(cands >= lo_db) & (cands <= hi_db)]
-        scores = np.array([scan.score(float(c)) for c in cands])
-        if not cands.size or not np.isfinite(scores).any():
-            return keep
-        return float(cands[int(np.argmin(scores))])
+        return cands, np.array([scan.fit(float(c))[0] for c in cands])
 
-    db = best(np.arange(center - half, center + half + 1e-9, DB_COARSE), center)
-    return best(np.arange(db - DB_COARSE, db + DB_COARSE + 1e-9, DB_FINE), db)
+    coarse, cs = scores(np.arange(center - DB_RANGE, center + DB_RANGE + 1e-9, DB_COARSE))
+    if not np.isfinite(cs).any():
+        return state.dbs[i], state.K[i]
+    padded = np.concatenate([[np.inf], cs, [np.inf]])
+    minima = coarse[(cs <= padded[:-2]) & (cs <= padded[2:]) & np.isfinite(cs)]
+    best, best_ss = state.dbs[i], np.inf
+    for c in minima:
+        fine, fs = scores(np.arange(c - DB_COARSE, c + DB_COARSE + 1e-9, DB_FINE))
+        j = int(np.argmin(fs))
+        if fs[j] < best_ss:
+            best, best_ss = float(fine[j]), float(fs[j])
+    return best, scan.fit(best)[1]
 
 
 def _free_from_counts(counts: list[np.ndarray], valves: Sequence[bool], dt: float
@@ -242,23 +262,35 @@ def _equation_weights(prob: Problem, dbs: Sequence[float], free: FreeSet
     return (float(1.0 / sd[0]), float(1.0 / sd[1]))
 
 
-def _sweep_deadbands(prob: Problem, nominal: Sequence[float], free: FreeSet
-                     ) -> tuple[list[float], FreeSet]:
-    """Deadbands (V) by :data:`DB_SWEEPS` block-coordinate sweeps, each followed by the
-    excitation with the new deadbands and a joint refit; and the free set."""
-    st, rig = prob.st, prob.rig
-    dbs = list(nominal)
+def _joint_state(prob: Problem, dbs: Sequence[float], free: FreeSet) -> _State:
+    """The joint fit of beta and every free knot for the deadbands ``dbs``."""
     nm = prob.assemble(dbs, free)
     sol, _ = nnls_normal(nm.G, nm.h, nm.bb)
+    beta, K = unpack_solution(sol, nm.blocks, prob.rig, prob.beta0)
+    return _State(beta=beta, K=K, dbs=list(dbs))
+
+
+def _sweep_deadbands(prob: Problem, nominal: Sequence[float], free: FreeSet
+                     ) -> tuple[list[float], FreeSet]:
+    """Deadbands (V) by block-coordinate sweeps (each valve's new deadband comes with its
+    table refitted for it, so the next valve is scored against a consistent model), each
+    sweep followed by the excitation with the new deadbands and a joint refit, until no
+    deadband moves (at most :data:`DB_SWEEPS` sweeps); and the free set."""
+    st, rig = prob.st, prob.rig
+    state = _joint_state(prob, nominal, free)
     for _sweep in range(DB_SWEEPS):
+        before = list(state.dbs)
         for i in range(5):
             if free.n_free(i) == 0:
                 continue
-            dbs[i] = _search_deadband(prob, i, dbs, free, sol, nm.blocks, nominal[i])
-        free = _free_from_counts(_counts(st, rig, dbs), free.valves, st.dt)
-        nm = prob.assemble(dbs, free)
-        sol, _ = nnls_normal(nm.G, nm.h, nm.bb)
-    return dbs, free
+            db, K_i = _search_deadband(prob, i, state, free, nominal[i])
+            state.dbs[i] = db
+            state.K[i] = K_i
+        free = _free_from_counts(_counts(st, rig, state.dbs), free.valves, st.dt)
+        state = _joint_state(prob, state.dbs, free)
+        if max(abs(a - b) for a, b in zip(before, state.dbs, strict=True)) < 0.5 * DB_FINE:
+            break
+    return state.dbs, free
 
 
 def _informed_deadbands(st: Stacked, rig: Rig, dbs: list[float], nominal: Sequence[float],
