@@ -9,9 +9,16 @@ filter applied to an equation that holds at every instant keeps it exact), and t
 equations are weighted by the inverse of their residual standard deviations.
 
 Deadbands: a search per valve (coarse grid of :data:`DB_COARSE` V over
-:data:`DB_RANGE` V around the nominal value, then :data:`DB_FINE` V), each candidate
-scored by re-fitting that valve's knots with the rest fixed, in block-coordinate sweeps,
-each followed by a joint refit. A candidate whose table starts flat (``K[j] <
+:data:`DB_RANGE` V around the nominal value, then :data:`DB_FINE` V around every local
+minimum of the coarse grid), each candidate scored by re-fitting that valve's knots with
+the rest fixed, in block-coordinate sweeps: a valve's new deadband comes with its table
+refitted for it, each sweep is followed by a joint refit, and the sweeps repeat until no
+deadband moves (at most :data:`DB_SWEEPS`). The residual is not unimodal in a deadband:
+a table whose first segment is nearly flat fits almost as well one grid step lower, and
+the minimum at the deadband is steep above it, narrower than the coarse step; refining
+only the coarse grid's best candidate, or scoring a valve against the other valves'
+tables fitted for their previous deadbands, ended one grid step low (issue 12, the 500 Hz
+and no-retraction logs). A candidate whose table starts flat (``K[j] <
 FIRST_SEGMENT_MIN K[j+1]`` for a knot up to ``START_CHECK_V`` V,
 :func:`~pvtool.identify.knots.valid_start`) is rejected: it is nearly the same map with
 the deadband a grid step too low.

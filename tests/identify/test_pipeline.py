@@ -318,9 +318,6 @@ def test_identify_rewritten_logs(bundled: IdentifyResult, rig: Rig, truth: Rig,
         np.testing.assert_allclose(a["K"], b["K"], atol=2e-3 * kf)
 
 
-@pytest.mark.xfail(reason="issue 12 part 6 logs: at 500 Hz the v4 deadband comes out "
-                   "1.51 V for a truth of 1.85 V (0.34 V > 0.25 V; the deadband/table "
-                   "trade-off of stage 1 one grid step off); not investigated further")
 def test_identify_at_500_hz(rig: Rig, truth: Rig, tmp_path: Path) -> None:
     """Every other row of the bundled logs: a 500 Hz data acquisition."""
     paths = [rewrite(p, tmp_path / p.name, stride=2) for p in [*IDENT, VALID]]
@@ -344,9 +341,6 @@ def test_identify_at_2_khz(rig: Rig, truth: Rig, tmp_path: Path) -> None:
     check_acceptance(res, truth)
 
 
-@pytest.mark.xfail(reason="issue 12 part 6 logs: the v3 deadband comes out 1.60 V for a "
-                   "truth of 2.10 V (0.50 V > 0.25 V, one grid step) on this 30 s log "
-                   "without retraction; not investigated further")
 def test_unexcited_valves_are_not_identified(rig: Rig, truth: Rig, tmp_path: Path) -> None:
     """Without retraction and bleed-off v1 and v4 are never opened: marked not identified
     everywhere (summary, model file, command output), nominal maps kept; the rest
