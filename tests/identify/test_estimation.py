@@ -126,10 +126,24 @@ def test_fill_table_keeps_nominal_and_monotone(rig: Rig) -> None:
 # ------------------------------------------------- recovery of a representable model
 
 
-EXACT_XFAIL = pytest.mark.xfail(
-    reason="issue 12 part 6: with entrained air (1e-5, the old pressure floor removed) the "
-           "v1 deadband comes out 2.0 V (the nominal) for a truth of 1.8 V (1.4 V with the "
-           "bleed-off excitation); not investigated further")
+#: Measured 2026-12-16 with the deadband search of issue 12's fix (every coarse minimum
+#: refined, consistent sweeps): stage 1 finds every deadband within 0.02 V (1.80, 2.20,
+#: 2.10, 1.92, 2.30 V for 1.8, 2.2, 2.1, 1.9, 2.3), but this 25 s log holds v1 and v4 near
+#: them only briefly: their first knots have 0.19 s and 0.15 s of data there (< 0.3 s,
+#: KNOT_SECONDS_MIN), so their deadbands count as not identified and stay at the nominal
+#: 2.0 V. Stage 1 passes this test with that rule left out.
+EXACT_S1_XFAIL = pytest.mark.xfail(
+    reason="issue 12 part 6 (entrained air 1e-5): v1 and v4 deadbands stay at the nominal "
+           "2.0 V (truth 1.8, 1.9 V): their first knots have 0.19 s and 0.15 s of data "
+           "(< 0.3 s), so stage 1 does not identify them although its search finds 1.80 "
+           "and 1.92 V")
+#: With the first-knot rule left out, stage 2 moves v1 to 1.831 V (SE 0.014 V) from
+#: stage 1's 1.800 V, and to 1.831 V again when started at the truth: the output error's
+#: own minimum with this log's model error (entrained air), 0.031 V off (bound 0.03 V).
+EXACT_S2_XFAIL = pytest.mark.xfail(
+    reason="issue 12 part 6 (entrained air 1e-5): v1 deadband at the nominal 2.0 V (truth "
+           "1.8 V, too little first-knot data for stage 1, as above); without that rule "
+           "stage 2 reaches 1.831 V (0.031 V > 0.03 V), also when started at the truth")
 
 
 @pytest.fixture(scope="module")
@@ -170,7 +184,7 @@ def _table_errors(K: np.ndarray, db: float, free, tv) -> np.ndarray:
     return err[np.asarray(free)]
 
 
-@EXACT_XFAIL
+@EXACT_S1_XFAIL
 def test_equation_error_recovers_a_representable_model(exact_case) -> None:
     truth, _, s1, _, _ = exact_case
     assert s1.beta == pytest.approx(truth.fluid.beta, rel=0.01)
@@ -182,7 +196,7 @@ def test_equation_error_recovers_a_representable_model(exact_case) -> None:
     assert min(s1.fit) > 95.0
 
 
-@EXACT_XFAIL
+@EXACT_S2_XFAIL
 def test_output_error_recovers_a_representable_model(exact_case) -> None:
     truth, _, s1, s2, model = exact_case
     beta, dbs, K = model.layout.unpack(s2.p)
