@@ -13,12 +13,12 @@ Deadbands: a search per valve (coarse grid of :data:`DB_COARSE` V over
 minimum of the coarse grid), each candidate scored by re-fitting that valve's knots with
 the rest fixed, in block-coordinate sweeps: a valve's new deadband comes with its table
 refitted for it, each sweep is followed by a joint refit, and the sweeps repeat until no
-deadband moves (at most :data:`DB_SWEEPS`). The residual is not unimodal in a deadband:
-a table whose first segment is nearly flat fits almost as well one grid step lower, and
-the minimum at the deadband is steep above it, narrower than the coarse step; refining
-only the coarse grid's best candidate, or scoring a valve against the other valves'
-tables fitted for their previous deadbands, ended one grid step low (issue 12, the 500 Hz
-and no-retraction logs). A candidate whose table starts flat (``K[j] <
+deadband moves by more than one fine step (at most :data:`DB_SWEEPS`). The residual is not
+unimodal in a deadband: a table whose first segment is nearly flat fits almost as well one
+grid step lower, and the minimum at the deadband is steep above it, narrower than the
+coarse step; refining only the coarse grid's best candidate, or scoring a valve against
+the other valves' tables fitted for their previous deadbands, ended one grid step low
+(issue 12, the 500 Hz and no-retraction logs). A candidate whose table starts flat (``K[j] <
 FIRST_SEGMENT_MIN K[j+1]`` for a knot up to ``START_CHECK_V`` V,
 :func:`~pvtool.identify.knots.valid_start`) is rejected: it is nearly the same map with
 the deadband a grid step too low.
@@ -89,7 +89,8 @@ VALVE_SECONDS_MIN = 0.5
 DB_RANGE = 1.2
 DB_COARSE = 0.1
 DB_FINE = 0.02
-#: Most block-coordinate sweeps of the deadband search (it stops when no deadband moves).
+#: Most block-coordinate sweeps of the deadband search (it stops when no deadband moves by
+#: more than DB_FINE).
 DB_SWEEPS = 4
 #: Every how many samples are used while scoring deadband candidates.
 DB_STRIDE = 2
@@ -213,10 +214,15 @@ def _search_deadband(prob: Problem, i: int, state: _State, free: FreeSet, center
     lo_db = max(valve.v_min, center - DB_RANGE - DB_COARSE)
     hi_db = min(valve.v_max - valve.opening_grid[1], center + DB_RANGE + DB_COARSE)
     scan = _deadband_scan(prob, i, state, free, lo_db)
+    fits: dict[float, tuple[float, np.ndarray]] = {}  # the fine grids share coarse points
 
     def scores(cands: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         cands = cands[(cands >= lo_db) & (cands <= hi_db)]
-        return cands, np.array([scan.fit(float(c))[0] for c in cands])
+        for c in cands:
+            key = round(float(c), 9)
+            if key not in fits:
+                fits[key] = scan.fit(float(c))
+        return cands, np.array([fits[round(float(c), 9)][0] for c in cands])
 
     coarse, cs = scores(np.arange(center - DB_RANGE, center + DB_RANGE + 1e-9, DB_COARSE))
     if not np.isfinite(cs).any():
@@ -229,7 +235,7 @@ def _search_deadband(prob: Problem, i: int, state: _State, free: FreeSet, center
         j = int(np.argmin(fs))
         if fs[j] < best_ss:
             best, best_ss = float(fine[j]), float(fs[j])
-    return best, scan.fit(best)[1]
+    return best, fits[round(best, 9)][1]
 
 
 def _free_from_counts(counts: list[np.ndarray], valves: Sequence[bool], dt: float
@@ -282,7 +288,8 @@ def _sweep_deadbands(prob: Problem, nominal: Sequence[float], free: FreeSet
     """Deadbands (V) by block-coordinate sweeps (each valve's new deadband comes with its
     table refitted for it, so the next valve is scored against a consistent model), each
     sweep followed by the excitation with the new deadbands and a joint refit, until no
-    deadband moves (at most :data:`DB_SWEEPS` sweeps); and the free set."""
+    deadband moves by more than one fine step (at most :data:`DB_SWEEPS` sweeps); and the
+    free set."""
     st, rig = prob.st, prob.rig
     state = _joint_state(prob, nominal, free)
     for _sweep in range(DB_SWEEPS):
@@ -295,7 +302,7 @@ def _sweep_deadbands(prob: Problem, nominal: Sequence[float], free: FreeSet
             state.K[i] = K_i
         free = _free_from_counts(_counts(st, rig, state.dbs), free.valves, st.dt)
         state = _joint_state(prob, state.dbs, free)
-        if max(abs(a - b) for a, b in zip(before, state.dbs, strict=True)) < 0.5 * DB_FINE:
+        if max(abs(a - b) for a, b in zip(before, state.dbs, strict=True)) < 1.5 * DB_FINE:
             break
     return state.dbs, free
 
