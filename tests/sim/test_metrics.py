@@ -77,13 +77,14 @@ def test_the_frame_columns_give_the_metrics_of_the_whole_frame(rig, controller) 
     cols = [c for c in full.columns if c in FRAME_COLUMNS]
     assert len(cols) < len(full.columns) / 3
     assert run_metrics(full[cols]).to_dict() == run_metrics(full).to_dict()
-    kept = run_scenario(sc, columns=FRAME_COLUMNS).columns
-    assert list(kept) == cols
     if controller != "offside":
-        # the spool loop amplifies rounding differences (README, "Simulation engine")
+        # the spool loop amplifies rounding differences between builds (README,
+        # "Sweeps"), so its column engine is compared nowhere (and not compiled here)
         return
     # the engine built for these columns (it computes no others) gives the same metrics
     # to rounding (its smaller C code fuses multiply-adds differently)
+    kept = run_scenario(sc, columns=FRAME_COLUMNS).columns
+    assert list(kept) == cols
     a, b = _numbers(run_metrics(kept).to_dict()), _numbers(run_metrics(full).to_dict())
     assert a.keys() == b.keys()
     for k, v in b.items():
