@@ -19,27 +19,18 @@ import subprocess
 import sys
 import tempfile
 import time
-from pathlib import Path
-
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def _engine():
-    from pvtool.control.trajectory import get_trajectory
-    from pvtool.model.plant import PlantParams, make_plant
-    from pvtool.model.rigfile import load_rig
-    from pvtool.sim.engine import Engine
-    from pvtool.sim.scenario import Scenario, build_controller
+    from engine_case import engine_case
 
-    rig = load_rig(ROOT / "data" / "rig.toml")
-    traj = get_trajectory("slow")
-    ctrl = build_controller(Scenario(model=rig, trajectory=traj, payload=10.0,
-                                     controller="offside"))
-    plant = make_plant(ctrl.plant_kind)
-    pp = PlantParams(rig, mL=10.0)
-    eng = Engine(plant, ctrl, pp)
+    from pvtool.sim.engine import Engine
+
+    case = engine_case(argparse.Namespace(controller="offside", trajectory="slow",
+                                          payload=10.0))
+    eng = Engine(case.plant, case.ctrl, case.pp)
     eng.prepare()
-    return eng, plant.initial_state(traj.q0, pp), traj.t_end, pp
+    return eng, case.x0, case.sc.trajectory.t_end, case.pp
 
 
 def worker(chunks: int) -> None:

@@ -1,5 +1,6 @@
-"""The scenario the engine benchmarks time (imported by bench_codegen.py and
-bench_columns.py): command-line options, a fresh compile cache, the scenario's parts."""
+"""The scenario the engine benchmarks time (imported by bench_codegen.py,
+bench_columns.py and bench_scaling.py): command-line options, a fresh compile cache, the
+scenario's parts."""
 
 from __future__ import annotations
 
