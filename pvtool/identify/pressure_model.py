@@ -11,7 +11,10 @@ Eqs. (3)-(4)) with the valve dynamics included:
   :data:`SUBSTEP` s substeps, stable for the stiff orifice dynamics at any step;
 * parameters ``p = [beta, deadbands (5), knots 1..n-1 of each valve]`` (:class:`Layout`),
   all inputs of the compiled functions (CasADi SX, compiled with the C compiler and
-  cached on disk).
+  cached on disk), as are the valve coefficients and the substep, so that the code
+  depends on the rig's structure, the prior's fixed constants and the sample time's
+  substep and interval counts only: logs whose sample times differ in their last bits
+  share one library.
 
 :class:`PressureModel` runs the model freely over a log (validation) and over the
 shooting intervals of :data:`INTERVAL_S` s, with their sensitivities (output error).
@@ -33,7 +36,7 @@ from pvtool.identify.preprocess import Prepared
 from pvtool.model.chambers import chamber_flows, chamber_volumes, pressure_rates
 from pvtool.model.params import Rig
 from pvtool.model.valves import programmable_valve_flows, valve_state_matrix
-from pvtool.sim.compile import compile_function
+from pvtool.sim.compile import CompileInfo, compile_function
 
 #: Largest integration substep, s.
 SUBSTEP = 2.5e-4
@@ -123,7 +126,8 @@ def model_inputs(prep: Prepared, start: int = 0, stop: int | None = None) -> np.
 class PressureModel:
     """Compiled simulators of the chamber pressures for one rig structure and sample time.
 
-    Functions (``p``: parameter vector of :class:`Layout`, ``c``: valve coefficients):
+    Functions (``p``: parameter vector of :class:`Layout`, ``c``: the valve
+    coefficients of :func:`valve_coefficients` followed by the substep ``h`` in s):
 
     * ``run(P0, U, p)``: free run from ``P0`` over the inputs ``U`` (N_IN x m);
     * ``intervals(P0s, U, p)``: every shooting interval of a chunk from its own state;
@@ -136,8 +140,14 @@ class PressureModel:
         self.layout = Layout(tuple(tuple(v.opening_grid) for v in rig.valves))
         self.n_sub = n_substeps(dt)
         self.L = max(2, int(round(INTERVAL_S / dt)))
-        self.coef = valve_coefficients(rig, dt, self.n_sub).ravel()
+        # the substep is an input, not a constant of the generated code: logs' sample times
+        # differ in their last bits (the median step of 0.001 s logs), and each would
+        # compile its own library
+        self.coef = np.append(valve_coefficients(rig, dt, self.n_sub).ravel(),
+                              dt / self.n_sub)
         self._fns: dict[str, Any] = {}
+        #: How each compiled function was made ready (compiled, cached or interpreted).
+        self.compile_info: dict[str, CompileInfo] = {}
         self._build()
 
     # --------------------------------------------------------------- equations
@@ -157,9 +167,9 @@ class PressureModel:
         P = ca.SX.sym("P", 2)
         u = ca.SX.sym("u", N_IN)
         p = ca.SX.sym("p", lay.size)
-        c = ca.SX.sym("c", 3 * (n_sub + 1))
+        c = ca.SX.sym("c", 3 * (n_sub + 1) + 1)
         r = symbolic_rig(self.rig, lay, p)
-        h = self.dt / n_sub
+        h = c[3 * (n_sub + 1)]
         gam = 1.0 + 1.0 / math.sqrt(2.0)
         Pv = ca.SX.sym("Pv", 2)
         y = P
@@ -188,7 +198,7 @@ class PressureModel:
         ints = step.mapaccum("pv_pint", L).map(CHUNK)
         sens = sstep.mapaccum("pv_psint", L).map(CHUNK)
         for name, fn in (("run", run), ("intervals", ints), ("sensitivities", sens)):
-            self._fns[name] = compile_function(fn)[0]
+            self._fns[name], self.compile_info[name] = compile_function(fn)
 
     # ---------------------------------------------------------------- evaluation
     def run(self, P0: np.ndarray, U: np.ndarray, p: np.ndarray) -> np.ndarray:
