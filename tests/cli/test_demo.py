@@ -13,7 +13,7 @@ DATA = Path(__file__).resolve().parents[2] / "data"
 runner = CliRunner()
 
 
-def test_demo_then_the_same_inputs_give_the_same_bytes(tmp_path, monkeypatch):
+def test_demo_writes_the_main_job(tmp_path, monkeypatch):
     monkeypatch.setenv("SOURCE_DATE_EPOCH", "1700000000")
     a = tmp_path / "a"
     # (without the leave-one-log-out folds, which double the identification time; they
@@ -38,19 +38,10 @@ def test_demo_then_the_same_inputs_give_the_same_bytes(tmp_path, monkeypatch):
         assert r["metrics"]["energy_balance_error"] < 0.005, r["label"]
     assert 'date = "2023-11-14"' in (a / "model.toml").read_text()
 
-    b = tmp_path / "b"
-    logs = sorted(str(p) for p in (DATA / "logs").glob("ident_*.csv.gz"))
-    res = runner.invoke(app, ["--quiet", "identify", *logs, "--rig", str(DATA / "rig.toml"),
-                              "--validate", str(DATA / "logs" / "validation.csv.gz"),
-                              "--out", str(b / "model.toml"), "--no-cross-validate"],
-                         catch_exceptions=False)
-    assert res.exit_code == 0, res.output
-    assert (b / "model.toml").read_bytes() == (a / "model.toml").read_bytes()
-    # (the PDF's byte-for-byte determinism is tests/report/test_pdf.py::test_deterministic)
-    res = runner.invoke(app, ["report", str(a / "runs"), "--identify", str(a / "summary.json"),
-                              "--out", str(b / "report.html")], catch_exceptions=False)
-    assert res.exit_code == 0, res.output
-    assert (b / "report.html").read_bytes() == (a / "report.html").read_bytes()
+    # (the same inputs give the same bytes: identification in
+    # tests/cli/test_identify_faults.py::test_the_same_log_gives_the_same_bytes, the
+    # report in tests/report/test_html.py::test_deterministic_and_generated_default and
+    # test_pdf.py::test_deterministic, the runs in tests/sim/test_matrix.py)
     # the demo refuses to overwrite its outputs without --force
     res = runner.invoke(app, ["--quiet", "demo", "--out", str(a), "--data", str(DATA)])
     assert res.exit_code == 2 and "--force" in res.output

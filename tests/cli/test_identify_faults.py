@@ -1,6 +1,6 @@
 """Identification results on a short real log (issue 13), through the real CLI: an
-estimate the data do not determine says so (never "+- 0"), and a full disk leaves
-neither model.toml nor summary.json."""
+estimate the data do not determine says so (never "+- 0"), a full disk leaves
+neither model.toml nor summary.json, and the same log gives the same bytes."""
 
 from __future__ import annotations
 
@@ -56,6 +56,21 @@ def test_disk_full_leaves_neither_output(short_log, small_disk):
     errors = [ln for ln in res.output.splitlines() if ln.startswith("error:")]
     assert errors == [f"error: no space left writing {summary}"], res.output
     assert sorted(os.listdir(small_disk)) == ["filler"]  # model.toml was not left alone
+
+
+def test_the_same_log_gives_the_same_bytes(short_log, tmp_path, monkeypatch):
+    monkeypatch.setenv("SOURCE_DATE_EPOCH", "1700000000")
+    outs = []
+    for name in ("a", "b"):
+        model, summary = tmp_path / name / "model.toml", tmp_path / name / "summary.json"
+        res = _identify(short_log, model, summary)
+        assert res.exit_code == 0, res.output
+        doc = json.loads(summary.read_text())
+        doc.pop("timing_s")  # the stages' wall times
+        outs.append((model.read_bytes(), doc))
+    assert outs[0][0] == outs[1][0]
+    assert outs[0][1] == outs[1][1]
+    assert b'date = "2023-11-14"' in outs[0][0]
 
 
 def test_undetermined_estimates_say_so(short_log, tmp_path):
