@@ -64,7 +64,7 @@ def _inline_helpers(src: str, static: bool = True) -> str:
     return _HELPER.sub(r"static inline \1 \2(", src) if static else src
 
 
-def _cpu_id() -> str:
+def cpu_id() -> str:
     """Text identifying this CPU (model and feature flags), for the cache key."""
     try:
         info = Path("/proc/cpuinfo").read_text()
@@ -91,20 +91,35 @@ class NativeFunction:
     """
 
     def __init__(self, fn: ca.Function, so_path: Path) -> None:
-        self._lib = ctypes.CDLL(str(so_path))
         name = fn.name()
-        if self._lib[f"{name}_casadi_int_size"]() != 8:
-            raise RuntimeError("unexpected casadi_int size in generated code")
-        self._fn = self._lib[name]
-        self._fn.restype = ctypes.c_int
-        self.shapes_in = [fn.size_in(i) for i in range(fn.n_in())]
-        self.shapes_out = [fn.size_out(i) for i in range(fn.n_out())]
         for i in range(fn.n_in()):
             if not fn.sparsity_in(i).is_dense():
                 raise RuntimeError(f"input {i} of {name} is sparse")
         for i in range(fn.n_out()):
             if not fn.sparsity_out(i).is_dense():
                 raise RuntimeError(f"output {i} of {name} is sparse")
+        self._open(so_path, name, [fn.size_in(i) for i in range(fn.n_in())],
+                   [fn.size_out(i) for i in range(fn.n_out())])
+
+    @classmethod
+    def from_library(cls, so_path: Path, name: str, shapes_in: list[tuple[int, int]],
+                     shapes_out: list[tuple[int, int]]) -> NativeFunction:
+        """The function ``name`` of a library compiled before (by this process or
+        another), with its dense inputs' and outputs' shapes, without the CasADi
+        function (:mod:`pvtool.sim.prebuilt`)."""
+        self = cls.__new__(cls)
+        self._open(so_path, name, list(shapes_in), list(shapes_out))
+        return self
+
+    def _open(self, so_path: Path, name: str, shapes_in: list[tuple[int, int]],
+              shapes_out: list[tuple[int, int]]) -> None:
+        self._lib = ctypes.CDLL(str(so_path))
+        if self._lib[f"{name}_casadi_int_size"]() != 8:
+            raise RuntimeError("unexpected casadi_int size in generated code")
+        self._fn = self._lib[name]
+        self._fn.restype = ctypes.c_int
+        self.shapes_in = [tuple(s) for s in shapes_in]
+        self.shapes_out = [tuple(s) for s in shapes_out]
         sz = [ctypes.c_longlong() for _ in range(4)]
         self._lib[f"{name}_work"](*[ctypes.byref(v) for v in sz])
         self._sizes = tuple(max(int(v.value), 1) for v in sz)
@@ -227,7 +242,7 @@ def compile_library(name: str, src: str, cc: str, load: Callable[[Path], T],
     """
     t0 = time.perf_counter()
     key = hashlib.sha256(
-        "\n".join([src, cc, " ".join(CFLAGS), *key_parts, _cpu_id()]).encode()
+        "\n".join([src, cc, " ".join(CFLAGS), *key_parts, cpu_id()]).encode()
     ).hexdigest()[:24]
     store = open_store()
     if store is not None:

@@ -22,23 +22,22 @@ empties those caches.
 
 from __future__ import annotations
 
-import functools
 import time
 from collections.abc import Collection
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
-import pandas as pd
 
 from pvtool.control.base import Controller, ordered_log
 from pvtool.model.pack import flatten, leaves, symbolic
 from pvtool.model.plant import PLANT_INPUTS, Plant, PlantParams, with_inputs
+from pvtool.sim import prebuilt
 from pvtool.sim.chain import repeat_periods
 from pvtool.sim.compile import CompileInfo, NativeFunction, compile_function
 from pvtool.sim.guard import check_states
 from pvtool.sim.loop import compile_loop
-from pvtool.sim.results import LogRows, assemble_columns, columns_frame
+from pvtool.sim.results import LogRows, SimRun, assemble_columns
 from pvtool.sim.schedule import PlantSchedule
 
 #: Rows of the plant's part of an exogenous column: :data:`PLANT_INPUTS` and the qd factor.
@@ -94,23 +93,6 @@ class SimConfig:
     chunk: int = 1000
     compile: bool = True
     loop: bool = True
-
-
-@dataclass
-class SimRun:
-    """Result of a run: its time series as columns (name -> one value per control
-    period, see :mod:`pvtool.sim.results`), the timings (s) and notes; :attr:`frame` is
-    the columns as a frame, built when first read (a sweep's metrics read the columns)."""
-
-    columns: dict[str, np.ndarray]
-    compile: CompileInfo
-    wall_time: float
-    notes: list[str] = field(default_factory=list)
-
-    @functools.cached_property
-    def frame(self) -> pd.DataFrame:
-        """The time-series frame (:func:`~pvtool.sim.results.columns_frame`)."""
-        return columns_frame(self.columns)
 
 
 def measurements(xp: ca.SX, plant: Plant) -> ca.SX:
@@ -185,8 +167,6 @@ class Engine:
         the plant state always), a separate structure compiled once
     """
 
-    #: The CasADi functions of this engine's structure (see :class:`EngineFunctions`).
-    functions: EngineFunctions
     #: How the chunk function was made ready, once :meth:`prepare` ran.
     compile_info: CompileInfo | None
 
@@ -214,11 +194,20 @@ class Engine:
             + ([] if columns is None else ["/".join(self.log_rows.signals),
                                             "/".join(self.log_rows.controller),
                                             str(self.log_rows.n_sub)]))
-        if self._key not in _BUILT:
-            _BUILT[self._key] = self._build()
-        self.functions = _BUILT[self._key]
+        self._functions: EngineFunctions | None = None
         self._chunk_fn: ca.Function | None = None
         self.compile_info = None
+
+    @property
+    def functions(self) -> EngineFunctions:
+        """The CasADi functions of this engine's structure (:class:`EngineFunctions`),
+        built on first use (an engine whose library is registered in
+        :mod:`pvtool.sim.prebuilt` runs without them) and kept."""
+        if self._functions is None:
+            if self._key not in _BUILT:
+                _BUILT[self._key] = self._build()
+            self._functions = _BUILT[self._key]
+        return self._functions
 
     # ---------------------------------------------------------------- construction
     def _build(self) -> EngineFunctions:
@@ -349,6 +338,11 @@ class Engine:
         return ca.Function("pv_chunk", [mxp, mxc, mW, mh, mpp, mpc0], res,
                            ["xp", "xc", "W", "h", "pp", "pc"], ["xp_end", "xc_end", "log"])
 
+    @property
+    def chunk_function(self) -> NativeFunction | ca.Function | None:
+        """The chunk function :meth:`prepare` made ready (None before)."""
+        return self._chunk_fn
+
     def structure_key(self) -> str:
         """Text identifying the generated code: plant, controller, sizes, settings."""
         return self._key
@@ -356,19 +350,25 @@ class Engine:
     def prepare(self) -> CompileInfo:
         """Build and compile (or load from the cache) the chunk function.
 
-        Within a process, engines of the same structure share the compiled function.
+        Within a process, engines of the same structure share the compiled function;
+        a library registered for the structure (:mod:`pvtool.sim.prebuilt`) is loaded
+        without building the CasADi graph.
         """
         if self._chunk_fn is None:
-            key, fns, cfg = self._key, self.functions, self.config
-            if key not in _LOADED:
-                _LOADED[key] = compile_loop(
-                    fns.chunk_fn, fns.step_fn, fns.prep_fn, fns.prepc_fn, cfg.chunk,
-                    use_compiler=cfg.compile) if cfg.loop else \
-                    compile_function(fns.chunk_fn, use_compiler=cfg.compile)
-                self._chunk_fn, self.compile_info = _LOADED[key]
-            else:
+            key, cfg = self._key, self.config
+            if key in _LOADED:
                 self._chunk_fn, info = _LOADED[key]
                 self.compile_info = CompileInfo("loaded", 0.0, info.path)
+            else:
+                got = prebuilt.load(key) if cfg.compile else None
+                if got is None:
+                    fns = self.functions
+                    got = compile_loop(
+                        fns.chunk_fn, fns.step_fn, fns.prep_fn, fns.prepc_fn, cfg.chunk,
+                        use_compiler=cfg.compile) if cfg.loop else \
+                        compile_function(fns.chunk_fn, use_compiler=cfg.compile)
+                _LOADED[key] = got
+                self._chunk_fn, self.compile_info = got
         assert self.compile_info is not None
         return self.compile_info
 
@@ -421,7 +421,8 @@ class Engine:
         xc = ctrl.initial_state(xp[:4]) if c0 is None else np.asarray(c0, dtype=float)
         fn = self._chunk_fn
         # the whole log, written in place chunk by chunk (its column blocks are contiguous)
-        L = np.empty((self.functions.chunk_fn.size1_out(2), n_chunks * cfg.chunk), order="F")
+        n_log = fn.shapes_out[2][0] if isinstance(fn, NativeFunction) else fn.size1_out(2)
+        L = np.empty((n_log, n_chunks * cfg.chunk), order="F")
         t0 = time.perf_counter()
         for k in range(n_chunks):
             sl = slice(k * cfg.chunk, (k + 1) * cfg.chunk)

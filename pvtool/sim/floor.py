@@ -50,8 +50,9 @@ from pvtool.control.trajectory import evaluate
 from pvtool.errors import InputError
 from pvtool.model.plant import QUADRATURES, Plant, PlantParams, make_plant
 from pvtool.sim.energy import PhaseEnergy, energy_breakdown
-from pvtool.sim.engine import Engine, SimConfig, SimRun
+from pvtool.sim.engine import Engine, SimConfig
 from pvtool.sim.floorcode import compiled_interval
+from pvtool.sim.results import SimRun
 from pvtool.sim.scenario import Scenario, build_controller, has_disturbance, run_scenario
 
 #: Warm starts: ``warm``, the scenario's run (v3 lifted to just above its deadband,

@@ -18,9 +18,9 @@ from pvtool.errors import NumericalError
 from pvtool.model.pack import flatten
 from pvtool.model.plant import PLANT_INPUTS, PlantParams
 from pvtool.sim.compile import CompileInfo
-from pvtool.sim.engine import Engine, SimRun
+from pvtool.sim.engine import Engine
 from pvtool.sim.guard import check_states
-from pvtool.sim.results import assemble_columns
+from pvtool.sim.results import SimRun, assemble_columns
 from pvtool.sim.schedule import PlantSchedule
 
 

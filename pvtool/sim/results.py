@@ -54,15 +54,17 @@ n_sub                   RK4 substeps used in the period (compiled engine only)
 
 from __future__ import annotations
 
+import functools
 import itertools
 from collections.abc import Collection, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
 
 from pvtool.model.plant import QUADRATURES, PlantParams, compression_energy
 from pvtool.model.valves import spool_openings
+from pvtool.sim.compile import CompileInfo
 from pvtool.sim.csvformat import format_rows
 
 #: The throttling-loss quadratures, one per valve and the check valves' (J).
@@ -216,3 +218,20 @@ def _python_rows(frame: pd.DataFrame, names: list[str]) -> list[str]:
                    for c in names)
     return [fmt % row for row in
             zip(*[frame[c].to_numpy().tolist() for c in names], strict=True)]
+
+
+@dataclass
+class SimRun:
+    """Result of a run: its time series as columns (name -> one value per control
+    period, see the module docstring), the timings (s) and notes; :attr:`frame` is the
+    columns as a frame, built when first read (a sweep's metrics read the columns)."""
+
+    columns: dict[str, np.ndarray]
+    compile: CompileInfo
+    wall_time: float
+    notes: list[str] = field(default_factory=list)
+
+    @functools.cached_property
+    def frame(self) -> pd.DataFrame:
+        """The time-series frame (:func:`columns_frame`)."""
+        return columns_frame(self.columns)

@@ -23,7 +23,8 @@ from pvtool.control.settings import ControllerSettings
 from pvtool.control.trajectory import TrajectorySpec
 from pvtool.model.params import Rig
 from pvtool.model.plant import PlantParams, make_plant
-from pvtool.sim.engine import Engine, SimConfig, SimRun
+from pvtool.sim.engine import Engine, SimConfig
+from pvtool.sim.results import SimRun
 from pvtool.sim.schedule import PlantSchedule, Schedule
 
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import pandas as pd
@@ -33,7 +33,9 @@ from pvtool.sweep.worst import WORST_CSV, WORST_DIR, plant_file, rerun_command, 
 class SweepJob:
     """What to run: the spec, the controller's model and its file, the output folder,
     ``resume``/``force``, the engine settings, how it is executed (text for sweep.json)
-    and whether the engines are compiled here first (local workers share the cache)."""
+    and whether the engines are compiled here first, their libraries handed to the
+    workers (:mod:`pvtool.sim.prebuilt`: workers on this machine share the cache and
+    the code)."""
 
     spec: SweepSpec
     model: Rig
@@ -111,7 +113,8 @@ def execute(job: SweepJob, executor: Executor, progress: ProgressFactory = silen
     resumed = sum(len(done[i].rows) for i in done)
     t_warm = time.perf_counter()
     if job.warm and pending:
-        warm_engines(pending)
+        libraries = warm_engines(pending)
+        pending = tuple(replace(t, libraries=libraries) for t in pending)
     t0 = time.perf_counter()
     failed = sum(r.status != "ok" for c in done.values() for r in c.rows)
     n_done = resumed

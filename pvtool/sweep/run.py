@@ -5,9 +5,12 @@ A run is one parameter set of the design on one scenario with one controller. Ru
 numbered scenario by scenario, controller by controller, set by set, and cut into chunks
 of ``spec.chunk`` consecutive runs, so that a chunk uses one engine structure: a worker
 builds and loads (or compiles) it once, from the shared on-disk compile cache
-(:mod:`pvtool.sim.cache`), and keeps it for the next chunks. Workers return metrics
-only (:class:`RunRow`), never time series. A run that fails (the divergence guard, any
-exception) is a row with status ``failed`` and the reason; the sweep goes on.
+(:mod:`pvtool.sim.cache`), and keeps it for the next chunks; the main process, having
+built each structure first (:func:`warm_engines`), hands its libraries to workers on
+this machine, which then load them without building the CasADi graph
+(:mod:`pvtool.sim.prebuilt`). Workers return metrics only (:class:`RunRow`), never
+time series. A run that fails (the divergence guard, any exception) is a row with status
+``failed`` and the reason; the sweep goes on.
 """
 
 from __future__ import annotations
@@ -19,8 +22,10 @@ from typing import TYPE_CHECKING
 
 from pvtool.model.params import Rig
 from pvtool.model.plant import PlantParams, make_plant
+from pvtool.sim import prebuilt
 from pvtool.sim.engine import Engine, SimConfig
 from pvtool.sim.metrics import FRAME_COLUMNS, RunMetrics, run_metrics
+from pvtool.sim.prebuilt import LibraryRef
 from pvtool.sim.scenario import Scenario, build_controller, run_scenario
 from pvtool.sim.schedule import Schedule
 from pvtool.sweep.plant import payload_of, perturbed_plant
@@ -59,7 +64,8 @@ class RunRow:
 @dataclass(frozen=True)
 class ChunkTask:
     """A task: chunk number, the controller's model, the sweep's scenarios, the runs with
-    their parameter sets (name -> value) and the engine settings."""
+    their parameter sets (name -> value), the engine settings and the compiled engines'
+    libraries to load (:mod:`pvtool.sim.prebuilt`)."""
 
     index: int
     model: Rig
@@ -67,6 +73,7 @@ class ChunkTask:
     runs: tuple[RunPlan, ...]
     values: tuple[dict[str, float], ...]
     config: SimConfig | None = None
+    libraries: tuple[LibraryRef, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -136,6 +143,7 @@ def run_chunk(task: ChunkTask) -> ChunkResult:
     """Run a task's runs one after the other (what a worker executes); a failing run
     becomes a ``failed`` row with its reason."""
     t0 = time.perf_counter()
+    prebuilt.register(task.libraries)
     rows = []
     nan = (float("nan"),) * len(METRICS)
     for plan, values in zip(task.runs, task.values, strict=True):
@@ -150,11 +158,13 @@ def run_chunk(task: ChunkTask) -> ChunkResult:
     return ChunkResult(task.index, tuple(rows), time.perf_counter() - t0)
 
 
-def warm_engines(tasks: Iterable[ChunkTask]) -> None:
+def warm_engines(tasks: Iterable[ChunkTask]) -> tuple[LibraryRef, ...]:
     """Build and compile (or load) the engine of every structure the tasks use, once,
     in this process, so that local workers load the compiled library from the cache
-    instead of compiling it side by side."""
+    instead of compiling it side by side; return the libraries (for
+    :attr:`ChunkTask.libraries`)."""
     seen: set[tuple[int, str]] = set()
+    refs: list[LibraryRef] = []
     for t in tasks:
         first = t.runs[0]
         if (first.scenario, first.controller) in seen:
@@ -165,8 +175,13 @@ def warm_engines(tasks: Iterable[ChunkTask]) -> None:
         ctrl = build_controller(sc)
         pp = PlantParams(sc.plant_rig, mL=sc.payload_schedule.initial,
                          T0=sc.disturbance_schedule.initial)
-        Engine(make_plant(ctrl.plant_kind), ctrl, pp, t.config or SimConfig(),
-               FRAME_COLUMNS).prepare()
+        eng = Engine(make_plant(ctrl.plant_kind), ctrl, pp, t.config or SimConfig(),
+                     FRAME_COLUMNS)
+        info = eng.prepare()
+        ref = prebuilt.library_ref(eng.structure_key(), eng.chunk_function, info)
+        if ref is not None:
+            refs.append(ref)
+    return tuple(refs)
 
 
 #: ``executor(tasks)``: yields each task's result as it finishes (any order).
