@@ -135,9 +135,11 @@ def one_seed(seed: int, seconds: float, rig, truth, effects) -> dict[str, np.nda
         opts = SynthSettings(seed=seed, specs=(spec,), sensors=sensors, extra=extra)
         path = synthesize_logs(rig, truth, tmp, opts)[0]
         prep = prepare(read_log(path), rig)
-    s2, _ = output_error([prep], rig, equation_error(stack([prep], rig), rig))
+    s1 = equation_error(stack([prep], rig), rig)
+    s2, _ = output_error([prep], rig, s1)
     est = np.array([st == "estimated" for st in s2.status_p])
     out = {"p": s2.p, "cov": s2.cov_p, "cov_white": s2.cov_p_white, "est": est,
+           "cov_stage2": s2.cov_p_stage2, "db_identified": np.array(s1.deadband_identified),
            **{k: v.copy() for k, v in _CAPTURED.items()}}
     out["cov_cluster"] = cluster_covariance(out, 2.0)
     return out
@@ -170,16 +172,22 @@ def report(runs: list[dict[str, np.ndarray]], p_true: np.ndarray, names: dict[st
         se_c = np.sqrt([max(r["cov_cluster"][j, j], 0.0) for r in ok])
         cov, cov_w, bias, ratio, mz, sz = statistics(err, se, se_w)
         cov_c = statistics(err, se, se_c)[1]
+        se_2 = np.sqrt([max(r["cov_stage2"][j, j], 0.0) for r in ok])
+        cov_2, mz_2 = (lambda s: (s[0], s[4]))(statistics(err, se_2, se_2))
         lines.append(f"  {name}: coverage {100 * cov:.0f} % of {len(ok)} seeds "
-                     f"(white-residual SE {100 * cov_w:.0f} %, window-cluster sandwich "
-                     f"{100 * cov_c:.0f} %); bias / median SE "
+                     f"(frozen values exact {100 * cov_2:.0f} %, mean error / SE "
+                     f"{mz_2:+.2f}; white-residual SE {100 * cov_w:.0f} %, window-cluster "
+                     f"sandwich {100 * cov_c:.0f} %); bias / median SE "
                      f"{bias:+.2f}, SD / median SE {ratio:.2f}; error / SE: mean {mz:+.2f}, "
                      f"SD {sz:.2f}")
     z = np.concatenate([(r["p"] - p_true)[r["est"]] / np.sqrt(np.diag(r["cov"])[r["est"]])
                         for r in runs])
+    z2 = np.concatenate([(r["p"] - p_true)[r["est"]]
+                         / np.sqrt(np.diag(r["cov_stage2"])[r["est"]]) for r in runs])
     lines.append(f"  all estimated entries of p ({z.size}): coverage "
                  f"{100 * np.mean(np.abs(z) <= Z95):.0f} %, median |error| / SE "
-                 f"{np.median(np.abs(z)):.2f} (0.67 if calibrated)")
+                 f"{np.median(np.abs(z)):.2f} (0.67 if calibrated); frozen values exact: "
+                 f"{100 * np.mean(np.abs(z2) <= Z95):.0f} %, {np.median(np.abs(z2)):.2f}")
     return lines
 
 

@@ -47,6 +47,7 @@ from scipy.linalg import cho_factor, cho_solve
 from scipy.optimize import lsq_linear
 
 from pvtool.errors import InputError
+from pvtool.identify.continuity import stack
 from pvtool.identify.equation_error import Stage1Result
 from pvtool.identify.fit import nrmse_fit
 from pvtool.identify.preprocess import Prepared
@@ -60,6 +61,7 @@ from pvtool.identify.shooting import (
     parametrise,
     shooting_windows,
 )
+from pvtool.identify.twostep import stage1_covariance, two_step
 from pvtool.model.params import Rig
 
 #: Scale of the residuals inside the solver, 1/Pa.
@@ -87,7 +89,8 @@ class Stage2Result:
     samples used, the status of each entry of p
     (:func:`~pvtool.identify.shooting.parameter_status`: estimated, at bound, not
     determined) and, for comparison only, the covariance of p that white residuals would
-    give (``sigma^2 H^-1``)."""
+    give (``sigma^2 H^-1``) and stage 2's own, with the frozen parameters exact
+    (``cov_p`` adds their stage-1 uncertainty, :mod:`~pvtool.identify.twostep`)."""
 
     p: np.ndarray
     cov_p: np.ndarray
@@ -100,6 +103,7 @@ class Stage2Result:
     converged: bool
     status_p: tuple[str, ...] = ()
     cov_p_white: np.ndarray | None = None
+    cov_p_stage2: np.ndarray | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -387,11 +391,14 @@ def output_error(preps: Sequence[Prepared], rig: Rig, s1: Stage1Result,
     lam = 1e-3
     it = 0
     converged = False
+    full, theta1 = par, theta.copy()
+    keep = np.ones(theta.size, dtype=bool)
     for it in range(1, MAX_ITER + 1):
         H, g, cond = _gauss_newton(sh, cur, par.M)
         if it == 1:
             # Parameters the output error hardly determines keep their stage-1 values.
             keep = determined(H, cur.rss, sh.n_res, cur.theta, par, model.L)
+            theta1 = cur.theta.copy()
             if not keep.all():
                 par, theta = freeze(par, cur.theta, keep)
                 cur = _Iterate(theta=theta, p=cur.p, S=cur.S, rss=cur.rss, dss=cur.dss)
@@ -407,14 +414,22 @@ def output_error(preps: Sequence[Prepared], rig: Rig, s1: Stage1Result,
         if rel < TOL:
             converged = True
             break
-    # Information and window scores at the optimum for the covariance.
-    H, _, cond = _gauss_newton(sh, cur, par.M)
-    cov_th, cov_p = _covariances(sh, cond, H, par.M)
+    # Information (in the free and the frozen parameters) and the intervals' scores at
+    # the optimum for the covariance.
+    H_all, _, cond = _gauss_newton(sh, cur, full.M)
+    H = H_all[np.ix_(keep, keep)]
+    cov_th, cov_p2 = _covariances(sh, [c.restricted(keep) for c in cond], H, par.M)
+    cov_p = cov_p2
+    if not keep.all():
+        V1 = stage1_covariance(stack(preps, rig), rig, s1, full, HAC_S)
+        cov_all, _ = two_step(cov_th, H_all, keep, V1)
+        cov_th, cov_p = cov_all[np.ix_(keep, keep)], full.M @ cov_all @ full.M.T
     rms, fit, n_samples = _fit(sh, cur)
     return Stage2Result(p=cur.p, cov_p=cov_p, theta=cur.theta, cov_theta=cov_th, rms=rms,
                         fit=fit, iterations=it, n_samples=n_samples, converged=converged,
                         status_p=tuple(parameter_status(par, cur.theta, H)),
-                        cov_p_white=_white_covariance(sh, cur, H, par.M)), par
+                        cov_p_white=_white_covariance(sh, cur, H, par.M),
+                        cov_p_stage2=cov_p2), par
 
 
 def _bounded_step(H: np.ndarray, g: np.ndarray, lam: float, theta: np.ndarray,

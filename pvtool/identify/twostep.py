@@ -1,0 +1,167 @@
+"""Two-step covariance of identification: stage 1's uncertainty in stage 2's intervals.
+
+Stage 2 (:mod:`~pvtool.identify.output_error`) keeps the parameters it hardly determines
+at their stage-1 values (:func:`~pvtool.identify.shooting.determined`). Its free
+parameters ``theta2`` solve ``g2(theta2; theta1) = 0`` with ``theta1`` those frozen
+values, so (Murphy & Topel 1985; Newey & McFadden 1994, sec. 6)
+``d theta2 / d theta1 = -H22^-1 H21`` (``H21`` the condensed Gauss-Newton coupling of the
+free and frozen parameters) and the covariance of ``theta2`` gains
+``(H22^-1 H21) V1 (H22^-1 H21)^T`` (:func:`two_step`), ``V1`` the stage-1 covariance of
+the frozen values (:func:`stage1_covariance`). The frozen parameters keep ``V1``
+(their stage-1 uncertainty) instead of zero, and the knots a frozen increment or
+deadband moves (the interpolated knots below and between the identified ones, the
+whole table shifted by its deadband) get theirs through ``p = p0 + M theta``.
+
+``V1`` is stage 1's own estimate (:mod:`~pvtool.identify.equation_error`) linearised at
+its solution: the Gauss-Newton matrix of the weighted equation errors in ``[beta0/beta,
+knot increments, identified deadbands]`` (the deadband columns by a central difference
+of the filtered regressors, :data:`DB_STEP`) and a Newey-West sandwich over the
+per-sample scores (Bartlett kernel, bandwidth ``HAC_S`` s as stage 2's: the filtered
+residuals are correlated over the Savitzky-Golay window and the model error longer,
+:func:`bartlett_meat`). Stage 1 reports only standard errors of white-noise theory and
+none for the deadbands (found by a grid search), hence this covariance.
+
+Not included: the cross term of the two stages' scores (both stages use the same
+samples), which needs the stage-1 sample scores aligned with stage 2's shooting
+intervals; its sign is not known in advance (README "Reproduction", coverage section,
+measures what the correction does without it). Parameters held at nominal values (valves
+or deadbands stage 1 did not identify, knots above the highest identified one) have no
+estimate to propagate and stay exact.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from pvtool.identify.continuity import VALVE_SIGNS, Problem, Stacked, nnls_normal, valve_basis
+from pvtool.identify.equation_error import Stage1Result
+from pvtool.identify.knots import K_SCALE
+from pvtool.identify.shooting import BETA, DEADBAND, KNOT_INCREMENT, Parametrisation
+from pvtool.model.params import Rig
+
+#: Step (V) of the central difference of the filtered regressors in a deadband.
+DB_STEP = 1.0e-3
+
+
+def bartlett_meat(S: np.ndarray, bandwidth: int) -> np.ndarray:
+    """``sum_{|k-l| <= b} (1 - |k-l|/(b+1)) s_k s_l^T`` over the rows ``s_k`` of ``S``
+    (the Newey-West middle matrix, Bartlett kernel), computed as ``1/(b+1)`` times the
+    sum of outer products of all moving sums of ``b+1`` rows (zero-padded ends): one
+    matrix product for any bandwidth."""
+    b = max(int(bandwidth), 0)
+    pad = np.zeros((b, S.shape[1]))
+    c = np.cumsum(np.vstack([pad, S, pad, np.zeros((1, S.shape[1]))]), axis=0)
+    c = np.vstack([np.zeros((1, S.shape[1])), c])
+    m = c[b + 1:] - c[:-(b + 1)]  # moving sums of b+1 rows, every start
+    return m.T @ m / (b + 1.0)
+
+
+def _jacobian(prob: Problem, s1: Stage1Result) -> tuple[np.ndarray, np.ndarray, list, np.ndarray]:
+    """Weighted residuals (2 m,) and their Jacobian (2 m, n1) of stage 1 at its solution
+    in ``[u, increments (block order), identified deadbands (valve order)]``, the blocks,
+    and the solution; rows interleaved as (equation 0, equation 1) per sample."""
+    nm = prob.assemble(s1.deadbands, s1.free)
+    sol, _ = nnls_normal(nm.G, nm.h, nm.bb)
+    st, rig = prob.st, prob.rig
+    w = np.array(prob.weights)
+    res = (nm.y - prob.predict(nm, sol)) * w[:, None]
+    cols = [(st.c_beta[:, nm.rows] / prob.beta0) * w[:, None]]
+    for i, c, TL in nm.blocks:
+        sg = np.array(VALVE_SIGNS[i])[:, None, None] * w[:, None, None]
+        cols.extend(list(np.moveaxis(sg * nm.R[i][None], 1, 0)))
+    for i, c, TL in nm.blocks:
+        if not s1.deadband_identified[i]:
+            continue
+        grid = rig.valves[i].opening_grid
+        k = TL[1:] @ sol[c:c + TL.shape[1]] * K_SCALE
+        db = s1.deadbands[i]
+        dB = (valve_basis(st, i, grid, db + DB_STEP, nm.rows)
+              - valve_basis(st, i, grid, db - DB_STEP, nm.rows)) / (2.0 * DB_STEP)
+        cols.append(np.array(VALVE_SIGNS[i])[:, None] * w[:, None] * (k @ dB)[None])
+    J = np.stack([c.T.reshape(-1) for c in cols], axis=1)  # (m, 2) rows -> (2 m,)
+    return res.T.reshape(-1), J, list(nm.blocks), sol
+
+
+def stage1_covariance(st: Stacked, rig: Rig, s1: Stage1Result, par: Parametrisation,
+                      bandwidth_s: float) -> np.ndarray:
+    """Stage 1's covariance of stage 2's free parameters (see module docstring).
+
+    Parameters
+    ----------
+    st : Stacked
+        The identification logs (as stage 1 had them).
+    rig : Rig
+        The nominal rig.
+    s1 : Stage1Result
+        The equation-error result.
+    par : Parametrisation
+        Stage 2's parametrisation before any parameter is frozen.
+    bandwidth_s : float
+        Bandwidth of the Bartlett kernel over the samples' scores, s.
+
+    Returns
+    -------
+    numpy.ndarray
+        Covariance (n, n) in the units of ``par``'s ``theta`` (relative beta, V, units of
+        :data:`~pvtool.identify.knots.K_SCALE`); rows of a column stage 1 does not
+        estimate (a count mismatch of a valve's increments) are zero.
+    """
+    prob = Problem(st, rig, s1.weights)
+    r, J, blocks, sol = _jacobian(prob, s1)
+    n1 = J.shape[1]
+    per_sample = (J * r[:, None]).reshape(-1, 2, n1).sum(axis=1)
+    b = int(round(bandwidth_s / st.dt))
+    H1inv = np.linalg.pinv(J.T @ J)
+    meat = bartlett_meat(per_sample, b) * (per_sample.shape[0] / max(1, per_sample.shape[0] - n1))
+    V1 = H1inv @ meat @ H1inv
+    T = np.zeros((par.kind.size, n1))
+    db_cols = [i for i, _, _ in blocks if s1.deadband_identified[i]]
+    first = {i: c for i, c, _ in blocks}
+    size = {i: TL.shape[1] for i, _, TL in blocks}
+    seen: dict[int, int] = {}
+    for c in range(par.kind.size):
+        i = int(par.valve[c])
+        if par.kind[c] == BETA:
+            T[c, 0] = -1.0 / max(sol[0], 1e-12)  # theta = beta / beta_1 = u_1 / u
+        elif par.kind[c] == DEADBAND and i in db_cols:
+            T[c, 1 + sum(size.values()) + db_cols.index(i)] = 1.0
+        elif par.kind[c] == KNOT_INCREMENT and i in first:
+            j = seen.get(i, 0)
+            seen[i] = j + 1
+            if int(np.sum((par.valve == i) & (par.kind == KNOT_INCREMENT))) == size[i]:
+                T[c, first[i] + j] = 1.0
+    return T @ V1 @ T.T
+
+
+def two_step(cov2: np.ndarray, H: np.ndarray, keep: np.ndarray, V1: np.ndarray
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """The two-step covariance of all of stage 2's parameters, free and frozen.
+
+    Parameters
+    ----------
+    cov2 : numpy.ndarray
+        Stage 2's covariance of its free parameters with the frozen ones exact.
+    H : numpy.ndarray
+        Condensed Gauss-Newton matrix in all parameters (free and frozen).
+    keep : numpy.ndarray of bool
+        The free parameters.
+    V1 : numpy.ndarray
+        Stage 1's covariance of all parameters (:func:`stage1_covariance`).
+
+    Returns
+    -------
+    numpy.ndarray
+        Covariance of all parameters (free: ``cov2 + A V11 A^T``, frozen: ``V11``,
+        ``A = H22^-1 H21``; between them ``-A V11``).
+    numpy.ndarray
+        ``d theta2 / d theta1 = -A`` (free x frozen).
+    """
+    fr = ~keep
+    A = np.linalg.pinv(H[np.ix_(keep, keep)]) @ H[np.ix_(keep, fr)]
+    V11 = V1[np.ix_(fr, fr)]
+    out = np.zeros_like(H)
+    out[np.ix_(keep, keep)] = cov2 + A @ V11 @ A.T
+    out[np.ix_(keep, fr)] = -A @ V11
+    out[np.ix_(fr, keep)] = (-A @ V11).T
+    out[np.ix_(fr, fr)] = V11
+    return out, -A

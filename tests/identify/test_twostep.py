@@ -1,0 +1,129 @@
+"""The two-step covariance (issue 12, part 5): the Bartlett meat against the direct sum,
+the covariance formula against a Monte Carlo of a linear two-step estimator, and stage
+2's ``d theta2 / d theta1`` against re-running stage 2 with a frozen value perturbed."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pvtool.identify import output_error as oe
+from pvtool.identify.continuity import stack
+from pvtool.identify.equation_error import equation_error
+from pvtool.identify.preprocess import prepare
+from pvtool.identify.readers import read_log
+from pvtool.identify.shooting import DEADBAND, KNOT_INCREMENT
+from pvtool.identify.synth import LogSpec, SynthSettings, synthesize_logs
+from pvtool.identify.twostep import bartlett_meat, two_step
+from pvtool.model.params import Rig
+from pvtool.model.rigfile import load_rig
+
+DATA = Path(__file__).resolve().parents[2] / "data"
+#: Stage 2's own functions, before any test wraps them.
+FREEZE, TWO_STEP = oe.freeze, oe.two_step
+
+
+def test_bartlett_meat_equals_the_direct_lag_sum() -> None:
+    S = np.random.default_rng(1).normal(size=(57, 4))
+    for b in (0, 1, 5, 80):
+        assert np.allclose(bartlett_meat(S, b), oe.hac_meat([S], b), rtol=1e-12, atol=1e-12)
+
+
+def test_two_step_covariance_matches_monte_carlo_of_a_linear_two_step_estimator() -> None:
+    """y = X2 b2 + X1 b1 + e; stage 1 estimates b1 from its own data (covariance V1),
+    stage 2 is least squares in b2 with b1 held at stage 1's value. The spread of b2 over
+    repeated data is stage 2's own covariance plus A V1 A^T (Murphy & Topel)."""
+    rng = np.random.default_rng(2)
+    n, sig = 200, 0.3
+    X = rng.normal(size=(n, 4))
+    X[:, 2] += 0.8 * X[:, 0]  # frozen columns correlated with the free ones
+    X2, X1 = X[:, :2], X[:, 2:]
+    Z = rng.normal(size=(40, 2))
+    b1, b2 = np.array([1.0, -2.0]), np.array([0.5, 3.0])
+    V1 = sig**2 * np.linalg.inv(Z.T @ Z)
+    est = []
+    for _ in range(4000):
+        b1_hat = np.linalg.lstsq(Z, Z @ b1 + sig * rng.normal(size=40), rcond=None)[0]
+        y = X2 @ b2 + X1 @ b1 + sig * rng.normal(size=n)
+        est.append(np.linalg.lstsq(X2, y - X1 @ b1_hat, rcond=None)[0])
+    cov_mc = np.cov(np.array(est).T)
+    keep = np.array([True, True, False, False])
+    V1_all = np.zeros((4, 4))
+    V1_all[2:, 2:] = V1
+    cov, dth = two_step(sig**2 * np.linalg.inv(X2.T @ X2), X.T @ X, keep, V1_all)
+    assert np.allclose(dth, -np.linalg.solve(X2.T @ X2, X2.T @ X1))
+    # Monte Carlo: the SD of a variance estimate from 4000 draws is about 2.2 %.
+    assert np.allclose(np.diag(cov[:2, :2]), np.diag(cov_mc), rtol=0.1)
+    assert np.allclose(cov[2:, 2:], V1)
+    # the first parameter (coupled to the frozen ones): its spread is well beyond stage
+    # 2's own variance, so the check above is not passed by that alone
+    assert cov_mc[0, 0] > 2.0 * sig**2 * np.linalg.inv(X2.T @ X2)[0, 0]
+
+
+@pytest.fixture(scope="module")
+def tiny(rig: Rig, tmp_path_factory):
+    truth = load_rig(DATA / "truth.toml")
+    spec = LogSpec("ident.csv.gz", 8.0, 0.0)
+    path = synthesize_logs(rig, truth, tmp_path_factory.mktemp("tiny"),
+                           SynthSettings(seed=3, specs=(spec,)))[0]
+    prep = prepare(read_log(path), rig)
+    return prep, equation_error(stack([prep], rig), rig)
+
+
+def _stage2(monkeypatch, prep, rig, s1, pick, shift: float):
+    """Stage 2 with the parameter ``pick(par)`` frozen at its stage-1 value + ``shift``,
+    converged tightly; the free parameters, the two-step ``d theta2 / d theta1`` and the
+    condensed Gauss-Newton matrix of the free parameters."""
+    got: dict = {}
+
+    def freeze_one(H, rss, n_res, theta, par, L):
+        keep = np.ones(theta.size, dtype=bool)
+        keep[pick(par)] = False
+        return keep
+
+    def freeze_shifted(par, theta, keep):
+        th = theta.copy()
+        th[~keep] += shift
+        return FREEZE(par, th, keep)
+
+    def capture(cov2, H, keep, V1):
+        out = TWO_STEP(cov2, H, keep, V1)
+        got["dth"] = out[1][:, 0]
+        got["H22"] = H[np.ix_(keep, keep)]
+        return out
+
+    monkeypatch.setattr(oe, "determined", freeze_one)
+    monkeypatch.setattr(oe, "freeze", freeze_shifted)
+    monkeypatch.setattr(oe, "two_step", capture)
+    monkeypatch.setattr(oe, "TOL", 1e-12)
+    monkeypatch.setattr(oe, "MAX_ITER", 25)
+    s2, _ = oe.output_error([prep], rig, s1)
+    return s2.theta, got["dth"], got["H22"]
+
+
+def test_sensitivity_to_a_frozen_value_matches_rerunning_stage_2(monkeypatch, tiny, rig):
+    """``-H22^-1 H21`` (Gauss-Newton, condensed) against the central difference of the
+    re-solved free parameters with one frozen value (a deadband, else the first knot
+    increment) moved by +-h, compared in the norm of the information ``H22`` (its
+    eigenvalues span about eight decades, so the plain norm would be the weakest
+    direction's alone); 10 % is asked for Gauss-Newton's neglect of the residuals'
+    curvature."""
+    prep, s1 = tiny
+
+    def pick(par):
+        db = np.flatnonzero(par.kind == DEADBAND)
+        return int(db[0]) if db.size else int(np.flatnonzero(par.kind == KNOT_INCREMENT)[0])
+
+    h = 2e-3
+    th_p, dth, H22 = _stage2(monkeypatch, prep, rig, s1, pick, +h)
+    th_m, _, _ = _stage2(monkeypatch, prep, rig, s1, pick, -h)
+    fd = (th_p - th_m) / (2 * h)
+    R = np.linalg.cholesky(H22).T
+
+    def norm(v):
+        return float(np.linalg.norm(R @ v))
+
+    assert norm(dth) > 0.0
+    assert norm(fd - dth) <= 0.1 * norm(dth), (norm(fd - dth), norm(dth))
