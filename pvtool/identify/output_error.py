@@ -24,17 +24,24 @@ times over. The covariance is a sandwich ``N/(N-n) H^-1 meat H^-1`` (``H`` the c
 Gauss-Newton matrix, ``n`` free parameters, :func:`_covariances`) whose meat is a
 Newey-West (Bartlett kernel) sum over the profiled scores of the ``N`` shooting
 intervals, with a bandwidth of :data:`HAC_S` s inside each window and none across
-windows (:func:`hac_meat`): each window is its own free run from estimated initial
-pressures, so the correlation lives within a window (the validation autocorrelation has
-decayed by 0.25 s). An interval's score is its part of the window's score of theta with
-the window's initial states profiled out (``g_k - H_tw H_ww^-1 g_wk``), so the intervals'
-scores add up to the window's. It replaced a cluster sandwich with blocks of 2 s of
-windows as clusters, which is valid for any correlation inside a block but has rank at
-most G - 1 for G blocks: a 20 s log has 3-8 blocks for 13-31 free parameters, so most
-combinations of parameters got no variance and single standard errors came out up to
-hundreds of times too small (benchmarks/coverage.py, README "Reproduction"). Measured on
-synthetic logs, bandwidths between 0.1 and 1 s change the pooled coverage by at most 7
-points (none is a factor on the intervals). Zero for the frozen parameters.
+windows (:func:`~pvtool.identify.twostep.bartlett_meat` per window): each window is its
+own free run from estimated initial pressures, so the correlation lives within a window
+(the validation autocorrelation has decayed by 0.25 s). An interval's score is its part
+of the window's score of theta with the window's initial states profiled out (``g_k -
+H_tw H_ww^-1 g_wk``), so the intervals' scores add up to the window's. It replaced a
+cluster sandwich with blocks of 2 s of windows as clusters, which is valid for any
+correlation inside a block but has rank at most G - 1 for G blocks: a 20 s log has 3-8
+blocks for 13-31 free parameters, so most combinations of parameters got no variance and
+single standard errors came out up to hundreds of times too small
+(benchmarks/coverage.py, README "Reproduction"). Measured on synthetic logs, bandwidths
+between 0.1 and 1 s change the pooled coverage by at most 7 points (none is a factor on
+the intervals).
+
+Two-step correction (:mod:`~pvtool.identify.twostep`): the final Gauss-Newton matrix is
+built in the free and the frozen parameters, so that ``-H22^-1 H21`` carries stage 1's
+covariance of the frozen values into the free ones, and the frozen ones report it
+(``cov_p_stage2``: with them exact). Nominal values (deadbands stage 1 did not identify)
+have no estimate and stay exact: most of the remaining shortfall (README "Reproduction").
 """
 
 from __future__ import annotations
@@ -61,7 +68,7 @@ from pvtool.identify.shooting import (
     parametrise,
     shooting_windows,
 )
-from pvtool.identify.twostep import stage1_covariance, two_step
+from pvtool.identify.twostep import bartlett_meat, stage1_covariance, two_step
 from pvtool.model.params import Rig
 
 #: Scale of the residuals inside the solver, 1/Pa.
@@ -88,9 +95,8 @@ class Stage2Result:
     RMS of P1, P2 (Pa) and fit % on the identification data, the iterations and the
     samples used, the status of each entry of p
     (:func:`~pvtool.identify.shooting.parameter_status`: estimated, at bound, not
-    determined) and, for comparison only, the covariance of p that white residuals would
-    give (``sigma^2 H^-1``) and stage 2's own, with the frozen parameters exact
-    (``cov_p`` adds their stage-1 uncertainty, :mod:`~pvtool.identify.twostep`)."""
+    determined) and, for comparison only, the covariances of p that white residuals
+    (``sigma^2 H^-1``) and exact frozen values (module docstring) would give."""
 
     p: np.ndarray
     cov_p: np.ndarray
@@ -298,29 +304,17 @@ def _line_search(sh: _Shooting, par: Parametrisation, cur: _Iterate, H: np.ndarr
     return None, lam
 
 
-def hac_meat(scores: Sequence[np.ndarray], bandwidth: int) -> np.ndarray:
-    """Middle of the robust sandwich: ``sum_w sum_{|k-l| <= b} (1 - |k-l|/(b+1))
-    s_wk s_wl^T`` over the windows w and their intervals k, l (Bartlett kernel, positive
-    semi-definite), from each window's interval scores ``s_wk`` (rows)."""
-    n = scores[0].shape[1]
-    out = np.zeros((n, n))
-    for S in scores:
-        out += S.T @ S
-        for d in range(1, min(bandwidth, S.shape[0] - 1) + 1):
-            C = S[:-d].T @ S[d:]
-            out += (1.0 - d / (bandwidth + 1.0)) * (C + C.T)
-    return out
-
-
 def _covariances(sh: _Shooting, cond: list[_Condensed], H: np.ndarray, M: np.ndarray
                  ) -> tuple[np.ndarray, np.ndarray]:
     """Covariance of theta, then of p: the robust sandwich of the module docstring,
-    ``N/(N-n) H^-1 meat H^-1``, the meat :func:`hac_meat` of the intervals' profiled
-    scores at the optimum with a bandwidth of :data:`HAC_S` s (``N`` intervals, ``n``
-    free parameters)."""
+    ``N/(N-n) H^-1 meat H^-1``, the meat the sum over the windows of
+    :func:`~pvtool.identify.twostep.bartlett_meat` of their intervals' profiled scores at
+    the optimum with a bandwidth of :data:`HAC_S` s (``N`` intervals, ``n`` free
+    parameters)."""
     n_int = sum(c.scores.shape[0] for c in cond)
     bandwidth = int(round(HAC_S / INTERVAL_S))
-    meat = hac_meat([c.scores for c in cond], bandwidth) * (n_int / max(1, n_int - H.shape[0]))
+    meat = sum(bartlett_meat(c.scores, bandwidth) for c in cond) \
+        * (n_int / max(1, n_int - H.shape[0]))
     Hinv = np.linalg.pinv(H)
     cov_th = Hinv @ meat @ Hinv
     return cov_th, M @ cov_th @ M.T
@@ -345,6 +339,22 @@ def _fit(sh: _Shooting, cur: _Iterate) -> tuple[tuple[float, ...], tuple[float, 
     rms = tuple(float(np.sqrt(np.mean((sim[i] - mea[i]) ** 2))) for i in range(2))
     fit = tuple(nrmse_fit(mea[i], sim[i]) for i in range(2))
     return rms, fit, int(mea.shape[1])
+
+
+def _final_covariances(sh: _Shooting, cur: _Iterate, full: Parametrisation, keep: np.ndarray,
+                       preps: Sequence[Prepared], rig: Rig, s1: Stage1Result) -> tuple:
+    """At the optimum ``cur``: the Gauss-Newton matrix of the free parameters (``keep`` of
+    the parametrisation ``full`` before freezing), their two-step covariance, that of p,
+    and that of p with the frozen values exact (see module docstring)."""
+    H_all, _, cond = _gauss_newton(sh, cur, full.M)
+    H = H_all[np.ix_(keep, keep)]
+    M = full.M[:, keep]
+    cov_th, cov_p2 = _covariances(sh, [c.restricted(keep) for c in cond], H, M)
+    if keep.all():
+        return H, cov_th, cov_p2, cov_p2
+    V1 = stage1_covariance(stack(preps, rig), rig, s1, full, HAC_S)
+    cov_all, _ = two_step(cov_th, H_all, keep, V1)
+    return H, cov_all[np.ix_(keep, keep)], full.M @ cov_all @ full.M.T, cov_p2
 
 
 def output_error(preps: Sequence[Prepared], rig: Rig, s1: Stage1Result,
@@ -391,14 +401,13 @@ def output_error(preps: Sequence[Prepared], rig: Rig, s1: Stage1Result,
     lam = 1e-3
     it = 0
     converged = False
-    full, theta1 = par, theta.copy()
+    full = par
     keep = np.ones(theta.size, dtype=bool)
     for it in range(1, MAX_ITER + 1):
         H, g, cond = _gauss_newton(sh, cur, par.M)
         if it == 1:
             # Parameters the output error hardly determines keep their stage-1 values.
             keep = determined(H, cur.rss, sh.n_res, cur.theta, par, model.L)
-            theta1 = cur.theta.copy()
             if not keep.all():
                 par, theta = freeze(par, cur.theta, keep)
                 cur = _Iterate(theta=theta, p=cur.p, S=cur.S, rss=cur.rss, dss=cur.dss)
@@ -414,16 +423,7 @@ def output_error(preps: Sequence[Prepared], rig: Rig, s1: Stage1Result,
         if rel < TOL:
             converged = True
             break
-    # Information (in the free and the frozen parameters) and the intervals' scores at
-    # the optimum for the covariance.
-    H_all, _, cond = _gauss_newton(sh, cur, full.M)
-    H = H_all[np.ix_(keep, keep)]
-    cov_th, cov_p2 = _covariances(sh, [c.restricted(keep) for c in cond], H, par.M)
-    cov_p = cov_p2
-    if not keep.all():
-        V1 = stage1_covariance(stack(preps, rig), rig, s1, full, HAC_S)
-        cov_all, _ = two_step(cov_th, H_all, keep, V1)
-        cov_th, cov_p = cov_all[np.ix_(keep, keep)], full.M @ cov_all @ full.M.T
+    H, cov_th, cov_p, cov_p2 = _final_covariances(sh, cur, full, keep, preps, rig, s1)
     rms, fit, n_samples = _fit(sh, cur)
     return Stage2Result(p=cur.p, cov_p=cov_p, theta=cur.theta, cov_theta=cov_th, rms=rms,
                         fit=fit, iterations=it, n_samples=n_samples, converged=converged,

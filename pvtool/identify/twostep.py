@@ -66,7 +66,7 @@ def _jacobian(prob: Problem, s1: Stage1Result) -> tuple[np.ndarray, np.ndarray, 
     w = np.array(prob.weights)
     res = (nm.y - prob.predict(nm, sol)) * w[:, None]
     cols = [(st.c_beta[:, nm.rows] / prob.beta0) * w[:, None]]
-    for i, c, TL in nm.blocks:
+    for i, _, _ in nm.blocks:
         sg = np.array(VALVE_SIGNS[i])[:, None, None] * w[:, None, None]
         cols.extend(list(np.moveaxis(sg * nm.R[i][None], 1, 0)))
     for i, c, TL in nm.blocks:

@@ -28,7 +28,9 @@ FREEZE, TWO_STEP = oe.freeze, oe.two_step
 def test_bartlett_meat_equals_the_direct_lag_sum() -> None:
     S = np.random.default_rng(1).normal(size=(57, 4))
     for b in (0, 1, 5, 80):
-        assert np.allclose(bartlett_meat(S, b), oe.hac_meat([S], b), rtol=1e-12, atol=1e-12)
+        direct = sum(max(0.0, 1.0 - abs(k - m) / (b + 1.0)) * np.outer(S[k], S[m])
+                     for k in range(57) for m in range(57))
+        assert np.allclose(bartlett_meat(S, b), direct, rtol=1e-12, atol=1e-12)
 
 
 def test_two_step_covariance_matches_monte_carlo_of_a_linear_two_step_estimator() -> None:
