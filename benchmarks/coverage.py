@@ -4,7 +4,7 @@ Usage::
 
     python benchmarks/coverage.py [--seeds N] [--seconds S] [--hac-s B]
         [--truth RIG.toml] [--effects SYNTH.toml] [--tables-on-grid] [--air-floor-only]
-        [--save OUT.npz]
+        [--save OUT.npz] [--nominal-deadband-sd SD]
 
 For each seed a synthetic identification log of S s (``pvtool synth``'s generator with
 the truth rig ``--truth``, default data/truth.toml, and the truth-plant and sensor
@@ -26,7 +26,10 @@ the mean error over the seeds in units of the median robust SE (bias / SE), the
 standard deviation of the estimates over the seeds over the median robust SE (SD / SE)
 and the mean and SD of the standardised errors (error / SE, SD about 1 if the SE is
 calibrated: the SE differs up to 100-fold between seeds, so SD / median SE mixes
-seeds). ``--save`` keeps per seed the estimates, the truth, the covariances and the
+seeds; "frozen values exact": the same without the two-step term of
+:mod:`pvtool.identify.twostep`; ``--nominal-deadband-sd`` sets its
+``NOMINAL_DEADBAND_SD``, 0 for the deadbands stage 1 left nominal taken as exact).
+``--save`` keeps per seed the estimates, the truth, the covariances and the
 windows' and intervals' profiled scores (to compare covariance estimators without
 refitting).
 """
@@ -120,61 +123,7 @@ def cluster_covariance(r: dict[str, np.ndarray], block_s: float) -> np.ndarray:
     return r["M"] @ (Hinv @ (S.T @ S) @ Hinv * (G / max(1, G - 1))) @ r["M"].T
 
 
-def _capture_fit(oe):
-    """Also keep stage 2's parametrisation before freezing, the kept mask and the final
-    iterate (for :func:`nominal_prior_covariance`)."""
-    inner_freeze, inner_fit = oe.freeze, oe._fit
-
-    def freeze(par, theta, keep):
-        _CAPTURED_FIT.update(full=par, keep=keep.copy())
-        return inner_freeze(par, theta, keep)
-
-    def fit(sh, cur):
-        _CAPTURED_FIT.update(sh=sh, cur=cur)
-        return inner_fit(sh, cur)
-
-    oe.freeze, oe._fit = freeze, fit
-
-
-#: What :func:`_capture_fit` keeps of the current seed.
-_CAPTURED_FIT: dict = {}
-
-
-def nominal_prior_covariance(prep, rig, s1, par_final, sd: float) -> np.ndarray:
-    """Covariance of p by the two-step formula with, besides stage 1's estimates, the
-    deadbands stage 1 left at their nominal values as estimates of standard deviation
-    ``sd`` V (a prior, e.g. DESIGN.md's 1.5..2.5 V range as a uniform: 1/sqrt(12) V),
-    propagated through stage 2's coupling to them like the frozen values."""
-    from pvtool.identify import output_error as oe
-    from pvtool.identify.continuity import stack
-    from pvtool.identify.twostep import stage1_covariance, two_step
-
-    full = _CAPTURED_FIT.get("full", par_final)
-    keep = _CAPTURED_FIT.get("keep", np.ones(full.M.shape[1], dtype=bool))
-    sh, cur = _CAPTURED_FIT["sh"], _CAPTURED_FIT["cur"]
-    nominal = [i for i in range(5) if s1.free.valves[i] and not s1.deadband_identified[i]]
-    cols = []
-    for i in nominal:
-        e = np.zeros(full.M.shape[0])
-        e[1 + i] = 1.0
-        cols.append(e)
-    M = np.column_stack([full.M, *cols]) if cols else full.M
-    n, m = full.M.shape[1], len(cols)
-    H_all, _, cond = oe._gauss_newton(sh, cur, M)
-    keep_all = np.concatenate([keep, np.zeros(m, dtype=bool)])
-    H = H_all[np.ix_(keep_all, keep_all)]
-    cov2, _ = oe._covariances(sh, [c.restricted(keep_all) for c in cond], H, M[:, keep_all])
-    V1 = np.zeros((n + m, n + m))
-    V1[:n, :n] = stage1_covariance(stack([prep], rig), rig, s1, full, oe.HAC_S)
-    V1[n:, n:] = sd**2 * np.eye(m)
-    if keep_all.all():
-        return M @ cov2 @ M.T  # nothing frozen, no nominal deadband
-    cov_all, _ = two_step(cov2, H_all, keep_all, V1)
-    return M @ cov_all @ M.T
-
-
-def one_seed(seed: int, seconds: float, rig, truth, effects, prior_sd=None
-             ) -> dict[str, np.ndarray]:
+def one_seed(seed: int, seconds: float, rig, truth, effects) -> dict[str, np.ndarray]:
     """Estimate, status, robust and white-residual covariance of p for one seed."""
     from pvtool.identify.continuity import stack
     from pvtool.identify.equation_error import equation_error
@@ -190,15 +139,12 @@ def one_seed(seed: int, seconds: float, rig, truth, effects, prior_sd=None
         path = synthesize_logs(rig, truth, tmp, opts)[0]
         prep = prepare(read_log(path), rig)
     s1 = equation_error(stack([prep], rig), rig)
-    s2, par = output_error([prep], rig, s1)
+    s2, _ = output_error([prep], rig, s1)
     est = np.array([st == "estimated" for st in s2.status_p])
     out = {"p": s2.p, "cov": s2.cov_p, "cov_white": s2.cov_p_white, "est": est,
            "cov_stage2": s2.cov_p_stage2, "db_identified": np.array(s1.deadband_identified),
            **{k: v.copy() for k, v in _CAPTURED.items()}}
     out["cov_cluster"] = cluster_covariance(out, 2.0)
-    if prior_sd is not None:
-        out["cov_prior"] = nominal_prior_covariance(prep, rig, s1, par, prior_sd)
-    _CAPTURED_FIT.clear()
     return out
 
 
@@ -241,12 +187,6 @@ def report(runs: list[dict[str, np.ndarray]], p_true: np.ndarray, names: dict[st
                         for r in runs])
     z2 = np.concatenate([(r["p"] - p_true)[r["est"]]
                          / np.sqrt(np.diag(r["cov_stage2"])[r["est"]]) for r in runs])
-    if "cov_prior" in runs[0]:
-        zp = np.concatenate([(r["p"] - p_true)[r["est"]]
-                             / np.sqrt(np.diag(r["cov_prior"])[r["est"]]) for r in runs])
-        lines.append(f"  all estimated entries with the nominal deadbands' prior: coverage "
-                     f"{100 * np.mean(np.abs(zp) <= Z95):.0f} %, median |error| / SE "
-                     f"{np.median(np.abs(zp)):.2f}")
     lines.append(f"  all estimated entries of p ({z.size}): coverage "
                  f"{100 * np.mean(np.abs(z) <= Z95):.0f} %, median |error| / SE "
                  f"{np.median(np.abs(z)):.2f} (0.67 if calibrated); frozen values exact: "
@@ -267,6 +207,7 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--nominal-deadband-sd", type=float, default=None)
     args = ap.parse_args(argv)
     from pvtool.identify import output_error as oe
+    from pvtool.identify import twostep
     from pvtool.identify.acquisition import load_synth_effects
     from pvtool.identify.pressure_model import Layout
     from pvtool.model.rigfile import load_rig
@@ -274,7 +215,8 @@ def main(argv: list[str]) -> int:
     if args.hac_s is not None:
         oe.HAC_S = args.hac_s
     _capture(oe)
-    _capture_fit(oe)
+    if args.nominal_deadband_sd is not None:
+        twostep.NOMINAL_DEADBAND_SD = args.nominal_deadband_sd
     if args.air_floor_only:
         floor_only_air()
     rig, truth = load_rig(ROOT / "data/rig.toml"), load_rig(args.truth)
@@ -285,8 +227,7 @@ def main(argv: list[str]) -> int:
     p_true, names = true_p(rig, truth, layout), targets(rig, layout)
     runs = []
     for seed in range(1000, 1000 + args.seeds):
-        runs.append(one_seed(seed, args.seconds, rig, truth, effects,
-                             args.nominal_deadband_sd))
+        runs.append(one_seed(seed, args.seconds, rig, truth, effects))
         r = runs[-1]
         z = [f"{n} {(r['p'][j] - p_true[j]) / np.sqrt(r['cov'][j, j]):+.2f} SE"
              if r["est"][j] and r["cov"][j, j] > 0 else f"{n} not estimated"

@@ -54,7 +54,7 @@ from scipy.linalg import cho_factor, cho_solve
 from scipy.optimize import lsq_linear
 
 from pvtool.errors import InputError
-from pvtool.identify.continuity import stack
+from pvtool.identify import twostep
 from pvtool.identify.equation_error import Stage1Result
 from pvtool.identify.fit import nrmse_fit
 from pvtool.identify.preprocess import Prepared
@@ -68,7 +68,6 @@ from pvtool.identify.shooting import (
     parametrise,
     shooting_windows,
 )
-from pvtool.identify.twostep import bartlett_meat, stage1_covariance, two_step
 from pvtool.model.params import Rig
 
 #: Scale of the residuals inside the solver, 1/Pa.
@@ -313,7 +312,7 @@ def _covariances(sh: _Shooting, cond: list[_Condensed], H: np.ndarray, M: np.nda
     parameters)."""
     n_int = sum(c.scores.shape[0] for c in cond)
     bandwidth = int(round(HAC_S / INTERVAL_S))
-    meat = sum(bartlett_meat(c.scores, bandwidth) for c in cond) \
+    meat = sum(twostep.bartlett_meat(c.scores, bandwidth) for c in cond) \
         * (n_int / max(1, n_int - H.shape[0]))
     Hinv = np.linalg.pinv(H)
     cov_th = Hinv @ meat @ Hinv
@@ -346,15 +345,16 @@ def _final_covariances(sh: _Shooting, cur: _Iterate, full: Parametrisation, keep
     """At the optimum ``cur``: the Gauss-Newton matrix of the free parameters (``keep`` of
     the parametrisation ``full`` before freezing), their two-step covariance, that of p,
     and that of p with the frozen values exact (see module docstring)."""
-    H_all, _, cond = _gauss_newton(sh, cur, full.M)
+    M = np.hstack([full.M, twostep.nominal_deadbands(s1, full.M.shape[0])])
+    keep = np.concatenate([keep, np.zeros(M.shape[1] - keep.size, dtype=bool)])
+    H_all, _, cond = _gauss_newton(sh, cur, M)
     H = H_all[np.ix_(keep, keep)]
-    M = full.M[:, keep]
-    cov_th, cov_p2 = _covariances(sh, [c.restricted(keep) for c in cond], H, M)
+    cov_th, cov_p2 = _covariances(sh, [c.restricted(keep) for c in cond], H, M[:, keep])
     if keep.all():
         return H, cov_th, cov_p2, cov_p2
-    V1 = stage1_covariance(stack(preps, rig), rig, s1, full, HAC_S)
-    cov_all, _ = two_step(cov_th, H_all, keep, V1)
-    return H, cov_all[np.ix_(keep, keep)], full.M @ cov_all @ full.M.T, cov_p2
+    V1 = twostep.frozen_covariance(preps, rig, s1, full, HAC_S)
+    cov_all, _ = twostep.two_step(cov_th, H_all, keep, V1)
+    return H, cov_all[np.ix_(keep, keep)], M @ cov_all @ M.T, cov_p2
 
 
 def output_error(preps: Sequence[Prepared], rig: Rig, s1: Stage1Result,

@@ -7,7 +7,9 @@ values, so (Murphy & Topel 1985; Newey & McFadden 1994, sec. 6)
 ``d theta2 / d theta1 = -H22^-1 H21`` (``H21`` the condensed Gauss-Newton coupling of the
 free and frozen parameters) and the covariance of ``theta2`` gains
 ``(H22^-1 H21) V1 (H22^-1 H21)^T`` (:func:`two_step`), ``V1`` the stage-1 covariance of
-the frozen values (:func:`stage1_covariance`). The frozen parameters keep ``V1``
+the frozen values (:func:`stage1_covariance`; for a deadband stage 1 left at its
+nominal value, :data:`NOMINAL_DEADBAND_SD`, :func:`nominal_deadbands`). The frozen
+parameters keep ``V1``
 (their stage-1 uncertainty) instead of zero, and the knots a frozen increment or
 deadband moves (the interpolated knots below and between the identified ones, the
 whole table shifted by its deadband) get theirs through ``p = p0 + M theta``.
@@ -24,23 +26,43 @@ none for the deadbands (found by a grid search), hence this covariance.
 Not included: the cross term of the two stages' scores (both stages use the same
 samples), which needs the stage-1 sample scores aligned with stage 2's shooting
 intervals; its sign is not known in advance (README "Reproduction", coverage section,
-measures what the correction does without it). Parameters held at nominal values (valves
-or deadbands stage 1 did not identify, knots above the highest identified one) have no
-estimate to propagate and stay exact.
+measures what the correction does without it).
+
+A deadband stage 1 does not identify (too little data just above it) stays at its
+nominal value, often 0.1-0.35 V off, and the valve's knots are fitted relative to it:
+with that value exact, 8-10 % of those knots' intervals covered the truth on synthetic
+logs. It is treated as a frozen value of standard deviation :data:`NOMINAL_DEADBAND_SD`
+(the design range, not fitted to any coverage). Valves stage 1 did not identify at all
+and the knots above the highest identified one stay exact: they are not fitted, and the
+samples that reach them are left out.
 """
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
+
 import numpy as np
 
-from pvtool.identify.continuity import VALVE_SIGNS, Problem, Stacked, nnls_normal, valve_basis
+from pvtool.identify.continuity import (
+    VALVE_SIGNS,
+    Problem,
+    Stacked,
+    nnls_normal,
+    stack,
+    valve_basis,
+)
 from pvtool.identify.equation_error import Stage1Result
 from pvtool.identify.knots import K_SCALE
+from pvtool.identify.preprocess import Prepared
 from pvtool.identify.shooting import BETA, DEADBAND, KNOT_INCREMENT, Parametrisation
 from pvtool.model.params import Rig
 
 #: Step (V) of the central difference of the filtered regressors in a deadband.
 DB_STEP = 1.0e-3
+#: Standard deviation (V) of a deadband held at its nominal value: DESIGN.md's range of
+#: the cartridges' deadbands, 1.5..2.5 V, as a uniform distribution (1 V / sqrt(12)).
+NOMINAL_DEADBAND_SD = 1.0 / math.sqrt(12.0)
 
 
 def bartlett_meat(S: np.ndarray, bandwidth: int) -> np.ndarray:
@@ -131,6 +153,27 @@ def stage1_covariance(st: Stacked, rig: Rig, s1: Stage1Result, par: Parametrisat
             if int(np.sum((par.valve == i) & (par.kind == KNOT_INCREMENT))) == size[i]:
                 T[c, first[i] + j] = 1.0
     return T @ V1 @ T.T
+
+
+def frozen_covariance(preps: Sequence[Prepared], rig: Rig, s1: Stage1Result,
+                      par: Parametrisation, bandwidth_s: float) -> np.ndarray:
+    """:func:`stage1_covariance` of the logs ``preps`` for the parameters of ``par``,
+    followed by :data:`NOMINAL_DEADBAND_SD` squared for each of
+    :func:`nominal_deadbands` (V^2, uncorrelated)."""
+    n, m = par.kind.size, nominal_deadbands(s1, par.M.shape[0]).shape[1]
+    V1 = np.diag(np.concatenate([np.zeros(n), np.full(m, NOMINAL_DEADBAND_SD**2)]))
+    V1[:n, :n] = stage1_covariance(stack(preps, rig), rig, s1, par, bandwidth_s)
+    return V1
+
+
+def nominal_deadbands(s1: Stage1Result, size: int) -> np.ndarray:
+    """Columns (``size`` x m) of ``p`` for the deadbands stage 1 left nominal on the
+    valves it identified (their tables are fitted relative to them)."""
+    cols = []
+    for i in range(len(s1.deadbands)):
+        if s1.free.n_free(i) > 0 and not s1.deadband_identified[i]:
+            cols.append(np.eye(size)[1 + i])
+    return np.array(cols).reshape(-1, size).T
 
 
 def two_step(cov2: np.ndarray, H: np.ndarray, keep: np.ndarray, V1: np.ndarray

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from pvtool.identify import output_error as oe
+from pvtool.identify import twostep
 from pvtool.identify.continuity import stack
 from pvtool.identify.equation_error import equation_error
 from pvtool.identify.preprocess import prepare
@@ -22,7 +23,7 @@ from pvtool.model.rigfile import load_rig
 
 DATA = Path(__file__).resolve().parents[2] / "data"
 #: Stage 2's own functions, before any test wraps them.
-FREEZE, TWO_STEP = oe.freeze, oe.two_step
+FREEZE, TWO_STEP = oe.freeze, twostep.two_step
 
 
 def test_bartlett_meat_equals_the_direct_lag_sum() -> None:
@@ -98,7 +99,7 @@ def _stage2(monkeypatch, prep, rig, s1, pick, shift: float):
 
     monkeypatch.setattr(oe, "determined", freeze_one)
     monkeypatch.setattr(oe, "freeze", freeze_shifted)
-    monkeypatch.setattr(oe, "two_step", capture)
+    monkeypatch.setattr(twostep, "two_step", capture)
     monkeypatch.setattr(oe, "TOL", 1e-12)
     monkeypatch.setattr(oe, "MAX_ITER", 25)
     s2, _ = oe.output_error([prep], rig, s1)
