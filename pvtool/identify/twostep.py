@@ -9,16 +9,16 @@ free and frozen parameters) and the covariance of ``theta2`` gains
 ``(H22^-1 H21) V1 (H22^-1 H21)^T`` (:func:`two_step`), ``V1`` the stage-1 covariance of
 the frozen values (:func:`stage1_covariance`; for a deadband stage 1 left at its
 nominal value, :data:`NOMINAL_DEADBAND_SD`, :func:`nominal_deadbands`). The frozen
-parameters keep ``V1``
-(their stage-1 uncertainty) instead of zero, and the knots a frozen increment or
-deadband moves (the interpolated knots below and between the identified ones, the
-whole table shifted by its deadband) get theirs through ``p = p0 + M theta``.
+parameters keep ``V1`` (their stage-1 uncertainty) instead of zero, and the knots a
+frozen increment or deadband moves (the interpolated knots below and between the
+identified ones, the whole table shifted by its deadband) get theirs through
+``p = p0 + M theta``.
 
 ``V1`` is stage 1's own estimate (:mod:`~pvtool.identify.equation_error`) linearised at
 its solution: the Gauss-Newton matrix of the weighted equation errors in ``[beta0/beta,
 knot increments, identified deadbands]`` (the deadband columns by a central difference
 of the filtered regressors, :data:`DB_STEP`) and a Newey-West sandwich over the
-per-sample scores (Bartlett kernel, bandwidth ``HAC_S`` s as stage 2's: the filtered
+per-sample scores (Bartlett kernel, the bandwidth of stage 2's sandwich: the filtered
 residuals are correlated over the Savitzky-Golay window and the model error longer,
 :func:`bartlett_meat`). Stage 1 reports only standard errors of white-noise theory and
 none for the deadbands (found by a grid search), hence this covariance.
@@ -30,7 +30,7 @@ measures what the correction does without it).
 
 A deadband stage 1 does not identify (too little data just above it) stays at its
 nominal value, often 0.1-0.35 V off, and the valve's knots are fitted relative to it:
-with that value exact, 8-10 % of those knots' intervals covered the truth on synthetic
+with that value exact, 8-12 % of those knots' intervals covered the truth on synthetic
 logs. It is treated as a frozen value of standard deviation :data:`NOMINAL_DEADBAND_SD`
 (the design range, not fitted to any coverage). Valves stage 1 did not identify at all
 and the knots above the highest identified one stay exact: they are not fitted, and the

@@ -11,7 +11,7 @@ import pytest
 
 from pvtool.identify import output_error as oe
 from pvtool.identify import twostep
-from pvtool.identify.continuity import stack
+from pvtool.identify.continuity import Problem, stack
 from pvtool.identify.equation_error import equation_error
 from pvtool.identify.preprocess import prepare
 from pvtool.identify.readers import read_log
@@ -130,3 +130,17 @@ def test_sensitivity_to_a_frozen_value_matches_rerunning_stage_2(monkeypatch, ti
 
     assert norm(dth) > 0.0
     assert norm(fd - dth) <= 0.1 * norm(dth), (norm(fd - dth), norm(dth))
+
+
+def test_stage1_jacobian_reproduces_stage_1s_normal_equations(tiny, rig) -> None:
+    """The stage-1 covariance's design (its columns in beta and the knot increments) is
+    stage 1's own: ``J^T J`` is the normal matrix that stage 1 assembles blockwise, and
+    the deadband columns exist for the identified deadbands only."""
+    prep, s1 = tiny
+    prob = Problem(stack([prep], rig), rig, s1.weights)
+    r, J, blocks, sol = twostep._jacobian(prob, s1)
+    nm = prob.assemble(s1.deadbands, s1.free)
+    n = nm.G.shape[0]
+    assert np.allclose(J[:, :n].T @ J[:, :n], nm.G, rtol=1e-9, atol=1e-12 * np.abs(nm.G).max())
+    assert J.shape[1] == n + sum(s1.deadband_identified[i] for i, _, _ in blocks)
+    assert np.isclose(r @ r, nm.bb - 2 * nm.h @ sol + sol @ nm.G @ sol, rtol=1e-8)
