@@ -4,7 +4,7 @@ Usage::
 
     python benchmarks/coverage.py [--seeds N] [--seconds S] [--hac-s B]
         [--truth RIG.toml] [--effects SYNTH.toml] [--tables-on-grid] [--air-floor-only]
-        [--save OUT.npz]
+        [--save OUT.npz] [--nominal-deadband-sd SD]
 
 For each seed a synthetic identification log of S s (``pvtool synth``'s generator with
 the truth rig ``--truth``, default data/truth.toml, and the truth-plant and sensor
@@ -26,7 +26,10 @@ the mean error over the seeds in units of the median robust SE (bias / SE), the
 standard deviation of the estimates over the seeds over the median robust SE (SD / SE)
 and the mean and SD of the standardised errors (error / SE, SD about 1 if the SE is
 calibrated: the SE differs up to 100-fold between seeds, so SD / median SE mixes
-seeds). ``--save`` keeps per seed the estimates, the truth, the covariances and the
+seeds; "frozen values exact": the same without the two-step term of
+:mod:`pvtool.identify.twostep`; ``--nominal-deadband-sd`` sets its
+``NOMINAL_DEADBAND_SD``, 0 for the deadbands stage 1 left nominal taken as exact).
+``--save`` keeps per seed the estimates, the truth, the covariances and the
 windows' and intervals' profiled scores (to compare covariance estimators without
 refitting).
 """
@@ -135,9 +138,11 @@ def one_seed(seed: int, seconds: float, rig, truth, effects) -> dict[str, np.nda
         opts = SynthSettings(seed=seed, specs=(spec,), sensors=sensors, extra=extra)
         path = synthesize_logs(rig, truth, tmp, opts)[0]
         prep = prepare(read_log(path), rig)
-    s2, _ = output_error([prep], rig, equation_error(stack([prep], rig), rig))
+    s1 = equation_error(stack([prep], rig), rig)
+    s2, _ = output_error([prep], rig, s1)
     est = np.array([st == "estimated" for st in s2.status_p])
     out = {"p": s2.p, "cov": s2.cov_p, "cov_white": s2.cov_p_white, "est": est,
+           "cov_stage2": s2.cov_p_stage2, "db_identified": np.array(s1.deadband_identified),
            **{k: v.copy() for k, v in _CAPTURED.items()}}
     out["cov_cluster"] = cluster_covariance(out, 2.0)
     return out
@@ -170,16 +175,22 @@ def report(runs: list[dict[str, np.ndarray]], p_true: np.ndarray, names: dict[st
         se_c = np.sqrt([max(r["cov_cluster"][j, j], 0.0) for r in ok])
         cov, cov_w, bias, ratio, mz, sz = statistics(err, se, se_w)
         cov_c = statistics(err, se, se_c)[1]
+        se_2 = np.sqrt([max(r["cov_stage2"][j, j], 0.0) for r in ok])
+        cov_2, mz_2 = (lambda s: (s[0], s[4]))(statistics(err, se_2, se_2))
         lines.append(f"  {name}: coverage {100 * cov:.0f} % of {len(ok)} seeds "
-                     f"(white-residual SE {100 * cov_w:.0f} %, window-cluster sandwich "
-                     f"{100 * cov_c:.0f} %); bias / median SE "
+                     f"(frozen values exact {100 * cov_2:.0f} %, mean error / SE "
+                     f"{mz_2:+.2f}; white-residual SE {100 * cov_w:.0f} %, window-cluster "
+                     f"sandwich {100 * cov_c:.0f} %); bias / median SE "
                      f"{bias:+.2f}, SD / median SE {ratio:.2f}; error / SE: mean {mz:+.2f}, "
                      f"SD {sz:.2f}")
     z = np.concatenate([(r["p"] - p_true)[r["est"]] / np.sqrt(np.diag(r["cov"])[r["est"]])
                         for r in runs])
+    z2 = np.concatenate([(r["p"] - p_true)[r["est"]]
+                         / np.sqrt(np.diag(r["cov_stage2"])[r["est"]]) for r in runs])
     lines.append(f"  all estimated entries of p ({z.size}): coverage "
                  f"{100 * np.mean(np.abs(z) <= Z95):.0f} %, median |error| / SE "
-                 f"{np.median(np.abs(z)):.2f} (0.67 if calibrated)")
+                 f"{np.median(np.abs(z)):.2f} (0.67 if calibrated); frozen values exact: "
+                 f"{100 * np.mean(np.abs(z2) <= Z95):.0f} %, {np.median(np.abs(z2)):.2f}")
     return lines
 
 
@@ -193,8 +204,10 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--tables-on-grid", action="store_true")
     ap.add_argument("--air-floor-only", action="store_true")
     ap.add_argument("--save", type=Path, default=None)
+    ap.add_argument("--nominal-deadband-sd", type=float, default=None)
     args = ap.parse_args(argv)
     from pvtool.identify import output_error as oe
+    from pvtool.identify import twostep
     from pvtool.identify.acquisition import load_synth_effects
     from pvtool.identify.pressure_model import Layout
     from pvtool.model.rigfile import load_rig
@@ -202,6 +215,8 @@ def main(argv: list[str]) -> int:
     if args.hac_s is not None:
         oe.HAC_S = args.hac_s
     _capture(oe)
+    if args.nominal_deadband_sd is not None:
+        twostep.NOMINAL_DEADBAND_SD = args.nominal_deadband_sd
     if args.air_floor_only:
         floor_only_air()
     rig, truth = load_rig(ROOT / "data/rig.toml"), load_rig(args.truth)

@@ -24,17 +24,24 @@ times over. The covariance is a sandwich ``N/(N-n) H^-1 meat H^-1`` (``H`` the c
 Gauss-Newton matrix, ``n`` free parameters, :func:`_covariances`) whose meat is a
 Newey-West (Bartlett kernel) sum over the profiled scores of the ``N`` shooting
 intervals, with a bandwidth of :data:`HAC_S` s inside each window and none across
-windows (:func:`hac_meat`): each window is its own free run from estimated initial
-pressures, so the correlation lives within a window (the validation autocorrelation has
-decayed by 0.25 s). An interval's score is its part of the window's score of theta with
-the window's initial states profiled out (``g_k - H_tw H_ww^-1 g_wk``), so the intervals'
-scores add up to the window's. It replaced a cluster sandwich with blocks of 2 s of
-windows as clusters, which is valid for any correlation inside a block but has rank at
-most G - 1 for G blocks: a 20 s log has 3-8 blocks for 13-31 free parameters, so most
-combinations of parameters got no variance and single standard errors came out up to
-hundreds of times too small (benchmarks/coverage.py, README "Reproduction"). Measured on
-synthetic logs, bandwidths between 0.1 and 1 s change the pooled coverage by at most 7
-points (none is a factor on the intervals). Zero for the frozen parameters.
+windows (:func:`~pvtool.identify.twostep.bartlett_meat` per window): each window is its
+own free run from estimated initial pressures, so the correlation lives within a window
+(the validation autocorrelation has decayed by 0.25 s). An interval's score is its part
+of the window's score of theta with the window's initial states profiled out (``g_k -
+H_tw H_ww^-1 g_wk``), so the intervals' scores add up to the window's. It replaced a
+cluster sandwich with blocks of 2 s of windows as clusters, which is valid for any
+correlation inside a block but has rank at most G - 1 for G blocks: a 20 s log has 3-8
+blocks for 13-31 free parameters, so most combinations of parameters got no variance and
+single standard errors came out up to hundreds of times too small
+(benchmarks/coverage.py, README "Reproduction"). Measured on synthetic logs, bandwidths
+between 0.1 and 1 s change the pooled coverage by at most 7 points (none is a factor on
+the intervals).
+
+Two-step correction (:mod:`~pvtool.identify.twostep`): the final Gauss-Newton matrix is
+built in the free and the frozen parameters, so that ``-H22^-1 H21`` carries stage 1's
+covariance of the frozen values into the free ones, and the frozen ones report it
+(``cov_p_stage2``: with them exact). Nominal values (deadbands stage 1 did not identify)
+have no estimate and stay exact: most of the remaining shortfall (README "Reproduction").
 """
 
 from __future__ import annotations
@@ -47,6 +54,7 @@ from scipy.linalg import cho_factor, cho_solve
 from scipy.optimize import lsq_linear
 
 from pvtool.errors import InputError
+from pvtool.identify import twostep
 from pvtool.identify.equation_error import Stage1Result
 from pvtool.identify.fit import nrmse_fit
 from pvtool.identify.preprocess import Prepared
@@ -86,8 +94,8 @@ class Stage2Result:
     RMS of P1, P2 (Pa) and fit % on the identification data, the iterations and the
     samples used, the status of each entry of p
     (:func:`~pvtool.identify.shooting.parameter_status`: estimated, at bound, not
-    determined) and, for comparison only, the covariance of p that white residuals would
-    give (``sigma^2 H^-1``)."""
+    determined) and, for comparison only, the covariances of p that white residuals
+    (``sigma^2 H^-1``) and exact frozen values (module docstring) would give."""
 
     p: np.ndarray
     cov_p: np.ndarray
@@ -100,6 +108,7 @@ class Stage2Result:
     converged: bool
     status_p: tuple[str, ...] = ()
     cov_p_white: np.ndarray | None = None
+    cov_p_stage2: np.ndarray | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -294,29 +303,17 @@ def _line_search(sh: _Shooting, par: Parametrisation, cur: _Iterate, H: np.ndarr
     return None, lam
 
 
-def hac_meat(scores: Sequence[np.ndarray], bandwidth: int) -> np.ndarray:
-    """Middle of the robust sandwich: ``sum_w sum_{|k-l| <= b} (1 - |k-l|/(b+1))
-    s_wk s_wl^T`` over the windows w and their intervals k, l (Bartlett kernel, positive
-    semi-definite), from each window's interval scores ``s_wk`` (rows)."""
-    n = scores[0].shape[1]
-    out = np.zeros((n, n))
-    for S in scores:
-        out += S.T @ S
-        for d in range(1, min(bandwidth, S.shape[0] - 1) + 1):
-            C = S[:-d].T @ S[d:]
-            out += (1.0 - d / (bandwidth + 1.0)) * (C + C.T)
-    return out
-
-
 def _covariances(sh: _Shooting, cond: list[_Condensed], H: np.ndarray, M: np.ndarray
                  ) -> tuple[np.ndarray, np.ndarray]:
     """Covariance of theta, then of p: the robust sandwich of the module docstring,
-    ``N/(N-n) H^-1 meat H^-1``, the meat :func:`hac_meat` of the intervals' profiled
-    scores at the optimum with a bandwidth of :data:`HAC_S` s (``N`` intervals, ``n``
-    free parameters)."""
+    ``N/(N-n) H^-1 meat H^-1``, the meat the sum over the windows of
+    :func:`~pvtool.identify.twostep.bartlett_meat` of their intervals' profiled scores at
+    the optimum with a bandwidth of :data:`HAC_S` s (``N`` intervals, ``n`` free
+    parameters)."""
     n_int = sum(c.scores.shape[0] for c in cond)
     bandwidth = int(round(HAC_S / INTERVAL_S))
-    meat = hac_meat([c.scores for c in cond], bandwidth) * (n_int / max(1, n_int - H.shape[0]))
+    meat = sum(twostep.bartlett_meat(c.scores, bandwidth) for c in cond) \
+        * (n_int / max(1, n_int - H.shape[0]))
     Hinv = np.linalg.pinv(H)
     cov_th = Hinv @ meat @ Hinv
     return cov_th, M @ cov_th @ M.T
@@ -341,6 +338,23 @@ def _fit(sh: _Shooting, cur: _Iterate) -> tuple[tuple[float, ...], tuple[float, 
     rms = tuple(float(np.sqrt(np.mean((sim[i] - mea[i]) ** 2))) for i in range(2))
     fit = tuple(nrmse_fit(mea[i], sim[i]) for i in range(2))
     return rms, fit, int(mea.shape[1])
+
+
+def _final_covariances(sh: _Shooting, cur: _Iterate, full: Parametrisation, keep: np.ndarray,
+                       preps: Sequence[Prepared], rig: Rig, s1: Stage1Result) -> tuple:
+    """At the optimum ``cur``: the Gauss-Newton matrix of the free parameters (``keep`` of
+    the parametrisation ``full`` before freezing), their two-step covariance, that of p,
+    and that of p with the frozen values exact (see module docstring)."""
+    M = np.hstack([full.M, twostep.nominal_deadbands(s1, full.M.shape[0])])
+    keep = np.concatenate([keep, np.zeros(M.shape[1] - keep.size, dtype=bool)])
+    H_all, _, cond = _gauss_newton(sh, cur, M)
+    H = H_all[np.ix_(keep, keep)]
+    cov_th, cov_p2 = _covariances(sh, [c.restricted(keep) for c in cond], H, M[:, keep])
+    if keep.all():
+        return H, cov_th, cov_p2, cov_p2
+    V1 = twostep.frozen_covariance(preps, rig, s1, full, HAC_S)
+    cov_all, _ = twostep.two_step(cov_th, H_all, keep, V1)
+    return H, cov_all[np.ix_(keep, keep)], M @ cov_all @ M.T, cov_p2
 
 
 def output_error(preps: Sequence[Prepared], rig: Rig, s1: Stage1Result,
@@ -387,6 +401,8 @@ def output_error(preps: Sequence[Prepared], rig: Rig, s1: Stage1Result,
     lam = 1e-3
     it = 0
     converged = False
+    full = par
+    keep = np.ones(theta.size, dtype=bool)
     for it in range(1, MAX_ITER + 1):
         H, g, cond = _gauss_newton(sh, cur, par.M)
         if it == 1:
@@ -407,14 +423,13 @@ def output_error(preps: Sequence[Prepared], rig: Rig, s1: Stage1Result,
         if rel < TOL:
             converged = True
             break
-    # Information and window scores at the optimum for the covariance.
-    H, _, cond = _gauss_newton(sh, cur, par.M)
-    cov_th, cov_p = _covariances(sh, cond, H, par.M)
+    H, cov_th, cov_p, cov_p2 = _final_covariances(sh, cur, full, keep, preps, rig, s1)
     rms, fit, n_samples = _fit(sh, cur)
     return Stage2Result(p=cur.p, cov_p=cov_p, theta=cur.theta, cov_theta=cov_th, rms=rms,
                         fit=fit, iterations=it, n_samples=n_samples, converged=converged,
                         status_p=tuple(parameter_status(par, cur.theta, H)),
-                        cov_p_white=_white_covariance(sh, cur, H, par.M)), par
+                        cov_p_white=_white_covariance(sh, cur, H, par.M),
+                        cov_p_stage2=cov_p2), par
 
 
 def _bounded_step(H: np.ndarray, g: np.ndarray, lam: float, theta: np.ndarray,
