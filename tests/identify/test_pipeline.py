@@ -326,10 +326,14 @@ def test_identify_at_500_hz(rig: Rig, truth: Rig, tmp_path: Path) -> None:
     check_acceptance(res, truth)
 
 
-@pytest.mark.xfail(reason="issue 12 part 6 logs (entrained air, drops, full-opening "
-                   "excitation): at 2 kHz the validation NRMSE fit of P1 is 66.0 % < 90 % "
-                   "(66.1 % with the jitter off, so not the jitter); beta, tables and "
-                   "deadbands not reached; not investigated further")
+@pytest.mark.xfail(reason="issue 12 part 6 logs: the validation NRMSE fit of P1 is 66.0 % < "
+                   "90 %, but not because of the rate: the same seed's logs at 1 kHz fit "
+                   "68.8 %, seed 6 at 2 kHz 98.7 %. Beta (-0.16 %), the tables (<= 1.3 % "
+                   "RMS) and the deadbands meet their bounds; the P1 error (RMS 0.9-1.8 MPa "
+                   "against <= 0.1 MPa elsewhere) is all in 8-10 s of the held-out log, "
+                   "where v1 throttles the lowering boom at 1.8 V, 0.1 V above its "
+                   "deadband (identified 1.725 V, truth 1.70 V): there the opening, and P1 "
+                   "~ (Q / K)^2, hinge on the deadband's last 25 mV")
 def test_identify_at_2_khz(rig: Rig, truth: Rig, tmp_path: Path) -> None:
     """Logs synthesised at 2 kHz."""
     specs = (LogSpec("fast_1.csv.gz", 30.0, 0.0, rate=2000.0),
