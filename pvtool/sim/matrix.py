@@ -221,7 +221,7 @@ def run_matrix(spec: MatrixSpec, out_dir: Path,
             writing.append(writer.submit(_write_csv, run.frame, outs.stage(out_dir / fname)))
             runs.append(MatrixRun(label=sc.label, file=fname, trajectory=sc.trajectory.name,
                                   payload_kg=sc.payload_schedule.initial,
-                                  controller=sc.controller, metrics=run_metrics(run.frame),
+                                  controller=sc.controller, metrics=run_metrics(run.columns),
                                   scenario=sc.key, name=sc.name,
                                   payload=sc.payload_schedule.text,
                                   disturbance=sc.disturbance_schedule.text,
