@@ -39,8 +39,12 @@ def mode_names(frame: Columns) -> np.ndarray:
     """Mode names per row, from ``mode_name`` or the numeric ``mode`` (1..8) column."""
     if "mode_name" in frame:
         return column(frame, "mode_name").astype(str)
-    ids = np.clip(np.rint(column(frame, "mode")).astype(int), 1, 8)
-    return np.asarray(MODE_NAMES)[ids - 1]
+    return np.asarray(MODE_NAMES)[_numeric_ids(frame) - 1]
+
+
+def _numeric_ids(frame: Columns) -> np.ndarray:
+    """Mode ids (1..8) from the numeric ``mode`` column, rounded and clipped."""
+    return np.clip(np.rint(column(frame, "mode")).astype(int), 1, 8)
 
 
 #: Mode id (1..8) of each name of :data:`MODE_NAMES`.
@@ -51,8 +55,9 @@ def mode_ids(frame: Columns) -> np.ndarray:
     """Mode ids per row (1..8 as in :data:`MODE_NAMES`, 0 for a name that is not a mode),
     the rows of :func:`mode_names` as integers."""
     if "mode_name" in frame:
-        return np.array([_MODE_ID.get(str(m), 0) for m in frame["mode_name"]], dtype=int)
-    return np.clip(np.rint(column(frame, "mode")).astype(int), 1, 8)
+        return np.array([_MODE_ID.get(str(m), 0) for m in column(frame, "mode_name")],
+                        dtype=int)
+    return _numeric_ids(frame)
 
 
 def _in_modes(ids: np.ndarray, names: tuple[str, ...]) -> np.ndarray:
