@@ -119,7 +119,7 @@ def _valve_row(name: str, v, kfull: float) -> str:
     """One valve's line of :func:`result_table`."""
     n_knots = len(v.K) - 1
     if v.identified:
-        db = (v.deadband.text(".3f") if v.deadband.identified
+        db = (v.deadband.text(".3f") if v.deadband.identified or v.deadband.stderr
               else f"{v.deadband.value:.3f} (nominal)")
         missing = [g for g, k in zip(v.opening_grid, v.knot_identified, strict=True)
                    if not k]

@@ -48,8 +48,10 @@ def model_toml(result: Any, date: str | None = None) -> str:
     (m^3/s/sqrt(Pa)), ``K_status``, ``knot_samples`` and the 95 % intervals
     ``beta_ci95``, ``deadband_ci95``, ``K_ci95_low``/``K_ci95_high`` (read back by
     :func:`load_identification`); ``nan`` means not estimated, a
-    status ``at bound`` or ``not determined`` means the value has no standard error
-    (:mod:`pvtool.identify.summary`; ``""`` for a knot not identified).
+    status ``at bound`` or ``not determined`` means the value has no standard error,
+    ``from stage 1`` a value stage 2 kept at its stage-1 value, with stage 1's standard
+    error, ``nominal`` a deadband stage 1 left at its nominal value, with the design
+    range's (:data:`pvtool.identify.summary.STATUSES`; ``""`` for a knot not identified).
     ``[provenance]``: pvtool version, date (:func:`provenance_date`), the
     input files with their SHA-256 and the fit figures (%).
     """
@@ -58,7 +60,8 @@ def model_toml(result: Any, date: str | None = None) -> str:
         "note": "standard errors of the output-error stage, robust to correlated residuals "
                 "(HAC sandwich over the shooting intervals); *_ci95: 95 % "
                 "intervals value +- 1.96 SE; nan = not estimated (status: at bound or not "
-                "determined); values not identified are nominal",
+                "determined); status from stage 1 / nominal: SE of stage 1 / of the "
+                "design range (a value stage 2 kept); values not identified are nominal",
         "beta_identified": s.beta.identified,
         "beta_stderr": _toml_value(s.beta.stderr),
         "beta_status": s.beta.status,

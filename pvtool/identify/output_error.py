@@ -29,19 +29,15 @@ own free run from estimated initial pressures, so the correlation lives within a
 (the validation autocorrelation has decayed by 0.25 s). An interval's score is its part
 of the window's score of theta with the window's initial states profiled out (``g_k -
 H_tw H_ww^-1 g_wk``), so the intervals' scores add up to the window's. It replaced a
-cluster sandwich with blocks of 2 s of windows as clusters, which is valid for any
-correlation inside a block but has rank at most G - 1 for G blocks: a 20 s log has 3-8
-blocks for 13-31 free parameters, so most combinations of parameters got no variance and
-single standard errors came out up to hundreds of times too small
-(benchmarks/coverage.py, README "Reproduction"). Measured on synthetic logs, bandwidths
-between 0.1 and 1 s change the pooled coverage by at most 7 points (none is a factor on
-the intervals).
+cluster sandwich of 2 s blocks of windows, of rank at most G - 1 for G blocks (3-8 on a
+20 s log for 13-31 free parameters: some SEs hundreds of times too small; README
+"Reproduction"). Bandwidths of 0.1-1 s change the pooled coverage by at most 7 points.
 
 Two-step correction (:mod:`~pvtool.identify.twostep`): the final Gauss-Newton matrix is
 built in the free and the frozen parameters, so that ``-H22^-1 H21`` carries stage 1's
 covariance of the frozen values into the free ones, and the frozen ones report it
-(``cov_p_stage2``: with them exact). Nominal values (deadbands stage 1 did not identify)
-have no estimate and stay exact: most of the remaining shortfall (README "Reproduction").
+(``cov_p_stage2``: with them exact), as do deadbands stage 1 left nominal (the design
+range); their status says so (:func:`~pvtool.identify.twostep.prior_status`).
 """
 
 from __future__ import annotations
@@ -92,9 +88,9 @@ class Stage2Result:
     m^3/s/sqrt(Pa) squared), the free parameters theta of the
     :class:`~pvtool.identify.shooting.Parametrisation` and their covariance, the residual
     RMS of P1, P2 (Pa) and fit % on the identification data, the iterations and the
-    samples used, the status of each entry of p
-    (:func:`~pvtool.identify.shooting.parameter_status`: estimated, at bound, not
-    determined) and, for comparison only, the covariances of p that white residuals
+    samples used, the status of each entry of p (``parameter_status``: estimated, at
+    bound, not determined; :func:`~pvtool.identify.twostep.prior_status`: from stage 1,
+    nominal) and, for comparison only, the covariances of p that white residuals
     (``sigma^2 H^-1``) and exact frozen values (module docstring) would give."""
 
     p: np.ndarray
@@ -340,21 +336,24 @@ def _fit(sh: _Shooting, cur: _Iterate) -> tuple[tuple[float, ...], tuple[float, 
     return rms, fit, int(mea.shape[1])
 
 
-def _final_covariances(sh: _Shooting, cur: _Iterate, full: Parametrisation, keep: np.ndarray,
-                       preps: Sequence[Prepared], rig: Rig, s1: Stage1Result) -> tuple:
-    """At the optimum ``cur``: the Gauss-Newton matrix of the free parameters (``keep`` of
-    the parametrisation ``full`` before freezing), their two-step covariance, that of p,
-    and that of p with the frozen values exact (see module docstring)."""
-    M = np.hstack([full.M, twostep.nominal_deadbands(s1, full.M.shape[0])])
-    keep = np.concatenate([keep, np.zeros(M.shape[1] - keep.size, dtype=bool)])
+def _final_covariances(sh: _Shooting, cur: _Iterate, full: Parametrisation,
+                       par: Parametrisation, keep: np.ndarray, preps: Sequence[Prepared],
+                       rig: Rig, s1: Stage1Result) -> tuple:
+    """At the optimum ``cur``: Gauss-Newton matrix of the free parameters (``keep`` of
+    ``full``, before freezing; ``par`` after), their two-step covariance, that of p, that
+    of p with the frozen values exact (module docstring), the status of each entry of p."""
+    M = np.hstack([full.M, nom := twostep.nominal_deadbands(s1, full.M.shape[0])])
+    keep = np.concatenate([keep, np.zeros(nom.shape[1], dtype=bool)])
     H_all, _, cond = _gauss_newton(sh, cur, M)
     H = H_all[np.ix_(keep, keep)]
     cov_th, cov_p2 = _covariances(sh, [c.restricted(keep) for c in cond], H, M[:, keep])
+    status = parameter_status(par, cur.theta, H)
     if keep.all():
-        return H, cov_th, cov_p2, cov_p2
-    V1 = twostep.frozen_covariance(preps, rig, s1, full, HAC_S)
-    cov_all, _ = twostep.two_step(cov_th, H_all, keep, V1)
-    return H, cov_all[np.ix_(keep, keep)], M @ cov_all @ M.T, cov_p2
+        return H, cov_th, cov_p2, cov_p2, status
+    cov_all, _ = twostep.two_step(cov_th, H_all, keep,
+                                  twostep.frozen_covariance(preps, rig, s1, full, HAC_S))
+    return (H, cov_all[np.ix_(keep, keep)], M @ cov_all @ M.T, cov_p2,
+            twostep.prior_status(status, M, keep, np.diag(cov_all), nom.shape[1]))
 
 
 def output_error(preps: Sequence[Prepared], rig: Rig, s1: Stage1Result,
@@ -423,11 +422,12 @@ def output_error(preps: Sequence[Prepared], rig: Rig, s1: Stage1Result,
         if rel < TOL:
             converged = True
             break
-    H, cov_th, cov_p, cov_p2 = _final_covariances(sh, cur, full, keep, preps, rig, s1)
+    H, cov_th, cov_p, cov_p2, status = _final_covariances(sh, cur, full, par, keep, preps,
+                                                          rig, s1)
     rms, fit, n_samples = _fit(sh, cur)
     return Stage2Result(p=cur.p, cov_p=cov_p, theta=cur.theta, cov_theta=cov_th, rms=rms,
                         fit=fit, iterations=it, n_samples=n_samples, converged=converged,
-                        status_p=tuple(parameter_status(par, cur.theta, H)),
+                        status_p=tuple(status),
                         cov_p_white=_white_covariance(sh, cur, H, par.M),
                         cov_p_stage2=cov_p2), par
 

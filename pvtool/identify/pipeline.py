@@ -50,6 +50,7 @@ from pvtool.identify.stages import (
 from pvtool.identify.subset import Subset
 from pvtool.identify.summary import (
     ESTIMATED,
+    WITH_STDERR,
     Autocorrelation,
     CrossCorrelation,
     EquationErrorFit,
@@ -279,13 +280,14 @@ def _valve_summaries(rig: Rig, ident_rig: Rig, est: _Estimates) -> dict[str, Val
         sl = est.layout.knot_slice(i)
         kst = [ESTIMATED] + [_status(est.s2, sl.start + j - 1) if kid[j] else None
                              for j in range(1, len(v.opening_grid))]
-        kse = [0.0] + [float(se_p[sl][j - 1]) if kst[j] == ESTIMATED else None
+        kse = [0.0] + [float(se_p[sl][j - 1]) if kst[j] in WITH_STDERR else None
                        for j in range(1, len(v.opening_grid))]
         cis = [None] + [ci95(float(k), e) for k, e in zip(ident_rig.valves[i].K[1:],
                                                            kse[1:], strict=True)]
         db_ident = s1.deadband_estimated(i)
-        db_st = _status(est.s2, 1 + i) if db_ident else ESTIMATED
-        db_se = float(se_p[1 + i]) if db_ident and db_st == ESTIMATED else None
+        # a deadband stage 1 left nominal: NOMINAL with the design range as its SE
+        db_st = _status(est.s2, 1 + i) if ident else ESTIMATED
+        db_se = float(se_p[1 + i]) if ident and db_st in WITH_STDERR else None
         valve = ident_rig.valves[i]
         out[name] = ValveSummary(
             identified=bool(ident),
@@ -348,10 +350,10 @@ def _summary(rig: Rig, ident_rig: Rig, est: _Estimates, logs: _Logs,
     return IdentificationSummary(
         pvtool_version=__version__,
         inputs=tuple(inputs),
-        beta=Estimate(value=float(beta), stderr=beta_se if beta_st == ESTIMATED else None,
+        beta=Estimate(value=float(beta), stderr=beta_se if beta_st in WITH_STDERR else None,
                       nominal=float(rig.fluid.beta), status=beta_st,
                       identified=bool(beta_se <= KNOT_REL_STDERR_MAX * beta),
-                      ci95=ci95(float(beta), beta_se) if beta_st == ESTIMATED else None),
+                      ci95=ci95(float(beta), beta_se) if beta_st in WITH_STDERR else None),
         valves=_valve_summaries(rig, ident_rig, est),
         supply=SupplySummary(Ps=ident_rig.supply.Ps, Pt=ident_rig.supply.Pt,
                              Ps_nominal=float(rig.supply.Ps), Pt_nominal=float(rig.supply.Pt)),

@@ -288,6 +288,19 @@ def freeze(par: Parametrisation, theta: np.ndarray, keep: np.ndarray
 #: of :class:`Parametrisation` (the standard error says nothing then), or not determined
 #: (frozen at its stage-1 value, or in the null space of the information matrix).
 ESTIMATED, AT_BOUND, NOT_DETERMINED = "estimated", "at bound", "not determined"
+#: Status of a value stage 2 keeps from stage 1 with a standard error from elsewhere
+#: (:func:`~pvtool.identify.twostep.prior_status`): frozen at its stage-1 value with
+#: stage 1's covariance, or a deadband stage 1 left at its nominal value with the design
+#: range as its standard error (:data:`~pvtool.identify.twostep.NOMINAL_DEADBAND_SD`).
+FROM_STAGE1, NOMINAL = "from stage 1", "nominal"
+
+
+def owners(M: np.ndarray) -> np.ndarray:
+    """Per column of ``M``: the entry of ``p`` it sets (the first of its largest
+    entries; for a knot increment, its own knot)."""
+    col = np.abs(M)
+    return np.array([int(np.flatnonzero(col[:, c] >= (1.0 - 1e-12) * col[:, c].max())[0])
+                     for c in range(M.shape[1])], dtype=int)
 
 
 def parameter_status(par: Parametrisation, theta: np.ndarray, H: np.ndarray) -> list[str]:
@@ -318,9 +331,7 @@ def parameter_status(par: Parametrisation, theta: np.ndarray, H: np.ndarray) -> 
     null = w <= 1e-12 * max(float(w.max()), 0.0) if w.size else np.zeros(0, dtype=bool)
     singular = np.any(np.abs(V[:, null]) > 1e-6, axis=1) if null.any() \
         else np.zeros(theta.size, dtype=bool)
-    for c in range(theta.size):
-        col = np.abs(par.M[:, c])
-        owner = int(np.flatnonzero(col >= (1.0 - 1e-12) * col.max())[0])
+    for c, owner in enumerate(owners(par.M)):
         status[owner] = AT_BOUND if at_bound[c] else NOT_DETERMINED if singular[c] \
             else ESTIMATED
     return status

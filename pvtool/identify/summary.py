@@ -45,11 +45,16 @@ class InputFile:
     role: str
 
 
-#: Status of an estimate with a standard error, pinned at a bound of the fit, or not
-#: determined by the data (frozen, or a singular information matrix): only the first
-#: has a standard error; the others print their status instead, never "+- 0".
+#: Status of an estimate with a standard error, pinned at a bound of the fit, not
+#: determined by the data (a singular information matrix, or frozen without a variance),
+#: kept at its stage-1 value with stage 1's standard error, or a deadband stage 1 left at
+#: its nominal value with the design range's (1 V / sqrt(12)) as its standard error.
+#: :data:`WITH_STDERR` have a standard error and interval; the others print their
+#: status instead, never "+- 0".
 ESTIMATED, AT_BOUND, NOT_DETERMINED = "estimated", "at bound", "not determined"
-STATUSES = (ESTIMATED, AT_BOUND, NOT_DETERMINED)
+FROM_STAGE1, NOMINAL = "from stage 1", "nominal"
+STATUSES = (ESTIMATED, AT_BOUND, NOT_DETERMINED, FROM_STAGE1, NOMINAL)
+WITH_STDERR = (ESTIMATED, FROM_STAGE1, NOMINAL)
 
 
 #: Two-sided 95 % quantile of the normal distribution: intervals are value +- Z95 SE.
@@ -67,8 +72,8 @@ def ci95(value: float | None, stderr: float | None) -> tuple[float, float] | Non
 class Estimate:
     """An estimated scalar: value and standard error (None: not estimated), the nominal
     value, whether it was identified (else the nominal value is used), its status
-    (:data:`STATUSES`; a standard error only when ``estimated``) and its 95 % interval
-    (:func:`ci95` of the robust standard error; None when not estimated or in a file
+    (:data:`STATUSES`; a standard error only in :data:`WITH_STDERR`) and its 95 %
+    interval (:func:`ci95` of the robust standard error; None without one or in a file
     written before intervals existed)."""
 
     value: float | None
@@ -79,11 +84,13 @@ class Estimate:
     ci95: tuple[float, float] | None = None
 
     def text(self, fmt: str = ".3f", scale: float = 1.0) -> str:
-        """``value +- stderr`` or ``value (at bound)`` / ``(not determined)``."""
+        """``value +- stderr`` (``(from stage 1)`` / ``(nominal)`` after it for those
+        statuses) or ``value (at bound)`` / ``(not determined)``."""
         v = f"{self.value * scale:{fmt}}" if self.value is not None else "-"
-        if self.status != ESTIMATED or not self.stderr:  # never "+- 0"
+        if self.status not in WITH_STDERR or not self.stderr:  # never "+- 0"
             return f"{v} ({self.status if self.status != ESTIMATED else NOT_DETERMINED})"
-        return f"{v} +- {self.stderr * scale:.2g}"
+        return f"{v} +- {self.stderr * scale:.2g}" + (
+            f" ({self.status})" if self.status != ESTIMATED else "")
 
 
 def status_of(stderr: float | None, status: str | None) -> str:
@@ -315,10 +322,10 @@ def _estimate(src: str, d: Any, where: str) -> Estimate:
     se = num_or_none(src, d, "stderr", where)
     status = status_of(se, _status(src, d, where))
     return Estimate(value=num_or_none(src, d, "value", where),
-                    stderr=se if status == ESTIMATED else None,
+                    stderr=se if status in WITH_STDERR else None,
                     nominal=num_or_none(src, d, "nominal", where),
                     identified=key(src, d, "identified", bool, where), status=status,
-                    ci95=_interval(src, d, where) if status == ESTIMATED else None)
+                    ci95=_interval(src, d, where) if status in WITH_STDERR else None)
 
 
 def _knot_status(src: str, v: dict, w: str, se: tuple, kid: list) -> tuple:
@@ -354,8 +361,8 @@ def _valve(src: str, valves: Any, name: str) -> ValveSummary:
         deadband=_estimate(src, key(src, v, "deadband", dict, w), f"{w}.deadband"),
         opening_grid=grid,
         K=num_list(src, v, "K", w, nullable=True, length=n),
-        K_stderr=tuple(e if st == ESTIMATED else None for e, st in zip(se, kst,
-                                                                         strict=True)),
+        K_stderr=tuple(e if st in WITH_STDERR else None for e, st in zip(se, kst,
+                                                                           strict=True)),
         K_nominal=num_list(src, v, "K_nominal", w, length=n),
         knot_identified=tuple(kid),
         knot_samples=tuple(int(s) for s in samples), K_status=kst,

@@ -12,7 +12,9 @@ nominal value, :data:`NOMINAL_DEADBAND_SD`, :func:`nominal_deadbands`). The froz
 parameters keep ``V1`` (their stage-1 uncertainty) instead of zero, and the knots a
 frozen increment or deadband moves (the interpolated knots below and between the
 identified ones, the whole table shifted by its deadband) get theirs through
-``p = p0 + M theta``.
+``p = p0 + M theta``. The entries a frozen value or a nominal deadband sets are marked
+``from stage 1`` / ``nominal`` (:func:`prior_status`) and shown with that standard
+error and interval in model.toml, summary.json, the report and ``pvtool export``.
 
 ``V1`` is stage 1's own estimate (:mod:`~pvtool.identify.equation_error`) linearised at
 its solution: the Gauss-Newton matrix of the weighted equation errors in ``[beta0/beta,
@@ -55,7 +57,16 @@ from pvtool.identify.continuity import (
 from pvtool.identify.equation_error import Stage1Result
 from pvtool.identify.knots import K_SCALE
 from pvtool.identify.preprocess import Prepared
-from pvtool.identify.shooting import BETA, DEADBAND, KNOT_INCREMENT, Parametrisation
+from pvtool.identify.shooting import (
+    BETA,
+    DEADBAND,
+    FROM_STAGE1,
+    KNOT_INCREMENT,
+    NOMINAL,
+    NOT_DETERMINED,
+    Parametrisation,
+    owners,
+)
 from pvtool.model.params import Rig
 
 #: Step (V) of the central difference of the filtered regressors in a deadband.
@@ -208,3 +219,40 @@ def two_step(cov2: np.ndarray, H: np.ndarray, keep: np.ndarray, V1: np.ndarray
     out[np.ix_(fr, keep)] = (-A @ V11).T
     out[np.ix_(fr, fr)] = V11
     return out, -A
+
+
+def prior_status(status: Sequence[str], M: np.ndarray, keep: np.ndarray, var: np.ndarray,
+                 n_nominal: int) -> list[str]:
+    """The statuses of ``p`` with the values stage 2 keeps from stage 1 that have a
+    variance marked so.
+
+    Parameters
+    ----------
+    status : sequence of str
+        Per entry of ``p``: :func:`~pvtool.identify.shooting.parameter_status` of the
+        final (free) parameters.
+    M : numpy.ndarray
+        Columns of ``p`` of all parameters, free and frozen, the last ``n_nominal`` the
+        :func:`nominal_deadbands`.
+    keep : numpy.ndarray of bool
+        The free parameters (the columns of ``M``).
+    var : numpy.ndarray
+        Variance of each parameter (diagonal of :func:`two_step`'s covariance).
+    n_nominal : int
+        Number of nominal deadbands at the end of ``M``.
+
+    Returns
+    -------
+    list of str
+        ``status`` with the entry a frozen parameter sets :data:`FROM_STAGE1` and a
+        nominal deadband :data:`NOMINAL` where that parameter's own variance is
+        positive and finite (else, e.g. stage 1 did not estimate it or the prior is 0,
+        it stays :data:`NOT_DETERMINED`).
+    """
+    out = list(status)
+    first_nominal = M.shape[1] - n_nominal
+    for c, j in enumerate(owners(M)):
+        if keep[c] or out[j] != NOT_DETERMINED or not (np.isfinite(var[c]) and var[c] > 0):
+            continue
+        out[j] = NOMINAL if c >= first_nominal else FROM_STAGE1
+    return out

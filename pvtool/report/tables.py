@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pvtool.identify.summary import ESTIMATED, IdentificationSummary, ValveSummary
+from pvtool.identify.summary import ESTIMATED, WITH_STDERR, IdentificationSummary, ValveSummary
 from pvtool.report.build import NOT_RECORDED, ReportInputs, RunMatrix, Scenario
 from pvtool.report.style import controller_label, disturbance_note, fmt_fixed, fmt_sig
 from pvtool.sim.energy import PhaseEnergy
@@ -271,13 +271,15 @@ def comparison_table(matrix: RunMatrix, controllers: tuple[str, ...] = ("offside
 
 def _pm(value: float | None, se: float | None, scale: float, ok: bool,
         status: str | None = ESTIMATED) -> tuple[str, str]:
-    """Value and standard error cells; an estimate at a bound or not determined shows
-    that instead of a standard error (never 0)."""
+    """Value and SE cells; at a bound or not determined: the status instead (never an SE
+    of 0); kept from stage 1 or nominal: the SE and its source (``1.1e-09 (nominal)``)."""
     if not ok or value is None or not math.isfinite(value):
         return NOT_IDENTIFIED, DASH
-    if status not in (None, ESTIMATED):
+    kept = status not in (None, ESTIMATED)
+    if kept and (status not in WITH_STDERR or not (se is not None and se > 0)):
         return fmt_sig(value * scale), str(status)
-    return fmt_sig(value * scale), fmt_sig(None if se is None else se * scale, 2)
+    return fmt_sig(value * scale), fmt_sig(None if se is None else se * scale, 2) + (
+        f" ({status})" if kept else "")
 
 
 def _knot_status(v: ValveSummary, j: int) -> str | None:
@@ -292,9 +294,8 @@ def valve_gains(v: ValveSummary) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def knot_band(v: ValveSummary, ok: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Lower and upper edge (m^3/s/sqrt(Pa), NaN where none) of the band around a
-    valve's identified knots ``ok``: the 95 % intervals, or +-2 SE in a summary written
-    before them."""
+    """Lower and upper edge (m^3/s/sqrt(Pa), NaN where none) of the band around a valve's
+    knots ``ok``: the 95 % intervals (+-2 SE in a summary written before them)."""
     K, K_se, _ = valve_gains(v)
     if len(v.K_ci95_low) == len(K):
         lo = np.array([np.nan if x is None else x for x in v.K_ci95_low], dtype=float)
@@ -334,9 +335,11 @@ def ident_parameter_table(ident: IdentificationSummary) -> Table:
                  rows=tuple(rows),
                  note=("Standard errors robust to correlated residuals (HAC sandwich "
                        "over the shooting intervals; 95 % intervals +- 1.96 SE in "
-                       "summary.json and model.toml). 'not identified': the logs "
-                       "do not excite it and the nominal value is kept. Flow gains are "
-                       "shown as the flow at a 1 MPa drop (1e-7 m^3/s/sqrt(Pa) = "
+                       "summary.json and model.toml); '(from stage 1)': kept at its "
+                       "stage-1 value and SE; '(nominal)': left nominal, SE of the design "
+                       "range. 'not identified': the logs do not excite it and the "
+                       "nominal value is kept. Flow gains are shown as the flow at a "
+                       "1 MPa drop (1e-7 m^3/s/sqrt(Pa) = "
                        f"{fmt_sig(1e-7 * K_TO_LPM_AT_1MPA)} L/min)."))
 
 

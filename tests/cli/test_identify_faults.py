@@ -22,7 +22,12 @@ from pvtool.identify.shooting import (
     Parametrisation,
     parameter_status,
 )
-from pvtool.identify.summary import IdentificationSummary
+from pvtool.identify.summary import (
+    FROM_STAGE1,
+    NOMINAL,
+    WITH_STDERR,
+    IdentificationSummary,
+)
 from pvtool.identify.synth import LogSpec, SynthSettings, synthesize_logs
 from pvtool.model.rigfile import load_rig
 
@@ -73,35 +78,46 @@ def test_the_same_log_gives_the_same_bytes(short_log, tmp_path, monkeypatch):
     assert b'date = "2023-11-14"' in outs[0][0]
 
 
+def _se_cell(status: str, se: float | None, scale: float = 1.0) -> str:
+    """A report table's standard-error cell for an estimate stage 2 did not determine."""
+    from pvtool.report.style import fmt_sig
+    return status if status == NOT_DETERMINED else f"{fmt_sig(se * scale, 2)} ({status})"
+
+
 def test_undetermined_estimates_say_so(short_log, tmp_path):
+    """Estimates stage 2 does not determine say so: "not determined" without a standard
+    error, or, kept from stage 1 or nominal, with the standard error of stage 1 or of the
+    design range and its source; never "+- 0"."""
+    from pvtool.report.tables import K_TO_LPM_AT_1MPA, ident_knot_table, ident_parameter_table
     model, summary = tmp_path / "model.toml", tmp_path / "summary.json"
     res = _identify(short_log, model, summary)
     assert res.exit_code == 0, res.output
     assert not re.search(r"\+- 0(?![.\d])", res.output), res.output
     doc = json.loads(summary.read_text())
     s = IdentificationSummary.from_dict(doc, summary)
-    dead = [n for n, v in s.valves.items() if v.deadband.status == NOT_DETERMINED]
+    kept = (NOT_DETERMINED, FROM_STAGE1, NOMINAL)
+    dead = [n for n, v in s.valves.items() if v.deadband.status in kept]
     knots = [(n, j) for n, v in s.valves.items() for j, st in enumerate(v.K_status)
-             if st == NOT_DETERMINED]
-    assert dead or knots, "the short log was meant to leave an estimate not determined"
+             if st in kept]
+    assert dead or knots, "the short log was meant to leave an estimate to stage 1"
     for v in s.valves.values():
         for st, se in zip(v.K_status, v.K_stderr, strict=True):
-            assert st != ESTIMATED or se is not None
-            assert st == ESTIMATED or se is None
+            assert (st in WITH_STDERR) == (se is not None), (st, se)
     ident = tomllib.loads(model.read_text())["identification"]
-    from pvtool.report.tables import ident_knot_table, ident_parameter_table
     rows = {r[0]: r for r in ident_parameter_table(s).rows}
     for name in dead:  # the command line, model file and report say so; "+- 0" before
+        db = s.valves[name].deadband
         line = next(ln for ln in res.output.splitlines() if ln.startswith(name))
-        assert f"{s.valves[name].deadband.value:.3f} (not determined)" in line
-        assert s.valves[name].deadband.stderr is None
-        assert ident["valves"][name]["deadband_status"] == NOT_DETERMINED
-        assert np.isnan(ident["valves"][name]["deadband_stderr"])
-        assert rows[f"{name} deadband"][3] == NOT_DETERMINED
+        assert db.text(".3f") in line and f"({db.status})" in line
+        assert ident["valves"][name]["deadband_status"] == db.status
+        assert np.isnan(ident["valves"][name]["deadband_stderr"]) == (db.stderr is None)
+        assert rows[f"{name} deadband"][3] == _se_cell(db.status, db.stderr)
     for name, j in knots:
-        assert ident["valves"][name]["K_status"][j] == NOT_DETERMINED
-        assert np.isnan(ident["valves"][name]["K_stderr"][j])
-        assert ident_knot_table(name, s.valves[name]).rows[j][2] == NOT_DETERMINED
+        v = s.valves[name]
+        assert ident["valves"][name]["K_status"][j] == v.K_status[j]
+        assert np.isnan(ident["valves"][name]["K_stderr"][j]) == (v.K_stderr[j] is None)
+        assert ident_knot_table(name, v).rows[j][2] == _se_cell(
+            v.K_status[j], v.K_stderr[j], K_TO_LPM_AT_1MPA)
     for name, v in s.valves.items():
         for row in ident_knot_table(name, v).rows:
             assert row[2] not in ("0", "0.0"), (name, row)  # no standard error of 0

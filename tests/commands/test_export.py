@@ -20,6 +20,8 @@ from pvtool.identify.modelfile import load_identification, model_toml
 from pvtool.identify.summary import (
     AT_BOUND,
     ESTIMATED,
+    FROM_STAGE1,
+    NOMINAL,
     NOT_DETERMINED,
     Estimate,
     ValveSummary,
@@ -37,8 +39,8 @@ def _valve(i: int, v) -> ValveSummary:
     ident = tuple(j < n - 2 for j in range(n))  # the two top knots not identified
     se = tuple(None if not ident[j] else (0.0 if j == 0 else 1e-9 * (i + 1) * j)
                for j in range(n))
-    status = tuple(None if not ident[j] else (AT_BOUND if j == 3 else ESTIMATED)
-                   for j in range(n))
+    status = tuple(None if not ident[j] else (AT_BOUND if j == 3 else FROM_STAGE1 if j == 4
+                                              else ESTIMATED) for j in range(n))
     cis = [ci95(k, s) for k, s in zip(v.K, se, strict=True)]
     sd = 0.01 * (i + 1)
     return ValveSummary(identified=True, deadband=Estimate(v.deadband, sd, 2.0, True,
@@ -51,12 +53,16 @@ def _valve(i: int, v) -> ValveSummary:
 
 @pytest.fixture(scope="module")
 def model(tmp_path_factory) -> Path:
-    """A model file as pvtool identify writes it (beta not determined, v5 not identified)."""
+    """A model file as pvtool identify writes it (beta not determined, v5 not identified,
+    knot 4 kept from stage 1, v4's deadband left nominal)."""
     rig = load_rig(DATA / "truth.toml")
     valves = {name: _valve(i, v) for i, (name, v) in enumerate(zip(VALVE_NAMES, rig.valves,
                                                                     strict=True))}
     valves["v5"] = dataclasses.replace(valves["v5"], identified=False, deadband=Estimate(
         rig.valves[4].deadband, None, 2.0, False, NOT_DETERMINED))
+    sd = 1.0 / math.sqrt(12.0)
+    valves["v4"] = dataclasses.replace(valves["v4"], deadband=Estimate(
+        2.0, sd, 2.0, False, NOMINAL, ci95(2.0, sd)))
     summary = SimpleNamespace(beta=Estimate(rig.fluid.beta, None, 7e8, True, NOT_DETERMINED),
                               valves=valves, validation=None, equation_error=None,
                               pvtool_version="test", inputs=[])
@@ -94,6 +100,14 @@ def test_mat_export_reads_back(model: Path, tmp_path: Path) -> None:
             assert (low, high) == pytest.approx(ci) and low < m[name]["deadband"] < high
         assert len(np.atleast_1d(m[name]["K_ci95_low"])) == len(rig.valves[0].opening_grid)
     assert ident.valves["v1"].deadband_ci95 is not None  # the fixture has intervals
+    # a knot kept from stage 1 and a nominal deadband: their SE, status and interval
+    assert list(v1["K_status"])[4] == FROM_STAGE1 and v1["K_stderr"][4] == pytest.approx(4e-9)
+    assert v1["K_ci95_low"][4] == pytest.approx(rig.valves[0].K[4] - 1.959964 * 4e-9)
+    v4 = m["v4"]
+    assert v4["deadband_status"] == NOMINAL and not v4["deadband_identified"]
+    assert v4["deadband_stderr"] == pytest.approx(0.288675, rel=1e-5)
+    assert (v4["deadband_ci95_low"], v4["deadband_ci95_high"]) == pytest.approx(
+        (2.0 - 0.565800, 2.0 + 0.565800), rel=1e-5)
     np.testing.assert_allclose(m["v1"]["K_ci95_high"][1:3], [
         k + 1.959964 * s for k, s in zip(rig.valves[0].K[1:3], m["v1"]["K_stderr"][1:3],
                                           strict=True)], rtol=1e-6)

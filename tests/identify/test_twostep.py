@@ -1,6 +1,7 @@
 """The two-step covariance (issue 12, part 5): the Bartlett meat against the direct sum,
-the covariance formula against a Monte Carlo of a linear two-step estimator, and stage
-2's ``d theta2 / d theta1`` against re-running stage 2 with a frozen value perturbed."""
+the covariance formula against a Monte Carlo of a linear two-step estimator, stage 2's
+``d theta2 / d theta1`` against re-running stage 2 with a frozen value perturbed, and the
+statuses of the values stage 2 keeps from stage 1."""
 
 from __future__ import annotations
 
@@ -15,9 +16,18 @@ from pvtool.identify.continuity import Problem, stack
 from pvtool.identify.equation_error import equation_error
 from pvtool.identify.preprocess import prepare
 from pvtool.identify.readers import read_log
-from pvtool.identify.shooting import DEADBAND, KNOT_INCREMENT
+from pvtool.identify.shooting import (
+    DEADBAND,
+    ESTIMATED,
+    FROM_STAGE1,
+    KNOT_INCREMENT,
+    NOMINAL,
+    NOT_DETERMINED,
+    Parametrisation,
+    parameter_status,
+)
 from pvtool.identify.synth import LogSpec, SynthSettings, synthesize_logs
-from pvtool.identify.twostep import bartlett_meat, two_step
+from pvtool.identify.twostep import bartlett_meat, prior_status, two_step
 from pvtool.model.params import Rig
 from pvtool.model.rigfile import load_rig
 
@@ -144,3 +154,34 @@ def test_stage1_jacobian_reproduces_stage_1s_normal_equations(tiny, rig) -> None
     assert np.allclose(J[:, :n].T @ J[:, :n], nm.G, rtol=1e-9, atol=1e-12 * np.abs(nm.G).max())
     assert J.shape[1] == n + sum(s1.deadband_identified[i] for i, _, _ in blocks)
     assert np.isclose(r @ r, nm.bb - 2 * nm.h @ sol + sol @ nm.G @ sol, rtol=1e-8)
+
+
+def _kept_case(H: np.ndarray) -> tuple[list[str], np.ndarray, np.ndarray]:
+    """p = [beta, db1, db2, k1, k2, k3]; parameters: beta (free), db1 (frozen), the
+    increments of k1 (free), k2 and k3 (frozen; knot j is the sum of the increments up
+    to j), then db2 as a nominal deadband. Statuses of the final (free) parameters with
+    information ``H``, the columns of all and which are free."""
+    M = np.zeros((6, 6))
+    M[0, 0] = M[1, 1] = M[2, 5] = 1.0
+    for c, first in ((2, 3), (3, 4), (4, 5)):
+        M[first:, c] = 1e-8  # K_SCALE-like units
+    keep = np.array([True, False, True, False, False, False])
+    par = Parametrisation(p0=np.zeros(6), M=M[:, keep], lb=np.zeros(2), ub=np.full(2, 2.0),
+                          theta0=np.ones(2), kind=np.zeros(2, int), valve=np.zeros(2, int))
+    return parameter_status(par, np.ones(2), H), M, keep
+
+
+def test_prior_status_marks_values_kept_from_stage_1_where_they_have_a_variance():
+    status, M, keep = _kept_case(np.eye(2))
+    assert status == [ESTIMATED] + [NOT_DETERMINED] * 2 + [ESTIMATED] + [NOT_DETERMINED] * 2
+    var = np.array([1.0, 1e-4, 1.0, 4e-2, 0.0, 1.0 / 12.0])  # k3's increment: no variance
+    assert prior_status(status, M, keep, var, 1) == [
+        ESTIMATED, FROM_STAGE1, NOMINAL, ESTIMATED, FROM_STAGE1, NOT_DETERMINED]
+    # nan, zero (a nominal-deadband prior of 0) or negative: no variance, not determined
+    var_none = np.array([1.0, np.nan, 1.0, -1e-30, 0.0, 0.0])
+    assert prior_status(status, M, keep, var_none, 1) == status
+    # a free parameter in the null space of the information stays not determined, even
+    # though the covariance has a (pseudo-inverse) variance for it
+    singular, M, keep = _kept_case(np.ones((2, 2)))
+    assert singular[0] == singular[3] == NOT_DETERMINED
+    assert prior_status(singular, M, keep, var, 1)[0::3] == [NOT_DETERMINED] * 2

@@ -13,9 +13,18 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from identcase import SD_NOMINAL, kept_summary
 
 from pvtool.commands.report import ReportOptions, run_report
 from pvtool.errors import InputError
+from pvtool.identify.summary import FROM_STAGE1, NOMINAL
+from pvtool.report.style import fmt_sig
+from pvtool.report.tables import (
+    K_TO_LPM_AT_1MPA,
+    ident_knot_table,
+    ident_parameter_table,
+    knot_band,
+)
 
 CONTROLLER_NAMES = {"offside": "off-side ARC", "constp0": "constant-P0 ARC",
                     "conventional": "conventional valve",
@@ -422,3 +431,21 @@ def test_bad_identification_summary_is_named(matrix_dir, ident_summary, tmp_path
     bad.write_text("{not json")
     _fails(matrix_dir, tmp_path, "not valid JSON", identify=bad)
     _fails(matrix_dir, tmp_path, "not found", identify=tmp_path / "missing.json")
+
+
+def test_kept_values_show_their_standard_error_and_source(rig):
+    """A knot stage 2 kept from stage 1 and a deadband left nominal: the table cell gives
+    the SE and where it comes from, and the flow-map band covers the kept knot (built
+    from a summary, no report)."""
+    s = kept_summary(rig)
+    v1 = s.valves["v1"]
+    j = len(v1.K) - 2
+    row = ident_knot_table("v1", v1).rows[j]
+    assert row[2] == f"{fmt_sig(2e-9 * K_TO_LPM_AT_1MPA, 2)} ({FROM_STAGE1})"
+    assert ident_knot_table("v1", v1).rows[1][2] == fmt_sig(1e-9 * K_TO_LPM_AT_1MPA, 2)
+    rows = {r[0]: r for r in ident_parameter_table(s).rows}
+    assert rows["v2 deadband"][3] == f"{fmt_sig(SD_NOMINAL, 2)} ({NOMINAL})" == "0.29 (nominal)"
+    ok = np.array(v1.knot_identified)
+    lo, hi = knot_band(v1, ok)
+    assert lo[j] < v1.K[j] < hi[j] and hi[j] - lo[j] == pytest.approx(2 * 1.959964 * 2e-9)
+    assert np.isnan(lo[-1]) and np.isnan(hi[-1])  # the knot not identified: no band
