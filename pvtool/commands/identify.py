@@ -59,7 +59,8 @@ def result_table(result: IdentifyResult) -> list[str]:
     lines = [
         f"beta  {b.text('.4g')} Pa  (nominal {b.nominal:.4g})"
         + ("" if b.identified else "  NOT IDENTIFIED"),
-        f"{'valve':<6}{'status':<16}{'deadband V':<20}{'K full open m^3/s/sqrt(Pa)':<30}"
+        f"{'valve':<6}{'status':<16}{'deadband V':<{_DB_WIDTH}}"
+        f"{'K full open m^3/s/sqrt(Pa)':<30}"
         "knots identified",
     ]
     for i, name in enumerate(VALVE_NAMES):
@@ -115,6 +116,10 @@ def _pct(x: float | None) -> str:
     return "-" if x is None else f"{x:.1f}"
 
 
+#: Width of the deadband column: "1.940 +- 0.012 (from stage 1)" and a space.
+_DB_WIDTH = 30
+
+
 def _valve_row(name: str, v, kfull: float) -> str:
     """One valve's line of :func:`result_table`."""
     n_knots = len(v.K) - 1
@@ -131,7 +136,7 @@ def _valve_row(name: str, v, kfull: float) -> str:
         db = f"{v.deadband.value:.3f} (nominal)"
         knots = f"0/{n_knots} (nominal map)"
         status = "NOT IDENTIFIED"
-    return f"{name:<6}{status:<16}{db:<20}{kfull:<30.3e}{knots}"
+    return f"{name:<6}{status:<16}{db:<{_DB_WIDTH}}{kfull:<30.3e}{knots}"
 
 
 def run_identify(opts: IdentifyOptions, progress: ProgressFactory = silent
