@@ -20,14 +20,14 @@ def boom_gravity_torque(q: Any, arm: Arm) -> Any:
 
 def payload_lever(q: Any, arm: Arm) -> Any:
     """lg(q) = le cos(q + psi) in m."""
-    return arm.le * ops.cos(q + arm.psi)
+    return arm.le * ops.cos_sum(q, arm.psi)
 
 
 def potential_energy(q: Any, arm: Arm, mL: Any) -> Any:
     """Potential energy (J) of the boom and payload, Gc0 sin(q) + mL g le sin(q + psi),
     relative to q = 0 (and q = -psi for the payload): its q-derivative is the gravity
     torque Gc(q) + mL g lg(q) of Eq. (2)."""
-    return arm.Gc0 * ops.sin(q) + mL * arm.g * arm.le * ops.sin(q + arm.psi)
+    return arm.Gc0 * ops.sin(q) + mL * arm.g * arm.le * ops.sin_sum(q, arm.psi)
 
 
 def coulomb(v: Any, F: Any, v_eps: Any) -> Any:

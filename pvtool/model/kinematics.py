@@ -10,7 +10,7 @@ from pvtool.model.params import Geometry
 
 def cylinder_length(q: Any, g: Geometry) -> Any:
     """Pin-to-pin cylinder length L(q) in m for boom angle ``q`` in rad."""
-    return ops.sqrt(g.a**2 + g.b**2 - 2.0 * g.a * g.b * ops.cos(q + g.phi0))
+    return ops.sqrt(g.a**2 + g.b**2 - 2.0 * g.a * g.b * ops.cos_sum(q, g.phi0))
 
 
 def cylinder_position(q: Any, g: Geometry) -> Any:
@@ -20,4 +20,4 @@ def cylinder_position(q: Any, g: Geometry) -> Any:
 
 def lever_arm(q: Any, g: Geometry) -> Any:
     """x'(q) = dx_L/dq in m/rad (the paper's dx_L/dq2)."""
-    return g.a * g.b * ops.sin(q + g.phi0) / cylinder_length(q, g)
+    return g.a * g.b * ops.sin_sum(q, g.phi0) / cylinder_length(q, g)

@@ -7,6 +7,7 @@ identification (SX/MX with automatic differentiation).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import casadi as ca
@@ -33,6 +34,38 @@ def cos(x: Any) -> Any:
 def sin(x: Any) -> Any:
     """Sine."""
     return ca.sin(x) if is_symbolic(x) else np.sin(x)
+
+
+@dataclass(frozen=True)
+class Offset:
+    """An angle offset ``a`` (rad) with its cosine ``c`` and sine ``s``, computed once
+    (:func:`offset`): :func:`cos_sum` and :func:`sin_sum` of several offsets of one angle
+    then share that angle's cosine and sine (one ``sincos`` in the compiled code)."""
+
+    a: Any
+    c: Any
+    s: Any
+
+
+def offset(a: Any) -> Offset:
+    """The angle offset ``a`` (rad) with its cosine and sine."""
+    return Offset(a, cos(a), sin(a))
+
+
+def cos_sum(q: Any, a: Any) -> Any:
+    """cos(q + a) for an angle ``q`` and an offset ``a`` (rad, or an :class:`Offset`:
+    cos q cos a - sin q sin a)."""
+    if isinstance(a, Offset):
+        return cos(q) * a.c - sin(q) * a.s
+    return cos(q + a)
+
+
+def sin_sum(q: Any, a: Any) -> Any:
+    """sin(q + a) for an angle ``q`` and an offset ``a`` (rad, or an :class:`Offset`:
+    sin q cos a + cos q sin a)."""
+    if isinstance(a, Offset):
+        return sin(q) * a.c + cos(q) * a.s
+    return sin(q + a)
 
 
 def fmax(a: Any, b: Any) -> Any:

@@ -162,9 +162,12 @@ def energy_powers(P1: Any, P2: Any, Pp: Any, x_vel: Any, Qv: tuple[Any, ...], ri
 def prepare_rig(rig: Rig) -> Rig:
     """``rig`` with every valve (and the conventional one) as a
     :class:`~pvtool.model.valves.PreparedValve`: table and inverse segments and the
-    full-open gain, computed once (numbers or symbols) instead of at every use."""
+    full-open gain, and the angle offsets phi0 and psi as :class:`~pvtool.model.ops.Offset`
+    (their cosine and sine), computed once (numbers or symbols) instead of at every use."""
     return replace(rig, valves=tuple(prepare_valve(v) for v in rig.valves),
-                   conventional=prepare_valve(rig.conventional))
+                   conventional=prepare_valve(rig.conventional),
+                   geometry=replace(rig.geometry, phi0=ops.offset(rig.geometry.phi0)),
+                   arm=replace(rig.arm, psi=ops.offset(rig.arm.psi)))
 
 
 def compression_energy(P1: Any, P2: Any, V1: Any, V2: Any, beta: Any) -> Any:

@@ -63,3 +63,32 @@ def test_chamber_volumes_are_positive_and_swept_by_the_areas(rig: Rig) -> None:
     assert np.allclose(np.diff(V1) / np.diff(xL), c.A1, rtol=1e-9)
     assert np.allclose(np.diff(V2) / np.diff(xL), -c.A2, rtol=1e-9)
     assert V1[0] == c.Vh1 and V2[0] == c.Vh2
+
+
+def test_prepared_offsets_give_the_same_geometry_and_gravity(rig: Rig) -> None:
+    """prepare_rig turns phi0 and psi into Offsets (their cosine and sine, computed
+    once): cos(q + a) = cos q cos a - sin q sin a must give the direct values, with
+    numbers and in CasADi."""
+    from pvtool.model import ops
+    from pvtool.model.arm import boom_gravity_torque, payload_lever, potential_energy
+    from pvtool.model.plant import prepare_rig
+
+    prep = prepare_rig(rig)
+    assert isinstance(prep.geometry.phi0, ops.Offset) and isinstance(prep.arm.psi, ops.Offset)
+    q = np.linspace(-np.pi, np.pi, 721)
+    for a in (rig.geometry.phi0, rig.arm.psi, 0.0, 2.5, -1.0):
+        off = ops.offset(a)
+        assert np.allclose(ops.cos_sum(q, off), np.cos(q + a), rtol=0, atol=2e-15)
+        assert np.allclose(ops.sin_sum(q, off), np.sin(q + a), rtol=0, atol=2e-15)
+    qs = ca.SX.sym("q")
+    q = _q_range(rig)
+    for f, g_raw, g_prep in (
+            (cylinder_position, rig.geometry, prep.geometry),
+            (lever_arm, rig.geometry, prep.geometry),
+            (payload_lever, rig.arm, prep.arm),
+            (boom_gravity_torque, rig.arm, prep.arm),
+            (lambda q, arm: potential_energy(q, arm, 25.0), rig.arm, prep.arm)):
+        direct = f(q, g_raw)
+        assert np.allclose(f(q, g_prep), direct, rtol=1e-13, atol=1e-15)
+        sym = ca.Function("f", [qs], [f(qs, g_prep)])
+        assert np.allclose(np.asarray(sym(q[None, :])).ravel(), direct, rtol=1e-13, atol=1e-15)
