@@ -197,8 +197,9 @@ def _cross_port_flow(K3: Any, rs3: Any, level: ValveLevel, model: Rig) -> Any:
 
 
 def _configurations(Q1M: Any, Q2M: Any, d: tuple[Any, ...], model: Rig, level: ValveLevel,
-                    boost: Any) -> tuple:
-    """Per configuration (T1/R2, T2, T3/R1, T4, T5) the (request, used) of v1..v5."""
+                    boost: Any, t2: Any) -> tuple:
+    """Per configuration (T1/R2, T2, T3/R1, T4, T5) the (request, used) of v1..v5;
+    ``t2`` (bool expression) is true in T2."""
     V, dPt = model.valves, model.dPt
     rs3 = reg_sqrt(d[2] + level.horizon * level.dP3_rate, dPt)
     zero = 0.0 * (Q1M + Q2M)
@@ -210,14 +211,16 @@ def _configurations(Q1M: Any, Q2M: Any, d: tuple[Any, ...], model: Rig, level: V
     # T2: reverse cross-port flow Q2M from P2 to P1, the supply tops up the head side
     b3 = request_flow(Q2M, -d[2], V[2], dPt)
     b3 = FlowRequest(b3.K, -b3.Q, b3.clip)
-    b2 = request_flow(Q1M + _cross_port_flow(b3.K, rs3, level, model), d[1], V[1], dPt)
-    cfg_b = ((closed, False), (b2, True), (b3, True), (closed, False), (closed, False))
     # T3 / R1: regeneration P1 -> P2, the rest to tank through v5; boost: v3 fully open
     # and v1 takes what v3 cannot pass
     K3 = full_open_gain(V[2])
     c3 = request_flow(-Q1M, d[2], V[2], dPt)
     c3 = FlowRequest(ops.if_else(boost > 0.5, K3 + zero, c3.K), c3.Q, c3.clip)
-    Qv3_est = _cross_port_flow(c3.K, rs3, level, model)
+    # what v3 passes at the active configuration's gain: T2 and T3/R1 are never active
+    # together, so one prediction serves both (the other configuration is not picked)
+    Qv3_est = _cross_port_flow(ops.if_else(t2, b3.K, c3.K), rs3, level, model)
+    b2 = request_flow(Q1M + Qv3_est, d[1], V[1], dPt)
+    cfg_b = ((closed, False), (b2, True), (b3, True), (closed, False), (closed, False))
     c1 = request_flow(boost * ops.fmax(-Q1M - Qv3_est, 0.0), d[0], V[0], dPt)
     c5 = _with_unserved(request_flow(ops.fmax(Q2M + Qv3_est, 0.0), d[4], V[4], dPt),
                         -Q2M - Qv3_est)
@@ -281,7 +284,7 @@ def programmable_commands(mode: Any, Q1M: Any, Q2M: Any, P1: Any, P2: Any, model
     V, dPt = model.valves, model.dPt
     d = planned_drops(P1, P2, model.supply, ls)
     boost = _t3_boost(mode, Q1M, reg_sqrt(d[2], dPt), level, model)
-    configs = _configurations(Q1M, Q2M, d, model, level, boost)
+    configs = _configurations(Q1M, Q2M, d, model, level, boost, mode == T2)
     active = (is_mode(mode, (T1, R2)), mode == T2, is_mode(mode, (T3, R1)), mode == T4,
               mode == T5)
     ie = ops.if_else
