@@ -38,7 +38,8 @@ T = TypeVar("T")
 
 #: No -ffast-math: it flips flush-to-zero for the whole process (DESIGN.md §6).
 #: -march=native: the library is built for this CPU; the cache key names the CPU.
-CFLAGS = ("-O2", "-fno-math-errno", "-march=native", "-fPIC", "-shared")
+#: The optimisation level comes first, :func:`compile_library`'s ``opt`` (default -O2).
+CFLAGS = ("-fno-math-errno", "-march=native", "-fPIC", "-shared")
 
 #: CasADi's casadi_fmin/fmax call libm's fmin/fmax (14 % of a closed-loop run, perf;
 #: BENCHMARKS.md); their own pre-C99 form ``x < y ? x : y`` is one instruction. Same
@@ -191,7 +192,7 @@ def find_compiler() -> str | None:
 def compile_function(fn: ca.Function, *, use_compiler: bool = True,
                      static_helpers: bool = True, source: Callable[[], str] | None = None,
                      load: Callable[[Path], T] | None = None, key_parts: tuple[str, ...] = (),
-                     fallback: str = "running the simulation uncompiled"
+                     fallback: str = "running the simulation uncompiled", opt: str = "-O2"
                      ) -> tuple[NativeFunction | T | ca.Function, CompileInfo]:
     """Return a compiled (or cached) equivalent of ``fn`` and how it was obtained.
 
@@ -200,7 +201,8 @@ def compile_function(fn: ca.Function, *, use_compiler: bool = True,
     ``source`` makes the library's C code when it is not CasADi's code of ``fn`` alone
     (:func:`pvtool.sim.loop.loop_source`, :func:`pvtool.sim.floorcode.interval_source`),
     ``load`` loads the library (default :class:`NativeFunction`), ``key_parts`` go into
-    the cache key, ``fallback`` names in the notices what happens without a library.
+    the cache key, ``fallback`` names in the notices what happens without a library,
+    ``opt`` is the optimisation level (:func:`compile_library`).
 
     The compiled equivalent is a :class:`NativeFunction` returning numpy arrays; without
     a compiler, or without any usable cache folder, it is ``fn`` itself (CasADi's
@@ -222,18 +224,18 @@ def compile_function(fn: ca.Function, *, use_compiler: bool = True,
     lib, info = compile_library(
         fn.name(), _inline_helpers(src, static_helpers), cc,
         load or (lambda path: NativeFunction(fn, path)), (ca.__version__, *key_parts),
-        fallback=fallback)
+        fallback=fallback, opt=opt)
     return (fn if lib is None else lib), info
 
 
 def compile_library(name: str, src: str, cc: str, load: Callable[[Path], T],
                     key_parts: tuple[str, ...] = (),
                     fallback: str = "running the simulation uncompiled",
-                    suffix: str = ".c") -> tuple[T | None, CompileInfo]:
+                    suffix: str = ".c", opt: str = "-O2") -> tuple[T | None, CompileInfo]:
     """Compile the source ``src`` (C; C++ with ``suffix=".cpp"`` and a C++ compiler)
-    into a shared library with ``cc``, cached, and ``load`` it (e.g. ctypes); None when
-    it cannot be built or stored anywhere (then the caller takes its ``fallback``, named
-    in the notice).
+    into a shared library with ``cc`` at optimisation level ``opt`` and :data:`CFLAGS`,
+    cached, and ``load`` it (e.g. ctypes); None when it cannot be built or stored
+    anywhere (then the caller takes its ``fallback``, named in the notice).
 
     The cache key is the SHA-256 of the source, the compiler and its flags,
     ``key_parts`` and the CPU; the cache's layout and integrity rule are in
@@ -242,7 +244,7 @@ def compile_library(name: str, src: str, cc: str, load: Callable[[Path], T],
     """
     t0 = time.perf_counter()
     key = hashlib.sha256(
-        "\n".join([src, cc, " ".join(CFLAGS), *key_parts, cpu_id()]).encode()
+        "\n".join([src, cc, " ".join((opt, *CFLAGS)), *key_parts, cpu_id()]).encode()
     ).hexdigest()[:24]
     store = open_store()
     if store is not None:
@@ -269,8 +271,8 @@ def compile_library(name: str, src: str, cc: str, load: Callable[[Path], T],
             store = fallback_store(store.folder, f"is not writable ({err.strerror or err})")
             continue
         try:
-            return _build(_Source(name + suffix, src, cc, key), load, store, build, t0,
-                          fallback)
+            return _build(_Source(name + suffix, src, (cc, opt, *CFLAGS), key), load, store,
+                          build, t0, fallback)
         finally:
             shutil.rmtree(build, ignore_errors=True)
     return None, CompileInfo("interpreted", time.perf_counter() - t0, None)
@@ -279,11 +281,11 @@ def compile_library(name: str, src: str, cc: str, load: Callable[[Path], T],
 @dataclass(frozen=True)
 class _Source:
     """What :func:`_build` compiles: the source file's name and text, the compiler
-    and the cache key."""
+    with its flags and the cache key."""
 
     file: str
     text: str
-    cc: str
+    cc: tuple[str, ...]
     key: str
 
 
@@ -301,7 +303,7 @@ def _build(source: _Source, load: Callable[[Path], T], store: Store, build: Path
                     store.folder, err.strerror or err, fallback)
         return None, CompileInfo("interpreted", time.perf_counter() - t0, None)
     # Relative names: the library's bytes do not depend on the build folder's name.
-    code, err_text = run_compiler([cc, *CFLAGS, "-o", "out.so", c_name, "-lm"], build)
+    code, err_text = run_compiler([*cc, "-o", "out.so", c_name, "-lm"], build)
     if code != 0:
         log.warning("C compiler failed (%s); %s", err_text.strip()[:200], fallback)
         return None, CompileInfo("interpreted", time.perf_counter() - t0, None)

@@ -19,6 +19,12 @@ import casadi as ca
 
 from pvtool.sim.compile import CompileInfo, NativeFunction, compile_function
 
+#: The loop's optimisation level. -O3 gives the same logs bit for bit as -O2 (no
+#: reassociation without -ffast-math) and ran the slow move 1.08-1.12x faster,
+#: alternating in one process (BENCHMARKS.md, seventh session), at about the same
+#: compile time; the other libraries (identification, floors, CSV) keep -O2.
+LOOP_OPT = "-O3"
+
 #: The driver: ``pv_chunk(arg, res, iw, w, mem)`` with the chunk function's inputs
 #: (xp, xc, W, h, pp, pc) and outputs (xp_end, xc_end, log); its work vector holds the
 #: prepared parameters, two state buffers of each kind, then the callees' work. (The
@@ -92,5 +98,5 @@ def compile_loop(chunk_fn: ca.Function, step_fn: ca.Function, prep_fn: ca.Functi
     compiler (or a usable cache) ``chunk_fn`` itself in CasADi's virtual machine, with
     the same notice."""
     return compile_function(
-        chunk_fn, use_compiler=use_compiler, key_parts=("loop",),
+        chunk_fn, use_compiler=use_compiler, key_parts=("loop",), opt=LOOP_OPT,
         source=lambda: loop_source(chunk_fn, step_fn, prep_fn, prepc_fn, n))
