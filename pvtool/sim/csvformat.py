@@ -30,12 +30,15 @@ BLOCK_ROWS = 2048
 
 SOURCE = r"""
 #include <charconv>
+#include <cmath>
 #include <cstring>
 
 /* Rows of a column-major block (ld: leading dimension) as "%.10g" text, fields joined
    by ',' and rows ended by '\n', row i with the bytes suffix[soff[i]:soff[i + 1]]
    before its '\n' when `suffix` is given; returns the number of bytes written, -1 when
-   `cap` would be exceeded. */
+   `cap` would be exceeded. Whole numbers below 1e10 in magnitude, which %.10g writes
+   as integers (a third to a half of a run's numbers: closed valves, modes, flags), go
+   through the integer conversion. */
 extern "C" long pv_csv_rows(const double* x, long n_rows, long n_cols, long ld,
                             char* out, long cap, const char* suffix, const long* soff) {
   long pos = 0;
@@ -46,6 +49,9 @@ extern "C" long pv_csv_rows(const double* x, long n_rows, long n_cols, long ld,
       if (v != v) {
         std::memcpy(out + pos, "nan", 3);
         pos += 3;
+      } else if (std::fabs(v) < 1e10 && v == (double)(long long)v) {
+        if (v == 0.0 && std::signbit(v)) out[pos++] = '-';
+        pos = std::to_chars(out + pos, out + pos + 31, (long long)v).ptr - out;
       } else {
         pos = std::to_chars(out + pos, out + pos + 31, v, std::chars_format::general,
                             10).ptr - out;

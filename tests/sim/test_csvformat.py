@@ -14,7 +14,10 @@ pytestmark = pytest.mark.skipif(find_cxx() is None, reason="needs a C++ compiler
 
 SPECIAL = [0.0, -0.0, np.inf, -np.inf, np.nan, -np.nan, 1e16, 1e15, 123456789012.0, 0.1,
            1e-5, 1e-4, 9.9999999995, 99999999995.0, 5e-324, 1.7976931348623157e308, 2.5,
-           0.5, 1234567890.5, 1234567891.5, 6.9e6, -2e5, 1e-300]
+           0.5, 1234567890.5, 1234567891.5, 6.9e6, -2e5, 1e-300,
+           # whole numbers, written by the integer conversion below 1e10
+           9999999999.0, -9999999999.0, 1e10, -1e10, 1e10 - 0.5, 2.0**53, 4294967296.0,
+           -1.0, 1.0, 12.0, -0.5]
 
 
 @pytest.fixture(autouse=True)
@@ -25,7 +28,8 @@ def _cache(tmp_path_factory, monkeypatch):
 def test_digits_are_pythons():
     rng = np.random.default_rng(5)
     wide = rng.normal(size=30000) * 10.0 ** rng.integers(-40, 40, 30000)
-    ints = rng.integers(-10**7, 10**7, 3000).astype(float)
+    ints = np.concatenate([rng.integers(-10**7, 10**7, 3000),
+                           rng.integers(-10**11, 10**11, 3000)]).astype(float)
     v = np.concatenate([SPECIAL, wide, ints, np.nextafter(ints, np.inf)])
     cols = 3
     v = v[: len(v) // cols * cols].reshape(-1, cols)
