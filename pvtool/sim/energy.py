@@ -97,25 +97,35 @@ def phase_names(frame: Columns) -> np.ndarray:
     return np.where(qd_d > 0.0, "raise", np.where(qd_d < 0.0, "lower", "hold"))
 
 
-def energy_breakdown(frame: Columns) -> tuple[PhaseEnergy, ...]:
+def _rows(mask: np.ndarray) -> np.ndarray | slice:
+    """``mask`` as a slice when its rows are one contiguous run (summing a slice reads
+    the same numbers in the same order as summing the masked copy, without the copy)."""
+    a = int(np.argmax(mask))
+    b = len(mask) - int(np.argmax(mask[::-1]))
+    return slice(a, b) if mask[a:b].all() else mask
+
+
+def energy_breakdown(frame: Columns, dt: float | None = None) -> tuple[PhaseEnergy, ...]:
     """The energy terms of the whole run (phase ``run``) and of each phase present
     (:class:`PhaseEnergy`, in the order of :data:`PHASES`), from the frame's cumulative
-    columns (module docstring)."""
+    columns (module docstring); ``dt`` (s) is the median step of its ``t`` when the
+    caller has it."""
     t = column(frame, "t")
-    dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
+    if dt is None:
+        dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
     zero = np.zeros(len(t))
     inc = {k: np.diff(column(frame, k) if k in frame else zero) for k in _CUMULATIVE}
     regen = np.abs(column(frame, "Qv3")[:-1]) * dt
-    masks: list[tuple[str, np.ndarray | slice]] = [("run", slice(None))]
+    masks: list[tuple[str, int, np.ndarray | slice]] = [("run", len(t) - 1, slice(None))]
     if "qd_d" in frame:  # the rows of phase_names, without its strings
         qd_d = column(frame, "qd_d")[:-1]
         up, down = qd_d > 0.0, qd_d < 0.0
         phase = {"raise": up, "hold": ~(up | down), "lower": down}
-        masks += [(ph, phase[ph]) for ph in PHASES if np.any(phase[ph])]
+        masks += [(ph, int(phase[ph].sum()), _rows(phase[ph])) for ph in PHASES
+                  if np.any(phase[ph])]
     out = []
-    for ph, m in masks:
+    for ph, n, m in masks:
         terms = {k: float(inc[k][m].sum()) for k in _CUMULATIVE if k != "E_pot"}
-        n = len(t) - 1 if isinstance(m, slice) else int(m.sum())
         out.append(PhaseEnergy(phase=ph, duration=float(n * dt), **terms,
                                V_regen=float(regen[m].sum()),
                                dE_pot=float(inc["E_pot"][m].sum())))

@@ -150,9 +150,10 @@ def _mode_metrics(frame: Columns, t: np.ndarray, dt: float, z1: np.ndarray | Non
         n_win = int(round(window / dt)) if dt > 0 else 0
         for i in switch[tracking[switch]]:  # switches into T1-T5 only
             near[i:i + n_win] = True
-        out["max_abs_z1_after_switch"] = float(np.max(np.abs(z1[near]))) if near.any() \
+        z1_near = z1[near]
+        out["max_abs_z1_after_switch"] = float(np.max(np.abs(z1_near))) if len(z1_near) \
             else 0.0
-        out["rms_z1_after_switch"] = float(np.sqrt(np.mean(z1[near] ** 2))) if near.any() \
+        out["rms_z1_after_switch"] = float(np.sqrt(np.mean(z1_near**2))) if len(z1_near) \
             else 0.0
     P_off = np.where(_in_modes(ids, _OFFSIDE_P1), column(frame, "P1"), column(frame, "P2"))
     if tracking.any() and "xs" not in frame:
@@ -176,7 +177,7 @@ def run_metrics(frame: Columns, *, P0: float = P0_DEFAULT,
         out["final_abs_z1"] = float(abs(z1[-1]))
     for k in ("P1", "P2", "Pp"):  # NaN skipped, as pandas' max does
         out[f"max_{k}"] = float(np.nanmax(column(frame, k)))
-    phases = energy_breakdown(frame)
+    phases = energy_breakdown(frame, dt)
     run = phases[0]
     out.update(E_supply=run.E_supply, E_ls_anticipated=run.E_ls_anticipated,
                W_mech=run.W_mech, E_thr=run.E_thr, E_compw=run.E_compw,
