@@ -26,10 +26,12 @@ def check_states(X: np.ndarray, t: np.ndarray, names: Sequence[str]) -> None:
     Xs = X[:n]
     i1, i2 = names.index("P1"), names.index("P2")
     # the common case at once: no NaN or Inf (a sum of finite states is finite; an
-    # overflowing one is looked at row by row below) and both pressures in range
+    # overflowing one is looked at row by row below) and both pressures in range. A
+    # contiguous X (a chunk of the engine's log) is summed whole, in one pass: the rows
+    # below the states only send a non-finite sum to the row-by-row check.
     P = Xs[[i1, i2]]
     with np.errstate(over="ignore", invalid="ignore"):
-        total = Xs.sum()
+        total = (X if X.flags.forc else Xs).sum()
     if np.isfinite(total) and P.min() >= P_MIN and P.max() <= P_MAX:
         return
     bad = ~np.isfinite(Xs)
