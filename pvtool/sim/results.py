@@ -146,7 +146,8 @@ def assemble_columns(t: np.ndarray, L: np.ndarray, plant, rows: LogRows,
         cols[k] = S[i]
     for k in QUADRATURES:
         cols[k] = X[names.index(k)]
-    cols["E_thr"] = sum(cols[k] for k in THROTTLING)
+    if columns is None or "E_thr" in columns:  # a sweep's frame has no use for it
+        cols["E_thr"] = sum(cols[k] for k in THROTTLING)
     Pt = plant_params.rig.supply.Pt
     cols["E_tank"] = Pt * (cols["Vin1"] - cols["Vin2"])
     if "V1" in cols:
