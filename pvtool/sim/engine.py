@@ -195,6 +195,7 @@ class Engine:
                                             "/".join(self.log_rows.controller),
                                             str(self.log_rows.n_sub)]))
         self._functions: EngineFunctions | None = None
+        self._exo_rows: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # a cache
         self._chunk_fn: ca.Function | None = None
         self.compile_info = None
 
@@ -373,19 +374,34 @@ class Engine:
         return self.compile_info
 
     # ------------------------------------------------------------------------ run
+    def _controller_rows(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """The times (s) of ``n`` periods and the rows ``[t, w...]`` of ``W``: kept
+        (read-only) per engine and ``n``, they depend on nothing else."""
+        if n not in self._exo_rows:
+            ctrl, t = self.controller, np.arange(n) * self.config.dt
+            rows = np.vstack([t[None, :], ctrl.exogenous(t).reshape(len(ctrl.exo_names), n)])
+            t.flags.writeable = rows.flags.writeable = False
+            self._exo_rows[n] = (t, rows)
+        return self._exo_rows[n]
+
     def exogenous(self, t_end: float, plant_params: PlantParams,
-                  schedule: PlantSchedule | None = None) -> tuple[np.ndarray, np.ndarray]:
+                  schedule: PlantSchedule | None = None, periods: int = 0
+                  ) -> tuple[np.ndarray, np.ndarray]:
         """Period start times ``t`` (s) of a run over [0, ``t_end``) and its exogenous
-        matrix ``W``, one column per period (see the module docstring); without a
+        matrix ``W`` (Fortran order), one column per period (see the module docstring),
+        padded to ``periods`` columns by its last one (without a qd jump); without a
         ``schedule`` the payload and torque are ``plant_params.mL`` and ``T0`` throughout."""
-        ctrl, cfg = self.controller, self.config
         if schedule is None:
             schedule = PlantSchedule.constant(plant_params.mL, plant_params.T0)
-        n = int(round(t_end / cfg.dt))
-        t = np.arange(n) * cfg.dt
-        W = np.vstack([t[None, :], ctrl.exogenous(t).reshape(len(ctrl.exo_names), n),
-                       schedule.inputs(t, plant_params.rig.arm)])
-        return t, W
+        t, rows = self._controller_rows(int(round(t_end / self.config.dt)))
+        n, n_c = len(t), len(rows)
+        W = np.empty((n_c + N_PLANT_ROWS, max(n, periods)), order="F")
+        W[:n_c, :n] = rows
+        W[n_c:, :n] = schedule.inputs(t, plant_params.rig.arm)
+        if W.shape[1] > n > 0:
+            W[:, n:] = W[:, n - 1:n]
+            W[-1, n:] = 1.0  # no qd jump in the padding
+        return t.copy(), W
 
     def run(self, x0: np.ndarray, t_end: float, plant_params: PlantParams,
             c0: np.ndarray | None = None, schedule: PlantSchedule | None = None
@@ -408,15 +424,9 @@ class Engine:
         if names != self._pp_names:
             raise ValueError("plant_params do not have the structure the engine was built for")
         ctrl, cfg = self.controller, self.config
-        t, W = self.exogenous(t_end, plant_params, schedule)
-        n = len(t)
-        n_chunks = -(-n // cfg.chunk)
-        pad = n_chunks * cfg.chunk - n
-        if pad:
-            W = np.hstack([W, np.repeat(W[:, -1:], pad, axis=1)])
-            W[-1, n:] = 1.0  # no qd jump in the padding
-        W = np.asfortranarray(W)  # each chunk's columns one block: passed without a copy
-        pc = self._pc
+        n_chunks = -(-int(round(t_end / cfg.dt)) // cfg.chunk)
+        t, W = self.exogenous(t_end, plant_params, schedule, n_chunks * cfg.chunk)
+        n, pc = len(t), self._pc  # each chunk's W is one block: passed without a copy
         xp = np.asarray(x0, dtype=float)
         xc = ctrl.initial_state(xp[:4]) if c0 is None else np.asarray(c0, dtype=float)
         fn = self._chunk_fn

@@ -153,17 +153,36 @@ def build_controller(sc: Scenario) -> Controller:
     return registry.build_controller(sc.controller, sc.model_rig, sc.trajectory, sc.settings)
 
 
+def scenario_plant_params(sc: Scenario) -> PlantParams:
+    """The plant parameters of a scenario: :attr:`Scenario.plant_rig` with its payload
+    and disturbance torque at t = 0."""
+    sched = sc.plant_schedule
+    return PlantParams(sc.plant_rig, mL=sched.payload.initial, T0=sched.disturbance.initial)
+
+
+def scenario_engine(sc: Scenario, config: SimConfig | None = None,
+                    columns: Collection[str] | None = None,
+                    plant_params: PlantParams | None = None) -> Engine:
+    """The engine of a scenario: its controller (:func:`build_controller`), the plant that
+    drives, its plant parameters (or ``plant_params``) as the template. It runs every
+    scenario of the same model, trajectory, controller, settings and supply (its
+    controller side); the plant side (plant rig, payload, disturbance) may differ."""
+    ctrl = build_controller(sc)
+    return Engine(make_plant(ctrl.plant_kind), ctrl, plant_params or scenario_plant_params(sc),
+                  config or SimConfig(), columns)
+
+
 def run_scenario(sc: Scenario, config: SimConfig | None = None, *,
-                 columns: Collection[str] | None = None) -> SimRun:
+                 columns: Collection[str] | None = None,
+                 engine: Engine | None = None) -> SimRun:
     """Simulate a scenario from rest at the trajectory's start (the lower chamber at
     200 kPa, the other holding the load at t = 0), with its payload and disturbance
     schedules as plant inputs, on :attr:`Scenario.plant_rig`; the frame keeps only
-    ``columns`` when given (the engine then logs no more: :class:`~pvtool.sim.engine.Engine`)."""
-    ctrl = build_controller(sc)
-    plant = make_plant(ctrl.plant_kind)
-    sched = sc.plant_schedule
-    pp = PlantParams(sc.plant_rig, mL=sched.payload.initial,
-                     T0=sched.disturbance.initial)
-    engine = Engine(plant, ctrl, pp, config or SimConfig(), columns)
-    x0 = plant.initial_state(sc.trajectory.q0, pp)
-    return engine.run(x0, sc.trajectory.t_end, pp, schedule=sched)
+    ``columns`` when given (the engine then logs no more: :class:`~pvtool.sim.engine.Engine`).
+    ``engine``: a :func:`scenario_engine` of a scenario with the same controller side,
+    reused (with its own config and columns; a sweep runs many plants on one)."""
+    pp = scenario_plant_params(sc)
+    if engine is None:
+        engine = scenario_engine(sc, config, columns, pp)
+    x0 = engine.plant.initial_state(sc.trajectory.q0, pp)
+    return engine.run(x0, sc.trajectory.t_end, pp, schedule=sc.plant_schedule)

@@ -21,12 +21,11 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from pvtool.model.params import Rig
-from pvtool.model.plant import PlantParams, make_plant
 from pvtool.sim import prebuilt
 from pvtool.sim.engine import Engine, SimConfig
 from pvtool.sim.metrics import FRAME_COLUMNS, RunMetrics, run_metrics
 from pvtool.sim.prebuilt import LibraryRef
-from pvtool.sim.scenario import Scenario, build_controller, run_scenario
+from pvtool.sim.scenario import Scenario, run_scenario, scenario_engine
 from pvtool.sim.schedule import Schedule
 from pvtool.sweep.plant import payload_of, perturbed_plant
 from pvtool.sweep.spec import SweepScenario, SweepSpec
@@ -146,11 +145,15 @@ def run_chunk(task: ChunkTask) -> ChunkResult:
     prebuilt.register(task.libraries)
     rows = []
     nan = (float("nan"),) * len(METRICS)
+    engines: dict[tuple[int, str], Engine] = {}  # one per controller side, made once
     for plan, values in zip(task.runs, task.values, strict=True):
         sc = run_scenario_of(task.model, task.scenarios[plan.scenario], plan.controller,
                              values)
         try:
-            run = run_scenario(sc, task.config, columns=FRAME_COLUMNS)
+            side = (plan.scenario, plan.controller)
+            if side not in engines:
+                engines[side] = scenario_engine(sc, task.config, FRAME_COLUMNS)
+            run = run_scenario(sc, engine=engines[side])
             m = _metric_values(run_metrics(run.columns))
             rows.append(RunRow(plan.run, "ok", "", m, run.wall_time))
         except Exception as err:  # recorded, never stops the sweep
@@ -172,11 +175,7 @@ def warm_engines(tasks: Iterable[ChunkTask]) -> tuple[LibraryRef, ...]:
         seen.add((first.scenario, first.controller))
         sc = run_scenario_of(t.model, t.scenarios[first.scenario], first.controller,
                              t.values[0])
-        ctrl = build_controller(sc)
-        pp = PlantParams(sc.plant_rig, mL=sc.payload_schedule.initial,
-                         T0=sc.disturbance_schedule.initial)
-        eng = Engine(make_plant(ctrl.plant_kind), ctrl, pp, t.config or SimConfig(),
-                     FRAME_COLUMNS)
+        eng = scenario_engine(sc, t.config, FRAME_COLUMNS)
         info = eng.prepare()
         ref = prebuilt.library_ref(eng.structure_key(), eng.chunk_function, info)
         if ref is not None:

@@ -275,3 +275,31 @@ def test_columns_engine_does_the_same_arithmetic(rig: Rig) -> None:
     _, full, part = _part_run(rig, SimConfig(compile=False))
     for k, v in part.items():
         assert np.array_equal(v, full[k].to_numpy()), k
+
+
+def test_exogenous_inputs_kept_per_engine_equal_a_fresh_computation(rig: Rig) -> None:
+    """The controller's rows of W are kept per engine and run length: a later run with
+    another schedule gets its own plant rows (the kept rows do not leak a schedule), the
+    same matrix as a fresh engine's and as the rows computed one by one; the times handed
+    out are a copy (changing them does not change the kept ones)."""
+    pp = PlantParams(rig, mL=5.0)
+    pickup = PlantSchedule(Schedule((0.0, 0.3), (5.0, 25.0)))
+    torque = PlantSchedule(disturbance=Schedule((0.0, 0.2, 0.5), (0.0, 0.0, 400.0), "linear"))
+    eng = _engine(rig, mL=5.0)
+    for sched in (None, pickup, torque, None, pickup):
+        t, W = eng.exogenous(0.8, pp, sched, periods=1000)
+        t_new, W_new = _engine(rig, mL=5.0).exogenous(0.8, pp, sched, periods=1000)
+        full = sched or PlantSchedule.constant(5.0)
+        ref = np.vstack([t, eng.controller.exogenous(t), full.inputs(t, rig.arm)])
+        assert np.array_equal(t, np.arange(800) * 1e-3) and np.array_equal(t, t_new)
+        assert np.array_equal(W, W_new) and np.array_equal(W[:, :800], ref)
+        assert W.flags.f_contiguous and W.shape == (ref.shape[0], 1000)
+        # the padding repeats the last period, without a qd jump
+        assert np.array_equal(W[:-1, 800:], np.repeat(ref[:-1, -1:], 200, axis=1))
+        assert (W[-1, 800:] == 1.0).all()
+        t[:] = -1.0
+    assert not np.array_equal(eng.exogenous(0.8, pp, pickup)[1][-3:],
+                              eng.exogenous(0.8, pp, torque)[1][-3:])
+    t_short, W_short = eng.exogenous(0.5, pp)  # another length: its own rows
+    assert np.array_equal(W_short, _engine(rig, mL=5.0).exogenous(0.5, pp)[1])
+    assert len(t_short) == 500 and W_short.shape[1] == 500
