@@ -105,11 +105,12 @@ def _rows(mask: np.ndarray) -> np.ndarray | slice:
     return slice(a, b) if mask[a:b].all() else mask
 
 
-def energy_breakdown(frame: Columns, dt: float | None = None) -> tuple[PhaseEnergy, ...]:
+def energy_breakdown(frame: Columns, dt: float | None = None,
+                     phases: bool = True) -> tuple[PhaseEnergy, ...]:
     """The energy terms of the whole run (phase ``run``) and of each phase present
-    (:class:`PhaseEnergy`, in the order of :data:`PHASES`), from the frame's cumulative
-    columns (module docstring); ``dt`` (s) is the median step of its ``t`` when the
-    caller has it."""
+    (:class:`PhaseEnergy`, in the order of :data:`PHASES`; not with ``phases`` False),
+    from the frame's cumulative columns (module docstring); ``dt`` (s) is the median
+    step of its ``t`` when the caller has it."""
     t = column(frame, "t")
     if dt is None:
         dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
@@ -117,7 +118,7 @@ def energy_breakdown(frame: Columns, dt: float | None = None) -> tuple[PhaseEner
     inc = {k: np.diff(column(frame, k) if k in frame else zero) for k in _CUMULATIVE}
     regen = np.abs(column(frame, "Qv3")[:-1]) * dt
     masks: list[tuple[str, int, np.ndarray | slice]] = [("run", len(t) - 1, slice(None))]
-    if "qd_d" in frame:  # the rows of phase_names, without its strings
+    if phases and "qd_d" in frame:  # the rows of phase_names, without its strings
         qd_d = column(frame, "qd_d")[:-1]
         up, down = qd_d > 0.0, qd_d < 0.0
         phase = {"raise": up, "hold": ~(up | down), "lower": down}

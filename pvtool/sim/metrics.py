@@ -164,9 +164,10 @@ def _mode_metrics(frame: Columns, t: np.ndarray, dt: float, z1: np.ndarray | Non
 
 
 def run_metrics(frame: Columns, *, P0: float = P0_DEFAULT,
-                window: float = 0.3) -> RunMetrics:
+                window: float = 0.3, phases: bool = True) -> RunMetrics:
     """Tracking, pressure and energy figures of a run frame, or of its columns
-    (:class:`RunMetrics`)."""
+    (:class:`RunMetrics`); with ``phases`` False, ``energy_phases`` has the whole run
+    only (for a caller that reads no phase, a sweep)."""
     t = column(frame, "t")
     dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
     out: dict[str, Any] = {"duration": float(t[-1] - t[0] + dt)}
@@ -177,11 +178,11 @@ def run_metrics(frame: Columns, *, P0: float = P0_DEFAULT,
         out["final_abs_z1"] = float(abs(z1[-1]))
     for k in ("P1", "P2", "Pp"):  # NaN skipped, as pandas' max does
         out[f"max_{k}"] = float(np.nanmax(column(frame, k)))
-    phases = energy_breakdown(frame, dt)
-    run = phases[0]
+    energy = energy_breakdown(frame, dt, phases)
+    run = energy[0]
     out.update(E_supply=run.E_supply, E_ls_anticipated=run.E_ls_anticipated,
                W_mech=run.W_mech, E_thr=run.E_thr, E_compw=run.E_compw,
-               energy_balance_error=balance_error(run), energy_phases=phases)
+               energy_balance_error=balance_error(run), energy_phases=energy)
     if "mode" in frame or "mode_name" in frame:
         out.update(_mode_metrics(frame, t, dt, z1, P0, window))
     return RunMetrics(**out)

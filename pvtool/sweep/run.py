@@ -154,7 +154,7 @@ def run_chunk(task: ChunkTask) -> ChunkResult:
             if side not in engines:
                 engines[side] = scenario_engine(sc, task.config, FRAME_COLUMNS)
             run = run_scenario(sc, engine=engines[side])
-            m = _metric_values(run_metrics(run.columns))
+            m = _metric_values(run_metrics(run.columns, phases=False))  # no phase kept
             rows.append(RunRow(plan.run, "ok", "", m, run.wall_time))
         except Exception as err:  # recorded, never stops the sweep
             rows.append(RunRow(plan.run, "failed", _one_line(err), nan, 0.0))

@@ -101,3 +101,17 @@ def _numbers(d, prefix: str = "") -> dict[str, float]:
         elif not isinstance(v, str):
             out[f"{prefix}{k}"] = v
     return out
+
+
+def test_without_phases_only_the_phases_are_left_out() -> None:
+    """``phases=False`` (a sweep's): the same metrics, energy_phases the whole run's
+    terms only (the frame has raise, hold and lower rows, so the full call has four)."""
+    f = _frame([(0.0, "T1"), (1.5, "R1"), (2.5, "T4")], {0.2: 3e-3, 1.7: 2e-3})
+    f["qd_d"] = np.where(f.t < 1.5, 0.1, np.where(f.t < 2.5, 0.0, -0.1))
+    rng = np.random.default_rng(4)
+    for k in ("E_supply", "W_mech", "E_thr2", "E_thr5", "E_pot", "Qv3"):
+        f[k] = np.cumsum(rng.random(len(f)))
+    full, run_only = run_metrics(f), run_metrics(f, phases=False)
+    assert [p.phase for p in full.energy_phases] == ["run", "raise", "hold", "lower"]
+    assert run_only.energy_phases == full.energy_phases[:1]
+    assert run_only == RunMetrics(**{**full.__dict__, "energy_phases": full.energy_phases[:1]})
