@@ -5,7 +5,13 @@ numbers took most of a matrix run (BENCHMARKS.md). :func:`format_rows` does the 
 small C++ function: ``std::to_chars`` with ``chars_format::general`` and precision 10,
 which the standard defines as printf's ``%.10g`` and which rounds correctly, as Python
 does, so the digits are Python's (NaN is written ``nan``, as Python writes it, whatever
-its sign bit; glibc's own ``snprintf`` was slower than Python). It is compiled once with
+its sign bit; glibc's own ``snprintf`` was slower than Python). Two faster paths give the
+same text: whole numbers below 1e10 go through the integer conversion, and numbers of
+1e-13 <= |v| < 1e10 are scaled to ten digits exactly (``hi + lo`` with an ``fma``, 10^k an
+exact double) and rounded by their fraction; only near a rounding tie or a decade's edge,
+and outside that range, ``std::to_chars`` decides (tests/sim/test_csvformat.py compares
+with Python's ``format(x, ".10g")``, also at ties, decade edges and their neighbours). It
+is compiled once with
 the machine's C++ compiler (``$CXX``, g++, c++) into the engine's compile cache
 (:func:`pvtool.sim.compile.compile_library`) and called through ctypes, which releases
 the GIL. Without a C++ compiler, or when the library cannot be built,
@@ -31,7 +37,66 @@ BLOCK_ROWS = 2048
 SOURCE = r"""
 #include <charconv>
 #include <cmath>
+#include <cstdint>
 #include <cstring>
+
+/* %.10g of a double v with 1e-13 <= |v| < 1e10, the range where 10^(9 - X) is an exact
+   double (X the decimal exponent): m = |v| 10^(9 - X) is formed exactly as hi + lo
+   (lo = fma(|v|, 10^k, -hi)), so its rounding to ten digits is decided exactly, except
+   within 1e-9 of a tie or at a decade's edge. Returns the end of the text, or nullptr
+   where it does not decide (the caller then uses std::to_chars). */
+static const double PV_P10[23] = {1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10,
+                                  1e11, 1e12, 1e13, 1e14, 1e15, 1e16, 1e17, 1e18, 1e19,
+                                  1e20, 1e21, 1e22};
+
+static char* pv_g10_fast(double v, char* p) {
+  double a = std::fabs(v);
+  if (!(a >= 1e-13 && a < 1e10)) return nullptr;
+  uint64_t bits;
+  std::memcpy(&bits, &a, 8);
+  int e2 = (int)((bits >> 52) & 0x7ff) - 1023;  /* a = 1.f 2^e2 */
+  int X = (e2 * 1233) >> 12;                     /* floor(e2 log10 2): X or X - 1 */
+  double hi = 0.0, lo = 0.0;
+  for (int tries = 0;; ++tries) {
+    int k = 9 - X;
+    if (tries == 3 || k < 0 || k > 22) return nullptr;
+    hi = a * PV_P10[k];
+    lo = std::fma(a, PV_P10[k], -hi);            /* a 10^k = hi + lo exactly */
+    if (hi < 1e9) { --X; continue; }
+    if (hi >= 1e10) { ++X; continue; }
+    break;
+  }
+  if (hi < 1e9 + 1.0 || hi > 1e10 - 2.0) return nullptr;  /* a decade's edge */
+  double fl = std::floor(hi);
+  double f = (hi - fl) + lo;                     /* fraction of m, to about 1e-16 */
+  if (std::fabs(f - 0.5) < 1e-9) return nullptr; /* a tie, or too near one */
+  uint64_t q = (uint64_t)fl;
+  if (f > 0.5) ++q;
+  char d[10];
+  uint32_t h5 = (uint32_t)(q / 100000), l5 = (uint32_t)(q % 100000);
+  for (int i = 9; i >= 5; --i) { d[i] = (char)('0' + l5 % 10); l5 /= 10; }
+  for (int i = 4; i >= 0; --i) { d[i] = (char)('0' + h5 % 10); h5 /= 10; }
+  int n = 10;
+  while (n > 1 && d[n - 1] == '0') --n;
+  if (v < 0) *p++ = '-';
+  if (X >= -4) {  /* fixed: X < 10 here */
+    if (X >= 0) {
+      for (int i = 0; i <= X; ++i) *p++ = i < n ? d[i] : '0';
+      if (n > X + 1) { *p++ = '.'; for (int i = X + 1; i < n; ++i) *p++ = d[i]; }
+    } else {
+      *p++ = '0'; *p++ = '.';
+      for (int i = 0; i < -X - 1; ++i) *p++ = '0';
+      for (int i = 0; i < n; ++i) *p++ = d[i];
+    }
+  } else {
+    *p++ = d[0];
+    if (n > 1) { *p++ = '.'; for (int i = 1; i < n; ++i) *p++ = d[i]; }
+    *p++ = 'e'; *p++ = '-';
+    *p++ = (char)('0' + (-X) / 10);
+    *p++ = (char)('0' + (-X) % 10);
+  }
+  return p;
+}
 
 /* Rows of a column-major block (ld: leading dimension) as "%.10g" text, fields joined
    by ',' and rows ended by '\n', row i with the bytes suffix[soff[i]:soff[i + 1]]
@@ -53,8 +118,9 @@ extern "C" long pv_csv_rows(const double* x, long n_rows, long n_cols, long ld,
         if (v == 0.0 && std::signbit(v)) out[pos++] = '-';
         pos = std::to_chars(out + pos, out + pos + 31, (long long)v).ptr - out;
       } else {
-        pos = std::to_chars(out + pos, out + pos + 31, v, std::chars_format::general,
-                            10).ptr - out;
+        char* end = pv_g10_fast(v, out + pos);
+        pos = (end ? end : std::to_chars(out + pos, out + pos + 31, v,
+                                         std::chars_format::general, 10).ptr) - out;
       }
       if (j + 1 < n_cols) out[pos++] = ',';
     }

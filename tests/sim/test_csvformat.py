@@ -39,6 +39,25 @@ def test_digits_are_pythons():
     assert b"".join(blocks).decode() == want
 
 
+def test_digits_at_ties_and_decade_edges():
+    """Where the scaled fast path must hand over: powers of ten and their neighbours,
+    exact ties of the tenth digit (round half to even) and the doubles next to them."""
+    rng = np.random.default_rng(8)
+    v = []
+    for X in range(-15, 12):
+        p = 10.0 ** X
+        v += [p, *np.nextafter(p, [0.0, np.inf]), np.nextafter(np.nextafter(p, 0.0), 0.0)]
+        digits = rng.integers(10**9, 10**10, 40).astype(float)
+        ties = (digits + 0.5) * 10.0 ** (X - 9)
+        v += [*ties, *np.nextafter(ties, 0.0), *np.nextafter(ties, np.inf),
+              *(digits * 10.0 ** (X - 9))]
+    v += [1234567890.5, 2.5e-5, 9.9999999995e-5, 0.00012345678905, 999999999.95]
+    v = np.array(v + [-x for x in v])
+    blocks = format_rows(v[:, None])
+    assert blocks is not None
+    assert b"".join(blocks).decode() == "".join(format(x, ".10g") + "\n" for x in v.tolist())
+
+
 def test_a_single_number():
     for x in (-1.234567891e-308, 0.5, np.nan):
         blocks = format_rows(np.array([[x]]))
