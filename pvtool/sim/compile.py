@@ -243,8 +243,9 @@ def compile_library(name: str, src: str, cc: str, load: Callable[[Path], T],
     folder replaced by a private temporary one with a notice).
     """
     t0 = time.perf_counter()
+    command = (cc, opt, *CFLAGS)
     key = hashlib.sha256(
-        "\n".join([src, cc, " ".join((opt, *CFLAGS)), *key_parts, cpu_id()]).encode()
+        "\n".join([src, cc, " ".join(command[1:]), *key_parts, cpu_id()]).encode()
     ).hexdigest()[:24]
     store = open_store()
     if store is not None:
@@ -271,8 +272,8 @@ def compile_library(name: str, src: str, cc: str, load: Callable[[Path], T],
             store = fallback_store(store.folder, f"is not writable ({err.strerror or err})")
             continue
         try:
-            return _build(_Source(name + suffix, src, (cc, opt, *CFLAGS), key), load, store,
-                          build, t0, fallback)
+            return _build(_Source(name + suffix, src, command, key), load, store, build, t0,
+                          fallback)
         finally:
             shutil.rmtree(build, ignore_errors=True)
     return None, CompileInfo("interpreted", time.perf_counter() - t0, None)
@@ -281,11 +282,11 @@ def compile_library(name: str, src: str, cc: str, load: Callable[[Path], T],
 @dataclass(frozen=True)
 class _Source:
     """What :func:`_build` compiles: the source file's name and text, the compiler
-    with its flags and the cache key."""
+    command (the compiler and its flags) and the cache key."""
 
     file: str
     text: str
-    cc: tuple[str, ...]
+    command: tuple[str, ...]
     key: str
 
 
@@ -294,7 +295,7 @@ def _build(source: _Source, load: Callable[[Path], T], store: Store, build: Path
     """Compile ``source`` in the build folder ``build`` of ``store`` and move the
     library to its final name (loaded from the build folder when that fails, e.g. a
     full disk)."""
-    c_name, src, cc, key = source.file, source.text, source.cc, source.key
+    c_name, src, command, key = source.file, source.text, source.command, source.key
     name = Path(c_name).stem
     try:
         (build / c_name).write_text(src)
@@ -303,7 +304,7 @@ def _build(source: _Source, load: Callable[[Path], T], store: Store, build: Path
                     store.folder, err.strerror or err, fallback)
         return None, CompileInfo("interpreted", time.perf_counter() - t0, None)
     # Relative names: the library's bytes do not depend on the build folder's name.
-    code, err_text = run_compiler([*cc, "-o", "out.so", c_name, "-lm"], build)
+    code, err_text = run_compiler([*command, "-o", "out.so", c_name, "-lm"], build)
     if code != 0:
         log.warning("C compiler failed (%s); %s", err_text.strip()[:200], fallback)
         return None, CompileInfo("interpreted", time.perf_counter() - t0, None)
