@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Callable
+from contextlib import nullcontext
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -23,7 +24,15 @@ from pvtool.sim.engine import SimConfig
 from pvtool.sim.matrix import file_sha256
 from pvtool.sweep import results as rs
 from pvtool.sweep.design import make_design
-from pvtool.sweep.run import ChunkTask, Executor, RunRow, make_tasks, plan_runs, warm_engines
+from pvtool.sweep.run import (
+    ChunkTask,
+    Executor,
+    RunRow,
+    make_tasks,
+    plan_runs,
+    started,
+    warm_engines,
+)
 from pvtool.sweep.sensitivity import SENSITIVITY_CSV, SENSITIVITY_JSON, sobol_table
 from pvtool.sweep.spec import SweepSpec, spec_record
 from pvtool.sweep.worst import WORST_CSV, WORST_DIR, plant_file, rerun_command, worst_plants
@@ -111,23 +120,25 @@ def execute(job: SweepJob, executor: Executor, progress: ProgressFactory = silen
     pending = tuple(t for t in tasks if t.index not in done)
     n_runs = sum(len(t.runs) for t in tasks)
     resumed = sum(len(done[i].rows) for i in done)
-    t_warm = time.perf_counter()
-    if job.warm and pending:
-        libraries = warm_engines(pending)
-        pending = tuple(replace(t, libraries=libraries) for t in pending)
-    t0 = time.perf_counter()
     failed = sum(r.status != "ok" for c in done.values() for r in c.rows)
     n_done = resumed
-    with progress(len(pending), "sweep") as advance:
-        for res in executor(pending):
-            rs.write_chunk(out, fp, res)
-            done[res.index] = res
-            n_done += len(res.rows)
-            failed += sum(r.status != "ok" for r in res.rows)
-            advance(_label(n_done, n_runs, failed, t0, n_runs - resumed))
-            if on_chunk:
-                on_chunk(res.index)
-    t_run = time.perf_counter() - t0
+    # the workers start (spawn, import) while this process warms the engines
+    with started(executor) if pending else nullcontext():
+        t_warm = time.perf_counter()
+        if job.warm and pending:
+            libraries = warm_engines(pending)
+            pending = tuple(replace(t, libraries=libraries) for t in pending)
+        t0 = time.perf_counter()
+        with progress(len(pending), "sweep") as advance:
+            for res in executor(pending):
+                rs.write_chunk(out, fp, res)
+                done[res.index] = res
+                n_done += len(res.rows)
+                failed += sum(r.status != "ok" for r in res.rows)
+                advance(_label(n_done, n_runs, failed, t0, n_runs - resumed))
+                if on_chunk:
+                    on_chunk(res.index)
+        t_run = time.perf_counter() - t0
     rows: dict[int, RunRow] = {r.run: r for c in done.values() for r in c.rows}
     table = rs.results_table(spec, design, plan_runs(spec, design), rows,
                              job.model.supply.model)

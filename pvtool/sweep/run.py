@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterable, Iterator
+from contextlib import AbstractContextManager, contextmanager, nullcontext
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -183,8 +184,17 @@ def warm_engines(tasks: Iterable[ChunkTask]) -> tuple[LibraryRef, ...]:
     return tuple(refs)
 
 
-#: ``executor(tasks)``: yields each task's result as it finishes (any order).
+#: ``executor(tasks)``: yields each task's result as it finishes (any order). An executor
+#: with workers to start may also have a ``started()`` context manager that starts them
+#: ahead of the call (:class:`ProcessExecutor`, :func:`started`).
 Executor = Callable[[tuple[ChunkTask, ...]], Iterator[ChunkResult]]
+
+
+def started(executor: Executor) -> AbstractContextManager:
+    """``executor.started()`` if it can start its workers ahead of its first call, else a
+    context that does nothing."""
+    start = getattr(executor, "started", None)
+    return start() if start is not None else nullcontext()
 
 
 def inline_executor(tasks: tuple[ChunkTask, ...]) -> Iterator[ChunkResult]:
@@ -193,24 +203,62 @@ def inline_executor(tasks: tuple[ChunkTask, ...]) -> Iterator[ChunkResult]:
         yield run_chunk(t)
 
 
+def _ready() -> None:
+    """A worker's first task: nothing; unpickling it imports this module."""
+
+
+class ProcessExecutor:
+    """Run the tasks on ``workers`` local processes, spawned, each keeping its engines for
+    its next tasks.
+
+    Within :meth:`started` the processes start ahead of the call: each spawns and imports
+    pvtool (about 1 s) while this process warms the engines (:func:`warm_engines`), and
+    the call uses them; without it the call starts and stops its own.
+    """
+
+    def __init__(self, workers: int) -> None:
+        self.workers = workers
+        self._pool = None
+
+    @contextmanager
+    def started(self) -> Iterator[None]:
+        """Start the worker processes now; stop them on leaving."""
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        pool = ProcessPoolExecutor(max_workers=self.workers,
+                                   mp_context=multiprocessing.get_context("spawn"))
+        try:
+            for _ in range(self.workers):  # one process is spawned per task waiting
+                pool.submit(_ready)
+            self._pool = pool
+            yield
+        finally:
+            self._pool = None
+            pool.shutdown(wait=True, cancel_futures=True)
+
+    def __call__(self, tasks: tuple[ChunkTask, ...]) -> Iterator[ChunkResult]:
+        if self._pool is None:
+            with self.started():
+                yield from self._results(tasks)
+        else:
+            yield from self._results(tasks)
+
+    def _results(self, tasks: tuple[ChunkTask, ...]) -> Iterator[ChunkResult]:
+        from concurrent.futures import as_completed
+
+        futures = [self._pool.submit(run_chunk, t) for t in tasks]
+        try:
+            for f in as_completed(futures):
+                yield f.result()
+        finally:
+            for f in futures:
+                f.cancel()
+
+
 def process_executor(workers: int) -> Executor:
-    """Run the tasks on ``workers`` local processes (spawned, each keeping its engines
-    for its next tasks); one worker runs them in this process."""
+    """Run the tasks on ``workers`` local processes (:class:`ProcessExecutor`); one
+    worker runs them in this process."""
     if workers <= 1:
         return inline_executor
-
-    def run(tasks: tuple[ChunkTask, ...]) -> Iterator[ChunkResult]:
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor, as_completed
-
-        ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-            futures = [pool.submit(run_chunk, t) for t in tasks]
-            try:
-                for f in as_completed(futures):
-                    yield f.result()
-            finally:
-                for f in futures:
-                    f.cancel()
-
-    return run
+    return ProcessExecutor(workers)

@@ -10,7 +10,14 @@ from pvtool.model.rigfile import load_rig
 from pvtool.sim.metrics import FRAME_COLUMNS, run_metrics
 from pvtool.sim.scenario import run_scenario
 from pvtool.sweep.design import make_design
-from pvtool.sweep.run import _metric_values, make_tasks, run_chunk, run_scenario_of
+from pvtool.sweep.run import (
+    ProcessExecutor,
+    _metric_values,
+    make_tasks,
+    run_chunk,
+    run_scenario_of,
+    started,
+)
 from pvtool.sweep.spec import load_spec
 
 
@@ -29,3 +36,26 @@ def test_a_task_on_one_engine_gives_each_run_s_own_metrics(tmp_path) -> None:
         assert np.array_equal(row.metrics, _metric_values(run_metrics(alone.columns)),
                               equal_nan=True), plan
     assert len({r.metrics[0] for r in rows}) == len(rows)  # max |z1| differs run to run
+
+
+def test_workers_started_ahead_serve_the_call(tmp_path) -> None:
+    """ProcessExecutor.started spawns its workers before any task (while the main
+    process warms the engines) and the call runs every task on those same processes,
+    with the rows run_chunk gives here; the worker does not import pandas (it starts
+    0.4 s sooner). Without started() a call starts and stops processes of its own."""
+    spec = load_spec(write_spec(tmp_path))
+    tasks = make_tasks(spec, make_design(spec), load_rig(RIG))[:3]
+    here = {t.index: run_chunk(t).rows for t in tasks}
+    ex = ProcessExecutor(2)
+    with started(ex):
+        pool = ex._pool
+        assert pool is not None and len(pool._processes) == 2  # spawned, no task given
+        pids = set(pool._processes)
+        got = {r.index: r.rows for r in ex(tasks)}
+        assert set(pool._processes) == pids
+        assert not pool.submit(eval, "'pandas' in __import__('sys').modules").result()
+    assert ex._pool is None
+    assert {i: [(r.run, r.status, r.metrics) for r in rows] for i, rows in got.items()} == \
+        {i: [(r.run, r.status, r.metrics) for r in rows] for i, rows in here.items()}
+    again = {r.index for r in ex(tasks)}
+    assert again == set(here) and ex._pool is None
