@@ -8,6 +8,10 @@ Flow map of valve i (DESIGN.md §1): ``Qv_i = K_i(x_i) reg_sqrt(dP_i)`` with
   through the points ``(opening_grid[j], K[j])``, zero for ``s <= 0`` and flat beyond
   the last point. Written as a sum of clipped ramps, so it is valid for numbers and
   CasADi symbols and linear in the knots ``K`` (identification relies on that).
+
+A valve prepared for the engine (:func:`prepare_valve`, once per chunk) holds its table
+as :class:`Clamps`, the same map with one subtraction fewer per segment
+(:func:`clamp_sum`), and its inverse as segments.
 """
 
 from __future__ import annotations
@@ -77,14 +81,51 @@ class InverseSegments:
 
 
 @dataclass(frozen=True)
+class Clamps:
+    """A non-decreasing piecewise-linear map as clamps (:func:`clamp_sum`): the breakpoints
+    ``lo`` and ``hi`` of each segment, its ``slope``, and ``offset = sum_j slope_j lo_j``."""
+
+    lo: tuple[Any, ...]
+    hi: tuple[Any, ...]
+    slope: tuple[Any, ...]
+    offset: Any
+
+
+def clamps(start: Sequence[Any], width: Sequence[Any], slope: Sequence[Any]) -> Clamps:
+    """The :class:`Clamps` of the segments ``start``, ``width``, ``slope``."""
+    offset = 0.0
+    for a, k in zip(start, slope, strict=True):
+        offset = offset + k * a
+    return Clamps(tuple(start), tuple(a + w for a, w in zip(start, width, strict=True)),
+                  tuple(slope), offset)
+
+
+def clamp_sum(u: Any, c: Clamps) -> Any:
+    """``max(sum_j slope_j clip(u, lo_j, hi_j) - offset, 0)``.
+
+    For non-negative slopes and ``lo[0] = 0`` this is the segment sum
+    ``sum_j slope_j clip(u - lo_j, 0, hi_j - lo_j)`` of :func:`segments_gain` (zero for
+    ``u <= 0``), without its subtraction per segment: the engine evaluates every valve's
+    table in every RK4 stage (1.09x, BENCHMARKS.md, eighth session). Non-decreasing in
+    ``u`` to the last bit, as each term is. Not for the inverse: a flat segment's floored
+    slope (1e12 V per m^3/s/sqrt(Pa)) would make ``offset`` large enough to cost the
+    command its last 1e-11 V.
+    """
+    out = 0.0 * u
+    for a, b, k in zip(c.lo, c.hi, c.slope, strict=True):
+        out = out + k * ops.clip(u, a, b)
+    return ops.fmax(out - c.offset, 0.0)
+
+
+@dataclass(frozen=True)
 class PreparedValve:
-    """A valve with its table and its inverse turned into segments and its full-open gain
-    ``K_full``, computed once per run (see :func:`prepare_valve`)."""
+    """A valve with its table as :class:`Clamps`, its inverse as segments, its full-open
+    gain ``K_full`` and steepest slope, computed once per run (see :func:`prepare_valve`)."""
 
     deadband: Any
     v_min: Any
     v_max: Any
-    segments: TableSegments
+    segments: Clamps
     inverse: InverseSegments
     K_full: Any
     slope_max: Any
@@ -137,13 +178,15 @@ def inverse_segments(grid: Sequence[Any], K: Sequence[Any]) -> InverseSegments:
 
 
 def prepare_valve(valve: Valve | ConventionalValve) -> PreparedValve:
-    """Valve with precomputed table and inverse segments (conventional: v_min = -v_max)."""
+    """Valve with its table as :class:`Clamps` and its inverse as segments (conventional:
+    v_min = -v_max)."""
     v_min = getattr(valve, "v_min", -valve.v_max)
+    seg = table_segments(valve.opening_grid, valve.K)
+    inv = inverse_segments(valve.opening_grid, valve.K)
     return PreparedValve(valve.deadband, v_min, valve.v_max,
-                         table_segments(valve.opening_grid, valve.K),
-                         inverse_segments(valve.opening_grid, valve.K),
-                         flow_gain(valve.v_max, valve),
-                         _max_slope(table_segments(valve.opening_grid, valve.K)),
+                         clamps(seg.start, seg.width, seg.slope),
+                         inv,
+                         flow_gain(valve.v_max, valve), _max_slope(seg),
                          getattr(valve, "port_ratio", 1.0))
 
 
@@ -163,9 +206,9 @@ def flow_gain_bound(x: Any, valve: Valve | ConventionalValve | PreparedValve) ->
 
 def flow_gain(x: Any, valve: Valve | ConventionalValve | PreparedValve) -> Any:
     """K(x) in m^3/s/sqrt(Pa) at virtual opening ``x`` (V)."""
-    seg = valve.segments if isinstance(valve, PreparedValve) else table_segments(
-        valve.opening_grid, valve.K)
-    return segments_gain(x - valve.deadband, seg)
+    if isinstance(valve, PreparedValve):
+        return clamp_sum(x - valve.deadband, valve.segments)
+    return segments_gain(x - valve.deadband, table_segments(valve.opening_grid, valve.K))
 
 
 def inverse_flow_gain(K_des: Any, valve: Valve | ConventionalValve | PreparedValve) -> Any:

@@ -161,7 +161,9 @@ def test_stiffness_bound_counts_an_open_check_valve(rig: Rig, lowering) -> None:
     dx = np.array(plant.derivative(x, u, pp), dtype=float)
     lam = float(plant.stiffness_bound(x, u, pp, dx, 1e-3))
     V2 = c.Vh2 - c.A2 * f.x_L.iloc[k]
-    assert lam >= beta / V2 * G  # the Gershgorin row of P2 with the check valve
+    # the Gershgorin row of P2 with the check valve (V2 here from the logged x_L: equal
+    # to the plant's to rounding)
+    assert lam >= beta / V2 * G * (1.0 - 1e-12)
     # far above cracking and not falling, it does not count
     x_hi = x.copy()
     x_hi[3] = 2e6

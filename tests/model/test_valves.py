@@ -3,6 +3,8 @@ inverse and regressors, and the sign conventions of Eqs. (3)-(4)."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -13,6 +15,7 @@ from pvtool.model.valves import (
     flow_gain,
     inverse_flow_gain,
     orifice_flow,
+    prepare_valve,
     programmable_valve_flows,
     reg_sqrt,
     table_basis,
@@ -132,6 +135,32 @@ def test_inverse_flow_gain_is_closed_for_no_flow_and_saturates() -> None:
         assert inverse_flow_gain(2.0 * v.K[-1], v) == pytest.approx(top)
         k_small = 1e-3 * v.K[1]
         assert v.deadband < inverse_flow_gain(k_small, v) < v.deadband + v.opening_grid[1]
+
+
+def test_prepared_valves_give_the_same_tables_and_inverses(rig: Rig) -> None:
+    """The engine's clamp form of a table (prepare_valve, clamp_sum) against the segment
+    sum, on the rig's valves and the irregular tables: equal to rounding, zero at and
+    below the deadband exactly, non-decreasing to the last bit; the prepared inverse is
+    the same segment sum."""
+    for v in (*rig.valves, rig.conventional, ODD, INC):
+        p = prepare_valve(v)
+        x = np.linspace(v.deadband - 1.0, v.deadband + v.opening_grid[-1] + 1.0, 20001)
+        K, Kp = flow_gain(x, v), flow_gain(x, p)
+        assert np.max(np.abs(Kp - K)) <= 1e-13 * v.K[-1], v
+        assert np.all(Kp[x <= v.deadband] == 0.0)
+        assert np.all(np.diff(Kp) >= 0.0)
+        k = np.linspace(-0.1 * v.K[-1], 1.2 * v.K[-1], 20001)
+        s, sp = inverse_flow_gain(k, v), inverse_flow_gain(k, p)
+        assert np.array_equal(sp, s)
+        # the same in CasADi, the valve prepared from symbolic knots as the engine does
+        Ks = ca.SX.sym("K", len(v.K))
+        sym = prepare_valve(replace(v, K=tuple(Ks[i] for i in range(len(v.K)))))
+        xs, ks = ca.SX.sym("x"), ca.SX.sym("k")
+        f = ca.Function("f", [xs, ks, Ks], [flow_gain(xs, sym), inverse_flow_gain(ks, sym)])
+        fm = f.map(len(x[::100]))
+        Kc, sc = (np.asarray(a).ravel() for a in fm(x[::100], k[::100], np.asarray(v.K)))
+        assert np.allclose(Kc, Kp[::100], rtol=1e-14, atol=1e-30)
+        assert np.allclose(sc, sp[::100], rtol=1e-14, atol=1e-14)
 
 
 def test_table_basis_reproduces_table_gain() -> None:
