@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Iterator
-from contextlib import ExitStack
+from contextlib import ExitStack, contextmanager
 
 from pvtool.errors import InputError
 from pvtool.sweep.run import ChunkResult, ChunkTask, Executor, run_chunk
@@ -78,31 +78,62 @@ def local_cluster(workers: int):
             silence_logs=logging.CRITICAL)
 
 
-def dask_executor(address: str, workers: int, tag: str) -> Executor:
+class DaskExecutor:
     """Run the tasks on the Dask scheduler at ``address`` (``local``: a LocalCluster of
     ``workers`` single-threaded processes); ``tag`` makes the task keys unique to the
-    sweep."""
-    distributed = _distributed()
+    sweep.
 
-    def run(tasks: tuple[ChunkTask, ...]) -> Iterator[ChunkResult]:
+    Within :meth:`started` the cluster starts (or the client connects) ahead of the
+    call, while the main process warms the engines, as the local workers do
+    (:class:`~pvtool.sweep.run.ProcessExecutor`); without it the call connects itself.
+    """
+
+    def __init__(self, address: str, workers: int, tag: str) -> None:
+        self._distributed = _distributed()
+        self.address, self.workers, self.tag = address, workers, tag
+        self._client = None
+
+    @contextmanager
+    def started(self) -> Iterator[None]:
+        """Start the local cluster or connect to the scheduler now; close on leaving."""
+        distributed = self._distributed
         # distributed logs every start and connection at INFO; pvtool prints warnings only
         logging.getLogger("distributed").setLevel(logging.WARNING)
         with ExitStack() as stack:
-            if address == "local":
-                cluster = stack.enter_context(local_cluster(workers))
+            if self.address == "local":
+                cluster = stack.enter_context(local_cluster(self.workers))
                 client = stack.enter_context(distributed.Client(cluster))
             else:
                 try:
-                    client = stack.enter_context(distributed.Client(address, timeout=30))
+                    client = stack.enter_context(distributed.Client(self.address,
+                                                                    timeout=30))
                 except OSError as err:
-                    raise InputError(f"--scheduler {address}: cannot connect ({err})") \
-                        from None
-            futures = [client.submit(run_chunk, t, key=f"pvtool-sweep-{tag}-{t.index}",
-                                     pure=False) for t in tasks]
+                    raise InputError(f"--scheduler {self.address}: cannot connect "
+                                     f"({err})") from None
+            self._client = client
             try:
-                for fut in distributed.as_completed(futures):
-                    yield fut.result()
+                yield
             finally:
-                client.cancel(futures)
+                self._client = None
 
-    return run
+    def __call__(self, tasks: tuple[ChunkTask, ...]) -> Iterator[ChunkResult]:
+        if self._client is None:
+            with self.started():
+                yield from self._results(tasks)
+        else:
+            yield from self._results(tasks)
+
+    def _results(self, tasks: tuple[ChunkTask, ...]) -> Iterator[ChunkResult]:
+        client = self._client
+        futures = [client.submit(run_chunk, t, key=f"pvtool-sweep-{self.tag}-{t.index}",
+                                 pure=False) for t in tasks]
+        try:
+            for fut in self._distributed.as_completed(futures):
+                yield fut.result()
+        finally:
+            client.cancel(futures)
+
+
+def dask_executor(address: str, workers: int, tag: str) -> Executor:
+    """Run the tasks on the Dask scheduler at ``address`` (:class:`DaskExecutor`)."""
+    return DaskExecutor(address, workers, tag)

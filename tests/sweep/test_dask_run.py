@@ -12,9 +12,10 @@ from sweepcase import RIG, TINY_SPEC, write_spec
 
 from pvtool.model.rigfile import load_rig
 from pvtool.sweep.dask_run import LOCAL_CONFIG, MALLOC_TRIM, dask_executor, local_cluster
+from pvtool.sweep.design import make_design
 from pvtool.sweep.driver import SweepJob, execute
 from pvtool.sweep.results import read_table
-from pvtool.sweep.run import inline_executor
+from pvtool.sweep.run import inline_executor, make_tasks, run_chunk, started
 from pvtool.sweep.spec import load_spec
 
 distributed = pytest.importorskip("distributed")
@@ -83,3 +84,21 @@ def test_local_cluster_equals_local_path_with_a_worker_killed(cluster, local):
     assert (f["status"] == "ok").all()
     for name in ("results.csv", "sensitivity.csv"):
         assert (folder / "kill" / name).read_bytes() == (folder / "local" / name).read_bytes()
+
+
+def test_started_connects_before_the_call_and_serves_it(cluster, local):
+    """DaskExecutor.started connects its client before any task (while the main process
+    warms the engines); the call runs the tasks through that client, with the rows of
+    the local path; on leaving, the client is closed."""
+    spec, model, _ = local
+    tasks = make_tasks(spec, make_design(spec), model)[:2]
+    ex = dask_executor(cluster.scheduler_address, 0, "started")
+    with started(ex):
+        client = ex._client
+        assert client is not None and client.status == "running"
+        got = {r.index: r.rows for r in ex(tasks)}
+        assert ex._client is client
+    assert ex._client is None and client.status == "closed"
+    here = {t.index: run_chunk(t).rows for t in tasks}
+    assert {i: [(r.run, r.status, r.metrics) for r in rows] for i, rows in got.items()} == \
+        {i: [(r.run, r.status, r.metrics) for r in rows] for i, rows in here.items()}
