@@ -50,6 +50,7 @@ from pvtool.identify.stages import (
 from pvtool.identify.subset import Subset
 from pvtool.identify.summary import (
     ESTIMATED,
+    NOMINAL,
     WITH_STDERR,
     Autocorrelation,
     CrossCorrelation,
@@ -285,8 +286,9 @@ def _valve_summaries(rig: Rig, ident_rig: Rig, est: _Estimates) -> dict[str, Val
         cis = [None] + [ci95(float(k), e) for k, e in zip(ident_rig.valves[i].K[1:],
                                                            kse[1:], strict=True)]
         db_ident = s1.deadband_estimated(i)
-        # a deadband stage 1 left nominal: NOMINAL with the design range as its SE
-        db_st = _status(est.s2, 1 + i) if ident else ESTIMATED
+        # a deadband stage 1 left nominal: NOMINAL with the design range as its SE; the
+        # deadband of a valve not identified at all: NOMINAL without one (no fit saw it)
+        db_st = _status(est.s2, 1 + i) if ident else NOMINAL
         db_se = float(se_p[1 + i]) if ident and db_st in WITH_STDERR else None
         valve = ident_rig.valves[i]
         out[name] = ValveSummary(

@@ -369,6 +369,8 @@ def test_unexcited_valves_are_not_identified(rig: Rig, truth: Rig, tmp_path: Pat
             assert v["K"] == list(rig.valves[i].K)
             assert v["deadband"]["value"] == rig.valves[i].deadband
             assert v["deadband"]["stderr"] is None
+            assert v["deadband"]["status"] == "nominal"
+            assert doc["identification"]["valves"][name]["deadband_status"] == "nominal"
             assert model.valves[i] == rig.valves[i]
             assert doc["identification"]["valves"][name]["identified"] is False
             assert all(math.isnan(x) for x in doc["identification"]["valves"][name][
