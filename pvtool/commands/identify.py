@@ -133,7 +133,7 @@ def _valve_row(name: str, v, kfull: float) -> str:
             else "")
         status = "identified"
     else:
-        db = f"{v.deadband.value:.3f} (nominal)"
+        db = v.deadband.text(".3f")  # nominal, with the design range's SE
         knots = f"0/{n_knots} (nominal map)"
         status = "NOT IDENTIFIED"
     return f"{name:<6}{status:<16}{db:<{_DB_WIDTH}}{kfull:<30.3e}{knots}"

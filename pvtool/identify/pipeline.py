@@ -68,6 +68,7 @@ from pvtool.identify.summary import (
     ci95,
     finite_or_none,
 )
+from pvtool.identify.twostep import NOMINAL_DEADBAND_SD
 from pvtool.identify.validate import Validation
 from pvtool.model.params import VALVE_NAMES, Rig
 
@@ -286,10 +287,13 @@ def _valve_summaries(rig: Rig, ident_rig: Rig, est: _Estimates) -> dict[str, Val
         cis = [None] + [ci95(float(k), e) for k, e in zip(ident_rig.valves[i].K[1:],
                                                            kse[1:], strict=True)]
         db_ident = s1.deadband_estimated(i)
-        # a deadband stage 1 left nominal: NOMINAL with the design range as its SE; the
-        # deadband of a valve not identified at all: NOMINAL without one (no fit saw it)
-        db_st = _status(est.s2, 1 + i) if ident else NOMINAL
-        db_se = float(se_p[1 + i]) if ident and db_st in WITH_STDERR else None
+        # a deadband stage 1 left nominal: NOMINAL with the design range as its SE; so is
+        # the deadband of a valve not identified at all (no fit saw it)
+        if ident:
+            db_st = _status(est.s2, 1 + i)
+            db_se = float(se_p[1 + i]) if db_st in WITH_STDERR else None
+        else:
+            db_st, db_se = NOMINAL, NOMINAL_DEADBAND_SD
         valve = ident_rig.valves[i]
         out[name] = ValveSummary(
             identified=bool(ident),

@@ -15,7 +15,7 @@ from collections.abc import Iterator
 from contextlib import ExitStack, contextmanager
 
 from pvtool.errors import InputError
-from pvtool.sweep.run import ChunkResult, ChunkTask, Executor, run_chunk
+from pvtool.sweep.run import ChunkResult, ChunkTask, Executor, StartingExecutor, run_chunk
 
 #: Install line named when dask.distributed is missing.
 DASK_EXTRA = "pip install 'pvtool[dask]'"
@@ -78,7 +78,7 @@ def local_cluster(workers: int):
             silence_logs=logging.CRITICAL)
 
 
-class DaskExecutor:
+class DaskExecutor(StartingExecutor):
     """Run the tasks on the Dask scheduler at ``address`` (``local``: a LocalCluster of
     ``workers`` single-threaded processes); ``tag`` makes the task keys unique to the
     sweep.
@@ -116,12 +116,9 @@ class DaskExecutor:
             finally:
                 self._client = None
 
-    def __call__(self, tasks: tuple[ChunkTask, ...]) -> Iterator[ChunkResult]:
-        if self._client is None:
-            with self.started():
-                yield from self._results(tasks)
-        else:
-            yield from self._results(tasks)
+    @property
+    def running(self) -> bool:
+        return self._client is not None
 
     def _results(self, tasks: tuple[ChunkTask, ...]) -> Iterator[ChunkResult]:
         client = self._client

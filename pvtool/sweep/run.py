@@ -207,7 +207,29 @@ def _ready() -> None:
     """A worker's first task: nothing; unpickling it imports this module."""
 
 
-class ProcessExecutor:
+class StartingExecutor:
+    """An executor whose workers can start ahead of its call: a subclass gives
+    ``started()`` (a context manager: start the workers, stop them on leaving), the
+    property ``running`` (true within it) and ``_results(tasks)``; a call outside
+    ``started()`` starts and stops the workers itself."""
+
+    running: bool
+
+    def started(self) -> AbstractContextManager:
+        raise NotImplementedError
+
+    def _results(self, tasks: tuple[ChunkTask, ...]) -> Iterator[ChunkResult]:
+        raise NotImplementedError
+
+    def __call__(self, tasks: tuple[ChunkTask, ...]) -> Iterator[ChunkResult]:
+        if self.running:
+            yield from self._results(tasks)
+        else:
+            with self.started():
+                yield from self._results(tasks)
+
+
+class ProcessExecutor(StartingExecutor):
     """Run the tasks on ``workers`` local processes, spawned, each keeping its engines for
     its next tasks.
 
@@ -237,12 +259,9 @@ class ProcessExecutor:
             self._pool = None
             pool.shutdown(wait=True, cancel_futures=True)
 
-    def __call__(self, tasks: tuple[ChunkTask, ...]) -> Iterator[ChunkResult]:
-        if self._pool is None:
-            with self.started():
-                yield from self._results(tasks)
-        else:
-            yield from self._results(tasks)
+    @property
+    def running(self) -> bool:
+        return self._pool is not None
 
     def _results(self, tasks: tuple[ChunkTask, ...]) -> Iterator[ChunkResult]:
         from concurrent.futures import as_completed

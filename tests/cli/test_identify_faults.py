@@ -111,7 +111,8 @@ def test_undetermined_estimates_say_so(short_log, tmp_path):
         assert db.text(".3f") in line and f"({db.status})" in line
         assert ident["valves"][name]["deadband_status"] == db.status
         assert np.isnan(ident["valves"][name]["deadband_stderr"]) == (db.stderr is None)
-        assert rows[f"{name} deadband"][3] == _se_cell(db.status, db.stderr)
+        if s.valves[name].identified:  # the report says "not identified" otherwise
+            assert rows[f"{name} deadband"][3] == _se_cell(db.status, db.stderr)
     for name, j in knots:
         v = s.valves[name]
         assert ident["valves"][name]["K_status"][j] == v.K_status[j]

@@ -368,7 +368,7 @@ def test_unexcited_valves_are_not_identified(rig: Rig, truth: Rig, tmp_path: Pat
             assert not any(v["knot_identified"][1:])
             assert v["K"] == list(rig.valves[i].K)
             assert v["deadband"]["value"] == rig.valves[i].deadband
-            assert v["deadband"]["stderr"] is None
+            assert v["deadband"]["stderr"] == pytest.approx(1.0 / math.sqrt(12.0))
             assert v["deadband"]["status"] == "nominal"
             assert doc["identification"]["valves"][name]["deadband_status"] == "nominal"
             assert model.valves[i] == rig.valves[i]
