@@ -106,7 +106,7 @@ def clamp_sum(u: Any, c: Clamps) -> Any:
     For non-negative slopes and ``lo[0] = 0`` this is the segment sum
     ``sum_j slope_j clip(u - lo_j, 0, hi_j - lo_j)`` of :func:`segments_gain` (zero for
     ``u <= 0``), without its subtraction per segment: the engine evaluates every valve's
-    table in every RK4 stage (1.09x, BENCHMARKS.md, eighth session). Non-decreasing in
+    table in every RK4 stage (1.08x, BENCHMARKS.md, eighth session). Non-decreasing in
     ``u`` to the last bit, as each term is. Not for the inverse: a flat segment's floored
     slope (1e12 V per m^3/s/sqrt(Pa)) would make ``offset`` large enough to cost the
     command its last 1e-11 V.

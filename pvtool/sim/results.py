@@ -86,7 +86,7 @@ if TYPE_CHECKING:
     Columns: TypeAlias = pd.DataFrame | Mapping[str, np.ndarray]
 else:
     # pandas is imported where a frame is built or written, not here: a sweep worker
-    # never builds one and starts 0.4 s sooner without it (0.97 s with it)
+    # never builds one (its import of pvtool.sweep.run: 1.15 s with pandas, 0.48 s)
     Columns = Mapping
 
 

@@ -185,16 +185,15 @@ def warm_engines(tasks: Iterable[ChunkTask]) -> tuple[LibraryRef, ...]:
 
 
 #: ``executor(tasks)``: yields each task's result as it finishes (any order). An executor
-#: with workers to start may also have a ``started()`` context manager that starts them
-#: ahead of the call (:class:`ProcessExecutor`, :func:`started`).
+#: with workers to start is a :class:`StartingExecutor`, whose ``started()`` starts them
+#: ahead of the call (:func:`started`).
 Executor = Callable[[tuple[ChunkTask, ...]], Iterator[ChunkResult]]
 
 
 def started(executor: Executor) -> AbstractContextManager:
-    """``executor.started()`` if it can start its workers ahead of its first call, else a
-    context that does nothing."""
-    start = getattr(executor, "started", None)
-    return start() if start is not None else nullcontext()
+    """``executor.started()`` if it can start its workers ahead of its first call (a
+    :class:`StartingExecutor`), else a context that does nothing."""
+    return executor.started() if isinstance(executor, StartingExecutor) else nullcontext()
 
 
 def inline_executor(tasks: tuple[ChunkTask, ...]) -> Iterator[ChunkResult]:
