@@ -48,6 +48,9 @@ ROOT = Path(__file__).resolve().parents[1]
 Z95 = 1.959964
 #: What ``--save`` records of the robust covariance's inputs in the current seed.
 _CAPTURED: dict[str, np.ndarray] = {}
+#: Statuses of the values stage 2 keeps that carry an SE (pvtool.identify.summary), whose
+#: intervals are counted apart from the estimated entries.
+KEPT = ("from stage 1", "nominal")
 #: Gauge pressure (Pa) below which ``--air-floor-only`` lowers the truth's modulus.
 FLOOR_TOP = -0.35e5
 
@@ -141,7 +144,9 @@ def one_seed(seed: int, seconds: float, rig, truth, effects) -> dict[str, np.nda
     s1 = equation_error(stack([prep], rig), rig)
     s2, _ = output_error([prep], rig, s1)
     est = np.array([st == "estimated" for st in s2.status_p])
+    kept = {k: np.array([st == k for st in s2.status_p]) for k in KEPT}
     out = {"p": s2.p, "cov": s2.cov_p, "cov_white": s2.cov_p_white, "est": est,
+           **{f"kept_{k}": v for k, v in kept.items()},
            "cov_stage2": s2.cov_p_stage2, "db_identified": np.array(s1.deadband_identified),
            **{k: v.copy() for k, v in _CAPTURED.items()}}
     out["cov_cluster"] = cluster_covariance(out, 2.0)
@@ -191,6 +196,14 @@ def report(runs: list[dict[str, np.ndarray]], p_true: np.ndarray, names: dict[st
                  f"{100 * np.mean(np.abs(z) <= Z95):.0f} %, median |error| / SE "
                  f"{np.median(np.abs(z)):.2f} (0.67 if calibrated); frozen values exact: "
                  f"{100 * np.mean(np.abs(z2) <= Z95):.0f} %, {np.median(np.abs(z2)):.2f}")
+    for k in KEPT:  # the values stage 2 keeps, with the SE identification reports
+        m = [(r["p"] - p_true)[r[f"kept_{k}"]] / np.sqrt(np.diag(r["cov"])[r[f"kept_{k}"]])
+             for r in runs if f"kept_{k}" in r]
+        zk = np.concatenate(m) if m else np.zeros(0)
+        zk = zk[np.isfinite(zk)]
+        lines.append(f"  entries with status {k!r} ({zk.size}): " + (
+            f"coverage {100 * np.mean(np.abs(zk) <= Z95):.0f} %, median |error| / SE "
+            f"{np.median(np.abs(zk)):.2f}" if zk.size else "none"))
     return lines
 
 
