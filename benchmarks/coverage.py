@@ -44,13 +44,15 @@ from pathlib import Path
 
 import numpy as np
 
+from pvtool.identify.summary import FROM_STAGE1, NOMINAL
+
 ROOT = Path(__file__).resolve().parents[1]
 Z95 = 1.959964
 #: What ``--save`` records of the robust covariance's inputs in the current seed.
 _CAPTURED: dict[str, np.ndarray] = {}
-#: Statuses of the values stage 2 keeps that carry an SE (pvtool.identify.summary), whose
-#: intervals are counted apart from the estimated entries.
-KEPT = ("from stage 1", "nominal")
+#: Statuses of the values stage 2 keeps that carry an SE, whose intervals are counted
+#: apart from the estimated entries.
+KEPT = (FROM_STAGE1, NOMINAL)
 #: Gauge pressure (Pa) below which ``--air-floor-only`` lowers the truth's modulus.
 FLOOR_TOP = -0.35e5
 
@@ -198,7 +200,7 @@ def report(runs: list[dict[str, np.ndarray]], p_true: np.ndarray, names: dict[st
                  f"{100 * np.mean(np.abs(z2) <= Z95):.0f} %, {np.median(np.abs(z2)):.2f}")
     for k in KEPT:  # the values stage 2 keeps, with the SE identification reports
         m = [(r["p"] - p_true)[r[f"kept_{k}"]] / np.sqrt(np.diag(r["cov"])[r[f"kept_{k}"]])
-             for r in runs if f"kept_{k}" in r]
+             for r in runs]
         zk = np.concatenate(m) if m else np.zeros(0)
         zk = zk[np.isfinite(zk)]
         lines.append(f"  entries with status {k!r} ({zk.size}): " + (

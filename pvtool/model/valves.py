@@ -186,7 +186,7 @@ def prepare_valve(valve: Valve | ConventionalValve) -> PreparedValve:
     return PreparedValve(valve.deadband, v_min, valve.v_max,
                          clamps(seg.start, seg.width, seg.slope),
                          inv,
-                         flow_gain(valve.v_max, valve), _max_slope(seg),
+                         segments_gain(valve.v_max - valve.deadband, seg), _max_slope(seg),
                          getattr(valve, "port_ratio", 1.0))
 
 
