@@ -149,7 +149,8 @@ def one_seed(seed: int, seconds: float, rig, truth, effects) -> dict[str, np.nda
     kept = {k: np.array([st == k for st in s2.status_p]) for k in KEPT}
     out = {"p": s2.p, "cov": s2.cov_p, "cov_white": s2.cov_p_white, "est": est,
            **{f"kept_{k}": v for k, v in kept.items()},
-           "cov_stage2": s2.cov_p_stage2, "db_identified": np.array(s1.deadband_identified),
+           "cov_stage2": s2.cov_p_stage2, "stage1_scale": np.array(s2.stage1_scale),
+           "db_identified": np.array(s1.deadband_identified),
            **{k: v.copy() for k, v in _CAPTURED.items()}}
     out["cov_cluster"] = cluster_covariance(out, 2.0)
     return out
@@ -247,7 +248,8 @@ def main(argv: list[str]) -> int:
         z = [f"{n} {(r['p'][j] - p_true[j]) / np.sqrt(r['cov'][j, j]):+.2f} SE"
              if r["est"][j] and r["cov"][j, j] > 0 else f"{n} not estimated"
              for n, j in names.items()]
-        print(f"seed {seed}: " + ", ".join(z), flush=True)
+        print(f"seed {seed}: " + ", ".join(z)
+              + f"; stage-1 covariance x {float(r['stage1_scale']):.3g}", flush=True)
     print(f"{args.seeds} seeds, {args.seconds:g} s logs, HAC bandwidth {oe.HAC_S:g} s, "
           f"truth {args.truth.name}{' (tables on the grid)' if args.tables_on_grid else ''}"
           f", effects {(args.effects or args.truth).name}"

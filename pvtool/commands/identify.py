@@ -81,6 +81,10 @@ def result_table(result: IdentifyResult) -> list[str]:
         lines.append(f"fitted on {sum(sub.seconds_used):.0f} s of "
                      f"{sum(sub.seconds_total):.0f} s chosen by excitation; free-run fit "
                      f"on the full identification logs: {fits}")
+    s2 = s.stage2
+    if s2 is not None and s2.stage1_cov_scale > 1.0:
+        lines.append(f"values kept from stage 1: its covariance x {s2.stage1_cov_scale:.3g}"
+                     " from its discrepancy with stage 2 on the parameters both estimate")
     eq = s.equation_error
     if eq.fit_P1 is not None:
         lines.append(f"equation-error fit ({eq.data} data): P1 rate {eq.fit_P1:.1f} %, "

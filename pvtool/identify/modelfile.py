@@ -60,8 +60,10 @@ def model_toml(result: Any, date: str | None = None) -> str:
         "note": "standard errors of the output-error stage, robust to correlated residuals "
                 "(HAC sandwich over the shooting intervals); *_ci95: 95 % "
                 "intervals value +- 1.96 SE; nan = not estimated (status: at bound or not "
-                "determined); status from stage 1 / nominal: SE of stage 1 / of the "
-                "design range (a value stage 2 kept); values not identified are nominal",
+                "determined); status from stage 1 / nominal: SE of stage 1 (its covariance "
+                f"x {s.stage2.stage1_cov_scale if s.stage2 else 1.0:.3g}, from its "
+                "discrepancy with stage 2) / of the design range (a value stage 2 kept); "
+                "values not identified are nominal",
         "beta_identified": s.beta.identified,
         "beta_stderr": _toml_value(s.beta.stderr),
         "beta_status": s.beta.status,

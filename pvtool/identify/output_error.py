@@ -105,6 +105,7 @@ class Stage2Result:
     status_p: tuple[str, ...] = ()
     cov_p_white: np.ndarray | None = None
     cov_p_stage2: np.ndarray | None = None
+    stage1_scale: float = 1.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -349,11 +350,14 @@ def _final_covariances(sh: _Shooting, cur: _Iterate, full: Parametrisation,
     cov_th, cov_p2 = _covariances(sh, [c.restricted(keep) for c in cond], H, M[:, keep])
     status = parameter_status(par, cur.theta, H)
     if keep.all():
-        return H, cov_th, cov_p2, cov_p2, status
-    cov_all, _ = twostep.two_step(cov_th, H_all, keep,
-                                  twostep.frozen_covariance(preps, rig, s1, full, HAC_S))
+        return H, cov_th, cov_p2, cov_p2, status, 1.0
+    V1 = twostep.frozen_covariance(preps, rig, s1, full, HAC_S)
+    n, free = full.kind.size, keep[:full.kind.size]
+    c2 = twostep.discrepancy_scale(full.theta0[free], cur.theta, np.diag(V1)[:n][free])
+    V1[:n, :n] *= c2
+    cov_all, _ = twostep.two_step(cov_th, H_all, keep, V1)
     return (H, cov_all[np.ix_(keep, keep)], M @ cov_all @ M.T, cov_p2,
-            twostep.prior_status(status, M, keep, np.diag(cov_all), nom.shape[1]))
+            twostep.prior_status(status, M, keep, np.diag(cov_all), nom.shape[1]), c2)
 
 
 def output_error(preps: Sequence[Prepared], rig: Rig, s1: Stage1Result,
@@ -422,14 +426,14 @@ def output_error(preps: Sequence[Prepared], rig: Rig, s1: Stage1Result,
         if rel < TOL:
             converged = True
             break
-    H, cov_th, cov_p, cov_p2, status = _final_covariances(sh, cur, full, par, keep, preps,
+    H, cov_th, cov_p, cov_p2, status, c2 = _final_covariances(sh, cur, full, par, keep, preps,
                                                           rig, s1)
     rms, fit, n_samples = _fit(sh, cur)
     return Stage2Result(p=cur.p, cov_p=cov_p, theta=cur.theta, cov_theta=cov_th, rms=rms,
                         fit=fit, iterations=it, n_samples=n_samples, converged=converged,
                         status_p=tuple(status),
                         cov_p_white=_white_covariance(sh, cur, H, par.M),
-                        cov_p_stage2=cov_p2), par
+                        cov_p_stage2=cov_p2, stage1_scale=c2), par
 
 
 def _bounded_step(H: np.ndarray, g: np.ndarray, lam: float, theta: np.ndarray,

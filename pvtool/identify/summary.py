@@ -200,7 +200,9 @@ class Stage1Summary:
 @dataclass(frozen=True)
 class Stage2Summary:
     """Output-error stage: Gauss-Newton iterations, convergence, samples, residual RMS
-    (Pa) and fit % of P1 and P2 on the identification data."""
+    (Pa) and fit % of P1 and P2 on the identification data, and the factor on stage 1's
+    covariance of the values stage 2 keeps from it (1 if it keeps none;
+    :func:`~pvtool.identify.twostep.discrepancy_scale`)."""
 
     iterations: int
     converged: bool
@@ -209,6 +211,7 @@ class Stage2Summary:
     rms_P2: float
     fit_P1: float | None
     fit_P2: float | None
+    stage1_cov_scale: float = 1.0
 
 
 @dataclass(frozen=True)

@@ -45,6 +45,7 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
+from scipy import stats
 
 from pvtool.identify.continuity import (
     VALVE_SIGNS,
@@ -175,6 +176,42 @@ def frozen_covariance(preps: Sequence[Prepared], rig: Rig, s1: Stage1Result,
     V1 = np.diag(np.concatenate([np.zeros(n), np.full(m, NOMINAL_DEADBAND_SD**2)]))
     V1[:n, :n] = stage1_covariance(stack(preps, rig), rig, s1, par, bandwidth_s)
     return V1
+
+
+def discrepancy_scale(theta1: np.ndarray, theta2: np.ndarray, var1: np.ndarray) -> float:
+    """Factor ``c^2 >= 1`` on stage 1's covariance from its discrepancy with stage 2.
+
+    Stage 1's sandwich measures the scatter its residuals imply, not its deterministic
+    error on a given excitation (the equation error's filtered regressors: README
+    "Reproduction", coverage section). On the parameters both stages estimate, stage 2
+    (consistent where the model holds) shows that error: ``c^2 = max(1, (t / z)^2
+    mean((theta2 - theta1)^2 / var1))`` over the ``n`` parameters compared, ``t / z`` the
+    ratio of the 97.5 % quantiles of Student's t with ``n`` degrees of freedom and of the
+    normal distribution (the scale is estimated from ``n`` squares, so that ``estimate +-
+    1.96 SE`` keeps 95 %: tests/identify/test_twostep.py). The mean's expectation is
+    ``1 + V2 / V1`` if stage 1 were unbiased and the stages independent, so the factor
+    errs on the wide side; it assumes stage 1 errs alike, in units of its SE, on the
+    values stage 2 keeps as on those it estimates.
+
+    Parameters
+    ----------
+    theta1, theta2 : numpy.ndarray
+        Stage 1's and stage 2's values of the free parameters (units of ``theta``).
+    var1 : numpy.ndarray
+        Stage 1's variances of them (:func:`stage1_covariance`'s diagonal); entries
+        without a positive finite variance are left out.
+
+    Returns
+    -------
+    float
+        ``c^2`` (1 where no parameter qualifies).
+    """
+    ok = np.isfinite(var1) & (var1 > 0.0)
+    n = int(ok.sum())
+    if n == 0:
+        return 1.0
+    q = stats.t.ppf(0.975, n) / stats.norm.ppf(0.975)
+    return max(1.0, q * q * float(np.mean((theta2[ok] - theta1[ok]) ** 2 / var1[ok])))
 
 
 def nominal_deadbands(s1: Stage1Result, size: int) -> np.ndarray:

@@ -185,3 +185,69 @@ def test_prior_status_marks_values_kept_from_stage_1_where_they_have_a_variance(
     singular, M, keep = _kept_case(np.ones((2, 2)))
     assert singular[0] == singular[3] == NOT_DETERMINED
     assert prior_status(singular, M, keep, var, 1)[0::3] == [NOT_DETERMINED] * 2
+
+
+def test_discrepancy_scale_is_the_mean_squared_standardised_difference() -> None:
+    th1 = np.array([1.0, 2.0, 3.0, 4.0])
+    var = np.array([0.25, 1.0, 0.0, np.nan])  # the last two have no variance: left out
+    th2 = th1 + np.array([1.0, 0.0, 5.0, 5.0])  # 2 SE and 0 SE apart
+    t_over_z = 4.302653 / 1.959964  # 97.5 % quantiles: Student's t, 2 dof; normal
+    assert twostep.discrepancy_scale(th1, th2, var) == pytest.approx(
+        t_over_z**2 * (4.0 + 0.0) / 2, rel=1e-6)
+    assert twostep.discrepancy_scale(th1, th1 + 0.1 * np.sqrt([0.25, 1.0, 1.0, 1.0]),
+                                     var) == 1.0  # never narrower than stage 1's own
+    assert twostep.discrepancy_scale(th1, th2, np.zeros(4)) == 1.0
+
+
+@pytest.mark.parametrize("understated", [1.0, 3.0])
+def test_discrepancy_scale_gives_the_kept_values_their_coverage(understated) -> None:
+    """A linear toy of the two stages, apart from the pipeline: stage 1 errs by
+    ``understated`` times its reported SE on every parameter, stage 2 re-estimates 8 of
+    12 (error 0.1 SE) and keeps stage 1's value of the other 4. Stage 1's own interval
+    covers about 95 % / 50 % of those; scaled by the discrepancy it must cover 95 %
+    where stage 1 understates (the Monte Carlo's SD is about 0.3 %), and not less where
+    it is right (more: the factor is never below 1)."""
+    rng = np.random.default_rng(7)
+    sd1 = rng.uniform(0.5, 2.0, size=12)
+    keep = np.arange(12) < 8
+    plain, scaled = [], []
+    for _ in range(4000):
+        th1 = sd1 * understated * rng.normal(size=12)  # truth 0
+        th2 = 0.1 * sd1[keep] * rng.normal(size=8)
+        c2 = twostep.discrepancy_scale(th1[keep], th2, sd1[keep] ** 2)
+        z = np.abs(th1[~keep]) / sd1[~keep]
+        plain.append(z <= 1.959964)
+        scaled.append(z <= 1.959964 * np.sqrt(c2))
+    plain_cov, scaled_cov = float(np.mean(plain)), float(np.mean(scaled))
+    if understated == 1.0:
+        assert 0.93 <= plain_cov <= 0.97
+        assert 0.95 <= scaled_cov <= 0.995, (plain_cov, scaled_cov)
+    else:
+        assert plain_cov < 0.6
+        assert 0.935 <= scaled_cov <= 0.965, (plain_cov, scaled_cov)
+
+
+def test_stage2_scales_the_whole_two_step_term_by_the_discrepancy(monkeypatch, tiny, rig):
+    """With one value frozen, the covariance of p minus stage 2's own (frozen values
+    exact) is the two-step term; with the factor of :func:`twostep.discrepancy_scale` it
+    is exactly that factor times the term without it (the nominal-deadband prior set to
+    0, which the factor does not touch)."""
+    prep, s1 = tiny
+    monkeypatch.setattr(twostep, "NOMINAL_DEADBAND_SD", 0.0)
+
+    def freeze_one(H, rss, n_res, theta, par, L):
+        keep = np.ones(theta.size, dtype=bool)
+        keep[int(np.flatnonzero(par.kind == KNOT_INCREMENT)[-1])] = False
+        return keep
+
+    monkeypatch.setattr(oe, "determined", freeze_one)
+    s2, _ = oe.output_error([prep], rig, s1)
+    monkeypatch.setattr(twostep, "discrepancy_scale", lambda *a: 1.0)
+    s2_one, _ = oe.output_error([prep], rig, s1)
+    assert s2.stage1_scale > 1.0 and s2_one.stage1_scale == 1.0
+    assert np.array_equal(s2.p, s2_one.p)
+    term, term_one = s2.cov_p - s2.cov_p_stage2, s2_one.cov_p - s2_one.cov_p_stage2
+    assert np.abs(term_one).max() > 0.0
+    np.testing.assert_allclose(term, s2.stage1_scale * term_one, rtol=1e-9,
+                               atol=1e-12 * np.abs(term).max())
+    assert FROM_STAGE1 in s2.status_p
