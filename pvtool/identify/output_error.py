@@ -83,15 +83,14 @@ HAC_S = 0.5
 
 @dataclass(frozen=True)
 class Stage2Result:
-    """Result of the output-error stage: the parameter vector p
-    (:class:`~pvtool.identify.pressure_model.Layout`), its covariance (Pa, V,
-    m^3/s/sqrt(Pa) squared), the free parameters theta of the
-    :class:`~pvtool.identify.shooting.Parametrisation` and their covariance, the residual
-    RMS of P1, P2 (Pa) and fit % on the identification data, the iterations and the
-    samples used, the status of each entry of p (``parameter_status``: estimated, at
-    bound, not determined; :func:`~pvtool.identify.twostep.prior_status`: from stage 1,
-    nominal) and, for comparison only, the covariances of p that white residuals
-    (``sigma^2 H^-1``) and exact frozen values (module docstring) would give."""
+    """Result of the output-error stage: p (:class:`~pvtool.identify.pressure_model.Layout`)
+    and its covariance (Pa, V, m^3/s/sqrt(Pa) squared), the free parameters theta of the
+    :class:`~pvtool.identify.shooting.Parametrisation` and theirs, the residual RMS of P1,
+    P2 (Pa) and fit % on the identification data, iterations, samples, each entry's
+    status (``parameter_status``; :func:`~pvtool.identify.twostep.prior_status`), for
+    comparison the covariances of p with white residuals (``sigma^2 H^-1``) and with exact
+    frozen values, and the factor on stage 1's covariance
+    (:func:`~pvtool.identify.twostep.discrepancy_scale`)."""
 
     p: np.ndarray
     cov_p: np.ndarray
@@ -351,10 +350,7 @@ def _final_covariances(sh: _Shooting, cur: _Iterate, full: Parametrisation,
     status = parameter_status(par, cur.theta, H)
     if keep.all():
         return H, cov_th, cov_p2, cov_p2, status, 1.0
-    V1 = twostep.frozen_covariance(preps, rig, s1, full, HAC_S)
-    n, free = full.kind.size, keep[:full.kind.size]
-    c2 = twostep.discrepancy_scale(full.theta0[free], cur.theta, np.diag(V1)[:n][free])
-    V1[:n, :n] *= c2
+    V1, c2 = twostep.frozen_covariance(preps, rig, s1, full, HAC_S, keep, cur.theta)
     cov_all, _ = twostep.two_step(cov_th, H_all, keep, V1)
     return (H, cov_all[np.ix_(keep, keep)], M @ cov_all @ M.T, cov_p2,
             twostep.prior_status(status, M, keep, np.diag(cov_all), nom.shape[1]), c2)

@@ -199,10 +199,8 @@ class Stage1Summary:
 
 @dataclass(frozen=True)
 class Stage2Summary:
-    """Output-error stage: Gauss-Newton iterations, convergence, samples, residual RMS
-    (Pa) and fit % of P1 and P2 on the identification data, and the factor on stage 1's
-    covariance of the values stage 2 keeps from it (1 if it keeps none;
-    :func:`~pvtool.identify.twostep.discrepancy_scale`)."""
+    """Output-error stage: iterations, convergence, samples, residual RMS (Pa), fit % of P1, P2 on
+    the identification data, the factor on stage 1's covariance (twostep.discrepancy_scale)."""
 
     iterations: int
     converged: bool

@@ -168,14 +168,20 @@ def stage1_covariance(st: Stacked, rig: Rig, s1: Stage1Result, par: Parametrisat
 
 
 def frozen_covariance(preps: Sequence[Prepared], rig: Rig, s1: Stage1Result,
-                      par: Parametrisation, bandwidth_s: float) -> np.ndarray:
+                      par: Parametrisation, bandwidth_s: float, keep: np.ndarray,
+                      theta2: np.ndarray) -> tuple[np.ndarray, float]:
     """:func:`stage1_covariance` of the logs ``preps`` for the parameters of ``par``,
-    followed by :data:`NOMINAL_DEADBAND_SD` squared for each of
-    :func:`nominal_deadbands` (V^2, uncorrelated)."""
+    times :func:`discrepancy_scale` of stage 1's start ``par.theta0`` against stage 2's
+    values ``theta2`` of the parameters ``keep`` (the free ones; entries past those of
+    ``par`` are ignored), followed by :data:`NOMINAL_DEADBAND_SD` squared for each of
+    :func:`nominal_deadbands` (V^2, uncorrelated, not scaled); and the factor."""
     n, m = par.kind.size, nominal_deadbands(s1, par.M.shape[0]).shape[1]
     V1 = np.diag(np.concatenate([np.zeros(n), np.full(m, NOMINAL_DEADBAND_SD**2)]))
     V1[:n, :n] = stage1_covariance(stack(preps, rig), rig, s1, par, bandwidth_s)
-    return V1
+    free = np.asarray(keep, dtype=bool)[:n]
+    c2 = discrepancy_scale(par.theta0[free], theta2, np.diag(V1)[:n][free])
+    V1[:n, :n] *= c2
+    return V1, c2
 
 
 def discrepancy_scale(theta1: np.ndarray, theta2: np.ndarray, var1: np.ndarray) -> float:
