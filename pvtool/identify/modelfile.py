@@ -50,7 +50,8 @@ def model_toml(result: Any, date: str | None = None) -> str:
     :func:`load_identification`); ``nan`` means not estimated, a
     status ``at bound`` or ``not determined`` means the value has no standard error,
     ``from stage 1`` a value stage 2 kept at its stage-1 value, with stage 1's standard
-    error, ``nominal`` a deadband stage 1 left at its nominal value, with the design
+    error (scaled, :func:`~pvtool.identify.twostep.discrepancy_scale`), ``nominal`` a
+    deadband stage 1 left at its nominal value, with the design
     range's (:data:`pvtool.identify.summary.STATUSES`; ``""`` for a knot not identified).
     ``[provenance]``: pvtool version, date (:func:`provenance_date`), the
     input files with their SHA-256 and the fit figures (%).

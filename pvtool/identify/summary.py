@@ -47,7 +47,7 @@ class InputFile:
 
 #: Status of an estimate with a standard error, pinned at a bound of the fit, not
 #: determined by the data (a singular information matrix, or frozen without a variance),
-#: kept at its stage-1 value with stage 1's standard error, or a deadband stage 1 left at
+#: kept at its stage-1 value with stage 1's (scaled) standard error, or a deadband stage 1 left at
 #: its nominal value with the design range's (1 V / sqrt(12)) as its standard error.
 #: :data:`WITH_STDERR` have a standard error and interval; the others print their
 #: status instead, never "+- 0".

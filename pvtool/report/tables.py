@@ -333,13 +333,13 @@ def ident_parameter_table(ident: IdentificationSummary) -> Table:
     return Table(key="ident-parameters", title="Identified parameters",
                  columns=("parameter", "unit", "identified", "standard error", "nominal"),
                  rows=tuple(rows),
-                 note=("Standard errors robust to correlated residuals (HAC sandwich "
-                       "over the shooting intervals; 95 % intervals +- 1.96 SE in "
-                       "summary.json and model.toml); '(from stage 1)': kept at its "
-                       "stage-1 value and SE; '(nominal)': left nominal, SE of the design "
-                       "range. 'not identified': the logs do not excite it and the "
-                       "nominal value is kept. Flow gains are shown as the flow at a "
-                       "1 MPa drop (1e-7 m^3/s/sqrt(Pa) = "
+                 note=("Standard errors robust to correlated residuals (HAC sandwich over the "
+                       "shooting intervals; 95 % intervals +- 1.96 SE in summary.json and "
+                       "model.toml); '(from stage 1)': kept at its stage-1 value, stage 1's SE "
+                       "scaled by its discrepancy with stage 2; '(nominal)': left nominal, SE of "
+                       "the design range. 'not identified': the logs do not excite it and the "
+                       "nominal value is kept. Flow gains are shown as the flow at a 1 MPa drop "
+                       "(1e-7 m^3/s/sqrt(Pa) = "
                        f"{fmt_sig(1e-7 * K_TO_LPM_AT_1MPA)} L/min)."))
 
 
