@@ -65,7 +65,7 @@ def model(tmp_path_factory) -> Path:
         2.0, sd, 2.0, False, NOMINAL, ci95(2.0, sd)))
     summary = SimpleNamespace(beta=Estimate(rig.fluid.beta, None, 7e8, True, NOT_DETERMINED),
                               valves=valves, validation=None, equation_error=None,
-                              pvtool_version="test", inputs=[])
+                              stage2=None, pvtool_version="test", inputs=[])
     path = tmp_path_factory.mktemp("export") / "model.toml"
     path.write_text(model_toml(SimpleNamespace(summary=summary, model=rig), "2026-01-01"))
     return path
