@@ -90,10 +90,15 @@ def bartlett_meat(S: np.ndarray, bandwidth: int) -> np.ndarray:
     return m.T @ m / (b + 1.0)
 
 
-def _jacobian(prob: Problem, s1: Stage1Result) -> tuple[np.ndarray, np.ndarray, list, np.ndarray]:
+def _jacobian(prob: Problem, s1: Stage1Result
+              ) -> tuple[np.ndarray, np.ndarray, list, np.ndarray, np.ndarray]:
     """Weighted residuals (2 m,) and their Jacobian (2 m, n1) of stage 1 at its solution
     in ``[u, increments (block order), identified deadbands (valve order)]``, the blocks,
-    and the solution; rows interleaved as (equation 0, equation 1) per sample."""
+    the solution, and ``d theta1 / d db`` (n1, k) for the deadbands stage 1 left nominal
+    on the valves it fits (:func:`nominal_deadbands`' order): differentiating the normal
+    equations ``J^T r = 0``, ``H^-1 ((dJ/d db)^T r - J^T J_db)`` (the residuals are not
+    small, so their curvature term stays); rows interleaved as (equation 0, equation 1)
+    per sample."""
     nm = prob.assemble(s1.deadbands, s1.free)
     sol, _ = nnls_normal(nm.G, nm.h, nm.bb)
     st, rig = prob.st, prob.rig
@@ -103,21 +108,33 @@ def _jacobian(prob: Problem, s1: Stage1Result) -> tuple[np.ndarray, np.ndarray, 
     for i, _, _ in nm.blocks:
         sg = np.array(VALVE_SIGNS[i])[:, None, None] * w[:, None, None]
         cols.extend(list(np.moveaxis(sg * nm.R[i][None], 1, 0)))
-    for i, c, TL in nm.blocks:
-        if not s1.deadband_identified[i]:
-            continue
-        grid = rig.valves[i].opening_grid
-        k = TL[1:] @ sol[c:c + TL.shape[1]] * K_SCALE
-        db = s1.deadbands[i]
-        dB = (valve_basis(st, i, grid, db + DB_STEP, nm.rows)
-              - valve_basis(st, i, grid, db - DB_STEP, nm.rows)) / (2.0 * DB_STEP)
-        cols.append(np.array(VALVE_SIGNS[i])[:, None] * w[:, None] * (k @ dB)[None])
+    nominal = []
+    for identified in (True, False):
+        for i, c, TL in nm.blocks:
+            if bool(s1.deadband_identified[i]) != identified:
+                continue
+            grid = rig.valves[i].opening_grid
+            k = TL[1:] @ sol[c:c + TL.shape[1]] * K_SCALE
+            db = s1.deadbands[i]
+            dB = (valve_basis(st, i, grid, db + DB_STEP, nm.rows)
+                  - valve_basis(st, i, grid, db - DB_STEP, nm.rows)) / (2.0 * DB_STEP)
+            sg = np.array(VALVE_SIGNS[i])[:, None] * w[:, None]
+            if identified:
+                cols.append(sg * (k @ dB)[None])
+            else:  # (dJ/d db)^T r: only the valve's own increment columns depend on db
+                dR = (TL[1:].T @ dB) * K_SCALE
+                nominal.append((sg * (k @ dB)[None], c, (sg[:, None] * dR[None] * res[:, None]
+                                                         ).sum(axis=(0, 2))))
     J = np.stack([c.T.reshape(-1) for c in cols], axis=1)  # (m, 2) rows -> (2 m,)
-    return res.T.reshape(-1), J, list(nm.blocks), sol
+    rhs = np.zeros((J.shape[1], len(nominal)))
+    for j, (col, c, g) in enumerate(nominal):
+        rhs[:, j] = -(J.T @ col.T.reshape(-1))
+        rhs[c:c + g.size, j] += g
+    return res.T.reshape(-1), J, list(nm.blocks), sol, np.linalg.pinv(J.T @ J) @ rhs
 
 
 def stage1_covariance(st: Stacked, rig: Rig, s1: Stage1Result, par: Parametrisation,
-                      bandwidth_s: float) -> np.ndarray:
+                      bandwidth_s: float) -> tuple[np.ndarray, np.ndarray]:
     """Stage 1's covariance of stage 2's free parameters (see module docstring).
 
     Parameters
@@ -139,9 +156,12 @@ def stage1_covariance(st: Stacked, rig: Rig, s1: Stage1Result, par: Parametrisat
         Covariance (n, n) in the units of ``par``'s ``theta`` (relative beta, V, units of
         :data:`~pvtool.identify.knots.K_SCALE`); rows of a column stage 1 does not
         estimate (a count mismatch of a valve's increments) are zero.
+    numpy.ndarray
+        ``d theta1 / d db`` (n, k): how stage 1's values move with the deadbands it left
+        nominal (:func:`nominal_deadbands`' order), per V (:func:`_jacobian`).
     """
     prob = Problem(st, rig, s1.weights)
-    r, J, blocks, sol = _jacobian(prob, s1)
+    r, J, blocks, sol, S = _jacobian(prob, s1)
     n1 = J.shape[1]
     per_sample = (J * r[:, None]).reshape(-1, 2, n1).sum(axis=1)
     b = int(round(bandwidth_s / st.dt))
@@ -164,23 +184,30 @@ def stage1_covariance(st: Stacked, rig: Rig, s1: Stage1Result, par: Parametrisat
             seen[i] = j + 1
             if int(np.sum((par.valve == i) & (par.kind == KNOT_INCREMENT))) == size[i]:
                 T[c, first[i] + j] = 1.0
-    return T @ V1 @ T.T
+    return T @ V1 @ T.T, T @ S
 
 
 def frozen_covariance(preps: Sequence[Prepared], rig: Rig, s1: Stage1Result,
                       par: Parametrisation, bandwidth_s: float, keep: np.ndarray,
                       theta2: np.ndarray) -> tuple[np.ndarray, float]:
-    """:func:`stage1_covariance` of the logs ``preps`` for the parameters of ``par``,
-    times :func:`discrepancy_scale` of stage 1's start ``par.theta0`` against stage 2's
-    values ``theta2`` of the parameters ``keep`` (the free ones; entries past those of
-    ``par`` are ignored), followed by :data:`NOMINAL_DEADBAND_SD` squared for each of
-    :func:`nominal_deadbands` (V^2, uncorrelated, not scaled); and the factor."""
+    """Covariance of ``par``'s parameters and the :func:`nominal_deadbands` as stage 1
+    leaves them, and the factor: :func:`stage1_covariance` of the logs ``preps`` times
+    :func:`discrepancy_scale` of stage 1's start ``par.theta0`` against stage 2's values
+    ``theta2`` of the parameters ``keep`` (the free ones; entries past those of ``par``
+    are ignored); the nominal deadbands with variance :data:`NOMINAL_DEADBAND_SD` squared
+    (V^2, not scaled, uncorrelated with each other), and through stage 1's response to
+    them, ``D = d theta1 / d db``, covariance ``D s^2 D^T`` of its values and ``D s^2``
+    between them and the deadbands."""
     n, m = par.kind.size, nominal_deadbands(s1, par.M.shape[0]).shape[1]
-    V1 = np.diag(np.concatenate([np.zeros(n), np.full(m, NOMINAL_DEADBAND_SD**2)]))
-    V1[:n, :n] = stage1_covariance(stack(preps, rig), rig, s1, par, bandwidth_s)
+    V_s, D = stage1_covariance(stack(preps, rig), rig, s1, par, bandwidth_s)
     free = np.asarray(keep, dtype=bool)[:n]
-    c2 = discrepancy_scale(par.theta0[free], theta2, np.diag(V1)[:n][free])
-    V1[:n, :n] *= c2
+    c2 = discrepancy_scale(par.theta0[free], theta2, np.diag(V_s)[free])
+    s2 = NOMINAL_DEADBAND_SD**2
+    V1 = np.zeros((n + m, n + m))
+    V1[:n, :n] = c2 * V_s + s2 * (D @ D.T)
+    V1[:n, n:] = s2 * D
+    V1[n:, :n] = s2 * D.T
+    V1[n:, n:] = s2 * np.eye(m)
     return V1, c2
 
 
