@@ -34,7 +34,12 @@ A deadband stage 1 does not identify (too little data just above it) stays at it
 nominal value, often 0.1-0.35 V off, and the valve's knots are fitted relative to it:
 with that value exact, 8-12 % of those knots' intervals covered the truth on synthetic
 logs. It is treated as a frozen value of standard deviation :data:`NOMINAL_DEADBAND_SD`
-(the design range, not fitted to any coverage). Valves stage 1 did not identify at all
+(the design range, not fitted to any coverage), and the values stage 1 fitted for it
+move with it: ``D = d theta1 / d db`` (:func:`_jacobian`) gives them ``D s^2 D^T`` and
+``D s^2`` with the deadband (:func:`frozen_covariance`). Stage 1's own covariance is
+multiplied by :func:`discrepancy_scale`: its sandwich sees the scatter of its residuals,
+not its deterministic error on the excitation, which its differences from stage 2 show
+(README "Reproduction", coverage section, ninth session). Valves stage 1 did not identify at all
 and the knots above the highest identified one stay exact: they are not fitted, and the
 samples that reach them are left out.
 """

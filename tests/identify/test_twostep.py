@@ -5,6 +5,7 @@ statuses of the values stage 2 keeps from stage 1."""
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -12,7 +13,7 @@ import pytest
 
 from pvtool.identify import output_error as oe
 from pvtool.identify import twostep
-from pvtool.identify.continuity import Problem, stack
+from pvtool.identify.continuity import Problem, nnls_normal, stack
 from pvtool.identify.equation_error import equation_error
 from pvtool.identify.preprocess import prepare
 from pvtool.identify.readers import read_log
@@ -148,12 +149,39 @@ def test_stage1_jacobian_reproduces_stage_1s_normal_equations(tiny, rig) -> None
     the deadband columns exist for the identified deadbands only."""
     prep, s1 = tiny
     prob = Problem(stack([prep], rig), rig, s1.weights)
-    r, J, blocks, sol = twostep._jacobian(prob, s1)
+    r, J, blocks, sol, _ = twostep._jacobian(prob, s1)
     nm = prob.assemble(s1.deadbands, s1.free)
     n = nm.G.shape[0]
     assert np.allclose(J[:, :n].T @ J[:, :n], nm.G, rtol=1e-9, atol=1e-12 * np.abs(nm.G).max())
     assert J.shape[1] == n + sum(s1.deadband_identified[i] for i, _, _ in blocks)
     assert np.isclose(r @ r, nm.bb - 2 * nm.h @ sol + sol @ nm.G @ sol, rtol=1e-8)
+
+
+def test_stage1_response_to_a_nominal_deadband_matches_resolving_stage_1(tiny, rig) -> None:
+    """``d theta1 / d db`` of a deadband stage 1 left nominal (its normal equations
+    differentiated, curvature term included) against the central difference of stage 1
+    re-solved with that deadband moved by +-2 mV (its own assembly and NNLS), in the norm
+    of stage 1's information (the plain norm: see the module). Every deadband is taken
+    as nominal here, so that the re-solve holds the same parameters fixed. 2 % is asked:
+    the samples near a valve's opening, which enter its regressors, change with the
+    deadband by whole samples; measured 0.01-0.7 %, without the curvature term 1-13 %."""
+    prep, s1 = tiny
+    s1n = dataclasses.replace(s1, deadband_identified=(False,) * 5)
+    prob = Problem(stack([prep], rig), rig, s1n.weights)
+    r, J, blocks, sol, S = twostep._jacobian(prob, s1n)
+    assert S.shape == (J.shape[1], len(blocks)) and J.shape[1] == sol.size
+    R = np.linalg.cholesky(J.T @ J).T
+    h = 2e-3
+    for col, (i, _, _) in enumerate(blocks):
+        moved = []
+        for d in (+h, -h):
+            dbs = list(s1n.deadbands)
+            dbs[i] += d
+            nm = prob.assemble(dbs, s1n.free)
+            moved.append(nnls_normal(nm.G, nm.h, nm.bb)[0])
+        fd = (moved[0] - moved[1]) / (2 * h)
+        err, size = np.linalg.norm(R @ (fd - S[:, col])), np.linalg.norm(R @ S[:, col])
+        assert size > 0.0 and err <= 0.02 * size, (i, err, size)
 
 
 def _kept_case(H: np.ndarray) -> tuple[list[str], np.ndarray, np.ndarray]:
