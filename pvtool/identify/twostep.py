@@ -99,11 +99,11 @@ def _jacobian(prob: Problem, s1: Stage1Result
               ) -> tuple[np.ndarray, np.ndarray, list, np.ndarray, np.ndarray]:
     """Weighted residuals (2 m,) and their Jacobian (2 m, n1) of stage 1 at its solution
     in ``[u, increments (block order), identified deadbands (valve order)]``, the blocks,
-    the solution, and ``d theta1 / d db`` (n1, k) for the deadbands stage 1 left nominal
-    on the valves it fits (:func:`nominal_deadbands`' order): differentiating the normal
-    equations ``J^T r = 0``, ``H^-1 ((dJ/d db)^T r - J^T J_db)`` (the residuals are not
-    small, so their curvature term stays); rows interleaved as (equation 0, equation 1)
-    per sample."""
+    the solution, and ``(dJ/d db)^T r - J^T J_db`` (n1, k) for the deadbands stage 1 left
+    nominal on the valves it fits (:func:`nominal_deadbands`' order): differentiating the
+    normal equations ``J^T r = 0``, ``d theta1 / d db = H^-1`` times it (the residuals are
+    not small, so their curvature term stays); rows interleaved as (equation 0, equation
+    1) per sample."""
     nm = prob.assemble(s1.deadbands, s1.free)
     sol, _ = nnls_normal(nm.G, nm.h, nm.bb)
     st, rig = prob.st, prob.rig
@@ -135,7 +135,7 @@ def _jacobian(prob: Problem, s1: Stage1Result
     for j, (col, c, g) in enumerate(nominal):
         rhs[:, j] = -(J.T @ col.T.reshape(-1))
         rhs[c:c + g.size, j] += g
-    return res.T.reshape(-1), J, list(nm.blocks), sol, np.linalg.pinv(J.T @ J) @ rhs
+    return res.T.reshape(-1), J, list(nm.blocks), sol, rhs
 
 
 def stage1_covariance(st: Stacked, rig: Rig, s1: Stage1Result, par: Parametrisation,
@@ -166,7 +166,7 @@ def stage1_covariance(st: Stacked, rig: Rig, s1: Stage1Result, par: Parametrisat
         nominal (:func:`nominal_deadbands`' order), per V (:func:`_jacobian`).
     """
     prob = Problem(st, rig, s1.weights)
-    r, J, blocks, sol, S = _jacobian(prob, s1)
+    r, J, blocks, sol, rhs = _jacobian(prob, s1)
     n1 = J.shape[1]
     per_sample = (J * r[:, None]).reshape(-1, 2, n1).sum(axis=1)
     b = int(round(bandwidth_s / st.dt))
@@ -189,7 +189,7 @@ def stage1_covariance(st: Stacked, rig: Rig, s1: Stage1Result, par: Parametrisat
             seen[i] = j + 1
             if int(np.sum((par.valve == i) & (par.kind == KNOT_INCREMENT))) == size[i]:
                 T[c, first[i] + j] = 1.0
-    return T @ V1 @ T.T, T @ S
+    return T @ V1 @ T.T, T @ (H1inv @ rhs)
 
 
 def frozen_covariance(preps: Sequence[Prepared], rig: Rig, s1: Stage1Result,

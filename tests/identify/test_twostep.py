@@ -168,8 +168,9 @@ def test_stage1_response_to_a_nominal_deadband_matches_resolving_stage_1(tiny, r
     prep, s1 = tiny
     s1n = dataclasses.replace(s1, deadband_identified=(False,) * 5)
     prob = Problem(stack([prep], rig), rig, s1n.weights)
-    r, J, blocks, sol, S = twostep._jacobian(prob, s1n)
-    assert S.shape == (J.shape[1], len(blocks)) and J.shape[1] == sol.size
+    r, J, blocks, sol, rhs = twostep._jacobian(prob, s1n)
+    assert rhs.shape == (J.shape[1], len(blocks)) and J.shape[1] == sol.size
+    S = np.linalg.pinv(J.T @ J) @ rhs  # as stage1_covariance, before its map to theta
     R = np.linalg.cholesky(J.T @ J).T
     h = 2e-3
     for col, (i, _, _) in enumerate(blocks):
