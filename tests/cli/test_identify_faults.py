@@ -122,6 +122,12 @@ def test_undetermined_estimates_say_so(short_log, tmp_path):
     for name, v in s.valves.items():
         for row in ident_knot_table(name, v).rows:
             assert row[2] not in ("0", "0.0"), (name, row)  # no standard error of 0
+    # the factor on stage 1's covariance (twostep.discrepancy_scale): summary.json, the
+    # command line and the model file's note give the same figure
+    scale = s.stage2.stage1_cov_scale
+    assert scale == doc["stage2"]["stage1_cov_scale"] and scale > 1.0, scale
+    assert f"values kept from stage 1: its covariance x {scale:.3g} " in res.output
+    assert f"(its covariance x {scale:.3g}, from its discrepancy with stage 2)" in ident["note"]
 
 
 def _par(lb, ub, M=None) -> Parametrisation:
