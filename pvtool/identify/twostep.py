@@ -114,22 +114,18 @@ def _jacobian(prob: Problem, s1: Stage1Result
         sg = np.array(VALVE_SIGNS[i])[:, None, None] * w[:, None, None]
         cols.extend(list(np.moveaxis(sg * nm.R[i][None], 1, 0)))
     nominal = []
-    for identified in (True, False):
-        for i, c, TL in nm.blocks:
-            if bool(s1.deadband_identified[i]) != identified:
-                continue
-            grid = rig.valves[i].opening_grid
-            k = TL[1:] @ sol[c:c + TL.shape[1]] * K_SCALE
-            db = s1.deadbands[i]
-            dB = (valve_basis(st, i, grid, db + DB_STEP, nm.rows)
-                  - valve_basis(st, i, grid, db - DB_STEP, nm.rows)) / (2.0 * DB_STEP)
-            sg = np.array(VALVE_SIGNS[i])[:, None] * w[:, None]
-            if identified:
-                cols.append(sg * (k @ dB)[None])
-            else:  # (dJ/d db)^T r: only the valve's own increment columns depend on db
-                dR = (TL[1:].T @ dB) * K_SCALE
-                nominal.append((sg * (k @ dB)[None], c, (sg[:, None] * dR[None] * res[:, None]
-                                                         ).sum(axis=(0, 2))))
+    for i, c, TL in nm.blocks:
+        grid = rig.valves[i].opening_grid
+        k = TL[1:] @ sol[c:c + TL.shape[1]] * K_SCALE
+        db = s1.deadbands[i]
+        dB = (valve_basis(st, i, grid, db + DB_STEP, nm.rows)
+              - valve_basis(st, i, grid, db - DB_STEP, nm.rows)) / (2.0 * DB_STEP)
+        sg = np.array(VALVE_SIGNS[i])[:, None] * w[:, None]
+        col = sg * (k @ dB)[None]
+        if s1.deadband_identified[i]:
+            cols.append(col)
+        else:  # (dJ/d db)^T r: only the valve's own increment columns depend on db
+            nominal.append((col, c, (TL[1:].T @ dB) @ (sg * res).sum(axis=0) * K_SCALE))
     J = np.stack([c.T.reshape(-1) for c in cols], axis=1)  # (m, 2) rows -> (2 m,)
     rhs = np.zeros((J.shape[1], len(nominal)))
     for j, (col, c, g) in enumerate(nominal):
