@@ -150,6 +150,7 @@ def one_seed(seed: int, seconds: float, rig, truth, effects) -> dict[str, np.nda
     out = {"p": s2.p, "cov": s2.cov_p, "cov_white": s2.cov_p_white, "est": est,
            **{f"kept_{k}": v for k, v in kept.items()},
            "cov_stage2": s2.cov_p_stage2, "stage1_scale": np.array(s2.stage1_scale),
+           "grid_var": s2.grid_var,
            "db_identified": np.array(s1.deadband_identified),
            **{k: v.copy() for k, v in _CAPTURED.items()}}
     out["cov_cluster"] = cluster_covariance(out, 2.0)
@@ -195,18 +196,24 @@ def report(runs: list[dict[str, np.ndarray]], p_true: np.ndarray, names: dict[st
                         for r in runs])
     z2 = np.concatenate([(r["p"] - p_true)[r["est"]]
                          / np.sqrt(np.diag(r["cov_stage2"])[r["est"]]) for r in runs])
+    zg = np.concatenate([(r["p"] - p_true)[r["est"]] / np.sqrt(
+        (np.diag(r["cov"]) - r["grid_var"])[r["est"]]) for r in runs])
     lines.append(f"  all estimated entries of p ({z.size}): coverage "
                  f"{100 * np.mean(np.abs(z) <= Z95):.0f} %, median |error| / SE "
                  f"{np.median(np.abs(z)):.2f} (0.67 if calibrated); frozen values exact: "
-                 f"{100 * np.mean(np.abs(z2) <= Z95):.0f} %, {np.median(np.abs(z2)):.2f}")
+                 f"{100 * np.mean(np.abs(z2) <= Z95):.0f} %, {np.median(np.abs(z2)):.2f}; "
+                 f"without the grid term: {100 * np.mean(np.abs(zg) <= Z95):.0f} %")
     for k in KEPT:  # the values stage 2 keeps, with the SE identification reports
         m = [(r["p"] - p_true)[r[f"kept_{k}"]] / np.sqrt(np.diag(r["cov"])[r[f"kept_{k}"]])
              for r in runs]
-        zk = np.concatenate(m) if m else np.zeros(0)
-        zk = zk[np.isfinite(zk)]
+        mg = [(r["p"] - p_true)[r[f"kept_{k}"]] / np.sqrt(
+            (np.diag(r["cov"]) - r["grid_var"])[r[f"kept_{k}"]]) for r in runs]
+        zk, zkg = (np.concatenate(a) if a else np.zeros(0) for a in (m, mg))
+        zk, zkg = zk[np.isfinite(zk)], zkg[np.isfinite(zkg)]
         lines.append(f"  entries with status {k!r} ({zk.size}): " + (
             f"coverage {100 * np.mean(np.abs(zk) <= Z95):.0f} %, median |error| / SE "
-            f"{np.median(np.abs(zk)):.2f}" if zk.size else "none"))
+            f"{np.median(np.abs(zk)):.2f}; without the grid term "
+            f"{100 * np.mean(np.abs(zkg) <= Z95):.0f} %" if zk.size else "none"))
     return lines
 
 

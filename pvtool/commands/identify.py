@@ -85,6 +85,10 @@ def result_table(result: IdentifyResult) -> list[str]:
     if s2 is not None and s2.stage1_cov_scale > 1.0:
         lines.append(f"values kept from stage 1: its covariance x {s2.stage1_cov_scale:.3g}"
                      " from its discrepancy with stage 2 on the parameters both estimate")
+    if s2 is not None and s2.grid_knots:
+        lines.append(f"table knots: the SE of {s2.grid_knots} includes the grid term (the "
+                     "tables' curvature between knots), at most "
+                     f"{100 * s2.grid_se_rel_max:.2g} % of the valve's full-open gain")
     eq = s.equation_error
     if eq.fit_P1 is not None:
         lines.append(f"equation-error fit ({eq.data} data): P1 rate {eq.fit_P1:.1f} %, "

@@ -64,6 +64,7 @@ def model_toml(result: Any, date: str | None = None) -> str:
                 "determined); status from stage 1 / nominal: SE of stage 1 (its covariance "
                 f"x {s.stage2.stage1_cov_scale if s.stage2 else 1.0:.3g}, from its "
                 "discrepancy with stage 2) / of the design range (a value stage 2 kept); "
+                "knot SEs include the grid term (the tables' curvature between knots); "
                 "values not identified are nominal",
         "beta_identified": s.beta.identified,
         "beta_stderr": _toml_value(s.beta.stderr),

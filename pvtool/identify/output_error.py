@@ -25,13 +25,11 @@ Gauss-Newton matrix, ``n`` free parameters, :func:`_covariances`) whose meat is 
 Newey-West (Bartlett kernel) sum over the profiled scores of the ``N`` shooting
 intervals, with a bandwidth of :data:`HAC_S` s inside each window and none across
 windows (:func:`~pvtool.identify.twostep.bartlett_meat` per window): each window is its
-own free run from estimated initial pressures, so the correlation lives within a window
-(the validation autocorrelation has decayed by 0.25 s). An interval's score is its part
-of the window's score of theta with the window's initial states profiled out (``g_k -
-H_tw H_ww^-1 g_wk``), so the intervals' scores add up to the window's. It replaced a
-cluster sandwich of 2 s blocks of windows, of rank at most G - 1 for G blocks (3-8 on a
-20 s log for 13-31 free parameters: some SEs hundreds of times too small; README
-"Reproduction"). Bandwidths of 0.1-1 s change the pooled coverage by at most 7 points.
+own free run from estimated initial pressures (the validation autocorrelation has
+decayed by 0.25 s). An interval's score is its part of the window's score of theta with
+the window's initial states profiled out (``g_k - H_tw H_ww^-1 g_wk``). It replaced a
+cluster sandwich of 2 s blocks of windows, of rank at most G - 1 for G blocks (README
+"Reproduction"). The knots' variance gains the grid term (:mod:`~pvtool.identify.gridterm`).
 
 Two-step correction (:mod:`~pvtool.identify.twostep`): the final Gauss-Newton matrix is
 built in the free and the frozen parameters, so that ``-H22^-1 H21`` carries stage 1's
@@ -50,7 +48,7 @@ from scipy.linalg import cho_factor, cho_solve
 from scipy.optimize import lsq_linear
 
 from pvtool.errors import InputError
-from pvtool.identify import twostep
+from pvtool.identify import gridterm, twostep
 from pvtool.identify.equation_error import Stage1Result
 from pvtool.identify.fit import nrmse_fit
 from pvtool.identify.preprocess import Prepared
@@ -89,8 +87,9 @@ class Stage2Result:
     P2 (Pa) and fit % on the identification data, iterations, samples, each entry's
     status (``parameter_status``; :func:`~pvtool.identify.twostep.prior_status`), for
     comparison the covariances of p with white residuals (``sigma^2 H^-1``) and with exact
-    frozen values, and the factor on stage 1's covariance
-    (:func:`~pvtool.identify.twostep.discrepancy_scale`)."""
+    frozen values (neither with the grid term), the factor on stage 1's covariance
+    (:func:`~pvtool.identify.twostep.discrepancy_scale`) and the grid term's variance per
+    entry of p (:func:`~pvtool.identify.gridterm.grid_variance`, included in cov_p)."""
 
     p: np.ndarray
     cov_p: np.ndarray
@@ -105,6 +104,7 @@ class Stage2Result:
     cov_p_white: np.ndarray | None = None
     cov_p_stage2: np.ndarray | None = None
     stage1_scale: float = 1.0
+    grid_var: np.ndarray | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -424,12 +424,12 @@ def output_error(preps: Sequence[Prepared], rig: Rig, s1: Stage1Result,
             break
     H, cov_th, cov_p, cov_p2, status, c2 = _final_covariances(sh, cur, full, par, keep, preps,
                                                           rig, s1)
-    rms, fit, n_samples = _fit(sh, cur)
-    return Stage2Result(p=cur.p, cov_p=cov_p, theta=cur.theta, cov_theta=cov_th, rms=rms,
-                        fit=fit, iterations=it, n_samples=n_samples, converged=converged,
-                        status_p=tuple(status),
+    (rms, fit, n_samples), gvar = _fit(sh, cur), gridterm.grid_variance(cur.p, model.layout, status)
+    return Stage2Result(p=cur.p, cov_p=cov_p + np.diag(gvar), theta=cur.theta, cov_theta=cov_th,
+                        rms=rms, fit=fit, iterations=it, n_samples=n_samples,
+                        converged=converged, status_p=tuple(status),
                         cov_p_white=_white_covariance(sh, cur, H, par.M),
-                        cov_p_stage2=cov_p2, stage1_scale=c2), par
+                        cov_p_stage2=cov_p2, stage1_scale=c2, grid_var=gvar), par
 
 
 def _bounded_step(H: np.ndarray, g: np.ndarray, lam: float, theta: np.ndarray,

@@ -34,6 +34,7 @@ from pvtool import __version__
 from pvtool.errors import InputError
 from pvtool.identify.crossval import leave_one_log_out
 from pvtool.identify.equation_error import KNOT_REL_STDERR_MAX, Stage1Result
+from pvtool.identify.gridterm import grid_figures
 from pvtool.identify.modelfile import model_toml, provenance_date, save_model  # noqa: F401
 from pvtool.identify.output_error import Stage2Result
 from pvtool.identify.preprocess import Prepared, prepare
@@ -353,6 +354,7 @@ def _summary(rig: Rig, ident_rig: Rig, est: _Estimates, logs: _Logs,
     beta, beta_se = ident_rig.fluid.beta, float(est.stderr_p[0])
     beta_st = _status(s2, 0)
     t0, t_read, t_s1, t_s2, t_val = clock
+    grid_knots, grid_rel = grid_figures(s2.p, s2.grid_var, est.layout)
     return IdentificationSummary(
         pvtool_version=__version__,
         inputs=tuple(inputs),
@@ -373,7 +375,8 @@ def _summary(rig: Rig, ident_rig: Rig, est: _Estimates, logs: _Logs,
                              samples=s2.n_samples, rms_P1=s2.rms[0], rms_P2=s2.rms[1],
                              fit_P1=finite_or_none(s2.fit[0]),
                              fit_P2=finite_or_none(s2.fit[1]),
-                             stage1_cov_scale=float(s2.stage1_scale)),
+                             stage1_cov_scale=float(s2.stage1_scale),
+                             grid_knots=grid_knots, grid_se_rel_max=grid_rel),
         excitation=Excitation({p.path.name: p.n_cavitation for p in logs.preps}),
         notices=tuple(notices),
         timing_s=Timing(read=t_read - t0, stage1=t_s1 - t_read, stage2=t_s2 - t_s1,

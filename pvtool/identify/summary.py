@@ -1,12 +1,11 @@
 """The identification summary (``summary.json``): one typed description, written by
 ``pvtool identify --summary`` and read by ``pvtool report --identify``.
 
-SI units throughout (Pa, V, m^3/s/sqrt(Pa), s, %); ``None`` (JSON ``null``) where a value
-is not estimated or not finite. :meth:`IdentificationSummary.to_dict` gives the JSON
-document, :meth:`IdentificationSummary.from_dict` checks one (one-line ``InputError``
-naming the file and the key) and builds the dataclasses. The document carries its layout
-version in ``format`` (:data:`SUMMARY_FORMAT`; a file without it is format 1, a newer one
-is refused).
+SI units throughout (Pa, V, m^3/s/sqrt(Pa), s, %); ``None`` (JSON ``null``) where a value is
+not estimated or not finite. :meth:`IdentificationSummary.to_dict` gives the JSON document,
+:meth:`IdentificationSummary.from_dict` checks one (one-line ``InputError`` naming the file
+and the key) and builds the dataclasses. The document carries its layout version in
+``format`` (:data:`SUMMARY_FORMAT`; a file without it is format 1, a newer one is refused).
 """
 
 from __future__ import annotations
@@ -45,12 +44,11 @@ class InputFile:
     role: str
 
 
-#: Status of an estimate with a standard error, pinned at a bound of the fit, not
-#: determined by the data (a singular information matrix, or frozen without a variance),
-#: kept at its stage-1 value with stage 1's (scaled) standard error, or a deadband stage 1 left at
-#: its nominal value with the design range's (1 V / sqrt(12)) as its standard error.
-#: :data:`WITH_STDERR` have a standard error and interval; the others print their
-#: status instead, never "+- 0".
+#: Status of an estimate with a standard error, pinned at a bound of the fit, not determined
+#: by the data (a singular information matrix, or frozen without a variance), kept at its
+#: stage-1 value with stage 1's (scaled) standard error, or a deadband stage 1 left at its
+#: nominal value with the design range's (1 V / sqrt(12)) as its standard error.
+#: :data:`WITH_STDERR` have a standard error and interval; the others print their status.
 ESTIMATED, AT_BOUND, NOT_DETERMINED = "estimated", "at bound", "not determined"
 FROM_STAGE1, NOMINAL = "from stage 1", "nominal"
 STATUSES = (ESTIMATED, AT_BOUND, NOT_DETERMINED, FROM_STAGE1, NOMINAL)
@@ -70,11 +68,10 @@ def ci95(value: float | None, stderr: float | None) -> tuple[float, float] | Non
 
 @dataclass(frozen=True)
 class Estimate:
-    """An estimated scalar: value and standard error (None: not estimated), the nominal
-    value, whether it was identified (else the nominal value is used), its status
-    (:data:`STATUSES`; a standard error only in :data:`WITH_STDERR`) and its 95 %
-    interval (:func:`ci95` of the robust standard error; None without one or in a file
-    written before intervals existed)."""
+    """An estimated scalar: value and standard error (None: not estimated), the nominal value,
+    whether it was identified (else the nominal value is used), its status (:data:`STATUSES`;
+    a standard error only in :data:`WITH_STDERR`) and its 95 % interval (:func:`ci95` of the
+    robust standard error; None without one or in a file written before intervals existed)."""
 
     value: float | None
     stderr: float | None
@@ -199,8 +196,9 @@ class Stage1Summary:
 
 @dataclass(frozen=True)
 class Stage2Summary:
-    """Output-error stage: iterations, convergence, samples, residual RMS (Pa), fit % of P1, P2 on
-    the identification data, the factor on stage 1's covariance (twostep.discrepancy_scale)."""
+    """Output-error stage: iterations, convergence, samples, residual RMS (Pa), fit % of P1, P2
+    on the identification data, the factor on stage 1's covariance (twostep.discrepancy_scale),
+    the knots whose SE has a grid term (gridterm) and its largest SE over the full-open gain."""
 
     iterations: int
     converged: bool
@@ -210,6 +208,8 @@ class Stage2Summary:
     fit_P1: float | None
     fit_P2: float | None
     stage1_cov_scale: float = 1.0
+    grid_knots: int = 0
+    grid_se_rel_max: float = 0.0
 
 
 @dataclass(frozen=True)

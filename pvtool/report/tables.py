@@ -337,10 +337,10 @@ def ident_parameter_table(ident: IdentificationSummary) -> Table:
                        "shooting intervals; 95 % intervals +- 1.96 SE in summary.json and "
                        "model.toml); '(from stage 1)': kept at its stage-1 value, stage 1's SE "
                        "scaled by its discrepancy with stage 2; '(nominal)': left nominal, SE of "
-                       "the design range. 'not identified': the logs do not excite it and the "
-                       "nominal value is kept. Flow gains are shown as the flow at a 1 MPa drop "
-                       "(1e-7 m^3/s/sqrt(Pa) = "
-                       f"{fmt_sig(1e-7 * K_TO_LPM_AT_1MPA)} L/min)."))
+                       "the design range; flow-gain SEs include the grid term (the tables' "
+                       "curvature between knots). 'not identified': the logs do not excite it "
+                       "and the nominal value is kept. Flow gains: the flow at a 1 MPa drop ("
+                       f"1e-7 m^3/s/sqrt(Pa) = {fmt_sig(1e-7 * K_TO_LPM_AT_1MPA)} L/min)."))
 
 
 def _mul(x: float | None, s: float) -> float | None:

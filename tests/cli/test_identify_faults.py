@@ -128,6 +128,14 @@ def test_undetermined_estimates_say_so(short_log, tmp_path):
     assert scale == doc["stage2"]["stage1_cov_scale"] and scale > 1.0, scale
     assert f"values kept from stage 1: its covariance x {scale:.3g} " in res.output
     assert f"(its covariance x {scale:.3g}, from its discrepancy with stage 2)" in ident["note"]
+    # the grid term (gridterm): the same count and largest share in summary.json and the
+    # command line; the model file's note says the knots' SEs include it
+    n, rel = s.stage2.grid_knots, s.stage2.grid_se_rel_max
+    assert n == doc["stage2"]["grid_knots"] and rel == doc["stage2"]["grid_se_rel_max"]
+    assert n > 0 and 0.0 < rel < 1.0, (n, rel)
+    assert (f"table knots: the SE of {n} includes the grid term (the tables' curvature between "
+            f"knots), at most {100 * rel:.2g} % of the valve's full-open gain") in res.output
+    assert "knot SEs include the grid term" in ident["note"]
 
 
 def _par(lb, ub, M=None) -> Parametrisation:
