@@ -21,7 +21,8 @@ the other valves' tables fitted for their previous deadbands, ended one grid ste
 (issue 12, the 500 Hz and no-retraction logs). A candidate whose table starts flat (``K[j] <
 FIRST_SEGMENT_MIN K[j+1]`` for a knot up to ``START_CHECK_V`` V,
 :func:`~pvtool.identify.knots.valid_start`) is rejected: it is nearly the same map with
-the deadband a grid step too low.
+the deadband a grid step too low. With ``deadbands`` given, the search is skipped and the
+tables are fitted for those (stage 2's refit, :mod:`~pvtool.identify.flatstart`).
 
 Excitation: a knot ``j`` of valve ``i`` is informed by the samples where its basis
 weight is at least ``KNOT_WEIGHT_MIN`` and the valve's pressure drop exceeds
@@ -366,7 +367,8 @@ def _significant_fit(prob: Problem, dbs: Sequence[float], free: FreeSet) -> _Fit
     return dataclasses.replace(fit, free=free)
 
 
-def equation_error(st: Stacked, rig: Rig) -> Stage1Result:
+def equation_error(st: Stacked, rig: Rig, deadbands: Sequence[float] | None = None
+                   ) -> Stage1Result:
     """Run stage 1 on stacked logs (see module docstring).
 
     Parameters
@@ -375,6 +377,9 @@ def equation_error(st: Stacked, rig: Rig) -> Stage1Result:
         The identification logs (:func:`stack`).
     rig : Rig
         The nominal rig (grids, nominal tables and deadbands, ``dPt``).
+    deadbands : sequence of float, optional
+        Deadbands (V) to fit the tables for instead of searching them (the rule of the
+        module docstring on which are identified still applies).
 
     Returns
     -------
@@ -386,7 +391,11 @@ def equation_error(st: Stacked, rig: Rig) -> Stage1Result:
     free = _free_from_counts(_counts(st, rig, nominal), _excited_valves(st, rig), st.dt)
     prob = Problem(st, rig, (1.0, 1.0))
     prob.weights = _equation_weights(prob, nominal, free)
-    dbs, free = _sweep_deadbands(prob, nominal, free)
+    if deadbands is None:
+        dbs, free = _sweep_deadbands(prob, nominal, free)
+    else:
+        dbs = [float(d) for d in deadbands]
+        free = _free_from_counts(_counts(st, rig, dbs), free.valves, st.dt)
     db_ident, counts, free = _informed_deadbands(st, rig, dbs, nominal, free)
     fit = _significant_fit(prob, dbs, free)
     K, ses = fit.K, fit.ses

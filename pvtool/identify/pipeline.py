@@ -156,7 +156,8 @@ def identify(log_paths: Sequence[str | Path], rig: Rig, validation_path: str | P
     if cross_validate and len(logs.preps) >= 2:
         folds = leave_one_log_out(logs.preps, rig, step)
         t_folds = time.perf_counter() - clock[-1]
-    notices = [*logs.notices, *_model_notices(rig, ident_rig, s1, s2)]
+    notices = [*logs.notices, *_model_notices(rig, ident_rig, s1, s2),
+               *([fit.refit.text()] if fit.refit is not None else [])]
     if subset.used:
         notices.insert(0, subset.text([p.name for p in logs.paths]))
     est = _Estimates(s1=s1, s2=s2, layout=model.layout)
