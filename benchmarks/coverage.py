@@ -132,10 +132,10 @@ def one_seed(seed: int, seconds: float, rig, truth, effects) -> dict[str, np.nda
     """Estimate, status, robust and white-residual covariance of p for one seed."""
     from pvtool.identify.continuity import stack
     from pvtool.identify.equation_error import equation_error
-    from pvtool.identify.flatstart import checked_stage2
     from pvtool.identify.preprocess import prepare
     from pvtool.identify.pressure_model import PressureModel
     from pvtool.identify.readers import read_log
+    from pvtool.identify.refits import checked_stage2
     from pvtool.identify.synth import LogSpec, SynthSettings, synthesize_logs
 
     extra, sensors = effects
@@ -145,9 +145,9 @@ def one_seed(seed: int, seconds: float, rig, truth, effects) -> dict[str, np.nda
         path = synthesize_logs(rig, truth, tmp, opts)[0]
         prep = prepare(read_log(path), rig)
     s1 = equation_error(stack([prep], rig), rig)
-    s1, s2, refit = checked_stage2([prep], rig, s1, PressureModel(rig, prep.dt))
-    if refit is not None:
-        print(f"seed {seed}: {refit.text()}", flush=True)
+    s1, s2, refits = checked_stage2([prep], rig, s1, PressureModel(rig, prep.dt))
+    for r in refits:
+        print(f"seed {seed}: {r.text()}", flush=True)
     est = np.array([st == "estimated" for st in s2.status_p])
     kept = {k: np.array([st == k for st in s2.status_p]) for k in KEPT}
     out = {"p": s2.p, "cov": s2.cov_p, "cov_white": s2.cov_p_white, "est": est,
@@ -157,7 +157,7 @@ def one_seed(seed: int, seconds: float, rig, truth, effects) -> dict[str, np.nda
            "db_identified": np.array(s1.deadband_identified),
            **{k: v.copy() for k, v in _CAPTURED.items()}}
     out["cov_cluster"] = cluster_covariance(out, 2.0)
-    if refit is not None and not refit.kept:  # the captured inputs are the dropped refit's
+    if refits and not refits[-1].kept:  # the captured inputs are the dropped refit's
         out["cov_cluster"] = np.full_like(out["cov_cluster"], np.nan)
     return out
 

@@ -22,7 +22,7 @@ the other valves' tables fitted for their previous deadbands, ended one grid ste
 FIRST_SEGMENT_MIN K[j+1]`` for a knot up to ``START_CHECK_V`` V,
 :func:`~pvtool.identify.knots.valid_start`) is rejected: it is nearly the same map with
 the deadband a grid step too low. With ``deadbands`` given, the search is skipped and the
-tables are fitted for those (stage 2's refit, :mod:`~pvtool.identify.flatstart`).
+tables are fitted for those (stage 2's refits, :mod:`~pvtool.identify.refits`).
 
 Excitation: a knot ``j`` of valve ``i`` is informed by the samples where its basis
 weight is at least ``KNOT_WEIGHT_MIN`` and the valve's pressure drop exceeds
@@ -106,7 +106,8 @@ class Stage1Result:
     :func:`~pvtool.identify.knots.fill_table`);
     K_stderr per knot; the free set; knot_samples per valve and knot; the equation
     weights (1/(m^3/s)); fit % of the two equations on the identification data; which
-    deadbands are identified (the others are nominal).
+    deadbands are identified (the others are nominal), and the search's deadbands before
+    that rule (V).
     """
 
     beta: float
@@ -119,6 +120,7 @@ class Stage1Result:
     weights: tuple[float, float]
     fit: tuple[float, float]
     deadband_identified: tuple[bool, ...] = (False,) * 5
+    deadbands_searched: tuple[float, ...] = ()
 
     def deadband_estimated(self, i: int) -> bool:
         """Whether valve ``i``'s deadband is an estimate (the valve identified and its
@@ -396,6 +398,7 @@ def equation_error(st: Stacked, rig: Rig, deadbands: Sequence[float] | None = No
     else:
         dbs = [float(d) for d in deadbands]
         free = _free_from_counts(_counts(st, rig, dbs), free.valves, st.dt)
+    searched = tuple(float(d) for d in dbs)
     db_ident, counts, free = _informed_deadbands(st, rig, dbs, nominal, free)
     fit = _significant_fit(prob, dbs, free)
     K, ses = fit.K, fit.ses
@@ -413,4 +416,5 @@ def equation_error(st: Stacked, rig: Rig, deadbands: Sequence[float] | None = No
         K=tuple(tuple(float(k) for k in Ki) for Ki in K),
         K_stderr=tuple(tuple(float(s) for s in si) for si in ses), free=fit.free,
         knot_samples=tuple(tuple(int(c) for c in ci) for ci in counts),
-        weights=prob.weights, fit=fits, deadband_identified=tuple(db_ident))
+        weights=prob.weights, fit=fits, deadband_identified=tuple(db_ident),
+        deadbands_searched=searched)

@@ -157,7 +157,7 @@ def identify(log_paths: Sequence[str | Path], rig: Rig, validation_path: str | P
         folds = leave_one_log_out(logs.preps, rig, step)
         t_folds = time.perf_counter() - clock[-1]
     notices = [*logs.notices, *_model_notices(rig, ident_rig, s1, s2),
-               *([fit.refit.text()] if fit.refit is not None else [])]
+               *(r.text() for r in fit.refits)]
     if subset.used:
         notices.insert(0, subset.text([p.name for p in logs.paths]))
     est = _Estimates(s1=s1, s2=s2, layout=model.layout)

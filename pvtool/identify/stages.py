@@ -20,11 +20,11 @@ import numpy as np
 from pvtool.errors import InputError
 from pvtool.identify.continuity import stack
 from pvtool.identify.equation_error import VALVE_SECONDS_MIN, Stage1Result, equation_error
-from pvtool.identify.flatstart import Refit, checked_stage2
 from pvtool.identify.knots import fill_table
 from pvtool.identify.output_error import Stage2Result
 from pvtool.identify.preprocess import Prepared
 from pvtool.identify.pressure_model import Layout, PressureModel
+from pvtool.identify.refits import Refit, checked_stage2
 from pvtool.identify.subset import Subset, select
 from pvtool.identify.validate import Validation, validate
 from pvtool.model.params import Rig
@@ -39,15 +39,15 @@ SELECTED = "subset"
 @dataclass(frozen=True, eq=False)
 class Fit:
     """The results of both stages, the pressure model (its layout orders the parameter
-    vector), the identified model, the subset fitted and stage 2's refit from deadbands a
-    grid step higher (:mod:`~pvtool.identify.flatstart`; None if none was needed)."""
+    vector), the identified model, the subset fitted and stage 2's refits from other
+    stage-1 deadbands (:mod:`~pvtool.identify.refits`; empty if none was tried)."""
 
     s1: Stage1Result
     s2: Stage2Result
     model: PressureModel
     ident_rig: Rig
     subset: Subset
-    refit: Refit | None = None
+    refits: tuple[Refit, ...] = ()
 
 
 def fit_logs(preps: Sequence[Prepared], rig: Rig, mark: Progress | None = None) -> Fit:
@@ -74,10 +74,10 @@ def fit_logs(preps: Sequence[Prepared], rig: Rig, mark: Progress | None = None) 
     s1 = stage1([p.path.name for p in preps], rig, fit_preps)
     mark("equation error")
     model = PressureModel(rig, preps[0].dt)
-    s1, s2, refit = checked_stage2(fit_preps, rig, s1, model)
+    s1, s2, refits = checked_stage2(fit_preps, rig, s1, model)
     del fit_preps
     mark("output error")
-    return Fit(s1=s1, s2=s2, model=model, subset=subset, refit=refit,
+    return Fit(s1=s1, s2=s2, model=model, subset=subset, refits=refits,
                ident_rig=identified_rig(rig, s1, s2, model.layout, preps))
 
 
