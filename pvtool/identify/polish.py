@@ -4,13 +4,14 @@ Stage 1's deadband search (:mod:`~pvtool.identify.equation_error`) sweeps the va
 at a time, each scored against the others' tables refitted one valve at a time, and stops
 when a sweep moves no deadband. That end need not be where each valve's search, scored
 against the joint fit of all tables and beta, would stay: on the 20 s synthetic logs of
-the coverage benchmark it was not on 8 of 12 seeds, the joint fit's residual was lower at
-the other candidate, and the candidate was mostly the truth's (v2 1.92 -> 2.36 V, v5 1.90
--> 2.24 V, truth 2.35, 2.25 V). :func:`polished_deadbands` moves the deadbands there, one
-valve at a time, where the joint fit's table starts as the search requires and its
-residual on the rows both fits use is lower. On the 8 s logs of the tests it can also
-move a deadband away from the truth, where the data are few, so it gives a second
-candidate; stage 2 decides between them (:mod:`~pvtool.identify.refits`).
+the coverage benchmark it was not on 8 of 12 seeds, on each of them the joint fit's
+residual was lower for at least one of the moves, and the new deadbands were mostly the
+truth's (v2 1.92 -> 2.36 V, v5 1.90 -> 2.24 V, truth 2.35, 2.25 V).
+:func:`polished_deadbands` moves the deadbands there, one valve at a time, where the joint
+fit's table starts as the search requires and its residual on the rows both fits use is
+lower. On a log with few data it can also move a deadband away from the truth (the 8 s log
+of tests/identify/test_twostep.py), so it gives a second start, not a replacement; stage 2
+decides (:mod:`~pvtool.identify.refits`).
 """
 
 from __future__ import annotations

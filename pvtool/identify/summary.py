@@ -48,7 +48,7 @@ class InputFile:
 #: by the data (a singular information matrix, or frozen without a variance), kept at its
 #: stage-1 value with stage 1's (scaled) standard error, or a deadband stage 1 left at its
 #: nominal value with the design range's (1 V / sqrt(12)) as its standard error.
-#: :data:`WITH_STDERR` have a standard error and interval; the others print their status.
+#: :data:`WITH_STDERR` have an SE and interval; the others print their status, never "+- 0".
 ESTIMATED, AT_BOUND, NOT_DETERMINED = "estimated", "at bound", "not determined"
 FROM_STAGE1, NOMINAL = "from stage 1", "nominal"
 STATUSES = (ESTIMATED, AT_BOUND, NOT_DETERMINED, FROM_STAGE1, NOMINAL)
