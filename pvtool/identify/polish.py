@@ -27,7 +27,6 @@ from pvtool.identify.equation_error import (
     Stage1Result,
     _counts,
     _free_from_counts,
-    _joint_state,
     _search_deadband,
     _State,
 )
@@ -55,15 +54,16 @@ def _lower_on_common_rows(a: tuple[np.ndarray, np.ndarray],
                 < a[1][np.searchsorted(a[0], common)].sum())
 
 
-def _polish(prob: Problem, nominal: Sequence[float], free: FreeSet, state: _State
-            ) -> tuple[list[float], FreeSet]:
+def _polish(prob: Problem, nominal: Sequence[float], free: FreeSet,
+            start: tuple[_State, tuple[np.ndarray, np.ndarray]]) -> tuple[list[float], FreeSet]:
     """The sweeps' deadbands moved, one valve at a time, to each valve's best candidate
     scored against the joint fit (not against tables refitted one valve at a time, which
     the sweeps score against and can stop at) where the joint fit's table starts as the
     search requires (:func:`~pvtool.identify.knots.valid_start`) and its residual is lower
-    on the rows both fits use, until none moves (at most :data:`DB_SWEEPS` rounds)."""
+    on the rows both fits use, until none moves (at most :data:`DB_SWEEPS` rounds);
+    ``start``: the joint fit to start from (:func:`_row_squares`)."""
     st, rig = prob.st, prob.rig
-    cur = _row_squares(prob, state.dbs, free)[1]
+    state, cur = start
     for _round in range(DB_SWEEPS):
         moved = False
         for i in range(5):
@@ -105,7 +105,7 @@ def polished_deadbands(st: Stacked, rig: Rig, s1: Stage1Result) -> tuple[float, 
     dbs = [float(d) for d in (s1.deadbands_searched or s1.deadbands)]
     free = _free_from_counts(_counts(st, rig, dbs), s1.free.valves, st.dt)
     nominal = [float(v.deadband) for v in rig.valves]
-    out, _ = _polish(prob, nominal, free, _joint_state(prob, dbs, free))
+    out, _ = _polish(prob, nominal, free, _row_squares(prob, dbs, free))
     if max(abs(a - b) for a, b in zip(out, dbs, strict=True)) < 1.5 * DB_FINE:
         return None  # the search's own end: stage 1 as it is
     return tuple(float(d) for d in out)

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pvtool.identify.continuity import stack
+from pvtool.identify.continuity import Stacked, stack
 from pvtool.identify.equation_error import Stage1Result, equation_error
 from pvtool.identify.knots import valid_start
 from pvtool.identify.output_error import Stage2Result, output_error
@@ -84,11 +84,11 @@ def _mean_square(s2: Stage2Result) -> float:
     return float(s2.rms[0] ** 2 + s2.rms[1] ** 2)
 
 
-def _try(preps: Sequence[Prepared], rig: Rig, model: PressureModel, fit: tuple,
+def _try(preps: Sequence[Prepared], st: Stacked, rig: Rig, model: PressureModel, fit: tuple,
          kind: str, before: Sequence[float], dbs: Sequence[float]) -> tuple[tuple, Refit]:
-    """Both stages from the deadbands ``dbs`` against the current ``fit`` (s1, s2): the
-    fit kept and the record."""
-    s1b = equation_error(stack(preps, rig), rig, dbs)
+    """Both stages from the deadbands ``dbs`` against the current ``fit`` (s1, s2), ``st``
+    the logs stacked for stage 1: the fit kept and the record."""
+    s1b = equation_error(st, rig, dbs)
     s2b, _ = output_error(preps, rig, s1b, model)
     moved = [i for i in range(5) if abs(dbs[i] - before[i]) > 1e-9]
     kept = _mean_square(s2b) < _mean_square(fit[1])
@@ -123,9 +123,10 @@ def checked_stage2(preps: Sequence[Prepared], rig: Rig, s1: Stage1Result,
     """
     fit = (s1, output_error(preps, rig, s1, model)[0])
     refits = []
-    polished = polished_deadbands(stack(preps, rig), rig, s1)
+    st = stack(preps, rig)
+    polished = polished_deadbands(st, rig, s1)
     if polished is not None:
-        fit, r = _try(preps, rig, model, fit, JOINT_FIT,
+        fit, r = _try(preps, st, rig, model, fit, JOINT_FIT,
                       s1.deadbands_searched or s1.deadbands, polished)
         refits.append(r)
     bad = flat_start_valves(fit[0], fit[1].p, model.layout, rig)
@@ -134,6 +135,6 @@ def checked_stage2(preps: Sequence[Prepared], rig: Rig, s1: Stage1Result,
         start = [dbs2[i] + rig.valves[i].opening_grid[1] if i in bad else d
                  for i, d in enumerate(fit[0].deadbands)]
         before = [dbs2[i] if i in bad else d for i, d in enumerate(fit[0].deadbands)]
-        fit, r = _try(preps, rig, model, fit, FLAT_START, before, start)
+        fit, r = _try(preps, st, rig, model, fit, FLAT_START, before, start)
         refits.append(r)
     return fit[0], fit[1], tuple(refits)
