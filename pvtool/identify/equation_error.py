@@ -129,7 +129,7 @@ class Stage1Result:
 
 
 @dataclass(eq=False)
-class _State:
+class SearchState:
     """The current values of the deadband search: beta (Pa), the tables (one array per
     valve over its grid, m^3/s/sqrt(Pa)) and the deadbands (V)."""
 
@@ -167,7 +167,7 @@ class _DeadbandScan:
         return (ss if valid_start(K, self.grid) else np.inf), K
 
 
-def _deadband_scan(prob: Problem, i: int, state: _State, free: FreeSet, lo_db: float
+def _deadband_scan(prob: Problem, i: int, state: SearchState, free: FreeSet, lo_db: float
                    ) -> _DeadbandScan:
     """The scan of valve ``i``'s deadband candidates from ``lo_db`` (V) up, every other
     parameter fixed at ``state``."""
@@ -205,7 +205,7 @@ def _deadband_scan(prob: Problem, i: int, state: _State, free: FreeSet, lo_db: f
                          kernel=st.kernel, grid=grid, TL=TL, comb=comb, g2=g2, rr=rr)
 
 
-def _search_deadband(prob: Problem, i: int, state: _State, free: FreeSet, center: float
+def search_deadband(prob: Problem, i: int, state: SearchState, free: FreeSet, center: float
                      ) -> tuple[float, np.ndarray]:
     """Best deadband (V) of valve ``i`` within :data:`DB_RANGE` V of ``center``, with
     every other parameter fixed at ``state``, and the valve's table fitted for it: a
@@ -241,8 +241,10 @@ def _search_deadband(prob: Problem, i: int, state: _State, free: FreeSet, center
     return best, fits[round(best, 9)][1]
 
 
-def _free_from_counts(counts: list[np.ndarray], valves: Sequence[bool], dt: float
+def free_from_counts(counts: list[np.ndarray], valves: Sequence[bool], dt: float
                       ) -> FreeSet:
+    """The free set: of the valves ``valves``, the knots (from the second on) with at
+    least :data:`KNOT_SECONDS_MIN` s of samples in ``counts`` (sample time ``dt`` s)."""
     n_min = KNOT_SECONDS_MIN / dt
     knots = tuple(tuple(bool(j > 0 and c[j] >= n_min and valves[i]) for j in range(len(c)))
                   for i, c in enumerate(counts))
@@ -251,7 +253,9 @@ def _free_from_counts(counts: list[np.ndarray], valves: Sequence[bool], dt: floa
                    knots=knots)
 
 
-def _counts(st: Stacked, rig: Rig, dbs: Sequence[float]) -> list[np.ndarray]:
+def knot_counts(st: Stacked, rig: Rig, dbs: Sequence[float]) -> list[np.ndarray]:
+    """Per valve and knot, the samples that inform it with the deadbands ``dbs`` (V;
+    :func:`~pvtool.identify.continuity.knot_samples`)."""
     return [knot_samples(st, i, v.opening_grid, dbs[i], rig.dPt, v.v_max)
             for i, v in enumerate(rig.valves)]
 
@@ -278,12 +282,12 @@ def _equation_weights(prob: Problem, dbs: Sequence[float], free: FreeSet
     return (float(1.0 / sd[0]), float(1.0 / sd[1]))
 
 
-def _joint_state(prob: Problem, dbs: Sequence[float], free: FreeSet) -> _State:
+def _joint_state(prob: Problem, dbs: Sequence[float], free: FreeSet) -> SearchState:
     """The joint fit of beta and every free knot for the deadbands ``dbs``."""
     nm = prob.assemble(dbs, free)
     sol, _ = nnls_normal(nm.G, nm.h, nm.bb)
     beta, K = unpack_solution(sol, nm.blocks, prob.rig, prob.beta0)
-    return _State(beta=beta, K=K, dbs=list(dbs))
+    return SearchState(beta=beta, K=K, dbs=list(dbs))
 
 
 def _sweep_deadbands(prob: Problem, nominal: Sequence[float], free: FreeSet
@@ -300,10 +304,10 @@ def _sweep_deadbands(prob: Problem, nominal: Sequence[float], free: FreeSet
         for i in range(5):
             if free.n_free(i) == 0:
                 continue
-            db, K_i = _search_deadband(prob, i, state, free, nominal[i])
+            db, K_i = search_deadband(prob, i, state, free, nominal[i])
             state.dbs[i] = db
             state.K[i] = K_i
-        free = _free_from_counts(_counts(st, rig, state.dbs), free.valves, st.dt)
+        free = free_from_counts(knot_counts(st, rig, state.dbs), free.valves, st.dt)
         state = _joint_state(prob, state.dbs, free)
         if max(abs(a - b) for a, b in zip(before, state.dbs, strict=True)) < 1.5 * DB_FINE:
             break
@@ -315,14 +319,14 @@ def _informed_deadbands(st: Stacked, rig: Rig, dbs: list[float], nominal: Sequen
     """A deadband is identified only with data just above it (its first knot informed);
     the others are set back to ``nominal`` in ``dbs``. Returns which are identified, the
     knot sample counts and the free set with the final deadbands."""
-    counts = _counts(st, rig, dbs)
+    counts = knot_counts(st, rig, dbs)
     n_min = KNOT_SECONDS_MIN / st.dt
     db_ident = [bool(free.n_free(i) > 0 and counts[i][1] >= n_min) for i in range(5)]
     for i in range(5):
         if not db_ident[i]:
             dbs[i] = nominal[i]
-    counts = _counts(st, rig, dbs)
-    return db_ident, counts, _free_from_counts(counts, free.valves, st.dt)
+    counts = knot_counts(st, rig, dbs)
+    return db_ident, counts, free_from_counts(counts, free.valves, st.dt)
 
 
 @dataclass(frozen=True, eq=False)
@@ -390,14 +394,14 @@ def equation_error(st: Stacked, rig: Rig, deadbands: Sequence[float] | None = No
         free set.
     """
     nominal = [float(v.deadband) for v in rig.valves]
-    free = _free_from_counts(_counts(st, rig, nominal), _excited_valves(st, rig), st.dt)
+    free = free_from_counts(knot_counts(st, rig, nominal), _excited_valves(st, rig), st.dt)
     prob = Problem(st, rig, (1.0, 1.0))
     prob.weights = _equation_weights(prob, nominal, free)
     if deadbands is None:
         dbs, free = _sweep_deadbands(prob, nominal, free)
     else:
         dbs = [float(d) for d in deadbands]
-        free = _free_from_counts(_counts(st, rig, dbs), free.valves, st.dt)
+        free = free_from_counts(knot_counts(st, rig, dbs), free.valves, st.dt)
     searched = tuple(float(d) for d in dbs)
     db_ident, counts, free = _informed_deadbands(st, rig, dbs, nominal, free)
     fit = _significant_fit(prob, dbs, free)

@@ -24,25 +24,25 @@ from pvtool.identify.continuity import Problem, Stacked, nnls_normal, unpack_sol
 from pvtool.identify.equation_error import (
     DB_FINE,
     DB_SWEEPS,
+    SearchState,
     Stage1Result,
-    _counts,
-    _free_from_counts,
-    _search_deadband,
-    _State,
+    free_from_counts,
+    knot_counts,
+    search_deadband,
 )
 from pvtool.identify.knots import FreeSet, valid_start
 from pvtool.model.params import Rig
 
 
 def _row_squares(prob: Problem, dbs: Sequence[float], free: FreeSet
-                 ) -> tuple[_State, tuple[np.ndarray, np.ndarray]]:
+                 ) -> tuple[SearchState, tuple[np.ndarray, np.ndarray]]:
     """The joint fit, the rows it uses (they depend on the deadbands and the free set) and
     each one's weighted squared residual, summed over the two equations."""
     nm = prob.assemble(dbs, free)
     sol, _ = nnls_normal(nm.G, nm.h, nm.bb)
     beta, K = unpack_solution(sol, nm.blocks, prob.rig, prob.beta0)
     w = np.array(prob.weights)[:, None]
-    return _State(beta=beta, K=K, dbs=list(dbs)), (
+    return SearchState(beta=beta, K=K, dbs=list(dbs)), (
         nm.rows, np.sum((w * (nm.y - prob.predict(nm, sol))) ** 2, axis=0))
 
 
@@ -55,7 +55,8 @@ def _lower_on_common_rows(a: tuple[np.ndarray, np.ndarray],
 
 
 def _polish(prob: Problem, nominal: Sequence[float], free: FreeSet,
-            start: tuple[_State, tuple[np.ndarray, np.ndarray]]) -> tuple[list[float], FreeSet]:
+            start: tuple[SearchState, tuple[np.ndarray, np.ndarray]]
+            ) -> tuple[list[float], FreeSet]:
     """The sweeps' deadbands moved, one valve at a time, to each valve's best candidate
     scored against the joint fit (not against tables refitted one valve at a time, which
     the sweeps score against and can stop at) where the joint fit's table starts as the
@@ -69,11 +70,11 @@ def _polish(prob: Problem, nominal: Sequence[float], free: FreeSet,
         for i in range(5):
             if free.n_free(i) == 0:
                 continue
-            db, _ = _search_deadband(prob, i, state, free, nominal[i])
+            db, _ = search_deadband(prob, i, state, free, nominal[i])
             if abs(db - state.dbs[i]) < 1.5 * DB_FINE:
                 continue
             dbs = [*state.dbs[:i], db, *state.dbs[i + 1:]]
-            free_c = _free_from_counts(_counts(st, rig, dbs), free.valves, st.dt)
+            free_c = free_from_counts(knot_counts(st, rig, dbs), free.valves, st.dt)
             state_c, cand = _row_squares(prob, dbs, free_c)
             if (valid_start(state_c.K[i], rig.valves[i].opening_grid)
                     and _lower_on_common_rows(cur, cand)):
@@ -103,7 +104,7 @@ def polished_deadbands(st: Stacked, rig: Rig, s1: Stage1Result) -> tuple[float, 
     """
     prob = Problem(st, rig, s1.weights)
     dbs = [float(d) for d in (s1.deadbands_searched or s1.deadbands)]
-    free = _free_from_counts(_counts(st, rig, dbs), s1.free.valves, st.dt)
+    free = free_from_counts(knot_counts(st, rig, dbs), s1.free.valves, st.dt)
     nominal = [float(v.deadband) for v in rig.valves]
     out, _ = _polish(prob, nominal, free, _row_squares(prob, dbs, free))
     if max(abs(a - b) for a, b in zip(out, dbs, strict=True)) < 1.5 * DB_FINE:
