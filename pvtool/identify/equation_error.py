@@ -282,12 +282,19 @@ def _equation_weights(prob: Problem, dbs: Sequence[float], free: FreeSet
     return (float(1.0 / sd[0]), float(1.0 / sd[1]))
 
 
-def _joint_state(prob: Problem, dbs: Sequence[float], free: FreeSet) -> SearchState:
-    """The joint fit of beta and every free knot for the deadbands ``dbs``."""
+def joint_fit(prob: Problem, dbs: Sequence[float], free: FreeSet
+              ) -> tuple[SearchState, NormalEquations, np.ndarray]:
+    """The joint fit of beta and every free knot for the deadbands ``dbs`` (V): the
+    search's state, the normal equations and their solution."""
     nm = prob.assemble(dbs, free)
     sol, _ = nnls_normal(nm.G, nm.h, nm.bb)
     beta, K = unpack_solution(sol, nm.blocks, prob.rig, prob.beta0)
-    return SearchState(beta=beta, K=K, dbs=list(dbs))
+    return SearchState(beta=beta, K=K, dbs=list(dbs)), nm, sol
+
+
+def _joint_state(prob: Problem, dbs: Sequence[float], free: FreeSet) -> SearchState:
+    """The joint fit's state for the deadbands ``dbs`` (:func:`joint_fit`)."""
+    return joint_fit(prob, dbs, free)[0]
 
 
 def _sweep_deadbands(prob: Problem, nominal: Sequence[float], free: FreeSet

@@ -20,13 +20,14 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from pvtool.identify.continuity import Problem, Stacked, nnls_normal, unpack_solution
+from pvtool.identify.continuity import Problem, Stacked
 from pvtool.identify.equation_error import (
     DB_FINE,
     DB_SWEEPS,
     SearchState,
     Stage1Result,
     free_from_counts,
+    joint_fit,
     knot_counts,
     search_deadband,
 )
@@ -38,12 +39,9 @@ def _row_squares(prob: Problem, dbs: Sequence[float], free: FreeSet
                  ) -> tuple[SearchState, tuple[np.ndarray, np.ndarray]]:
     """The joint fit, the rows it uses (they depend on the deadbands and the free set) and
     each one's weighted squared residual, summed over the two equations."""
-    nm = prob.assemble(dbs, free)
-    sol, _ = nnls_normal(nm.G, nm.h, nm.bb)
-    beta, K = unpack_solution(sol, nm.blocks, prob.rig, prob.beta0)
+    state, nm, sol = joint_fit(prob, dbs, free)
     w = np.array(prob.weights)[:, None]
-    return SearchState(beta=beta, K=K, dbs=list(dbs)), (
-        nm.rows, np.sum((w * (nm.y - prob.predict(nm, sol))) ** 2, axis=0))
+    return state, (nm.rows, np.sum((w * (nm.y - prob.predict(nm, sol))) ** 2, axis=0))
 
 
 def _lower_on_common_rows(a: tuple[np.ndarray, np.ndarray],
