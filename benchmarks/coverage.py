@@ -6,31 +6,30 @@ Usage::
         [--truth RIG.toml] [--effects SYNTH.toml] [--tables-on-grid] [--air-floor-only]
         [--save OUT.npz] [--nominal-deadband-sd SD]
 
-For each seed a synthetic identification log of S s (``pvtool synth``'s generator with
-the truth rig ``--truth``, default data/truth.toml, and the truth-plant and sensor
-settings of the ``[synth.plant]`` / ``[synth.sensors]`` tables of ``--effects``,
-default the truth file; benchmarks/coverage/*.toml switch the effects the
-identification model does not have off, or one on at a time) is identified by both
-stages. With ``--tables-on-grid`` the truth's flow tables are first replaced by their
-piecewise-linear interpolation through the nominal rig's knots, so that the model's
-1 V grid represents them exactly; with ``--air-floor-only`` the entrained air is replaced
-by a pressure floor below -0.35 bar gauge (:func:`floor_only_air`: without any, the truth
-crosses absolute zero when a chamber cavitates; with alpha0 small enough not to matter
-above -0.3 bar its RK4 integration diverges). Checked against the truth: beta, the deadband of v3
-and two knots of v3 (a linear table in the truth, so the grid carries no interpolation
-error), and, pooled, every estimated entry of p. Printed per target: the fraction of
-seeds whose interval ``estimate +- 1.96 SE`` contains the truth (with the robust SE of
-identification, the HAC sandwich with a bandwidth of B s; for comparison with the
-white-residual SE and with the window-cluster sandwich over 2 s blocks it replaced),
-the mean error over the seeds in units of the median robust SE (bias / SE), the
-standard deviation of the estimates over the seeds over the median robust SE (SD / SE)
+For each seed a synthetic identification log of S s (``pvtool synth``'s generator with the
+truth rig ``--truth``, default data/truth.toml, and the truth-plant and sensor settings of
+the ``[synth.plant]`` / ``[synth.sensors]`` tables of ``--effects``, default the truth file;
+benchmarks/coverage/*.toml switch the effects the identification model does not have off, or
+one on at a time) is identified by both stages. With ``--tables-on-grid`` the truth's flow
+tables are first replaced by their piecewise-linear interpolation through the nominal rig's
+knots, so that the model's 1 V grid represents them exactly; with ``--air-floor-only`` the
+entrained air is replaced by a pressure floor below -0.35 bar gauge (:func:`floor_only_air`:
+without any, the truth crosses absolute zero when a chamber cavitates; with alpha0 small
+enough not to matter above -0.3 bar its RK4 integration diverges). Checked against the
+truth: beta, alpha0 (the entrained air), the deadband of v3 and two knots of v3 (a linear
+table in the truth, so the grid carries no interpolation error), and, pooled, every
+estimated entry of p. Printed per target (alpha0 on the seeds where it has an SE, whatever
+its status): the fraction of seeds whose interval ``estimate +- 1.96 SE`` contains the truth
+(with the robust SE of identification, the HAC sandwich with a bandwidth of B s; for
+comparison with the white-residual SE and with the window-cluster sandwich over 2 s blocks
+it replaced), the mean error over the seeds in units of the median robust SE (bias / SE),
+the standard deviation of the estimates over the seeds over the median robust SE (SD / SE)
 and the mean and SD of the standardised errors (error / SE, SD about 1 if the SE is
-calibrated: the SE differs up to 100-fold between seeds, so SD / median SE mixes
-seeds; "frozen values exact": the same without the two-step term of
-:mod:`pvtool.identify.twostep`; ``--nominal-deadband-sd`` sets its
-``NOMINAL_DEADBAND_SD``, 0 for the deadbands stage 1 left nominal taken as exact).
-``--save`` keeps per seed the estimates, the truth, the covariances and the
-windows' and intervals' profiled scores (to compare covariance estimators without
+calibrated: the SE differs up to 100-fold between seeds, so SD / median SE mixes seeds;
+"frozen values exact": the same without the two-step term of :mod:`pvtool.identify.twostep`;
+``--nominal-deadband-sd`` sets its ``NOMINAL_DEADBAND_SD``, 0 for the deadbands stage 1 left
+nominal taken as exact). ``--save`` keeps per seed the estimates, the truth, the covariances
+and the windows' and intervals' profiled scores (to compare covariance estimators without
 refitting).
 """
 
@@ -68,18 +67,19 @@ def on_grid(truth, rig):
     return dataclasses.replace(truth, valves=tuple(valves))
 
 
-def true_p(rig, truth, layout) -> np.ndarray:
-    """The truth as the model's parameter vector (its tables at the nominal knots)."""
+def true_p(rig, truth, layout, alpha0: float) -> np.ndarray:
+    """The truth as the model's parameter vector (its tables at the nominal knots, the
+    truth plant's entrained air ``alpha0``)."""
     K = [np.interp(rv.opening_grid, tv.opening_grid, tv.K)
          for tv, rv in zip(truth.valves, rig.valves, strict=True)]
-    return layout.pack(truth.fluid.beta, [v.deadband for v in truth.valves], K)
+    return layout.pack(truth.fluid.beta, [v.deadband for v in truth.valves], K, alpha0)
 
 
 def targets(rig, layout) -> dict[str, int]:
     """Entries of the parameter vector checked one by one."""
     grid = list(rig.valves[2].opening_grid)
     sl = layout.knot_slice(2)
-    out = {"beta": 0, "v3 deadband": 3}
+    out = {"beta": 0, "alpha0": layout.air, "v3 deadband": 3}
     for g in (2.0, 4.0):
         out[f"v3 K({g:g} V)"] = sl.start + grid.index(g) - 1
     return out
@@ -165,13 +165,22 @@ def one_seed(seed: int, seconds: float, rig, truth, effects) -> dict[str, np.nda
 def statistics(err, se, se_w) -> tuple[float, ...]:
     """Over the seeds where a target is estimated (arrays of its error, robust and
     comparison SE): coverage (robust, comparison), mean error / median SE, SD of the
-    errors / median SE, and the mean and SD of the standardised errors error / SE."""
-    med = float(np.median(se))
-    z = err / se
+    errors / median SE, and the mean and SD of the standardised errors error / SE (NaN
+    where the SE is 0: a value the stage-2-only covariance holds exact)."""
+    med = float(np.median(se)) or float("nan")
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z = np.where(se > 0, err / np.where(se > 0, se, 1.0), np.nan)
     sd = float(np.std(err, ddof=1)) if len(err) > 1 else float("nan")
     sd_z = float(np.std(z, ddof=1)) if len(z) > 1 else float("nan")
     return (float(np.mean(np.abs(z) <= Z95)), float(np.mean(np.abs(err) <= Z95 * se_w)),
             float(np.mean(err)) / med, sd / med, float(np.mean(z)), sd_z)
+
+
+def counted(r: dict[str, np.ndarray], name: str, j: int) -> bool:
+    """Whether target ``name`` (entry ``j`` of p) counts in seed ``r``: estimated with an
+    SE; alpha0 with any status that has one (stage 2 keeps it from stage 1 on most)."""
+    kept = name == "alpha0" and any(r[f"kept_{k}"][j] for k in KEPT)
+    return bool((r["est"][j] or kept) and r["cov"][j, j] > 0.0)
 
 
 def report(runs: list[dict[str, np.ndarray]], p_true: np.ndarray, names: dict[str, int]
@@ -179,7 +188,7 @@ def report(runs: list[dict[str, np.ndarray]], p_true: np.ndarray, names: dict[st
     """Lines of the summary over the seeds."""
     lines = []
     for name, j in names.items():
-        ok = [r for r in runs if r["est"][j] and r["cov"][j, j] > 0.0]
+        ok = [r for r in runs if counted(r, name, j)]
         if not ok:
             lines.append(f"  {name}: not estimated on any seed")
             continue
@@ -252,13 +261,15 @@ def main(argv: list[str]) -> int:
         truth = on_grid(truth, rig)
     effects = load_synth_effects(args.effects or args.truth)
     layout = Layout(tuple(tuple(v.opening_grid) for v in rig.valves))
-    p_true, names = true_p(rig, truth, layout), targets(rig, layout)
+    # with --air-floor-only the truth's modulus is beta wherever identification fits
+    alpha0 = 0.0 if args.air_floor_only else effects[0].alpha0
+    p_true, names = true_p(rig, truth, layout, alpha0), targets(rig, layout)
     runs = []
     for seed in range(1000, 1000 + args.seeds):
         runs.append(one_seed(seed, args.seconds, rig, truth, effects))
         r = runs[-1]
         z = [f"{n} {(r['p'][j] - p_true[j]) / np.sqrt(r['cov'][j, j]):+.2f} SE"
-             if r["est"][j] and r["cov"][j, j] > 0 else f"{n} not estimated"
+             if counted(r, n, j) else f"{n} not estimated"
              for n, j in names.items()]
         print(f"seed {seed}: " + ", ".join(z)
               + f"; stage-1 covariance x {float(r['stage1_scale']):.3g}", flush=True)

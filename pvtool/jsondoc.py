@@ -15,6 +15,11 @@ from typing import Any
 from pvtool.errors import InputError
 
 
+def finite_or_none(x: float | None) -> float | None:
+    """``float(x)``, or None for None and non-finite numbers (JSON has no NaN)."""
+    return float(x) if x is not None and math.isfinite(x) else None
+
+
 def read_json(path: Path) -> tuple[Any, str]:
     """The parsed document of ``path`` and the sha256 of its bytes."""
     try:

@@ -55,7 +55,8 @@ FLOWMAP_DP = (0.0, 5.0e4, 1.0e5, 2.0e5, 5.0e5, 1.0e6, 2.0e6, 3.0e6, 4.0e6, 5.0e6
 K_UNIT = "m^3/s/sqrt(Pa)"
 #: Unit of a field by the quantity its name starts with (``K_stderr`` -> ``K``).
 _UNITS = {"K": K_UNIT, "deadband": "V", "opening": "V", "command": "V", "v": "V",
-          "beta": "Pa", "Ps": "Pa", "Pt": "Pa", "dPt": "Pa", "knot": "-"}
+          "beta": "Pa", "alpha0": "-", "n_air": "-", "Ps": "Pa", "Pt": "Pa", "dPt": "Pa",
+          "knot": "-"}
 
 
 @dataclass(frozen=True)
@@ -124,8 +125,10 @@ def valve_fields(rig: Rig, u: ValveIdentification, i: int) -> dict[str, Any]:
 
 
 def model_fields(rig: Rig, unc: ModelIdentification) -> dict[str, Any]:
-    """The model's scalar fields: bulk modulus with its record, supply, laminar limit."""
-    out: dict[str, Any] = {"beta": rig.fluid.beta}
+    """The model's scalar fields: bulk modulus and entrained air with their records, supply,
+    laminar limit."""
+    out: dict[str, Any] = {"beta": rig.fluid.beta, "alpha0": rig.fluid.alpha0,
+                           "n_air": rig.fluid.n_air}
     out.update(_record({k: x for k, x in asdict(unc).items() if k != "valves"}))
     out.update({"Ps": rig.supply.Ps, "Pt": rig.supply.Pt, "dPt": rig.dPt})
     return out

@@ -59,6 +59,9 @@ def result_table(result: IdentifyResult) -> list[str]:
     lines = [
         f"beta  {b.text('.4g')} Pa  (nominal {b.nominal:.4g})"
         + ("" if b.identified else "  NOT IDENTIFIED"),
+        *([] if s.alpha0 is None else [
+            f"alpha0  {s.alpha0.text('.3g')}  (entrained air by volume at 1 atm; nominal "
+            f"{s.alpha0.nominal:.3g})" + ("" if s.alpha0.identified else "  NOT IDENTIFIED")]),
         f"{'valve':<6}{'status':<16}{'deadband V':<{_DB_WIDTH}}"
         f"{'K full open m^3/s/sqrt(Pa)':<30}"
         "knots identified",

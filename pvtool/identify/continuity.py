@@ -2,16 +2,19 @@
 
 With the cylinder as a flow meter, Eqs. (3)-(4) give for every usable sample
 
-    A1 xLd = -(1/beta) V1 dP1 + Qv2 - Qv1 - Qv3               (head chamber)
-   -A2 xLd = -(1/beta) V2 dP2 + Qv3 + Qv4 - Qv5               (rod chamber)
+    A1 xLd = -(1/beta + alpha0 a(P1)) V1 dP1 + Qv2 - Qv1 - Qv3       (head chamber)
+   -A2 xLd = -(1/beta + alpha0 a(P2)) V2 dP2 + Qv3 + Qv4 - Qv5       (rod chamber)
 
-with ``Qv_i = K_i(x_i - db_i) reg_sqrt(dP_i)`` linear in the knots of the table. The
+with ``Qv_i = K_i(x_i - db_i) reg_sqrt(dP_i)`` linear in the knots of the table and
+``1/beta + alpha0 a(P)`` the compliance of the oil with its entrained air
+(:func:`~pvtool.model.fluid.air_compliance` ``a``), linear in ``1/beta`` and
+``alpha0``. The
 logs are stacked (:func:`stack`), the regressors of each valve's knots filtered like the
 measured sides (:func:`valve_basis`), and for fixed deadbands and a free set
 (:class:`~pvtool.identify.knots.FreeSet`) the normal equations of the weighted problem
-in ``[beta0 / beta, knot increments]`` are assembled block by block (:class:`Problem`)
-and solved with non-negative increments (:func:`nnls_normal`). The stage itself (the
-deadband search, the excitation and standard-error tests) is
+in ``[beta0 / beta, alpha0 / AIR_SCALE, knot increments]`` are assembled block by
+block (:class:`Problem`) and solved with non-negative increments (:func:`nnls_normal`).
+The stage itself (the deadband search, the excitation and standard-error tests) is
 :mod:`~pvtool.identify.equation_error`.
 """
 
@@ -27,7 +30,8 @@ from scipy.signal import savgol_coeffs
 
 from pvtool.errors import InputError
 from pvtool.identify.knots import K_SCALE, FreeSet, beyond_identified, increment_map, knot_map
-from pvtool.identify.preprocess import SG_ORDER, Prepared
+from pvtool.identify.preprocess import SG_ORDER, Prepared, smooth
+from pvtool.model.fluid import air_expansion
 from pvtool.model.params import Rig
 from pvtool.model.valves import FLOW_INCIDENCE, reg_sqrt, table_basis, valve_pressure_drops
 
@@ -35,6 +39,10 @@ from pvtool.model.valves import FLOW_INCIDENCE, reg_sqrt, table_basis, valve_pre
 KNOT_WEIGHT_MIN = 0.25
 #: Pressure drop (in units of the rig's dPt) above which a sample counts for a knot.
 DP_MIN_FACTOR = 2.0
+#: Unit of the air column of stage 1 (and of stage 2's alpha0 parameter), -.
+AIR_SCALE = 1.0e-4
+#: Columns before the knot increments: u = beta0 / beta and alpha0 / AIR_SCALE.
+N_HEAD = 2
 
 #: Head-chamber (0) and rod-chamber (1) equation signs of each valve's flow: Eq. (4)'s
 #: incidence, with the rod equation written for -Q2 (see the module docstring).
@@ -46,7 +54,8 @@ class Stacked:
     """The identification logs stacked (usable samples only where noted).
 
     ``y`` (2, n): left-hand sides [A1 xLd, -A2 xLd] (m^3/s); ``c_beta`` (2, n):
-    regressors of 1/beta [-V1 dP1, -V2 dP2] (m^3 Pa/s); ``rs`` (5, n): reg_sqrt of the
+    regressors of 1/beta [-V1 dP1, -V2 dP2] (m^3 Pa/s); ``c_air`` (2, n): regressors of
+    alpha0, ``-V a(P) dP/dt`` at P1, P2 as ``V d/dt (P_atm/p)^(1/n_air)`` (m^3/s); ``rs`` (5, n): reg_sqrt of the
     valve pressure drops; ``dp`` (5, n): the drops (Pa); ``x`` (5, n): openings (V);
     ``mask`` (n,): usable; ``window``, ``kernel``: the Savitzky-Golay window (samples)
     and smoothing kernel (all logs share the sample time ``dt``, s).
@@ -54,6 +63,7 @@ class Stacked:
 
     y: np.ndarray
     c_beta: np.ndarray
+    c_air: np.ndarray
     rs: np.ndarray
     dp: np.ndarray
     x: np.ndarray
@@ -74,17 +84,23 @@ def stack(preps: Sequence[Prepared], rig: Rig) -> Stacked:
                          + ", ".join(f"{p.path.name} {p.dt * 1e3:.4g} ms" for p in preps)
                          + "; resample them to one rate")
     c = rig.cylinder
-    ys, cbs, rss, dps, xs, masks = [], [], [], [], [], []
+    ys, cbs, cas, rss, dps, xs, masks = [], [], [], [], [], [], []
+    n_air = rig.fluid.n_air
     for p in preps:
         ys.append(np.vstack([c.A1 * p.xLd, -c.A2 * p.xLd]))
         cbs.append(np.vstack([-p.V1 * p.dP1, -p.V2 * p.dP2]))
+        # -V a(P) dP/dt = V d/dt (P_atm/p)^(1/n): the filtered derivative of the air's
+        # expansion, exact under the filter as the other sides (a(P) varies fast at low P)
+        cas.append(np.vstack([p.V1 * smooth(air_expansion(p.P1, n_air), p.window, 1, p.dt),
+                              p.V2 * smooth(air_expansion(p.P2, n_air), p.window, 1, p.dt)]))
         dp = np.vstack(valve_pressure_drops(p.P1, p.P2, p.Ps, p.Pt))
         rss.append(reg_sqrt(dp, rig.dPt))
         dps.append(dp)
         xs.append(p.x)
         masks.append(p.mask)
     window = preps[0].window
-    return Stacked(y=np.hstack(ys), c_beta=np.hstack(cbs), rs=np.hstack(rss),
+    return Stacked(y=np.hstack(ys), c_beta=np.hstack(cbs), c_air=np.hstack(cas),
+                   rs=np.hstack(rss),
                    dp=np.hstack(dps), x=np.hstack(xs), mask=np.concatenate(masks),
                    window=window,
                    kernel=savgol_coeffs(window, SG_ORDER), dt=float(np.median(dts)))
@@ -133,7 +149,7 @@ def knot_samples(st: Stacked, i: int, grid: Sequence[float], db: float,
 
 @dataclass(frozen=True, eq=False)
 class NormalEquations:
-    """Normal equations of the weighted problem in [u_beta, increments...]: G, h, the
+    """Normal equations of the weighted problem in [u_beta, u_air, increments...]: G, h, the
     weighted rhs sum of squares, the column blocks (valve, first column, TL), the number
     of rows, and what is needed to predict the left-hand sides."""
 
@@ -150,7 +166,8 @@ class NormalEquations:
 class Problem:
     """Assembles and solves the weighted NNLS for given deadbands and free set.
 
-    Unknowns: ``u = beta0 / beta`` and the knot increments (units of :data:`K_SCALE`)
+    Unknowns: ``u = beta0 / beta``, ``alpha0 / AIR_SCALE`` and the knot increments
+    (units of :data:`K_SCALE`)
     of every identified valve; the normal equations are assembled block by block from
     the per-valve regressors (the design matrix is never formed).
     """
@@ -161,16 +178,21 @@ class Problem:
         self.weights = weights
         self.beta0 = rig.fluid.beta
 
+    def heads(self, rows: np.ndarray) -> list[np.ndarray]:
+        """The regressors (2, len(rows)) of the :data:`N_HEAD` columns before the knots:
+        of ``beta0 / beta`` and of ``alpha0 / AIR_SCALE``."""
+        return [self.st.c_beta[:, rows] / self.beta0, self.st.c_air[:, rows] * AIR_SCALE]
+
     def assemble(self, dbs: Sequence[float], free: FreeSet) -> NormalEquations:
         """Normal equations for deadbands ``dbs`` and the free set ``free``."""
         st, rig = self.st, self.rig
         rows = self.rows[~beyond_identified(st.x[:, self.rows], dbs, free, rig)]
         w = np.array(self.weights)
         y = st.y[:, rows].copy()
-        cb = st.c_beta[:, rows] / self.beta0
+        hd = self.heads(rows)
         R: dict[int, np.ndarray] = {}
         blocks = []
-        col = 1
+        col = N_HEAD
         for i, valve in enumerate(rig.valves):
             B = valve_basis(st, i, valve.opening_grid, dbs[i], rows)
             if free.n_free(i) == 0:
@@ -184,14 +206,16 @@ class Problem:
         G = np.zeros((n, n))
         h = np.zeros(n)
         w2 = w * w
-        G[0, 0] = float(sum(w2[e] * cb[e] @ cb[e] for e in range(2)))
-        h[0] = float(sum(w2[e] * cb[e] @ y[e] for e in range(2)))
+        for a in range(N_HEAD):
+            for b in range(N_HEAD):
+                G[a, b] = float(sum(w2[e] * hd[a][e] @ hd[b][e] for e in range(2)))
+            h[a] = float(sum(w2[e] * hd[a][e] @ y[e] for e in range(2)))
         for i, ci, TLi in blocks:
             si = np.array(VALVE_SIGNS[i])
             sl_i = slice(ci, ci + TLi.shape[1])
-            comb = sum(w2[e] * si[e] * cb[e] for e in range(2))
-            G[0, sl_i] = R[i] @ comb
-            G[sl_i, 0] = G[0, sl_i]
+            for a in range(N_HEAD):
+                G[a, sl_i] = R[i] @ sum(w2[e] * si[e] * hd[a][e] for e in range(2))
+                G[sl_i, a] = G[a, sl_i]
             h[sl_i] = R[i] @ sum(w2[e] * si[e] * y[e] for e in range(2))
             for k, ck, TLk in blocks:
                 if ck < ci:
@@ -209,8 +233,7 @@ class Problem:
 
     def predict(self, nm: NormalEquations, sol: np.ndarray) -> np.ndarray:
         """Predicted left-hand sides (2, m) (unweighted, fixed valves removed)."""
-        cb = self.st.c_beta[:, nm.rows] / self.beta0
-        out = cb * sol[0]
+        out = sum(c * s for c, s in zip(self.heads(nm.rows), sol[:N_HEAD], strict=True))
         for i, c, TL in nm.blocks:
             flow = sol[c:c + TL.shape[1]] @ nm.R[i]
             out = out + np.array(VALVE_SIGNS[i])[:, None] * flow
@@ -267,7 +290,7 @@ def unpack_solution(sol: np.ndarray, blocks: Sequence[tuple[int, int, np.ndarray
     K : list of numpy.ndarray
         The table of every valve, m^3/s/sqrt(Pa).
     """
-    beta = beta0 / max(sol[0], 1e-12)
+    beta = beta0 / max(sol[0], 1e-12)  # alpha0: :func:`air_of`
     K = [np.asarray(v.K, dtype=float) for v in rig.valves]
     for i, col, TL in blocks:
         n = TL.shape[1]
@@ -275,8 +298,13 @@ def unpack_solution(sol: np.ndarray, blocks: Sequence[tuple[int, int, np.ndarray
     return beta, K
 
 
+def air_of(sol: np.ndarray) -> float:
+    """alpha0 (-) of a solution of :class:`Problem`."""
+    return float(sol[1] * AIR_SCALE)
+
+
 def standard_errors(nm: NormalEquations, sol: np.ndarray, ss: float, rig: Rig,
-                    beta0: float) -> tuple[float, list[np.ndarray]]:
+                    beta0: float) -> tuple[float, list[np.ndarray], float]:
     """Standard errors from ``sigma^2 (A^T A)^-1``, ``sigma^2 = ss / (rows - unknowns)``.
 
     Parameters
@@ -298,6 +326,8 @@ def standard_errors(nm: NormalEquations, sol: np.ndarray, ss: float, rig: Rig,
         Standard error of beta, Pa.
     ses : list of numpy.ndarray
         Standard error of every knot, m^3/s/sqrt(Pa) (0 for the valves not estimated).
+    alpha0_se : float
+        Standard error of alpha0, -.
     """
     dof = max(1, nm.n_rows - len(sol))
     cov = ss / dof * np.linalg.pinv(nm.G)
@@ -308,4 +338,4 @@ def standard_errors(nm: NormalEquations, sol: np.ndarray, ss: float, rig: Rig,
         n = TL.shape[1]
         C = cov[col:col + n, col:col + n] * K_SCALE**2
         ses[i] = np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", TL, C, TL), 0.0))
-    return beta_se, ses
+    return beta_se, ses, float(AIR_SCALE * np.sqrt(max(cov[1, 1], 0.0)))

@@ -19,7 +19,7 @@ from pvtool.errors import InputError
 from pvtool.identify.foldsummary import CrossValidationFold
 from pvtool.identify.preprocess import Prepared
 from pvtool.identify.stages import Fit, Progress, fit_logs, validation
-from pvtool.identify.summary import finite_or_none
+from pvtool.jsondoc import finite_or_none
 from pvtool.model.params import Rig
 
 

@@ -1,7 +1,8 @@
 """Stage 1 of identification: equation error on the chamber continuity equations.
 
 With the cylinder as a flow meter (DESIGN.md §5), Eqs. (3)-(4) are linear in
-``[1/beta, knots]`` for fixed deadbands; written with knot *increments* ``d >= 0``
+``[1/beta, alpha0, knots]`` for fixed deadbands (alpha0 the entrained air,
+:mod:`pvtool.model.fluid`); written with knot *increments* ``d >= 0``
 (:mod:`~pvtool.identify.knots`), non-negative monotone tables are a non-negative least
 squares problem, solved on the normal equations (:mod:`~pvtool.identify.continuity`).
 Every regressor and both sides are filtered by the same Savitzky-Golay filter (a linear
@@ -59,6 +60,7 @@ from pvtool.identify.continuity import (
     NormalEquations,
     Problem,
     Stacked,
+    air_of,
     dilate,
     knot_samples,
     nnls_normal,
@@ -107,7 +109,7 @@ class Stage1Result:
     K_stderr per knot; the free set; knot_samples per valve and knot; the equation
     weights (1/(m^3/s)); fit % of the two equations on the identification data; which
     deadbands are identified (the others are nominal), and the search's deadbands before
-    that rule (V).
+    that rule (V); alpha0 (the entrained air, -) and its standard error.
     """
 
     beta: float
@@ -121,6 +123,8 @@ class Stage1Result:
     fit: tuple[float, float]
     deadband_identified: tuple[bool, ...] = (False,) * 5
     deadbands_searched: tuple[float, ...] = ()
+    alpha0: float = 0.0
+    alpha0_stderr: float = 0.0
 
     def deadband_estimated(self, i: int) -> bool:
         """Whether valve ``i``'s deadband is an estimate (the valve identified and its
@@ -131,11 +135,12 @@ class Stage1Result:
 @dataclass(eq=False)
 class SearchState:
     """The current values of the deadband search: beta (Pa), the tables (one array per
-    valve over its grid, m^3/s/sqrt(Pa)) and the deadbands (V)."""
+    valve over its grid, m^3/s/sqrt(Pa)), the deadbands (V) and alpha0 (-)."""
 
     beta: float
     K: list[np.ndarray]
     dbs: list[float]
+    alpha0: float = 0.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -188,7 +193,8 @@ def _deadband_scan(prob: Problem, i: int, state: SearchState, free: FreeSet, lo_
     sel_rows = rows[near[rows]]
     pos = np.searchsorted(ext, sel_rows)
     # Residual of everything except valve i on those rows, weighted and combined.
-    r = st.y[:, sel_rows] - st.c_beta[:, sel_rows] / beta
+    r = (st.y[:, sel_rows] - st.c_beta[:, sel_rows] / beta
+         - st.c_air[:, sel_rows] * state.alpha0)
     for k, vk in enumerate(rig.valves):
         if k != i:
             B = valve_basis(st, k, vk.opening_grid, dbs[k], sel_rows)
@@ -284,12 +290,12 @@ def _equation_weights(prob: Problem, dbs: Sequence[float], free: FreeSet
 
 def joint_fit(prob: Problem, dbs: Sequence[float], free: FreeSet
               ) -> tuple[SearchState, NormalEquations, np.ndarray]:
-    """The joint fit of beta and every free knot for the deadbands ``dbs`` (V): the
-    search's state, the normal equations and their solution."""
+    """The joint fit of beta, alpha0 and every free knot for the deadbands ``dbs`` (V):
+    the search's state, the normal equations and their solution."""
     nm = prob.assemble(dbs, free)
     sol, _ = nnls_normal(nm.G, nm.h, nm.bb)
     beta, K = unpack_solution(sol, nm.blocks, prob.rig, prob.beta0)
-    return SearchState(beta=beta, K=K, dbs=list(dbs)), nm, sol
+    return SearchState(beta=beta, K=K, dbs=list(dbs), alpha0=air_of(sol)), nm, sol
 
 
 def _joint_state(prob: Problem, dbs: Sequence[float], free: FreeSet) -> SearchState:
@@ -339,7 +345,8 @@ def _informed_deadbands(st: Stacked, rig: Rig, dbs: list[float], nominal: Sequen
 @dataclass(frozen=True, eq=False)
 class _Fit:
     """The final joint fit: normal equations, solution, beta (Pa), tables K and the
-    standard errors of beta and of every knot, for the free set ``free``."""
+    standard errors of beta and of every knot, for the free set ``free``; alpha0 (-) and
+    its standard error."""
 
     nm: NormalEquations
     sol: np.ndarray
@@ -348,6 +355,8 @@ class _Fit:
     beta_se: float
     ses: list[np.ndarray]
     free: FreeSet
+    alpha0: float = 0.0
+    alpha0_se: float = 0.0
 
 
 def _significant_fit(prob: Problem, dbs: Sequence[float], free: FreeSet) -> _Fit:
@@ -361,8 +370,9 @@ def _significant_fit(prob: Problem, dbs: Sequence[float], free: FreeSet) -> _Fit
         nm = prob.assemble(dbs, free)
         sol, ss = nnls_normal(nm.G, nm.h, nm.bb)
         beta, K = unpack_solution(sol, nm.blocks, rig, prob.beta0)
-        beta_se, ses = standard_errors(nm, sol, ss, rig, prob.beta0)
-        fit = _Fit(nm=nm, sol=sol, beta=beta, K=K, beta_se=beta_se, ses=ses, free=free)
+        beta_se, ses, air_se = standard_errors(nm, sol, ss, rig, prob.beta0)
+        fit = _Fit(nm=nm, sol=sol, beta=beta, K=K, beta_se=beta_se, ses=ses, free=free,
+                   alpha0=air_of(sol), alpha0_se=air_se)
         knots = []
         changed = False
         for i in range(5):
@@ -428,4 +438,4 @@ def equation_error(st: Stacked, rig: Rig, deadbands: Sequence[float] | None = No
         K_stderr=tuple(tuple(float(s) for s in si) for si in ses), free=fit.free,
         knot_samples=tuple(tuple(int(c) for c in ci) for ci in counts),
         weights=prob.weights, fit=fits, deadband_identified=tuple(db_ident),
-        deadbands_searched=searched)
+        deadbands_searched=searched, alpha0=fit.alpha0, alpha0_stderr=fit.alpha0_se)

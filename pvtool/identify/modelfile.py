@@ -42,11 +42,12 @@ def model_toml(result: Any, date: str | None = None) -> str:
     """The model TOML text: the rig tables plus ``[identification]`` and ``[provenance]``.
 
     ``result`` is a :class:`~pvtool.identify.pipeline.IdentifyResult`.
-    ``[identification]``: ``beta_identified``, ``beta_stderr`` (Pa), ``beta_status`` and
+    ``[identification]``: ``beta_identified``, ``beta_stderr`` (Pa), ``beta_status``, the
+    same of alpha0 (``alpha0_stderr`` -, the entrained air) and
     per valve ``[identification.valves.vN]`` with ``identified``, ``deadband_identified``,
     ``deadband_stderr`` (V), ``deadband_status``, ``knot_identified``, ``K_stderr``
     (m^3/s/sqrt(Pa)), ``K_status``, ``knot_samples`` and the 95 % intervals
-    ``beta_ci95``, ``deadband_ci95``, ``K_ci95_low``/``K_ci95_high`` (read back by
+    ``beta_ci95``, ``alpha0_ci95``, ``deadband_ci95``, ``K_ci95_low``/``K_ci95_high`` (read back by
     :func:`load_identification`); ``nan`` means not estimated, a
     status ``at bound`` or ``not determined`` means the value has no standard error,
     ``from stage 1`` a value stage 2 kept at its stage-1 value, with stage 1's standard
@@ -72,6 +73,11 @@ def model_toml(result: Any, date: str | None = None) -> str:
         "beta_ci95": _toml_value(list(s.beta.ci95 or (None, None))),
         "valves": {},
     }
+    if s.alpha0 is not None:
+        a = s.alpha0
+        ident |= {"alpha0_identified": a.identified, "alpha0_stderr": _toml_value(a.stderr),
+                  "alpha0_status": a.status,
+                  "alpha0_ci95": _toml_value(list(a.ci95 or (None, None)))}
     for name, v in s.valves.items():
         ident["valves"][name] = {
             "identified": v.identified,
@@ -133,13 +139,17 @@ class ValveIdentification:
 @dataclass(frozen=True)
 class ModelIdentification:
     """``[identification]`` of a model file: beta's standard error (Pa), status and
-    95 % interval, and the valves by name."""
+    95 % interval, the valves by name, and alpha0's standard error (-), status and interval
+    (None, "" and None in a file written before the air was identified)."""
 
     beta_identified: bool
     beta_stderr: float | None
     beta_status: str
     beta_ci95: tuple[float, float] | None
     valves: dict[str, ValveIdentification]
+    alpha0_stderr: float | None = None
+    alpha0_status: str = ""
+    alpha0_ci95: tuple[float, float] | None = None
 
 
 def _num(src: str, where: str, x: Any) -> float | None:
@@ -202,4 +212,8 @@ def load_identification(path: str | Path) -> ModelIdentification | None:
         beta_identified=_get(src, doc, "beta_identified", w, bool),
         beta_stderr=_num(src, f"{w}.beta_stderr", _get(src, doc, "beta_stderr", w)),
         beta_status=_get(src, doc, "beta_status", w, str),
-        beta_ci95=_pair(src, doc, "beta_ci95", w), valves=valves)
+        beta_ci95=_pair(src, doc, "beta_ci95", w), valves=valves,
+        **({} if "alpha0_status" not in doc else {
+            "alpha0_stderr": _num(src, f"{w}.alpha0_stderr", _get(src, doc, "alpha0_stderr", w)),
+            "alpha0_status": _get(src, doc, "alpha0_status", w, str),
+            "alpha0_ci95": _pair(src, doc, "alpha0_ci95", w)}))

@@ -67,10 +67,10 @@ from pvtool.identify.summary import (
     Timing,
     ValveSummary,
     ci95,
-    finite_or_none,
 )
 from pvtool.identify.twostep import NOMINAL_DEADBAND_SD
 from pvtool.identify.validate import Validation
+from pvtool.jsondoc import finite_or_none
 from pvtool.model.params import VALVE_NAMES, Rig
 
 
@@ -354,6 +354,8 @@ def _summary(rig: Rig, ident_rig: Rig, est: _Estimates, logs: _Logs,
         vsummary = None
     beta, beta_se = ident_rig.fluid.beta, float(est.stderr_p[0])
     beta_st = _status(s2, 0)
+    air, air_se = ident_rig.fluid.alpha0, float(est.stderr_p[est.layout.air])
+    air_st = _status(s2, est.layout.air)
     t0, t_read, t_s1, t_s2, t_val = clock
     grid_knots, grid_rel = grid_figures(s2.p, s2.grid_var, est.layout)
     return IdentificationSummary(
@@ -363,6 +365,10 @@ def _summary(rig: Rig, ident_rig: Rig, est: _Estimates, logs: _Logs,
                       nominal=float(rig.fluid.beta), status=beta_st,
                       identified=bool(beta_se <= KNOT_REL_STDERR_MAX * beta),
                       ci95=ci95(float(beta), beta_se) if beta_st in WITH_STDERR else None),
+        alpha0=Estimate(value=float(air), stderr=air_se if air_st in WITH_STDERR else None,
+                        nominal=float(rig.fluid.alpha0), status=air_st,
+                        identified=bool(air_se <= KNOT_REL_STDERR_MAX * air),
+                        ci95=ci95(float(air), air_se) if air_st in WITH_STDERR else None),
         valves=_valve_summaries(rig, ident_rig, est),
         supply=SupplySummary(Ps=ident_rig.supply.Ps, Pt=ident_rig.supply.Pt,
                              Ps_nominal=float(rig.supply.Ps), Pt_nominal=float(rig.supply.Pt)),

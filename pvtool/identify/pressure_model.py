@@ -9,7 +9,8 @@ Eqs. (3)-(4)) with the valve dynamics included:
   (:func:`model_inputs`);
 * integration: the two-stage L-stable Rosenbrock method ROS2 (order 2) with
   :data:`SUBSTEP` s substeps, stable for the stiff orifice dynamics at any step;
-* parameters ``p = [beta, deadbands (5), knots 1..n-1 of each valve]`` (:class:`Layout`),
+* parameters ``p = [beta, deadbands (5), knots 1..n-1 of each valve, alpha0]``
+  (:class:`Layout`; alpha0 the entrained air, :mod:`pvtool.model.fluid`),
   all inputs of the compiled functions (CasADi SX, compiled with the C compiler and
   cached on disk), as are the valve coefficients and the substep, so that the code
   depends on the rig's structure, the prior's fixed constants and the sample time's
@@ -34,6 +35,7 @@ from scipy.linalg import expm
 
 from pvtool.identify.preprocess import Prepared
 from pvtool.model.chambers import chamber_flows, chamber_volumes, pressure_rates
+from pvtool.model.fluid import chamber_moduli
 from pvtool.model.params import Rig
 from pvtool.model.valves import programmable_valve_flows, valve_state_matrix
 from pvtool.sim.compile import CompileInfo, compile_function
@@ -52,7 +54,8 @@ N_IN = 23
 
 @dataclass(frozen=True)
 class Layout:
-    """Positions in the parameter vector p = [beta, db1..db5, K_1[1:], ..., K_5[1:]]."""
+    """Positions in the parameter vector p = [beta, db1..db5, K_1[1:], ..., K_5[1:],
+    alpha0]."""
 
     grids: tuple[tuple[float, ...], ...]
 
@@ -64,6 +67,11 @@ class Layout:
     @property
     def size(self) -> int:
         """Length of p."""
+        return 7 + sum(self.n_knots)
+
+    @property
+    def air(self) -> int:
+        """Position of alpha0 (the entrained air, -) in p: the last."""
         return 6 + sum(self.n_knots)
 
     def knot_slice(self, i: int) -> slice:
@@ -71,11 +79,12 @@ class Layout:
         a = 6 + sum(self.n_knots[:i])
         return slice(a, a + self.n_knots[i])
 
-    def pack(self, beta: float, dbs: Sequence[float], K: Sequence[Sequence[float]]
-             ) -> np.ndarray:
-        """p from beta (Pa), deadbands (V) and full tables (K[0] included)."""
+    def pack(self, beta: float, dbs: Sequence[float], K: Sequence[Sequence[float]],
+             alpha0: float = 0.0) -> np.ndarray:
+        """p from beta (Pa), deadbands (V), full tables (K[0] included) and alpha0 (-)."""
         p = np.zeros(self.size)
         p[0] = beta
+        p[self.air] = alpha0
         p[1:6] = dbs
         for i in range(5):
             p[self.knot_slice(i)] = np.asarray(K[i], dtype=float)[1:]
@@ -88,15 +97,15 @@ class Layout:
 
 
 def symbolic_rig(rig: Rig, layout: Layout, p: ca.SX) -> Rig:
-    """``rig`` with beta, the deadbands and the tables taken from the symbolic parameter
-    vector ``p`` of ``layout``."""
+    """``rig`` with beta, the deadbands, the tables and alpha0 taken from the symbolic
+    parameter vector ``p`` of ``layout``."""
     valves = []
     for i, v in enumerate(rig.valves):
         sl = layout.knot_slice(i)
         K = (0.0, *[p[j] for j in range(sl.start, sl.stop)])
         valves.append(dataclasses.replace(v, K=K, deadband=p[1 + i]))
-    return dataclasses.replace(rig, fluid=dataclasses.replace(rig.fluid, beta=p[0]),
-                               valves=tuple(valves))
+    fluid = dataclasses.replace(rig.fluid, beta=p[0], alpha0=p[layout.air])
+    return dataclasses.replace(rig, fluid=fluid, valves=tuple(valves))
 
 
 def n_substeps(dt: float) -> int:
@@ -160,7 +169,8 @@ class PressureModel:
         Qv = programmable_valve_flows(P[0], P[1], Ps, Pt, xs, r.valves, r.dPt)
         Q1, Q2 = chamber_flows(Qv)
         V1, V2 = chamber_volumes(xL, r.cylinder)
-        return ca.vertcat(*pressure_rates(Q1, Q2, V1, V2, r.cylinder, r.fluid.beta, xLd))
+        betas = chamber_moduli(P[0], P[1], r.fluid)
+        return ca.vertcat(*pressure_rates(Q1, Q2, V1, V2, r.cylinder, betas, xLd))
 
     def _build(self) -> None:
         lay, n_sub = self.layout, self.n_sub

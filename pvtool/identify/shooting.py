@@ -8,14 +8,15 @@ pressures; the windows limit how far an error of the tables near the deadbands (
 real valve's curve is not piecewise linear) can drift a closed chamber's pressure.
 
 Parameters: ``p = p0 + M theta`` (:class:`Parametrisation`, :func:`parametrise`) with
-``theta`` the free parameters: beta relative to stage 1 (bounds 0.5..2), the identified
+``theta`` the free parameters: beta relative to stage 1 (bounds 0.5..2), alpha0 (the
+entrained air, units of :data:`~pvtool.identify.continuity.AIR_SCALE`, 0..0.1), the identified
 deadbands (within :data:`DB_BOUND` V of stage 1) and the non-negative knot increments of
 each identified valve (monotone non-negative tables, at most :data:`K_MAX_FACTOR` times
 the largest nominal gain). Their kinds are in :attr:`Parametrisation.kind`.
 
 Parameters that the output error hardly determines (:func:`determined`: a knot increment
-whose standard error at the start, scaled by the square root of the interval length for
-the correlated residuals, exceeds :data:`FREEZE_REL` of its value; a deadband beyond
+or alpha0 whose standard error at the start, scaled by the square root of the interval
+length for the correlated residuals, exceeds :data:`FREEZE_REL` of its value; a deadband beyond
 :data:`FREEZE_DB` V) keep their stage-1 values (:func:`freeze`): e.g. the upper knots of
 a valve that is wide open only when both chambers are connected, where the pressures
 barely depend on its gain.
@@ -29,6 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pvtool.identify.continuity import AIR_SCALE
 from pvtool.identify.equation_error import Stage1Result
 from pvtool.identify.knots import (
     K_SCALE,
@@ -55,8 +57,11 @@ FREEZE_REL = 0.3
 FREEZE_DB = 0.05
 
 #: Kinds of free parameters (:attr:`Parametrisation.kind`): beta (relative to stage 1),
-#: a deadband (V), a knot increment (units of :data:`~pvtool.identify.knots.K_SCALE`).
-BETA, DEADBAND, KNOT_INCREMENT = 0, 1, 2
+#: a deadband (V), a knot increment (units of :data:`~pvtool.identify.knots.K_SCALE`),
+#: alpha0 (units of :data:`~pvtool.identify.continuity.AIR_SCALE`).
+BETA, DEADBAND, KNOT_INCREMENT, AIR = 0, 1, 2, 3
+#: Largest alpha0 of stage 2 (the rig file's bound), -.
+AIR_MAX = 0.1
 
 
 def stretches(mask: np.ndarray, min_len: int) -> list[tuple[int, int]]:
@@ -119,7 +124,8 @@ class Parametrisation:
     """``p = p0 + M theta`` with bounds ``lb <= theta <= ub`` (see module docstring).
 
     ``theta0``: the start (stage 1); per free parameter ``c``: ``kind[c]`` (:data:`BETA`,
-    :data:`DEADBAND` or :data:`KNOT_INCREMENT`) and ``valve[c]`` (0..4, -1 for beta).
+    :data:`DEADBAND`, :data:`KNOT_INCREMENT` or :data:`AIR`) and ``valve[c]`` (0..4, -1
+    for beta and alpha0).
     """
 
     p0: np.ndarray
@@ -182,6 +188,9 @@ def parametrise(rig: Rig, layout: Layout, s1: Stage1Result) -> Parametrisation:
     e = np.zeros(layout.size)
     e[0] = s1.beta
     out.add(e, (0.5, 2.0), 1.0, BETA, -1)
+    e = np.zeros(layout.size)
+    e[layout.air] = AIR_SCALE
+    out.add(e, (0.0, AIR_MAX / AIR_SCALE), s1.alpha0 / AIR_SCALE, AIR, -1)
     for i, v in enumerate(rig.valves):
         sl = layout.knot_slice(i)
         if free.n_free(i) == 0:
@@ -252,8 +261,8 @@ def determined(H: np.ndarray, rss: float, n_res: int, theta: np.ndarray,
     keep = np.ones(theta.size, dtype=bool)
     db = par.kind == DEADBAND
     keep[db] = se[db] <= FREEZE_DB
-    knot = par.kind == KNOT_INCREMENT
-    keep[knot] = se[knot] <= FREEZE_REL * np.maximum(np.abs(theta[knot]), 1e-3)
+    rel = (par.kind == KNOT_INCREMENT) | (par.kind == AIR)
+    keep[rel] = se[rel] <= FREEZE_REL * np.maximum(np.abs(theta[rel]), 1e-3)
     return keep
 
 

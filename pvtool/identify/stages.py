@@ -111,7 +111,8 @@ def identified_rig(rig: Rig, s1: Stage1Result, s2: Stage2Result, layout: Layout,
     Returns
     -------
     Rig
-        ``rig`` with the identified beta (Pa), deadbands (V), tables (m^3/s/sqrt(Pa)) and
+        ``rig`` with the identified beta (Pa), alpha0 (-), deadbands (V), tables
+        (m^3/s/sqrt(Pa)) and
         supply pressures (Pa), checked.
     """
     beta, dbs, K_fit = layout.unpack(s2.p)
@@ -125,7 +126,8 @@ def identified_rig(rig: Rig, s1: Stage1Result, s2: Stage2Result, layout: Layout,
     Pt = float(np.median(np.concatenate([p.Pt for p in preps])))
     ident_rig = dataclasses.replace(
         rig, name=f"{rig.name} (identified)",
-        fluid=dataclasses.replace(rig.fluid, beta=float(beta)),
+        fluid=dataclasses.replace(rig.fluid, beta=float(beta),
+                                  alpha0=float(s2.p[layout.air])),
         supply=dataclasses.replace(rig.supply, Ps=Ps, Pt=Pt), valves=tuple(valves))
     validate_rig(ident_rig, "identified model")
     return ident_rig
@@ -138,5 +140,5 @@ def validation(val_prep: Prepared, ident_rig: Rig, model: PressureModel) -> Vali
         ident_rig, val_prep.dt)
     valves = ident_rig.valves
     p_model = model.layout.pack(ident_rig.fluid.beta, [v.deadband for v in valves],
-                                [v.K for v in valves])
+                                [v.K for v in valves], ident_rig.fluid.alpha0)
     return validate(val_prep, ident_rig, p_model, vmodel)

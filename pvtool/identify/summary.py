@@ -25,11 +25,6 @@ from pvtool.model.params import VALVE_NAMES
 SUMMARY_FORMAT = 1
 
 
-def finite_or_none(x: float | None) -> float | None:
-    """``float(x)``, or None for None and non-finite numbers (JSON has no NaN)."""
-    return float(x) if x is not None and math.isfinite(x) else None
-
-
 def _u(unit: str) -> Any:
     return field(metadata={"unit": unit})
 
@@ -279,6 +274,7 @@ class IdentificationSummary:
     subset: SubsetSummary | None = None
     residual_crosscorr: CrossCorrelation | None = None
     cross_validation: tuple[CrossValidationFold, ...] | None = None
+    alpha0: Estimate | None = None  # entrained air (-); None in a file written before it
     format: int = SUMMARY_FORMAT
 
     def to_dict(self) -> dict[str, Any]:
@@ -447,4 +443,5 @@ def _parse(doc: Any, src: str) -> IdentificationSummary:
         subset=_plain(SubsetSummary, src, doc.get("subset"), "subset"),
         residual_crosscorr=_plain(CrossCorrelation, src, doc.get("residual_crosscorr"),
                                   "residual_crosscorr"),
-        cross_validation=parse_folds(src, doc.get("cross_validation")), format=fmt)
+        cross_validation=parse_folds(src, doc.get("cross_validation")), format=fmt,
+        alpha0=None if doc.get("alpha0") is None else _estimate(src, doc["alpha0"], "alpha0"))

@@ -16,14 +16,14 @@ identified ones, the whole table shifted by its deadband) get theirs through
 ``from stage 1`` / ``nominal`` (:func:`prior_status`) and shown with that standard
 error and interval in model.toml, summary.json, the report and ``pvtool export``.
 
-``V1`` is stage 1's own estimate (:mod:`~pvtool.identify.equation_error`) linearised at
-its solution: the Gauss-Newton matrix of the weighted equation errors in ``[beta0/beta,
-knot increments, identified deadbands]`` (the deadband columns by a central difference
-of the filtered regressors, :data:`DB_STEP`) and a Newey-West sandwich over the
-per-sample scores (Bartlett kernel, the bandwidth of stage 2's sandwich: the filtered
-residuals are correlated over the Savitzky-Golay window and the model error longer,
-:func:`bartlett_meat`). Stage 1 reports only standard errors of white-noise theory and
-none for the deadbands (found by a grid search), hence this covariance.
+``V1`` is stage 1's own estimate (:mod:`~pvtool.identify.equation_error`) linearised at its
+solution: the Gauss-Newton matrix of the weighted equation errors in ``[beta0/beta,
+alpha0/AIR_SCALE, knot increments, identified deadbands]`` (the deadband columns by a
+central difference of the filtered regressors, :data:`DB_STEP`) and a Newey-West sandwich
+over the per-sample scores (Bartlett kernel, the bandwidth of stage 2's sandwich: the
+filtered residuals are correlated over the Savitzky-Golay window and the model error longer,
+:func:`bartlett_meat`). Stage 1 reports only standard errors of white-noise theory and none
+for the deadbands (found by a grid search), hence this covariance.
 
 Not included: the cross term of the two stages' scores (both stages use the same
 samples), which needs the stage-1 sample scores aligned with stage 2's shooting
@@ -53,6 +53,7 @@ import numpy as np
 from scipy import stats
 
 from pvtool.identify.continuity import (
+    N_HEAD,
     VALVE_SIGNS,
     Problem,
     Stacked,
@@ -64,6 +65,7 @@ from pvtool.identify.equation_error import Stage1Result
 from pvtool.identify.knots import K_SCALE
 from pvtool.identify.preprocess import Prepared
 from pvtool.identify.shooting import (
+    AIR,
     BETA,
     DEADBAND,
     FROM_STAGE1,
@@ -98,7 +100,7 @@ def bartlett_meat(S: np.ndarray, bandwidth: int) -> np.ndarray:
 def _jacobian(prob: Problem, s1: Stage1Result
               ) -> tuple[np.ndarray, np.ndarray, list, np.ndarray, np.ndarray]:
     """Weighted residuals (2 m,) and their Jacobian (2 m, n1) of stage 1 at its solution
-    in ``[u, increments (block order), identified deadbands (valve order)]``, the blocks,
+    in ``[u, u_air, increments (block order), identified deadbands (valve order)]``, the blocks,
     the solution, and ``(dJ/d db)^T r - J^T J_db`` (n1, k) for the deadbands stage 1 left
     nominal on the valves it fits (:func:`nominal_deadbands`' order): differentiating the
     normal equations ``J^T r = 0``, ``d theta1 / d db = H^-1`` times it (the residuals are
@@ -109,7 +111,7 @@ def _jacobian(prob: Problem, s1: Stage1Result
     st, rig = prob.st, prob.rig
     w = np.array(prob.weights)
     res = (nm.y - prob.predict(nm, sol)) * w[:, None]
-    cols = [(st.c_beta[:, nm.rows] / prob.beta0) * w[:, None]]
+    cols = [hd * w[:, None] for hd in prob.heads(nm.rows)]
     for i, _, _ in nm.blocks:
         sg = np.array(VALVE_SIGNS[i])[:, None, None] * w[:, None, None]
         cols.extend(list(np.moveaxis(sg * nm.R[i][None], 1, 0)))
@@ -178,8 +180,10 @@ def stage1_covariance(st: Stacked, rig: Rig, s1: Stage1Result, par: Parametrisat
         i = int(par.valve[c])
         if par.kind[c] == BETA:
             T[c, 0] = -1.0 / max(sol[0], 1e-12)  # theta = beta / beta_1 = u_1 / u
+        elif par.kind[c] == AIR:
+            T[c, 1] = 1.0  # both in units of AIR_SCALE
         elif par.kind[c] == DEADBAND and i in db_cols:
-            T[c, 1 + sum(size.values()) + db_cols.index(i)] = 1.0
+            T[c, N_HEAD + sum(size.values()) + db_cols.index(i)] = 1.0
         elif par.kind[c] == KNOT_INCREMENT and i in first:
             j = seen.get(i, 0)
             seen[i] = j + 1

@@ -30,8 +30,10 @@ from pvtool.identify.fit import nrmse_fit
 from pvtool.identify.preprocess import Prepared, smooth
 from pvtool.identify.pressure_model import PressureModel, model_inputs
 from pvtool.identify.shooting import stretches
-from pvtool.identify.summary import Z95, ValidationSummary, finite_or_none
+from pvtool.identify.summary import Z95, ValidationSummary
+from pvtool.jsondoc import finite_or_none
 from pvtool.model.chambers import chamber_flows, pressure_rates
+from pvtool.model.fluid import chamber_moduli
 from pvtool.model.params import Rig
 from pvtool.model.valves import programmable_valve_flows
 
@@ -106,7 +108,8 @@ def equation_error_rates(prep: Prepared, rig: Rig) -> tuple[np.ndarray, np.ndarr
                                   rig.valves, rig.dPt)
     Q1, Q2 = chamber_flows(Qv)
     Q1, Q2 = smooth(np.asarray(Q1), prep.window), smooth(np.asarray(Q2), prep.window)
-    return pressure_rates(Q1, Q2, prep.V1, prep.V2, rig.cylinder, rig.fluid.beta, prep.xLd)
+    betas = chamber_moduli(prep.P1, prep.P2, rig.fluid)
+    return pressure_rates(Q1, Q2, prep.V1, prep.V2, rig.cylinder, betas, prep.xLd)
 
 
 def _acf(res: list[np.ndarray], n_lags: int) -> np.ndarray:

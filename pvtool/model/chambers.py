@@ -52,8 +52,10 @@ def pressure_rates(Q1: Any, Q2: Any, V1: Any, V2: Any, c: Cylinder, beta: Any, x
     Q1, Q2 : net flow into the head / out of the rod chamber, m^3/s (Eq. (4))
     V1, V2 : chamber volumes, m^3
     c : the cylinder (areas A1, A2 in m^2)
-    beta : effective bulk modulus, Pa
+    beta : effective bulk modulus, Pa, or the pair (head, rod chamber) when it depends on
+        the chamber pressures (entrained air, :func:`pvtool.model.fluid.chamber_moduli`)
     xp, qd : the rod velocity dx_L/dt = x'(q) qd as x' (m/rad) and qd (rad/s); a
         measured rod velocity (m/s) is passed as ``xp`` with ``qd`` left at 1
     """
-    return beta / V1 * (Q1 - c.A1 * xp * qd), beta / V2 * (c.A2 * xp * qd - Q2)
+    beta, beta2 = beta if isinstance(beta, tuple) else (beta, beta)
+    return beta / V1 * (Q1 - c.A1 * xp * qd), beta2 / V2 * (c.A2 * xp * qd - Q2)

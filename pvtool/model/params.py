@@ -58,9 +58,15 @@ class Arm:
 
 @dataclass(frozen=True)
 class Fluid:
-    """Hydraulic fluid."""
+    """Hydraulic fluid: the oil's bulk modulus and the undissolved air in it
+    (:func:`pvtool.model.fluid.bulk_modulus`; ``alpha0 = 0``: no air, the paper's
+    constant modulus)."""
 
-    beta: float = _f("Pa", "effective bulk modulus")
+    beta: float = _f("Pa", "bulk modulus of the oil (the effective modulus without air)")
+    alpha0: float = field(default=0.0, metadata={
+        "unit": "-", "doc": "undissolved air by volume at atmospheric pressure"})
+    n_air: float = field(default=1.4, metadata={
+        "unit": "-", "doc": "polytropic exponent of the air (1 isothermal, 1.4 adiabatic)"})
 
 
 #: Supply models of ``[supply] model``: a constant-pressure supply at Ps, or a

@@ -48,6 +48,7 @@ from pvtool.model.arm import (
     potential_energy,
 )
 from pvtool.model.chambers import chamber_flows, chamber_volumes, pressure_rates
+from pvtool.model.fluid import chamber_moduli
 from pvtool.model.kinematics import cylinder_position, lever_arm
 from pvtool.model.params import Rig
 from pvtool.model.supply import pump_pressure_rate, pump_reference
@@ -321,11 +322,11 @@ class Plant:
         fr = rig.friction
         out["qdd"] = boom_acceleration(q, qd, PL, xp, rig.arm, p.mL,
                                        p.T0 - coulomb(qd, fr.Tc, fr.qd_eps))
-        beta = rig.fluid.beta
-        dP1, dP2 = pressure_rates(Q1, Q2, V1, V2, c, beta, xp, qd)
+        beta1, beta2 = chamber_moduli(P1, P2, rig.fluid)
+        dP1, dP2 = pressure_rates(Q1, Q2, V1, V2, c, (beta1, beta2), xp, qd)
         out["dP1"], out["dP2"] = dP1, dP2
         out.update(energy_powers(P1, P2, Pp, xp * qd, Qv, rig, Qc,
-                                 (P1 * V1 * dP1 + P2 * V2 * dP2) / beta))
+                                 P1 * V1 * dP1 / beta1 + P2 * V2 * dP2 / beta2))
         P_fed = self._load_sense(x, p)
         out["P_fed"] = P_fed
         out["P_ref"] = pump_reference(P_fed, rig.supply)

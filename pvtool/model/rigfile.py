@@ -248,6 +248,11 @@ def validate_rig(rig: Rig, src: str = "<rig>") -> None:
     _check(a.Df >= 0, src, f"arm.Df = {a.Df} must be >= 0")
     _check(a.g > 0, src, f"arm.g = {a.g} must be > 0")
     _check(rig.fluid.beta > 0, src, f"fluid.beta = {rig.fluid.beta} must be > 0")
+    fl = rig.fluid
+    _check(0.0 <= fl.alpha0 <= 0.1, src, f"fluid.alpha0 = {fl.alpha0} must lie in [0, 0.1] "
+           "(volume fraction of undissolved air at atmospheric pressure)")
+    _check(1.0 <= fl.n_air <= 1.4, src, f"fluid.n_air = {fl.n_air} must lie in [1, 1.4] "
+           "(isothermal to adiabatic)")
     _check(rig.supply.Ps > rig.supply.Pt, src, "supply.Ps must be > supply.Pt")
     _check(rig.supply.Pt >= -1e5, src, "supply.Pt must be above -1 bar gauge")
     sp = rig.supply

@@ -16,6 +16,7 @@ from matplotlib.figure import Figure
 
 from pvtool.report import tables as T
 from pvtool.report.build import ReportInputs
+from pvtool.report.provenance import provenance_rows
 from pvtool.report.sections import (
     REPORT_TITLE,
     FigureItem,
@@ -165,7 +166,7 @@ def swatches(controllers) -> str:
 def _header(doc: Doc, inputs: ReportInputs) -> None:
     """Title, provenance, the controllers' colours and the notices."""
     doc.add(f"<header><h1>{escape(REPORT_TITLE)}</h1>")
-    meta = T.provenance_rows(inputs)
+    meta = provenance_rows(inputs)
     doc.add('<dl class="meta">' + "".join(
         f"<dt>{escape(k)}:</dt><dd{_HASH_CLASS if 'sha256' in k else ''}>{escape(v)}</dd>"
         for k, v in meta) + "</dl>")

@@ -27,6 +27,7 @@ from matplotlib.textpath import TextToPath
 
 from pvtool.report import tables as T
 from pvtool.report.build import ReportInputs
+from pvtool.report.provenance import provenance_rows
 from pvtool.report.sections import (
     REPORT_TITLE,
     FigureItem,
@@ -225,7 +226,7 @@ def _title_page(inputs: ReportInputs, spec: Page, contents: list[str]) -> Figure
     x, y, w = MARGIN_X, H - MARGIN_TOP - 0.2, W - 2 * MARGIN_X
     page.text(x / W, y / H, REPORT_TITLE, fontsize=16, fontweight="bold", va="top")
     y -= 0.45
-    meta = T.provenance_rows(inputs)
+    meta = provenance_rows(inputs)
     for k, v in meta:
         page.text(x / W, y / H, f"{k}:", fontsize=8, fontweight="bold", va="top")
         for line in textwrap.wrap(v, 105) or [""]:

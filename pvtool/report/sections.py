@@ -37,6 +37,7 @@ from pvtool.report import tables as T
 from pvtool.report.build import ReportInputs, Scenario
 from pvtool.report.floors import floor_table
 from pvtool.report.flowsurface import flow_surface_figure
+from pvtool.report.provenance import ident_inputs_table, inputs_table
 from pvtool.report.style import controller_label, disturbance_note
 
 #: Title of the report (HTML and PDF).
@@ -186,7 +187,7 @@ def _identification_section(inputs: ReportInputs) -> Section:
     tables: list[Item] = [Heading("Flow tables")]
     tables += [TableItem(T.ident_knot_table(name, v), fontsize=7.0, max_chars=30,
                          half_width=True) for name, v in ident.valves.items()]
-    logs = T.ident_inputs_table(ident)
+    logs = ident_inputs_table(ident)
     if logs is not None:
         tables += [Heading("Identification inputs"),
                    TableItem(logs, fontsize=6.5, max_chars=64)]
@@ -213,7 +214,7 @@ def report_sections(inputs: ReportInputs) -> tuple[Section, ...]:
     if inputs.ident is not None:
         sections.append(_identification_section(inputs))
     sections.append(Section("inputs", "Inputs", (Page(
-        "Input files and their sha256", (TableItem(T.inputs_table(inputs), fontsize=6.5,
+        "Input files and their sha256", (TableItem(inputs_table(inputs), fontsize=6.5,
                                                    max_chars=64),),
         layout="tables", heading="Inputs",
         intro="Every number in this report is computed from these files when the report "

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pvtool.identify.summary import ESTIMATED, WITH_STDERR, IdentificationSummary, ValveSummary
-from pvtool.report.build import NOT_RECORDED, ReportInputs, RunMatrix, Scenario
+from pvtool.report.build import RunMatrix, Scenario
 from pvtool.report.style import controller_label, disturbance_note, fmt_fixed, fmt_sig
 from pvtool.sim.energy import PhaseEnergy
 from pvtool.sim.metrics import ENERGY_FREE, RunMetrics
@@ -27,24 +27,6 @@ K_TO_LPM_AT_1MPA = math.sqrt(1e6) * 6e4
 NOT_IDENTIFIED = "not identified"
 _NUMBER_TEXT = re.compile(r"^[-+]?(\d+(\.\d*)?|\.\d+)([eE][-+]?\d+)?$")
 DASH = "\u2014"
-
-
-def provenance_rows(inputs: ReportInputs) -> list[tuple[str, str]]:
-    """(label, value) rows of the report's provenance block: versions, model and plant
-    files with their sha256, the runs folder and the identification summary."""
-    m, ident = inputs.matrix, inputs.ident
-    rows = [("generated", inputs.generated),
-            ("report by", f"pvtool {inputs.report_version}"),
-            ("simulations by", f"pvtool {m.pvtool_version}"),
-            ("model", m.model_path),
-            ("model sha256", m.model_sha256)]
-    if m.plant_path != NOT_RECORDED:
-        rows += [("plant", m.plant_path), ("plant sha256", m.plant_sha256)]
-    rows.append(("runs", str(m.runs_dir)))
-    if ident is not None:
-        rows.append(("identification",
-                     f"{ident.path} (pvtool {ident.summary.pvtool_version})"))
-    return rows
 
 
 def is_number_text(text: str) -> bool:
@@ -320,6 +302,9 @@ def ident_parameter_table(ident: IdentificationSummary) -> Table:
     beta = ident.beta
     val, se = _pm(beta.value, beta.stderr, 1e-6, beta.identified, beta.status)
     rows.append(("bulk modulus beta", "MPa", val, se, fmt_sig(_mul(beta.nominal, 1e-6))))
+    if (air := ident.alpha0) is not None:
+        val, se = _pm(air.value, air.stderr, 1e2, air.identified, air.status)
+        rows.append(("entrained air alpha0", "% vol", val, se, fmt_sig(_mul(air.nominal, 1e2))))
     for name, v in ident.valves.items():
         db = v.deadband
         val, se = _pm(db.value, db.stderr, 1.0, v.identified and db.value is not None,
@@ -430,21 +415,3 @@ def _beta_interval(ident: IdentificationSummary) -> str:
     ci = ident.beta.ci95
     return "" if ci is None else \
         f" (beta 95 % interval {fmt_sig(ci[0] * 1e-6, 4)}-{fmt_sig(ci[1] * 1e-6, 4)} MPa)"
-
-
-def file_table(key: str, title: str, files: list[tuple[str, str, str]]) -> Table:
-    """A list of files: ``(role, path, sha256)`` rows."""
-    return Table(key=key, title=title, columns=("role", "file", "sha256"), rows=tuple(files))
-
-
-def ident_inputs_table(ident: IdentificationSummary) -> Table | None:
-    """The logs (and nominal rig) the identification read; None when it lists none."""
-    if not ident.inputs:
-        return None
-    return file_table("ident-inputs", "Logs used by the identification",
-                      [(f.role, f.path, f.sha256) for f in ident.inputs])
-
-
-def inputs_table(inputs: ReportInputs) -> Table:
-    """Every file the report reads, with its sha256."""
-    return file_table("inputs", "Input files", inputs.input_files())

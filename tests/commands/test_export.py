@@ -65,7 +65,9 @@ def model(tmp_path_factory) -> Path:
         2.0, sd, 2.0, False, NOMINAL, ci95(2.0, sd)))
     summary = SimpleNamespace(beta=Estimate(rig.fluid.beta, None, 7e8, True, NOT_DETERMINED),
                               valves=valves, validation=None, equation_error=None,
-                              stage2=None, pvtool_version="test", inputs=[])
+                              stage2=None, pvtool_version="test", inputs=[],
+                              alpha0=Estimate(rig.fluid.alpha0, 3e-5, 0.0, False, FROM_STAGE1,
+                                              ci95(rig.fluid.alpha0, 3e-5)))
     path = tmp_path_factory.mktemp("export") / "model.toml"
     path.write_text(model_toml(SimpleNamespace(summary=summary, model=rig), "2026-01-01"))
     return path
@@ -79,6 +81,8 @@ def test_mat_export_reads_back(model: Path, tmp_path: Path) -> None:
     rig = load_rig(model)
     assert m["beta"] == rig.fluid.beta and math.isnan(m["beta_stderr"])
     assert m["beta_status"] == NOT_DETERMINED and m["units"]["beta"] == "Pa"
+    assert m["alpha0"] == rig.fluid.alpha0 and m["alpha0_stderr"] == pytest.approx(3e-5)
+    assert m["alpha0_status"] == FROM_STAGE1 and m["units"]["alpha0_stderr"] == "-"
     for i, name in enumerate(VALVE_NAMES):
         v, tv = m[name], rig.valves[i]
         np.testing.assert_array_equal(v["K"], tv.K)

@@ -137,13 +137,14 @@ EXACT_S1_XFAIL = pytest.mark.xfail(
            "2.0 V (truth 1.8, 1.9 V): their first knots have 0.19 s and 0.15 s of data "
            "(< 0.3 s), so stage 1 does not identify them although its search finds 1.80 "
            "and 1.92 V")
-#: With the first-knot rule left out, stage 2 moves v1 to 1.831 V (SE 0.014 V) from
-#: stage 1's 1.800 V, and to 1.831 V again when started at the truth: the output error's
-#: own minimum with this log's model error (entrained air), 0.031 V off (bound 0.03 V).
+#: With the first-knot rule left out, stage 2 moved v1 to 1.831 V (SE 0.014 V) from
+#: stage 1's 1.800 V before the model had the entrained air (0.031 V off, bound 0.03 V);
+#: with alpha0 estimated (9.46e-6 +- 1.7e-6 for the truth's 1e-5) it ends at 1.7998 V,
+#: every deadband within 0.3 mV and beta within 0.01 % (measured 2026-12-17).
 EXACT_S2_XFAIL = pytest.mark.xfail(
     reason="issue 12 part 6 (entrained air 1e-5): v1 deadband at the nominal 2.0 V (truth "
            "1.8 V, too little first-knot data for stage 1, as above); without that rule "
-           "stage 2 reaches 1.831 V (0.031 V > 0.03 V), also when started at the truth")
+           "stage 2 reaches 1.7998 V")
 
 
 @pytest.fixture(scope="module")

@@ -420,3 +420,28 @@ def test_drop_bad_rows(rig: Rig, tmp_path: Path) -> None:
     res = identify([bad], rig, None, drop_bad_rows=True)
     assert any("dropped 3 rows" in n for n in res.notices)
     assert dataclasses.is_dataclass(res.model)
+
+
+def test_entrained_air_identified(bundled: IdentifyResult, truth: Rig, tmp_path: Path
+                                  ) -> None:
+    """The bundled logs' truth plant has entrained air (``[synth.plant] alpha0`` of
+    data/truth.toml, in the truth plant's own exact formula): the 95 % intervals of the
+    model's alpha0 and beta hold the truth, and the model file, its rig tables, the
+    summary's round trip and the CLI table carry alpha0."""
+    from pvtool.commands.identify import result_table
+    from pvtool.identify.acquisition import load_synth_effects
+    from pvtool.identify.summary import WITH_STDERR
+
+    a = bundled.summary.alpha0
+    assert a is not None and a.status in WITH_STDERR and a.nominal == 0.0
+    assert a.ci95[0] <= load_synth_effects(DATA / "truth.toml")[0].alpha0 <= a.ci95[1]
+    assert bundled.summary.beta.ci95[0] <= truth.fluid.beta <= bundled.summary.beta.ci95[1]
+    assert bundled.model.fluid.alpha0 == a.value
+    back = IdentificationSummary.from_dict(_doc(bundled), "summary.json")
+    assert back.alpha0 == a
+    path = tmp_path / "model.toml"
+    save_model(bundled, path)
+    rec = load_identification(path)
+    assert rec.alpha0_status == a.status and rec.alpha0_ci95 == pytest.approx(a.ci95)
+    assert load_rig(path).fluid.alpha0 == pytest.approx(a.value, rel=1e-15)
+    assert any(line.startswith(f"alpha0  {a.value:.3g}") for line in result_table(bundled))

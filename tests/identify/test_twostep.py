@@ -160,11 +160,15 @@ def test_stage1_jacobian_reproduces_stage_1s_normal_equations(tiny, rig) -> None
 def test_stage1_response_to_a_nominal_deadband_matches_resolving_stage_1(tiny, rig) -> None:
     """``d theta1 / d db`` of a deadband stage 1 left nominal (its normal equations
     differentiated, curvature term included) against the central difference of stage 1
-    re-solved with that deadband moved by +-2 mV (its own assembly and NNLS), in the norm
-    of stage 1's information (the plain norm: see the module). Every deadband is taken
-    as nominal here, so that the re-solve holds the same parameters fixed. 2 % is asked:
-    the samples near a valve's opening, which enter its regressors, change with the
-    deadband by whole samples; measured 0.01-0.7 %, without the curvature term 1-13 %."""
+    re-solved with that deadband moved by +-0.5 mV (its own assembly and NNLS), in the
+    norm of stage 1's information (the plain norm: see the module). Every deadband is
+    taken as nominal here, so that the re-solve holds the same parameters fixed. 2 % is
+    asked: the samples near a valve's opening, which enter its regressors, change with the
+    deadband by whole samples; measured 0.01-0.7 % at +-2 mV before the air column,
+    without the curvature term 1-13 %. The air column (alpha0) weighs the samples at low
+    pressure heavily, and one of them crossing v3's opening between 0.5 and 1 mV moves
+    the re-solve by a jump: at +-1, 2, 4, 8 mV the difference is 27, 14, 7, 4 % (v3), at
+    +-0.5 mV 0.02 %; the derivative is checked between crossings."""
     prep, s1 = tiny
     s1n = dataclasses.replace(s1, deadband_identified=(False,) * 5)
     prob = Problem(stack([prep], rig), rig, s1n.weights)
@@ -172,7 +176,7 @@ def test_stage1_response_to_a_nominal_deadband_matches_resolving_stage_1(tiny, r
     assert rhs.shape == (J.shape[1], len(blocks)) and J.shape[1] == sol.size
     S = np.linalg.pinv(J.T @ J) @ rhs  # as stage1_covariance, before its map to theta
     R = np.linalg.cholesky(J.T @ J).T
-    h = 2e-3
+    h = 5e-4
     for col, (i, _, _) in enumerate(blocks):
         moved = []
         for d in (+h, -h):
