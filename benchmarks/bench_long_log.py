@@ -7,7 +7,10 @@ Usage::
 
 Each log is data/logs/ident_1.csv.gz repeated (its time stamps continued) to the given
 length, so the excitation per second is that of the bundled log; the joins are steps
-in the signals, which does not matter for time and memory. Each length runs in a fresh
+in the signals, each after a gap of ``JOIN_GAP`` missing samples in the time stamps (a
+recording resumed), so that identification leaves the samples around them out of the
+fits as at a dropped sample (without the gap, the steps' huge pressure rates at low
+pressure drove stage 1's entrained air to 0.058). Each length runs in a fresh
 process (the log written before by the parent); the peak resident memory of every stage
 is sampled from /proc every 20 ms, and the memory per sample is the peak above the
 process's memory after its imports. Wall and CPU time (the process's, all threads) are
@@ -27,6 +30,8 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+#: Missing samples between two copies of the log.
+JOIN_GAP = 5
 
 
 def tiled_log(seconds: float, out: Path) -> Path:
@@ -36,9 +41,12 @@ def tiled_log(seconds: float, out: Path) -> Path:
     head = [ln for ln in lines if ln.startswith("#")] + [lines[len(
         [ln for ln in lines if ln.startswith("#")])]]
     rows = [ln.split(",", 1) for ln in lines[len(head):]]
-    dt = float(rows[1][0]) - float(rows[0][0])
+    dt = round(float(rows[-1][0]) - float(rows[0][0]), 3) / (len(rows) - 1)  # the median step
     n = int(round(seconds / dt))
-    body = [f"{k * dt:.4f},{rows[k % len(rows)][1]}" for k in range(n)]
+    # each copy starts after a gap of JOIN_GAP samples, as a recording resumed: the
+    # reader leaves the samples around it out of the fits, as at a dropped sample
+    body = [f"{(k + JOIN_GAP * (k // len(rows))) * dt:.4f},{rows[k % len(rows)][1]}"
+            for k in range(n)]
     out.write_text("\n".join(head + body) + "\n")
     return out
 

@@ -1,7 +1,7 @@
 """Benchmark: compiled closed-loop engine vs the scipy reference, same process, same run.
 
 Usage: python benchmarks/bench_sim.py [--controller NAME] [--trajectory slow]
-                                     [--no-reference] [--no-matrix]
+                                     [--no-reference] [--no-matrix] [--alpha0 A]
 
 Prints compile time (fresh cache), cache-hit preparation time, wall times of the compiled
 engine and of the scipy reference on the same 12 s scenario, their ratio and the real-time
@@ -13,6 +13,7 @@ Nothing is asserted; the numbers are measured here and now.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import tempfile
 import time
@@ -29,6 +30,8 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=15)
     ap.add_argument("--no-reference", action="store_true")
     ap.add_argument("--no-matrix", action="store_true")
+    ap.add_argument("--alpha0", type=float, default=0.0,
+                    help="entrained air of the plant (default 0: the nominal rig's none)")
     ap.add_argument("--substeps", type=int, default=0,
                     help="fixed RK4 substeps per period (default: chosen per period)")
     args = ap.parse_args()
@@ -43,6 +46,7 @@ def main() -> None:
     from pvtool.sim.scenario import Scenario, build_controller
 
     rig = load_rig(Path(__file__).resolve().parents[1] / "data" / "rig.toml")
+    rig = dataclasses.replace(rig, fluid=dataclasses.replace(rig.fluid, alpha0=args.alpha0))
     traj = get_trajectory(args.trajectory)
     sc = Scenario(model=rig, trajectory=traj, payload=args.payload, controller=args.controller)
     ctrl = build_controller(sc)

@@ -53,13 +53,12 @@ VALVE_SIGNS = tuple(zip(FLOW_INCIDENCE[0], (0.0 - s for s in FLOW_INCIDENCE[1]),
 class Stacked:
     """The identification logs stacked (usable samples only where noted).
 
-    ``y`` (2, n): left-hand sides [A1 xLd, -A2 xLd] (m^3/s); ``c_beta`` (2, n):
-    regressors of 1/beta [-V1 dP1, -V2 dP2] (m^3 Pa/s); ``c_air`` (2, n): regressors of
-    alpha0, ``-V a(P) dP/dt`` at P1, P2 as ``V d/dt (P_atm/p)^(1/n_air)`` (m^3/s); ``rs`` (5, n): reg_sqrt of the
-    valve pressure drops; ``dp`` (5, n): the drops (Pa); ``x`` (5, n): openings (V);
-    ``mask`` (n,): usable; ``window``, ``kernel``: the Savitzky-Golay window (samples)
-    and smoothing kernel (all logs share the sample time ``dt``, s).
-    """
+    ``y`` (2, n): left-hand sides [A1 xLd, -A2 xLd] (m^3/s); ``c_beta`` (2, n): regressors
+    of 1/beta [-V1 dP1, -V2 dP2] (m^3 Pa/s); ``c_air`` (2, n): regressors of alpha0, ``-V
+    a(P) dP/dt`` at P1, P2 as ``V d/dt (P_atm/p)^(1/n_air)`` (m^3/s); ``rs`` (5, n):
+    reg_sqrt of the valve pressure drops; ``dp`` (5, n): the drops (Pa); ``x`` (5, n):
+    openings (V); ``mask`` (n,): usable; ``window``, ``kernel``: the Savitzky-Golay window
+    (samples) and smoothing kernel (all logs share the sample time ``dt``, s). """
 
     y: np.ndarray
     c_beta: np.ndarray

@@ -14,8 +14,9 @@ condensing (the shooting states of a window follow its first state linearly,
 whole step (:func:`_line_search`; merit: the residuals plus :data:`DEFECT_WEIGHT` times
 the defects) and the parameter bounds of the
 :class:`~pvtool.identify.shooting.Parametrisation` by a bounded linear least-squares step
-(:func:`_bounded_step`). After the first iteration the parameters the output error
-hardly determines keep their stage-1 values (:func:`~pvtool.identify.shooting.determined`).
+(:func:`~pvtool.identify.shooting.bounded_step`). After the first iteration the parameters
+the output error hardly determines keep their stage-1 values
+(:func:`~pvtool.identify.shooting.determined`).
 
 Covariance (issue 12, part 5): the residuals are far from white (their autocorrelation
 is about 0.95 at 10 ms: sensor noise is white, but model error and the free-run drift
@@ -44,8 +45,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import cho_factor, cho_solve
-from scipy.optimize import lsq_linear
 
 from pvtool.errors import InputError
 from pvtool.identify import gridterm, twostep
@@ -56,6 +55,7 @@ from pvtool.identify.pressure_model import INTERVAL_S, PressureModel
 from pvtool.identify.shooting import (
     Parametrisation,
     Window,
+    bounded_step,
     determined,
     freeze,
     parameter_status,
@@ -286,7 +286,7 @@ def _line_search(sh: _Shooting, par: Parametrisation, cur: _Iterate, H: np.ndarr
     defects); the damping ``lam`` grows tenfold while no step lowers the merit (six
     tries). Returns the new iterate (None if none is better) and the damping."""
     for _ in range(6):
-        dth = _bounded_step(H, g, lam, cur.theta, par.lb, par.ub)
+        dth = bounded_step(H, g, lam, cur.theta, par.lb, par.ub)
         dS = [c.state_step(dth) for c in cond]
         for alpha in (1.0, 0.5, 0.25):
             th_new = cur.theta + alpha * dth
@@ -430,21 +430,3 @@ def output_error(preps: Sequence[Prepared], rig: Rig, s1: Stage1Result,
                         converged=converged, status_p=tuple(status),
                         cov_p_white=_white_covariance(sh, cur, H, par.M),
                         cov_p_stage2=cov_p2, stage1_scale=c2, grid_var=gvar), par
-
-
-def _bounded_step(H: np.ndarray, g: np.ndarray, lam: float, theta: np.ndarray,
-                  lb: np.ndarray, ub: np.ndarray) -> np.ndarray:
-    """argmin 0.5 d^T (H + lam diag H) d + g^T d with lb <= theta + d <= ub."""
-    dg = np.maximum(np.diag(H), 1e-12 * max(float(np.max(np.diag(H))), 1e-300))
-    scale = 1.0 / np.sqrt(dg)
-    Hs = H * np.outer(scale, scale) + lam * np.eye(len(g))
-    gs = g * scale
-    c = cho_factor(Hs + 1e-12 * np.eye(len(g)))
-    R = np.triu(c[0]) if not c[1] else np.triu(c[0].T)
-    rhs = -cho_solve(c, gs)
-    lo = (lb - theta) / scale
-    hi = (ub - theta) / scale
-    lo = np.minimum(lo, 0.0)
-    hi = np.maximum(hi, 0.0)
-    res = lsq_linear(R, R @ rhs, bounds=(lo, hi), method="bvls")
-    return res.x * scale

@@ -29,6 +29,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg import LinAlgError, cho_factor, cho_solve
+from scipy.optimize import lsq_linear
 
 from pvtool.identify.continuity import AIR_SCALE
 from pvtool.identify.equation_error import Stage1Result
@@ -344,3 +346,29 @@ def parameter_status(par: Parametrisation, theta: np.ndarray, H: np.ndarray) -> 
         status[owner] = AT_BOUND if at_bound[c] else NOT_DETERMINED if singular[c] \
             else ESTIMATED
     return status
+
+
+def bounded_step(H: np.ndarray, g: np.ndarray, lam: float, theta: np.ndarray,
+                 lb: np.ndarray, ub: np.ndarray) -> np.ndarray:
+    """argmin 0.5 d^T (H + lam diag H) d + g^T d with lb <= theta + d <= ub (an
+    indefinite ``H``, from a condensation's cancellation, with its eigenvalues clipped
+    to small positive ones)."""
+    dg = np.maximum(np.diag(H), 1e-12 * max(float(np.max(np.diag(H))), 1e-300))
+    scale = 1.0 / np.sqrt(dg)
+    Hs = H * np.outer(scale, scale) + lam * np.eye(len(g))
+    gs = g * scale
+    try:
+        c = cho_factor(Hs + 1e-12 * np.eye(len(g)))
+        R = np.triu(c[0]) if not c[1] else np.triu(c[0].T)
+        rhs = -cho_solve(c, gs)
+    except LinAlgError:  # the condensed matrix lost its definiteness to cancellation
+        w, V = np.linalg.eigh(0.5 * (Hs + Hs.T))
+        w = np.maximum(w, 1e-12 * max(float(w.max()), 1.0))
+        R = np.sqrt(w)[:, None] * V.T
+        rhs = -(V @ ((V.T @ gs) / w))
+    lo = (lb - theta) / scale
+    hi = (ub - theta) / scale
+    lo = np.minimum(lo, 0.0)
+    hi = np.maximum(hi, 0.0)
+    res = lsq_linear(R, R @ rhs, bounds=(lo, hi), method="bvls")
+    return res.x * scale

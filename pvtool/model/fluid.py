@@ -15,6 +15,7 @@ symbols: the plant, the pressure model of identification and its validation call
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 from pvtool.model import ops
@@ -53,6 +54,15 @@ def bulk_modulus(P: Any, beta: Any, alpha0: Any, n_air: Any) -> Any:
     if isinstance(alpha0, int | float) and alpha0 == 0.0:
         return beta
     return 1.0 / (1.0 / beta + alpha0 * air_compliance(P, n_air))
+
+
+def without_air(params: Any) -> Any:
+    """Plant parameters ``params`` (with a ``rig``) whose ``alpha0`` is the number 0, so
+    that :func:`bulk_modulus` is the constant ``beta`` even where the other parameters are
+    CasADi symbols (a compiled plant without air has no air terms)."""
+    rig = params.rig
+    fluid = dataclasses.replace(rig.fluid, alpha0=0.0)
+    return dataclasses.replace(params, rig=dataclasses.replace(rig, fluid=fluid))
 
 
 def chamber_moduli(P1: Any, P2: Any, fluid: Fluid, beta: Any = None,

@@ -30,11 +30,13 @@ import casadi as ca
 import numpy as np
 
 from pvtool.control.base import Controller, ordered_log
+from pvtool.model.fluid import without_air
 from pvtool.model.pack import flatten, leaves, symbolic
 from pvtool.model.plant import PLANT_INPUTS, Plant, PlantParams, with_inputs
 from pvtool.sim import prebuilt
 from pvtool.sim.chain import repeat_periods
 from pvtool.sim.compile import CompileInfo, NativeFunction, compile_function
+from pvtool.sim.config import SimConfig
 from pvtool.sim.guard import check_states
 from pvtool.sim.loop import compile_loop
 from pvtool.sim.results import LogRows, SimRun, assemble_columns
@@ -68,31 +70,6 @@ _CSE = {"cse": True}
 
 #: States below this magnitude are set to zero after each period (avoids subnormals).
 _TINY = 1e-100
-
-
-@dataclass(frozen=True)
-class SimConfig:
-    """Engine settings.
-
-    ``dt`` control period (s); ``substeps`` RK4 steps per period; ``chunk`` periods per
-    compiled call; ``compile`` with the C compiler. With ``adaptive``, each period picks
-    the smallest count in ``substep_options`` whose step keeps |lambda h| below
-    ``stability`` for the plant's stiffness bound lambda
-    (:meth:`~pvtool.model.plant.Plant.stiffness_bound`; RK4 is stable up to 2.78),
-    so quiet periods cost one or two RK4 steps and stiff ones get as many as they need.
-    With ``loop`` (and ``compile``) a chunk is a C loop over the compiled period
-    function (:mod:`pvtool.sim.loop`, the same results bit for bit); without it the
-    unrolled chain of :func:`repeat_periods` is compiled.
-    """
-
-    dt: float = 1.0e-3
-    substeps: int = 10
-    adaptive: bool = True
-    stability: float = 1.0
-    substep_options: tuple[int, ...] = (1, 2, 3, 4, 6, 10, 16, 25, 40)
-    chunk: int = 1000
-    compile: bool = True
-    loop: bool = True
 
 
 def measurements(xp: ca.SX, plant: Plant) -> ca.SX:
@@ -186,8 +163,11 @@ class Engine:
         # the parameters' names (structure) and the controller's numbers, once per engine
         self._pp_names, self._pp_values = flatten(plant_params)
         pc_names, self._pc = flatten(controller.params)
+        #: Whether the plant has entrained air (structure: without it the code has none).
+        self._air = bool(plant_params.rig.fluid.alpha0 != 0.0)
         self._key = "|".join([
-            plant.kind, controller.structure_key(), "/".join(self._pp_names),
+            plant.kind, "air" if self._air else "no air", controller.structure_key(),
+            "/".join(self._pp_names),
             "/".join(pc_names), str(self.config.substeps), str(self.config.chunk),
             str(self.config.compile), str(self.config.adaptive), str(self.config.stability),
             str(self.config.substep_options), str(self.config.loop)]
@@ -219,6 +199,8 @@ class Engine:
         # Parameters as the plant uses them (valve tables as segments), computed once per
         # chunk by prep_fn rather than in every RK4 stage.
         pd_obj, pd = symbolic(plant.prepare(self._pp_template), "pd")
+        if not self._air:  # no entrained air: the constant modulus, no air terms in the code
+            pd_obj = without_air(pd_obj)
         prep_fn = ca.Function("pv_prep", [pp], [ca.vertcat(*leaves(plant.prepare(pp_obj)))])
         pc_obj, pc = symbolic(ctrl.params, "pc")
         pcd_obj, pcd = symbolic(ctrl.prepare(ctrl.params), "pcd")

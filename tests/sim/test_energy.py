@@ -1,5 +1,6 @@
 """The energy balance of pvtool.sim.energy with a tank pressure above 0 (Pt = 100 kPa, as
-identified models have): supply = work + losses + stored - Pt (Vin1 - Vin2), per phase.
+identified models have; also with entrained air in the plant, alpha0 = 1e-4): supply =
+work + losses + stored - Pt (Vin1 - Vin2), per phase.
 
 Checked twice: from the plant's quadratures (energy_breakdown) and from the logged
 pressures and flows re-integrated by the trapezoid rule here, which shares no code with
@@ -23,14 +24,19 @@ RIG = Path(__file__).resolve().parents[2] / "data" / "rig.toml"
 Pt = 1.0e5  # Pa
 #: The issue's bound on the energy balance (issue 11, part 3), of the run's supply energy.
 BOUND = 0.005
+#: Entrained air of the air case (data/truth.toml's), by volume at 1 atm.
+ALPHA0 = 1.0e-4
 
 
-@pytest.fixture(scope="module", params=("constant", "load-sensing"))
+@pytest.fixture(scope="module", params=(("constant", 0.0), ("load-sensing", 0.0),
+                                        ("constant", ALPHA0)), ids=("constant", "load-sensing",
+                                                                    "constant-air"))
 def frame(request):
     rig = load_rig(RIG)
-    rig = replace(rig, supply=replace(rig.supply, Pt=Pt))
-    sc = Scenario(rig, PRESETS["slow"], payload=25.0, controller="offside",
-                  supply=request.param)
+    supply, alpha0 = request.param
+    rig = replace(rig, supply=replace(rig.supply, Pt=Pt),
+                  fluid=replace(rig.fluid, alpha0=alpha0))
+    sc = Scenario(rig, PRESETS["slow"], payload=25.0, controller="offside", supply=supply)
     return run_scenario(sc).frame
 
 

@@ -4,8 +4,11 @@ closed-loop run, both on windows before any long hold (DESIGN.md §6)."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pandas as pd
+import pytest
 
 from pvtool.control.simple import PositionController
 from pvtool.control.trajectory import PRESETS
@@ -39,9 +42,12 @@ def test_open_loop_engine_matches_reference(gentle_run) -> None:
     assert np.abs(f.q - f.q.iloc[0]).max() > 0.1, "the sequence must actually move the boom"
 
 
-def test_closed_loop_engine_matches_reference(rig: Rig) -> None:
+@pytest.mark.parametrize("alpha0", [0.0, 1e-4], ids=["no air", "entrained air"])
+def test_closed_loop_engine_matches_reference(rig: Rig, alpha0: float) -> None:
+    """With entrained air too (data/truth.toml's 1e-4: its own engine structure)."""
     traj = PRESETS["slow"]
     plant = make_plant("programmable")
+    rig = dataclasses.replace(rig, fluid=dataclasses.replace(rig.fluid, alpha0=alpha0))
     pp = PlantParams(rig, mL=25.0)  # a payload the controller does not know about
     eng = Engine(plant, PositionController(traj), pp)
     x0 = plant.initial_state(traj.q0, pp)
