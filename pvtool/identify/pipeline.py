@@ -315,6 +315,18 @@ def _valve_summaries(rig: Rig, ident_rig: Rig, est: _Estimates) -> dict[str, Val
     return out
 
 
+def _scalar(s2: Stage2Result, est: _Estimates, j: int, value: float, nominal: float
+            ) -> Estimate:
+    """The :class:`Estimate` of the scalar at entry ``j`` of p (beta, alpha0): its status,
+    robust SE and 95 % interval; identified with a relative SE up to
+    :data:`KNOT_REL_STDERR_MAX`."""
+    se, st = float(est.stderr_p[j]), _status(s2, j)
+    return Estimate(value=float(value), stderr=se if st in WITH_STDERR else None,
+                    nominal=float(nominal), status=st,
+                    identified=bool(se <= KNOT_REL_STDERR_MAX * value),
+                    ci95=ci95(float(value), se) if st in WITH_STDERR else None)
+
+
 def _status(s2: Stage2Result, j: int) -> str:
     """Status of entry ``j`` of the parameter vector (estimated when not recorded)."""
     return s2.status_p[j] if j < len(s2.status_p) else ESTIMATED
@@ -352,23 +364,13 @@ def _summary(rig: Rig, ident_rig: Rig, est: _Estimates, logs: _Logs,
                               "identification")
         acf = ccf = None
         vsummary = None
-    beta, beta_se = ident_rig.fluid.beta, float(est.stderr_p[0])
-    beta_st = _status(s2, 0)
-    air, air_se = ident_rig.fluid.alpha0, float(est.stderr_p[est.layout.air])
-    air_st = _status(s2, est.layout.air)
     t0, t_read, t_s1, t_s2, t_val = clock
     grid_knots, grid_rel = grid_figures(s2.p, s2.grid_var, est.layout)
     return IdentificationSummary(
         pvtool_version=__version__,
         inputs=tuple(inputs),
-        beta=Estimate(value=float(beta), stderr=beta_se if beta_st in WITH_STDERR else None,
-                      nominal=float(rig.fluid.beta), status=beta_st,
-                      identified=bool(beta_se <= KNOT_REL_STDERR_MAX * beta),
-                      ci95=ci95(float(beta), beta_se) if beta_st in WITH_STDERR else None),
-        alpha0=Estimate(value=float(air), stderr=air_se if air_st in WITH_STDERR else None,
-                        nominal=float(rig.fluid.alpha0), status=air_st,
-                        identified=bool(air_se <= KNOT_REL_STDERR_MAX * air),
-                        ci95=ci95(float(air), air_se) if air_st in WITH_STDERR else None),
+        beta=_scalar(s2, est, 0, ident_rig.fluid.beta, rig.fluid.beta),
+        alpha0=_scalar(s2, est, est.layout.air, ident_rig.fluid.alpha0, rig.fluid.alpha0),
         valves=_valve_summaries(rig, ident_rig, est),
         supply=SupplySummary(Ps=ident_rig.supply.Ps, Pt=ident_rig.supply.Pt,
                              Ps_nominal=float(rig.supply.Ps), Pt_nominal=float(rig.supply.Pt)),

@@ -65,11 +65,8 @@ def without_air(params: Any) -> Any:
     return dataclasses.replace(params, rig=dataclasses.replace(rig, fluid=fluid))
 
 
-def chamber_moduli(P1: Any, P2: Any, fluid: Fluid, beta: Any = None,
-                   alpha0: Any = None) -> tuple[Any, Any]:
-    """(beta_e(P1), beta_e(P2)) in Pa for ``fluid`` (its beta and alpha0 replaced by the
-    given ones, e.g. CasADi symbols)."""
-    beta = fluid.beta if beta is None else beta
-    alpha0 = fluid.alpha0 if alpha0 is None else alpha0
-    return (bulk_modulus(P1, beta, alpha0, fluid.n_air),
-            bulk_modulus(P2, beta, alpha0, fluid.n_air))
+def chamber_moduli(P1: Any, P2: Any, fluid: Fluid) -> tuple[Any, Any]:
+    """(beta_e(P1), beta_e(P2)) in Pa of ``fluid`` (numbers or CasADi symbols) at the
+    chamber pressures P1, P2 (Pa gauge)."""
+    return (bulk_modulus(P1, fluid.beta, fluid.alpha0, fluid.n_air),
+            bulk_modulus(P2, fluid.beta, fluid.alpha0, fluid.n_air))
