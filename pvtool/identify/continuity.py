@@ -58,7 +58,8 @@ class Stacked:
     a(P) dP/dt`` at P1, P2 as ``V d/dt (P_atm/p)^(1/n_air)`` (m^3/s); ``rs`` (5, n):
     reg_sqrt of the valve pressure drops; ``dp`` (5, n): the drops (Pa); ``x`` (5, n):
     openings (V); ``mask`` (n,): usable; ``window``, ``kernel``: the Savitzky-Golay window
-    (samples) and smoothing kernel (all logs share the sample time ``dt``, s). """
+    (samples) and smoothing kernel (all logs share the sample time ``dt``, s).
+    """
 
     y: np.ndarray
     c_beta: np.ndarray
