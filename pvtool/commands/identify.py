@@ -13,7 +13,7 @@ from pvtool.fileio import check_outputs, output_set
 from pvtool.identify.pipeline import IdentifyResult, identify, model_toml, n_progress_steps
 from pvtool.identify.readers import ReadOptions
 from pvtool.identify.readers.channelmap import check_dialect
-from pvtool.identify.summary import CrossValidationFold
+from pvtool.identify.summary import CrossValidationFold, Estimate
 from pvtool.model.params import VALVE_NAMES
 from pvtool.model.rigfile import load_rig
 from pvtool.model.valves import full_open_gain
@@ -52,16 +52,20 @@ class IdentifyOutcome:
     output: Output
 
 
+def _scalar_line(name: str, e: Estimate, fmt: str, unit: str, what: str) -> str:
+    """``NAME  value +- SE UNIT  (WHAT nominal N)`` of a scalar estimate, marked when not
+    identified."""
+    return (f"{name}  {e.text(fmt)}{unit}  ({what}nominal {e.nominal:{fmt}})"
+            + ("" if e.identified else "  NOT IDENTIFIED"))
+
+
 def result_table(result: IdentifyResult) -> list[str]:
     """Short text table of an identification result, with "not identified" marks."""
     s = result.summary
-    b = s.beta
     lines = [
-        f"beta  {b.text('.4g')} Pa  (nominal {b.nominal:.4g})"
-        + ("" if b.identified else "  NOT IDENTIFIED"),
-        *([] if s.alpha0 is None else [
-            f"alpha0  {s.alpha0.text('.3g')}  (entrained air by volume at 1 atm; nominal "
-            f"{s.alpha0.nominal:.3g})" + ("" if s.alpha0.identified else "  NOT IDENTIFIED")]),
+        _scalar_line("beta", s.beta, ".4g", " Pa", ""),
+        *([] if s.alpha0 is None else [_scalar_line(
+            "alpha0", s.alpha0, ".3g", "", "entrained air by volume at 1 atm; ")]),
         f"{'valve':<6}{'status':<16}{'deadband V':<{_DB_WIDTH}}"
         f"{'K full open m^3/s/sqrt(Pa)':<30}"
         "knots identified",

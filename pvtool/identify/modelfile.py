@@ -38,6 +38,13 @@ def provenance_date(date: str | None = None) -> str:
     return _dt.datetime.now(_dt.UTC).date().isoformat()
 
 
+def _estimate_keys(name: str, e: Any) -> dict[str, Any]:
+    """``[identification]`` keys of a scalar estimate ``e`` (beta, alpha0): ``NAME_identified``,
+    ``NAME_stderr``, ``NAME_status``, ``NAME_ci95``."""
+    return {f"{name}_identified": e.identified, f"{name}_stderr": _toml_value(e.stderr),
+            f"{name}_status": e.status, f"{name}_ci95": _toml_value(list(e.ci95 or (None, None)))}
+
+
 def model_toml(result: Any, date: str | None = None) -> str:
     """The model TOML text: the rig tables plus ``[identification]`` and ``[provenance]``.
 
@@ -67,17 +74,11 @@ def model_toml(result: Any, date: str | None = None) -> str:
                 "discrepancy with stage 2) / of the design range (a value stage 2 kept); "
                 "knot SEs include the grid term (the tables' curvature between knots); "
                 "values not identified are nominal",
-        "beta_identified": s.beta.identified,
-        "beta_stderr": _toml_value(s.beta.stderr),
-        "beta_status": s.beta.status,
-        "beta_ci95": _toml_value(list(s.beta.ci95 or (None, None))),
+        **_estimate_keys("beta", s.beta),
         "valves": {},
     }
     if s.alpha0 is not None:
-        a = s.alpha0
-        ident |= {"alpha0_identified": a.identified, "alpha0_stderr": _toml_value(a.stderr),
-                  "alpha0_status": a.status,
-                  "alpha0_ci95": _toml_value(list(a.ci95 or (None, None)))}
+        ident |= _estimate_keys("alpha0", s.alpha0)
     for name, v in s.valves.items():
         ident["valves"][name] = {
             "identified": v.identified,

@@ -16,7 +16,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pvtool.identify.summary import ESTIMATED, WITH_STDERR, IdentificationSummary, ValveSummary
+from pvtool.identify.summary import (
+    ESTIMATED,
+    WITH_STDERR,
+    Estimate,
+    IdentificationSummary,
+    ValveSummary,
+)
 from pvtool.report.build import RunMatrix, Scenario
 from pvtool.report.style import controller_label, disturbance_note, fmt_fixed, fmt_sig
 from pvtool.sim.energy import PhaseEnergy
@@ -296,15 +302,17 @@ def full_open_gain(v: ValveSummary) -> tuple[float, float, float, bool]:
     return float(K[-1]), float(K_se[-1]), float(K_nominal[-1]), ok
 
 
+def _scalar_row(label: str, unit: str, e: Estimate, scale: float) -> tuple[str, ...]:
+    """Parameter-table row of a scalar estimate (beta, alpha0) shown in ``scale`` units."""
+    val, se = _pm(e.value, e.stderr, scale, e.identified, e.status)
+    return (label, unit, val, se, fmt_sig(_mul(e.nominal, scale)))
+
+
 def ident_parameter_table(ident: IdentificationSummary) -> Table:
     """Bulk modulus, deadbands and full-open flow gains with standard errors."""
-    rows = []
-    beta = ident.beta
-    val, se = _pm(beta.value, beta.stderr, 1e-6, beta.identified, beta.status)
-    rows.append(("bulk modulus beta", "MPa", val, se, fmt_sig(_mul(beta.nominal, 1e-6))))
-    if (air := ident.alpha0) is not None:
-        val, se = _pm(air.value, air.stderr, 1e2, air.identified, air.status)
-        rows.append(("entrained air alpha0", "% vol", val, se, fmt_sig(_mul(air.nominal, 1e2))))
+    rows = [_scalar_row("bulk modulus beta", "MPa", ident.beta, 1e-6)]
+    if ident.alpha0 is not None:
+        rows.append(_scalar_row("entrained air alpha0", "% vol", ident.alpha0, 1e2))
     for name, v in ident.valves.items():
         db = v.deadband
         val, se = _pm(db.value, db.stderr, 1.0, v.identified and db.value is not None,
