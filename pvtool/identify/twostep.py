@@ -136,6 +136,19 @@ def _jacobian(prob: Problem, s1: Stage1Result
     return res.T.reshape(-1), J, list(nm.blocks), sol, rhs
 
 
+def bounded_response(JtJ: np.ndarray, sol: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """``d theta1 / d db`` (n1, k) from stage 1's normal matrix ``JtJ`` and
+    :func:`_jacobian`'s ``rhs``, with the values its non-negative least squares holds at
+    0 (``sol``, the first ``sol.size`` columns; the deadband columns after them are
+    unbounded) held there: a deadband moved by a little leaves such a value at its bound,
+    so it does not move, and the others respond with it fixed."""
+    free = np.ones(JtJ.shape[0], dtype=bool)
+    free[:sol.size] = sol > 0.0
+    out = np.zeros_like(rhs)
+    out[free] = np.linalg.pinv(JtJ[np.ix_(free, free)]) @ rhs[free]
+    return out
+
+
 def stage1_covariance(st: Stacked, rig: Rig, s1: Stage1Result, par: Parametrisation,
                       bandwidth_s: float) -> tuple[np.ndarray, np.ndarray]:
     """Stage 1's covariance of stage 2's free parameters (see module docstring).
@@ -189,7 +202,7 @@ def stage1_covariance(st: Stacked, rig: Rig, s1: Stage1Result, par: Parametrisat
             seen[i] = j + 1
             if int(np.sum((par.valve == i) & (par.kind == KNOT_INCREMENT))) == size[i]:
                 T[c, first[i] + j] = 1.0
-    return T @ V1 @ T.T, T @ (H1inv @ rhs)
+    return T @ V1 @ T.T, T @ bounded_response(J.T @ J, sol, rhs)
 
 
 def frozen_covariance(preps: Sequence[Prepared], rig: Rig, s1: Stage1Result,
