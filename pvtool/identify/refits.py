@@ -5,7 +5,8 @@ Stage 2 (:mod:`~pvtool.identify.output_error`) refines stage 1 locally (deadband
 :data:`~pvtool.identify.shooting.DB_BOUND` V), so a stage-1 deadband that is off by more
 stays off. :func:`checked_stage2` runs stage 2 and then, where there is another start,
 stage 2 again from it, and keeps the fit with the lower mean squared residual of P1 and
-P2 (the two fits' shooting windows may differ a little, as their free sets do):
+P2 (the two fits' shooting windows may differ a little, as their free sets do), except
+that a flat start is not kept against a refit whose table rises from its deadband:
 
 * **Joint fit** (:func:`~pvtool.identify.polish.polished_deadbands`): stage 1's
   deadbands moved to where its joint fit's residual is lower. Stage 1's tables are fitted
@@ -18,7 +19,13 @@ P2 (the two fits' shooting windows may differ a little, as their free sets do):
   from a stage-1 deadband that was already low (coverage benchmark, seeds 1000 and 1006:
   v5 at 1.74-1.75 V with K(0.5 V) about 0, truth 2.25 V). For each valve with an
   estimated deadband that ends so, both stages are fitted again with that deadband one
-  grid step higher.
+  grid step higher. Such a table is not admissible (the deadband is the command below
+  which the valve is closed, and this valve stays closed a grid step above it; stage 1's
+  search rejects it for that reason), so the refit is kept unless its table starts flat
+  too, even where its residual is a little higher. With the 12-knot grid a linear table
+  fits about as well a grid step (0.25 V) lower with a flat first segment: coverage
+  benchmark at 50 s, seeds 1002 and 1009, v3 at 1.85 V for 2.10 V, the refit from 2.10 V
+  2 % higher in residual RMS.
 
 What was tried is returned as :class:`Refit`, which the identification prints.
 """
@@ -67,9 +74,14 @@ class Refit:
                else "stage 2 ended with a flat first table segment (nearly the same map "
                     "with the deadband a grid step higher)")
         a, b = self.rms_before, self.rms_after
+        if not self.kept:
+            verdict = "not lower: first fit kept"
+        elif b[0] ** 2 + b[1] ** 2 < a[0] ** 2 + a[1] ** 2:
+            verdict = "refit kept"
+        else:
+            verdict = "refit kept: its table rises from its deadband, the first fit's did not"
         return (f"{names}: {why}; refitted from {moves}: residual RMS "
-                f"P1 {a[0]:.0f} -> {b[0]:.0f} Pa, P2 {a[1]:.0f} -> {b[1]:.0f} Pa, "
-                + ("refit kept" if self.kept else "not lower: first fit kept"))
+                f"P1 {a[0]:.0f} -> {b[0]:.0f} Pa, P2 {a[1]:.0f} -> {b[1]:.0f} Pa, {verdict}")
 
 
 def flat_start_valves(s1: Stage1Result, p: np.ndarray, layout: Layout, rig: Rig
@@ -87,11 +99,14 @@ def _mean_square(s2: Stage2Result) -> float:
 def _try(preps: Sequence[Prepared], st: Stacked, rig: Rig, model: PressureModel, fit: tuple,
          kind: str, before: Sequence[float], dbs: Sequence[float]) -> tuple[tuple, Refit]:
     """Both stages from the deadbands ``dbs`` against the current ``fit`` (s1, s2), ``st``
-    the logs stacked for stage 1: the fit kept and the record."""
+    the logs stacked for stage 1: the fit kept and the record (a :data:`FLAT_START` refit
+    is kept unless it is higher and starts flat on a moved valve too)."""
     s1b = equation_error(st, rig, dbs)
     s2b, _ = output_error(preps, rig, s1b, model)
     moved = [i for i in range(5) if abs(dbs[i] - before[i]) > 1e-9]
     kept = _mean_square(s2b) < _mean_square(fit[1])
+    if kind == FLAT_START and not kept:
+        kept = not set(moved) & set(flat_start_valves(s1b, s2b.p, model.layout, rig))
     refit = Refit(kind=kind, valves=tuple(moved), db_before=tuple(before[i] for i in moved),
                   db_start=tuple(dbs[i] for i in moved), rms_before=fit[1].rms,
                   rms_after=s2b.rms, kept=kept)

@@ -134,17 +134,19 @@ def test_fill_table_keeps_nominal_and_monotone(rig: Rig) -> None:
 #: 2.0 V. Stage 1 passes this test with that rule left out.
 EXACT_S1_XFAIL = pytest.mark.xfail(
     reason="issue 12 part 6 (entrained air 1e-5): v1 and v4 deadbands stay at the nominal "
-           "2.0 V (truth 1.8, 1.9 V): their first knots have 0.19 s and 0.15 s of data "
-           "(< 0.3 s), so stage 1 does not identify them although its search finds 1.80 "
-           "and 1.92 V")
-#: With the first-knot rule left out, stage 2 moved v1 to 1.831 V (SE 0.014 V) from
-#: stage 1's 1.800 V before the model had the entrained air (0.031 V off, bound 0.03 V);
-#: with alpha0 estimated (9.46e-6 +- 1.7e-6 for the truth's 1e-5) it ends at 1.7998 V,
-#: every deadband within 0.3 mV and beta within 0.01 % (measured 2026-12-17).
+           "2.0 V (truth 1.8, 1.9 V): their first knots (0.25 V above) have 0.053 s and "
+           "0.061 s of data (< 0.3 s), so stage 1 does not identify them although its "
+           "search finds 1.80 and 1.94 V (and v3 at 2.16 V for 2.10 V)")
+#: With the first-knot rule left out, on the 10-knot grid (first knot 0.5 V above the
+#: deadband, 0.19 s and 0.15 s of data on v1's and v4's) stage 2 put every deadband within
+#: 0.3 mV, beta within 0.01 % and alpha0 at 9.46e-6 +- 1.7e-6 for 1e-5. On the 12-knot
+#: grid it ends with v1 at 1.879 V, v3 at 2.133 V and v4 at 1.906 V (measured
+#: 2026-12-17): on 0.05-0.06 s of data the deadband and the 0.25 V knot trade off.
 EXACT_S2_XFAIL = pytest.mark.xfail(
     reason="issue 12 part 6 (entrained air 1e-5): v1 deadband at the nominal 2.0 V (truth "
            "1.8 V, too little first-knot data for stage 1, as above); without that rule "
-           "stage 2 reaches 1.7998 V")
+           "stage 2 reaches v1 1.879 V, v3 2.133 V (bound 0.03 V) on the 12-knot grid, "
+           "within 0.3 mV on the 10-knot grid")
 
 
 @pytest.fixture(scope="module")

@@ -51,13 +51,13 @@ def fits(rig: Rig, tmp_path_factory) -> list[tuple[np.ndarray, np.ndarray, np.nd
 
 
 def _targets(rig: Rig) -> dict[int, float]:
-    """beta and two knots of v3 (linear in the truth: no interpolation error)."""
+    """beta and four knots of v3 (linear in the truth: no interpolation error)."""
     truth = load_rig(DATA / "truth.toml")
     v3 = truth.valves[2]
     sl = Layout(tuple(tuple(v.opening_grid) for v in rig.valves)).knot_slice(2)
     grid = list(rig.valves[2].opening_grid)
     out = {0: float(truth.fluid.beta)}
-    for g in (2.0, 4.0):
+    for g in (1.0, 2.0, 3.0, 4.0):
         out[sl.start + grid.index(g) - 1] = float(np.interp(g, v3.opening_grid, v3.K))
     return out
 

@@ -1,10 +1,14 @@
 """Stage 2 from other stage-1 starts (pvtool.identify.refits, pvtool.identify.polish) on a
 log of pvtool synth's truth plant (data/truth.toml, every effect on) on which stage 1's
 search ends with v5's deadband 0.35 V low and stage 2 then with a flat first segment:
-seed 1006 of the coverage benchmark. Through the real CLI, and each refit on its own."""
+seed 1006 of the coverage benchmark, identified with the 10-knot grid data/rig.toml had
+before its knots at 0.25 and 1.5 V (the twelfth session). Through the real CLI, and each
+refit on its own. With data/rig.toml's 12-knot grid stage 1 finds v5's deadband on that
+log without a refit (the last test)."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import re
 from pathlib import Path
@@ -18,11 +22,13 @@ from pvtool.identify import refits
 from pvtool.identify.acquisition import load_synth_effects
 from pvtool.identify.continuity import stack
 from pvtool.identify.equation_error import equation_error
+from pvtool.identify.knots import valid_start
 from pvtool.identify.preprocess import prepare
 from pvtool.identify.pressure_model import PressureModel
 from pvtool.identify.readers import read_log
 from pvtool.identify.synth import LogSpec, SynthSettings, synthesize_logs
-from pvtool.model.rigfile import load_rig
+from pvtool.model.params import Rig
+from pvtool.model.rigfile import load_rig, save_rig
 
 DATA = Path(__file__).resolve().parents[2] / "data"
 TRUTH = DATA / "truth.toml"
@@ -31,17 +37,44 @@ DB_TOL = 0.25
 #: Table bound of the identification acceptance: fraction of the full-open gain.
 K_TOL = 0.05
 V5 = 4
+#: The cartridges' grid (V above the deadband) before the knots at 0.25 and 1.5 V.
+COARSE_GRID = (0.0, 0.5, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0)
+
+
+def _coarse(rig: Rig) -> Rig:
+    """``rig`` with every cartridge's table on :data:`COARSE_GRID`, interpolated."""
+    valves = tuple(dataclasses.replace(
+        v, opening_grid=COARSE_GRID,
+        K=tuple(float(k) for k in np.interp(COARSE_GRID, v.opening_grid, v.K)))
+        for v in rig.valves)
+    return dataclasses.replace(rig, valves=valves)
+
+
+@pytest.fixture(scope="module")
+def coarse_rig(tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("coarse") / "rig.toml"
+    save_rig(_coarse(load_rig(DATA / "rig.toml")), path)
+    return path
+
+
+def _coverage_log(out: Path, seed: int, seconds: float) -> Path:
+    """The coverage benchmark's log of ``seed`` (``--seconds``), every effect on."""
+    extra, sensors = load_synth_effects(TRUTH)
+    spec = LogSpec("ident.csv.gz", seconds, 0.0, pressure_unit="bar")
+    (path,) = synthesize_logs(load_rig(DATA / "rig.toml"), load_rig(TRUTH), out,
+                              SynthSettings(seed=seed, specs=(spec,), sensors=sensors,
+                                            extra=extra))
+    return path
 
 
 @pytest.fixture(scope="module")
 def seed_1006(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("refit")
-    extra, sensors = load_synth_effects(TRUTH)
-    spec = LogSpec("ident.csv.gz", 20.0, 0.0, pressure_unit="bar")
-    (path,) = synthesize_logs(load_rig(DATA / "rig.toml"), load_rig(TRUTH), out,
-                              SynthSettings(seed=1006, specs=(spec,), sensors=sensors,
-                                            extra=extra))
-    return path
+    return _coverage_log(tmp_path_factory.mktemp("refit"), 1006, 20.0)
+
+
+@pytest.fixture(scope="module")
+def seed_1009_50s(tmp_path_factory) -> Path:
+    return _coverage_log(tmp_path_factory.mktemp("refit50"), 1009, 50.0)
 
 
 def _move(text: str, valve: str) -> tuple[float, float]:
@@ -56,9 +89,9 @@ def _rms(text: str) -> tuple[int, ...]:
     return tuple(int(m[k]) for k in (1, 2, 3, 4))
 
 
-def test_deadbands_scored_against_the_joint_fit(seed_1006, tmp_path):
+def test_deadbands_scored_against_the_joint_fit(seed_1006, coarse_rig, tmp_path):
     model, summary = tmp_path / "model.toml", tmp_path / "summary.json"
-    res = CliRunner().invoke(app, ["identify", str(seed_1006), "--rig", str(DATA / "rig.toml"),
+    res = CliRunner().invoke(app, ["identify", str(seed_1006), "--rig", str(coarse_rig),
                                    "--out", str(model), "--summary", str(summary)])
     assert res.exit_code == 0, res.output
     truth = load_rig(TRUTH).valves[V5]
@@ -80,11 +113,11 @@ def test_deadbands_scored_against_the_joint_fit(seed_1006, tmp_path):
     assert abs(v5["K"][1] - truth.K[1]) < K_TOL * truth.K[-1], (v5["K"][:3], truth.K[:3])
 
 
-def test_flat_start_refitted_a_grid_step_higher(seed_1006, monkeypatch):
+def test_flat_start_refitted_a_grid_step_higher(seed_1006, coarse_rig, monkeypatch):
     # without the joint-fit check, stage 2 from the search's deadbands ends with v5's
     # table flat at its start; the refit from a grid step higher must find the truth's
     monkeypatch.setattr(refits, "polished_deadbands", lambda *a: None)
-    rig = load_rig(DATA / "rig.toml")
+    rig = load_rig(coarse_rig)
     prep = prepare(read_log(seed_1006), rig)
     s1 = equation_error(stack([prep], rig), rig)
     model = PressureModel(rig, prep.dt)
@@ -101,3 +134,40 @@ def test_flat_start_refitted_a_grid_step_higher(seed_1006, monkeypatch):
     assert abs(dbs[V5] - truth.deadband) < DB_TOL
     assert abs(K[V5][1] - truth.K[1]) < K_TOL * truth.K[-1]
     assert "stage 2 ended with a flat first table segment" in r.text()
+
+
+def test_fine_grid_finds_the_deadband_without_a_refit(seed_1006):
+    # data/rig.toml's knots at 0.25 and 1.5 V follow the truth's curved start, so stage 1's
+    # search no longer moves v5's deadband down to match it with a straight segment
+    rig = load_rig(DATA / "rig.toml")
+    assert rig.valves[V5].opening_grid[:5] == (0.0, 0.25, 0.5, 1.0, 1.5)
+    prep = prepare(read_log(seed_1006), rig)
+    s1 = equation_error(stack([prep], rig), rig)
+    s1k, s2, done = refits.checked_stage2([prep], rig, s1, PressureModel(rig, prep.dt))
+    truth = load_rig(TRUTH).valves[V5]
+    assert abs(s1.deadbands[V5] - truth.deadband) < DB_TOL
+    _, dbs, K = PressureModel(rig, prep.dt).layout.unpack(s2.p)
+    assert abs(dbs[V5] - truth.deadband) < DB_TOL
+    assert not any(r.kept for r in done), [r.text() for r in done]
+
+
+def test_flat_start_not_kept_against_a_refit_that_rises_from_its_deadband(seed_1009_50s):
+    # v3's table is linear in the truth, so with the 0.25 V first knot the map a grid step
+    # lower with a flat first segment fits about as well (2 % higher residual RMS the
+    # other way round); that table is not admissible, and the refit is kept
+    rig = load_rig(DATA / "rig.toml")
+    V3 = 2
+    prep = prepare(read_log(seed_1009_50s), rig)
+    s1 = equation_error(stack([prep], rig), rig)
+    model = PressureModel(rig, prep.dt)
+    s1k, s2, done = refits.checked_stage2([prep], rig, s1, model)
+    flat = [r for r in done if r.kind == refits.FLAT_START]
+    assert len(flat) == 1 and V3 in flat[0].valves and flat[0].kept, [r.text() for r in done]
+    r = flat[0]
+    truth = load_rig(TRUTH).valves[V3]
+    assert truth.deadband - r.db_before[r.valves.index(V3)] > 0.2, r.text()
+    _, dbs, K = model.layout.unpack(s2.p)
+    assert abs(dbs[V3] - truth.deadband) < DB_TOL
+    assert valid_start(K[V3], rig.valves[V3].opening_grid)
+    if sum(np.square(r.rms_after)) >= sum(np.square(r.rms_before)):
+        assert "its table rises from its deadband" in r.text()

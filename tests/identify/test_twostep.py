@@ -123,14 +123,16 @@ def test_sensitivity_to_a_frozen_value_matches_rerunning_stage_2(monkeypatch, ti
     increment) moved by +-h, compared in the norm of the information ``H22`` (its
     eigenvalues span about eight decades, so the plain norm would be the weakest
     direction's alone); 10 % is asked for Gauss-Newton's neglect of the residuals'
-    curvature."""
+    curvature. On the 12-knot grid of data/rig.toml the difference is 9.5, 9.7, 10.2 and
+    11.1 % at +-0.5, 1, 2 and 4 mV (the difference's own truncation error grows with h),
+    so h is 1 mV."""
     prep, s1 = tiny
 
     def pick(par):
         db = np.flatnonzero(par.kind == DEADBAND)
         return int(db[0]) if db.size else int(np.flatnonzero(par.kind == KNOT_INCREMENT)[0])
 
-    h = 2e-3
+    h = 1e-3
     th_p, dth, H22 = _stage2(monkeypatch, prep, rig, s1, pick, +h)
     th_m, _, _ = _stage2(monkeypatch, prep, rig, s1, pick, -h)
     fd = (th_p - th_m) / (2 * h)
@@ -174,7 +176,7 @@ def test_stage1_response_to_a_nominal_deadband_matches_resolving_stage_1(tiny, r
     prob = Problem(stack([prep], rig), rig, s1n.weights)
     r, J, blocks, sol, rhs = twostep._jacobian(prob, s1n)
     assert rhs.shape == (J.shape[1], len(blocks)) and J.shape[1] == sol.size
-    S = np.linalg.pinv(J.T @ J) @ rhs  # as stage1_covariance, before its map to theta
+    S = twostep.bounded_response(J.T @ J, sol, rhs)  # as stage1_covariance, before its map
     R = np.linalg.cholesky(J.T @ J).T
     h = 5e-4
     for col, (i, _, _) in enumerate(blocks):

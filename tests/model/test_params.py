@@ -17,7 +17,7 @@ from hypothesis import strategies as st
 
 from pvtool.errors import InputError
 from pvtool.model.params import VALVE_NAMES, Rig
-from pvtool.model.rigfile import load_rig, rig_from_dict, rig_to_toml, save_rig
+from pvtool.model.rigfile import MAX_KNOTS, load_rig, rig_from_dict, rig_to_toml, save_rig
 
 RIG_TOML = Path(__file__).resolve().parents[2] / "data" / "rig.toml"
 INCH = 0.0254  # m
@@ -111,14 +111,14 @@ def test_round_trip_of_names_with_toml_special_characters(rig: Rig, tmp_path: Pa
 
 @settings(max_examples=30, deadline=None)
 @given(
-    steps=st.lists(st.floats(1e-12, 1e-6), min_size=9, max_size=9),
+    steps=st.lists(st.floats(1e-12, 1e-6), min_size=MAX_KNOTS - 1, max_size=MAX_KNOTS - 1),
     beta=st.floats(1e7, 1e10),
     deadband=st.floats(0.0, 9.0),
 )
 def test_round_trip_of_random_tables(rig: Rig, steps: list[float], beta: float,
                                      deadband: float) -> None:
     K = [0.0]
-    for s in steps:
+    for s in steps[:len(rig.valves[1].opening_grid) - 1]:  # one increment per knot
         K.append(K[-1] + s)
     v2 = dataclasses.replace(rig.valves[1], K=tuple(K), deadband=deadband)
     r = dataclasses.replace(rig, valves=(rig.valves[0], v2, *rig.valves[2:]),
@@ -203,8 +203,8 @@ CASES = {
     "non-monotone table": (_set_knot("v3", 5, 0.5 * K3[4]), ["valves.v3.K", "monotone"]),
     "negative table value": (_set_knot("v4", 2, -1e-9), ["valves.v4.K[2]", "negative"]),
     "table length mismatch": (_drop_knot("v1"), ["valves.v1.K", "opening_grid"]),
-    "non-monotone grid": (_set("valves.v5.opening_grid", [0.0, 1.0, 0.5, 2.0, 3.0, 4.0,
-                                                          5.0, 6.0, 7.0, 8.0]),
+    "non-monotone grid": (_set("valves.v5.opening_grid", [0.0, 0.25, 1.0, 0.5, 1.5, 2.0,
+                                                          3.0, 4.0, 5.0, 6.0, 7.0, 8.0]),
                           ["valves.v5.opening_grid", "increasing"]),
     "conventional non-monotone": (_set("conventional.K", [0.0, 2e-7, 1e-7, 3e-7, 4e-7, 5e-7,
                                                           6e-7, 6e-7, 6e-7, 6e-7, 6e-7]),
@@ -266,4 +266,5 @@ def test_all_five_valves_are_checked() -> None:
     for name in VALVE_NAMES:
         doc = copy.deepcopy(NOMINAL)
         doc["valves"][name]["K"][-1] = -1.0
-        assert f"valves.{name}.K[9]" in _error(doc)
+        last = len(doc["valves"][name]["K"]) - 1
+        assert f"valves.{name}.K[{last}]" in _error(doc)
