@@ -55,6 +55,7 @@ from pvtool.identify.pressure_model import INTERVAL_S, PressureModel
 from pvtool.identify.shooting import (
     Parametrisation,
     Window,
+    at_bounds,
     bounded_step,
     determined,
     freeze,
@@ -351,7 +352,7 @@ def _final_covariances(sh: _Shooting, cur: _Iterate, full: Parametrisation,
     if keep.all():
         return H, cov_th, cov_p2, cov_p2, status, 1.0
     V1, c2 = twostep.frozen_covariance(preps, rig, s1, full, HAC_S, keep, cur.theta)
-    cov_all, _ = twostep.two_step(cov_th, H_all, keep, V1)
+    cov_all, _ = twostep.two_step(cov_th, H_all, keep, V1, at_bounds(par, cur.theta))
     return (H, cov_all[np.ix_(keep, keep)], M @ cov_all @ M.T, cov_p2,
             twostep.prior_status(status, M, keep, np.diag(cov_all), nom.shape[1]), c2)
 

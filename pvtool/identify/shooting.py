@@ -314,6 +314,13 @@ def owners(M: np.ndarray) -> np.ndarray:
                      for c in range(M.shape[1])], dtype=int)
 
 
+def at_bounds(par: Parametrisation, theta: np.ndarray) -> np.ndarray:
+    """Which free parameters ``theta`` of ``par`` sit at a bound (within 1e-9 of the
+    range)."""
+    span = np.maximum(par.ub - par.lb, 1e-300)
+    return (np.abs(theta - par.lb) <= 1e-9 * span) | (np.abs(par.ub - theta) <= 1e-9 * span)
+
+
 def parameter_status(par: Parametrisation, theta: np.ndarray, H: np.ndarray) -> list[str]:
     """Status (:data:`ESTIMATED`, :data:`AT_BOUND`, :data:`NOT_DETERMINED`) of each entry
     of ``p``.
@@ -336,8 +343,7 @@ def parameter_status(par: Parametrisation, theta: np.ndarray, H: np.ndarray) -> 
     status = [NOT_DETERMINED] * par.M.shape[0]
     if theta.size == 0:
         return status
-    span = np.maximum(par.ub - par.lb, 1e-300)
-    at_bound = (np.abs(theta - par.lb) <= 1e-9 * span) | (np.abs(par.ub - theta) <= 1e-9 * span)
+    at_bound = at_bounds(par, theta)
     w, V = np.linalg.eigh(0.5 * (H + H.T))
     null = w <= 1e-12 * max(float(w.max()), 0.0) if w.size else np.zeros(0, dtype=bool)
     singular = np.any(np.abs(V[:, null]) > 1e-6, axis=1) if null.any() \

@@ -275,8 +275,8 @@ def nominal_deadbands(s1: Stage1Result, size: int) -> np.ndarray:
     return np.array(cols).reshape(-1, size).T
 
 
-def two_step(cov2: np.ndarray, H: np.ndarray, keep: np.ndarray, V1: np.ndarray
-             ) -> tuple[np.ndarray, np.ndarray]:
+def two_step(cov2: np.ndarray, H: np.ndarray, keep: np.ndarray, V1: np.ndarray,
+             active: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The two-step covariance of all of stage 2's parameters, free and frozen.
 
     Parameters
@@ -289,6 +289,11 @@ def two_step(cov2: np.ndarray, H: np.ndarray, keep: np.ndarray, V1: np.ndarray
         The free parameters.
     V1 : numpy.ndarray
         Stage 1's covariance of all parameters (:func:`stage1_covariance`).
+    active : numpy.ndarray of bool, optional
+        Of the free parameters (``keep``'s order), those at a bound of stage 2's fit
+        (:func:`~pvtool.identify.shooting.at_bounds`): a frozen value moved by a little
+        leaves them there, so their rows of ``A`` are 0 and the others' ``A`` is that of
+        the free parameters off their bounds (as :func:`bounded_response` for stage 1).
 
     Returns
     -------
@@ -299,7 +304,12 @@ def two_step(cov2: np.ndarray, H: np.ndarray, keep: np.ndarray, V1: np.ndarray
         ``d theta2 / d theta1 = -A`` (free x frozen).
     """
     fr = ~keep
-    A = np.linalg.pinv(H[np.ix_(keep, keep)]) @ H[np.ix_(keep, fr)]
+    act = (np.zeros(int(keep.sum()), dtype=bool) if active is None
+           else np.asarray(active, dtype=bool))
+    inner = keep.copy()
+    inner[np.flatnonzero(keep)[act]] = False
+    A = np.zeros((act.size, int(fr.sum())))
+    A[~act] = np.linalg.pinv(H[np.ix_(inner, inner)]) @ H[np.ix_(inner, fr)]
     V11 = V1[np.ix_(fr, fr)]
     out = np.zeros_like(H)
     out[np.ix_(keep, keep)] = cov2 + A @ V11 @ A.T

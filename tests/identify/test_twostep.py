@@ -102,8 +102,8 @@ def _stage2(monkeypatch, prep, rig, s1, pick, shift: float):
         th[~keep] += shift
         return FREEZE(par, th, keep)
 
-    def capture(cov2, H, keep, V1):
-        out = TWO_STEP(cov2, H, keep, V1)
+    def capture(cov2, H, keep, V1, active=None):
+        out = TWO_STEP(cov2, H, keep, V1, active)
         got["dth"] = out[1][:, 0]
         got["H22"] = H[np.ix_(keep, keep)]
         return out
@@ -123,16 +123,17 @@ def test_sensitivity_to_a_frozen_value_matches_rerunning_stage_2(monkeypatch, ti
     increment) moved by +-h, compared in the norm of the information ``H22`` (its
     eigenvalues span about eight decades, so the plain norm would be the weakest
     direction's alone); 10 % is asked for Gauss-Newton's neglect of the residuals'
-    curvature. On the 12-knot grid of data/rig.toml the difference is 9.5, 9.7, 10.2 and
-    11.1 % at +-0.5, 1, 2 and 4 mV (the difference's own truncation error grows with h),
-    so h is 1 mV."""
+    curvature. The free parameters at a bound of stage 2's fit stay there when the frozen
+    value moves, and ``two_step`` holds them (its ``active``): on the 12-knot grid of
+    data/rig.toml the difference is 1.8, 1.9, 2.2 and 3.0 % at +-0.5, 1, 2 and 4 mV, and
+    was 9.5, 9.7, 10.2 and 11.1 % with them free."""
     prep, s1 = tiny
 
     def pick(par):
         db = np.flatnonzero(par.kind == DEADBAND)
         return int(db[0]) if db.size else int(np.flatnonzero(par.kind == KNOT_INCREMENT)[0])
 
-    h = 1e-3
+    h = 2e-3
     th_p, dth, H22 = _stage2(monkeypatch, prep, rig, s1, pick, +h)
     th_m, _, _ = _stage2(monkeypatch, prep, rig, s1, pick, -h)
     fd = (th_p - th_m) / (2 * h)
@@ -264,9 +265,10 @@ def test_discrepancy_scale_gives_the_kept_values_their_coverage(understated) -> 
 
 def test_stage2_scales_the_whole_two_step_term_by_the_discrepancy(monkeypatch, tiny, rig):
     """With one value frozen, the covariance of p minus stage 2's own (frozen values
-    exact) is the two-step term; with the factor of :func:`twostep.discrepancy_scale` it
-    is exactly that factor times the term without it (the nominal-deadband prior set to
-    0, which the factor does not touch)."""
+    exact) and minus the grid term (which does not come from stage 1) is the two-step
+    term; with the factor of :func:`twostep.discrepancy_scale` it is exactly that factor
+    times the term without it (the nominal-deadband prior set to 0, which the factor does
+    not touch)."""
     prep, s1 = tiny
     monkeypatch.setattr(twostep, "NOMINAL_DEADBAND_SD", 0.0)
 
@@ -281,8 +283,12 @@ def test_stage2_scales_the_whole_two_step_term_by_the_discrepancy(monkeypatch, t
     s2_one, _ = oe.output_error([prep], rig, s1)
     assert s2.stage1_scale > 1.0 and s2_one.stage1_scale == 1.0
     assert np.array_equal(s2.p, s2_one.p)
-    term, term_one = s2.cov_p - s2.cov_p_stage2, s2_one.cov_p - s2_one.cov_p_stage2
+    assert np.array_equal(s2.grid_var, s2_one.grid_var)
+    term = s2.cov_p - np.diag(s2.grid_var) - s2.cov_p_stage2
+    term_one = s2_one.cov_p - np.diag(s2_one.grid_var) - s2_one.cov_p_stage2
     assert np.abs(term_one).max() > 0.0
+    # the term is a difference of two covariances of p: its precision is that of their
+    # entries (up to 8e7 times the term's own on the deadbands held at a bound)
     np.testing.assert_allclose(term, s2.stage1_scale * term_one, rtol=1e-9,
-                               atol=1e-12 * np.abs(term).max())
+                               atol=1e-12 * np.abs(s2.cov_p).max())
     assert FROM_STAGE1 in s2.status_p
