@@ -76,7 +76,7 @@ class Refit:
         a, b = self.rms_before, self.rms_after
         if not self.kept:
             verdict = "not lower: first fit kept"
-        elif b[0] ** 2 + b[1] ** 2 < a[0] ** 2 + a[1] ** 2:
+        elif _mean_square(b) < _mean_square(a):
             verdict = "refit kept"
         else:
             verdict = "refit kept: its table rises from its deadband, the first fit's did not"
@@ -92,8 +92,9 @@ def flat_start_valves(s1: Stage1Result, p: np.ndarray, layout: Layout, rig: Rig
             if s1.deadband_estimated(i) and not valid_start(K[i], v.opening_grid)]
 
 
-def _mean_square(s2: Stage2Result) -> float:
-    return float(s2.rms[0] ** 2 + s2.rms[1] ** 2)
+def _mean_square(rms: tuple[float, float]) -> float:
+    """The mean squared residual of P1 and P2 (Pa^2) from their RMS values ``rms``."""
+    return float(rms[0] ** 2 + rms[1] ** 2)
 
 
 def _try(preps: Sequence[Prepared], st: Stacked, rig: Rig, model: PressureModel, fit: tuple,
@@ -104,7 +105,7 @@ def _try(preps: Sequence[Prepared], st: Stacked, rig: Rig, model: PressureModel,
     s1b = equation_error(st, rig, dbs)
     s2b, _ = output_error(preps, rig, s1b, model)
     moved = [i for i in range(5) if abs(dbs[i] - before[i]) > 1e-9]
-    kept = _mean_square(s2b) < _mean_square(fit[1])
+    kept = _mean_square(s2b.rms) < _mean_square(fit[1].rms)
     if kind == FLAT_START and not kept:
         kept = not set(moved) & set(flat_start_valves(s1b, s2b.p, model.layout, rig))
     refit = Refit(kind=kind, valves=tuple(moved), db_before=tuple(before[i] for i in moved),

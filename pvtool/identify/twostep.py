@@ -136,17 +136,24 @@ def _jacobian(prob: Problem, s1: Stage1Result
     return res.T.reshape(-1), J, list(nm.blocks), sol, rhs
 
 
+def _held_solve(H: np.ndarray, rhs: np.ndarray, held: np.ndarray) -> np.ndarray:
+    """``H^-1 rhs`` with the parameters ``held`` (at a bound of their fit) fixed: their
+    rows are 0 and the others solve the system without them (pseudo-inverse)."""
+    out = np.zeros((H.shape[0], rhs.shape[1]))
+    free = ~held
+    out[free] = np.linalg.pinv(H[np.ix_(free, free)]) @ rhs[free]
+    return out
+
+
 def bounded_response(JtJ: np.ndarray, sol: np.ndarray, rhs: np.ndarray) -> np.ndarray:
     """``d theta1 / d db`` (n1, k) from stage 1's normal matrix ``JtJ`` and
     :func:`_jacobian`'s ``rhs``, with the values its non-negative least squares holds at
     0 (``sol``, the first ``sol.size`` columns; the deadband columns after them are
     unbounded) held there: a deadband moved by a little leaves such a value at its bound,
     so it does not move, and the others respond with it fixed."""
-    free = np.ones(JtJ.shape[0], dtype=bool)
-    free[:sol.size] = sol > 0.0
-    out = np.zeros_like(rhs)
-    out[free] = np.linalg.pinv(JtJ[np.ix_(free, free)]) @ rhs[free]
-    return out
+    held = np.zeros(JtJ.shape[0], dtype=bool)
+    held[:sol.size] = sol <= 0.0
+    return _held_solve(JtJ, rhs, held)
 
 
 def stage1_covariance(st: Stacked, rig: Rig, s1: Stage1Result, par: Parametrisation,
@@ -181,7 +188,8 @@ def stage1_covariance(st: Stacked, rig: Rig, s1: Stage1Result, par: Parametrisat
     n1 = J.shape[1]
     per_sample = (J * r[:, None]).reshape(-1, 2, n1).sum(axis=1)
     b = int(round(bandwidth_s / st.dt))
-    H1inv = np.linalg.pinv(J.T @ J)
+    JtJ = J.T @ J
+    H1inv = np.linalg.pinv(JtJ)
     meat = bartlett_meat(per_sample, b) * (per_sample.shape[0] / max(1, per_sample.shape[0] - n1))
     V1 = H1inv @ meat @ H1inv
     T = np.zeros((par.kind.size, n1))
@@ -202,7 +210,7 @@ def stage1_covariance(st: Stacked, rig: Rig, s1: Stage1Result, par: Parametrisat
             seen[i] = j + 1
             if int(np.sum((par.valve == i) & (par.kind == KNOT_INCREMENT))) == size[i]:
                 T[c, first[i] + j] = 1.0
-    return T @ V1 @ T.T, T @ bounded_response(J.T @ J, sol, rhs)
+    return T @ V1 @ T.T, T @ bounded_response(JtJ, sol, rhs)
 
 
 def frozen_covariance(preps: Sequence[Prepared], rig: Rig, s1: Stage1Result,
@@ -304,12 +312,9 @@ def two_step(cov2: np.ndarray, H: np.ndarray, keep: np.ndarray, V1: np.ndarray,
         ``d theta2 / d theta1 = -A`` (free x frozen).
     """
     fr = ~keep
-    act = (np.zeros(int(keep.sum()), dtype=bool) if active is None
-           else np.asarray(active, dtype=bool))
-    inner = keep.copy()
-    inner[np.flatnonzero(keep)[act]] = False
-    A = np.zeros((act.size, int(fr.sum())))
-    A[~act] = np.linalg.pinv(H[np.ix_(inner, inner)]) @ H[np.ix_(inner, fr)]
+    held = (np.zeros(int(keep.sum()), dtype=bool) if active is None
+            else np.asarray(active, dtype=bool))
+    A = _held_solve(H[np.ix_(keep, keep)], H[np.ix_(keep, fr)], held)
     V11 = V1[np.ix_(fr, fr)]
     out = np.zeros_like(H)
     out[np.ix_(keep, keep)] = cov2 + A @ V11 @ A.T
