@@ -2,7 +2,7 @@
 the unrolled chain of periods (pvtool/sim/chain.py, ``repeat_periods``) with CasADi's
 auxiliary functions (casadi_fmin, casadi_fmax, casadi_fabs, casadi_sq, casadi_copy)
 global, as CasADi generates them; the same chain with them ``static inline``
-(pvtool/sim/compile.py, ``_HELPER``); and the chunk as a C loop over the period function
+(pvtool/codegen/compile.py, ``_HELPER``); and the chunk as a C loop over the period function
 (pvtool/sim/loop.py, helpers inlined), as pvtool compiles it now.
 
 Usage: python benchmarks/bench_codegen.py [--controller offside] [--trajectory slow]
@@ -26,8 +26,8 @@ from engine_case import engine_case, parse_args
 def main() -> None:
     args = parse_args(__doc__)
 
+    from pvtool.codegen.compile import compile_function
     from pvtool.model.pack import flatten
-    from pvtool.sim.compile import compile_function
     from pvtool.sim.engine import Engine, SimConfig
     from pvtool.sim.loop import compile_loop
 

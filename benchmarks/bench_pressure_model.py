@@ -1,5 +1,5 @@
 """Compile once per rig structure (identification's stage-2 pressure model): build
-:class:`~pvtool.identify.pressure_model.PressureModel` for the median sample steps of
+:class:`~pvtool.identify.estimation.pressure_model.PressureModel` for the median sample steps of
 the bundled logs ident_1 and ident_2 (0.001000000000000112 and 0.0010000000000012221 s)
 one after the other in a fresh compile cache, and print the time and how each of its
 three libraries was made ready (compiled or cached). The substep is an input of the
@@ -21,7 +21,7 @@ ROOT = Path(__file__).resolve().parents[1]
 def main() -> None:
     with tempfile.TemporaryDirectory() as cache:
         os.environ["PVTOOL_CACHE_DIR"] = cache
-        from pvtool.identify.pressure_model import PressureModel
+        from pvtool.identify.estimation.pressure_model import PressureModel
         from pvtool.model.rigfile import load_rig
 
         rig = load_rig(ROOT / "data" / "rig.toml")

@@ -26,7 +26,7 @@ it replaced), the mean error over the seeds in units of the median robust SE (bi
 the standard deviation of the estimates over the seeds over the median robust SE (SD / SE)
 and the mean and SD of the standardised errors (error / SE, SD about 1 if the SE is
 calibrated: the SE differs up to 100-fold between seeds, so SD / median SE mixes seeds;
-"frozen values exact": the same without the two-step term of :mod:`pvtool.identify.twostep`;
+"frozen values exact": the same without the two-step term of :mod:`pvtool.identify.uncertainty.twostep`;
 ``--nominal-deadband-sd`` sets its ``NOMINAL_DEADBAND_SD``, 0 for the deadbands stage 1 left
 nominal taken as exact). ``--save`` keeps per seed the estimates, the truth, the covariances
 and the windows' and intervals' profiled scores (to compare covariance estimators without
@@ -43,7 +43,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pvtool.identify.summary import FROM_STAGE1, NOMINAL
+from pvtool.identify.parameters import FROM_STAGE1, NOMINAL
 
 ROOT = Path(__file__).resolve().parents[1]
 Z95 = 1.959964
@@ -130,13 +130,13 @@ def cluster_covariance(r: dict[str, np.ndarray], block_s: float) -> np.ndarray:
 
 def one_seed(seed: int, seconds: float, rig, truth, effects) -> dict[str, np.ndarray]:
     """Estimate, status, robust and white-residual covariance of p for one seed."""
-    from pvtool.identify.continuity import stack
-    from pvtool.identify.equation_error import equation_error
-    from pvtool.identify.preprocess import prepare
-    from pvtool.identify.pressure_model import PressureModel
+    from pvtool.identify.estimation.continuity import stack
+    from pvtool.identify.estimation.equation_error import equation_error
+    from pvtool.identify.estimation.preprocess import prepare
+    from pvtool.identify.estimation.pressure_model import PressureModel
+    from pvtool.identify.estimation.starts import checked_stage2
     from pvtool.identify.readers import read_log
-    from pvtool.identify.refits import checked_stage2
-    from pvtool.identify.synth import LogSpec, SynthSettings, synthesize_logs
+    from pvtool.synth.logs import LogSpec, SynthSettings, synthesize_logs
 
     extra, sensors = effects
     with tempfile.TemporaryDirectory() as tmp:
@@ -245,9 +245,9 @@ def main(argv: list[str]) -> int:
     args = ap.parse_args(argv)
     from pvtool.identify import output_error as oe
     from pvtool.identify import twostep
-    from pvtool.identify.acquisition import load_synth_effects
-    from pvtool.identify.pressure_model import Layout
+    from pvtool.identify.estimation.pressure_model import Layout
     from pvtool.model.rigfile import load_rig
+    from pvtool.synth.acquisition import load_synth_effects
 
     if args.hac_s is not None:
         oe.HAC_S = args.hac_s

@@ -80,6 +80,14 @@ def _print_gains(value: bool) -> None:
         raise typer.Exit()
 
 
+def _print_identify_settings(value: bool) -> None:
+    if value:
+        from pvtool.identify.settings import IdentifySettings, settings_toml
+
+        typer.echo(settings_toml(IdentifySettings()), nl=False)
+        raise typer.Exit()
+
+
 @app.callback()
 def main(
     ctx: typer.Context,
@@ -358,6 +366,13 @@ def identify(
     cross_validate: Annotated[bool, typer.Option(
         help="With two or more logs, refit without each log in turn and validate on it "
              "(leave-one-log-out; one more fit per log).")] = True,
+    settings: Annotated[Path | None, typer.Option(
+        help="Settings file (TOML) of the identification method; see --print-settings.")
+                        ] = None,
+    print_settings: Annotated[bool, typer.Option(
+        "--print-settings", callback=_print_identify_settings, is_eager=True,
+        help="Print every identification setting with its default and unit (TOML) and "
+             "exit.")] = False,
     force: Annotated[bool, typer.Option(help="Replace existing outputs.")] = False,
 ) -> None:
     """Identify the valve flow maps and the bulk modulus from rig logs.
@@ -372,7 +387,8 @@ def identify(
     opts = IdentifyOptions(logs=tuple(logs), rig=rig, out=out, validate=validate,
                            summary=summary, drop_bad_rows=drop_bad_rows, force=force,
                            date=date, columns=columns, separator=separator,
-                           decimal=decimal, cross_validate=cross_validate)
+                           decimal=decimal, cross_validate=cross_validate,
+                           settings=settings)
     _print(ctx, run_identify(opts, terminal(_state(ctx).quiet)).output)
 
 

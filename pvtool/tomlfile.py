@@ -86,13 +86,16 @@ def _number_text(x: Any) -> str:
 
 def dataclass_lines(obj: Any) -> list[str]:
     """``key = value  # unit, doc`` lines of a (frozen) dataclass's fields, with the unit
-    and description taken from each field's ``metadata``."""
+    and description taken from each field's ``metadata``; a field typed ``int`` is
+    written as a whole number, every other number as a float."""
     lines = []
     for f in fields(obj):
         unit = f.metadata.get("unit", "")
         doc = f.metadata.get("doc", "")
         comment = f"  # {unit}" + (f", {doc}" if doc else "") if unit else ""
-        lines.append(f"{f.name} = {_number_text(getattr(obj, f.name))}{comment}")
+        value = getattr(obj, f.name)
+        text = str(int(value)) if f.type in (int, "int") else _number_text(value)
+        lines.append(f"{f.name} = {text}{comment}")
     return lines
 
 

@@ -5,15 +5,8 @@ from __future__ import annotations
 
 import math
 
-from pvtool.identify.summary import (
-    ESTIMATED,
-    FROM_STAGE1,
-    NOMINAL,
-    Estimate,
-    IdentificationSummary,
-    ValveSummary,
-    ci95,
-)
+from pvtool.identify.parameters import ESTIMATED, FROM_STAGE1, NOMINAL, Estimate, ci95
+from pvtool.identify.results.summary import IdentificationSummary, ValveSummary
 from pvtool.model.params import VALVE_NAMES, Rig
 
 SD_NOMINAL = 1.0 / math.sqrt(12.0)

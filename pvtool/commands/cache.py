@@ -1,13 +1,13 @@
 """``pvtool cache info`` and ``pvtool cache clear``: the compiled-engine cache
-(:mod:`pvtool.sim.cache`: layout and integrity rule)."""
+(:mod:`pvtool.codegen.cache`: layout and integrity rule)."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
+from pvtool.codegen.cache import clear, contents
 from pvtool.commands import Output
 from pvtool.errors import InputError
-from pvtool.sim.cache import clear, contents
 
 
 def run_cache_info(folder: Path | None = None) -> Output:

@@ -5,7 +5,7 @@ uncertainties as a MATLAB ``.mat`` file or CSV, for MATLAB/Simulink users.
   modulus and the supply, and a struct per valve (``pvtool_model.v1`` ... ``v5``) with its
   deadband, table (``opening_grid``, ``command`` = deadband + opening, ``K``) and every
   field of the model file's ``[identification]`` record of it
-  (:class:`~pvtool.identify.modelfile.ValveIdentification`: standard errors and the
+  (:class:`~pvtool.identify.results.modelfile.ValveIdentification`: standard errors and the
   95 % intervals robust to correlated residuals, ``*_ci95_low`` / ``*_ci95_high``); each
   struct has a ``units`` struct naming the SI unit of every field. ``nan``: not
   estimated (or a model file written before the intervals).
@@ -36,7 +36,7 @@ import numpy as np
 from pvtool.commands import Output
 from pvtool.errors import InputError
 from pvtool.fileio import atomic_path, check_outputs, write_text_atomic
-from pvtool.identify.modelfile import (
+from pvtool.identify.results.modelfile import (
     ModelIdentification,
     ValveIdentification,
     load_identification,

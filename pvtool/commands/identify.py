@@ -10,10 +10,13 @@ from pathlib import Path
 from pvtool.commands import Output
 from pvtool.errors import InputError
 from pvtool.fileio import check_outputs, output_set
-from pvtool.identify.pipeline import IdentifyResult, identify, model_toml, n_progress_steps
+from pvtool.identify.parameters import Estimate
+from pvtool.identify.pipeline import IdentifyResult, identify, n_progress_steps
 from pvtool.identify.readers import ReadOptions
 from pvtool.identify.readers.channelmap import check_dialect
-from pvtool.identify.summary import CrossValidationFold, Estimate
+from pvtool.identify.results.modelfile import model_toml
+from pvtool.identify.results.summary import CrossValidationFold
+from pvtool.identify.settings import load_settings
 from pvtool.model.params import VALVE_NAMES
 from pvtool.model.rigfile import load_rig
 from pvtool.model.valves import full_open_gain
@@ -27,8 +30,9 @@ class IdentifyOptions:
     drop rows with missing values, whether to replace existing outputs, the date of
     the model's provenance (None: ``$SOURCE_DATE_EPOCH`` or today), the channel map of
     the logs (None: ``columns.toml`` beside each log, if any), the text dialect
-    (None: detected) and whether to cross-validate leaving one log out (with two or
-    more logs; one more fit per log)."""
+    (None: detected), whether to cross-validate leaving one log out (with two or
+    more logs; one more fit per log) and the identification settings file (None: the
+    defaults of :class:`~pvtool.identify.settings.IdentifySettings`)."""
 
     logs: tuple[Path, ...]
     rig: Path
@@ -42,6 +46,7 @@ class IdentifyOptions:
     separator: str | None = None
     decimal: str | None = None
     cross_validate: bool = True
+    settings: Path | None = None
 
 
 @dataclass(frozen=True)
@@ -167,15 +172,20 @@ def run_identify(opts: IdentifyOptions, progress: ProgressFactory = silent
     if not opts.logs:
         raise InputError("identify: give at least one log file")
     outputs = [opts.out] + ([opts.summary] if opts.summary is not None else [])
-    check_outputs(outputs, [*opts.logs, opts.rig, opts.validate, opts.columns], opts.force)
+    check_outputs(outputs, [*opts.logs, opts.rig, opts.validate, opts.columns, opts.settings],
+                  opts.force)
     sep, decimal = check_dialect("identify", opts.separator, opts.decimal)
-    read = ReadOptions(columns=opts.columns, separator=sep, decimal=decimal)
+    read = ReadOptions(columns=opts.columns, separator=sep, decimal=decimal,
+                       drop_bad_rows=opts.drop_bad_rows)
     rig = load_rig(opts.rig)
+    settings = load_settings(opts.settings) if opts.settings is not None else None
+    others = [(opts.rig, "nominal rig")] + (
+        [(opts.settings, "settings")] if opts.settings is not None else [])
     steps = n_progress_steps(len(opts.logs), opts.validate is not None, opts.cross_validate)
     with progress(steps, "identify") as advance:
-        result = identify(list(opts.logs), rig, opts.validate,
-                          drop_bad_rows=opts.drop_bad_rows, progress=advance,
-                          rig_path=opts.rig, read=read, cross_validate=opts.cross_validate)
+        result = identify(list(opts.logs), rig, opts.validate, progress=advance,
+                          other_inputs=others, read=read,
+                          cross_validate=opts.cross_validate, settings=settings)
     # Both outputs renamed at the end, or neither (e.g. a full disk).
     with output_set(force=opts.force) as outs:
         outs.stage(opts.out).write_text(model_toml(result, opts.date), encoding="utf-8")

@@ -7,10 +7,10 @@ from pathlib import Path
 
 from pvtool.commands import Output
 from pvtool.fileio import check_folder, check_outputs
-from pvtool.identify.acquisition import load_synth_effects
-from pvtool.identify.synth import DEFAULT_LOGS, LogSpec, SynthSettings, synthesize_logs
 from pvtool.model.rigfile import load_rig
 from pvtool.progress import ProgressFactory, silent
+from pvtool.synth.acquisition import load_synth_effects
+from pvtool.synth.logs import DEFAULT_LOGS, LogSpec, SynthSettings, synthesize_logs
 
 
 @dataclass(frozen=True)

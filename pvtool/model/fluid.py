@@ -9,7 +9,7 @@ air volume being small beside the oil's (Merritt, *Hydraulic Control Systems*, W
 1967, section 2.6). ``beta_e`` is ``beta`` with ``alpha0 = 0``, close to it at working
 pressures and falls to 0 at vacuum. The compliance is linear in ``1/beta`` and
 ``alpha0``, so stage 1 of identification estimates both by linear least squares
-(:mod:`pvtool.identify.continuity`). Written once for floats, numpy arrays and CasADi
+(:mod:`pvtool.identify.estimation.continuity`). Written once for floats, numpy arrays and CasADi
 symbols: the plant, the pressure model of identification and its validation call it.
 """
 

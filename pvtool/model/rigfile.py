@@ -124,7 +124,7 @@ def rig_from_dict(doc: dict[str, Any], src: str = "<rig>") -> Rig:
         One line naming ``src`` and the offending key.
     """
     expected = {"rig", "valves", *_SECTIONS}
-    # [synth]: a truth rig's synthetic-log settings (pvtool.identify.acquisition)
+    # [synth]: a truth rig's synthetic-log settings (pvtool.synth.acquisition)
     ignored = {"identification", "provenance", "synth"}
     unknown = sorted(set(doc) - expected - set(_OPTIONAL) - ignored)
     if unknown:

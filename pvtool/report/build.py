@@ -23,7 +23,7 @@ from typing import Any
 import pandas as pd
 
 from pvtool.errors import InputError
-from pvtool.identify.summary import IdentificationSummary
+from pvtool.identify.results.summary import IdentificationSummary
 from pvtool.jsondoc import key, read_json
 from pvtool.model.params import SUPPLY_MODELS
 from pvtool.report.floorfile import FloorFile, load_floors, shown_floors
@@ -363,7 +363,7 @@ def _file_info(path: Path, doc: dict, name: str) -> tuple[str, str]:
 
 def load_identification(path: Path) -> IdentificationFile:
     """Read and check an identification summary JSON (``pvtool identify --summary``),
-    with :meth:`~pvtool.identify.summary.IdentificationSummary.from_dict`."""
+    with :meth:`~pvtool.identify.results.summary.IdentificationSummary.from_dict`."""
     path = Path(path)
     if not path.is_file():
         raise InputError(f"{path}: identification summary not found")

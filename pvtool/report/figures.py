@@ -23,7 +23,8 @@ from matplotlib.figure import Figure, SubFigure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
-from pvtool.identify.summary import ESTIMATED, IdentificationSummary
+from pvtool.identify.parameters import ESTIMATED
+from pvtool.identify.results.summary import IdentificationSummary
 from pvtool.report.build import RunData, RunMatrix, Scenario
 from pvtool.report.style import (
     A4_WIDTH_IN,

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 from matplotlib.figure import Figure, SubFigure
 
-from pvtool.identify.summary import IdentificationSummary
+from pvtool.identify.results.summary import IdentificationSummary
 from pvtool.model.valves import table_gain
 from pvtool.report.style import A4_WIDTH_IN
 from pvtool.report.tables import valve_gains

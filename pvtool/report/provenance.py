@@ -3,7 +3,7 @@
 
 from __future__ import annotations
 
-from pvtool.identify.summary import IdentificationSummary
+from pvtool.identify.results.summary import IdentificationSummary
 from pvtool.report.build import NOT_RECORDED, ReportInputs
 from pvtool.report.tables import Table
 

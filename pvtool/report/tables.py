@@ -16,13 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pvtool.identify.summary import (
-    ESTIMATED,
-    WITH_STDERR,
-    Estimate,
-    IdentificationSummary,
-    ValveSummary,
-)
+from pvtool.identify.parameters import ESTIMATED, WITH_STDERR, Estimate
+from pvtool.identify.results.summary import IdentificationSummary, ValveSummary
 from pvtool.report.build import RunMatrix, Scenario
 from pvtool.report.style import controller_label, disturbance_note, fmt_fixed, fmt_sig
 from pvtool.sim.energy import PhaseEnergy

@@ -13,7 +13,7 @@ and outside that range, ``std::to_chars`` decides (tests/sim/test_csvformat.py c
 with Python's ``format(x, ".10g")``, also at ties, decade edges and their neighbours). It
 is compiled once with
 the machine's C++ compiler (``$CXX``, g++, c++) into the engine's compile cache
-(:func:`pvtool.sim.compile.compile_library`) and called through ctypes, which releases
+(:func:`pvtool.codegen.compile.compile_library`) and called through ctypes, which releases
 the GIL. Without a C++ compiler, or when the library cannot be built,
 :func:`format_rows` returns None and the caller formats in Python.
 """
@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pvtool.sim.compile import compile_library
+from pvtool.codegen.compile import compile_library
 
 #: Longest text of one number in ``%.10g`` ("-1.234567891e-308") plus its separator.
 MAX_FIELD = 24

@@ -29,13 +29,13 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from pvtool.codegen import prebuilt
+from pvtool.codegen.compile import CompileInfo, NativeFunction, compile_function
 from pvtool.control.base import Controller, ordered_log
 from pvtool.model.fluid import without_air
 from pvtool.model.pack import flatten, leaves, symbolic
 from pvtool.model.plant import PLANT_INPUTS, Plant, PlantParams, with_inputs
-from pvtool.sim import prebuilt
 from pvtool.sim.chain import repeat_periods
-from pvtool.sim.compile import CompileInfo, NativeFunction, compile_function
 from pvtool.sim.config import SimConfig
 from pvtool.sim.guard import check_states
 from pvtool.sim.loop import compile_loop
@@ -57,7 +57,7 @@ def clear() -> None:
 
     Engines created afterwards build their functions again and load (or compile) their
     chunk function again; the on-disk cache of compiled libraries
-    (:func:`pvtool.sim.compile.cache_dir`) is kept, so loading is a cache hit. Engines
+    (:func:`pvtool.codegen.cache.cache_dir`) is kept, so loading is a cache hit. Engines
     that exist keep the functions they hold. Use it to measure a fresh process's
     preparation time, or to free memory after many structures.
     """
@@ -183,7 +183,7 @@ class Engine:
     def functions(self) -> EngineFunctions:
         """The CasADi functions of this engine's structure (:class:`EngineFunctions`),
         built on first use (an engine whose library is registered in
-        :mod:`pvtool.sim.prebuilt` runs without them) and kept."""
+        :mod:`pvtool.codegen.prebuilt` runs without them) and kept."""
         if self._functions is None:
             if self._key not in _BUILT:
                 _BUILT[self._key] = self._build()
@@ -334,7 +334,7 @@ class Engine:
         """Build and compile (or load from the cache) the chunk function.
 
         Within a process, engines of the same structure share the compiled function;
-        a library registered for the structure (:mod:`pvtool.sim.prebuilt`) is loaded
+        a library registered for the structure (:mod:`pvtool.codegen.prebuilt`) is loaded
         without building the CasADi graph.
         """
         if self._chunk_fn is None:

@@ -4,7 +4,7 @@ Almost all of an IPOPT iteration of the floor (:mod:`pvtool.sim.floor`) is the c
 Jacobian, i.e. the Jacobian of the interval function ``F(x, u)`` (20 engine periods of
 RK4) at every interval. Here CasADi generates the C code of ``F`` and of
 ``F.jacobian()`` (named ``jac_<name>``, the name :func:`casadi.external` looks for when
-a derivative is asked), :func:`~pvtool.sim.compile.compile_library` compiles it once
+a derivative is asked), :func:`~pvtool.codegen.compile.compile_library` compiles it once
 (keyed by the source's hash, so a second process with the same plant, payload and
 settings loads it at once) and :func:`casadi.external` loads it. In the NLP the external
 is mapped over the intervals; CasADi forms the directional derivatives it needs from the
@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import casadi as ca
 
-from pvtool.sim.compile import CompileInfo, compile_function
+from pvtool.codegen.compile import CompileInfo, compile_function
 
 
 def interval_source(F: ca.Function) -> str:

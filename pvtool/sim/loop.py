@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import casadi as ca
 
-from pvtool.sim.compile import CompileInfo, NativeFunction, compile_function
+from pvtool.codegen.compile import CompileInfo, NativeFunction, compile_function
 
 #: The loop's optimisation level. -O3 gives the same logs bit for bit as -O2 (no
 #: reassociation without -ffast-math) and ran the slow move 1.08-1.12x faster,
@@ -94,7 +94,7 @@ def compile_loop(chunk_fn: ca.Function, step_fn: ca.Function, prep_fn: ca.Functi
                  prepc_fn: ca.Function, n: int, *, use_compiler: bool = True
                  ) -> tuple[NativeFunction | ca.Function, CompileInfo]:
     """The chunk ``chunk_fn`` compiled as a loop (:func:`loop_source`), cached like
-    :func:`~pvtool.sim.compile.compile_function` and called the same way; without a C
+    :func:`~pvtool.codegen.compile.compile_function` and called the same way; without a C
     compiler (or a usable cache) ``chunk_fn`` itself in CasADi's virtual machine, with
     the same notice."""
     return compile_function(

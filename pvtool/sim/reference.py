@@ -14,10 +14,10 @@ import time
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from pvtool.codegen.compile import CompileInfo
 from pvtool.errors import NumericalError
 from pvtool.model.pack import flatten
 from pvtool.model.plant import PLANT_INPUTS, PlantParams
-from pvtool.sim.compile import CompileInfo
 from pvtool.sim.engine import Engine
 from pvtool.sim.guard import check_states
 from pvtool.sim.results import SimRun, assemble_columns

@@ -62,9 +62,9 @@ from typing import TYPE_CHECKING, TypeAlias
 
 import numpy as np
 
+from pvtool.codegen.compile import CompileInfo
 from pvtool.model.plant import QUADRATURES, PlantParams, compression_energy
 from pvtool.model.valves import spool_openings
-from pvtool.sim.compile import CompileInfo
 from pvtool.sim.csvformat import format_rows
 
 #: The throttling-loss quadratures, one per valve and the check valves' (J).

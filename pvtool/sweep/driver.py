@@ -43,7 +43,7 @@ class SweepJob:
     """What to run: the spec, the controller's model and its file, the output folder,
     ``resume``/``force``, the engine settings, how it is executed (text for sweep.json)
     and whether the engines are compiled here first, their libraries handed to the
-    workers (:mod:`pvtool.sim.prebuilt`: workers on this machine share the cache and
+    workers (:mod:`pvtool.codegen.prebuilt`: workers on this machine share the cache and
     the code)."""
 
     spec: SweepSpec

@@ -5,10 +5,10 @@ A run is one parameter set of the design on one scenario with one controller. Ru
 numbered scenario by scenario, controller by controller, set by set, and cut into chunks
 of ``spec.chunk`` consecutive runs, so that a chunk uses one engine structure: a worker
 builds and loads (or compiles) it once, from the shared on-disk compile cache
-(:mod:`pvtool.sim.cache`), and keeps it for the next chunks; the main process, having
+(:mod:`pvtool.codegen.cache`), and keeps it for the next chunks; the main process, having
 built each structure first (:func:`warm_engines`), hands its libraries to workers on
 this machine, which then load them without building the CasADi graph
-(:mod:`pvtool.sim.prebuilt`). Workers return metrics only (:class:`RunRow`), never
+(:mod:`pvtool.codegen.prebuilt`). Workers return metrics only (:class:`RunRow`), never
 time series. A run that fails (the divergence guard, any exception) is a row with status
 ``failed`` and the reason; the sweep goes on.
 """
@@ -21,11 +21,11 @@ from contextlib import AbstractContextManager, contextmanager, nullcontext
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+from pvtool.codegen import prebuilt
+from pvtool.codegen.prebuilt import LibraryRef
 from pvtool.model.params import Rig
-from pvtool.sim import prebuilt
 from pvtool.sim.engine import Engine, SimConfig
 from pvtool.sim.metrics import FRAME_COLUMNS, RunMetrics, run_metrics
-from pvtool.sim.prebuilt import LibraryRef
 from pvtool.sim.scenario import Scenario, run_scenario, scenario_engine
 from pvtool.sim.schedule import Schedule
 from pvtool.sweep.plant import payload_of, perturbed_plant
@@ -65,7 +65,7 @@ class RunRow:
 class ChunkTask:
     """A task: chunk number, the controller's model, the sweep's scenarios, the runs with
     their parameter sets (name -> value), the engine settings and the compiled engines'
-    libraries to load (:mod:`pvtool.sim.prebuilt`)."""
+    libraries to load (:mod:`pvtool.codegen.prebuilt`)."""
 
     index: int
     model: Rig

@@ -16,7 +16,7 @@ runner = CliRunner()
 TOY = textwrap.dedent("""
     import sys
     import casadi as ca
-    from pvtool.sim.compile import compile_function
+    from pvtool.codegen.compile import compile_function
     x = ca.SX.sym("x")
     for name in sys.argv[1:]:
         compile_function(ca.Function(name, [x], [2 * x]))

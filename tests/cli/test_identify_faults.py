@@ -15,21 +15,19 @@ import pytest
 from typer.testing import CliRunner
 
 from pvtool.cli import app
-from pvtool.identify.shooting import (
+from pvtool.identify.estimation.shooting import Parametrisation
+from pvtool.identify.parameters import (
     AT_BOUND,
     ESTIMATED,
-    NOT_DETERMINED,
-    Parametrisation,
-    parameter_status,
-)
-from pvtool.identify.summary import (
     FROM_STAGE1,
     NOMINAL,
+    NOT_DETERMINED,
     WITH_STDERR,
-    IdentificationSummary,
 )
-from pvtool.identify.synth import LogSpec, SynthSettings, synthesize_logs
+from pvtool.identify.results.summary import IdentificationSummary
+from pvtool.identify.uncertainty.status import parameter_status
 from pvtool.model.rigfile import load_rig
+from pvtool.synth.logs import LogSpec, SynthSettings, synthesize_logs
 
 DATA = Path(__file__).resolve().parents[2] / "data"
 RIG = DATA / "rig.toml"
@@ -159,7 +157,7 @@ def test_parameter_status_at_bound_singular_and_estimated():
 
 
 def test_summary_without_status_reads_a_zero_error_as_not_determined(tmp_path):
-    from pvtool.identify.summary import Estimate, status_of
+    from pvtool.identify.parameters import Estimate, status_of
     assert status_of(0.0, None) == NOT_DETERMINED and status_of(0.1, None) == ESTIMATED
     assert Estimate(1.94, 0.0, 2.0, True).text() == "1.940 (not determined)"
     assert Estimate(1.94, None, 2.0, True, AT_BOUND).text() == "1.940 (at bound)"

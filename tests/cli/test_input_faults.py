@@ -11,7 +11,7 @@ import pytest
 from typer.testing import CliRunner
 
 from pvtool.cli import app
-from pvtool.identify.preprocess import min_rows
+from pvtool.identify.estimation.preprocess import min_rows
 from pvtool.model.rigfile import MAX_KNOTS, load_rig
 
 DATA = Path(__file__).resolve().parents[2] / "data"

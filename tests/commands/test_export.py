@@ -1,5 +1,5 @@
 """``pvtool export`` (pvtool.commands.export) through the real CLI: a model file written
-by the identification's own writer (pvtool.identify.modelfile) read back from the .mat
+by the identification's own writer (pvtool.identify.results.modelfile) read back from the .mat
 with scipy.io.loadmat and from the CSV with pandas."""
 
 from __future__ import annotations
@@ -16,17 +16,17 @@ import scipy.io as sio
 from typer.testing import CliRunner
 
 from pvtool.cli import app
-from pvtool.identify.modelfile import load_identification, model_toml
-from pvtool.identify.summary import (
+from pvtool.identify.parameters import (
     AT_BOUND,
     ESTIMATED,
     FROM_STAGE1,
     NOMINAL,
     NOT_DETERMINED,
     Estimate,
-    ValveSummary,
     ci95,
 )
+from pvtool.identify.results.modelfile import load_identification, model_toml
+from pvtool.identify.results.summary import ValveSummary
 from pvtool.model.params import VALVE_NAMES
 from pvtool.model.rigfile import load_rig
 

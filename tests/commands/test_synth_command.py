@@ -9,7 +9,7 @@ import pytest
 from pvtool.commands.synth import SynthOptions, run_synth
 from pvtool.errors import InputError
 from pvtool.identify.readers import read_log
-from pvtool.identify.synth import LogSpec
+from pvtool.synth.logs import LogSpec
 
 DATA = Path(__file__).resolve().parents[2] / "data"
 

@@ -17,14 +17,14 @@ from typer.testing import CliRunner
 
 from pvtool.cli import app
 from pvtool.errors import InputError
-from pvtool.identify.crossval import leave_one_log_out
+from pvtool.identify.estimation.preprocess import prepare
+from pvtool.identify.evaluation.crossval import leave_one_log_out
 from pvtool.identify.pipeline import identify, n_progress_steps
-from pvtool.identify.preprocess import prepare
 from pvtool.identify.readers import read_log
-from pvtool.identify.summary import IdentificationSummary
-from pvtool.identify.synth import LogSpec, SynthSettings, synthesize_logs
+from pvtool.identify.results.summary import IdentificationSummary
 from pvtool.model.params import VALVE_NAMES
 from pvtool.model.rigfile import load_rig
+from pvtool.synth.logs import LogSpec, SynthSettings, synthesize_logs
 
 DATA = Path(__file__).resolve().parents[2] / "data"
 RIG = DATA / "rig.toml"

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from pvtool.errors import InputError
-from pvtool.identify.preprocess import prepare
+from pvtool.identify.estimation.preprocess import prepare
 from pvtool.identify.readers import COLUMNS, ReadOptions, read_log
 from pvtool.model.params import Rig
 

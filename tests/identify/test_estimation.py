@@ -10,20 +10,25 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pvtool.identify.continuity import stack
-from pvtool.identify.equation_error import equation_error
-from pvtool.identify.fit import nrmse_fit
-from pvtool.identify.knots import FreeSet, fill_table, increment_map, knot_map
-from pvtool.identify.output_error import output_error
-from pvtool.identify.preprocess import CAVITATION_LIMIT, prepare, valve_openings
-from pvtool.identify.pressure_model import PressureModel, model_inputs
+from pvtool.identify.estimation.continuity import stack
+from pvtool.identify.estimation.equation_error import equation_error
+from pvtool.identify.estimation.knots import FreeSet, fill_table, increment_map, knot_map
+from pvtool.identify.estimation.output_error import output_error
+from pvtool.identify.estimation.preprocess import prepare, valve_openings
+from pvtool.identify.estimation.pressure_model import PressureModel, model_inputs
+from pvtool.identify.estimation.shooting import stretches as runs_of
+from pvtool.identify.evaluation.nrmse import nrmse_fit
+from pvtool.identify.parameters import ParameterSet
 from pvtool.identify.readers import RigLog, read_log
-from pvtool.identify.shooting import stretches as runs_of
-from pvtool.identify.synth import LogSpec, SensorSpec, SynthSettings, synthesize_logs
-from pvtool.identify.truth_plant import TruthParams
+from pvtool.identify.settings import IdentifySettings
+from pvtool.identify.uncertainty.compose import uncertainty
 from pvtool.model.kinematics import cylinder_position, lever_arm
 from pvtool.model.params import CheckValves, Rig
 from pvtool.model.valves import flow_gain, full_open_gain, valve_acceleration
+from pvtool.synth.logs import LogSpec, SensorSpec, SynthSettings, synthesize_logs
+from pvtool.synth.truth_plant import TruthParams
+
+SETTINGS = IdentifySettings()
 
 
 def make_log(t: np.ndarray, cols: dict[str, np.ndarray], payload: float | None = None
@@ -75,7 +80,8 @@ def test_motion_and_pressure_rates(rig: Rig) -> None:
     w = 2 * np.pi * 0.5
     q = 0.3 * np.sin(w * t)
     P1 = 3e6 + 1e6 * np.sin(3 * t)
-    prep = prepare(make_log(t, {"q2": q, "P1": P1, "P2": 1e6, "Ps": 6.9e6}), rig)
+    prep = prepare(make_log(t, {"q2": q, "P1": P1, "P2": 1e6, "Ps": 6.9e6}), rig,
+                   SETTINGS.preprocess)
     inner = slice(100, -100)
     xL = cylinder_position(q, rig.geometry)
     xLd = lever_arm(q, rig.geometry) * 0.3 * w * np.cos(w * t)
@@ -89,8 +95,8 @@ def test_motion_and_pressure_rates(rig: Rig) -> None:
 def test_mask_excludes_cavitation_and_ends(rig: Rig) -> None:
     t = np.arange(3000) * 1e-3
     P2 = np.full(t.size, 5e5)
-    P2[1500:1520] = CAVITATION_LIMIT - 2e4
-    prep = prepare(make_log(t, {"P1": 2e6, "P2": P2, "Ps": 6.9e6}), rig)
+    P2[1500:1520] = SETTINGS.preprocess.cavitation_limit - 2e4
+    prep = prepare(make_log(t, {"P1": 2e6, "P2": P2, "Ps": 6.9e6}), rig, SETTINGS.preprocess)
     assert 10 <= prep.n_cavitation <= 20  # counted on the smoothed pressures
     assert not prep.mask[1490:1530].any()
     assert not prep.mask[:50].any() and not prep.mask[-50:].any()
@@ -173,11 +179,12 @@ def exact_case(rig: Rig, tmp_path_factory):
     opts = SynthSettings(seed=11, specs=(spec,), sensors=sensors,
                          extra=TruthParams(alpha0=1e-5))
     path = synthesize_logs(rig, truth, tmp_path_factory.mktemp("exact"), opts)[0]
-    prep = prepare(read_log(path), rig)
-    s1 = equation_error(stack([prep], rig), rig)
-    model = PressureModel(rig, prep.dt)
-    s2, _ = output_error([prep], rig, s1, model)
-    return truth, prep, s1, s2, model
+    prep = prepare(read_log(path), rig, SETTINGS.preprocess)
+    st = stack([prep], rig)
+    s1 = equation_error(st, rig, SETTINGS.equation_error)
+    model = PressureModel(rig, prep.dt, SETTINGS.output_error)
+    s2 = output_error([prep], rig, s1, model, SETTINGS.output_error)
+    return truth, prep, s1, s2, uncertainty(s1, s2, st, rig, SETTINGS)
 
 
 def _table_errors(K: np.ndarray, db: float, free, tv) -> np.ndarray:
@@ -190,27 +197,26 @@ def _table_errors(K: np.ndarray, db: float, free, tv) -> np.ndarray:
 @EXACT_S1_XFAIL
 def test_equation_error_recovers_a_representable_model(exact_case) -> None:
     truth, _, s1, _, _ = exact_case
-    assert s1.beta == pytest.approx(truth.fluid.beta, rel=0.01)
+    assert s1.params.beta == pytest.approx(truth.fluid.beta, rel=0.01)
     for i, tv in enumerate(truth.valves):
         assert s1.free.valves[i]
-        assert s1.deadbands[i] == pytest.approx(tv.deadband, abs=0.05)
-        err = _table_errors(s1.K[i], s1.deadbands[i], s1.free.knots[i], tv)
+        assert s1.params.deadbands[i] == pytest.approx(tv.deadband, abs=0.05)
+        err = _table_errors(s1.params.K[i], s1.params.deadbands[i], s1.free.knots[i], tv)
         assert np.sqrt(np.mean(err**2)) < 0.02, f"v{i + 1}"
     assert min(s1.fit) > 95.0
 
 
 @EXACT_S2_XFAIL
 def test_output_error_recovers_a_representable_model(exact_case) -> None:
-    truth, _, s1, s2, model = exact_case
-    beta, dbs, K = model.layout.unpack(s2.p)
+    truth, _, s1, s2, unc = exact_case
+    beta, dbs, K = s2.params.beta, s2.params.deadbands, s2.params.K
     assert beta == pytest.approx(truth.fluid.beta, rel=0.005)
     for i, tv in enumerate(truth.valves):
         assert dbs[i] == pytest.approx(tv.deadband, abs=0.03)
         err = _table_errors(K[i], dbs[i], s1.free.knots[i], tv)
         assert np.sqrt(np.mean(err**2)) < 0.01, f"v{i + 1}"
     assert min(s2.fit) > 98.0
-    se = np.sqrt(np.diag(s2.cov_p))
-    assert 0 < se[0] < 0.01 * beta
+    assert 0 < unc.stderr.beta < 0.01 * beta
 
 
 # ------------------------------------------------------- pressure simulator
@@ -236,9 +242,8 @@ def test_pressure_model_reproduces_the_plant(rig: Rig, gentle_run) -> None:
     for i in range(5):
         # the engine integrates the valves by RK4 with few substeps when quiet
         np.testing.assert_allclose(x[i], f[f"x{i + 1}"], atol=2e-3)
-    model = PressureModel(rig, 1e-3)
-    p = model.layout.pack(rig.fluid.beta, [v.deadband for v in rig.valves],
-                          [v.K for v in rig.valves])
+    model = PressureModel(rig, 1e-3, SETTINGS.output_error)
+    p = model.layout.vector(ParameterSet.of_rig(rig))
     U = model_inputs(prep)
     P = model.run(np.array([f["P1"].iloc[0], f["P2"].iloc[0]]), U, p)
     err = P - np.vstack([f["P1"], f["P2"]])
@@ -250,20 +255,22 @@ def test_pressure_model_reproduces_the_plant(rig: Rig, gentle_run) -> None:
 def test_sensitivities_match_finite_differences(rig: Rig, gentle_run) -> None:
     f = gentle_run.frame
     prep, _ = _frame_prep(gentle_run, rig)
-    model = PressureModel(rig, 1e-3)
+    model = PressureModel(rig, 1e-3, SETTINGS.output_error)
     lay = model.layout
-    p = lay.pack(rig.fluid.beta, [v.deadband for v in rig.valves], [v.K for v in rig.valves])
+    p = lay.vector(ParameterSet.of_rig(rig))
     L = model.L
     starts = np.array([100, 300, 1000])
     U = np.hstack([model_inputs(prep)[:, a:a + L] for a in starts])
     P0 = np.vstack([f["P1"].to_numpy()[starts], f["P2"].to_numpy()[starts]])
     Pk, Sx, Sp = model.sensitivities(P0, U, p)
     np.testing.assert_allclose(Pk.T, model.intervals(P0, U, p), rtol=1e-12)
-    for j, h in ((0, 1e5), (2, 1e-4), (lay.knot_slice(1).start + 3, 1e-10)):
-        dp = np.zeros_like(p)
-        dp[j] = h
+    v2_knot4 = np.eye(len(rig.valves[1].opening_grid))[4]
+    # beta, v2's deadband and v2's knot 4
+    for d, h in ((lay.direction(beta=1.0), 1e5), (lay.direction(deadbands={1: 1.0}), 1e-4),
+                 (lay.direction(knots={1: v2_knot4}), 1e-10)):
+        dp = h * d
         fd = (model.intervals(P0, U, p + dp) - model.intervals(P0, U, p - dp)) / (2 * h)
-        np.testing.assert_allclose(Sp[:, :, j].T, fd, rtol=1e-3,
+        np.testing.assert_allclose((Sp @ d).T, fd, rtol=1e-3,
                                    atol=1e-4 * np.abs(fd).max() + 1e-12)
     dP0 = np.zeros_like(P0)
     dP0[0] = 10.0

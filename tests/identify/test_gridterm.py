@@ -1,4 +1,4 @@
-"""The flow tables' grid term (pvtool.identify.gridterm): the closed form on a quadratic,
+"""The flow tables' grid term (pvtool.identify.uncertainty.gridterm): the closed form on a quadratic,
 and the claim it makes checked against least-squares fits of piecewise-linear tables to
 smooth curves, computed here with numpy alone."""
 
@@ -7,9 +7,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pvtool.identify.gridterm import grid_error_bound, grid_figures, grid_variance
-from pvtool.identify.pressure_model import Layout
-from pvtool.identify.shooting import AT_BOUND, ESTIMATED, FROM_STAGE1, NOT_DETERMINED
+from pvtool.identify.estimation.pressure_model import Layout
+from pvtool.identify.parameters import AT_BOUND, ESTIMATED, FROM_STAGE1, NOT_DETERMINED
+from pvtool.identify.uncertainty.gridterm import grid_error_bound, grid_figures, grid_variance
 
 #: The nominal rig's opening grid (data/rig.toml), V.
 GRID = np.array([0.0, 0.5, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0])

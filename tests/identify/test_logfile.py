@@ -14,7 +14,7 @@ import pytest
 
 from pvtool.errors import InputError
 from pvtool.identify.readers import COLUMNS, RigLog, read_log
-from pvtool.identify.units import parse_column_name, to_si, unit_factor
+from pvtool.identify.readers.units import parse_column_name, to_si, unit_factor
 
 N = 50
 DT = 0.01

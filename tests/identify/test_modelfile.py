@@ -1,4 +1,4 @@
-"""The model file's ``[identification]`` (pvtool.identify.modelfile): the values stage 2
+"""The model file's ``[identification]`` (pvtool.identify.results.modelfile): the values stage 2
 keeps from stage 1 ("from stage 1", "nominal") are written with their standard error and
 95 % interval and read back the same; a file written before them (their status "not
 determined", nan) still loads."""
@@ -13,8 +13,8 @@ from types import SimpleNamespace
 import pytest
 from identcase import SD_NOMINAL, kept_summary
 
-from pvtool.identify.modelfile import load_identification, model_toml
-from pvtool.identify.summary import FROM_STAGE1, NOMINAL, NOT_DETERMINED
+from pvtool.identify.parameters import FROM_STAGE1, NOMINAL, NOT_DETERMINED
+from pvtool.identify.results.modelfile import load_identification, model_toml
 from pvtool.model.params import VALVE_NAMES, Rig
 from pvtool.model.rigfile import load_rig
 

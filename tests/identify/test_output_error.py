@@ -17,16 +17,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pvtool.identify.continuity import stack
-from pvtool.identify.equation_error import equation_error
-from pvtool.identify.output_error import output_error
-from pvtool.identify.preprocess import prepare
-from pvtool.identify.pressure_model import Layout
+from pvtool.identify.estimation.continuity import stack
+from pvtool.identify.estimation.equation_error import equation_error
+from pvtool.identify.estimation.output_error import output_error
+from pvtool.identify.estimation.preprocess import prepare
+from pvtool.identify.estimation.pressure_model import Layout
+from pvtool.identify.parameters import Z95
 from pvtool.identify.readers import read_log
-from pvtool.identify.summary import Z95
-from pvtool.identify.synth import LogSpec, SynthSettings, synthesize_logs
 from pvtool.model.params import Rig
 from pvtool.model.rigfile import load_rig
+from pvtool.synth.logs import LogSpec, SynthSettings, synthesize_logs
 
 DATA = Path(__file__).resolve().parents[2] / "data"
 SEEDS = (7, 8, 9)

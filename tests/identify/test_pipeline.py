@@ -25,16 +25,16 @@ import pytest
 
 from pvtool.commands.identify import IdentifyOptions, run_identify
 from pvtool.errors import InputError
-from pvtool.identify.modelfile import load_identification
-from pvtool.identify.pipeline import IdentifyResult, identify, model_toml, save_model
-from pvtool.identify.preprocess import prepare
+from pvtool.identify.estimation.preprocess import prepare
+from pvtool.identify.pipeline import IdentifyResult, identify
 from pvtool.identify.readers import read_log
-from pvtool.identify.summary import SUMMARY_FORMAT, IdentificationSummary
-from pvtool.identify.synth import LogSpec, SynthSettings, synthesize_logs
-from pvtool.identify.units import UNIT_FACTORS
+from pvtool.identify.readers.units import UNIT_FACTORS
+from pvtool.identify.results.modelfile import load_identification, model_toml, save_model
+from pvtool.identify.results.summary import SUMMARY_FORMAT, IdentificationSummary
 from pvtool.model.params import VALVE_NAMES, Rig
 from pvtool.model.rigfile import load_rig
 from pvtool.model.valves import flow_gain, full_open_gain
+from pvtool.synth.logs import LogSpec, SynthSettings, synthesize_logs
 
 DATA = Path(__file__).resolve().parents[2] / "data"
 LOGS = DATA / "logs"
@@ -430,8 +430,8 @@ def test_entrained_air_identified(bundled: IdentifyResult, truth: Rig, tmp_path:
     truth, and the model file, its rig tables, the summary's round trip and the CLI table
     carry alpha0 (its interval: the next two tests)."""
     from pvtool.commands.identify import result_table
-    from pvtool.identify.acquisition import load_synth_effects
-    from pvtool.identify.summary import WITH_STDERR
+    from pvtool.identify.parameters import WITH_STDERR
+    from pvtool.synth.acquisition import load_synth_effects
 
     a = bundled.summary.alpha0
     assert a is not None and a.status in WITH_STDERR and a.nominal == 0.0
@@ -456,7 +456,7 @@ def test_entrained_air_identified(bundled: IdentifyResult, truth: Rig, tmp_path:
     "The 10-knot grid covered it only because its misfit of the curved tables widened the SE "
     "(1.04e-4 +- 1.8e-5)"))
 def test_entrained_air_interval_holds_the_truth(bundled: IdentifyResult) -> None:
-    from pvtool.identify.acquisition import load_synth_effects
+    from pvtool.synth.acquisition import load_synth_effects
 
     a = bundled.summary.alpha0
     assert a.ci95[0] <= load_synth_effects(DATA / "truth.toml")[0].alpha0 <= a.ci95[1]
@@ -468,8 +468,8 @@ def test_entrained_air_interval_holds_the_truth_without_sensor_offsets(
     offsets set to 0 and nothing else changed: alpha0's 95 % interval holds the truth.
     Identification without the validation log. (beta's does not on these logs: 830.148
     +- 0.057 MPa, +2.6 SE; README "Reproduction", twelfth session.)"""
-    from pvtool.identify.acquisition import load_synth_effects
-    from pvtool.identify.synth import DEFAULT_LOGS
+    from pvtool.synth.acquisition import load_synth_effects
+    from pvtool.synth.logs import DEFAULT_LOGS
 
     extra, sensors = load_synth_effects(DATA / "truth.toml")
     assert sensors.offset_P1 != 0.0 and sensors.offset_P2 != 0.0  # what is switched off

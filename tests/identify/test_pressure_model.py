@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pvtool.identify.pressure_model import PressureModel
+from pvtool.identify.estimation.pressure_model import PressureModel
 from pvtool.model.rigfile import load_rig
 
 RIG = Path(__file__).resolve().parents[2] / "data" / "rig.toml"

@@ -1,4 +1,4 @@
-"""Stage 2 from other stage-1 starts (pvtool.identify.refits, pvtool.identify.polish) on a
+"""Stage 2 from other stage-1 starts (pvtool.identify.estimation.starts, pvtool.identify.estimation.deadbands) on a
 log of pvtool synth's truth plant (data/truth.toml, every effect on) on which stage 1's
 search ends with v5's deadband 0.35 V low and stage 2 then with a flat first segment:
 seed 1006 of the coverage benchmark, identified with the 10-knot grid data/rig.toml had
@@ -19,16 +19,16 @@ from typer.testing import CliRunner
 
 from pvtool.cli import app
 from pvtool.identify import refits
-from pvtool.identify.acquisition import load_synth_effects
-from pvtool.identify.continuity import stack
-from pvtool.identify.equation_error import equation_error
-from pvtool.identify.knots import valid_start
-from pvtool.identify.preprocess import prepare
-from pvtool.identify.pressure_model import PressureModel
+from pvtool.identify.estimation.continuity import stack
+from pvtool.identify.estimation.equation_error import equation_error
+from pvtool.identify.estimation.knots import valid_start
+from pvtool.identify.estimation.preprocess import prepare
+from pvtool.identify.estimation.pressure_model import PressureModel
 from pvtool.identify.readers import read_log
-from pvtool.identify.synth import LogSpec, SynthSettings, synthesize_logs
 from pvtool.model.params import Rig
 from pvtool.model.rigfile import load_rig, save_rig
+from pvtool.synth.acquisition import load_synth_effects
+from pvtool.synth.logs import LogSpec, SynthSettings, synthesize_logs
 
 DATA = Path(__file__).resolve().parents[2] / "data"
 TRUTH = DATA / "truth.toml"

@@ -1,4 +1,4 @@
-"""The bounded Gauss-Newton step of stage 2 (pvtool.identify.shooting.bounded_step),
+"""The bounded Gauss-Newton step of stage 2 (pvtool.identify.estimation.shooting.bounded_step),
 against scipy's bounded least squares on the same quadratic model and a closed form."""
 
 from __future__ import annotations
@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import minimize
 
-from pvtool.identify.shooting import bounded_step
+from pvtool.identify.estimation.shooting import bounded_step
 
 
 def _model(H, g, lam):

@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-import pvtool.identify.subset as subset
+import pvtool.identify.estimation.subset as subset
 from pvtool.cli import app
-from pvtool.identify.preprocess import Prepared, prepare
+from pvtool.identify.estimation.preprocess import Prepared, prepare
 from pvtool.identify.readers import read_log
-from pvtool.identify.summary import IdentificationSummary
+from pvtool.identify.results.summary import IdentificationSummary
 from pvtool.model.params import Rig
 from pvtool.model.rigfile import load_rig
 

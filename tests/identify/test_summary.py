@@ -1,4 +1,4 @@
-"""The identification summary's statuses (pvtool.identify.summary): the values stage 2
+"""The identification summary's statuses (pvtool.identify.results.summary): the values stage 2
 keeps from stage 1 ("from stage 1", "nominal") print and keep their standard error and
 interval through summary.json; files written before (null standard errors, "not
 determined") still read as they did."""
@@ -12,7 +12,7 @@ from identcase import SD_NOMINAL, kept_summary
 
 from pvtool.errors import InputError
 from pvtool.identify import shooting
-from pvtool.identify.summary import (
+from pvtool.identify.parameters import (
     AT_BOUND,
     ESTIMATED,
     FROM_STAGE1,
@@ -21,14 +21,14 @@ from pvtool.identify.summary import (
     STATUSES,
     WITH_STDERR,
     Estimate,
-    IdentificationSummary,
 )
+from pvtool.identify.results.summary import IdentificationSummary
 from pvtool.model.params import VALVE_NAMES, Rig
 
 
 def test_new_statuses_have_a_standard_error_and_say_where_it_comes_from():
     assert set(WITH_STDERR) == {ESTIMATED, FROM_STAGE1, NOMINAL} <= set(STATUSES)
-    # the strings stage 2 assigns (pvtool.identify.shooting) are the ones read here
+    # the strings stage 2 assigns (pvtool.identify.estimation.shooting) are the ones read here
     assert (shooting.ESTIMATED, shooting.AT_BOUND, shooting.NOT_DETERMINED,
             shooting.FROM_STAGE1, shooting.NOMINAL) == STATUSES
     assert Estimate(1.94, 0.012, 2.0, True, FROM_STAGE1).text() == \

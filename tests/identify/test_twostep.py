@@ -13,24 +13,18 @@ import pytest
 
 from pvtool.identify import output_error as oe
 from pvtool.identify import twostep
-from pvtool.identify.continuity import Problem, nnls_normal, stack
-from pvtool.identify.equation_error import equation_error
-from pvtool.identify.preprocess import prepare
+from pvtool.identify.estimation.continuity import Problem, nnls_normal, stack
+from pvtool.identify.estimation.equation_error import equation_error
+from pvtool.identify.estimation.preprocess import prepare
+from pvtool.identify.estimation.shooting import DEADBAND, KNOT_INCREMENT, Parametrisation
+from pvtool.identify.parameters import ESTIMATED, FROM_STAGE1, NOMINAL, NOT_DETERMINED
 from pvtool.identify.readers import read_log
-from pvtool.identify.shooting import (
-    DEADBAND,
-    ESTIMATED,
-    FROM_STAGE1,
-    KNOT_INCREMENT,
-    NOMINAL,
-    NOT_DETERMINED,
-    Parametrisation,
-    parameter_status,
-)
-from pvtool.identify.synth import LogSpec, SynthSettings, synthesize_logs
-from pvtool.identify.twostep import bartlett_meat, prior_status, two_step
+from pvtool.identify.uncertainty.sandwich import bartlett_meat
+from pvtool.identify.uncertainty.status import parameter_status, prior_status
+from pvtool.identify.uncertainty.twostep import two_step
 from pvtool.model.params import Rig
 from pvtool.model.rigfile import load_rig
+from pvtool.synth.logs import LogSpec, SynthSettings, synthesize_logs
 
 DATA = Path(__file__).resolve().parents[2] / "data"
 #: Stage 2's own functions, before any test wraps them.

@@ -1,5 +1,5 @@
 """The effective bulk modulus with entrained air (pvtool.model.fluid), checked against
-the truth plant's own formula (pvtool.identify.truth_plant, Merritt's exact series
+the truth plant's own formula (pvtool.synth.truth_plant, Merritt's exact series
 compliance, written apart), closed forms and CasADi."""
 
 from __future__ import annotations
@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 
 from pvtool.errors import InputError
-from pvtool.identify.truth_plant import effective_bulk_modulus
 from pvtool.model.fluid import P_ATM, air_compliance, bulk_modulus, chamber_moduli
 from pvtool.model.params import Fluid
 from pvtool.model.rigfile import load_rig, rig_from_dict, rig_to_toml
+from pvtool.synth.truth_plant import effective_bulk_modulus
 
 BETA = 8.3e8
 

@@ -7,7 +7,7 @@ on the nominal rig, every matrix controller): the paper's four scenarios (slow a
 again (determinism, no identification, tampered metrics) use the two slow 25 kg scenarios
 alone (:func:`small_matrix_dir`).
 The identification summary is synthetic but follows the schema of
-:mod:`pvtool.identify.summary`, with cases the bundled data may not have (a valve not
+:mod:`pvtool.identify.results.summary`, with cases the bundled data may not have (a valve not
 identified, unexcited knots, a cross-validation fold that could not be identified).
 """
 

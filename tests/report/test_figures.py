@@ -194,7 +194,7 @@ def test_residual_figure_with_cross_correlation(ident):
     the 95 % band of independent signals."""
     import dataclasses
 
-    from pvtool.identify.summary import CrossCorrelation
+    from pvtool.identify.results.summary import CrossCorrelation
     lags = tuple(float(x) for x in np.linspace(-0.25, 0.25, 51))
     cc = CrossCorrelation("xLd (cylinder velocity)", lags, tuple(0.5 * np.sin(lags)),
                           tuple(0.1 * np.cos(lags)), band=0.04)

@@ -17,7 +17,7 @@ from identcase import SD_NOMINAL, kept_summary
 
 from pvtool.commands.report import ReportOptions, run_report
 from pvtool.errors import InputError
-from pvtool.identify.summary import FROM_STAGE1, NOMINAL
+from pvtool.identify.parameters import FROM_STAGE1, NOMINAL
 from pvtool.report.style import fmt_sig
 from pvtool.report.tables import (
     K_TO_LPM_AT_1MPA,

@@ -57,7 +57,7 @@ def test_adaptive_agrees_with_reference(cross_port):
 
 def test_without_a_c_compiler_the_engine_runs_interpreted_with_a_notice(cross_port,
                                                                          monkeypatch, caplog):
-    import pvtool.sim.compile as comp
+    import pvtool.codegen.compile as comp
     from pvtool.sim import engine as engine_mod
 
     plant, ctrl, pp, x0 = cross_port

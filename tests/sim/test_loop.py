@@ -11,12 +11,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from pvtool.codegen.compile import find_compiler
 from pvtool.control.simple import PositionController
 from pvtool.control.trajectory import PRESETS
 from pvtool.model.pack import flatten
 from pvtool.model.params import Rig
 from pvtool.model.plant import PlantParams, make_plant
-from pvtool.sim.compile import find_compiler
 from pvtool.sim.engine import Engine, SimConfig
 from pvtool.sim.loop import loop_source
 

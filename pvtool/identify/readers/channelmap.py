@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from pvtool.errors import InputError
-from pvtool.identify.units import COLUMN_QUANTITIES, unit_factor
+from pvtool.identify.readers.units import COLUMN_QUANTITIES, unit_factor
 from pvtool.tomlfile import read_toml
 
 MAP_NAME = "columns.toml"

@@ -35,7 +35,7 @@ from pvtool.identify.readers.riglog import (
 )
 from pvtool.identify.readers.source import Source
 from pvtool.identify.readers.timebase import on_common_time
-from pvtool.identify.units import COLUMN_QUANTITIES, parse_column_name, unit_factor
+from pvtool.identify.readers.units import COLUMN_QUANTITIES, parse_column_name, unit_factor
 
 TIME_BASE = "t"
 """Name of the time column made from the channels' time axes when no channel is ``t``."""

@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pvtool.identify.readers.source import Source, plural
-from pvtool.identify.units import SI_UNITS, UNIT_FACTORS, unit_factor
+from pvtool.identify.readers.units import SI_UNITS, UNIT_FACTORS, unit_factor
 
 VACUUM = -1e5
 """Gauge pressure of vacuum, Pa (-1 bar)."""

@@ -26,7 +26,7 @@ from numpy.typing import NDArray
 from pvtool.errors import InputError
 from pvtool.identify.readers.ranges import check_range, pressure_bounds, vacuum_notice
 from pvtool.identify.readers.source import Source, plural
-from pvtool.identify.units import (
+from pvtool.identify.readers.units import (
     COLUMN_QUANTITIES,
     SI_UNITS,
     parse_column_name,

@@ -9,7 +9,7 @@ import csv
 import re
 
 from pvtool.identify.readers.source import Source
-from pvtool.identify.units import UNIT_FACTORS
+from pvtool.identify.readers.units import UNIT_FACTORS
 
 SEPARATORS = (",", ";", "\t")
 """Separators tried, in order of preference on a tie."""
