@@ -1,4 +1,4 @@
-"""Benchmark: identification of the bundled logs (issue 4 asks for < 60 s on 2 cores).
+"""Benchmark: identification of the bundled logs (target: < 60 s on 2 cores).
 
 Usage::
 

@@ -1,5 +1,5 @@
-"""Benchmark: time and peak memory of identification against the log length (issue 12,
-part 4).
+"""Benchmark: time and peak memory of identification against the log length
+(docs/identification.md, "Long logs").
 
 Usage::
 

@@ -1,5 +1,5 @@
 """Benchmark: how much two processes get out of this machine's two cores, on the engine's
-own work (issue 14: the local sweep runs two worker processes).
+own work (the local sweep runs one worker process per core).
 
 Usage: python benchmarks/bench_scaling.py [--chunks 600] [--processes 2]
 

@@ -97,19 +97,19 @@ def _bench_reference(eng, x0, t_end, pp, run, wall) -> None:
     dq = (ref.frame["q"] - run.frame["q"]).abs().max()
     dP = max((ref.frame[k] - run.frame[k]).abs().max() for k in ("P1", "P2"))
     print(f"max |dq| = {dq:.3g} rad, max |dP| = {dP:.3g} Pa over the whole run "
-          "(long holds may settle differently, see DESIGN.md §6)")
+          "(long holds may settle differently, see docs/engine.md, \"Accuracy\")")
 
 
 def _bench_matrix(rig, cfg) -> None:
-    """Wall time of issue 14's 12-run matrix (4 scenarios x the paper's three
-    controllers, constant supply), of the paper's matrix with both baselines and
-    supplies, and of the CLI's matrix (with the overrunning-load scenario), once
+    """Wall time of the 12-run matrix (4 scenarios x the paper's three controllers,
+    constant supply; target <= 1.5 s on 2 cores), of the paper's matrix with both
+    baselines and supplies, and of the CLI's matrix (with the overrunning-load scenario), once
     everything is compiled (CSVs and metrics.json written)."""
     from pvtool.control.trajectory import get_trajectory
     from pvtool.sim.matrix import MatrixSpec, overrunning_case, run_matrix
 
     trajs = (get_trajectory("slow"), get_trajectory("fast"))
-    specs = (("issue 14: the paper's 3 controllers, constant supply",
+    specs = (("the paper's 3 controllers, constant supply",
               MatrixSpec(rig, trajs, config=cfg, supplies=("constant",),
                          controllers=("offside", "constp0", "conventional"))),
              ("paper", MatrixSpec(rig, trajs, config=cfg)),

@@ -1,11 +1,11 @@
-"""Speed of ``pvtool sweep`` (issue 14): N runs (default 1024) of the slow move with the
-off-side ARC over a Latin hypercube of the robustness ranges, on the local worker
+"""Speed of ``pvtool sweep``: N runs (default 1024) of the slow move with the off-side
+ARC over a Latin hypercube of the robustness ranges, on the local worker
 processes and on a Dask LocalCluster of as many workers, in the same invocation, after
 the engine is compiled (a first tiny sweep warms the cache). Prints the wall time of
 each path (the sweep's running time, from sweep.json, and the command's wall time),
 runs per second, x real time summed over runs per core, and the Dask / local ratio.
 
-Issue 14's targets on its 2-core machine: 1024 runs in <= 30 s wall with the local
+Targets on a 2-core machine: 1024 runs in <= 30 s wall with the local
 workers (>= 400x real time summed over the runs: 1024 x 12 s / 30 s = 410x, 205x per
 core), the Dask LocalCluster within 1.3x of the local workers. Two processes get 1.5-2.1x
 the throughput of one on this VM when nothing else runs (benchmarks/bench_scaling.py).

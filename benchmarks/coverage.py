@@ -1,4 +1,5 @@
-"""Benchmark: coverage of the 95 % intervals of identification (issue 12, part 5).
+"""Benchmark: coverage of the 95 % intervals of identification (docs/identification.md,
+"Coverage on synthetic logs").
 
 Usage::
 

@@ -1,7 +1,7 @@
-"""The README's "Reproduction" tables, measured now: the CLI's matrix (the paper's four
-scenarios and the overrunning-load scenario, every matrix controller) and the payload
-adaptation of ``offside`` (load_init off, the default, and on; the payload schedule
-``0@0,25@4.8``).
+"""The tables of docs/control.md, "Reproduction of the paper's results", measured now:
+the CLI's matrix (the paper's four scenarios and the overrunning-load scenario, every
+matrix controller) and the payload adaptation of ``offside`` (load_init off, the default,
+and on; the payload schedule ``0@0,25@4.8``).
 
 Usage: python benchmarks/reproduction.py [--gains gains.toml]
 

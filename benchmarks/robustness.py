@@ -1,4 +1,4 @@
-"""Robustness of the ARC controllers (issues 10 and 14), as a sweep: runs
+"""Robustness of the ARC controllers (docs/control.md, "Robustness"), as a sweep: runs
 ``pvtool sweep`` with the bundled spec data/sweeps/robustness.toml (the simulated plant
 differs from the controller's model by beta x0.7..1.3, every flow gain x0.85..1.15, Gc0
 and Df x0.8..1.2, a Coulomb friction of 30 N m, a payload of 0..25 kg unknown to the

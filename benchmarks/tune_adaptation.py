@@ -23,7 +23,7 @@ effective gain k3 th4 / th4_min at th4 = beta) and c1 = A1 / V1 at mid-stroke.
 
 The last column is the default of pvtool/control/settings.py. The defaults were set from
 this procedure at an earlier state of the controller; rerun, it prints what it gives
-now (the README's "Reproduction" says how far apart they are and what that changes).
+now (docs/control.md, "Adaptation", says how far apart they are and what that changes).
 """
 
 from __future__ import annotations

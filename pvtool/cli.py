@@ -203,7 +203,8 @@ def sweep(
     model: Annotated[Path, typer.Option("--model", "--rig", help="Identified model or rig "
                                         "TOML: the controller's model; the plant is it "
                                         "with each sample's parameters.")],
-    spec: Annotated[Path, typer.Option(help="Sweep spec TOML (README; data/sweeps/).")],
+    spec: Annotated[Path, typer.Option(
+        help='Sweep spec TOML (docs/sweeps.md, "Spec"; data/sweeps/).')],
     out: Annotated[Path, typer.Option(help="Output folder.")],
     workers: Annotated[int | None, typer.Option(help="Local worker processes (default: "
                                                      "the number of cores).")] = None,
@@ -319,7 +320,7 @@ def synth(
     seed: Annotated[int, typer.Option(help="Random seed (same seed, same bytes).")] = 0,
     force: Annotated[bool, typer.Option(help="Replace existing outputs.")] = False,
 ) -> None:
-    """Write synthetic rig logs (RIG_LOG_FORMAT.md) from a truth rig.
+    """Write synthetic rig logs (docs/rig-logs.md) from a truth rig.
 
     Example: pvtool synth --rig data/rig.toml --truth data/truth.toml --out logs/ --seed 1
     """
@@ -336,7 +337,7 @@ def identify(
     ctx: typer.Context,
     logs: Annotated[list[Path], typer.Argument(
         help="Rig logs: text (.csv, .csv.gz, TSV; separator and decimal mark detected), "
-             "MATLAB .mat, TDMS, MDF4 or Parquet (RIG_LOG_FORMAT.md).")],
+             'MATLAB .mat, TDMS, MDF4 or Parquet (docs/rig-logs.md, "Formats").')],
     rig: Annotated[Path, typer.Option(help="Nominal rig TOML (start values, fixed data).")],
     out: Annotated[Path, typer.Option(help="Output model TOML.")],
     validate: Annotated[Path | None, typer.Option(help="Held-out log for validation.")

@@ -40,7 +40,7 @@ GENTLE_T_END = 2.0  # s
 def pytest_collection_modifyitems(config, items) -> None:
     """Groups for pytest-xdist's ``--dist loadgroup`` (pyproject's addopts): each test file
     runs on one worker, so its module fixtures are built once, and the report tests
-    (tests/report, sharing the session's matrix and report fixtures) all on one."""
+    (tests/report, sharing one matrix and one report built per test run) all on one."""
     for item in items:
         rel = Path(item.path).resolve().relative_to(ROOT)
         group = "tests/report" if rel.parts[:2] == ("tests", "report") else rel.as_posix()

@@ -1,4 +1,4 @@
-"""The code's shape, as issue 9 set it: small modules and functions, no import circle,
+"""The code's shape: small modules and functions, no import circle,
 no printing in the library. Read from the source with :mod:`ast` (nothing is imported).
 """
 

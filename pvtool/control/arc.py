@@ -1,4 +1,5 @@
-"""Adaptive robust (ARC) motion controller, Steps 1 and 2 (DESIGN.md §3, Eqs. (14)-(25)).
+"""Adaptive robust (ARC) motion controller, Steps 1 and 2, Eqs. (14)-(25)
+(docs/control.md, "ARC motion controller").
 
 Parameters ``theta = [th1..th6] = [Jc/M, Df/M, Tn/M, beta, beta Q~1n, beta Q~2n]``.
 

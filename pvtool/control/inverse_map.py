@@ -1,4 +1,4 @@
-"""Pressure-compensated inverse valve mapping (DESIGN.md §3).
+"""Pressure-compensated inverse valve mapping (docs/control.md, "Valve level").
 
 From the desired chamber flows of the active mode (``Q1M`` into the head chamber,
 ``Q2M`` out of the rod chamber, Eq. (4)) and the measured pressure drops, each used valve

@@ -1,4 +1,5 @@
-"""Working-mode selection of the programmable valve (DESIGN.md §2, Tables 1 and 2).
+"""Working-mode selection of the programmable valve, Tables 1 and 2 (docs/control.md,
+"Working modes").
 
 Tracking modes (desired cylinder velocity ``xd' != 0``):
 

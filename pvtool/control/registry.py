@@ -103,7 +103,7 @@ class ControllerSpec:
 def matched_ports(rig: Rig) -> Rig:
     """``rig`` with its four-way valve's B-port orifices (P->B, B->T) at A2/A1 of the
     A-port ones: meter-in to meter-out gain in the cylinder's area ratio, the usual
-    choice for a single-rod cylinder (DESIGN.md section 8). With it, the extending
+    choice for a single-rod cylinder (docs/energy.md, "Baselines"). With it, the extending
     cylinder's Ps - P1 equals P2 - Pt, and the retracting one's P1 - Pt equals Ps - P2,
     instead of the pressure intensification of a symmetric spool. The A-port table (and
     so the head-side flow and the speed it allows) is the rig's."""

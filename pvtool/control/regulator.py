@@ -1,4 +1,4 @@
-"""Off-side pressure regulators (DESIGN.md §3, paper Eqs. (8)-(12)).
+"""Off-side pressure regulators, paper Eqs. (8)-(12) (docs/control.md, "Off-side regulator").
 
 The off-side chamber is held at a low constant pressure ``P0`` by an adaptive robust
 flow law with parameters ``thp = [theta_beta, theta_Q] = [beta, beta Q~n]``.

@@ -46,13 +46,13 @@ class ArcGains:
     * th2, th3 and th6 stay fixed (rate 0): at their procedure rates th3 (a constant
       torque, collinear with the payload's gravity on the paper's moves) kept th1 from
       converging (40-80 % off with 25 kg), th2 and th6 raised the fast lowering's peak
-      off-side error to 0.6-1.5 MPa (measured; see the issue 10 note).
+      off-side error to 0.6-1.5 MPa (measured; docs/control.md, "Adaptation").
 
     The defaults were set at an earlier state of the controller; rerun now, the
     procedure gives th1 8.6e-9 (default 1.3e-8), th4 6.3e-3 (the default), th5 2.8e-8
     by the PI rule and 2.2e-7 by the crossing rule (default 6.6e-8). With th1 at 8.6e-9
     the fast move with 25 kg reached 5.5 mrad (default 4.9), with th5 at 2.8e-8 5.1 mrad;
-    every bound of the tests holds with either (README "Reproduction").
+    every bound of the tests holds with either (docs/control.md, "Adaptation").
 
     ``w2`` weighs the velocity error's channel phi2 z2 against the force error's phi3 z3
     in the adaptation function (Eq. (24)): with the paper's 1 in SI the force channel is
@@ -91,7 +91,7 @@ class RegulatorSettings:
     ``kp`` is retuned from the paper's 35 1/s: with the valve lag compensated (lead,
     predicted cross-port flow) the off-side pressure loop takes 140 1/s, which cut the
     fast lowering's off-side error (RMS 62 -> 28 kPa, peak 239 -> 133 kPa with 25 kg);
-    280 1/s cavitated the rod chamber (measured sweep 35/70/140/280, issue 10 note).
+    280 1/s cavitated the rod chamber (measured sweep of kp over 35/70/140/280 1/s).
     thb uses th4's normalised rate (the same quantity, beta); thQ is an integral action
     on the off-side pressure error and stays fixed: even at the rate that makes that PI
     loop critically damped it drifted with the T3 split's flow errors and raised the

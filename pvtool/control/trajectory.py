@@ -1,4 +1,5 @@
-"""Jerk-limited point-to-point trajectories of the boom joint angle ``q`` (DESIGN.md §4).
+"""Jerk-limited point-to-point trajectories of the boom joint angle ``q`` (docs/control.md,
+"Trajectories and scenarios").
 
 A run is *hold - raise - hold - lower - hold*:
 

@@ -4,7 +4,7 @@ The cartridge valves follow their commands through wv^2 / (s^2 + 2 zv wv s + wv^
 Eq. (6), a lag of about 2 zv / wv = 5.8 ms on the nominal rig. The paper's controller
 neglects it; on the fast move (5 rad/s^2) a flow that lags the request by that much
 leaves the off-side pressure about tau A2 x' qdd beta / (kp V2) ~ 170 kPa off P0
-(DESIGN.md §8). Two remedies, both here:
+(docs/control.md, "Valve level"). Two remedies, both here:
 
 * :func:`observer_step`: the controller integrates each valve's model from its own
   commands, so it knows the openings the valves have *now* (no measurement needed: the

@@ -70,12 +70,13 @@ class Fluid:
 
 
 #: Supply models of ``[supply] model``: a constant-pressure supply at Ps, or a
-#: load-sensing pump (DESIGN.md section 8).
+#: load-sensing pump (docs/energy.md, "Supply models").
 SUPPLY_MODELS = ("constant", "load-sensing")
 #: Load-sensing margin, Pa: the paper's 500 kPa above the highest fed chamber pressure.
 LS_MARGIN_DEFAULT = 5.0e5
 #: Time constant of the load-sensing pump's pressure response, s: an assumption for a
-#: displacement-controlled axial piston pump (20-50 ms, DESIGN.md section 8), not rig data.
+#: displacement-controlled axial piston pump (20-50 ms; docs/energy.md, "Supply models"),
+#: not rig data.
 LS_TAU_DEFAULT = 0.03
 #: Standby pressure of the load-sensing pump with nothing fed, Pa: its margin setting
 #: (the margin spring holds the pump at this pressure against closed valves).

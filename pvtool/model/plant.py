@@ -124,7 +124,7 @@ def with_inputs(p: PlantParams, e: Any) -> PlantParams:
 
 def energy_powers(P1: Any, P2: Any, Pp: Any, x_vel: Any, Qv: tuple[Any, ...], rig: Rig,
                   Qc: tuple[Any, Any] = (0.0, 0.0), compression: Any = 0.0) -> dict[str, Any]:
-    """Power terms in W (DESIGN.md section 4), for the pump pressure ``Pp`` (Pa) and the
+    """Power terms in W (docs/energy.md, "Energy terms"), for the pump pressure ``Pp`` (Pa) and the
     piston velocity ``x_vel`` = x' qd (m/s).
 
     Returns ``Qs`` = Qv2 + Qv4 (m^3/s), ``P_supply`` = (Pp - Pt) Qs, the paper's

@@ -1,6 +1,6 @@
 """Valve flow maps, their inverse, and the second-order opening dynamics.
 
-Flow map of valve i (DESIGN.md §1): ``Qv_i = K_i(x_i) reg_sqrt(dP_i)`` with
+Flow map of valve i (docs/EQUATIONS.md, "Plant"): ``Qv_i = K_i(x_i) reg_sqrt(dP_i)`` with
 
 * ``reg_sqrt(dP) = dP / (dP^2 + dPt^2)^(1/4)``: the turbulent orifice law
   sign(dP) sqrt|dP| with a laminar region |dP| < dPt, smooth and NaN-free for AD;
@@ -106,7 +106,7 @@ def clamp_sum(u: Any, c: Clamps) -> Any:
     For non-negative slopes and ``lo[0] = 0`` this is the segment sum
     ``sum_j slope_j clip(u - lo_j, 0, hi_j - lo_j)`` of :func:`segments_gain` (zero for
     ``u <= 0``), without its subtraction per segment: the engine evaluates every valve's
-    table in every RK4 stage (1.08x, BENCHMARKS.md, eighth session). Non-decreasing in
+    table in every RK4 stage (1.08x faster, BENCHMARKS.md). Non-decreasing in
     ``u`` to the last bit, as each term is. Not for the inverse: a flat segment's floored
     slope (1e12 V per m^3/s/sqrt(Pa)) would make ``offset`` large enough to cost the
     command its last 1e-11 V.

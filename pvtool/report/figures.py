@@ -42,7 +42,7 @@ from pvtool.report.style import (
 from pvtool.report.tables import K_TO_LPM_AT_1MPA, knot_band, valve_gains
 from pvtool.sim.metrics import ENERGY_FREE, MODE_NAMES, P0_DEFAULT, mode_names
 
-#: Roles of the five cartridges (DESIGN.md §1).
+#: Roles of the five cartridges (docs/EQUATIONS.md, "Plant").
 VALVE_ROLES = {"v1": "head \u2192 tank", "v2": "supply \u2192 head",
                "v3": "head \u2194 rod (cross-port)", "v4": "supply \u2192 rod",
                "v5": "rod \u2192 tank"}

@@ -36,7 +36,8 @@ log = logging.getLogger("pvtool")
 #: What :func:`compile_library`'s ``load`` makes of a library (a NativeFunction, a CDLL).
 T = TypeVar("T")
 
-#: No -ffast-math: it flips flush-to-zero for the whole process (DESIGN.md §6).
+#: No -ffast-math: it flips flush-to-zero for the whole process (docs/engine.md,
+#: "The compiled closed loop").
 #: -march=native: the library is built for this CPU; the cache key names the CPU.
 #: The optimisation level comes first, :func:`compile_library`'s ``opt`` (default -O2).
 CFLAGS = ("-fno-math-errno", "-march=native", "-fPIC", "-shared")

@@ -33,7 +33,7 @@ of the true minimum, not a proof of it (``status`` and ``iterations`` say how it
 The schedule is re-simulated open loop
 (:class:`~pvtool.control.openloop.OpenLoopController`) with the engine on its adaptive
 step, and that run's tracking error and energy are reported: the re-simulated run must
-track within ``tolerance`` (1 mrad, the issue's) at every engine period.
+track within ``tolerance`` (default 1 mrad) at every engine period.
 """
 
 from __future__ import annotations

@@ -4,7 +4,7 @@ The chunk function (:func:`~pvtool.sim.chain.repeat_periods`, CasADi's ``mapaccu
 chain) is unrolled into nested calls of ten, and every level of the nesting copies what it
 passes on: the periods' columns of ``W`` into its work vector, the callee's logs out of
 it, the states from call to call. Those copies were about a third of a run's time in the
-compiled code (``perf``; BENCHMARKS.md, issue 14). Here the same generated C code of the
+compiled code (``perf``; BENCHMARKS.md). Here the same generated C code of the
 period function (``pv_step``) and of the parameter preparations (``pv_prep``,
 ``pv_prepc``) is called from a loop of a few lines that hands each period its column of
 ``W`` and of the log by pointer and swaps two state buffers. The library has the chunk
@@ -21,7 +21,7 @@ from pvtool.sim.compile import CompileInfo, NativeFunction, compile_function
 
 #: The loop's optimisation level. -O3 gives the same logs bit for bit as -O2 (no
 #: reassociation without -ffast-math) and ran the slow move 1.08-1.12x faster,
-#: alternating in one process (BENCHMARKS.md, seventh session), at about the same
+#: alternating in one process (BENCHMARKS.md), at about the same
 #: compile time; the other libraries (identification, floors, CSV) keep -O2.
 LOOP_OPT = "-O3"
 

@@ -19,8 +19,8 @@ plant input rows per period (:meth:`PlantSchedule.inputs`). The physics of a pay
 change: the payload is a point mass at the lever arm ``le``, picked up at zero velocity
 (from a support), so the angular momentum about the joint is kept,
 ``M(m_before) qd- = M(m_after) qd+`` with ``M(m) = Jc + m le^2``: the boom's velocity
-drops by the inertia ratio at that instant (no change at rest, where the issue's schedule
-picks up); inertia and gravity load change at that instant. A payload set down leaves
+drops by the inertia ratio at that instant (no change at rest, where the payload scenario's
+schedule picks up); inertia and gravity load change at that instant. A payload set down leaves
 with the boom's velocity: ``qd`` is continuous.
 """
 

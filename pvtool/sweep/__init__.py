@@ -1,4 +1,4 @@
-"""Monte Carlo and sensitivity sweeps (``pvtool sweep``, issue 14).
+"""Monte Carlo and sensitivity sweeps (``pvtool sweep``; docs/sweeps.md).
 
 :mod:`~pvtool.sweep.spec` reads the sweep TOML, :mod:`~pvtool.sweep.plant` applies a
 sample's parameters to the simulated rig (the controller keeps the model),

@@ -25,8 +25,8 @@ def test_demo_writes_the_main_job(tmp_path, monkeypatch):
         assert (a / f).stat().st_size > 0, f
     assert f"open {a / 'report.html'}" in res.output
     runs = json.loads((a / "runs" / "metrics.json").read_text())["runs"]
-    # the paper's 4 scenarios and the overrunning-load one (issue 10) for 4 controllers on
-    # both supplies (issue 11)
+    # the paper's 4 scenarios and the overrunning-load one for 4 controllers on both
+    # supplies
     assert len(runs) == 40
     assert sum(r["name"] == "overrunning load" for r in runs) == 8
     # identified model: offside ARC keeps the paper's accuracy bound on every scenario of

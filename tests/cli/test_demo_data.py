@@ -1,5 +1,5 @@
-"""The demo data ships inside the package (issue 12, part 7): ``pvtool demo`` finds it
-from any folder, and a non-editable wheel carries the bytes of ``data/``."""
+"""The demo data ships inside the package: ``pvtool demo`` finds it from any folder, and
+a non-editable wheel carries the bytes of ``data/``."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Identification results on a short real log (issue 13), through the real CLI: an
+"""Identification results on a short real log, through the real CLI: an
 estimate the data do not determine says so (never "+- 0"), a full disk leaves
 neither model.toml nor summary.json, and the same log gives the same bytes."""
 
@@ -34,9 +34,8 @@ from pvtool.model.rigfile import load_rig
 DATA = Path(__file__).resolve().parents[2] / "data"
 RIG = DATA / "rig.toml"
 runner = CliRunner()
-#: 5 s of the synthetic excitation: too little for some estimates (with the synthetic
-#: logs of issue 12 part 6, knots of v2 and v3 are not determined; on the earlier logs
-#: a 6 s log left the v5 deadband so).
+#: 5 s of the synthetic excitation: too little for some estimates (knots of v2 and v3
+#: are not determined).
 SHORT = LogSpec("short.csv.gz", 5.0, 25.0, q0=-0.2)
 
 

@@ -1,4 +1,4 @@
-"""Inputs that real machines produce (issue 13), through the real CLI: rig tables with
+"""Inputs that real machines produce, through the real CLI: rig tables with
 huge knot counts, logs too short to identify, run CSVs cut short."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""``pvtool identify`` on logs as rigs write them, through the real CLI (issues 12 and 13):
+"""``pvtool identify`` on logs as rigs write them, through the real CLI:
 channel maps, dialect options, the sensor tolerance of the rig file, a missing extra, a
 units row with --drop-bad-rows, UTF-16, and logs that cannot be read (a directory, a path
 under a regular file, a FIFO: cases root cannot bypass). Each bad case: exit 2, one line
@@ -74,7 +74,8 @@ def test_channel_map_title_line_units_row_read(tmp_path):
 
 
 def test_units_row_with_drop_bad_rows(tmp_path):
-    """Issue 13: with --drop-bad-rows the units row was dropped and bar read as Pa."""
+    """With --drop-bad-rows the units row is read as units, not dropped as a bad row (which
+    would read bar as Pa)."""
     log = daq_log(tmp_path)
     (tmp_path / "columns.toml").write_text(MAP)
     error = one_error(run(tmp_path, str(log), "--drop-bad-rows"))
@@ -82,8 +83,8 @@ def test_units_row_with_drop_bad_rows(tmp_path):
 
 
 def test_utf16_log_is_read(tmp_path):
-    """Issue 13: a UTF-16 log was refused as binary data; it is read (the error is the
-    log's own, in data row 31)."""
+    """A UTF-16 log is read, not refused as binary data (the error is the log's own, in data
+    row 31)."""
     log = daq_log(tmp_path, encoding="utf-16")
     (tmp_path / "columns.toml").write_text(MAP)
     error = one_error(run(tmp_path, str(log)))
@@ -154,7 +155,7 @@ def test_missing_extra_through_the_cli(tmp_path, monkeypatch):
 @pytest.mark.parametrize("case", ["directory", "under_a_file", "fifo", "missing"])
 @pytest.mark.parametrize("suffix", [".csv", ".tdms"])
 def test_unreadable_log(tmp_path, case, suffix):
-    """Issue 13: an unreadable log is one line, exit 2 (these cases hold for root too)."""
+    """An unreadable log is one line, exit 2 (these cases hold for root too)."""
     if case == "directory":
         log = tmp_path / f"log{suffix}"
         log.mkdir()

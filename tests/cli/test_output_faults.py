@@ -1,4 +1,4 @@
-"""Outputs on real machines (issue 13), through the real CLI: special files, run
+"""Outputs on real machines, through the real CLI: special files, run
 folders that are not what they seem, paths under a file, a full disk, killed runs."""
 
 from __future__ import annotations

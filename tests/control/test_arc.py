@@ -290,15 +290,15 @@ def _offside_deviation(f):
 
 @pytest.mark.parametrize("mL", [0.0, 25.0])
 def test_offside_pressure_stays_near_P0_slow(mL):
-    """Paper: off-side pressure almost constant at P0; issue 10: RMS < 20 kPa on the slow
-    move (measured 4 and 17 kPa)."""
+    """Paper: off-side pressure almost constant at P0; here RMS < 20 kPa on the slow move
+    (measured 4 and 17 kPa)."""
     dev = _offside_deviation(_run("offside", "slow", mL))
     assert np.sqrt(np.mean(dev**2)) < 20e3
 
 
 @pytest.mark.parametrize("mL", [0.0, 25.0])
 def test_offside_pressure_stays_near_P0_fast(mL):
-    """Issue 10: while tracking on the fast move, RMS < 50 kPa off P0 (v0.1: RMS
+    """While tracking on the fast move, RMS < 50 kPa off P0 (v0.1: RMS
     125-160 kPa; now with the valve lag compensated: measured 24 and 28 kPa)."""
     dev = _offside_deviation(_run("offside", "fast", mL))
     assert np.sqrt(np.mean(dev**2)) < 50e3
@@ -309,9 +309,9 @@ def test_offside_pressure_stays_near_P0_fast(mL):
            "chamber decompresses from 1.9 to 0.5 MPa in 40 ms, the released oil goes "
            "through v3 into the rod chamber faster than v5 (6 ms lag) drains it; lead "
            "factors 0.8-1.5 and kp 100-220 moved the peak between 143 and 533 kPa without "
-           "keeping both payloads below 200 kPa (issue 10 note)", strict=False))])
+           "keeping both payloads below 200 kPa", strict=False))])
 def test_offside_pressure_peak_fast(mL):
-    """Issue 10: while tracking on the fast move, max < 200 kPa off P0 (v0.1: peaks
+    """While tracking on the fast move, max < 200 kPa off P0 (v0.1: peaks
     0.3-0.7 MPa)."""
     dev = _offside_deviation(_run("offside", "fast", mL))
     assert dev.max() < 200e3
@@ -319,7 +319,7 @@ def test_offside_pressure_peak_fast(mL):
 
 @pytest.mark.parametrize("traj,mL", [("slow", 25.0), ("fast", 25.0)])
 def test_payload_estimate_converges(traj, mL):
-    """Issue 10: with adaptation alone (load_init off), th1 within 15 % of its truth by
+    """With adaptation alone (load_init off), th1 within 15 % of its truth by
     the end of the first move (fast move: at t = 3 s)."""
     f = _run("offside", traj, mL)
     t_check = moving_intervals(PRESETS[traj])[0][1] if traj == "slow" else 3.0
@@ -330,7 +330,7 @@ def test_payload_estimate_converges(traj, mL):
 
 
 def test_payload_picked_up_during_the_hold():
-    """Issue 10: 25 kg added at 4.8 s while the boom holds at the top of the slow move
+    """25 kg added at 4.8 s while the boom holds at the top of the slow move
     (``--payload 0@0,25@4.8``): the holding pressures at t = 0 cannot tell; the paper's
     bounds hold with adaptation alone and th1 finds the new payload."""
     spec = PRESETS["slow"]
@@ -376,7 +376,7 @@ def test_controller_knows_the_valve_openings():
 
 
 #: Measured max |z1| within 0.3 s after switches into tracking modes, offside / constp0
-#: (mrad; benchmarks/reproduction.py, README "Reproduction").
+#: (mrad; benchmarks/reproduction.py; docs/control.md, "Reproduction of the paper's results").
 _AFTER_SWITCH_MEASURED = {("slow", 0.0): (0.059, 0.059), ("slow", 25.0): (4.123, 4.119),
                           ("fast", 0.0): (0.433, 0.449), ("fast", 25.0): (4.868, 4.860)}
 
@@ -435,7 +435,7 @@ _CORNERS = {c: _perturbed(*c) for c in ((0.7, 0.85, 1.2), (0.7, 1.15, 1.2))}
                                             ("fast", 25.0, (0.7, 1.15, 1.2)),
                                             ("slow", 25.0, (0.7, 0.85, 1.2))])
 def test_offside_robust_to_model_error(traj, mL, corner):
-    """Issue 10: plant beta x0.7/x1.3, every flow gain x0.85/x1.15, Gc0 and Df
+    """Plant beta x0.7/x1.3, every flow gain x0.85/x1.15, Gc0 and Df
     x0.8/x1.2 off the controller's model, 30 N m Coulomb friction in the plant only,
     payload unknown: the paper's max |z1| < 0.01 rad (the worst corners measured 6.4,
     5.8 and 5.0 mrad) and final |z1| < 1 mrad."""

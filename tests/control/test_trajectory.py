@@ -151,7 +151,8 @@ ALL_CHECKS = (check_limits, check_continuity, check_endpoints, check_derivatives
 # --------------------------------------------------------------------------------------
 
 
-def test_presets_match_design() -> None:
+def test_presets_have_the_documented_values() -> None:
+    """The presets of docs/control.md, "Trajectories and scenarios"."""
     slow, fast = PRESETS["slow"], PRESETS["fast"]
     assert (slow.name, slow.q0, slow.dq) == ("slow", -0.2, 0.3)
     assert (slow.vmax, slow.amax, slow.jmax) == (0.08, 0.2, 2.0)

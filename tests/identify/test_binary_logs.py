@@ -1,4 +1,4 @@
-"""Readers of binary rig logs (issue 12, part 3): MATLAB v5 (vectors and the ControlDesk
+"""Readers of binary rig logs (docs/rig-logs.md, "Formats"): MATLAB v5 (vectors and the ControlDesk
 struct), MATLAB v7.3, TDMS, MDF4 and Parquet, on small files written here with the same
 libraries, including bad inputs (missing channel, wrong type, empty group, truncated
 file) and channels at different rates."""

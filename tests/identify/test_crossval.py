@@ -1,4 +1,4 @@
-"""Leave-one-log-out cross-validation (issue 12 part 5) on two short synthetic logs
+"""Leave-one-log-out cross-validation on two short synthetic logs
 (``pvtool synth``'s generator, 5 s each), through the real CLI and the library: a fold
 is what identifying on the other log and validating on the left-out one gives through
 the public path; one log gives no folds; a fold the other logs cannot identify is

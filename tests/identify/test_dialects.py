@@ -1,4 +1,4 @@
-"""Rig logs as data acquisition systems write them (issue 12, parts 1-3): text dialects,
+"""Rig logs as data acquisition systems write them (docs/rig-logs.md): text dialects,
 channel maps, units rows, title lines, UTF-16, and the sensor tolerance at vacuum. Each
 variant is written from the same SI data and must read to the same numbers."""
 
@@ -60,7 +60,7 @@ def assert_same(log, cols: dict[str, np.ndarray]) -> None:
 BRACKETED = {s: f"{s}[{UNITS[s]}]" for s in COLUMNS}
 
 
-# --- text dialects (part 3) -------------------------------------------------------------
+# --- text dialects ----------------------------------------------------------------------
 
 
 @pytest.mark.parametrize(("sep", "decimal"), [(",", "."), (";", "."), (";", ","),
@@ -84,7 +84,8 @@ def test_bom_crlf_and_units_row(tmp_path):
 
 
 def test_units_row_with_drop_bad_rows_is_read_as_units(tmp_path):
-    """Issue 13: the units row was dropped as a bad row and bar read as Pa."""
+    """The units row is read as units, not dropped as a bad row (which would read bar as
+    Pa)."""
     cols = si_data()
     path = tmp_path / "log.csv"
     path.write_text(text_log(cols, {s: s for s in COLUMNS}, units_row=True))
@@ -134,7 +135,7 @@ def test_options_override_detection(tmp_path):
 
 @pytest.mark.parametrize("encoding", ["utf-16", "utf-16-le", "utf-16-be"])
 def test_utf16_is_read(tmp_path, encoding):
-    """Issue 13: a UTF-16 log was "binary data (NUL byte)"."""
+    """A UTF-16 log is read as text, not refused as "binary data (NUL byte)"."""
     cols = si_data()
     path = tmp_path / "log.csv"
     path.write_bytes(text_log(cols, BRACKETED, "\t").encode(encoding))
@@ -143,7 +144,7 @@ def test_utf16_is_read(tmp_path, encoding):
     assert "read as UTF-16 text" in log.notices
 
 
-# --- channel maps (part 2) --------------------------------------------------------------
+# --- channel maps -----------------------------------------------------------------------
 
 
 MAP = """[columns]
@@ -233,7 +234,7 @@ def test_bad_format_table(tmp_path):
         read_log(path)
 
 
-# --- readings near vacuum (part 1) ------------------------------------------------------
+# --- readings near vacuum ---------------------------------------------------------------
 
 
 def vacuum_log(tmp_path: Path, low_bar: float, unit: str = "bar", n_low: int = 8,

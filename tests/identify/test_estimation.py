@@ -126,14 +126,14 @@ def test_fill_table_keeps_nominal_and_monotone(rig: Rig) -> None:
 # ------------------------------------------------- recovery of a representable model
 
 
-#: Measured 2026-12-16 with the deadband search of issue 12's fix (every coarse minimum
-#: refined, consistent sweeps): stage 1 finds every deadband within 0.02 V (1.80, 2.20,
+#: Measured 2026-12-16 with the current deadband search (every coarse minimum refined,
+#: consistent sweeps): stage 1 finds every deadband within 0.02 V (1.80, 2.20,
 #: 2.10, 1.92, 2.30 V for 1.8, 2.2, 2.1, 1.9, 2.3), but this 25 s log holds v1 and v4 near
 #: them only briefly: their first knots have 0.19 s and 0.15 s of data there (< 0.3 s,
 #: KNOT_SECONDS_MIN), so their deadbands count as not identified and stay at the nominal
 #: 2.0 V. Stage 1 passes this test with that rule left out.
 EXACT_S1_XFAIL = pytest.mark.xfail(
-    reason="issue 12 part 6 (entrained air 1e-5): v1 and v4 deadbands stay at the nominal "
+    reason="truth plant with entrained air 1e-5: v1 and v4 deadbands stay at the nominal "
            "2.0 V (truth 1.8, 1.9 V): their first knots (0.25 V above) have 0.053 s and "
            "0.061 s of data (< 0.3 s), so stage 1 does not identify them although its "
            "search finds 1.80 and 1.94 V (and v3 at 2.16 V for 2.10 V)")
@@ -143,7 +143,7 @@ EXACT_S1_XFAIL = pytest.mark.xfail(
 #: grid it ends with v1 at 1.879 V, v3 at 2.133 V and v4 at 1.906 V (measured
 #: 2026-12-17): on 0.05-0.06 s of data the deadband and the 0.25 V knot trade off.
 EXACT_S2_XFAIL = pytest.mark.xfail(
-    reason="issue 12 part 6 (entrained air 1e-5): v1 deadband at the nominal 2.0 V (truth "
+    reason="truth plant with entrained air 1e-5: v1 deadband at the nominal 2.0 V (truth "
            "1.8 V, too little first-knot data for stage 1, as above); without that rule "
            "stage 2 reaches v1 1.879 V, v3 2.133 V (bound 0.03 V) on the 12-knot grid, "
            "within 0.3 mV on the 10-knot grid")

@@ -1,13 +1,13 @@
-"""The output-error stage's robust covariance (issue 12, part 5): coverage of its 95 %
-intervals on synthetic logs with a known truth, over a few seeds.
+"""The output-error stage's robust covariance: coverage of its 95 % intervals on
+synthetic logs with a known truth, over a few seeds.
 
 The logs come from ``pvtool synth``'s generator and truth plant (data/truth.toml; a
 simulator written apart from the estimator, with effects the identification model does
-not have). The issue asks for about 95 % coverage over many seeds (measured by
-benchmarks/coverage.py, README "Reproduction"); over three 20 s logs (as the benchmark's;
-12 s leave too few of the targets estimated with the excitation of issue 12 part 6) this
-checks that it is not near 0 %, as the white-residual intervals were (beta +- 0.016 MPa
-on 830 MPa).
+not have). The target is about 95 % coverage over many seeds (measured by
+benchmarks/coverage.py; docs/identification.md, "Coverage on synthetic logs"); over three
+20 s logs (as the benchmark's; 12 s of the synthetic excitation leave too few of the
+targets estimated) this checks that it is not near 0 %, as the white-residual intervals
+were (beta +- 0.016 MPa on 830 MPa).
 """
 
 from __future__ import annotations

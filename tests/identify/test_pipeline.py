@@ -1,6 +1,6 @@
 """Acceptance of identification on the bundled synthetic logs, and real-world robustness.
 
-Acceptance (issue 4 §6): beta within 3% of the truth; each identified valve's table
+Acceptance: beta within 3% of the truth; each identified valve's table
 within 5% of the truth's full-open flow gain (RMS over the identified knots, the truth
 evaluated at the same command); deadbands within 0.25 V; validation NRMSE fit > 90% on
 P1 and P2; identification of the bundled logs in < 60 s.
@@ -326,8 +326,8 @@ def test_identify_at_500_hz(rig: Rig, truth: Rig, tmp_path: Path) -> None:
     check_acceptance(res, truth)
 
 
-@pytest.mark.xfail(reason="issue 12 part 6 logs: the validation NRMSE fit of P1 is 66.0 % < "
-                   "90 %, but not because of the rate: the same seed's logs at 1 kHz fit "
+@pytest.mark.xfail(reason="every truth-plant effect on: the validation NRMSE fit of P1 is "
+                   "66.0 % < 90 %, but not because of the rate: the same seed's logs at 1 kHz fit "
                    "68.8 %, seed 6 at 2 kHz 98.7 %. Beta (-0.16 %), the tables (<= 1.3 % "
                    "RMS) and the deadbands meet their bounds; the P1 error (RMS 0.9-1.8 MPa "
                    "against <= 0.1 MPa elsewhere) is all in 8-10 s of the held-out log, "
@@ -467,7 +467,7 @@ def test_entrained_air_interval_holds_the_truth_without_sensor_offsets(
     """The bundled logs made again (seed 1, data/truth.toml) with the transducers' zero
     offsets set to 0 and nothing else changed: alpha0's 95 % interval holds the truth.
     Identification without the validation log. (beta's does not on these logs: 830.148
-    +- 0.057 MPa, +2.6 SE; README "Reproduction", twelfth session.)"""
+    +- 0.057 MPa, +2.6 SE; docs/identification.md, "Figures on the bundled logs".)"""
     from pvtool.identify.acquisition import load_synth_effects
     from pvtool.identify.synth import DEFAULT_LOGS
 

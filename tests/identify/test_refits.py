@@ -2,7 +2,7 @@
 log of pvtool synth's truth plant (data/truth.toml, every effect on) on which stage 1's
 search ends with v5's deadband 0.35 V low and stage 2 then with a flat first segment:
 seed 1006 of the coverage benchmark, identified with the 10-knot grid data/rig.toml had
-before its knots at 0.25 and 1.5 V (the twelfth session). Through the real CLI, and each
+before its knots at 0.25 and 1.5 V were added. Through the real CLI, and each
 refit on its own. With data/rig.toml's 12-knot grid stage 1 finds v5's deadband on that
 log without a refit (the last test)."""
 
@@ -32,7 +32,7 @@ from pvtool.model.rigfile import load_rig, save_rig
 
 DATA = Path(__file__).resolve().parents[2] / "data"
 TRUTH = DATA / "truth.toml"
-#: Deadband bound of the identification acceptance (BENCHMARKS.md, "Identification"), V.
+#: Deadband bound of the identification acceptance (tests/identify/test_pipeline.py), V.
 DB_TOL = 0.25
 #: Table bound of the identification acceptance: fraction of the full-open gain.
 K_TOL = 0.05

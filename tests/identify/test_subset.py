@@ -1,5 +1,5 @@
-"""The excitation-chosen subset of long logs (issue 12, part 4): what it keeps, that it
-is chosen by excitation, and the pipeline's report of it."""
+"""The excitation-chosen subset of long logs (docs/identification.md, "Long logs"): what
+it keeps, that it is chosen by excitation, and the pipeline's report of it."""
 
 from __future__ import annotations
 

@@ -1,7 +1,7 @@
-"""The two-step covariance (issue 12, part 5): the Bartlett meat against the direct sum,
-the covariance formula against a Monte Carlo of a linear two-step estimator, stage 2's
-``d theta2 / d theta1`` against re-running stage 2 with a frozen value perturbed, and the
-statuses of the values stage 2 keeps from stage 1."""
+"""The two-step covariance (docs/identification.md, "Uncertainty"): the Bartlett meat
+against the direct sum, the covariance formula against a Monte Carlo of a linear two-step
+estimator, stage 2's ``d theta2 / d theta1`` against re-running stage 2 with a frozen
+value perturbed, and the statuses of the values stage 2 keeps from stage 1."""
 
 from __future__ import annotations
 

@@ -44,9 +44,10 @@ def _error(doc: dict[str, Any]) -> str:
 # --------------------------------------------------------------------------------------
 
 
-def test_nominal_rig_loads_with_design_values(rig: Rig) -> None:
+def test_nominal_rig_loads_with_the_documented_values(rig: Rig) -> None:
+    """The nominal rig data of docs/EQUATIONS.md, "Nominal rig"."""
     c = rig.cylinder
-    # 2 in bore, 1 3/8 in rod (DESIGN.md §1): the areas follow from the diameters.
+    # 2 in bore, 1 3/8 in rod: the areas follow from the diameters.
     assert c.A1 == pytest.approx(math.pi / 4 * (2 * INCH) ** 2, rel=1e-3)
     assert c.A2 == pytest.approx(math.pi / 4 * ((2 * INCH) ** 2 - (1.375 * INCH) ** 2), rel=1e-3)
     assert c.stroke == pytest.approx(10 * INCH)
@@ -59,7 +60,7 @@ def test_nominal_rig_loads_with_design_values(rig: Rig) -> None:
     assert len(rig.valves) == 5
     for v in rig.valves:
         assert 1.5 <= v.deadband <= 2.5
-        # full open "about 40 L/min at 1 MPa" (DESIGN.md; 6e-7 m^3/s/sqrt(Pa) is 36 L/min)
+        # full open "about 40 L/min at 1 MPa" (6e-7 m^3/s/sqrt(Pa) is 36 L/min)
         assert v.K[-1] * math.sqrt(1e6) * 60e3 == pytest.approx(40.0, rel=0.15)
 
 

@@ -1,6 +1,6 @@
 """Physics of pvtool.model.plant, run through the compiled engine: static equilibrium,
 closed-chamber compressibility, mass conservation per chamber (Eqs. 3-4), energy
-bookkeeping (DESIGN.md §4) and the second-order valve step response (Eq. 6)."""
+bookkeeping (docs/energy.md, "Energy terms") and the second-order valve step response (Eq. 6)."""
 
 from __future__ import annotations
 
@@ -29,7 +29,8 @@ CONVENTIONAL_STEPS = CommandSchedule(
 
 
 # --------------------------------------------------------------------------------------
-# Independent re-statements of the model (written from DESIGN.md §1, not from pvtool)
+# Independent re-statements of the model (written from docs/EQUATIONS.md, "Plant", not
+# from pvtool)
 # --------------------------------------------------------------------------------------
 
 

@@ -290,8 +290,8 @@ def test_inputs_table_lists_every_file_with_its_hash(tables, matrix_dir, ident_s
 # ---------------------------------------------------------------------- input checks
 
 def _clone(matrix_dir: Path, dst: Path) -> Path:
-    """A matrix directory whose CSVs link to the session's and whose metrics.json is a
-    copy (editable)."""
+    """A matrix directory whose CSVs link to the shared matrix fixture's and whose
+    metrics.json is a copy (editable)."""
     dst.mkdir()
     for p in matrix_dir.glob("*.csv"):
         (dst / p.name).symlink_to(p)

@@ -1,4 +1,4 @@
-"""Faults of the compile cache on a real machine (issue 13), each with real files and
+"""Faults of the compile cache on a real machine, each with real files and
 real processes: damaged libraries, unusable or unsafe folders, a compilation killed
 with SIGKILL, concurrent writers."""
 
@@ -257,7 +257,8 @@ def test_concurrent_writers(tmp_path):
 
 
 def test_simulate_rebuilds_a_truncated_library(tmp_path):
-    """The issue's reproduction: ``truncate -s 4096 $PVTOOL_CACHE_DIR/*.so``, simulate."""
+    """A library cut short on disk: ``truncate -s 4096 $PVTOOL_CACHE_DIR/*.so``, then
+    simulate."""
     cache = tmp_path / "cache"
     rig = Path(__file__).resolve().parents[2] / "data" / "rig.toml"
     cmd = [sys.executable, "-m", "pvtool.cli", "simulate", "--model", str(rig),

@@ -22,7 +22,7 @@ from pvtool.sim.scenario import Scenario, run_scenario
 
 RIG = Path(__file__).resolve().parents[2] / "data" / "rig.toml"
 Pt = 1.0e5  # Pa
-#: The issue's bound on the energy balance (issue 11, part 3), of the run's supply energy.
+#: Bound on the energy balance's residual, as a fraction of the run's supply energy.
 BOUND = 0.005
 #: Entrained air of the air case (data/truth.toml's), by volume at 1 atm.
 ALPHA0 = 1.0e-4

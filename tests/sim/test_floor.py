@@ -1,8 +1,8 @@
-"""The energy floor (issue 11, part 4) on a short move: its schedule, re-simulated open
-loop with the engine, tracks within the issue's 1 mrad and uses no more supply energy
-than any of the matrix's controllers on the same move; and it is not below the supply
-volume a raise in full regeneration needs (an independent bound from Eqs. (3)-(4), not
-the optimiser)."""
+"""The energy floor (docs/energy.md, "Energy floor") on a short move: its schedule,
+re-simulated open loop with the engine, tracks within the floor's 1 mrad and uses no more
+supply energy than any of the matrix's controllers on the same move; and it is not below
+the supply volume a raise in full regeneration needs (an independent bound from Eqs.
+(3)-(4), not the optimiser)."""
 
 from __future__ import annotations
 

@@ -74,8 +74,8 @@ def test_cli_matrix_writes_every_run(tmp_path):
     res = CliRunner().invoke(app, ["simulate", "--model", str(RIG), "--matrix", "--out",
                                    str(out)], catch_exceptions=False)
     assert res.exit_code == 0, res.output
-    # the paper's 4 scenarios and the overrunning-load one (issue 10) for 4 controllers,
-    # on both supplies (issue 11)
+    # the paper's 4 scenarios and the overrunning-load one for 4 controllers, on both
+    # supplies
     assert "40 runs in" in res.output and "fast_25kg_conventional" in res.output
     assert "slow_0kg_overrunning-load_offside" in res.output
     assert "fast_25kg_ls_conventional-matched" in res.output

@@ -78,8 +78,8 @@ def test_the_frame_columns_give_the_metrics_of_the_whole_frame(rig, controller) 
     assert len(cols) < len(full.columns) / 3
     assert run_metrics(full[cols]).to_dict() == run_metrics(full).to_dict()
     if controller != "offside":
-        # the spool loop amplifies rounding differences between builds (README,
-        # "Sweeps"), so its column engine is compared nowhere (and not compiled here)
+        # the spool loop amplifies rounding differences between builds (docs/sweeps.md,
+        # "Results"), so its column engine is compared nowhere (and not compiled here)
         return
     # the engine built for these columns (it computes no others) gives the same metrics
     # to rounding (its smaller C code fuses multiply-adds differently)

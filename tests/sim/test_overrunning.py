@@ -1,7 +1,7 @@
-"""The overrunning-load scenario of the matrix (issue 10 §3): a disturbance torque
-beyond the boom's gravity torque makes P_Lda change sign while tracking, so the working
-side moves to the rod chamber (T2 while raising, T5 while lowering) and the off-side
-regulator works on P1."""
+"""The overrunning-load scenario of the matrix (docs/control.md, "Trajectories and
+scenarios"): a disturbance torque beyond the boom's gravity torque makes P_Lda change sign
+while tracking, so the working side moves to the rod chamber (T2 while raising, T5 while
+lowering) and the off-side regulator works on P1."""
 
 from __future__ import annotations
 
@@ -65,7 +65,7 @@ def test_working_side_changes_while_tracking(runs, ctrl) -> None:
 
 
 def test_offside_beats_constp0_after_switches_into_tracking_modes(runs) -> None:
-    """Issue 10: the paper's off-side term matters right after a mode change that moves
+    """The paper's off-side term matters right after a mode change that moves
     the off-side from one chamber to the other: offside has the smaller max |z1| within
     0.3 s after switches into tracking modes (measured 6.2 vs 7.7 mrad)."""
     a = run_metrics(runs["offside"]).max_abs_z1_after_switch

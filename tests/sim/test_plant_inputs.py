@@ -1,7 +1,8 @@
 """The plant's per-period inputs (payload and disturbance torque schedules) in the engine
 and the scipy reference: applied at the right period, the static equilibria they lead to
-(closed forms written here from DESIGN.md §1, not from pvtool), the angular momentum of a
-payload picked up while moving, and the engine against the reference."""
+(closed forms written here from docs/EQUATIONS.md, "Plant", not from pvtool), the
+angular momentum of a payload picked up while moving, and the engine against the
+reference."""
 
 from __future__ import annotations
 

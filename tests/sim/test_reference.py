@@ -1,6 +1,6 @@
 """The compiled engine (fixed-step RK4) against the scipy reference (LSODA, tight
 tolerances) on the same plant and controller functions: an open-loop sequence and a
-closed-loop run, both on windows before any long hold (DESIGN.md §6)."""
+closed-loop run, both on windows before any long hold (docs/engine.md, "Accuracy")."""
 
 from __future__ import annotations
 

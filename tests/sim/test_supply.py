@@ -1,4 +1,5 @@
-"""The supply models and the energy accounting (issue 11).
+"""The supply models and the energy accounting (docs/energy.md, "Supply models" and
+"Energy terms").
 
 Checked against computations that do not share the code under test: the load-sensing
 pump's pressure against the closed-form first-order response; the supply energy and the

@@ -1,5 +1,5 @@
 """Readers of rig logs: one module per file format, each producing the checked
-:class:`~pvtool.identify.readers.riglog.RigLog` (``RIG_LOG_FORMAT.md``).
+:class:`~pvtool.identify.readers.riglog.RigLog` (docs/rig-logs.md).
 
 * :mod:`~pvtool.identify.readers.riglog`: the checked log, its contract checks
   (:func:`~pvtool.identify.readers.riglog.checked_log`) and the one-line messages;

@@ -1,5 +1,5 @@
-"""Channel maps: which channel of a log file is which pvtool signal (``RIG_LOG_FORMAT.md``,
-"Logs as data acquisition systems write them").
+"""Channel maps: which channel of a log file is which pvtool signal (docs/rig-logs.md,
+"Channel maps").
 
 A channel map is a TOML file given with ``--columns MAP.toml`` or found as
 ``columns.toml`` beside the log::

@@ -1,5 +1,6 @@
 """Reader of rig logs in text (``.csv`` / ``.csv.gz``, TSV), the format of
-``RIG_LOG_FORMAT.md`` and the dialects data acquisition systems write.
+docs/rig-logs.md ("File", "Columns") and the dialects data acquisition systems write
+("Formats").
 
 The text is decoded (gzip recognised by its content; UTF-8 with an optional BOM, or
 UTF-16), the ``# key = value`` metadata lines before the header collected (with a channel

@@ -1,7 +1,7 @@
 """Reader of rig logs in MATLAB ``.mat`` files: v5 with ``scipy.io`` (a core dependency),
 v7.3 (HDF5) with h5py (``pip install 'pvtool[mat73]'``).
 
-Two layouts (``RIG_LOG_FORMAT.md``):
+Two layouts (docs/rig-logs.md, "Formats"):
 
 * one vector per channel, the variable named as the channel (v5 and v7.3);
 * the ControlDesk layout (v5): a struct with ``X`` = time (a struct with ``Data`` and

@@ -1,5 +1,5 @@
-"""Range checks of a log's pressures and commands (``RIG_LOG_FORMAT.md``, "What makes a
-log usable"), with the sensor tolerance at vacuum.
+"""Range checks of a log's pressures and commands (docs/rig-logs.md, "What makes a log
+usable"), with the sensor tolerance at vacuum ("Readings at vacuum").
 
 A chamber at vacuum (-1 bar gauge) read by a noisy transducer shows a little below
 -1 bar: readings down to -1 bar minus the rig's ``sensors.vacuum_tolerance`` are valid

@@ -1,4 +1,4 @@
-"""The checked rig log (``RIG_LOG_FORMAT.md``) that every log reader produces.
+"""The checked rig log (docs/rig-logs.md) that every log reader produces.
 
 A reader parses its file format into a :class:`Table` (the column names with their
 units, the values as read, the metadata) and hands it to :func:`checked_log`, which

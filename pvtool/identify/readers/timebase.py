@@ -1,4 +1,4 @@
-"""Channels sampled at different rates onto one time base (``RIG_LOG_FORMAT.md``: TDMS,
+"""Channels sampled at different rates onto one time base (docs/rig-logs.md, "Formats": TDMS,
 MDF4 and ControlDesk files give each channel its own time axis).
 
 The time base is the time axis of the fastest channel in use, cut to the span that every
