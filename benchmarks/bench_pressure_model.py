@@ -22,12 +22,13 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as cache:
         os.environ["PVTOOL_CACHE_DIR"] = cache
         from pvtool.identify.estimation.pressure_model import PressureModel
+        from pvtool.identify.settings import OutputErrorSettings
         from pvtool.model.rigfile import load_rig
 
         rig = load_rig(ROOT / "data" / "rig.toml")
         for dt in (0.001000000000000112, 0.0010000000000012221):
             t0 = time.perf_counter()
-            pm = PressureModel(rig, dt)
+            pm = PressureModel(rig, dt, OutputErrorSettings())
             wall = time.perf_counter() - t0
             how = ", ".join(f"{k} {v.mode} {v.seconds:.1f} s" for k, v in pm.compile_info.items())
             print(f"dt = {dt!r} s: {wall:.1f} s ({how})")

@@ -27,11 +27,12 @@ it replaced), the mean error over the seeds in units of the median robust SE (bi
 the standard deviation of the estimates over the seeds over the median robust SE (SD / SE)
 and the mean and SD of the standardised errors (error / SE, SD about 1 if the SE is
 calibrated: the SE differs up to 100-fold between seeds, so SD / median SE mixes seeds;
-"frozen values exact": the same without the two-step term of :mod:`pvtool.identify.uncertainty.twostep`;
-``--nominal-deadband-sd`` sets its ``NOMINAL_DEADBAND_SD``, 0 for the deadbands stage 1 left
-nominal taken as exact). ``--save`` keeps per seed the estimates, the truth, the covariances
-and the windows' and intervals' profiled scores (to compare covariance estimators without
-refitting).
+"frozen values exact": the same without the two-step term of
+:mod:`pvtool.identify.uncertainty.twostep`; ``--nominal-deadband-sd`` sets the
+identification setting ``nominal_deadband_sd``, 0 for the deadbands stage 1 left nominal
+taken as exact; ``--hac-s`` sets ``hac_s``). ``--save`` keeps per seed the estimates, the
+truth, the covariances and the windows' and intervals' profiled scores (to compare
+covariance estimators without refitting).
 """
 
 from __future__ import annotations
@@ -44,12 +45,10 @@ from pathlib import Path
 
 import numpy as np
 
-from pvtool.identify.parameters import FROM_STAGE1, NOMINAL
+from pvtool.identify.parameters import FROM_STAGE1, NOMINAL, ParameterSet
 
 ROOT = Path(__file__).resolve().parents[1]
 Z95 = 1.959964
-#: What ``--save`` records of the robust covariance's inputs in the current seed.
-_CAPTURED: dict[str, np.ndarray] = {}
 #: Statuses of the values stage 2 keeps that carry an SE, whose intervals are counted
 #: apart from the estimated entries.
 KEPT = (FROM_STAGE1, NOMINAL)
@@ -71,18 +70,27 @@ def on_grid(truth, rig):
 def true_p(rig, truth, layout, alpha0: float) -> np.ndarray:
     """The truth as the model's parameter vector (its tables at the nominal knots, the
     truth plant's entrained air ``alpha0``)."""
-    K = [np.interp(rv.opening_grid, tv.opening_grid, tv.K)
+    K = [tuple(np.interp(rv.opening_grid, tv.opening_grid, tv.K))
          for tv, rv in zip(truth.valves, rig.valves, strict=True)]
-    return layout.pack(truth.fluid.beta, [v.deadband for v in truth.valves], K, alpha0)
+    return layout.vector(ParameterSet(beta=truth.fluid.beta, alpha0=alpha0,
+                                      deadbands=tuple(v.deadband for v in truth.valves),
+                                      K=tuple(K)))
+
+
+def _entry(layout, **where) -> int:
+    """The position in the parameter vector of the one entry ``where`` names (as
+    :meth:`~pvtool.identify.estimation.pressure_model.Layout.direction` takes it)."""
+    (j,) = np.flatnonzero(layout.direction(**where))
+    return int(j)
 
 
 def targets(rig, layout) -> dict[str, int]:
     """Entries of the parameter vector checked one by one."""
     grid = list(rig.valves[2].opening_grid)
-    sl = layout.knot_slice(2)
-    out = {"beta": 0, "alpha0": layout.air, "v3 deadband": 3}
+    out = {"beta": _entry(layout, beta=1.0), "alpha0": _entry(layout, alpha0=1.0),
+           "v3 deadband": _entry(layout, deadbands={2: 1.0})}
     for g in (2.0, 4.0):
-        out[f"v3 K({g:g} V)"] = sl.start + grid.index(g) - 1
+        out[f"v3 K({g:g} V)"] = _entry(layout, knots={2: np.eye(len(grid))[grid.index(g)]})
     return out
 
 
@@ -91,30 +99,32 @@ def floor_only_air() -> None:
     above :data:`FLOOR_TOP` (Pa gauge), falling to 0 at vacuum as a smoothstep in the
     absolute pressure (so the truth stays above absolute zero, as the air keeps it, and
     the model is exact wherever identification fits: samples below -0.3 bar are
-    cavitation and left out). Halves the truth's RK4 substep for the steeper floor."""
-    from pvtool.identify import synth, truth_plant
+    cavitation and left out). The caller halves the truth's RK4 substep for the steeper
+    floor."""
     from pvtool.model import ops
+    from pvtool.synth import truth_plant
 
     def floor(P, beta, alpha0, n_air, P_atm):
         x = ops.clip((P + P_atm) / (P_atm + FLOOR_TOP), 0.0, 1.0)
         return beta * x * x * (3.0 - 2.0 * x)
 
     truth_plant.effective_bulk_modulus = floor
-    synth.SUBSTEP = 5.0e-5
 
 
-def _capture(oe):
-    """Wrap the output-error covariance so that its inputs of the last call are kept."""
-    inner = oe._covariances
+def _scores(s1, opt, settings) -> dict[str, np.ndarray]:
+    """Stage 2's robust covariance's inputs at the optimum, as the uncertainty forms them
+    (the free parameters' information): the windows' start times in the fitted data (s),
+    their scores and their intervals', the condensed matrix and the directions in p."""
+    from pvtool.identify.uncertainty.stage1 import nominal_deadbands
 
-    def wrapped(sh, cond, H, M):
-        starts = np.cumsum([0] + [w.K for w in sh.wins])[:-1] * sh.model.L * sh.model.dt
-        _CAPTURED.update(starts=starts, scores=np.array([c.score for c in cond]), H=H, M=M,
-                         iscores=np.vstack([c.scores for c in cond]),
-                         win_k=np.array([c.scores.shape[0] for c in cond]))
-        return inner(sh, cond, H, M)
-
-    oe._covariances = wrapped
+    nom = nominal_deadbands(s1, opt.layout)
+    M = np.hstack([opt.full.M, nom])
+    keep = np.concatenate([opt.keep, np.zeros(nom.shape[1], dtype=bool)])
+    info = opt.information(M).restricted(keep)
+    win_k = np.array([sc.shape[0] for sc in info.scores])
+    starts = np.cumsum([0, *win_k])[:-1] * settings.output_error.interval_s
+    return dict(starts=starts, scores=np.array([sc.sum(axis=0) for sc in info.scores]),
+                H=info.H, M=M[:, keep], iscores=np.vstack(info.scores), win_k=win_k)
 
 
 def cluster_covariance(r: dict[str, np.ndarray], block_s: float) -> np.ndarray:
@@ -129,37 +139,44 @@ def cluster_covariance(r: dict[str, np.ndarray], block_s: float) -> np.ndarray:
     return r["M"] @ (Hinv @ (S.T @ S) @ Hinv * (G / max(1, G - 1))) @ r["M"].T
 
 
-def one_seed(seed: int, seconds: float, rig, truth, effects) -> dict[str, np.ndarray]:
-    """Estimate, status, robust and white-residual covariance of p for one seed."""
+def one_seed(seed: int, seconds: float, rig, truth, effects, settings, substep: float
+             ) -> dict[str, np.ndarray]:
+    """Estimate, status, robust and white-residual covariance of p for one seed (the
+    truth simulated with RK4 substeps of ``substep`` s)."""
     from pvtool.identify.estimation.continuity import stack
     from pvtool.identify.estimation.equation_error import equation_error
     from pvtool.identify.estimation.preprocess import prepare
     from pvtool.identify.estimation.pressure_model import PressureModel
-    from pvtool.identify.estimation.starts import checked_stage2
+    from pvtool.identify.estimation.starts import best_fit
     from pvtool.identify.readers import read_log
+    from pvtool.identify.uncertainty.compose import uncertainty
     from pvtool.synth.logs import LogSpec, SynthSettings, synthesize_logs
 
     extra, sensors = effects
     with tempfile.TemporaryDirectory() as tmp:
         spec = LogSpec("ident.csv.gz", seconds, 0.0, pressure_unit="bar")
-        opts = SynthSettings(seed=seed, specs=(spec,), sensors=sensors, extra=extra)
+        opts = SynthSettings(seed=seed, specs=(spec,), sensors=sensors, extra=extra,
+                             substep=substep)
         path = synthesize_logs(rig, truth, tmp, opts)[0]
-        prep = prepare(read_log(path), rig)
-    s1 = equation_error(stack([prep], rig), rig)
-    s1, s2, refits = checked_stage2([prep], rig, s1, PressureModel(rig, prep.dt))
+        prep = prepare(read_log(path), rig, settings.preprocess)
+    st = stack([prep], rig)
+    s1 = equation_error(st, rig, settings.equation_error)
+    model = PressureModel(rig, prep.dt, settings.output_error)
+    best, refits = best_fit([prep], st, rig, s1, model, settings)
     for r in refits:
         print(f"seed {seed}: {r.text()}", flush=True)
-    est = np.array([st == "estimated" for st in s2.status_p])
-    kept = {k: np.array([st == k for st in s2.status_p]) for k in KEPT}
-    out = {"p": s2.p, "cov": s2.cov_p, "cov_white": s2.cov_p_white, "est": est,
+    s1, opt = best.s1, best.s2
+    unc = uncertainty(s1, opt, st, rig, settings)
+    status = model.layout.vector(unc.status, dtype=object)
+    est = np.array([x == "estimated" for x in status])
+    kept = {k: np.array([x == k for x in status]) for k in KEPT}
+    out = {"p": opt.p, "cov": unc.cov_p, "cov_white": unc.cov_p_white, "est": est,
            **{f"kept_{k}": v for k, v in kept.items()},
-           "cov_stage2": s2.cov_p_stage2, "stage1_scale": np.array(s2.stage1_scale),
-           "grid_var": s2.grid_var,
+           "cov_stage2": unc.cov_p_stage2, "stage1_scale": np.array(unc.stage1_scale),
+           "grid_var": unc.grid_var,
            "db_identified": np.array(s1.deadband_identified),
-           **{k: v.copy() for k, v in _CAPTURED.items()}}
+           **_scores(s1, opt, settings)}
     out["cov_cluster"] = cluster_covariance(out, 2.0)
-    if refits and not refits[-1].kept:  # the captured inputs are the dropped refit's
-        out["cov_cluster"] = np.full_like(out["cov_cluster"], np.nan)
     return out
 
 
@@ -244,19 +261,22 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--save", type=Path, default=None)
     ap.add_argument("--nominal-deadband-sd", type=float, default=None)
     args = ap.parse_args(argv)
-    from pvtool.identify import output_error as oe
-    from pvtool.identify import twostep
     from pvtool.identify.estimation.pressure_model import Layout
+    from pvtool.identify.settings import IdentifySettings
     from pvtool.model.rigfile import load_rig
     from pvtool.synth.acquisition import load_synth_effects
 
+    settings = IdentifySettings()
+    unc = settings.uncertainty
     if args.hac_s is not None:
-        oe.HAC_S = args.hac_s
-    _capture(oe)
+        unc = dataclasses.replace(unc, hac_s=args.hac_s)
     if args.nominal_deadband_sd is not None:
-        twostep.NOMINAL_DEADBAND_SD = args.nominal_deadband_sd
+        unc = dataclasses.replace(unc, nominal_deadband_sd=args.nominal_deadband_sd)
+    settings = dataclasses.replace(settings, uncertainty=unc)
+    substep = 1.0e-4
     if args.air_floor_only:
         floor_only_air()
+        substep = 5.0e-5
     rig, truth = load_rig(ROOT / "data/rig.toml"), load_rig(args.truth)
     if args.tables_on_grid:
         truth = on_grid(truth, rig)
@@ -267,14 +287,15 @@ def main(argv: list[str]) -> int:
     p_true, names = true_p(rig, truth, layout, alpha0), targets(rig, layout)
     runs = []
     for seed in range(1000, 1000 + args.seeds):
-        runs.append(one_seed(seed, args.seconds, rig, truth, effects))
+        runs.append(one_seed(seed, args.seconds, rig, truth, effects, settings, substep))
         r = runs[-1]
         z = [f"{n} {(r['p'][j] - p_true[j]) / np.sqrt(r['cov'][j, j]):+.2f} SE"
              if counted(r, n, j) else f"{n} not estimated"
              for n, j in names.items()]
         print(f"seed {seed}: " + ", ".join(z)
               + f"; stage-1 covariance x {float(r['stage1_scale']):.3g}", flush=True)
-    print(f"{args.seeds} seeds, {args.seconds:g} s logs, HAC bandwidth {oe.HAC_S:g} s, "
+    print(f"{args.seeds} seeds, {args.seconds:g} s logs, HAC bandwidth "
+          f"{settings.uncertainty.hac_s:g} s, "
           f"truth {args.truth.name}{' (tables on the grid)' if args.tables_on_grid else ''}"
           f", effects {(args.effects or args.truth).name}"
           f"{' (air: floor only)' if args.air_floor_only else ''}:")

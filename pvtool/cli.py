@@ -4,6 +4,7 @@ input; ``--debug`` shows tracebacks)."""
 
 from __future__ import annotations
 
+import importlib
 import logging
 import sys
 import traceback
@@ -71,21 +72,14 @@ def _version(value: bool) -> None:
         raise typer.Exit()
 
 
-def _print_gains(value: bool) -> None:
-    if value:
-        from pvtool.control.gainsfile import settings_toml
-        from pvtool.control.settings import ControllerSettings
-
-        typer.echo(settings_toml(ControllerSettings()), nl=False)
-        raise typer.Exit()
-
-
-def _print_identify_settings(value: bool) -> None:
-    if value:
-        from pvtool.identify.settings import IdentifySettings, settings_toml
-
-        typer.echo(settings_toml(IdentifySettings()), nl=False)
-        raise typer.Exit()
+def _print_defaults(module: str) -> Callable[[bool], None]:
+    """The callback of an eager ``--print-...`` option: print the settings file of the
+    defaults of ``module`` (its ``default_toml()``, imported only then) and exit."""
+    def callback(value: bool) -> None:
+        if value:
+            typer.echo(importlib.import_module(module).default_toml(), nl=False)
+            raise typer.Exit()
+    return callback
 
 
 @app.callback()
@@ -173,7 +167,7 @@ def simulate(
     gains: Annotated[Path | None, typer.Option(
         help="Gains file (TOML) of the ARC settings; see --print-gains.")] = None,
     print_gains: Annotated[bool, typer.Option(
-        "--print-gains", callback=_print_gains, is_eager=True,
+        "--print-gains", callback=_print_defaults("pvtool.control.gainsfile"), is_eager=True,
         help="Print the default gains file and exit.")] = False,
     supply: Annotated[str, typer.Option(
         help="Supply model: constant or load-sensing (default: the model file's [supply] "
@@ -371,7 +365,8 @@ def identify(
         help="Settings file (TOML) of the identification method; see --print-settings.")
                         ] = None,
     print_settings: Annotated[bool, typer.Option(
-        "--print-settings", callback=_print_identify_settings, is_eager=True,
+        "--print-settings", callback=_print_defaults("pvtool.identify.settings"),
+        is_eager=True,
         help="Print every identification setting with its default and unit (TOML) and "
              "exit.")] = False,
     force: Annotated[bool, typer.Option(help="Replace existing outputs.")] = False,

@@ -31,6 +31,11 @@ def settings_toml(settings: ControllerSettings) -> str:
                          "pvtool controller settings (pvtool simulate --gains FILE), SI units")
 
 
+def default_toml() -> str:
+    """The gains file of the default settings (``pvtool simulate --print-gains``)."""
+    return settings_toml(ControllerSettings())
+
+
 def settings_record(settings: ControllerSettings) -> dict[str, Any]:
     """The settings as a JSON-ready document (for metrics.json)."""
     doc = dataclasses.asdict(settings)

@@ -12,7 +12,8 @@ Adaptation rates are *normalised*: each estimate is adapted as
 ``d_i = (theta_i - c_i) / s_i`` with ``c_i``, ``s_i`` the centre and half-width of its
 projection box, so the rate ``gamma_i`` (1/s per unit of the normalised adaptation
 function) means the same for a bulk modulus in Pa and a payload ratio; in the physical
-parameter the rate is ``Gamma_i = gamma_i s_i^2`` (:func:`pvtool.control.arc.adaptation_rates`).
+parameter the rate is ``Gamma_i = gamma_i s_i^2``
+(:func:`pvtool.control.estimates.adaptation_rates`).
 """
 
 from __future__ import annotations

@@ -59,11 +59,25 @@ class ParameterSet(Generic[T]):
                             deadbands=tuple(float(v.deadband) for v in rig.valves),
                             K=tuple(tuple(float(k) for k in v.K) for v in rig.valves))
 
+    def entries(self) -> list[T]:
+        """Every entry: beta, alpha0, the deadbands, then each valve's table."""
+        return [self.beta, self.alpha0, *self.deadbands, *(k for Ki in self.K for k in Ki)]
+
     def map(self, f: Callable[[T], U]) -> ParameterSet[U]:
         """``f`` of every entry, in the same shape."""
         return ParameterSet(beta=f(self.beta), alpha0=f(self.alpha0),
                             deadbands=tuple(f(d) for d in self.deadbands),
                             K=tuple(tuple(f(k) for k in Ki) for Ki in self.K))
+
+    def zip(self, other: ParameterSet[U], f: Callable[[T, U], Any]) -> ParameterSet[Any]:
+        """``f`` of the entries of ``self`` and ``other`` side by side, in the same
+        shape."""
+        return ParameterSet(
+            beta=f(self.beta, other.beta), alpha0=f(self.alpha0, other.alpha0),
+            deadbands=tuple(f(a, b) for a, b in zip(self.deadbands, other.deadbands,
+                                                    strict=True)),
+            K=tuple(tuple(f(a, b) for a, b in zip(Ka, Kb, strict=True))
+                    for Ka, Kb in zip(self.K, other.K, strict=True)))
 
     def on_rig(self, rig: Rig) -> Rig:
         """``rig`` with these values (a ``ParameterSet[float]``) for beta, alpha0, the
@@ -113,9 +127,3 @@ def status_of(stderr: float | None, status: str | None) -> str:
     if status is not None:
         return status
     return NOT_DETERMINED if stderr == 0.0 else ESTIMATED
-
-
-def entries(ps: ParameterSet[Any]) -> list[Any]:
-    """The entries of ``ps`` in the order of the model's description: beta, alpha0, the
-    deadbands, then each valve's table."""
-    return [ps.beta, ps.alpha0, *ps.deadbands, *(k for Ki in ps.K for k in Ki)]

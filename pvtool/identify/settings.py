@@ -2,7 +2,8 @@
 
 :class:`IdentifySettings` groups them by the step that uses them: preprocessing
 (:class:`PreprocessSettings`), stage 1 (:class:`EquationErrorSettings`), stage 2
-(:class:`OutputErrorSettings`), the uncertainty (:class:`UncertaintySettings`), the
+(:class:`OutputErrorSettings`) and its other starts (:class:`StartsSettings`), the
+uncertainty (:class:`UncertaintySettings`), the
 subset of long logs (:class:`SubsetSettings`) and the validation
 (:class:`ValidationSettings`). :func:`pvtool.identify.pipeline.identify` takes one and
 passes each part down to the functions of its step, explicitly: nothing reads a module
@@ -110,6 +111,17 @@ class OutputErrorSettings:
 
 
 @dataclass(frozen=True)
+class StartsSettings:
+    """The other starts of stage 2 (docs/identification.md, "Multiple starts"): each
+    costs both stages once more where it applies."""
+
+    joint_fit: bool = _f(True, "0/1", "also start from stage 1's deadbands moved to where "
+                         "its joint fit's residual is lower")
+    flat_start: bool = _f(True, "0/1", "also start with a deadband a grid step higher "
+                          "where a table ends with a flat first segment")
+
+
+@dataclass(frozen=True)
 class UncertaintySettings:
     """The standard errors (docs/identification.md, "Uncertainty")."""
 
@@ -120,6 +132,9 @@ class UncertaintySettings:
                                     "range 1.5..2.5 V as a uniform distribution")
     db_step: float = _f(1.0e-3, "V", "step of the central difference of stage 1's "
                         "regressors in a deadband")
+    scale_stage1: bool = _f(True, "0/1", "scale stage 1's covariance by its discrepancy "
+                            "with stage 2 on the parameters both estimate (off: stage 1's "
+                            "own sandwich)")
 
 
 @dataclass(frozen=True)
@@ -152,6 +167,7 @@ class IdentifySettings:
     preprocess: PreprocessSettings = field(default_factory=PreprocessSettings)
     equation_error: EquationErrorSettings = field(default_factory=EquationErrorSettings)
     output_error: OutputErrorSettings = field(default_factory=OutputErrorSettings)
+    starts: StartsSettings = field(default_factory=StartsSettings)
     uncertainty: UncertaintySettings = field(default_factory=UncertaintySettings)
     subset: SubsetSettings = field(default_factory=SubsetSettings)
     validation: ValidationSettings = field(default_factory=ValidationSettings)
@@ -164,12 +180,17 @@ def settings_toml(settings: IdentifySettings) -> str:
                          "SI units")
 
 
+def default_toml() -> str:
+    """The settings file of the defaults (``pvtool identify --print-settings``)."""
+    return settings_toml(IdentifySettings())
+
+
 #: Settings that may be zero or negative (the others must be positive).
 _SIGNED = {"cavitation_limit": "negative", "first_segment_min": "non-negative"}
 
 
 def settings_problem(settings: IdentifySettings) -> str | None:
-    """The first unusable setting as ``"part.key ..."``, or None: every setting is
+    """The first unusable setting as ``"part.key ..."``, or None: every number is
     positive except ``cavitation_limit`` (negative, gauge) and ``first_segment_min``
     (non-negative); the Savitzky-Golay order is at least 1 and the residual
     autocorrelation has at least 2 lags."""
@@ -177,6 +198,8 @@ def settings_problem(settings: IdentifySettings) -> str | None:
         obj = getattr(settings, part.name)
         for f in dataclasses.fields(obj):
             v, need = getattr(obj, f.name), _SIGNED.get(f.name, "positive")
+            if isinstance(v, bool):
+                continue
             ok = {"negative": v < 0, "non-negative": v >= 0, "positive": v > 0}[need]
             if f.name == "n_lags":
                 ok, need = v >= 2, "at least 2"

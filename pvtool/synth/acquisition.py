@@ -76,7 +76,7 @@ def sensor_readings(frame: pd.DataFrame, t: np.ndarray, truth: Rig, extra: Truth
     quantised and the pressures get their transducer offsets and noise; finally
     single samples are removed (:func:`dropped_samples`). Jitter, noise and drops draw
     from their own streams spawned from ``rng``, so the first seconds of a log do not
-    depend on its duration. SI units, columns as :func:`simulate_log`.
+    depend on its duration. SI units, columns as :func:`~pvtool.synth.logs.simulate_log`.
     """
     n, dt = len(t), float(t[1] - t[0])
     jitter_rng, noise_rng, drop_rng = rng.spawn(3)

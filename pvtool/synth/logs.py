@@ -3,7 +3,7 @@
 The excitation operator (:mod:`pvtool.synth.operator`) runs the recommended excitation on
 the truth plant (:mod:`pvtool.synth.truth_plant`: the rig of the truth file with friction,
 a tank-pressure ripple and entrained air), simulated by the engine with fixed RK4
-substeps of :data:`SUBSTEP` s. This rig's valves are large for its cylinder, so the boom
+substeps (:attr:`SynthSettings.substep`). This rig's valves are large for its cylinder, so the boom
 is fast and, as on a real rig, chambers still cavitate now and then (a few % of the
 samples); identification excludes those samples.
 
@@ -41,16 +41,13 @@ from pvtool.synth.acquisition import SensorSpec, sensor_readings
 from pvtool.synth.operator import ExcitationOperator, OperatorParams, excitation_schedule
 from pvtool.synth.truth_plant import TruthParams, TruthPlant, TruthPlantParams, tank_pressure
 
-#: Substep of the truth simulation's RK4 integration, s.
-SUBSTEP = 1.0e-4
-
 
 @dataclass(frozen=True)
 class LogSpec:
     """One synthetic log: file name, duration (s), payload (kg), sample rate (Hz), the
     valve groups used (names of :data:`~pvtool.synth.operator.UP_PAIRS` /
     :data:`~pvtool.synth.operator.DOWN_PAIRS`), the column
-    units written (pressure and angle units of ``RIG_LOG_FORMAT.md``), the starting
+    units written (pressure and angle units of docs/rig-logs.md), the starting
     angle (rad) and whether the ``payload_kg`` metadata line is written."""
 
     name: str
@@ -75,7 +72,8 @@ DEFAULT_LOGS = (
 
 def simulate_log(rig: Rig, truth: Rig, spec: LogSpec, rng: np.random.Generator, *,
                  sensors: SensorSpec | None = None, extra: TruthParams | None = None,
-                 operator: OperatorParams | None = None) -> pd.DataFrame:
+                 operator: OperatorParams | None = None, substep: float = 1.0e-4
+                 ) -> pd.DataFrame:
     """Run the operator on the truth plant and return the logged signals in SI units.
 
     Parameters
@@ -103,8 +101,8 @@ def simulate_log(rig: Rig, truth: Rig, spec: LogSpec, rng: np.random.Generator, 
     ctrl = ExcitationOperator(np.vstack([sched, Pt_true[None, :]]), operator)
     plant = TruthPlant()
     pp = TruthPlantParams(truth, mL=spec.payload, extra=extra)
-    substeps = max(1, int(round(dt / SUBSTEP)))
-    # Fixed RK4 substeps of SUBSTEP s: the truth does not depend on a step heuristic.
+    substeps = max(1, int(round(dt / substep)))
+    # Fixed RK4 substeps: the truth does not depend on a step heuristic.
     engine = Engine(plant, ctrl, pp, SimConfig(dt=dt, substeps=substeps, adaptive=False,
                                                chunk=1000))
     x0 = plant.initial_state(spec.q0, pp, P2=truth.supply.Pt + 2.0e5)
@@ -118,7 +116,7 @@ def _decimals(step: float) -> int:
 
 def log_csv_text(data: pd.DataFrame, spec: LogSpec, metadata: dict[str, str],
                  sensors: SensorSpec | None = None) -> str:
-    """The CSV text of a rig log (``RIG_LOG_FORMAT.md``) from SI ``data``.
+    """The CSV text of a rig log (docs/rig-logs.md) from SI ``data``.
 
     Pressures are written in ``spec.pressure_unit``, the angle in ``spec.angle_unit``;
     every number with as many decimals as the sensor resolution needs.
@@ -163,20 +161,21 @@ def write_gzip_text(path: Path, text: str, *, force: bool = True) -> None:
 class SynthSettings:
     """What :func:`synthesize_logs` writes: the seed of the excitation and the noise (the
     same seed gives identical files), the logs (:data:`DEFAULT_LOGS`: ident_1, ident_2,
-    validation), the sensor and truth-plant settings, and whether existing files are
-    replaced."""
+    validation), the sensor and truth-plant settings, whether existing files are
+    replaced and the substep (s) of the truth simulation's fixed-step RK4."""
 
     seed: int = 0
     specs: Sequence[LogSpec] = DEFAULT_LOGS
     sensors: SensorSpec = field(default_factory=SensorSpec)
     extra: TruthParams = field(default_factory=TruthParams)
     force: bool = True
+    substep: float = 1.0e-4
 
 
 def synthesize_logs(rig: Rig, truth: Rig, out_dir: str | Path,
                     options: SynthSettings | None = None,
                     progress: Callable[[str], None] | None = None) -> list[Path]:
-    """Write synthetic rig logs (gzip CSV, ``RIG_LOG_FORMAT.md``) made from ``truth``.
+    """Write synthetic rig logs (gzip CSV, docs/rig-logs.md) made from ``truth``.
 
     Parameters
     ----------
@@ -213,7 +212,8 @@ def _synth_one(rig: Rig, truth: Rig, spec: LogSpec, opt: SynthSettings, tmp: Pat
     """Simulate the log ``spec`` and write it gzip-compressed into ``tmp``."""
     seed, sensors = opt.seed, opt.sensors
     rng = np.random.default_rng([int(seed), zlib.crc32(spec.name.encode("utf-8"))])
-    data = simulate_log(rig, truth, spec, rng, sensors=sensors, extra=opt.extra)
+    data = simulate_log(rig, truth, spec, rng, sensors=sensors, extra=opt.extra,
+                        substep=opt.substep)
     meta = {"rig": f"{truth.name} (synthetic)"}
     if spec.write_payload:
         meta["payload_kg"] = f"{spec.payload:g}"

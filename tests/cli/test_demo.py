@@ -17,7 +17,7 @@ def test_demo_writes_the_main_job(tmp_path, monkeypatch):
     monkeypatch.setenv("SOURCE_DATE_EPOCH", "1700000000")
     a = tmp_path / "a"
     # (without the leave-one-log-out folds, which double the identification time; they
-    # are tested in tests/identify/test_crossval.py and tests/report/test_tables.py)
+    # are tested in tests/identify/evaluation/test_crossval.py and tests/report/test_tables.py)
     res = runner.invoke(app, ["--quiet", "demo", "--out", str(a), "--data", str(DATA),
                               "--no-cross-validate"], catch_exceptions=False)
     assert res.exit_code == 0, res.output

@@ -12,6 +12,7 @@ from typer.testing import CliRunner
 
 from pvtool.cli import app
 from pvtool.identify.estimation.preprocess import min_rows
+from pvtool.identify.settings import IdentifySettings
 from pvtool.model.rigfile import MAX_KNOTS, load_rig
 
 DATA = Path(__file__).resolve().parents[2] / "data"
@@ -72,7 +73,7 @@ def _log(tmp: Path, n: int) -> Path:
 
 
 def test_identify_on_10_and_11_row_logs(tmp_path):
-    need = min_rows(0.001)
+    need = min_rows(0.001, IdentifySettings().preprocess)
     for n in (10, 11, need - 1):
         log = _log(tmp_path, n)
         res = runner.invoke(app, ["identify", str(log), "--rig", str(RIG),
@@ -94,7 +95,8 @@ def test_validate_on_a_10_row_log(tmp_path):
 
 def test_the_stated_minimum_is_enough_to_be_identified(tmp_path):
     # min_rows rows pass the length check: what stops this log is its lack of excitation.
-    res = runner.invoke(app, ["identify", str(_log(tmp_path, min_rows(0.001))),
+    n = min_rows(0.001, IdentifySettings().preprocess)
+    res = runner.invoke(app, ["identify", str(_log(tmp_path, n)),
                               "--rig", str(RIG), "--out", str(tmp_path / "m.toml")])
     assert res.exit_code == 2
     assert "no valve is opened" in _one_error(res)

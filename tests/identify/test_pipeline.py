@@ -27,10 +27,11 @@ from pvtool.commands.identify import IdentifyOptions, run_identify
 from pvtool.errors import InputError
 from pvtool.identify.estimation.preprocess import prepare
 from pvtool.identify.pipeline import IdentifyResult, identify
-from pvtool.identify.readers import read_log
+from pvtool.identify.readers import ReadOptions, read_log
 from pvtool.identify.readers.units import UNIT_FACTORS
 from pvtool.identify.results.modelfile import load_identification, model_toml, save_model
 from pvtool.identify.results.summary import SUMMARY_FORMAT, IdentificationSummary
+from pvtool.identify.settings import IdentifySettings
 from pvtool.model.params import VALVE_NAMES, Rig
 from pvtool.model.rigfile import load_rig
 from pvtool.model.valves import flow_gain, full_open_gain
@@ -50,7 +51,7 @@ def truth() -> Rig:
 @pytest.fixture(scope="module")
 def bundled(rig: Rig) -> IdentifyResult:
     """Identification of the bundled logs (computed once for the module)."""
-    return identify(IDENT, rig, VALID, rig_path=DATA / "rig.toml")
+    return identify(IDENT, rig, VALID, other_inputs=((DATA / "rig.toml", "nominal rig"),))
 
 
 def _doc(result: IdentifyResult) -> dict:
@@ -287,9 +288,9 @@ VARIANTS = {
 @pytest.mark.parametrize("variant", sorted(VARIANTS))
 def test_rewritten_log_preprocesses_the_same(variant: str, rig: Rig, tmp_path: Path) -> None:
     """Units, column order and metadata do not change what identification sees."""
-    ref = prepare(read_log(VALID), rig)
+    ref = prepare(read_log(VALID), rig, IdentifySettings().preprocess)
     log = read_log(rewrite(VALID, tmp_path / "v.csv", **VARIANTS[variant]))
-    prep = prepare(log, rig)
+    prep = prepare(log, rig, IdentifySettings().preprocess)
     assert log.payload_kg == (None if variant == "no_payload" else 10.0)
     np.testing.assert_allclose(prep.t, ref.t, rtol=1e-9, atol=1e-9)
     for name in ("x_L", "xLd", "P1", "P2", "Ps", "Pt", "dP1", "dP2", "x"):
@@ -417,7 +418,7 @@ def test_drop_bad_rows(rig: Rig, tmp_path: Path) -> None:
     bad.write_text("\n".join(text) + "\n")
     with pytest.raises(InputError, match="drop-bad-rows"):
         identify([bad], rig, None)
-    res = identify([bad], rig, None, drop_bad_rows=True)
+    res = identify([bad], rig, None, read=ReadOptions(drop_bad_rows=True))
     assert any("dropped 3 rows" in n for n in res.notices)
     assert dataclasses.is_dataclass(res.model)
 
@@ -478,6 +479,6 @@ def test_entrained_air_interval_holds_the_truth_without_sensor_offsets(
     specs = tuple(s for s in DEFAULT_LOGS if s.name.startswith("ident_"))
     paths = synthesize_logs(rig, truth, tmp_path, SynthSettings(seed=1, specs=specs,
                                                                 sensors=sensors, extra=extra))
-    res = identify(paths, rig, None, rig_path=DATA / "rig.toml")
+    res = identify(paths, rig, None, other_inputs=((DATA / "rig.toml", "nominal rig"),))
     a = res.summary.alpha0
     assert a.status == "estimated" and a.ci95[0] <= extra.alpha0 <= a.ci95[1], a

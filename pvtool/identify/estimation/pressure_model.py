@@ -77,14 +77,15 @@ class Layout:
         a = 6 + sum(self.n_knots[:i])
         return slice(a, a + self.n_knots[i])
 
-    def vector(self, ps: ParameterSet[Any]) -> np.ndarray:
-        """``p`` of the entries of ``ps`` (each valve's table without ``K[0]``)."""
-        p = np.zeros(self.size)
+    def vector(self, ps: ParameterSet[Any], dtype: type = float) -> np.ndarray:
+        """The entries of ``ps`` in ``p``'s order (each valve's table without ``K[0]``),
+        as an array of ``dtype`` (``object`` for statuses)."""
+        p = np.zeros(self.size, dtype=dtype)
         p[0] = ps.beta
         p[self._air()] = ps.alpha0
         p[1:6] = ps.deadbands
         for i in range(5):
-            p[self._knots(i)] = np.asarray(ps.K[i], dtype=float)[1:]
+            p[self._knots(i)] = np.asarray(ps.K[i], dtype=dtype)[1:]
         return p
 
     def named(self, p: np.ndarray | Sequence[Any], k0: Any = 0.0) -> ParameterSet[Any]:

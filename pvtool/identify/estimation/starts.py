@@ -19,7 +19,9 @@ little, as their free sets do). The starts, in order:
   Gauss-Newton can end so from a stage-1 deadband that was already low), both stages
   again with that deadband one grid step higher.
 
-What was tried is returned as :class:`Refit` records, which the identification prints.
+Each of the other starts can be switched off
+(:class:`~pvtool.identify.settings.StartsSettings`). What was tried is returned as
+:class:`Refit` records, which the identification prints.
 """
 
 from __future__ import annotations
@@ -89,7 +91,7 @@ class Refit:
         a, b = self.rms_before, self.rms_after
         lower = _mean_square(b) < _mean_square(a)
         if self.kept:
-            verdict = ("refit kept" if self.flat_after == self.flat_before else
+            verdict = ("refit kept" if lower else
                        "refit kept: its table rises from its deadband, the first fit's did not")
         else:
             verdict = ("not lower: first fit kept" if not lower else
@@ -187,7 +189,9 @@ def best_fit(preps: Sequence[Prepared], st: Stacked, rig: Rig, s1: Stage1Result,
     f = _Fitter(preps=preps, st=st, rig=rig, model=model, settings=settings)
     best = f.candidate(s1)
     refits = []
-    for kind, make in ((JOINT_FIT, _joint_fit_start), (FLAT_START, _flat_start)):
+    tried = ((JOINT_FIT, _joint_fit_start, settings.starts.joint_fit),
+             (FLAT_START, _flat_start, settings.starts.flat_start))
+    for kind, make in ((k, m) for k, m, on in tried if on):
         start = make(f, best)
         if start is None:
             continue

@@ -1,7 +1,7 @@
 """Units of rig log columns and their conversion to SI.
 
 A rig log column name may carry its unit in square brackets, e.g. ``P1[bar]`` or
-``q2 [deg]`` (see ``RIG_LOG_FORMAT.md``). Accepted units and their SI factors:
+``q2 [deg]`` (docs/rig-logs.md, "Units"). Accepted units and their SI factors:
 
 - pressure (SI: Pa): ``Pa``, ``kPa``, ``MPa``, ``bar`` (1e5 Pa), ``psi`` (6894.757293168 Pa)
 - angle (SI: rad): ``rad``, ``deg``

@@ -58,9 +58,9 @@ def model_toml(result: Any, date: str | None = None) -> str:
     :func:`load_identification`); ``nan`` means not estimated, a
     status ``at bound`` or ``not determined`` means the value has no standard error,
     ``from stage 1`` a value stage 2 kept at its stage-1 value, with stage 1's standard
-    error (scaled, :func:`~pvtool.identify.uncertainty.twostep.discrepancy_scale`), ``nominal`` a
+    error (scaled, :func:`~pvtool.identify.uncertainty.stage1.discrepancy_scale`), ``nominal`` a
     deadband stage 1 left at its nominal value, with the design
-    range's (:data:`pvtool.identify.results.summary.STATUSES`; ``""`` for a knot not identified).
+    range's (:data:`pvtool.identify.parameters.STATUSES`; ``""`` for a knot not identified).
     ``[provenance]``: pvtool version, date (:func:`provenance_date`), the
     input files with their SHA-256 and the fit figures (%).
     """

@@ -178,13 +178,14 @@ def frozen_covariance(st: Stacked, rig: Rig, s1: Stage1Result, par: Parametrisat
     (:func:`nominal_deadbands`) as stage 1 leaves them, and the factor:
     :func:`stage1_covariance` of the logs ``st`` times :func:`discrepancy_scale` of stage
     1's start ``par.theta0`` against stage 2's values ``theta2`` of the parameters
-    ``free`` (a mask over ``par``'s); the nominal deadbands with variance
-    ``nominal_deadband_sd`` squared (V^2, not scaled, uncorrelated with each other), and
-    through stage 1's response to them, ``D = d theta1 / d db``, covariance ``D s^2 D^T``
-    of its values and ``D s^2`` between them and the deadbands."""
+    ``free`` (a mask over ``par``'s; 1 with ``scale_stage1`` off); the nominal deadbands
+    with variance ``nominal_deadband_sd`` squared (V^2, not scaled, uncorrelated with
+    each other), and through stage 1's response to them, ``D = d theta1 / d db``,
+    covariance ``D s^2 D^T`` of its values and ``D s^2`` between them and the deadbands."""
     n, m = par.kind.size, sum(nominal_deadband_valves(s1))
     V_s, D = stage1_covariance(st, rig, s1, par, settings)
-    c2 = discrepancy_scale(par.theta0[free], theta2, np.diag(V_s)[free])
+    c2 = (discrepancy_scale(par.theta0[free], theta2, np.diag(V_s)[free])
+          if settings.uncertainty.scale_stage1 else 1.0)
     s2 = settings.uncertainty.nominal_deadband_sd**2
     V1 = np.zeros((n + m, n + m))
     V1[:n, :n] = c2 * V_s + s2 * (D @ D.T)
@@ -204,7 +205,7 @@ def discrepancy_scale(theta1: np.ndarray, theta2: np.ndarray, var1: np.ndarray) 
     mean((theta2 - theta1)^2 / var1))`` over the ``n`` parameters compared, ``t / z`` the
     ratio of the 97.5 % quantiles of Student's t with ``n`` degrees of freedom and of the
     normal distribution (the scale is estimated from ``n`` squares, so that ``estimate +-
-    1.96 SE`` keeps 95 %: tests/identify/test_twostep.py). The mean's expectation is
+    1.96 SE`` keeps 95 %: tests/identify/uncertainty/test_twostep.py). The mean's expectation is
     ``1 + V2 / V1`` if stage 1 were unbiased and the stages independent, so the factor
     errs on the wide side; it assumes stage 1 errs alike, in units of its SE, on the
     values stage 2 keeps as on those it estimates.

@@ -82,15 +82,16 @@ def prior_status(status: Sequence[str], M: np.ndarray, keep: np.ndarray, var: np
     Parameters
     ----------
     status : sequence of str
-        Per entry of ``p``: :func:`~pvtool.identify.estimation.shooting.parameter_status` of the
+        Per entry of ``p``: :func:`~pvtool.identify.uncertainty.status.parameter_status` of the
         final (free) parameters.
     M : numpy.ndarray
         Columns of ``p`` of all parameters, free and frozen, the last ``n_nominal`` the
-        :func:`nominal_deadbands`.
+        :func:`~pvtool.identify.uncertainty.stage1.nominal_deadbands`.
     keep : numpy.ndarray of bool
         The free parameters (the columns of ``M``).
     var : numpy.ndarray
-        Variance of each parameter (diagonal of :func:`two_step`'s covariance).
+        Variance of each parameter (the diagonal of the covariance of
+        :func:`~pvtool.identify.uncertainty.twostep.two_step`).
     n_nominal : int
         Number of nominal deadbands at the end of ``M``.
 

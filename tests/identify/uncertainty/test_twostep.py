@@ -11,24 +11,27 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pvtool.identify import output_error as oe
-from pvtool.identify import twostep
 from pvtool.identify.estimation.continuity import Problem, nnls_normal, stack
 from pvtool.identify.estimation.equation_error import equation_error
+from pvtool.identify.estimation.output_error import output_error
 from pvtool.identify.estimation.preprocess import prepare
+from pvtool.identify.estimation.pressure_model import PressureModel
 from pvtool.identify.estimation.shooting import DEADBAND, KNOT_INCREMENT, Parametrisation
 from pvtool.identify.parameters import ESTIMATED, FROM_STAGE1, NOMINAL, NOT_DETERMINED
 from pvtool.identify.readers import read_log
+from pvtool.identify.settings import IdentifySettings
+from pvtool.identify.uncertainty import stage1
+from pvtool.identify.uncertainty.compose import uncertainty
 from pvtool.identify.uncertainty.sandwich import bartlett_meat
-from pvtool.identify.uncertainty.status import parameter_status, prior_status
+from pvtool.identify.uncertainty.stage1 import nominal_deadbands
+from pvtool.identify.uncertainty.status import at_bounds, parameter_status, prior_status
 from pvtool.identify.uncertainty.twostep import two_step
 from pvtool.model.params import Rig
 from pvtool.model.rigfile import load_rig
 from pvtool.synth.logs import LogSpec, SynthSettings, synthesize_logs
 
-DATA = Path(__file__).resolve().parents[2] / "data"
-#: Stage 2's own functions, before any test wraps them.
-FREEZE, TWO_STEP = oe.freeze, twostep.two_step
+DATA = Path(__file__).resolve().parents[3] / "data"
+SETTINGS = IdentifySettings()
 
 
 def test_bartlett_meat_equals_the_direct_lag_sum() -> None:
@@ -76,42 +79,42 @@ def tiny(rig: Rig, tmp_path_factory):
     spec = LogSpec("ident.csv.gz", 8.0, 0.0)
     path = synthesize_logs(rig, truth, tmp_path_factory.mktemp("tiny"),
                            SynthSettings(seed=3, specs=(spec,)))[0]
-    prep = prepare(read_log(path), rig)
-    return prep, equation_error(stack([prep], rig), rig)
+    prep = prepare(read_log(path), rig, SETTINGS.preprocess)
+    st = stack([prep], rig)
+    return prep, st, equation_error(st, rig, SETTINGS.equation_error)
 
 
-def _stage2(monkeypatch, prep, rig, s1, pick, shift: float):
-    """Stage 2 with the parameter ``pick(par)`` frozen at its stage-1 value + ``shift``,
-    converged tightly; the free parameters, the two-step ``d theta2 / d theta1`` and the
-    condensed Gauss-Newton matrix of the free parameters."""
-    got: dict = {}
-
-    def freeze_one(H, rss, n_res, theta, par, L):
+def _frozen_rule(pick, shift: float = 0.0):
+    """A freezing rule of stage 2 that holds the parameter ``pick(par)`` at its stage-1
+    value + ``shift`` and keeps the others free."""
+    def rule(H, rss, n_res, theta, par, L):
         keep = np.ones(theta.size, dtype=bool)
         keep[pick(par)] = False
-        return keep
-
-    def freeze_shifted(par, theta, keep):
-        th = theta.copy()
-        th[~keep] += shift
-        return FREEZE(par, th, keep)
-
-    def capture(cov2, H, keep, V1, active=None):
-        out = TWO_STEP(cov2, H, keep, V1, active)
-        got["dth"] = out[1][:, 0]
-        got["H22"] = H[np.ix_(keep, keep)]
-        return out
-
-    monkeypatch.setattr(oe, "determined", freeze_one)
-    monkeypatch.setattr(oe, "freeze", freeze_shifted)
-    monkeypatch.setattr(twostep, "two_step", capture)
-    monkeypatch.setattr(oe, "TOL", 1e-12)
-    monkeypatch.setattr(oe, "MAX_ITER", 25)
-    s2, _ = oe.output_error([prep], rig, s1)
-    return s2.theta, got["dth"], got["H22"]
+        held = theta.copy()
+        held[~keep] += shift
+        return keep, held
+    return rule
 
 
-def test_sensitivity_to_a_frozen_value_matches_rerunning_stage_2(monkeypatch, tiny, rig):
+def _stage2(prep, rig, s1, pick, shift: float):
+    """Stage 2 with the parameter ``pick(par)`` frozen at its stage-1 value + ``shift``,
+    converged tightly; the free parameters, the two-step ``d theta2 / d theta1`` of the
+    frozen one (as the uncertainty forms it: at the optimum, in the directions of every
+    parameter, the free ones at a bound held) and the condensed Gauss-Newton matrix of
+    the free parameters."""
+    tight = dataclasses.replace(SETTINGS.output_error, tol=1e-12, max_iter=25)
+    model = PressureModel(rig, prep.dt, tight)
+    opt = output_error([prep], rig, s1, model, tight, freeze_rule=_frozen_rule(pick, shift))
+    nom = nominal_deadbands(s1, opt.layout)
+    M = np.hstack([opt.full.M, nom])
+    keep = np.concatenate([opt.keep, np.zeros(nom.shape[1], dtype=bool)])
+    H = opt.information(M).H
+    zero = np.zeros_like(H)  # the sensitivity does not depend on the covariances
+    _, dth = two_step(zero[np.ix_(keep, keep)], H, keep, zero, at_bounds(opt.par, opt.theta))
+    return opt.theta, dth[:, 0], H[np.ix_(keep, keep)]
+
+
+def test_sensitivity_to_a_frozen_value_matches_rerunning_stage_2(tiny, rig):
     """``-H22^-1 H21`` (Gauss-Newton, condensed) against the central difference of the
     re-solved free parameters with one frozen value (a deadband, else the first knot
     increment) moved by +-h, compared in the norm of the information ``H22`` (its
@@ -121,15 +124,15 @@ def test_sensitivity_to_a_frozen_value_matches_rerunning_stage_2(monkeypatch, ti
     value moves, and ``two_step`` holds them (its ``active``): on the 12-knot grid of
     data/rig.toml the difference is 1.8, 1.9, 2.2 and 3.0 % at +-0.5, 1, 2 and 4 mV, and
     was 9.5, 9.7, 10.2 and 11.1 % with them free."""
-    prep, s1 = tiny
+    prep, _, s1 = tiny
 
     def pick(par):
         db = np.flatnonzero(par.kind == DEADBAND)
         return int(db[0]) if db.size else int(np.flatnonzero(par.kind == KNOT_INCREMENT)[0])
 
     h = 2e-3
-    th_p, dth, H22 = _stage2(monkeypatch, prep, rig, s1, pick, +h)
-    th_m, _, _ = _stage2(monkeypatch, prep, rig, s1, pick, -h)
+    th_p, dth, H22 = _stage2(prep, rig, s1, pick, +h)
+    th_m, _, _ = _stage2(prep, rig, s1, pick, -h)
     fd = (th_p - th_m) / (2 * h)
     R = np.linalg.cholesky(H22).T
 
@@ -144,10 +147,10 @@ def test_stage1_jacobian_reproduces_stage_1s_normal_equations(tiny, rig) -> None
     """The stage-1 covariance's design (its columns in beta and the knot increments) is
     stage 1's own: ``J^T J`` is the normal matrix that stage 1 assembles blockwise, and
     the deadband columns exist for the identified deadbands only."""
-    prep, s1 = tiny
-    prob = Problem(stack([prep], rig), rig, s1.weights)
-    r, J, blocks, sol, _ = twostep._jacobian(prob, s1)
-    nm = prob.assemble(s1.deadbands, s1.free)
+    _, st, s1 = tiny
+    prob = Problem(st, rig, s1.weights, SETTINGS.equation_error)
+    r, J, blocks, sol, _ = stage1._jacobian(prob, s1, SETTINGS.uncertainty.db_step)
+    nm = prob.assemble(s1.params.deadbands, s1.free)
     n = nm.G.shape[0]
     assert np.allclose(J[:, :n].T @ J[:, :n], nm.G, rtol=1e-9, atol=1e-12 * np.abs(nm.G).max())
     assert J.shape[1] == n + sum(s1.deadband_identified[i] for i, _, _ in blocks)
@@ -166,18 +169,18 @@ def test_stage1_response_to_a_nominal_deadband_matches_resolving_stage_1(tiny, r
     pressure heavily, and one of them crossing v3's opening between 0.5 and 1 mV moves
     the re-solve by a jump: at +-1, 2, 4, 8 mV the difference is 27, 14, 7, 4 % (v3), at
     +-0.5 mV 0.02 %; the derivative is checked between crossings."""
-    prep, s1 = tiny
+    _, st, s1 = tiny
     s1n = dataclasses.replace(s1, deadband_identified=(False,) * 5)
-    prob = Problem(stack([prep], rig), rig, s1n.weights)
-    r, J, blocks, sol, rhs = twostep._jacobian(prob, s1n)
+    prob = Problem(st, rig, s1n.weights, SETTINGS.equation_error)
+    r, J, blocks, sol, rhs = stage1._jacobian(prob, s1n, SETTINGS.uncertainty.db_step)
     assert rhs.shape == (J.shape[1], len(blocks)) and J.shape[1] == sol.size
-    S = twostep.bounded_response(J.T @ J, sol, rhs)  # as stage1_covariance, before its map
+    S = stage1.bounded_response(J.T @ J, sol, rhs)  # as stage1_covariance, before its map
     R = np.linalg.cholesky(J.T @ J).T
     h = 5e-4
     for col, (i, _, _) in enumerate(blocks):
         moved = []
         for d in (+h, -h):
-            dbs = list(s1n.deadbands)
+            dbs = list(s1n.params.deadbands)
             dbs[i] += d
             nm = prob.assemble(dbs, s1n.free)
             moved.append(nnls_normal(nm.G, nm.h, nm.bb)[0])
@@ -222,11 +225,11 @@ def test_discrepancy_scale_is_the_mean_squared_standardised_difference() -> None
     var = np.array([0.25, 1.0, 0.0, np.nan])  # the last two have no variance: left out
     th2 = th1 + np.array([1.0, 0.0, 5.0, 5.0])  # 2 SE and 0 SE apart
     t_over_z = 4.302653 / 1.959964  # 97.5 % quantiles: Student's t, 2 dof; normal
-    assert twostep.discrepancy_scale(th1, th2, var) == pytest.approx(
+    assert stage1.discrepancy_scale(th1, th2, var) == pytest.approx(
         t_over_z**2 * (4.0 + 0.0) / 2, rel=1e-6)
-    assert twostep.discrepancy_scale(th1, th1 + 0.1 * np.sqrt([0.25, 1.0, 1.0, 1.0]),
+    assert stage1.discrepancy_scale(th1, th1 + 0.1 * np.sqrt([0.25, 1.0, 1.0, 1.0]),
                                      var) == 1.0  # never narrower than stage 1's own
-    assert twostep.discrepancy_scale(th1, th2, np.zeros(4)) == 1.0
+    assert stage1.discrepancy_scale(th1, th2, np.zeros(4)) == 1.0
 
 
 @pytest.mark.parametrize("understated", [1.0, 3.0])
@@ -244,7 +247,7 @@ def test_discrepancy_scale_gives_the_kept_values_their_coverage(understated) -> 
     for _ in range(4000):
         th1 = sd1 * understated * rng.normal(size=12)  # truth 0
         th2 = 0.1 * sd1[keep] * rng.normal(size=8)
-        c2 = twostep.discrepancy_scale(th1[keep], th2, sd1[keep] ** 2)
+        c2 = stage1.discrepancy_scale(th1[keep], th2, sd1[keep] ** 2)
         z = np.abs(th1[~keep]) / sd1[~keep]
         plain.append(z <= 1.959964)
         scaled.append(z <= 1.959964 * np.sqrt(c2))
@@ -257,32 +260,28 @@ def test_discrepancy_scale_gives_the_kept_values_their_coverage(understated) -> 
         assert 0.935 <= scaled_cov <= 0.965, (plain_cov, scaled_cov)
 
 
-def test_stage2_scales_the_whole_two_step_term_by_the_discrepancy(monkeypatch, tiny, rig):
+def test_stage2_scales_the_whole_two_step_term_by_the_discrepancy(tiny, rig):
     """With one value frozen, the covariance of p minus stage 2's own (frozen values
     exact) and minus the grid term (which does not come from stage 1) is the two-step
-    term; with the factor of :func:`twostep.discrepancy_scale` it is exactly that factor
+    term; with the factor of :func:`stage1.discrepancy_scale` it is exactly that factor
     times the term without it (the nominal-deadband prior set to 0, which the factor does
     not touch)."""
-    prep, s1 = tiny
-    monkeypatch.setattr(twostep, "NOMINAL_DEADBAND_SD", 0.0)
-
-    def freeze_one(H, rss, n_res, theta, par, L):
-        keep = np.ones(theta.size, dtype=bool)
-        keep[int(np.flatnonzero(par.kind == KNOT_INCREMENT)[-1])] = False
-        return keep
-
-    monkeypatch.setattr(oe, "determined", freeze_one)
-    s2, _ = oe.output_error([prep], rig, s1)
-    monkeypatch.setattr(twostep, "discrepancy_scale", lambda *a: 1.0)
-    s2_one, _ = oe.output_error([prep], rig, s1)
-    assert s2.stage1_scale > 1.0 and s2_one.stage1_scale == 1.0
-    assert np.array_equal(s2.p, s2_one.p)
-    assert np.array_equal(s2.grid_var, s2_one.grid_var)
-    term = s2.cov_p - np.diag(s2.grid_var) - s2.cov_p_stage2
-    term_one = s2_one.cov_p - np.diag(s2_one.grid_var) - s2_one.cov_p_stage2
+    prep, st, s1 = tiny
+    model = PressureModel(rig, prep.dt, SETTINGS.output_error)
+    opt = output_error([prep], rig, s1, model, SETTINGS.output_error, freeze_rule=_frozen_rule(
+        lambda par: int(np.flatnonzero(par.kind == KNOT_INCREMENT)[-1])))
+    no_prior = dataclasses.replace(SETTINGS.uncertainty, nominal_deadband_sd=0.0)
+    scaled = dataclasses.replace(SETTINGS, uncertainty=no_prior)
+    plain = dataclasses.replace(SETTINGS, uncertainty=dataclasses.replace(
+        no_prior, scale_stage1=False))
+    u, u_one = (uncertainty(s1, opt, st, rig, s) for s in (scaled, plain))
+    assert u.stage1_scale > 1.0 and u_one.stage1_scale == 1.0
+    assert np.array_equal(u.grid_var, u_one.grid_var)
+    term = u.cov_p - np.diag(u.grid_var) - u.cov_p_stage2
+    term_one = u_one.cov_p - np.diag(u_one.grid_var) - u_one.cov_p_stage2
     assert np.abs(term_one).max() > 0.0
     # the term is a difference of two covariances of p: its precision is that of their
     # entries (up to 8e7 times the term's own on the deadbands held at a bound)
-    np.testing.assert_allclose(term, s2.stage1_scale * term_one, rtol=1e-9,
-                               atol=1e-12 * np.abs(s2.cov_p).max())
-    assert FROM_STAGE1 in s2.status_p
+    np.testing.assert_allclose(term, u.stage1_scale * term_one, rtol=1e-9,
+                               atol=1e-12 * np.abs(u.cov_p).max())
+    assert FROM_STAGE1 in u.status.entries()

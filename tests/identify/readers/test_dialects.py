@@ -13,6 +13,7 @@ import pytest
 from pvtool.errors import InputError
 from pvtool.identify.estimation.preprocess import prepare
 from pvtool.identify.readers import COLUMNS, ReadOptions, read_log
+from pvtool.identify.settings import IdentifySettings
 from pvtool.model.params import Rig
 
 N = 60
@@ -259,7 +260,8 @@ def test_readings_within_the_tolerance_are_vacuum(tmp_path, rig: Rig):
     note = next(n for n in log.notices if "below vacuum" in n)
     assert "column 'P2[bar]': 8 readings below vacuum" in note
     assert "lowest -1.3 bar" in note and "0.5 bar" in note
-    prep = prepare(log, rig)  # counted as cavitation, and excluded from fitting
+    # counted as cavitation, and excluded from fitting
+    prep = prepare(log, rig, IdentifySettings().preprocess)
     assert prep.n_cavitation >= 6 and not prep.mask[30:38].any() and prep.mask[100:150].all()
 
 

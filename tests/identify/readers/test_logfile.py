@@ -446,7 +446,7 @@ def test_malformed_column_name(log_path: Path, name: str) -> None:
 
 def test_semicolon_separated_is_read(log_path: Path) -> None:
     """A semicolon-separated log is read: the separator is detected
-    (tests/identify/test_dialects.py has the dialects)."""
+    (tests/identify/readers/test_dialects.py has the dialects)."""
     cols = base_columns()
     write_log(log_path, cols)
     log_path.write_text(log_path.read_text().replace(",", ";"), encoding="utf-8")

@@ -1,4 +1,5 @@
-"""Stage 2 from other stage-1 starts (pvtool.identify.estimation.starts, pvtool.identify.estimation.deadbands) on a
+"""Stage 2 from other starts (pvtool.identify.estimation.starts, with the joint-fit check
+of pvtool.identify.estimation.deadbands) on a
 log of pvtool synth's truth plant (data/truth.toml, every effect on) on which stage 1's
 search ends with v5's deadband 0.35 V low and stage 2 then with a flat first segment:
 seed 1006 of the coverage benchmark, identified with the 10-knot grid data/rig.toml had
@@ -18,20 +19,22 @@ import pytest
 from typer.testing import CliRunner
 
 from pvtool.cli import app
-from pvtool.identify import refits
 from pvtool.identify.estimation.continuity import stack
 from pvtool.identify.estimation.equation_error import equation_error
 from pvtool.identify.estimation.knots import valid_start
 from pvtool.identify.estimation.preprocess import prepare
 from pvtool.identify.estimation.pressure_model import PressureModel
+from pvtool.identify.estimation.starts import FLAT_START, best_fit
 from pvtool.identify.readers import read_log
+from pvtool.identify.settings import IdentifySettings, StartsSettings
 from pvtool.model.params import Rig
 from pvtool.model.rigfile import load_rig, save_rig
 from pvtool.synth.acquisition import load_synth_effects
 from pvtool.synth.logs import LogSpec, SynthSettings, synthesize_logs
 
-DATA = Path(__file__).resolve().parents[2] / "data"
+DATA = Path(__file__).resolve().parents[3] / "data"
 TRUTH = DATA / "truth.toml"
+SETTINGS = IdentifySettings()
 #: Deadband bound of the identification acceptance (tests/identify/test_pipeline.py), V.
 DB_TOL = 0.25
 #: Table bound of the identification acceptance: fraction of the full-open gain.
@@ -113,24 +116,31 @@ def test_deadbands_scored_against_the_joint_fit(seed_1006, coarse_rig, tmp_path)
     assert abs(v5["K"][1] - truth.K[1]) < K_TOL * truth.K[-1], (v5["K"][:3], truth.K[:3])
 
 
-def test_flat_start_refitted_a_grid_step_higher(seed_1006, coarse_rig, monkeypatch):
+def _best_fit(log: Path, rig: Rig, settings: IdentifySettings = SETTINGS):
+    """Stage 1 on ``log``, then stage 2 from every start ``settings`` allows: stage 1's
+    result, the fit kept and the other starts tried."""
+    prep = prepare(read_log(log), rig, settings.preprocess)
+    st = stack([prep], rig)
+    s1 = equation_error(st, rig, settings.equation_error)
+    model = PressureModel(rig, prep.dt, settings.output_error)
+    return (s1, *best_fit([prep], st, rig, s1, model, settings))
+
+
+def test_flat_start_refitted_a_grid_step_higher(seed_1006, coarse_rig):
     # without the joint-fit check, stage 2 from the search's deadbands ends with v5's
     # table flat at its start; the refit from a grid step higher must find the truth's
-    monkeypatch.setattr(refits, "polished_deadbands", lambda *a: None)
     rig = load_rig(coarse_rig)
-    prep = prepare(read_log(seed_1006), rig)
-    s1 = equation_error(stack([prep], rig), rig)
-    model = PressureModel(rig, prep.dt)
-    s1k, s2, done = refits.checked_stage2([prep], rig, s1, model)
-    assert [r.kind for r in done] == [refits.FLAT_START], [r.text() for r in done]
+    no_joint = dataclasses.replace(SETTINGS, starts=StartsSettings(joint_fit=False))
+    _, best, done = _best_fit(seed_1006, rig, no_joint)
+    assert [r.kind for r in done] == [FLAT_START], [r.text() for r in done]
     r = done[0]
     assert r.valves == (V5,) and r.kept, r.text()
     truth = load_rig(TRUTH).valves[V5]
     assert truth.deadband - r.db_before[0] > DB_TOL, r.text()
     assert r.db_start[0] == pytest.approx(r.db_before[0] + rig.valves[V5].opening_grid[1])
     assert sum(np.square(r.rms_after)) < sum(np.square(r.rms_before))
-    assert s1k.deadbands[V5] == pytest.approx(r.db_start[0])
-    _, dbs, K = model.layout.unpack(s2.p)
+    assert best.s1.params.deadbands[V5] == pytest.approx(r.db_start[0])
+    dbs, K = best.s2.params.deadbands, best.s2.params.K
     assert abs(dbs[V5] - truth.deadband) < DB_TOL
     assert abs(K[V5][1] - truth.K[1]) < K_TOL * truth.K[-1]
     assert "stage 2 ended with a flat first table segment" in r.text()
@@ -141,13 +151,10 @@ def test_fine_grid_finds_the_deadband_without_a_refit(seed_1006):
     # search no longer moves v5's deadband down to match it with a straight segment
     rig = load_rig(DATA / "rig.toml")
     assert rig.valves[V5].opening_grid[:5] == (0.0, 0.25, 0.5, 1.0, 1.5)
-    prep = prepare(read_log(seed_1006), rig)
-    s1 = equation_error(stack([prep], rig), rig)
-    s1k, s2, done = refits.checked_stage2([prep], rig, s1, PressureModel(rig, prep.dt))
+    s1, best, done = _best_fit(seed_1006, rig)
     truth = load_rig(TRUTH).valves[V5]
-    assert abs(s1.deadbands[V5] - truth.deadband) < DB_TOL
-    _, dbs, K = PressureModel(rig, prep.dt).layout.unpack(s2.p)
-    assert abs(dbs[V5] - truth.deadband) < DB_TOL
+    assert abs(s1.params.deadbands[V5] - truth.deadband) < DB_TOL
+    assert abs(best.s2.params.deadbands[V5] - truth.deadband) < DB_TOL
     assert not any(r.kept for r in done), [r.text() for r in done]
 
 
@@ -157,17 +164,14 @@ def test_flat_start_not_kept_against_a_refit_that_rises_from_its_deadband(seed_1
     # other way round); that table is not admissible, and the refit is kept
     rig = load_rig(DATA / "rig.toml")
     V3 = 2
-    prep = prepare(read_log(seed_1009_50s), rig)
-    s1 = equation_error(stack([prep], rig), rig)
-    model = PressureModel(rig, prep.dt)
-    s1k, s2, done = refits.checked_stage2([prep], rig, s1, model)
-    flat = [r for r in done if r.kind == refits.FLAT_START]
+    _, best, done = _best_fit(seed_1009_50s, rig)
+    flat = [r for r in done if r.kind == FLAT_START]
     assert len(flat) == 1 and V3 in flat[0].valves and flat[0].kept, [r.text() for r in done]
     r = flat[0]
     truth = load_rig(TRUTH).valves[V3]
     assert truth.deadband - r.db_before[r.valves.index(V3)] > 0.2, r.text()
-    _, dbs, K = model.layout.unpack(s2.p)
+    dbs, K = best.s2.params.deadbands, best.s2.params.K
     assert abs(dbs[V3] - truth.deadband) < DB_TOL
-    assert valid_start(K[V3], rig.valves[V3].opening_grid)
+    assert valid_start(K[V3], rig.valves[V3].opening_grid, SETTINGS.equation_error)
     if sum(np.square(r.rms_after)) >= sum(np.square(r.rms_before)):
         assert "its table rises from its deadband" in r.text()

@@ -1,7 +1,7 @@
-"""The identification summary's statuses (pvtool.identify.results.summary): the values stage 2
-keeps from stage 1 ("from stage 1", "nominal") print and keep their standard error and
-interval through summary.json; files written before (null standard errors, "not
-determined") still read as they did."""
+"""The identification summary's statuses (pvtool.identify.parameters, read and written by
+pvtool.identify.results.summary): the values stage 2 keeps from stage 1 ("from stage 1",
+"nominal") print and keep their standard error and interval through summary.json; files
+written before (null standard errors, "not determined") still read as they did."""
 
 from __future__ import annotations
 
@@ -11,7 +11,6 @@ import pytest
 from identcase import SD_NOMINAL, kept_summary
 
 from pvtool.errors import InputError
-from pvtool.identify import shooting
 from pvtool.identify.parameters import (
     AT_BOUND,
     ESTIMATED,
@@ -28,9 +27,6 @@ from pvtool.model.params import VALVE_NAMES, Rig
 
 def test_new_statuses_have_a_standard_error_and_say_where_it_comes_from():
     assert set(WITH_STDERR) == {ESTIMATED, FROM_STAGE1, NOMINAL} <= set(STATUSES)
-    # the strings stage 2 assigns (pvtool.identify.estimation.shooting) are the ones read here
-    assert (shooting.ESTIMATED, shooting.AT_BOUND, shooting.NOT_DETERMINED,
-            shooting.FROM_STAGE1, shooting.NOMINAL) == STATUSES
     assert Estimate(1.94, 0.012, 2.0, True, FROM_STAGE1).text() == \
         "1.940 +- 0.012 (from stage 1)"
     assert Estimate(2.0, SD_NOMINAL, 2.0, False, NOMINAL).text() == "2.000 +- 0.29 (nominal)"

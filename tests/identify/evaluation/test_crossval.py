@@ -22,11 +22,14 @@ from pvtool.identify.evaluation.crossval import leave_one_log_out
 from pvtool.identify.pipeline import identify, n_progress_steps
 from pvtool.identify.readers import read_log
 from pvtool.identify.results.summary import IdentificationSummary
+from pvtool.identify.settings import IdentifySettings
 from pvtool.model.params import VALVE_NAMES
 from pvtool.model.rigfile import load_rig
 from pvtool.synth.logs import LogSpec, SynthSettings, synthesize_logs
 
-DATA = Path(__file__).resolve().parents[2] / "data"
+SETTINGS = IdentifySettings()
+
+DATA = Path(__file__).resolve().parents[3] / "data"
 RIG = DATA / "rig.toml"
 SPECS = (LogSpec("a.csv.gz", 5.0, 0.0, q0=-0.2), LogSpec("b.csv.gz", 5.0, 25.0, q0=0.0))
 runner = CliRunner()
@@ -133,9 +136,9 @@ def test_bad_fold_entries_are_one_line_errors(cli_run, change, message):
 def test_a_fold_that_cannot_identify_is_recorded(logs, rig):
     """Leaving log a out leaves only ``still``, which opens no valve: that fold records
     the reason, the other is fitted on a; the cross-validation does not fail."""
-    preps = [prepare(read_log(logs[k]), rig) for k in ("a", "still")]
+    preps = [prepare(read_log(logs[k]), rig, SETTINGS.preprocess) for k in ("a", "still")]
     labels: list[str] = []
-    without_a, without_still = leave_one_log_out(preps, rig, labels.append)
+    without_a, without_still = leave_one_log_out(preps, rig, SETTINGS, labels.append)
     assert labels == ["cross-validation without a.csv.gz",
                       "cross-validation without still.csv.gz"]
     assert without_a.fitted_on == ("still.csv.gz",)
@@ -146,7 +149,7 @@ def test_a_fold_that_cannot_identify_is_recorded(logs, rig):
     assert without_still.fitted_on == ("a.csv.gz",) and without_still.beta is not None
     assert len(without_still.deadbands) == len(VALVE_NAMES)
     with pytest.raises(ValueError):
-        leave_one_log_out(preps[:1], rig)
+        leave_one_log_out(preps[:1], rig, SETTINGS)
 
 
 def test_no_cross_validate_flag(logs, tmp_path):

@@ -1,15 +1,21 @@
-"""The flow tables' grid term (pvtool.identify.uncertainty.gridterm): the closed form on a quadratic,
-and the claim it makes checked against least-squares fits of piecewise-linear tables to
-smooth curves, computed here with numpy alone."""
+"""The flow tables' grid term (pvtool.identify.uncertainty.gridterm): the closed form on a
+quadratic, and the claim it makes checked against least-squares fits of piecewise-linear
+tables to smooth curves, computed here with numpy alone."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from pvtool.identify.estimation.pressure_model import Layout
-from pvtool.identify.parameters import AT_BOUND, ESTIMATED, FROM_STAGE1, NOT_DETERMINED
+from pvtool.identify.parameters import (
+    AT_BOUND,
+    ESTIMATED,
+    FROM_STAGE1,
+    NOT_DETERMINED,
+    ParameterSet,
+)
 from pvtool.identify.uncertainty.gridterm import grid_error_bound, grid_figures, grid_variance
+from pvtool.model.params import Rig
 
 #: The nominal rig's opening grid (data/rig.toml), V.
 GRID = np.array([0.0, 0.5, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0])
@@ -89,25 +95,24 @@ def test_least_squares_knots_within_the_interval_the_term_gives():
     assert np.median(r) > 0.2 and r.max() > 0.8
 
 
-def test_grid_variance_only_on_knots_with_a_standard_error():
-    grids = tuple(tuple(GRID) for _ in range(5))
-    lay = Layout(grids)
-    K = [4.0e-8 * GRID - 2.5e-9 * GRID ** 2 for _ in range(5)]
-    p = lay.pack(8.3e8, [2.0] * 5, K)
-    status = [ESTIMATED] * lay.size
-    sl0, sl1 = lay.knot_slice(0), lay.knot_slice(1)
-    status[sl0.start] = FROM_STAGE1
-    status[sl0.start + 1] = AT_BOUND
-    status[sl1.start + 2] = NOT_DETERMINED
-    v = grid_variance(p, lay, status)
-    assert np.all(v[:6] == 0.0)  # beta and the deadbands
-    b0 = grid_error_bound(GRID, np.concatenate([[0.0], p[sl0]]))
-    assert v[sl0.start] == pytest.approx(b0[0] ** 2 / 3.0, rel=1e-12)
-    assert v[sl0.start + 1] == 0.0  # at a bound: no SE, no term (its value still counts)
-    np.testing.assert_allclose(v[sl0][2:], b0[2:] ** 2 / 3.0, rtol=1e-12)
-    assert v[sl1.start + 2] == 0.0
-    n, rel = grid_figures(p, v, lay)
-    assert n == int(np.sum(v > 0.0))
-    assert rel == pytest.approx(max(np.sqrt(v[lay.knot_slice(i)]).max() / p[lay.knot_slice(i)].max()
-                                    for i in range(5)), rel=1e-12)
-    assert grid_figures(p, None, lay) == (0, 0.0)
+def test_grid_variance_only_on_knots_with_a_standard_error(rig: Rig):
+    grid = np.asarray(rig.valves[0].opening_grid)
+    K = tuple(tuple(4.0e-8 * grid - 2.5e-9 * grid ** 2) for _ in range(5))
+    values = ParameterSet(beta=8.3e8, alpha0=0.0, deadbands=(2.0,) * 5, K=K)
+    st = [[ESTIMATED] * grid.size for _ in range(5)]
+    st[0][1], st[0][2], st[1][3] = FROM_STAGE1, AT_BOUND, NOT_DETERMINED
+    status = ParameterSet(beta=ESTIMATED, alpha0=ESTIMATED, deadbands=(ESTIMATED,) * 5,
+                          K=tuple(tuple(k) for k in st))
+    v = grid_variance(values, status, rig)
+    assert v.beta == v.alpha0 == 0.0 and v.deadbands == (0.0,) * 5
+    b0 = grid_error_bound(grid, K[0])
+    assert v.K[0][0] == 0.0  # K[0] = 0 exact
+    assert v.K[0][1] == pytest.approx(b0[0] ** 2 / 3.0, rel=1e-12)
+    assert v.K[0][2] == 0.0  # at a bound: no SE, no term (its value still counts)
+    np.testing.assert_allclose(v.K[0][3:], b0[2:] ** 2 / 3.0, rtol=1e-12)
+    assert v.K[1][3] == 0.0
+    n, rel = grid_figures(values, v)
+    assert n == sum(x > 0.0 for x in v.entries())
+    assert rel == pytest.approx(max(np.sqrt(v.K[i]).max() / max(K[i]) for i in range(5)),
+                                rel=1e-12)
+    assert grid_figures(values, v.map(lambda _: 0.0)) == (0, 0.0)
