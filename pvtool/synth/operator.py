@@ -71,8 +71,8 @@ class ExcitationOperator(Controller):
     Exogenous inputs per period: the five commands for moving up (``u1..u5``), the five
     for moving down (``d1..d5``), both in V, the index (0..4) of the restricting valve of
     each (``r_up``, ``r_down``), and the tank pressure ``Pt`` (Pa) that the
-    :class:`~pvtool.synth.truth_plant.TruthPlant` takes as its sixth input. State: direction (+1 up, -1 down) and
-    the speed and guard factors in [0, 1]. Logs all three.
+    :class:`~pvtool.synth.truth_plant.TruthPlant` takes as its sixth input. State:
+    direction (+1 up, -1 down) and the speed and guard factors in [0, 1]. Logs all three.
     """
 
     name = "excitation-operator"
