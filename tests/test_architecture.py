@@ -1,4 +1,5 @@
-"""The code's shape: small modules and functions, no import circle,
+"""The code's shape: small modules and functions, no import circle, a small top level of
+identify/, no test or benchmark that overwrites what identification reads,
 no printing in the library. Read from the source with :mod:`ast` (nothing is imported).
 """
 
@@ -110,3 +111,55 @@ def test_library_does_not_print(path: Path) -> None:
     for node in ast.walk(ast.parse(path.read_text())):
         if isinstance(node, ast.Call) and isinstance(node.func, ast.Name):
             assert node.func.id != "print", f"{_rel(path)}:{node.lineno}: print()"
+
+
+#: Most modules at the top of pvtool/identify/: the sub-packages carry the method.
+MAX_IDENTIFY_TOP = 8
+
+
+def test_identify_top_level_is_small() -> None:
+    top = sorted(p.name for p in (PACKAGE / "identify").glob("*.py"))
+    assert len(top) <= MAX_IDENTIFY_TOP, top
+
+
+def _identify_names(tree: ast.AST) -> set[str]:
+    """Names a file binds to pvtool.identify modules or their members."""
+    names = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and (node.module or "").startswith(
+                "pvtool.identify"):
+            names |= {a.asname or a.name for a in node.names}
+        elif isinstance(node, ast.Import):
+            names |= {a.asname or a.name.split(".")[0] for a in node.names
+                      if a.name.startswith("pvtool.identify")}
+    return names
+
+
+def _patches(path: Path) -> list[str]:
+    """Where ``path`` assigns to, or monkeypatches, something of pvtool.identify."""
+    tree = ast.parse(path.read_text())
+    names = _identify_names(tree)
+    out = []
+    for node in ast.walk(tree):
+        targets = node.targets if isinstance(node, ast.Assign) else []
+        for t in targets:
+            if isinstance(t, ast.Attribute) and isinstance(t.value, ast.Name) \
+                    and t.value.id in names:
+                out.append(f"{path.name}:{node.lineno}: {t.value.id}.{t.attr} = ...")
+        if isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) \
+                and node.func.attr in ("setattr", "setitem") and node.args:
+            first = node.args[0]
+            if (isinstance(first, ast.Name) and first.id in names) or (
+                    isinstance(first, ast.Constant) and isinstance(first.value, str)
+                    and first.value.startswith("pvtool.identify")):
+                out.append(f"{path.name}:{node.lineno}: setattr of {ast.unparse(first)}")
+    return out
+
+
+def test_no_test_or_benchmark_patches_identification() -> None:
+    """Tests and benchmarks pass :class:`~pvtool.identify.settings.IdentifySettings` (or a
+    freezing rule, or a settings file) instead of overwriting what identification reads."""
+    root = PACKAGE.parent
+    files = sorted([*(root / "tests").rglob("*.py"), *(root / "benchmarks").glob("*.py")])
+    found = [x for f in files for x in _patches(f)]
+    assert not found, "\n".join(found)

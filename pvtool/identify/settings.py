@@ -144,7 +144,9 @@ class SubsetSettings:
 
     budget_s: float = _f(200.0, "s", "most identification data fitted, all logs "
                          "together; longer logs are fitted on a subset")
-    segment_s: float = _f(4.0, "s", "length of the segments the subset is made of")
+    segment_s: float = _f(4.0, "s", "length of the segments the subset is made of (a "
+                          "multiple of the 2 s shooting windows, well beyond the 0.25 s "
+                          "over which the residuals are correlated)")
     join_mask_s: float = _f(0.02, "s", "time masked on each side of a join of two "
                             "segments")
 

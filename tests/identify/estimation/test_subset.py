@@ -95,6 +95,7 @@ def test_identify_reports_the_subset(tmp_path: Path) -> None:
     assert s.subset.seconds_total == pytest.approx((50.0, 50.0), abs=0.01)
     assert len(s.subset.full_log_fit_P1) == 2
     assert min(s.subset.full_log_fit_P1 + s.subset.full_log_fit_P2) > 90.0
+    assert [i.path for i in s.inputs if i.role == "settings"] == [str(settings)]
     assert "long logs: the estimator fits 40 s of 100 s" in res.output
     assert "chosen by excitation; free-run fit on the full" in res.output
     truth = load_rig(DATA / "truth.toml")
