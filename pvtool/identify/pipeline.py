@@ -126,6 +126,7 @@ def identify(log_paths: Sequence[str | Path], rig: Rig, validation_path: str | P
     logs = _read_logs(log_paths, val_path, rig, read or ReadOptions(), step, settings)
     fit = fit_logs(logs.preps, rig, settings, mark)
     unc = uncertainty(fit.s1, fit.s2, fit.stacked, rig, settings)
+    fit = fit.lean()
     clock.mark("uncertainty")
     val = None
     if logs.val_prep is not None:

@@ -48,7 +48,8 @@ SELECTED = "subset"
 class Fit:
     """One fit: the nominal rig, the results of both stages (stage 1's of the start kept),
     the pressure model, the identified model, the subset fitted, the data fitted as
-    stage 1 stacked it, and the other starts tried (:class:`Refit`; empty if none)."""
+    stage 1 stacked it (None in a :meth:`lean` fit), and the other starts tried
+    (:class:`Refit`; empty if none)."""
 
     rig: Rig
     s1: Stage1Result
@@ -56,8 +57,14 @@ class Fit:
     model: PressureModel
     ident_rig: Rig
     subset: Subset
-    stacked: Stacked
+    stacked: Stacked | None
     refits: tuple[Refit, ...] = ()
+
+    def lean(self) -> Fit:
+        """The same fit without the data it was fitted on (the stacked logs and stage
+        2's windows), once its uncertainty is known: a long log's copies need not wait
+        for the validation on the full logs."""
+        return dataclasses.replace(self, s2=self.s2.lean(), stacked=None)
 
 
 def fit_logs(preps: Sequence[Prepared], rig: Rig, settings: IdentifySettings,

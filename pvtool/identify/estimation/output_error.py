@@ -313,13 +313,20 @@ class Stage2Optimum:
     n_res: int
     n_windows: int
     layout: Layout
-    _shooting: _Shooting = field(repr=False)
+    _shooting: _Shooting | None = field(repr=False)
     _iterate: _Iterate = field(repr=False)
 
     def information(self, M: np.ndarray) -> Information:
         """The :class:`Information` at the optimum in the directions ``M``."""
+        if self._shooting is None:
+            raise ValueError("the optimum no longer holds its shooting windows (lean())")
         H, _, cond = _gauss_newton(self._shooting, self._iterate, M)
         return Information(H, [c.scores for c in cond])
+
+    def lean(self) -> Stage2Optimum:
+        """The same optimum without its shooting windows (the logs' inputs and
+        pressures), once its information is no longer needed."""
+        return dataclasses.replace(self, _shooting=None)
 
 
 def _keep_determined(settings: OutputErrorSettings) -> FreezeRule:
