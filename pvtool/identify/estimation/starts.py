@@ -67,8 +67,9 @@ def better(b: Candidate, a: Candidate) -> bool:
 class Refit:
     """Both stages again from another start: why (:data:`JOINT_FIT` or
     :data:`FLAT_START`), the valves moved (0..4), their deadbands before and at the
-    refit's start (V), the residual RMS of P1, P2 before and after (Pa), how many tables
-    start flat before and after, and whether the refit was kept (:func:`better`)."""
+    refit's start (V), the residual RMS of P1, P2 before and after (Pa), and whether the
+    refit was kept (:func:`better`: with a higher residual only for fewer tables that
+    start flat, and not with a lower one for more)."""
 
     kind: str
     valves: tuple[int, ...]
@@ -76,8 +77,6 @@ class Refit:
     db_start: tuple[float, ...]
     rms_before: tuple[float, float]
     rms_after: tuple[float, float]
-    flat_before: int
-    flat_after: int
     kept: bool
 
     def text(self) -> str:
@@ -202,8 +201,7 @@ def best_fit(preps: Sequence[Prepared], st: Stacked, rig: Rig, s1: Stage1Result,
         refits.append(Refit(kind=kind, valves=tuple(moved),
                             db_before=tuple(before[i] for i in moved),
                             db_start=tuple(dbs[i] for i in moved), rms_before=best.s2.rms,
-                            rms_after=cand.s2.rms, flat_before=len(best.flat),
-                            flat_after=len(cand.flat), kept=kept))
+                            rms_after=cand.s2.rms, kept=kept))
         if kept:
             best = cand
     return best, tuple(refits)

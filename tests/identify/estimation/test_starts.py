@@ -13,6 +13,7 @@ import dataclasses
 import json
 import re
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -24,7 +25,7 @@ from pvtool.identify.estimation.equation_error import equation_error
 from pvtool.identify.estimation.knots import valid_start
 from pvtool.identify.estimation.preprocess import prepare
 from pvtool.identify.estimation.pressure_model import PressureModel
-from pvtool.identify.estimation.starts import FLAT_START, best_fit
+from pvtool.identify.estimation.starts import FLAT_START, Candidate, Refit, best_fit, better
 from pvtool.identify.readers import read_log
 from pvtool.identify.settings import IdentifySettings, StartsSettings
 from pvtool.model.params import Rig
@@ -175,3 +176,23 @@ def test_flat_start_not_kept_against_a_refit_that_rises_from_its_deadband(seed_1
     assert valid_start(K[V3], rig.valves[V3].opening_grid, SETTINGS.equation_error)
     if sum(np.square(r.rms_after)) >= sum(np.square(r.rms_before)):
         assert "its table rises from its deadband" in r.text()
+
+
+def test_one_criterion_fewest_flat_tables_then_the_lowest_residual():
+    def cand(rms: float, flat: tuple[int, ...]) -> Candidate:
+        return Candidate(s1=None, s2=SimpleNamespace(rms=(rms, rms)), flat=flat)
+
+    flat_low, rising_high, rising_low = cand(10.0, (V5,)), cand(20.0, ()), cand(5.0, ())
+    assert better(rising_high, flat_low) and not better(flat_low, rising_high)
+    assert better(rising_low, rising_high) and not better(rising_high, rising_low)
+    assert not better(rising_low, rising_low)  # a tie keeps the fit there is
+    # the notice says why, for each way the criterion decides
+    kw = dict(kind=FLAT_START, valves=(V5,), db_before=(1.9,), db_start=(2.15,))
+    texts = {(lo, kept): Refit(rms_before=(10.0, 10.0), rms_after=(5.0, 5.0) if lo
+                               else (20.0, 20.0), kept=kept, **kw).text()
+             for lo in (True, False) for kept in (True, False)}
+    assert texts[True, True].endswith("refit kept")
+    assert texts[False, True].endswith("its table rises from its deadband, the first "
+                                       "fit's did not")
+    assert texts[False, False].endswith("not lower: first fit kept")
+    assert texts[True, False].endswith("first fit kept: the refit's table starts flat")
