@@ -14,12 +14,19 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from dataclasses import field
 from typing import Any, TypeVar
 
 from pvtool.errors import InputError, check_format
 from pvtool.tomlfile import dataclass_lines
 
 S = TypeVar("S")
+
+
+def setting(default: Any, unit: str, doc: str) -> Any:
+    """A settings field with its default, unit and meaning (the metadata the settings
+    file writes beside each value)."""
+    return field(default=default, metadata={"unit": unit, "doc": doc})
 
 
 def settings_text(settings: Any, head: str, fmt: int, title: str) -> str:

@@ -23,10 +23,7 @@ from typing import Any
 
 from pvtool.control.modes import ModeThresholds
 from pvtool.model.params import Rig
-
-
-def _f(default: Any, unit: str, doc: str) -> Any:
-    return field(default=default, metadata={"unit": unit, "doc": doc})
+from pvtool.settingsfile import setting as _f  # one per field below
 
 
 @dataclass(frozen=True)

@@ -25,18 +25,14 @@ import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 from pvtool.errors import InputError
+from pvtool.settingsfile import setting as _f  # one per field below
 from pvtool.settingsfile import settings_from_dict, settings_text
 from pvtool.tomlfile import read_toml
 
 #: Layout version of identification settings files written by this pvtool.
 SETTINGS_FORMAT = 1
-
-
-def _f(default: Any, unit: str, doc: str) -> Any:
-    return field(default=default, metadata={"unit": unit, "doc": doc})
 
 
 @dataclass(frozen=True)

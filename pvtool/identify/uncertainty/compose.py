@@ -88,9 +88,10 @@ def uncertainty(s1: Stage1Result, opt: Stage2Optimum, st: Stacked, rig: Rig,
         cov_p = M @ cov_all @ M.T
         status = prior_status(status, M, keep, np.diag(cov_all), nom.shape[1])
     named_status = layout.named(status, k0=ESTIMATED)
-    gvar = layout.vector(grid_variance(opt.params, named_status, rig))
+    grid = grid_variance(opt.params, named_status, rig)
+    gvar = layout.vector(grid)
     cov_p = cov_p + np.diag(gvar)
-    grid_knots, grid_rel = grid_figures(opt.params, layout.named(gvar))
+    grid_knots, grid_rel = grid_figures(opt.params, grid)
     dof = max(1, opt.n_res - opt.theta.size - 2 * opt.n_windows)
     return Uncertainty(
         stderr=layout.named(np.sqrt(np.maximum(np.diag(cov_p), 0.0))), status=named_status,
