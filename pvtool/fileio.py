@@ -228,3 +228,13 @@ def check_outputs(outputs: Sequence[Path], inputs: Sequence[Path | None], force:
             if _same(out, Path(other)):
                 raise InputError(f"{out}: the same file given twice, as two different outputs")
         check_target(out, force)
+
+
+
+def file_sha256(path: str | Path) -> str:
+    """Hex SHA-256 of a file's bytes (read in blocks of 1 MiB)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()

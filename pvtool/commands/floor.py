@@ -5,7 +5,6 @@ warm-start controller (``offside``) uses."""
 
 from __future__ import annotations
 
-import hashlib
 import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -15,7 +14,7 @@ from pvtool import __version__
 from pvtool.commands import Output
 from pvtool.control.trajectory import get_trajectory
 from pvtool.errors import InputError
-from pvtool.fileio import check_outputs, write_text_atomic
+from pvtool.fileio import check_outputs, file_sha256, write_text_atomic
 from pvtool.model.rigfile import load_rig
 from pvtool.sim.floor import (
     FLOOR_FORMAT,
@@ -50,7 +49,7 @@ def floor_document(sc: Scenario, res: FloorResult, settings: FloorSettings,
     """The content of floor.json (SI units: J, rad, s, V)."""
     return {
         "format": FLOOR_FORMAT, "pvtool": __version__, "model": str(model),
-        "model_sha256": hashlib.sha256(Path(model).read_bytes()).hexdigest(),
+        "model_sha256": file_sha256(model),
         "scenario": sc.key, "warm_start_controller": sc.controller,
         "settings": asdict(settings),
         "E_floor": res.E_floor, "E_resim": res.E_resim, "E_warm": res.E_warm,

@@ -20,13 +20,13 @@ Every setting of the method comes from one :class:`~pvtool.identify.settings.Ide
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 from pvtool.errors import InputError
+from pvtool.fileio import file_sha256
 from pvtool.identify.estimation.fit import SELECTED, Fit, Progress, fit_logs, fit_notices
 from pvtool.identify.estimation.preprocess import Prepared, prepare
 from pvtool.identify.evaluation.crossval import leave_one_log_out
@@ -46,15 +46,6 @@ class IdentifyResult:
     model: Rig
     summary: IdentificationSummary
     notices: tuple[str, ...]
-
-
-def sha256_of(path: str | Path) -> str:
-    """Hex SHA-256 of a file's bytes."""
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def n_progress_steps(n_logs: int, validation: bool, cross_validate: bool = False) -> int:
@@ -212,8 +203,8 @@ def _full_log_fits(logs: _Logs, fit: Fit, settings: IdentifySettings
 def _inputs(logs: _Logs, others: Sequence[tuple[str | Path, str]]
             ) -> tuple[InputFile, ...]:
     """The input files with their SHA-256 and roles."""
-    inputs = [InputFile(str(p), sha256_of(p), "identification") for p in logs.paths]
+    inputs = [InputFile(str(p), file_sha256(p), "identification") for p in logs.paths]
     if logs.val_path is not None:
-        inputs.append(InputFile(str(logs.val_path), sha256_of(logs.val_path), "validation"))
-    inputs += [InputFile(str(p), sha256_of(p), role) for p, role in others]
+        inputs.append(InputFile(str(logs.val_path), file_sha256(logs.val_path), "validation"))
+    inputs += [InputFile(str(p), file_sha256(p), role) for p, role in others]
     return tuple(inputs)

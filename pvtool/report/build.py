@@ -13,7 +13,6 @@ column or line).
 
 from __future__ import annotations
 
-import hashlib
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,6 +22,7 @@ from typing import Any
 import pandas as pd
 
 from pvtool.errors import InputError
+from pvtool.fileio import file_sha256
 from pvtool.identify.results.summary import IdentificationSummary
 from pvtool.jsondoc import key, read_json
 from pvtool.model.params import SUPPLY_MODELS
@@ -39,15 +39,6 @@ TRAJECTORY_ORDER = ("slow", "fast")
 #: File name of a run label (:func:`pvtool.sim.scenario.run_label`):
 #: ``{trajectory}_{payload}kg[@...][_{disturbance or name}]_{controller}.csv``.
 RUN_FILE_RE = re.compile(r"^.+_[0-9.eE+-]+kg(@[^_]*)?_.+\.csv$")
-
-
-def sha256_file(path: Path) -> str:
-    """Hex sha256 of a file's bytes."""
-    h = hashlib.sha256()
-    with path.open("rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 # ------------------------------------------------------------------------ data model
@@ -238,7 +229,7 @@ def _read_run(runs_dir: Path, mpath: Path, i: int, entry: Any, seen: dict[str, i
     if stale:
         notices.append(f"{mpath.name}: stored metrics of {label} differ from the CSV "
                        f"({', '.join(stale[:4])}); the report uses the CSV")
-    return RunData(label=label, path=path, sha256=sha256_file(path), trajectory=traj,
+    return RunData(label=label, path=path, sha256=file_sha256(path), trajectory=traj,
                    payload_kg=payload_kg, controller=ctrl, frame=frame, metrics=metrics,
                    payload=payload, disturbance=disturbance, name=name, supply=supply)
 

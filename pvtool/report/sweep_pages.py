@@ -25,8 +25,8 @@ import pandas as pd
 from matplotlib.figure import Figure, SubFigure
 
 from pvtool.errors import InputError
+from pvtool.fileio import file_sha256
 from pvtool.report import tables as T
-from pvtool.report.build import sha256_file
 from pvtool.report.sections import FigureItem, Page, Section, TableItem
 from pvtool.report.style import A4_WIDTH_IN, controller_color, controller_label, fmt_sig
 from pvtool.sweep.results import SWEEP_JSON, SweepTable, read_document, read_table
@@ -71,7 +71,7 @@ class SweepInputs:
                  ("worst runs", WORST_CSV)]
         if self.sensitivity is not None:
             names.append(("Sobol indices", SENSITIVITY_CSV))
-        return [(role, str(self.folder / n), sha256_file(self.folder / n))
+        return [(role, str(self.folder / n), file_sha256(self.folder / n))
                 for role, n in names]
 
 

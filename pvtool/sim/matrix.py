@@ -22,7 +22,6 @@ Nothing in it depends on the machine or the clock: the same inputs give the same
 
 from __future__ import annotations
 
-import hashlib
 import json
 from collections import deque
 from collections.abc import Callable
@@ -35,7 +34,7 @@ from pvtool.control.gainsfile import settings_record
 from pvtool.control.registry import matrix_controllers
 from pvtool.control.settings import ControllerSettings
 from pvtool.control.trajectory import TrajectorySpec
-from pvtool.fileio import atomic_path, output_set
+from pvtool.fileio import atomic_path, file_sha256, output_set
 from pvtool.model.params import Rig
 from pvtool.sim.engine import SimConfig
 from pvtool.sim.metrics import RunMetrics, mode_names, run_metrics
@@ -147,11 +146,6 @@ class MatrixResult:
     runs: tuple[MatrixRun, ...]
     document: dict
     wall_time: float
-
-
-def file_sha256(path: Path) -> str:
-    """SHA-256 hex digest of a file's bytes."""
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 def with_mode_names(frame):

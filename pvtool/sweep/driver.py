@@ -17,11 +17,10 @@ from pathlib import Path
 import pandas as pd
 
 from pvtool.errors import InputError
-from pvtool.fileio import check_folder, check_outputs, output_set
+from pvtool.fileio import check_folder, check_outputs, file_sha256, output_set
 from pvtool.model.params import Rig
 from pvtool.progress import ProgressFactory, silent
 from pvtool.sim.engine import SimConfig
-from pvtool.sim.matrix import file_sha256
 from pvtool.sweep import results as rs
 from pvtool.sweep.design import make_design
 from pvtool.sweep.run import (
