@@ -100,15 +100,15 @@ def ci95(value: float | None, stderr: float | None) -> tuple[float, float] | Non
 class Estimate:
     """What is known of one quantity: its value and standard error (None: not
     estimated), the nominal value, whether it was identified (else the nominal value is
-    used), its status (:data:`STATUSES`; a standard error only in :data:`WITH_STDERR`)
-    and its 95 % interval (:func:`ci95` of the robust standard error; None without one or
-    in a file written before intervals existed)."""
+    used), its status (:data:`STATUSES`, None for a table knot not identified; a standard
+    error only in :data:`WITH_STDERR`) and its 95 % interval (:func:`ci95` of the robust
+    standard error; None without one or in a file written before intervals existed)."""
 
     value: float | None
     stderr: float | None
     nominal: float | None
     identified: bool
-    status: str = ESTIMATED
+    status: str | None = ESTIMATED
     ci95: tuple[float, float] | None = None
 
     def text(self, fmt: str = ".3f", scale: float = 1.0) -> str:
