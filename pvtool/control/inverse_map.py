@@ -16,8 +16,8 @@ Per mode (ids of :mod:`pvtool.control.modes`):
 T1, R2     Qv2 = Q1M (Ps -> P1), Qv5 = max(Q2M, 0) (P2 -> Pt)
 T2         Qv3 = -Q2M (P2 -> P1 through the cross port), Qv2 = Q1M + Qv3_est
 T3, R1     Qv3 = -Q1M (P1 -> P2), Qv5 = max(Q2M + Qv3_est, 0) (v3 serves the working
-           side, v5 the rest); with the capacity boost v3 fully open and
-           Qv1 = -Q1M - Qv3_est (P1 -> Pt) takes what v3 cannot pass
+           side, v5 the rest); beyond v3's full-open capacity, v3 fully open and
+           Qv1 = -Q1M - K3_full reg_sqrt(P1 - P2) (P1 -> Pt) takes the overflow
 T4         Qv1 = -Q1M (P1 -> Pt), Qv4 = -Q2M (Ps -> P2)
 T5         Qv1 = max(-Q1M, 0), Qv4 = -Q2M
 R3         all closed
@@ -28,11 +28,14 @@ copy of the valve dynamics, :mod:`pvtool.control.valve_observer`), not at its co
 the valve lags its command by about 2 zeta / omega_v = 6 ms, and the split valve (v2 in
 T2, v5 in T3) must pass what v3 really passes now.
 
-T3 capacity boost: in T3/R1 the head chamber empties only through v3, whose capacity
+T3 overflow: in T3/R1 the head chamber empties through v3, whose capacity
 K3_full reg_sqrt(P1 - P2) falls with P1 - P2 (at the start of a fast lowering it is too
-small). When the request exceeds ``boost[0]`` times that capacity, v3 opens fully and v1
-takes the rest to tank (still no supply flow); below ``boost[1]`` times it (hysteresis)
-v1 closes again. The state of the boost is part of the controller state.
+small). The part of the request beyond that capacity goes to tank through v1 (still no
+supply flow), so the split is continuous in the request: v1 opens from zero as the
+request passes v3's capacity. (A switched split, v3 forced fully open and v1 given the
+difference to v3's *lagging* flow, overshot: both valves arrived fully open together,
+the head pressure collapsed, the split switched back, a 14 Hz cycle of v1 between shut
+and 10 V on slower valves.) ``boost`` is 1 while v1 takes an overflow (logged only).
 
 The off-side chamber of T1/R2 has only an outlet (v5), of T5 only v1: an inflow request
 there (the regulator asking for Q2M < 0 or Q1M > 0) is not served by the valve (it is
@@ -138,10 +141,6 @@ class ValveLevel:
         Rate (Pa/s) of the pressure drop P1 - P2 across v3 that the controller's model
         predicts (Eq. (3) with the flows at the estimated openings): the cross-port
         flow is predicted at the drop ``horizon`` ahead too.
-    boost : float or SX
-        1 while the T3 capacity boost is on (controller state), else 0.
-    boost_band : (on, off)
-        Request-to-capacity ratios at which the boost turns on and off (on > off).
     v_ready : float or SX
         If > 0, a valve of the active configuration whose request is zero is held
         ``v_ready`` (V) below its deadband (still shut) instead of at 0 V, so that it
@@ -155,8 +154,6 @@ class ValveLevel:
     xd_est: tuple[Any, ...] = (0.0,) * 5
     horizon: Any = 0.0
     dP3_rate: Any = 0.0
-    boost: Any = 0.0
-    boost_band: tuple[Any, Any] = (0.95, 0.75)
     v_ready: Any = 0.0
     ahead: ValveStep | None = None
 
@@ -164,7 +161,7 @@ class ValveLevel:
 @dataclass(frozen=True)
 class ValveCommands:
     """Commands v1..v5 (V), model flows Qv1..Qv5 (m^3/s), the clip flag (0 or 1) and the
-    T3 capacity boost of the next period (0 or 1)."""
+    T3 overflow flag ``boost`` (1 while v1 takes what v3 cannot pass, else 0)."""
 
     v: tuple[Any, ...]
     Qv: tuple[Any, ...]
@@ -172,16 +169,46 @@ class ValveCommands:
     boost: Any
 
 
-def _t3_boost(mode: Any, Q1M: Any, rs3: Any, level: ValveLevel, model: Rig) -> Any:
-    """The T3 capacity boost of this period (1/0): head outflow request -Q1M against
-    v3's full-open capacity K3_full reg_sqrt(P1 - P2), with hysteresis."""
-    cap = full_open_gain(model.valves[2]) * ops.fmax(rs3, RS_MIN)
-    ratio = -Q1M / cap
-    on, off = level.boost_band
-    keep = ops.if_else(level.boost > 0.5, ratio > off, ratio > on)
-    # only for a real drop P1 > P2 (a wrong-sign drop keeps v3 shut)
-    return ops.if_else(is_mode(mode, (T3, R1)) * (rs3 > RS_MIN),
-                       ops.if_else(keep, 1.0, 0.0), 0.0 * ratio)
+#: Share of v5's full-open flow the T3 split keeps in reserve: the cross port is given
+#: no more than the rod chamber's need plus what v5 can drain with this reserve, so that
+#: v5 keeps authority over the off-side pressure with a flow gain 15 % below the model's.
+DRAIN_RESERVE = 0.15
+
+
+@dataclass(frozen=True)
+class CrossPortSplit:
+    """T3/R1: the head outflow ``-Q1M`` split between the cross port (``Q3``, m^3/s,
+    P1 -> P2) and v1 to tank (``Q1``, m^3/s, the rest)."""
+
+    Q3: Any
+    Q1: Any
+
+
+def t3_split(Q1M: Any, Q2M: Any, d: tuple[Any, ...], model: Rig) -> CrossPortSplit:
+    """Split of the head outflow in T3/R1 (docs/control.md, "Valve level").
+
+    The cross port carries ``Q3 = min(H, cap3, max(R, 0) + (1 - DRAIN_RESERVE) cap5)``
+    with ``H = -Q1M`` the head outflow, ``R = -Q2M`` the rod chamber's inflow need, cap3
+    and cap5 the full-open flows of v3 and v5 at the planned drops ``d`` (Pa); v1 takes
+    ``H - Q3``. It is continuous in the requests, so v1 opens from zero as the request
+    passes what regeneration can take.
+    """
+    V, dPt = model.valves, model.dPt
+    H = ops.fmax(-Q1M, 0.0)
+    cap3 = full_open_gain(V[2]) * ops.fmax(reg_sqrt(d[2], dPt), 0.0)
+    cap5 = full_open_gain(V[4]) * ops.fmax(reg_sqrt(d[4], dPt), 0.0)
+    Q3 = ops.fmin(ops.fmin(H, cap3), ops.fmax(-Q2M, 0.0) + (1.0 - DRAIN_RESERVE) * cap5)
+    return CrossPortSplit(Q3, H - Q3)
+
+
+def predicted_drop(dP: Any, rate: Any, horizon: Any) -> Any:
+    """Pressure drop (Pa) ``horizon`` (s) ahead from the drop ``dP`` and its rate
+    (Pa/s): linear while it grows, exponential while a positive drop falls (the drop
+    across an open orifice between two compliant chambers relaxes towards zero; a
+    linear extrapolation would cross zero and plan a reversed flow)."""
+    falling = ops.if_else(dP > 0.0, ops.if_else(rate < 0.0, 1.0, 0.0), 0.0)
+    decay = dP * ops.exp(ops.fmin(horizon * rate / ops.fmax(dP, 1.0), 0.0))
+    return ops.if_else(falling > 0.5, decay, dP + horizon * rate)
 
 
 def _cross_port_flow(K3: Any, rs3: Any, level: ValveLevel, model: Rig) -> Any:
@@ -197,11 +224,11 @@ def _cross_port_flow(K3: Any, rs3: Any, level: ValveLevel, model: Rig) -> Any:
 
 
 def _configurations(Q1M: Any, Q2M: Any, d: tuple[Any, ...], model: Rig, level: ValveLevel,
-                    boost: Any, t2: Any) -> tuple:
+                    split: CrossPortSplit, t2: Any) -> tuple:
     """Per configuration (T1/R2, T2, T3/R1, T4, T5) the (request, used) of v1..v5;
     ``t2`` (bool expression) is true in T2."""
     V, dPt = model.valves, model.dPt
-    rs3 = reg_sqrt(d[2] + level.horizon * level.dP3_rate, dPt)
+    rs3 = reg_sqrt(predicted_drop(d[2], level.dP3_rate, level.horizon), dPt)
     zero = 0.0 * (Q1M + Q2M)
     closed = FlowRequest(zero, zero, zero > 1.0)
     # T1 / R2: meter-in v2, meter-out v5 (no inflow path into the rod chamber)
@@ -211,17 +238,15 @@ def _configurations(Q1M: Any, Q2M: Any, d: tuple[Any, ...], model: Rig, level: V
     # T2: reverse cross-port flow Q2M from P2 to P1, the supply tops up the head side
     b3 = request_flow(Q2M, -d[2], V[2], dPt)
     b3 = FlowRequest(b3.K, -b3.Q, b3.clip)
-    # T3 / R1: regeneration P1 -> P2, the rest to tank through v5; boost: v3 fully open
-    # and v1 takes what v3 cannot pass
-    K3 = full_open_gain(V[2])
-    c3 = request_flow(-Q1M, d[2], V[2], dPt)
-    c3 = FlowRequest(ops.if_else(boost > 0.5, K3 + zero, c3.K), c3.Q, c3.clip)
+    # T3 / R1: regeneration P1 -> P2 as far as v3 and v5 can take it (t3_split), the rest
+    # of the head outflow to tank through v1, the rod chamber's excess through v5
+    c3 = request_flow(split.Q3, d[2], V[2], dPt)
     # what v3 passes at the active configuration's gain: T2 and T3/R1 are never active
     # together, so one prediction serves both (the other configuration is not picked)
     Qv3_est = _cross_port_flow(ops.if_else(t2, b3.K, c3.K), rs3, level, model)
     b2 = request_flow(Q1M + Qv3_est, d[1], V[1], dPt)
     cfg_b = ((closed, False), (b2, True), (b3, True), (closed, False), (closed, False))
-    c1 = request_flow(boost * ops.fmax(-Q1M - Qv3_est, 0.0), d[0], V[0], dPt)
+    c1 = request_flow(split.Q1, d[0], V[0], dPt)
     c5 = _with_unserved(request_flow(ops.fmax(Q2M + Qv3_est, 0.0), d[4], V[4], dPt),
                         -Q2M - Qv3_est)
     cfg_c = ((c1, True), (closed, False), (c3, True), (closed, False), (c5, True))
@@ -272,19 +297,19 @@ def programmable_commands(mode: Any, Q1M: Any, Q2M: Any, P1: Any, P2: Any, model
     Q1M, Q2M : desired flows into the head and out of the rod chamber (m^3/s)
     P1, P2 : measured chamber pressures (Pa); supply and tank pressures from ``model``
     model : the controller's rig (flow maps, supply; :func:`with_supply_pressure`)
-    level : estimated openings, boost state, ready offset (:class:`ValveLevel`)
+    level : estimated openings, ready offset (:class:`ValveLevel`)
     ls : 1 for a load-sensing pump, 0 for a constant supply (:func:`planned_drops`)
 
     Returns
     -------
     ValveCommands
-        v1..v5 (V), the model flows (m^3/s), the clip flag and the next boost state.
+        v1..v5 (V), the model flows (m^3/s), the clip flag and the T3 overflow flag.
     """
     level = level or ValveLevel()
-    V, dPt = model.valves, model.dPt
+    V = model.valves
     d = planned_drops(P1, P2, model.supply, ls)
-    boost = _t3_boost(mode, Q1M, reg_sqrt(d[2], dPt), level, model)
-    configs = _configurations(Q1M, Q2M, d, model, level, boost, mode == T2)
+    split = t3_split(Q1M, Q2M, d, model)
+    configs = _configurations(Q1M, Q2M, d, model, level, split, mode == T2)
     active = (is_mode(mode, (T1, R2)), mode == T2, is_mode(mode, (T3, R1)), mode == T4,
               mode == T5)
     ie = ops.if_else
@@ -306,6 +331,8 @@ def programmable_commands(mode: Any, Q1M: Any, Q2M: Any, P1: Any, P2: Any, model
         vi = command_for_gain(K, V[i])
         v.append(ie(ready_on * (used > 0.5), ops.fmax(vi, V[i].deadband - level.v_ready),
                     vi))
+    boost = ops.if_else(is_mode(mode, (T3, R1)), ops.if_else(split.Q1 > Q_TOL, 1.0, 0.0),
+                        0.0) + zero
     return ValveCommands(tuple(v), tuple(Qv), ops.fmin(clip, 1.0), boost)
 
 

@@ -23,7 +23,7 @@ previous mode decides, so the previous mode is part of the controller state. Mod
 an ``int``) and on CasADi SX (returns an SX expression); its inputs come as a
 :class:`ModeInputs`.
 
-Two conditions are added to Table 2, both found necessary in closed-loop simulation:
+Conditions are added to Table 2, each found necessary in closed-loop simulation:
 
 * R3 (all valves shut) is entered only when the cylinder is at rest
   (``|x' qd| < v_rest``); shutting the valves on a moving boom stops it on the trapped
@@ -85,6 +85,21 @@ class ModeThresholds:
         Head-flow request (m^3/s) beyond which R1 and R2 swap (see :func:`select_mode`);
         1e-6 let them chatter at 20 Hz in holds with a 15 % flow-map error, 1e-5 kept a
         valve shut too long after the fast raise with 25 kg.
+    load_sign_robust : float
+        Load sign from P_Lda (0, Table 1) or from the whole desired load force P_Ld (1).
+    dwell : float
+        Least time (s) in a mode before another is chosen: a switch re-plans the valves,
+        and one that undoes itself before the valves have followed (their lag is
+        2 zv / wv = 5.8 ms on the nominal rig, 9.7 ms at 0.6x their bandwidth) only
+        excites the pressures. 10 ms: about one lag of valves 40 % slower than the
+        model's.
+    settle : float
+        Least time (s) in R3 before regulation may open the valves again. R3 is entered
+        at rest, but the boom then swings on the trapped oil (about 9 Hz on the nominal
+        rig) around the position the trapped pressures hold; leaving R3 at the first
+        swing beyond ``eps_hi`` restarted the regulation and the R1/R2/R3 cycle in holds
+        with friction and deadband errors. 0.2 s: about two periods of that swing. A
+        move (``v_on``) leaves R3 at once.
     """
 
     v_on: float = field(default=2.0e-4, metadata={
@@ -95,17 +110,21 @@ class ModeThresholds:
         "unit": "N", "doc": "half-width of the band around P_Lda = 0"})
     dP_band: float = field(default=5.0e4, metadata={
         "unit": "Pa", "doc": "half-width of the band around P1 = P2 (T3/T4)"})
-    eps_lo: float = field(default=5.0e-5, metadata={
+    eps_lo: float = field(default=1.0e-4, metadata={
         "unit": "m", "doc": "position error below which regulation closes all valves (R3)"})
-    eps_hi: float = field(default=1.5e-4, metadata={
+    eps_hi: float = field(default=2.0e-4, metadata={
         "unit": "m", "doc": "position error above which R3 opens again"})
-    v_rest: float = field(default=2.0e-4, metadata={
+    v_rest: float = field(default=1.0e-3, metadata={
         "unit": "m/s", "doc": "cylinder speed below which R3 may be entered"})
     Q_band: float = field(default=3.0e-6, metadata={
         "unit": "m^3/s", "doc": "head-flow request beyond which R1 and R2 swap"})
     load_sign_robust: float = field(default=1.0, metadata={
         "unit": "-", "doc": "load sign from P_Lda (0, Table 1) or the whole desired load "
                             "force P_Ld with its robust part (1)"})
+    dwell: float = field(default=0.010, metadata={
+        "unit": "s", "doc": "least time in a mode before another is chosen"})
+    settle: float = field(default=0.2, metadata={
+        "unit": "s", "doc": "least time in R3 before regulation opens the valves again"})
 
 
 def _sym(*args: Any) -> bool:
@@ -156,6 +175,8 @@ class ModeInputs:
         (inflow only) one below ``-Q_band`` to R1 (Table 2 picks R1/R2 by the sign of
         x - xd alone, which leaves the controller without the flow it needs when the
         boom moves, e.g. after an overshoot)
+    age : time (s) the previous mode has been held (:attr:`ModeThresholds.dwell`,
+        :attr:`ModeThresholds.settle`); the default, long ago, applies no dwell
     """
 
     xd_vel: Any
@@ -165,6 +186,7 @@ class ModeInputs:
     x_err: Any
     x_vel: Any = 0.0
     Q1M: Any = 0.0
+    age: Any = 1.0e9
 
 
 def select_mode(prev_mode: Any, inputs: ModeInputs, th: ModeThresholds) -> Any:
@@ -221,6 +243,11 @@ def select_mode(prev_mode: Any, inputs: ModeInputs, th: ModeThresholds) -> Any:
     down_mode = ie(pos, ie(p1_high, T3 + 0.0 * dP, T4 + 0.0 * dP), T5 + 0.0 * dP)
     up_mode = ie(pos, T1 + 0.0 * dP, T2 + 0.0 * dP)
     mode = ie(up, up_mode, ie(down, down_mode, reg))
+    # dwell: the previous mode holds until it is dwell old; R3 until it is settle old
+    # unless a move starts
+    age = inputs.age
+    hold_r3 = _and(prev == R3, _not(up), _not(down), age < th.settle)
+    mode = ie(_or(age < th.dwell, hold_r3), prev + 0.0 * mode, mode)
     if _sym(mode):
         return mode
     return int(np.asarray(mode)) if np.ndim(mode) == 0 else np.asarray(mode).astype(int)

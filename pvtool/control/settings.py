@@ -63,7 +63,7 @@ class ArcGains:
     w2: float = _f(1.0e9, "N^2 s^2/rad^2", "weight of phi2 z2 in the adaptation function, "
                    "Eq. (24)")
     w3: float = _f(1.0, "-", "weight of the z2 coupling term of Step 2, Eq. (22)")
-    gamma: tuple[float, ...] = _f((1.3e-8, 0.0, 0.0, 6.3e-3, 6.6e-8, 0.0), "see doc",
+    gamma: tuple[float, ...] = _f((1.3e-8, 0.0, 0.0, 0.0, 0.0, 0.0), "see doc",
                                   "normalised adaptation rates of th1..th6 "
                                   "(benchmarks/tune_adaptation.py)")
     th1_bounds: tuple[float, float] = _f((0.4, 1.1), "-", "bounds of th1 = Jc/M "
@@ -96,7 +96,7 @@ class RegulatorSettings:
     lowering's off-side RMS to 150-230 kPa."""
 
     kp: float = _f(140.0, "1/s", "off-side pressure gain (paper: 35)")
-    gamma_p: tuple[float, ...] = _f((6.3e-3, 0.0), "see doc", "normalised adaptation "
+    gamma_p: tuple[float, ...] = _f((0.0, 0.0), "see doc", "normalised adaptation "
                                     "rates of the regulators' [thb, thQ]")
     P0: float = _f(2.0e5, "Pa", "off-side set pressure (paper: 200 kPa)")
 
@@ -111,8 +111,6 @@ class ValveLevelSettings:
                      "lag 2 zv / wv + dt / 2 (0: off)")
     predict_dP: float = _f(1.0, "0/1", "predict the cross-port pressure drop a lag ahead "
                            "for the T2/T3 split (Eq. (3) with the estimated openings)")
-    boost_band: tuple[float, float] = _f((0.95, 0.75), "-", "T3 capacity boost: request / "
-                                         "v3 full-open capacity ratios to turn v1 on, off")
 
 
 @dataclass(frozen=True)
@@ -166,7 +164,7 @@ def _arc_problem(a: ArcGains) -> str | None:
 def _modes_problem(m: ModeThresholds) -> str | None:
     checks = (
         _nonnegative(v_off=m.v_off, F_band=m.F_band, dP_band=m.dP_band, eps_lo=m.eps_lo,
-                     v_rest=m.v_rest, Q_band=m.Q_band),
+                     v_rest=m.v_rest, Q_band=m.Q_band, dwell=m.dwell, settle=m.settle),
         _ordered(**{"[v_off, v_on]": (m.v_off, m.v_on), "[eps_lo, eps_hi]": (m.eps_lo,
                                                                              m.eps_hi)}),
         _within("load_sign_robust", m.load_sign_robust, (0.0, 1.0), "[0, 1]"),
@@ -175,12 +173,9 @@ def _modes_problem(m: ModeThresholds) -> str | None:
 
 
 def _valve_problem(v: ValveLevelSettings) -> str | None:
-    on, off = v.boost_band
     checks = (
         _nonnegative(v_ready=v.v_ready, lead=v.lead),
         _within("predict_dP", v.predict_dP, (0.0, 1.0), "[0, 1]"),
-        None if 0 < off <= on else f"boost_band must be [on, off] with 0 < off <= on, got "
-                                   f"{list(v.boost_band)!r}",
     )
     return next((c for c in checks if c), None)
 

@@ -200,8 +200,9 @@ class ProgrammableArcController(_ArcBase):
     """
 
     plant_kind = "programmable"
-    state_names = ("mode", *_TH, "thb2", "thQ2", "thb1", "thQ1", "boost",
-                   *(f"xe{i}" for i in range(1, 6)), *(f"xde{i}" for i in range(1, 6)))
+    state_names = ("mode", *_TH, "thb2", "thQ2", "thb1", "thQ1",
+                   *(f"xe{i}" for i in range(1, 6)), *(f"xde{i}" for i in range(1, 6)),
+                   "age")
 
     def __init__(self, model: Rig, trajectory: TrajectorySpec,
                  settings: ControllerSettings | None = None, dt: float = 1.0e-3,
@@ -212,8 +213,8 @@ class ProgrammableArcController(_ArcBase):
 
     def initial_state(self, y0: np.ndarray) -> np.ndarray:
         th, thp = initial_estimates(self._params.model, self._params.settings.arc, y0)
-        # boost off, the valves closed and at rest (as the plant starts)
-        return np.array([float(R3), *th, *thp, *thp, 0.0, *([0.0] * 10)])
+        # the valves closed and at rest (as the plant starts)
+        return np.array([float(R3), *th, *thp, *thp, *([0.0] * 10), 0.0])
 
     def _sides(self, k: ArcPeriod, c: Any, P: ArcParams) -> tuple[_Side, _Side]:
         """Working side P1 (off-side P2, Eq. (22) solved for Q1M) and working side P2
@@ -238,7 +239,8 @@ class ProgrammableArcController(_ArcBase):
         w_ld = st.modes.load_sign_robust
         load = (1.0 - w_ld) * s1.P_Lda + w_ld * s1.P_Ld
         mode = select_mode(c[0], ModeInputs(k.xd_vel, load, m.P1, m.P2, k.x_err,
-                                            x_vel=k.xp * m.qd, Q1M=a.Q_work), st.modes)
+                                            x_vel=k.xp * m.qd, Q1M=a.Q_work, age=c[21]),
+                           st.modes)
         ws2 = is_mode(mode, WORKING_P2)
         active = mode != R3
         ws1 = ops.if_else(ws2, 0.0, ops.if_else(active, 1.0, 0.0))
@@ -259,7 +261,7 @@ class ProgrammableArcController(_ArcBase):
         Q1M = ie(active, ie(ws2, b.Q_off, a.Q_work), zero)
         Q2M = ie(active, ie(ws2, b.Q_work, a.Q_off), zero)
         cmd, valves_next = self._valve_level(mode, Q1M, Q2M, k, c, P)
-        c_next += [cmd.boost, *valves_next]
+        c_next += [*valves_next, ops.if_else(mode == c[0], c[21] + P.dt, P.dt)]
         log = {**k.log(), "z3": ie(ws2, b.s2.z3, a.s2.z3), "mode": mode, "Q1M": Q1M,
                "Q2M": Q2M, "Q_off": ie(active, ie(ws2, b.Q_off, a.Q_off), zero),
                "thp1": ie(ws2, thp1[0], thp2[0]), "thp2": ie(ws2, thp1[1], thp2[1]),
@@ -272,13 +274,13 @@ class ProgrammableArcController(_ArcBase):
         """Commands for the requested flows (with the lead on the valve lag) and the
         estimated valve states of the next period (:mod:`~pvtool.control.valve_observer`)."""
         M, vl = P.model, P.settings.valve_level
-        x_est, xd_est = [c[12 + i] for i in range(5)], [c[17 + i] for i in range(5)]
+        x_est, xd_est = [c[11 + i] for i in range(5)], [c[16 + i] for i in range(5)]
         tau = vl.lead * valve_lag(M.valve_dynamics, P.dt)
         lead1, lead2 = flow_lead(M.cylinder.A1, M.cylinder.A2, k.xp, k.s1.qdd_r, tau)
         on = ops.if_else(mode != R3, 1.0, 0.0)
         level = ValveLevel(tuple(x_est), tuple(xd_est), tau,
-                           vl.predict_dP * cross_port_drop_rate(k, x_est, M), c[11],
-                           vl.boost_band, vl.v_ready, P.valve_steps[1])
+                           vl.predict_dP * cross_port_drop_rate(k, x_est, M), vl.v_ready,
+                           P.valve_steps[1])
         cmd = programmable_commands(mode, Q1M + on * lead1, Q2M + on * lead2, k.m.P1, k.m.P2,
                                     M, level, P.ls)
         v = clip_commands(cmd.v, [v.v_min for v in M.valves], [v.v_max for v in M.valves])

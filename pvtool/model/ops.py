@@ -26,6 +26,11 @@ def sqrt(x: Any) -> Any:
     return ca.sqrt(x) if is_symbolic(x) else np.sqrt(x)
 
 
+def exp(x: Any) -> Any:
+    """Exponential."""
+    return ca.exp(x) if is_symbolic(x) else np.exp(x)
+
+
 def cos(x: Any) -> Any:
     """Cosine."""
     return ca.cos(x) if is_symbolic(x) else np.cos(x)

@@ -291,7 +291,7 @@ def _offside_deviation(f):
 @pytest.mark.parametrize("mL", [0.0, 25.0])
 def test_offside_pressure_stays_near_P0_slow(mL):
     """Paper: off-side pressure almost constant at P0; here RMS < 20 kPa on the slow move
-    (measured 4 and 17 kPa)."""
+    (measured 2.5 and 9.0 kPa)."""
     dev = _offside_deviation(_run("offside", "slow", mL))
     assert np.sqrt(np.mean(dev**2)) < 20e3
 
@@ -299,20 +299,15 @@ def test_offside_pressure_stays_near_P0_slow(mL):
 @pytest.mark.parametrize("mL", [0.0, 25.0])
 def test_offside_pressure_stays_near_P0_fast(mL):
     """While tracking on the fast move, RMS < 50 kPa off P0 (v0.1: RMS
-    125-160 kPa; now with the valve lag compensated: measured 24 and 28 kPa)."""
+    125-160 kPa; now with the valve lag compensated: measured 14 and 20 kPa)."""
     dev = _offside_deviation(_run("offside", "fast", mL))
     assert np.sqrt(np.mean(dev**2)) < 50e3
 
 
-@pytest.mark.parametrize("mL", [0.0, pytest.param(25.0, marks=pytest.mark.xfail(
-    reason="measured 215 kPa (0 kg: 189 kPa): at the start of the fast lowering the head "
-           "chamber decompresses from 1.9 to 0.5 MPa in 40 ms, the released oil goes "
-           "through v3 into the rod chamber faster than v5 (6 ms lag) drains it; lead "
-           "factors 0.8-1.5 and kp 100-220 moved the peak between 143 and 533 kPa without "
-           "keeping both payloads below 200 kPa", strict=False))])
+@pytest.mark.parametrize("mL", [0.0, 25.0])
 def test_offside_pressure_peak_fast(mL):
     """While tracking on the fast move, max < 200 kPa off P0 (v0.1: peaks
-    0.3-0.7 MPa)."""
+    0.3-0.7 MPa; measured 72 and 133 kPa with the T3 split that keeps v5 in reserve)."""
     dev = _offside_deviation(_run("offside", "fast", mL))
     assert dev.max() < 200e3
 

@@ -107,7 +107,7 @@ def test_wrong_sign_pressure_drop_keeps_valve_shut():
 
 def test_saturated_cross_port_is_made_up_by_v5_in_T3():
     """The v5 request uses the flow the clipped v3 really passes (model)."""
-    cmd = settled(T3, -1.0e-3, -1.0e-4, 3e5, 2e5, boost_band=(1e9, 1e9))  # no boost
+    cmd = settled(T3, -1.0e-3, -1.0e-4, 3e5, 2e5)
     assert float(cmd.v[2]) == pytest.approx(10.0)
     Qv = _flows_at_commands([float(x) for x in cmd.v], 3e5, 2e5)
     assert Qv[4] == pytest.approx(-1.0e-4 + Qv[2], rel=1e-6)
@@ -134,27 +134,43 @@ def test_no_supply_makeup_for_an_offside_inflow_request():
         assert v[3] == 0.0 and v[4] == 0.0 and float(cmd.clip) == 1.0
 
 
-def test_T3_capacity_boost_with_hysteresis():
-    """When the head outflow request exceeds v3's full-open capacity (x boost on), v3
-    opens fully and v1 takes the rest; between the off and on ratios the previous state
-    holds."""
+def _full_flow(valve, dP):
+    """Full-open flow (m^3/s) of a cartridge at the drop dP (Pa), from the orifice law
+    written out here (not the code under test)."""
+    return float(valve.K[-1]) * dP * (dP**2 + RIG.dPt**2) ** -0.25
+
+
+def test_T3_split_is_continuous_and_sends_the_overflow_to_v1():
+    """Below v3's full-open capacity v1 stays shut; beyond it v3 is fully open and v1
+    takes exactly the rest, so v1's flow grows from zero as the request passes the
+    capacity (no switched state)."""
     P1, P2 = 4e5, 2e5
-    cap = float(RIG.valves[2].K[-1]) * ((P1 - P2) ** 2 + RIG.dPt**2) ** -0.25 * (P1 - P2)
-    big = settled(T3, -1.2 * cap, -0.5 * cap, P1, P2)
-    assert float(big.boost) == 1.0
-    v = [float(x) for x in big.v]
-    assert v[2] == pytest.approx(RIG.valves[2].v_max)
-    Qv = _flows_at_commands(v, P1, P2)
-    assert Qv[0] == pytest.approx(1.2 * cap - Qv[2], rel=1e-6)  # v1: the rest to tank
-    mid = -0.85 * cap  # between off (0.75) and on (0.95)
-    assert float(programmable_commands(T3, mid, 0.0, P1, P2, RIG,
-                                       ValveLevel(boost=1.0)).boost) == 1.0
-    assert float(programmable_commands(T3, mid, 0.0, P1, P2, RIG,
-                                       ValveLevel(boost=0.0)).boost) == 0.0
-    off = programmable_commands(T3, -0.5 * cap, 0.0, P1, P2, RIG, ValveLevel(boost=1.0))
-    assert float(off.boost) == 0.0 and float(off.v[0]) == 0.0
-    assert float(programmable_commands(T1, 1e-5, 0.0, P1, P2, RIG,
-                                       ValveLevel(boost=1.0)).boost) == 0.0
+    cap3 = _full_flow(RIG.valves[2], P1 - P2)
+    below = settled(T3, -0.9 * cap3, -0.9 * cap3, P1, P2)
+    assert float(below.boost) == 0.0
+    assert _flows_at_commands([float(x) for x in below.v], P1, P2)[0] == 0.0
+    for r in (1.01, 1.2, 1.5):
+        cmd = settled(T3, -r * cap3, -r * cap3, P1, P2)
+        v = [float(x) for x in cmd.v]
+        assert v[2] == pytest.approx(RIG.valves[2].v_max)
+        Qv = _flows_at_commands(v, P1, P2)
+        assert Qv[0] == pytest.approx((r - 1.0) * cap3, rel=1e-6)
+        assert float(cmd.boost) == 1.0
+    assert float(programmable_commands(T1, 1e-5, 0.0, P1, P2, RIG).boost) == 0.0
+
+
+def test_T3_split_keeps_v5_in_reserve():
+    """With the rod chamber needing little inflow, the cross port is given no more than
+    that need plus 85 % of v5's full-open flow: the rest of the head outflow goes to
+    tank through v1, so v5 is never asked beyond its capacity."""
+    P1, P2 = 2.0e6, 2e5
+    cap5 = _full_flow(RIG.valves[4], P2)
+    need = 1.0e-5
+    cmd = settled(T3, -5.0e-4, -need, P1, P2)
+    Qv = _flows_at_commands([float(x) for x in cmd.v], P1, P2)
+    assert Qv[2] == pytest.approx(need + 0.85 * cap5, rel=1e-6)
+    assert Qv[0] == pytest.approx(5.0e-4 - Qv[2], rel=1e-6)
+    assert Qv[4] == pytest.approx(0.85 * cap5, rel=1e-6)
 
 
 def test_ready_valves_sit_below_their_deadband():
@@ -163,7 +179,7 @@ def test_ready_valves_sit_below_their_deadband():
     db = [vv.deadband for vv in RIG.valves]
     assert v[1] == 0.0 and v[3] == 0.0  # not part of T3
     assert v[2] == pytest.approx(db[2] - 0.1)  # part of T3, no request: ready, still shut
-    assert v[0] == pytest.approx(db[0] - 0.1)  # v1 (the capacity boost's) ready too
+    assert v[0] == pytest.approx(db[0] - 0.1)  # v1 (the overflow's) ready too
     Qv = _flows_at_commands(v, 1.5e6, 2e5)
     assert Qv[2] == 0.0
 

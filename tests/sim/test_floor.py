@@ -27,7 +27,7 @@ from pvtool.sim.scenario import Scenario, run_scenario
 MOVE = TrajectorySpec(name="short", q0=-0.2, dq=0.04, vmax=0.3, amax=1.5, jmax=20.0,
                       t_up=0.1, t_down=0.6, t_end=1.2)
 PAYLOAD = 25.0
-SETTINGS = FloorSettings(max_iter=100, starts=("regeneration",))
+SETTINGS = FloorSettings(max_iter=300, starts=("regeneration",))
 
 
 @pytest.fixture(scope="module")
