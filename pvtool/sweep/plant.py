@@ -35,8 +35,9 @@ def _valves(rig: Rig, values: Mapping[str, float]) -> tuple[Valve, ...]:
 
 def perturbed_plant(rig: Rig, values: Mapping[str, float]) -> Rig:
     """``rig`` with the sample ``values`` (name -> number, :data:`PARAMETERS` meanings)
-    applied: beta, flow tables (K, K1..K5, Kc), deadband shifts (db1..db5, V), Gc0 and
-    Df factors, Coulomb friction Tc (N m), supply pressure factor Ps (with a finite relief
+    applied: beta, flow tables (K, K1..K5, Kc), deadband shifts (db1..db5, V), the valves'
+    natural frequency wv (every cartridge and the four-way valve's spool), Gc0 and Df
+    factors, Coulomb friction Tc (N m), supply pressure factor Ps (with a finite relief
     P_max). Names it does not know (``payload``) are left to the caller."""
     arm = replace(rig.arm, Gc0=rig.arm.Gc0 * values.get("Gc0", 1.0),
                   Df=rig.arm.Df * values.get("Df", 1.0))
@@ -49,8 +50,10 @@ def perturbed_plant(rig: Rig, values: Mapping[str, float]) -> Rig:
         P_max = supply.P_max * f if math.isfinite(supply.P_max) else supply.P_max
         supply = replace(supply, Ps=supply.Ps * f, P_max=P_max)
     friction = replace(rig.friction, Tc=values["Tc"]) if "Tc" in values else rig.friction
+    dyn = replace(rig.valve_dynamics, wv=rig.valve_dynamics.wv * values.get("wv", 1.0))
     return replace(rig, arm=arm, fluid=fluid, valves=_valves(rig, values),
-                   conventional=conventional, supply=supply, friction=friction)
+                   conventional=conventional, supply=supply, friction=friction,
+                   valve_dynamics=dyn)
 
 
 def payload_of(values: Mapping[str, float]) -> float | None:

@@ -59,6 +59,7 @@ PARAMETERS = {
     **{f"K{i}": (f"factor on the flow table of cartridge v{i}", "-") for i in range(1, 6)},
     "Kc": ("factor on the four-way valve's flow table", "-"),
     **{f"db{i}": (f"shift of the deadband of cartridge v{i}", "V") for i in range(1, 6)},
+    "wv": ("factor on the valves' natural frequency wv ([valve_dynamics])", "-"),
     "Gc0": ("factor on the gravity torque Gc0", "-"),
     "Df": ("factor on the viscous damping Df", "-"),
     "Tc": ("Coulomb friction torque (value)", "N m"),
