@@ -41,9 +41,18 @@ def compare_stored(stored: RunMetrics | None, fresh: RunMetrics) -> list[str]:
         elif isinstance(v, tuple) and s:  # the energy phases (not in older files)
             if _phases_differ(s, v, rtol):
                 diff.append(f.name)
-        elif s is not None and not _close(s, v, rtol):
+        elif s is not None and not _close(s, v, rtol, _atol(f.name, fresh)):
             diff.append(f.name)
     return diff
+
+
+def _atol(name: str, fresh: RunMetrics) -> float:
+    """Absolute tolerance of a metric: the final hold's supply energy is the difference
+    of two large cumulative values rounded in the CSV, so within ``STORED_RTOL`` of the
+    run's supply energy; the others 1e-9."""
+    if name == "E_supply_final_hold":
+        return STORED_RTOL * abs(fresh.E_supply) + 1e-9
+    return 1e-9
 
 
 def _close(a: Any, b: float, rtol: float, atol: float = 1e-9) -> bool:

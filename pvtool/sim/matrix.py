@@ -39,7 +39,7 @@ from pvtool.model.params import Rig
 from pvtool.sim.engine import SimConfig
 from pvtool.sim.metrics import RunMetrics, mode_names, run_metrics
 from pvtool.sim.results import write_frame_csv
-from pvtool.sim.scenario import Scenario, run_scenario
+from pvtool.sim.scenario import Scenario, estimate_bounds_of, run_scenario
 from pvtool.sim.schedule import Schedule
 
 #: Controllers of the paper's matrix, in report order (from the controller registry).
@@ -215,7 +215,9 @@ def run_matrix(spec: MatrixSpec, out_dir: Path,
             writing.append(writer.submit(_write_csv, run.frame, outs.stage(out_dir / fname)))
             runs.append(MatrixRun(label=sc.label, file=fname, trajectory=sc.trajectory.name,
                                   payload_kg=sc.payload_schedule.initial,
-                                  controller=sc.controller, metrics=run_metrics(run.columns),
+                                  controller=sc.controller,
+                                  metrics=run_metrics(run.columns,
+                                                      bounds=estimate_bounds_of(sc)),
                                   scenario=sc.key, name=sc.name,
                                   payload=sc.payload_schedule.text,
                                   disturbance=sc.disturbance_schedule.text,

@@ -2,12 +2,20 @@
 
 :func:`run_metrics` returns a :class:`RunMetrics`; its fields (units in each field's
 metadata) are None when the frame lacks the columns they need (no ``z1``: no tracking
-figures; no ``mode``: no mode figures), and :meth:`RunMetrics.to_dict` leaves those out
-of ``metrics.json``.
+figures; no ``mode``: no mode figures; no projection bounds given: no estimate swings),
+and :meth:`RunMetrics.to_dict` leaves those out of ``metrics.json``.
+
+The coordination figures a robustness study reads next to tracking: the off-side
+pressure's deviation from P0 while tracking, the mode switches and the short modes
+among them (a mode entered and left again within ``short_mode``, 10 ms), the supply
+energy of the final hold (the run's last second: every trajectory ends with a hold of
+more than 1 s, where a good controller draws next to nothing), and how often an adapted
+estimate swings from one projection bound to the other (:func:`bound_crossings`).
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from typing import Any
 
@@ -22,9 +30,21 @@ from pvtool.sim.results import Columns, column
 #: Off-side chamber of each mode: "P2", "P1" or None (R3: all valves closed).
 OFFSIDE = {name: None if i == R3 else "P1" if i in WORKING_P2 else "P2"
            for i, name in enumerate(MODE_NAMES, start=1)}
-#: The frame columns :func:`run_metrics` reads (``mode_name`` and ``xs`` when present):
-#: a frame of only these gives the same metrics (a sweep keeps no more).
-FRAME_COLUMNS = (*ENERGY_COLUMNS, "z1", "P1", "P2", "Pp", "mode", "mode_name", "xs")
+#: Adapted estimates of the ARC controllers' logs: th1..th6 of the motion controller and
+#: the active off-side regulator's [thb, thQ] as thp1, thp2.
+ESTIMATES = ("th1", "th2", "th3", "th4", "th5", "th6", "thp1", "thp2")
+#: The frame columns :func:`run_metrics` reads (``mode_name``, ``xs`` and the estimates
+#: when present): a frame of only these gives the same metrics (a sweep keeps no more).
+FRAME_COLUMNS = (*ENERGY_COLUMNS, "z1", "P1", "P2", "Pp", "mode", "mode_name", "xs",
+                 *ESTIMATES)
+#: Projection bounds (low, high) of estimates, by frame column (:data:`ESTIMATES`).
+Bounds = Mapping[str, tuple[float, float]]
+#: Share of a projection box's width within which an estimate counts as at a bound.
+BOUND_BAND = 0.02
+#: A mode interval shorter than this is a short mode (s).
+SHORT_MODE = 0.01
+#: The run's last stretch whose supply energy is the final hold's (s).
+FINAL_HOLD = 1.0
 #: Modes whose off-side chamber is the head end (P1).
 _OFFSIDE_P1 = tuple(m for m in MODE_NAMES if OFFSIDE[m] == "P1")
 #: Modes that draw no supply flow.
@@ -111,6 +131,18 @@ class RunMetrics:
                                              "valve only: a run with a spool, column xs, "
                                              "has no off-side regulation)")
     offside_dev_rms: float | None = _m("Pa", "RMS of |P_off - P0| while tracking (same)")
+    n_short_modes: int | None = _m("-", "number of mode intervals shorter than short_mode "
+                                        "(10 ms): a mode entered and left again within it")
+    E_supply_final_hold: float | None = _m("J", "supply energy drawn in the run's last "
+                                                "second (final_hold, 1 s), the end of the "
+                                                "final hold; None for a shorter run")
+    estimate_swings: int | None = _m("-", "the largest number of crossings of one adapted "
+                                          "estimate from a projection bound to the other "
+                                          "(within 2 % of the box width of one bound, "
+                                          "later of the other), over the estimates whose "
+                                          "bounds were given")
+    estimate_swing_counts: dict[str, int] | None = _m("-", "those crossings per estimate "
+                                                           "(th1..th6, thp1, thp2)")
 
     def to_dict(self) -> dict[str, Any]:
         """The ``metrics`` object of metrics.json: every field that is not None (the
@@ -129,18 +161,30 @@ class RunMetrics:
                                     for p in d.get("energy_phases") or ())
         return cls(**kw)
 
+    @property
+    def estimate_swings_of(self) -> str | None:
+        """The estimate of :attr:`estimate_swings` (the first of the largest count), None
+        when no estimate crossed its box."""
+        counts = self.estimate_swing_counts or {}
+        top = max(counts.values(), default=0)
+        return next((k for k, n in counts.items() if n == top), None) if top else None
+
     def phase(self, name: str) -> PhaseEnergy | None:
         """The energy terms of phase ``name`` (``run`` for the whole run), if present."""
         return next((p for p in self.energy_phases if p.phase == name), None)
 
 
 def _mode_metrics(frame: Columns, t: np.ndarray, dt: float, z1: np.ndarray | None,
-                  P0: float, window: float) -> dict[str, Any]:
+                  P0: float, window: float, short_mode: float) -> dict[str, Any]:
     """The mode-dependent fields of :class:`RunMetrics`."""
     out: dict[str, Any] = {}
     ids = mode_ids(frame)
     switch = np.flatnonzero(ids[1:] != ids[:-1]) + 1
     out["n_switches"] = int(len(switch))
+    # the modes entered and left within the run: from one switch to the next; the margin
+    # keeps an interval of exactly short_mode (whole rows) out despite rounding of t
+    held = t[switch[1:]] - t[switch[:-1]]
+    out["n_short_modes"] = int(np.count_nonzero(held < short_mode - 1e-6 * dt))
     count = np.bincount(ids, minlength=len(MODE_NAMES) + 1)
     out["time_in_mode"] = {m: float(count[i] * dt) for m, i in _MODE_ID.items()}
     out["energy_free_time"] = float(_in_modes(ids, ENERGY_FREE).sum() * dt)
@@ -163,11 +207,97 @@ def _mode_metrics(frame: Columns, t: np.ndarray, dt: float, z1: np.ndarray | Non
     return out
 
 
-def run_metrics(frame: Columns, *, P0: float = P0_DEFAULT,
-                window: float = 0.3, phases: bool = True) -> RunMetrics:
-    """Tracking, pressure and energy figures of a run frame, or of its columns
-    (:class:`RunMetrics`); with ``phases`` False, ``energy_phases`` has the whole run
-    only (for a caller that reads no phase, a sweep)."""
+def bound_crossings(x: np.ndarray, lo: float, hi: float, band: float = BOUND_BAND) -> int:
+    """How often an estimate crosses its projection box from one bound to the other.
+
+    Parameters
+    ----------
+    x : numpy.ndarray
+        The estimate over the run (in its own unit).
+    lo, hi : float
+        Its projection bounds (the same unit), ``lo < hi``.
+    band : float
+        Share of the box width ``hi - lo`` within which ``x`` is at a bound (-).
+
+    Returns
+    -------
+    int
+        The number of times ``x``, last within the band of one bound, comes within the
+        band of the other (0 for a box without width).
+    """
+    width = hi - lo
+    if not width > 0:
+        return 0
+    x = np.asarray(x, dtype=float)
+    side = np.where(x <= lo + band * width, -1, np.where(x >= hi - band * width, 1, 0))
+    at = side[side != 0]
+    return int(np.count_nonzero(at[1:] != at[:-1]))
+
+
+def final_hold_energy(frame: Columns, final_hold: float = FINAL_HOLD) -> float | None:
+    """Supply energy (J) drawn in the last ``final_hold`` seconds of a run frame.
+
+    Parameters
+    ----------
+    frame : mapping of columns
+        The run frame (``t`` in s, the cumulative ``E_supply`` in J).
+    final_hold : float
+        The stretch at the end of the run (s); every trajectory ends with a hold of more
+        than 1 s, the default.
+
+    Returns
+    -------
+    float or None
+        ``E_supply(t_last) - E_supply(t_last - final_hold)`` (interpolated between rows),
+        None without ``E_supply`` or for a run shorter than ``final_hold``.
+    """
+    t = column(frame, "t")
+    if "E_supply" not in frame or len(t) < 2 or t[-1] - t[0] < final_hold:
+        return None
+    E = column(frame, "E_supply")
+    return float(E[-1] - np.interp(t[-1] - final_hold, t, E))
+
+
+def _swings(frame: Columns, bounds: Bounds) -> dict[str, Any]:
+    """``estimate_swings`` and ``estimate_swing_counts`` of the estimates in ``bounds``
+    that the frame logs (none of them: nothing)."""
+    counts = {k: bound_crossings(column(frame, k), lo, hi)
+              for k, (lo, hi) in bounds.items() if k in frame}
+    if not counts:
+        return {}
+    return {"estimate_swings": max(counts.values()), "estimate_swing_counts": counts}
+
+
+def run_metrics(frame: Columns, *, P0: float = P0_DEFAULT, window: float = 0.3,
+                phases: bool = True, short_mode: float = SHORT_MODE,
+                final_hold: float = FINAL_HOLD, bounds: Bounds | None = None) -> RunMetrics:
+    """Tracking, pressure and energy figures of a run frame, or of its columns.
+
+    Parameters
+    ----------
+    frame : mapping of columns
+        A run frame (:mod:`pvtool.sim.results`; SI units), or the columns of
+        :data:`FRAME_COLUMNS` of one.
+    P0 : float
+        The off-side set pressure the deviations are taken from (Pa).
+    window : float
+        The window after each switch into a tracking mode (s).
+    phases : bool
+        False: ``energy_phases`` has the whole run only (for a caller that reads no
+        phase, a sweep).
+    short_mode : float
+        A mode interval shorter than this is a short mode (s).
+    final_hold : float
+        The run's last stretch whose supply energy is ``E_supply_final_hold`` (s).
+    bounds : mapping or None
+        The projection bounds ``(low, high)`` of the run controller's estimates by frame
+        column (:func:`pvtool.sim.scenario.estimate_bounds_of`); None or empty: no
+        estimate swings.
+
+    Returns
+    -------
+    RunMetrics
+    """
     t = column(frame, "t")
     dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
     out: dict[str, Any] = {"duration": float(t[-1] - t[0] + dt)}
@@ -183,8 +313,10 @@ def run_metrics(frame: Columns, *, P0: float = P0_DEFAULT,
     out.update(E_supply=run.E_supply, E_ls_anticipated=run.E_ls_anticipated,
                W_mech=run.W_mech, E_thr=run.E_thr, E_compw=run.E_compw,
                energy_balance_error=balance_error(run), energy_phases=energy)
+    out["E_supply_final_hold"] = final_hold_energy(frame, final_hold)
     if "mode" in frame or "mode_name" in frame:
-        out.update(_mode_metrics(frame, t, dt, z1, P0, window))
+        out.update(_mode_metrics(frame, t, dt, z1, P0, window, short_mode))
+    out.update(_swings(frame, bounds or {}))
     return RunMetrics(**out)
 
 

@@ -19,6 +19,7 @@ from dataclasses import dataclass, replace
 
 from pvtool.control import registry
 from pvtool.control.base import Controller
+from pvtool.control.estimates import estimate_bounds
 from pvtool.control.settings import ControllerSettings
 from pvtool.control.trajectory import TrajectorySpec
 from pvtool.model.params import Rig
@@ -151,6 +152,35 @@ class Scenario:
 def build_controller(sc: Scenario) -> Controller:
     """The controller object of a scenario (``InputError`` for an unknown name)."""
     return registry.build_controller(sc.controller, sc.model_rig, sc.trajectory, sc.settings)
+
+
+def estimate_bounds_of(sc: Scenario) -> dict[str, tuple[float, float]]:
+    """Projection bounds of the estimates the scenario's controller adapts and logs.
+
+    Parameters
+    ----------
+    sc : Scenario
+        The run; its controller's model (:attr:`Scenario.model_rig`) and settings give
+        the bounds (:func:`pvtool.control.estimates.estimate_bounds`).
+
+    Returns
+    -------
+    dict
+        Frame column -> ``(low, high)`` in the estimate's unit: th1..th6 for an ARC
+        controller, and thp1, thp2 (the active off-side regulator's [thb, thQ], both
+        regulators in the same box) on the programmable valve; nothing for a controller
+        without estimates. For :func:`pvtool.sim.metrics.run_metrics`' ``bounds``.
+    """
+    ctrl = build_controller(sc)
+    if "th1" not in ctrl.log_names:
+        return {}
+    lo, hi, plo, phi = estimate_bounds(sc.model_rig, (sc.settings or ControllerSettings()).arc)
+    out = {f"th{i}": (float(a), float(b)) for i, (a, b) in enumerate(zip(lo, hi, strict=True),
+                                                                      start=1)}
+    if ctrl.plant_kind == "programmable" and "thp1" in ctrl.log_names:
+        out.update({f"thp{i}": (float(a), float(b))
+                    for i, (a, b) in enumerate(zip(plo, phi, strict=True), start=1)})
+    return out
 
 
 def scenario_plant_params(sc: Scenario) -> PlantParams:

@@ -50,6 +50,11 @@ def test_files_and_metrics_document(fast_matrix):
         assert m["E_supply"] == pytest.approx(E, rel=2e-3)
         assert sum(m["time_in_mode"].values()) == pytest.approx(m["duration"], rel=1e-9)
         assert set(frame["mode_name"]) <= set(m["time_in_mode"])
+        # the estimates' swings with the controller's bounds: the regulators' on the
+        # programmable valve only
+        regulators = {"thp1", "thp2"} if r["controller"] in ("offside", "constp0") else set()
+        assert set(m["estimate_swing_counts"]) == {f"th{i}" for i in range(1, 7)} | regulators
+        assert m["estimate_swings"] == max(m["estimate_swing_counts"].values())
 
 
 def test_identical_inputs_give_identical_bytes(fast_matrix, tmp_path):

@@ -1,5 +1,7 @@
 """Run metrics: the error after mode changes counts switches into tracking modes only;
-the frame columns a sweep keeps give the same metrics as the whole frame."""
+short modes, the final hold's supply energy and the estimates' swings between their
+bounds on frames whose answer is known by construction; the frame columns a sweep keeps
+give the same metrics as the whole frame."""
 
 from __future__ import annotations
 
@@ -8,8 +10,15 @@ import pandas as pd
 import pytest
 
 from pvtool.control.trajectory import PRESETS
-from pvtool.sim.metrics import FRAME_COLUMNS, MODE_NAMES, TRACKING_MODES, RunMetrics, run_metrics
-from pvtool.sim.scenario import Scenario, run_scenario
+from pvtool.sim.metrics import (
+    FRAME_COLUMNS,
+    MODE_NAMES,
+    TRACKING_MODES,
+    RunMetrics,
+    bound_crossings,
+    run_metrics,
+)
+from pvtool.sim.scenario import Scenario, estimate_bounds_of, run_scenario
 
 
 def _frame(modes: list[tuple[float, str]], spikes: dict[float, float],
@@ -75,8 +84,12 @@ def test_the_frame_columns_give_the_metrics_of_the_whole_frame(rig, controller) 
     sc = Scenario(rig, PRESETS["fast"], payload=25.0, controller=controller)
     full = run_scenario(sc).frame
     cols = [c for c in full.columns if c in FRAME_COLUMNS]
-    assert len(cols) < len(full.columns) / 3
-    assert run_metrics(full[cols]).to_dict() == run_metrics(full).to_dict()
+    assert len(cols) < 0.4 * len(full.columns)  # a sweep keeps a small part
+    bounds = estimate_bounds_of(sc)
+    assert run_metrics(full[cols], bounds=bounds).to_dict() == \
+        run_metrics(full, bounds=bounds).to_dict()
+    assert run_metrics(full[cols], bounds=bounds).estimate_swing_counts.keys() == \
+        bounds.keys()
     if controller != "offside":
         # the spool loop amplifies rounding differences between builds (docs/sweeps.md,
         # "Results"), so its column engine is compared nowhere (and not compiled here)
@@ -115,3 +128,56 @@ def test_without_phases_only_the_phases_are_left_out() -> None:
     assert [p.phase for p in full.energy_phases] == ["run", "raise", "hold", "lower"]
     assert run_only.energy_phases == full.energy_phases[:1]
     assert run_only == RunMetrics(**{**full.__dict__, "energy_phases": full.energy_phases[:1]})
+
+
+def test_short_modes_are_intervals_entered_and_left_within_10_ms() -> None:
+    # R1 for 3 ms at the start (not entered in the run), T1; R1 for 5 ms at 1 s (short);
+    # T3 for exactly 10 ms at 2 s (not shorter), T4; T5 for 9 ms at 2.5 s (short), T4;
+    # R3 for the last 4 ms (not left in the run)
+    f = _frame([(0.0, "R1"), (0.003, "T1"), (1.0, "R1"), (1.005, "T1"), (2.0, "T3"),
+                (2.010, "T4"), (2.5, "T5"), (2.509, "T4"), (3.996, "R3")], {})
+    m = run_metrics(f)
+    assert m.n_switches == 8
+    assert m.n_short_modes == 2
+    assert run_metrics(f, short_mode=0.0105).n_short_modes == 3  # the 10 ms T3 as well
+    assert run_metrics(f, short_mode=0.004).n_short_modes == 0
+
+
+def test_final_hold_energy_is_the_supply_energy_of_the_last_second() -> None:
+    # 5 W until 2.5 s, then 0.2 W: the last second (t_last - 1 s .. t_last, t_last =
+    # 3.999 s) draws 0.2 J, the last two 0.501 s x 5 W + 1.499 s x 0.2 W
+    f = _frame([(0.0, "T1"), (2.5, "R1")], {})
+    power = np.where(f.t < 2.5, 5.0, 0.2)
+    f["E_supply"] = np.concatenate([[0.0], np.cumsum(power[:-1] * 1e-3)])
+    m = run_metrics(f)
+    assert m.E_supply_final_hold == pytest.approx(0.2, rel=1e-9)
+    assert run_metrics(f, final_hold=2.0).E_supply_final_hold == pytest.approx(
+        0.501 * 5.0 + 1.499 * 0.2, rel=1e-9)
+    assert run_metrics(f[f.t < 0.9]).E_supply_final_hold is None  # shorter than the hold
+
+
+def test_bound_crossings_count_swings_across_the_box() -> None:
+    lo, hi = 2.0, 12.0  # width 10: the bands are 2.0..2.2 and 11.8..12.0
+    assert bound_crossings(np.array([7.0, 2.1, 7.0, 2.0, 11.9, 7.0, 11.8, 2.19, 7.0]),
+                           lo, hi) == 2  # lo, lo, hi, hi, lo
+    assert bound_crossings(np.array([2.21, 11.79, 2.21, 11.79]), lo, hi) == 0  # never at
+    assert bound_crossings(np.array([2.21, 11.79, 2.21, 11.79]), lo, hi, band=0.05) == 3
+    assert bound_crossings(np.array([12.0, 2.0, 12.0]), 5.0, 5.0) == 0  # no box
+
+
+def test_estimate_swings_are_the_largest_count_and_name_their_estimate() -> None:
+    f = _frame([(0.0, "T1")], {})
+    n = len(f)
+    f["th1"] = np.where(np.arange(n) < n // 3, 0.1, np.where(np.arange(n) < 2 * n // 3,
+                                                               0.9, 0.1))  # lo, hi, lo
+    f["thp1"] = np.linspace(1e8, 2e9, n)  # lo to hi once
+    f["th4"] = np.full(n, 1e9)  # in the middle: none
+    bounds = {"th1": (0.1, 0.9), "thp1": (1e8, 2e9), "th4": (2e8, 2e9), "th5": (-1.0, 1.0)}
+    m = run_metrics(f, bounds=bounds)
+    assert m.estimate_swings == 2 and m.estimate_swings_of == "th1"
+    assert m.estimate_swing_counts == {"th1": 2, "thp1": 1, "th4": 0}  # no th5 column
+    assert m.to_dict()["estimate_swing_counts"] == m.estimate_swing_counts
+    none = run_metrics(f)
+    assert none.estimate_swings is None and none.estimate_swings_of is None
+    quiet = run_metrics(f, bounds={"th4": (2e8, 2e9)})
+    assert quiet.estimate_swings == 0 and quiet.estimate_swings_of is None
