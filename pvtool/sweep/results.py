@@ -16,7 +16,9 @@ the spec), ``trajectory``, ``controller``, ``supply``, ``payload_schedule`` and
 ``disturbance_schedule`` (the scenario's schedules as text; a sampled ``payload``
 replaces the first), one column per parameter (spec order, its unit in
 :data:`pvtool.sweep.spec.PARAMETERS`), the metrics of :data:`pvtool.sweep.run.METRICS`
-(SI units; empty for a failed run), ``status`` (``ok``/``failed``) and ``reason``.
+(SI units; the counts as whole numbers; empty for a failed run or where not defined)
+and of :data:`pvtool.sweep.run.TEXT_METRICS`, ``status`` (``ok``/``failed``) and
+``reason``.
 Nothing in them depends on the machine or the clock except ``sweep.json``'s timings, so
 a rerun of the same spec and seed writes the same results.
 
@@ -43,7 +45,14 @@ from pvtool.errors import InputError
 from pvtool.fileio import OutputSet, write_text_atomic
 from pvtool.jsondoc import read_json
 from pvtool.sweep.design import Design
-from pvtool.sweep.run import METRICS, ChunkResult, RunPlan, RunRow
+from pvtool.sweep.run import (
+    COUNT_METRICS,
+    METRICS,
+    TEXT_METRICS,
+    ChunkResult,
+    RunPlan,
+    RunRow,
+)
 from pvtool.sweep.spec import SweepSpec
 
 CHUNK_DIR = "chunks"
@@ -74,7 +83,8 @@ def write_chunk(out: Path, fp: str, res: ChunkResult) -> None:
     """Write a finished chunk atomically (temporary name, then rename)."""
     doc = {"fingerprint": fp, "chunk": res.index, "seconds": res.seconds,
            "rows": [{"run": r.run, "status": r.status, "reason": r.reason,
-                     "metrics": [_num(m) for m in r.metrics], "wall": r.wall}
+                     "metrics": [_num(m) for m in r.metrics], "wall": r.wall,
+                     "text": list(r.text)}
                     for r in res.rows]}
     write_text_atomic(chunk_path(out, res.index), json.dumps(doc), force=True)
 
@@ -94,11 +104,16 @@ def read_chunks(out: Path, fp: str, n_chunks: int) -> dict[int, ChunkResult]:
         try:
             rows = tuple(RunRow(int(r["run"]), str(r["status"]), str(r["reason"]),
                                 tuple(float("nan") if m is None else float(m)
-                                      for m in r["metrics"]), float(r["wall"]))
+                                      for m in r["metrics"]), float(r["wall"]),
+                                tuple(str(x) for x in r["text"]))
                          for r in doc["rows"])
         except (KeyError, TypeError, ValueError):
             raise InputError(f"{path}: damaged chunk file; use --force to start "
                              "again") from None
+        if any(len(r.metrics) != len(METRICS) or len(r.text) != len(TEXT_METRICS)
+               for r in rows):
+            raise InputError(f"{path}: written by a pvtool with other metrics; use --force "
+                             "to start again")
         found[i] = ChunkResult(i, rows, float(doc.get("seconds", 0.0)))
     return found
 
@@ -131,9 +146,13 @@ def results_table(spec: SweepSpec, design: Design, plans: tuple[RunPlan, ...],
             "disturbance_schedule": sc.disturbance.text}
         rec.update(design.set_values(p.set))
         rec.update(dict(zip(METRICS, r.metrics, strict=True)))
+        rec.update(dict(zip(TEXT_METRICS, r.text, strict=True)))
         rec.update(status=r.status, reason=r.reason)
         recs.append(rec)
-    return SweepTable(pd.DataFrame.from_records(recs))
+    frame = pd.DataFrame.from_records(recs)
+    for k in COUNT_METRICS:  # whole numbers in the files, empty where not defined
+        frame[k] = frame[k].round().astype("Int64")
+    return SweepTable(frame)
 
 
 def write_tables(table: SweepTable, out: Path, outs: OutputSet) -> list[str]:
@@ -154,15 +173,16 @@ def read_table(folder: Path) -> SweepTable:
     path = Path(folder) / RESULTS_CSV
     if not path.is_file():
         raise InputError(f"{path}: no such file (not a finished sweep folder)")
+    text = ("reason", "supply", "payload_schedule", "disturbance_schedule", *TEXT_METRICS)
     frame = pd.read_csv(path, keep_default_na=False, na_values=[""],
-                        dtype={"reason": str, "supply": str, "payload_schedule": str,
-                               "disturbance_schedule": str})
-    need = {"run", "set", "controller", "trajectory", "status", *METRICS}
+                        dtype=dict.fromkeys(text, str))
+    need = {"run", "set", "controller", "trajectory", "status", *METRICS, *TEXT_METRICS}
     missing = sorted(need - set(frame.columns))
     if missing:
-        raise InputError(f"{path}: column {missing[0]!r} missing")
-    frame["reason"] = frame["reason"].fillna("").astype(str)
-    frame["supply"] = frame["supply"].fillna("").astype(str)
+        raise InputError(f"{path}: column {missing[0]!r} missing (a sweep of another "
+                         "pvtool: run it again)")
+    for k in ("reason", "supply", *TEXT_METRICS):
+        frame[k] = frame[k].fillna("").astype(str)
     return SweepTable(frame)
 
 

@@ -26,7 +26,7 @@ from pvtool.codegen.prebuilt import LibraryRef
 from pvtool.model.params import Rig
 from pvtool.sim.engine import Engine, SimConfig
 from pvtool.sim.metrics import FRAME_COLUMNS, RunMetrics, run_metrics
-from pvtool.sim.scenario import Scenario, run_scenario, scenario_engine
+from pvtool.sim.scenario import Scenario, estimate_bounds_of, run_scenario, scenario_engine
 from pvtool.sim.schedule import Schedule
 from pvtool.sweep.plant import payload_of, perturbed_plant
 from pvtool.sweep.spec import SweepScenario, SweepSpec
@@ -34,9 +34,19 @@ from pvtool.sweep.spec import SweepScenario, SweepSpec
 if TYPE_CHECKING:  # a worker never samples a design: scipy.stats stays unimported there
     from pvtool.sweep.design import Design
 
-#: Metrics of a run kept in the results (fields of :class:`RunMetrics`, SI units).
+#: Metrics of a run kept in the results (fields of :class:`RunMetrics`, SI units): the
+#: tracking and energy figures, then the coordination figures of a robustness study
+#: (off-side deviation from P0 while tracking, mode switches and short modes, the final
+#: hold's supply energy, the estimates' swings between their projection bounds).
 METRICS = ("max_abs_z1", "final_abs_z1", "rms_z1", "max_abs_z1_after_switch", "E_supply",
-           "E_ls_anticipated", "max_P1", "max_P2", "max_Pp", "energy_balance_error")
+           "E_ls_anticipated", "max_P1", "max_P2", "max_Pp", "energy_balance_error",
+           "offside_dev_rms", "offside_dev_max", "n_switches", "n_short_modes",
+           "E_supply_final_hold", "estimate_swings")
+#: The :data:`METRICS` that are counts (whole numbers; empty where not defined).
+COUNT_METRICS = ("n_switches", "n_short_modes", "estimate_swings")
+#: Metrics of a run that are text: the estimate of ``estimate_swings`` ("" when none
+#: crossed its box, or the controller has no estimates).
+TEXT_METRICS = ("estimate_swings_of",)
 
 
 @dataclass(frozen=True)
@@ -52,13 +62,15 @@ class RunPlan:
 @dataclass(frozen=True)
 class RunRow:
     """What a worker returns for a run: its number, ``ok`` or ``failed`` and why, the
-    :data:`METRICS` (NaN when failed or not defined) and the engine time (s)."""
+    :data:`METRICS` (NaN when failed or not defined), the engine time (s) and the
+    :data:`TEXT_METRICS` ("" when failed or not defined)."""
 
     run: int
     status: str
     reason: str
     metrics: tuple[float, ...]
     wall: float
+    text: tuple[str, ...] = ("",) * len(TEXT_METRICS)
 
 
 @dataclass(frozen=True)
@@ -134,6 +146,10 @@ def _metric_values(m: RunMetrics) -> tuple[float, ...]:
                  for k in METRICS)
 
 
+def _metric_text(m: RunMetrics) -> tuple[str, ...]:
+    return tuple(getattr(m, k) or "" for k in TEXT_METRICS)
+
+
 def _one_line(err: BaseException) -> str:
     text = " ".join(str(err).split()) or type(err).__name__
     return f"{type(err).__name__}: {text}"[:300]
@@ -147,6 +163,7 @@ def run_chunk(task: ChunkTask) -> ChunkResult:
     rows = []
     nan = (float("nan"),) * len(METRICS)
     engines: dict[tuple[int, str], Engine] = {}  # one per controller side, made once
+    bounds: dict[tuple[int, str], dict[str, tuple[float, float]]] = {}  # the same side's
     for plan, values in zip(task.runs, task.values, strict=True):
         sc = run_scenario_of(task.model, task.scenarios[plan.scenario], plan.controller,
                              values)
@@ -154,9 +171,11 @@ def run_chunk(task: ChunkTask) -> ChunkResult:
             side = (plan.scenario, plan.controller)
             if side not in engines:
                 engines[side] = scenario_engine(sc, task.config, FRAME_COLUMNS)
+                bounds[side] = estimate_bounds_of(sc)
             run = run_scenario(sc, engine=engines[side])
-            m = _metric_values(run_metrics(run.columns, phases=False))  # no phase kept
-            rows.append(RunRow(plan.run, "ok", "", m, run.wall_time))
+            m = run_metrics(run.columns, phases=False, bounds=bounds[side])  # no phase kept
+            rows.append(RunRow(plan.run, "ok", "", _metric_values(m), run.wall_time,
+                               _metric_text(m)))
         except Exception as err:  # recorded, never stops the sweep
             rows.append(RunRow(plan.run, "failed", _one_line(err), nan, 0.0))
     return ChunkResult(task.index, tuple(rows), time.perf_counter() - t0)

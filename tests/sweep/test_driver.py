@@ -3,8 +3,10 @@ reruns, resume after an interruption, failed runs recorded, folder rules."""
 
 from __future__ import annotations
 
+import csv
 import json
 import shlex
+import shutil
 
 import pandas as pd
 import pytest
@@ -14,6 +16,7 @@ from typer.testing import CliRunner
 from pvtool.cli import app
 from pvtool.errors import InputError
 from pvtool.model.rigfile import load_rig
+from pvtool.sim.metrics import ESTIMATES
 from pvtool.sweep.driver import SweepJob, execute
 from pvtool.sweep.results import CHUNK_DIR, read_table
 from pvtool.sweep.run import inline_executor
@@ -43,6 +46,14 @@ def test_outputs_and_identical_rerun(first, tmp_path):
     assert len(f) == 20 and list(f["run"]) == list(range(20))
     assert (f["status"] == "ok").all() and f["max_abs_z1"].gt(0).all()
     assert (f["Tc"] == 30.0).all() and f["payload"].between(0, 25).all()
+    for k in ("offside_dev_rms", "offside_dev_max", "n_switches", "n_short_modes",
+              "E_supply_final_hold", "estimate_swings"):
+        assert f[k].notna().all() and f[k].ge(0).all(), k
+    assert f["offside_dev_max"].ge(f["offside_dev_rms"]).all()
+    assert set(f["estimate_swings_of"]) <= {"", *ESTIMATES}
+    with (a / "results.csv").open(newline="") as fh:
+        row = next(csv.DictReader(fh))
+    assert all(row[k].isdigit() for k in ("n_switches", "n_short_modes", "estimate_swings"))
     doc = json.loads((a / "sweep.json").read_text())
     assert doc["runs"] == 20 and doc["seed"] == 3 and doc["design"] == "sobol"
     assert set(doc["versions"]) >= {"pvtool", "numpy", "scipy", "casadi"}
@@ -104,6 +115,22 @@ def test_resume_after_interruption(first, tmp_path):
                            resume=True), counting)
     assert ran == [2, 3, 4] and (out.ran, out.resumed) == (12, 8)
     assert (tmp_path / "c" / "results.csv").read_bytes() == (a / "results.csv").read_bytes()
+
+
+def test_resume_refuses_chunks_of_other_metrics(first, tmp_path):
+    # a chunk of a pvtool that kept fewer metrics, under the same fingerprint
+    spec_path, a = first
+    shutil.copytree(a / CHUNK_DIR, tmp_path / "g" / CHUNK_DIR)
+    path = sorted((tmp_path / "g" / CHUNK_DIR).glob("chunk_*.json"))[0]
+    doc = json.loads(path.read_text())
+    for r in doc["rows"]:
+        r["metrics"] = r["metrics"][:10]
+    path.write_text(json.dumps(doc))
+    job = SweepJob(spec=load_spec(spec_path), model=load_rig(RIG), model_path=RIG,
+                   out=tmp_path / "g", resume=True)
+    with pytest.raises(InputError, match="other metrics") as err:
+        execute(job, inline_executor)
+    assert str(path) in str(err.value)
 
 
 def test_failed_runs_recorded_sweep_goes_on(tmp_path):

@@ -8,9 +8,10 @@ from sweepcase import RIG, write_spec
 
 from pvtool.model.rigfile import load_rig
 from pvtool.sim.metrics import FRAME_COLUMNS, run_metrics
-from pvtool.sim.scenario import run_scenario
+from pvtool.sim.scenario import estimate_bounds_of, run_scenario
 from pvtool.sweep.design import make_design
 from pvtool.sweep.run import (
+    METRICS,
     ProcessExecutor,
     _metric_values,
     make_tasks,
@@ -33,8 +34,10 @@ def test_a_task_on_one_engine_gives_each_run_s_own_metrics(tmp_path) -> None:
     for plan, values, row in zip(task.runs, task.values, rows, strict=True):
         sc = run_scenario_of(model, spec.scenarios[plan.scenario], plan.controller, values)
         alone = run_scenario(sc, task.config, columns=FRAME_COLUMNS)
-        assert np.array_equal(row.metrics, _metric_values(run_metrics(alone.columns)),
-                              equal_nan=True), plan
+        m = run_metrics(alone.columns, bounds=estimate_bounds_of(sc))
+        assert np.array_equal(row.metrics, _metric_values(m), equal_nan=True), plan
+        assert row.text == (m.estimate_swings_of or "",)
+        assert not np.isnan(row.metrics[METRICS.index("estimate_swings")])
     assert len({r.metrics[0] for r in rows}) == len(rows)  # max |z1| differs run to run
 
 
@@ -59,3 +62,12 @@ def test_workers_started_ahead_serve_the_call(tmp_path) -> None:
         {i: [(r.run, r.status, r.metrics) for r in rows] for i, rows in here.items()}
     again = {r.index for r in ex(tasks)}
     assert again == set(here) and ex._pool is None
+
+
+def test_valve_bandwidth_changes_the_plant_only(tmp_path) -> None:
+    spec = load_spec(write_spec(tmp_path))
+    model = load_rig(RIG)
+    sc = run_scenario_of(model, spec.scenarios[0], "offside", {"wv": 0.6, "beta": 1.1})
+    assert sc.model == model
+    assert sc.plant.valve_dynamics.wv == 0.6 * model.valve_dynamics.wv
+    assert sc.plant_rig.valve_dynamics.wv == sc.plant.valve_dynamics.wv
