@@ -7,7 +7,12 @@ Points are drawn in the unit cube and mapped through each distribution's inverse
 :func:`scipy.stats.sobol_indices` builds it, a scrambled Sobol' sequence of dimension
 ``2 d`` split into the matrices A and B (``samples`` points each, a power of 2) and the
 ``d`` matrices AB_i (A with column i of B): ``samples x (d + 2)`` sets in the order A, B,
-AB_1 .. AB_d (:attr:`Design.block`: 0 for A, 1 for B, 2 + i for AB_i).
+AB_1 .. AB_d (:attr:`Design.block`: 0 for A, 1 for B, 2 + i for AB_i); ``corners``: a
+two-level orthogonal array, the columns 2 .. d + 1 of the Sylvester Hadamard matrix of
+:func:`pvtool.sweep.spec.corner_rows` rows (:func:`scipy.linalg.hadamard`), -1 the low
+end of a parameter's range and +1 the high end: every parameter is at each end in half
+the sets, and any two parameters are at each pair of ends equally often (the main
+effects are estimated free of one another). The seed does not enter it.
 """
 
 from __future__ import annotations
@@ -16,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy import stats
+from scipy.linalg import hadamard
 from scipy.stats import qmc
 
 from pvtool.sweep.spec import Distribution, SweepSpec
@@ -63,6 +69,8 @@ def unit_points(spec: SweepSpec) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         u = rng.random((n, d))
     elif spec.design == "lhs":
         u = qmc.LatinHypercube(d=d, rng=rng).random(n)
+    elif spec.design == "corners":
+        u = (hadamard(n)[:, 1:d + 1] + 1) / 2.0  # 0: the low end, 1: the high end
     else:
         # as scipy.stats.sobol_indices (sample_A_B): one Sobol' sequence of 2d columns
         ab = qmc.Sobol(d=2 * d, rng=rng, bits=64).random(n)
@@ -84,7 +92,10 @@ def make_design(spec: SweepSpec) -> Design:
     u, block, point = unit_points(spec)
     cols, j = [], 0
     for p in spec.parameters:
-        if p.dist.sampled:
+        if p.dist.sampled and spec.design == "corners":  # the ends as written
+            cols.append(np.where(u[:, j] > 0.5, p.dist.b, p.dist.a))
+            j += 1
+        elif p.dist.sampled:
             cols.append(ppf(p.dist, u[:, j]))
             j += 1
         else:

@@ -7,7 +7,9 @@ code 2)::
     format = 1              # layout version
     name = "robustness"     # shown in reports
     design = "lhs"          # random | lhs | sobol (Saltelli design, for Sobol indices)
-    samples = 64            # random/lhs: parameter sets; sobol: base points, a power of 2
+                            # | corners (two-level orthogonal array of the ranges' ends)
+    samples = 64            # random/lhs: parameter sets; sobol: base points, a power of 2;
+                            # corners: optional, the array's rows
     seed = 1                # same spec and seed: the same results
     chunk = 8               # runs per task (optional; a task should take a few seconds)
     bootstrap = 999         # resamples of the Sobol indices' intervals (optional)
@@ -26,7 +28,11 @@ code 2)::
 The parameter names, and what a value means, are in :data:`PARAMETERS`. With
 ``design = "sobol"`` the parameter sets are Saltelli's A, B and AB_i matrices (as
 :func:`scipy.stats.sobol_indices` builds them): ``samples x (d + 2)`` sets for ``d``
-sampled parameters, ``samples`` a power of 2.
+sampled parameters, ``samples`` a power of 2. With ``design = "corners"`` every sampled
+parameter has a range (``uniform`` or ``loguniform``) and each set takes each parameter
+at its low or high end, as the columns of a Hadamard matrix say: :func:`corner_rows`
+sets for ``d`` sampled parameters; ``samples`` may be left out (it must then equal that
+count).
 """
 
 from __future__ import annotations
@@ -46,8 +52,11 @@ from pvtool.tomlfile import read_toml
 #: Layout version of the spec this pvtool reads.
 SPEC_FORMAT = 1
 #: Designs: ``random`` (independent uniform draws), ``lhs`` (Latin hypercube), ``sobol``
-#: (scrambled Sobol' points in Saltelli's A/B/AB layout).
-DESIGNS = ("random", "lhs", "sobol")
+#: (scrambled Sobol' points in Saltelli's A/B/AB layout), ``corners`` (a two-level
+#: orthogonal array: each parameter at an end of its range).
+DESIGNS = ("random", "lhs", "sobol", "corners")
+#: Distributions with two ends, which the corners design takes.
+RANGES = ("uniform", "loguniform")
 #: Distributions of a sampled parameter and the meaning of their two numbers.
 DISTRIBUTIONS = {"uniform": "low, high", "loguniform": "low, high (> 0)",
                  "normal": "mean, standard deviation (> 0)"}
@@ -184,6 +193,28 @@ def parse_distribution(src: str, key: str, value: Any) -> Distribution:
     return Distribution(kind, a, b)
 
 
+def corner_rows(d: int) -> int:
+    """Parameter sets of the corners design for ``d`` sampled parameters: the smallest
+    ``2^k`` with ``2^k - 1 >= d`` (the columns of a ``2^k`` Hadamard matrix but its
+    first)."""
+    return 1 << max(d, 1).bit_length()
+
+
+def _corner_samples(src: str, params: tuple[Parameter, ...], n: Any, n_key: str) -> int:
+    """The corners design's set count; ``InputError`` naming a parameter without a range
+    or a ``samples`` of another count."""
+    for p in params:
+        if p.dist.sampled and p.dist.kind not in RANGES:
+            raise InputError(f"{src}: parameters.{p.name}.{p.dist.kind}: the corners design "
+                             f"takes the ends of a range ({' or '.join(RANGES)})")
+    d = sum(p.dist.sampled for p in params)
+    rows = corner_rows(d)
+    if n is not None and (isinstance(n, bool) or n != rows):
+        raise InputError(f"{src}: {n_key} = {n!r}: the corners design has {rows} parameter "
+                         f"sets for {d} sampled parameters; leave it out or give {rows}")
+    return rows
+
+
 def _scenario(src: str, i: int, table: Any, base: Path) -> SweepScenario:
     where = f"scenario[{i}]."
     if not isinstance(table, dict):
@@ -234,7 +265,8 @@ def load_spec(path: str | Path, samples: int | None = None,
         raise InputError(f"{src}: sweep.design: {design!r}; choose one of {', '.join(DESIGNS)}")
     n = samples if samples is not None else head.get("samples")
     n_key = "--samples" if samples is not None else "sweep.samples"
-    n = _int(src, n_key, n, 1)
+    if design != "corners":  # the corners design's count follows from its parameters
+        n = _int(src, n_key, n, 1)
     if design == "sobol" and n & (n - 1):
         raise InputError(f"{src}: {n_key} = {n}: the sobol design needs a power of 2 "
                          f"(Sobol' balance properties; e.g. {1 << n.bit_length()})")
@@ -256,6 +288,8 @@ def load_spec(path: str | Path, samples: int | None = None,
         raise InputError(f"{src}: parameters.K: not together with K1..K5 (K scales them all)")
     if not any(p.dist.sampled for p in params):
         raise InputError(f"{src}: [parameters]: no sampled parameter (only fixed values)")
+    if design == "corners":
+        n = _corner_samples(src, params, n, n_key)
     name = _str(src, "sweep.name", head.get("name", path.stem))
     return SweepSpec(src, name, design, n, s, chunk, scenarios, params, boot)
 

@@ -30,6 +30,15 @@ def _sweep(*args: str):
     return runner.invoke(app, ["--quiet", "sweep", "--model", str(RIG), *args])
 
 
+def _swept(folder, text: str, out: str):
+    """The spec ``text`` swept through the CLI into ``folder / out`` with one worker:
+    the CLI's output and the results frame."""
+    spec = write_spec(folder, text)
+    res = _sweep("--spec", str(spec), "--out", str(folder / out), "--workers", "1")
+    assert res.exit_code == 0, res.output
+    return res.output, read_table(folder / out).frame
+
+
 @pytest.fixture(scope="module")
 def first(tmp_path_factory):
     """The tiny sweep run once through the CLI with one worker: (spec path, folder)."""
@@ -136,16 +145,13 @@ def test_resume_refuses_chunks_of_other_metrics(first, tmp_path):
 def test_failed_runs_recorded_sweep_goes_on(tmp_path):
     text = (TINY_SPEC.replace('"sobol"', '"random"').replace("samples = 4", "samples = 6")
             .replace("beta = {uniform = [0.7, 1.3]}", "beta = {loguniform = [1.0, 3000.0]}"))
-    spec = write_spec(tmp_path, text)
-    res = _sweep("--spec", str(spec), "--out", str(tmp_path / "d"), "--workers", "1")
-    assert res.exit_code == 0, res.output
-    f = read_table(tmp_path / "d").frame
+    output, f = _swept(tmp_path, text, "d")
     bad, good = f[f["status"] == "failed"], f[f["status"] == "ok"]
     assert len(bad) and len(good) and len(f) == 6
     assert bad["reason"].str.contains("diverged").all()
     assert bad["beta"].min() > good["beta"].max()  # the stiff plants fail, not others
     assert bad["max_abs_z1"].isna().all()
-    assert f"{len(bad)} failed" in res.output
+    assert f"{len(bad)} failed" in output
 
 
 def test_worst_run_reruns_as_one_simulate(first, tmp_path, monkeypatch):
@@ -175,3 +181,15 @@ def test_bad_execution_options(first, tmp_path, args, needle):
     res = _sweep("--spec", str(spec), "--out", str(tmp_path / "e"), *args)
     assert res.exit_code == 2, res.output
     assert needle in res.output and "Traceback" not in res.output
+
+
+def test_corners_sweep_through_the_cli(tmp_path):
+    # two plants (one parameter, beta at each end) on the short move: two short runs
+    text = (TINY_SPEC.replace('"sobol"', '"corners"').replace("samples = 4\n", "")
+            .replace("K = {uniform = [0.85, 1.15]}\npayload = {uniform = [0.0, 25.0]}\n", ""))
+    _, f = _swept(tmp_path, text, "k")
+    assert list(f["beta"]) == [1.3, 0.7] and (f["status"] == "ok").all()
+    assert f["max_abs_z1"].iloc[0] != f["max_abs_z1"].iloc[1]
+    doc = json.loads((tmp_path / "k" / "sweep.json").read_text())
+    assert doc["design"] == "corners" and doc["spec"]["samples"] == 2 and doc["runs"] == 2
+    assert not (tmp_path / "k" / "sensitivity.csv").exists()

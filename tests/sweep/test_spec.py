@@ -30,6 +30,11 @@ BAD = [
     (TINY_SPEC.replace("[0.85, 1.15]", "[0.85]"), "parameters.K.uniform"),
     (TINY_SPEC.replace("K = {", "K1 = {uniform = [0.9, 1.1]}\nK = {"), "parameters.K"),
     (TINY_SPEC.replace("[[scenario]]", "[[scenarios]]"), "scenarios"),
+    (TINY_SPEC.replace('"sobol"', '"corners"').replace("samples = 4", "samples = 8"),
+     "sweep.samples = 8: the corners design has 4 parameter sets for 3 sampled"),
+    (TINY_SPEC.replace('"sobol"', '"corners"').replace("uniform = [0.7, 1.3]",
+                                                       "normal = [1.0, 0.1]"),
+     "parameters.beta.normal"),
 ]
 
 
@@ -60,3 +65,13 @@ def test_overrides_and_fixed_values(tmp_path):
     assert [p.name for p in spec.parameters][-1] == "Tc"
     with pytest.raises(InputError, match="--samples"):
         load_spec(tmp_path / "spec.toml", samples=6)
+
+
+def test_corners_samples_optional_or_the_row_count(tmp_path):
+    text = TINY_SPEC.replace('"sobol"', '"corners"').replace("samples = 4\n", "")
+    assert load_spec(write_spec(tmp_path, text)).samples == 4  # 3 sampled parameters
+    text = TINY_SPEC.replace('"sobol"', '"corners"').replace("payload = {", "Gc0 = {")
+    assert load_spec(write_spec(tmp_path, text)).samples == 4
+    assert load_spec(tmp_path / "spec.toml", samples=4).samples == 4
+    with pytest.raises(InputError, match="--samples = 8"):
+        load_spec(tmp_path / "spec.toml", samples=8)
