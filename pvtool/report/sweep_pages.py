@@ -5,13 +5,18 @@ machinery.
 1. ``sweep-summary``: what ran (design, samples, seed, model) and, per scenario and
    controller, runs, failures, the share of runs meeting the paper's 0.01 rad on max |z1|
    and the median and worst figures;
-2. ``sweep-distributions``: empirical CDFs of max |z1|, final |z1| and the supply energy,
+2. ``sweep-coordination``: the robustness page's coordination figures next to tracking,
+   per scenario and controller: the worst and median max |z1|, off-side deviation from
+   P0 (RMS, max), mode switches, short modes, final-hold supply energy and estimate
+   swings, each with its acceptance bound (:mod:`pvtool.sweep.acceptance`), and the
+   share of runs meeting them all;
+3. ``sweep-distributions``: empirical CDFs of max |z1|, final |z1| and the supply energy,
    one line per controller, one row of panels per scenario;
-3. ``sweep-worst``: the worst runs with their parameters, and the ``pvtool simulate``
+4. ``sweep-worst``: the worst runs with their parameters, and the ``pvtool simulate``
    command that reruns each (``worst.csv``, :mod:`pvtool.sweep.worst`);
-4. ``sweep-sensitivity`` (design ``sobol`` only): first-order and total Sobol indices
+5. ``sweep-sensitivity`` (design ``sobol`` only): first-order and total Sobol indices
    with their 95 % bootstrap intervals as bars, and the table;
-5. ``inputs``: the files read, with their sha256.
+6. ``inputs``: the files read, with their sha256.
 """
 
 from __future__ import annotations
@@ -29,7 +34,9 @@ from pvtool.fileio import file_sha256
 from pvtool.report import tables as T
 from pvtool.report.sections import FigureItem, Page, Section, TableItem
 from pvtool.report.style import A4_WIDTH_IN, controller_color, controller_label, fmt_sig
+from pvtool.sweep.acceptance import ACCEPTANCE, Bound, meets_all
 from pvtool.sweep.results import SWEEP_JSON, SweepTable, read_document, read_table
+from pvtool.sweep.run import COUNT_METRICS
 from pvtool.sweep.sensitivity import SENSITIVITY_CSV, SOBOL_METRICS
 from pvtool.sweep.worst import WORST_CSV
 
@@ -38,6 +45,10 @@ Z1_BOUND = 0.01
 #: Metrics shown: column, axis label, scale to the shown unit.
 SHOWN = (("max_abs_z1", "max |z1| (mrad)", 1e3), ("final_abs_z1", "final |z1| (mrad)", 1e3),
          ("E_supply", "supply energy (kJ)", 1e-3))
+#: Coordination figures of the worst-runs table (columns of the results, with their
+#: acceptance bounds; the coordination page has all of them).
+WORST_SHOWN = ("offside_dev_max", "n_switches", "n_short_modes", "E_supply_final_hold",
+               "estimate_swings")
 #: Axis range of the Sobol bars: indices lie in [0, 1]; estimates beyond are sampling
 #: noise of a small design (the table has every number).
 SOBOL_YLIM = (-0.25, 1.25)
@@ -103,9 +114,15 @@ def _groups(frame: pd.DataFrame):
     return frame.groupby(["scenario", "controller"], sort=False)
 
 
+def _move(r: pd.Series, sampled_payload: bool) -> str:
+    """A run's trajectory and the scenario's payload (unless the sweep samples it)."""
+    return r["trajectory"] if sampled_payload else f"{r['trajectory']}, " \
+                                                   f"{r['payload_schedule']} kg"
+
+
 def _scenario_name(g: pd.DataFrame) -> str:
-    r = g.iloc[0]
-    return f"{r['trajectory']}, {r['supply']} supply"
+    """Trajectory, the scenario's payload (unless the sweep samples it) and supply."""
+    return f"{_move(g.iloc[0], 'payload' in g)}, {g.iloc[0]['supply']} supply"
 
 
 def summary_table(inputs: SweepInputs) -> T.Table:
@@ -127,6 +144,50 @@ def summary_table(inputs: SweepInputs) -> T.Table:
                    note=f"Model {inputs.document['model']['path']}; the parameters change the "
                         "simulated plant only, the controllers keep the model. Shares count "
                         "failed runs as not meeting the bound.")
+
+
+def _worst_median(values: pd.Series, bound: Bound) -> str:
+    """``worst (median)`` of a metric's values (SI) in the bound's unit; a dash where
+    the metric does not apply."""
+    v = values.dropna().to_numpy(dtype=float)
+    if not len(v):
+        return T.DASH
+    return f"{_shown(float(v.max()), bound)} ({_shown(float(np.median(v)), bound)})"
+
+
+def _shown(value: float, bound: Bound) -> str:
+    """A figure (SI) in the bound's unit: counts as whole numbers (a median may end in
+    a half), the others to 3 significant digits."""
+    if bound.column in COUNT_METRICS and np.isfinite(value):
+        return f"{value:g}"
+    return fmt_sig(value * bound.scale)
+
+
+def coordination_table(inputs: SweepInputs) -> T.Table:
+    """Per scenario and controller: the share of runs meeting every acceptance bound and
+    the worst (median) of each bounded figure, with the estimate of the worst swings."""
+    rows = []
+    for (_, ctrl), g in _groups(inputs.table.frame):
+        ok = g[g["status"] == "ok"]
+        met = meets_all(g["status"].to_numpy(),
+                        {b.column: g[b.column].to_numpy(dtype=float) for b in ACCEPTANCE})
+        swings = ok["estimate_swings"].astype(float)
+        swung = ok.loc[swings.idxmax(), "estimate_swings_of"] if swings.notna().any() else ""
+        rows.append((_scenario_name(g), controller_label(ctrl), str(len(g)),
+                     f"{met.mean() * 100:.1f}",
+                     *(_worst_median(ok[b.column], b) for b in ACCEPTANCE),
+                     swung or T.DASH))
+    return T.Table("sweep-coordination", "Coordination next to tracking: worst (median)",
+                   ("scenario", "controller", "runs", "meets all (%)",
+                    *(b.heading for b in ACCEPTANCE), "worst estimate"), tuple(rows),
+                   note="Each cell: the worst run's figure, the median in brackets; in the "
+                        "header the acceptance bound (< below, else at most). Off-side: "
+                        "|P_off - P0| while tracking (none on the four-way valve); short "
+                        "modes: entered and left within 10 ms; final-hold energy: supply "
+                        "energy of the run's last second; estimate swings: crossings of "
+                        "one estimate from a projection bound to the other, the worst "
+                        "estimate the one that swung most in the worst run. A failed run "
+                        "meets no bound.")
 
 
 def ecdf_figure(inputs: SweepInputs, fig: Figure | SubFigure | None = None):
@@ -155,19 +216,32 @@ def ecdf_figure(inputs: SweepInputs, fig: Figure | SubFigure | None = None):
 
 
 def worst_table(inputs: SweepInputs) -> T.Table:
-    """The worst runs with their parameters and max/final |z1|."""
+    """The worst runs with their tracking and coordination figures."""
     f = inputs.table.frame.set_index("run")
-    names = [p["name"] for p in inputs.document["spec"]["parameters"]]
+    shown = [b for b in ACCEPTANCE if b.column in WORST_SHOWN]
     rows = []
     for run in inputs.worst["run"]:
         r = f.loc[int(run)]
-        rows.append((str(int(run)), f"{r['trajectory']}", controller_label(r["controller"]),
+        rows.append((str(int(run)), _move(r, "payload" in f), controller_label(r["controller"]),
                      r["status"] + (f": {r['reason']}" if r["reason"] else ""),
                      fmt_sig(r["max_abs_z1"] * 1e3), fmt_sig(r["final_abs_z1"] * 1e3),
-                     *(fmt_sig(float(r[k]), 4) for k in names)))
+                     *(_shown(float(r[b.column]), b) for b in shown),
+                     r["estimate_swings_of"] or T.DASH))
     return T.Table("sweep-worst", "Worst runs (largest max |z1|, and failed runs)",
-                   ("run", "trajectory", "controller", "status", "max|z1| (mrad)",
-                    "final|z1| (mrad)", *names), tuple(rows),
+                   ("run", "move", "controller", "status", "max|z1| (mrad)",
+                    "final|z1| (mrad)", *(b.heading for b in shown), "swinging estimate"),
+                   tuple(rows),
+                   note="The bounds in the headers as on the coordination page; their "
+                        "parameters in the next table.")
+
+
+def worst_parameters_table(inputs: SweepInputs) -> T.Table:
+    """The parameters of the worst runs, in spec order."""
+    f = inputs.table.frame.set_index("run")
+    names = [p["name"] for p in inputs.document["spec"]["parameters"]]
+    rows = tuple((str(int(run)), *(fmt_sig(float(f.loc[int(run), k]), 4) for k in names))
+                 for run in inputs.worst["run"])
+    return T.Table("sweep-worst-parameters", "Their parameters", ("run", *names), rows,
                    note="Parameters as in the spec: factors on the model's value, "
                         "shifts in V, Tc in N m, payload in kg.")
 
@@ -250,17 +324,26 @@ def sweep_sections(inputs: SweepInputs) -> tuple[Section, ...]:
         Section("sweep-summary", "Sweep summary", (Page(
             "Sweep summary", (TableItem(summary_table(inputs), max_chars=28),),
             layout="tables", heading=SWEEP_TITLE, intro=sweep_intro(inputs)),)),
+        Section("sweep-coordination", "Coordination figures", (Page(
+            "Coordination next to tracking",
+            (TableItem(coordination_table(inputs), fontsize=6.5, max_chars=22),),
+            layout="tables", heading="Coordination figures",
+            intro="Off-side pressure, mode chatter, hold energy and estimates next to "
+                  "tracking, with the robustness corners' acceptance bounds."),)),
         Section("sweep-distributions", "Metric distributions", (Page(
             "Metric distributions", (FigureItem(
                 "sweep-ecdf", partial(ecdf_figure, inputs),
                 "Empirical CDF of each metric over the runs, per controller (failed runs "
                 "never reach 1); dashed: the paper's 0.01 rad.",
                 min(1.0 + 1.9 * n_scen, 9.5)),)),)),
-        Section("sweep-worst", "Worst runs", (Page(
-            "Worst runs and how to rerun them",
-            (TableItem(worst_table(inputs), fontsize=6.0, max_chars=40),
-             TableItem(command_table(inputs), fontsize=5.5, max_chars=150)),
-            layout="tables", heading="Worst runs"),)),
+        Section("sweep-worst", "Worst runs", (
+            Page("Worst runs and their parameters",
+                 (TableItem(worst_table(inputs), fontsize=6.0, max_chars=40),
+                  TableItem(worst_parameters_table(inputs), fontsize=6.0, max_chars=40)),
+                 layout="tables", heading="Worst runs"),
+            Page("How to rerun the worst runs",
+                 (TableItem(command_table(inputs), fontsize=5.5, max_chars=150),),
+                 layout="tables", heading="Rerun the worst runs"))),
     ]
     if inputs.sensitivity is not None:
         n_groups = len(set(zip(inputs.sensitivity["scenario"],

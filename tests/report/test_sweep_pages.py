@@ -39,9 +39,16 @@ def report(tmp_path_factory):
 def test_html_has_the_sweep_pages(report):
     sw, html, _ = report
     text = html.read_text(encoding="utf-8")
-    for key in ("sweep-summary", "sweep-distributions", "sweep-worst", "sweep-sensitivity",
-                "inputs"):
+    for key in ("sweep-summary", "sweep-coordination", "sweep-distributions", "sweep-worst",
+                "sweep-sensitivity", "inputs"):
         assert f'<section id="{key}">' in text
+    # the coordination figures of the one scenario and controller, each worst (median)
+    table = text[text.index('id="table-sweep-coordination"'):]
+    table = table[:table.index("</table>")]
+    assert "meets all (%)" in table and "off-side RMS (kPa; &lt; 50)" in table
+    assert "switches (&lt;= 15)" in table and "estimate swings (&lt;= 2)" in table
+    assert len(re.findall(r"<td[^>]*>\d+ \([\d.]+\)</td>", table)) >= 4  # the counts
+    assert 'id="table-sweep-worst-parameters"' in text
     assert text.count("<svg") == 2  # the ECDFs and the Sobol bars
     assert "pvtool simulate --model" in text and "worst/run_" in text
     assert 'id="table-sweep-summary"' in text and "100.0" in text
@@ -65,9 +72,11 @@ def test_pdf_pages_and_text(report):
     _, _, pdf = report
     text = subprocess.run(["pdftotext", "-layout", str(pdf), "-"], capture_output=True,
                           text=True, timeout=60).stdout
-    assert text.count("\f") == 6  # summary, ECDFs, worst runs, Sobol bars and table, inputs
+    # summary, coordination, ECDFs, worst runs, rerun commands, Sobol bars and table, inputs
+    assert text.count("\f") == 8
     for needle in ("sweep report", "meeting the paper's 0.01 rad", "Worst runs",
-                   "pvtool simulate", "Sobol indices", "first order S1", "max |z1| (mrad)"):
+                   "pvtool simulate", "Sobol indices", "first order S1", "max |z1| (mrad)",
+                   "Coordination next to tracking", "final-hold", "Their parameters"):
         assert needle in text, needle
 
 
