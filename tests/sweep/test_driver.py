@@ -3,8 +3,10 @@ reruns, resume after an interruption, failed runs recorded, folder rules."""
 
 from __future__ import annotations
 
+import csv
 import json
 import shlex
+import shutil
 
 import pandas as pd
 import pytest
@@ -14,6 +16,7 @@ from typer.testing import CliRunner
 from pvtool.cli import app
 from pvtool.errors import InputError
 from pvtool.model.rigfile import load_rig
+from pvtool.sim.metrics import ESTIMATES
 from pvtool.sweep.driver import SweepJob, execute
 from pvtool.sweep.results import CHUNK_DIR, read_table
 from pvtool.sweep.run import inline_executor
@@ -25,6 +28,15 @@ runner = CliRunner()
 
 def _sweep(*args: str):
     return runner.invoke(app, ["--quiet", "sweep", "--model", str(RIG), *args])
+
+
+def _swept(folder, text: str, out: str):
+    """The spec ``text`` swept through the CLI into ``folder / out`` with one worker:
+    the CLI's output and the results frame."""
+    spec = write_spec(folder, text)
+    res = _sweep("--spec", str(spec), "--out", str(folder / out), "--workers", "1")
+    assert res.exit_code == 0, res.output
+    return res.output, read_table(folder / out).frame
 
 
 @pytest.fixture(scope="module")
@@ -43,6 +55,14 @@ def test_outputs_and_identical_rerun(first, tmp_path):
     assert len(f) == 20 and list(f["run"]) == list(range(20))
     assert (f["status"] == "ok").all() and f["max_abs_z1"].gt(0).all()
     assert (f["Tc"] == 30.0).all() and f["payload"].between(0, 25).all()
+    for k in ("offside_dev_rms", "offside_dev_max", "n_switches", "n_short_modes",
+              "E_supply_final_hold", "estimate_swings"):
+        assert f[k].notna().all() and f[k].ge(0).all(), k
+    assert f["offside_dev_max"].ge(f["offside_dev_rms"]).all()
+    assert set(f["estimate_swings_of"]) <= {"", *ESTIMATES}
+    with (a / "results.csv").open(newline="") as fh:
+        row = next(csv.DictReader(fh))
+    assert all(row[k].isdigit() for k in ("n_switches", "n_short_modes", "estimate_swings"))
     doc = json.loads((a / "sweep.json").read_text())
     assert doc["runs"] == 20 and doc["seed"] == 3 and doc["design"] == "sobol"
     assert set(doc["versions"]) >= {"pvtool", "numpy", "scipy", "casadi"}
@@ -106,19 +126,32 @@ def test_resume_after_interruption(first, tmp_path):
     assert (tmp_path / "c" / "results.csv").read_bytes() == (a / "results.csv").read_bytes()
 
 
+def test_resume_refuses_chunks_of_other_metrics(first, tmp_path):
+    # a chunk of a pvtool that kept fewer metrics, under the same fingerprint
+    spec_path, a = first
+    shutil.copytree(a / CHUNK_DIR, tmp_path / "g" / CHUNK_DIR)
+    path = sorted((tmp_path / "g" / CHUNK_DIR).glob("chunk_*.json"))[0]
+    doc = json.loads(path.read_text())
+    for r in doc["rows"]:
+        r["metrics"] = r["metrics"][:10]
+    path.write_text(json.dumps(doc))
+    job = SweepJob(spec=load_spec(spec_path), model=load_rig(RIG), model_path=RIG,
+                   out=tmp_path / "g", resume=True)
+    with pytest.raises(InputError, match="other metrics") as err:
+        execute(job, inline_executor)
+    assert str(path) in str(err.value)
+
+
 def test_failed_runs_recorded_sweep_goes_on(tmp_path):
     text = (TINY_SPEC.replace('"sobol"', '"random"').replace("samples = 4", "samples = 6")
             .replace("beta = {uniform = [0.7, 1.3]}", "beta = {loguniform = [1.0, 3000.0]}"))
-    spec = write_spec(tmp_path, text)
-    res = _sweep("--spec", str(spec), "--out", str(tmp_path / "d"), "--workers", "1")
-    assert res.exit_code == 0, res.output
-    f = read_table(tmp_path / "d").frame
+    output, f = _swept(tmp_path, text, "d")
     bad, good = f[f["status"] == "failed"], f[f["status"] == "ok"]
     assert len(bad) and len(good) and len(f) == 6
     assert bad["reason"].str.contains("diverged").all()
     assert bad["beta"].min() > good["beta"].max()  # the stiff plants fail, not others
     assert bad["max_abs_z1"].isna().all()
-    assert f"{len(bad)} failed" in res.output
+    assert f"{len(bad)} failed" in output
 
 
 def test_worst_run_reruns_as_one_simulate(first, tmp_path, monkeypatch):
@@ -148,3 +181,15 @@ def test_bad_execution_options(first, tmp_path, args, needle):
     res = _sweep("--spec", str(spec), "--out", str(tmp_path / "e"), *args)
     assert res.exit_code == 2, res.output
     assert needle in res.output and "Traceback" not in res.output
+
+
+def test_corners_sweep_through_the_cli(tmp_path):
+    # two plants (one parameter, beta at each end) on the short move: two short runs
+    text = (TINY_SPEC.replace('"sobol"', '"corners"').replace("samples = 4\n", "")
+            .replace("K = {uniform = [0.85, 1.15]}\npayload = {uniform = [0.0, 25.0]}\n", ""))
+    _, f = _swept(tmp_path, text, "k")
+    assert list(f["beta"]) == [1.3, 0.7] and (f["status"] == "ok").all()
+    assert f["max_abs_z1"].iloc[0] != f["max_abs_z1"].iloc[1]
+    doc = json.loads((tmp_path / "k" / "sweep.json").read_text())
+    assert doc["design"] == "corners" and doc["spec"]["samples"] == 2 and doc["runs"] == 2
+    assert not (tmp_path / "k" / "sensitivity.csv").exists()
