@@ -186,6 +186,36 @@ def calculable_acceleration(q: Any, qd: Any, PL: Any, th: Any, model: Rig,
     return th[0] / Jc * (xp * PL - Gc) + th[0] * glg - th[1] * qd + th[2] - glg
 
 
+def acceleration_observer(xi: Any, qd: Any, qdd_hat: Any, tau: Any, dt: Any
+                          ) -> tuple[Any, Any]:
+    """The acceleration (rad/s^2) the model's qdd_hat (Eq. (21)) misses, a first-order
+    filter of qdd - qdd_hat built from the measured velocity alone, and the observer's
+    next state.
+
+    With L = 1/tau: ``d = xi + L qd``, ``xi' = -L xi - L (L qd + qdd_hat)``, so that
+    ``d' = L (qdd - qdd_hat - d)``. An external torque the estimates do not hold (th3 is
+    held: it is collinear with the payload's gravity on the paper's moves) makes qdd_hat
+    predict an acceleration the boom does not have; in dP_Ld/dt (Eq. (20)) that false
+    rate cancelled the robust feedback on z3 and left a steady 9 kN force error with an
+    overrunning load. ``tau`` (s) <= 0 switches it off (d = 0).
+
+    Parameters
+    ----------
+    xi : observer state (rad/s^2); qd : measured velocity (rad/s)
+    qdd_hat : the model's acceleration (rad/s^2) with the measured load force
+    tau : time constant (s); dt : control period (s)
+
+    Returns
+    -------
+    tuple
+        The missed acceleration d (rad/s^2) and the next state xi.
+    """
+    on = ops.if_else(tau > 0.0, 1.0, 0.0)
+    L = on / ops.fmax(tau, 1.0e-9)
+    d = on * (xi + L * qd)
+    return d, on * (xi + dt * (-L * xi - L * (L * qd + qdd_hat)))
+
+
 # ------------------------------------------------------------------------------ Step 2
 
 
@@ -245,7 +275,7 @@ class Step2:
 
 
 def step2(s1: Step1, grad: list[Any], m: Measured, d: Desired, load: LoadModel, th: Any,
-          model: Rig, gains: ArcGains) -> Step2:
+          model: Rig, gains: ArcGains, qdd_dist: Any = 0.0) -> Step2:
     """Step 2: net flow demand N = c1 Q1M + c2 Q2M, Eqs. (19)-(25).
 
     Parameters
@@ -257,6 +287,8 @@ def step2(s1: Step1, grad: list[Any], m: Measured, d: Desired, load: LoadModel, 
     load : load force and Eq. (19) coefficients the controller uses (:class:`LoadModel`)
     th : estimates th1..th6
     model, gains : the controller's rig and gains
+    qdd_dist : the acceleration (rad/s^2) the model misses, from the measured velocity
+        (:func:`acceleration_observer`), added to qdd_hat in Eq. (20); 0: Eq. (21) alone
 
     Returns
     -------
@@ -267,7 +299,7 @@ def step2(s1: Step1, grad: list[Any], m: Measured, d: Desired, load: LoadModel, 
     PL = load.PL
     Jc = model.arm.Jc
     xp, Gc, glg = gravity_terms(q, model)
-    qdd_hat = calculable_acceleration(q, qd, PL, th, model, gains)
+    qdd_hat = calculable_acceleration(q, qd, PL, th, model, gains) + qdd_dist
     dq, dqd, dqd_, dqdd_, dqddd_ = grad
     PLd_dot = dq * qd + dqd * qdd_hat + dqd_ * qd_d + dqdd_ * qdd_d + dqddd_ * qddd_d
     z3 = PL - s1.P_Ld

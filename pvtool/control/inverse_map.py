@@ -14,7 +14,8 @@ Per mode (ids of :mod:`pvtool.control.modes`):
 
 =========  ==========================================================================
 T1, R2     Qv2 = Q1M (Ps -> P1), Qv5 = max(Q2M, 0) (P2 -> Pt)
-T2         Qv3 = -Q2M (P2 -> P1 through the cross port), Qv2 = Q1M + Qv3_est
+T2         Qv3 = -Q2M (P2 -> P1 through the cross port), Qv2 = Q1M + Qv3_est, and
+           Qv1 = -(Q1M + Qv3_est) (P1 -> Pt) when the off-side head must let oil out
 T3, R1     Qv3 = -Q1M (P1 -> P2), Qv5 = max(Q2M + Qv3_est, 0) (v3 serves the working
            side, v5 the rest); beyond v3's full-open capacity, v3 fully open and
            Qv1 = -Q1M - K3_full reg_sqrt(P1 - P2) (P1 -> Pt) takes the overflow
@@ -148,6 +149,8 @@ class ValveLevel:
     ahead : ValveStep or None
         The valve dynamics over ``horizon`` as a linear map (computed once per run);
         None: integrated here (:func:`~pvtool.control.valve_observer.predicted_opening`).
+    P0 : float or SX
+        The off-side set pressure (Pa), for the T3 split (:func:`t3_split`).
     """
 
     x_est: tuple[Any, ...] = (0.0,) * 5
@@ -156,6 +159,7 @@ class ValveLevel:
     dP3_rate: Any = 0.0
     v_ready: Any = 0.0
     ahead: ValveStep | None = None
+    P0: Any = 2.0e5
 
 
 @dataclass(frozen=True)
@@ -184,19 +188,22 @@ class CrossPortSplit:
     Q1: Any
 
 
-def t3_split(Q1M: Any, Q2M: Any, d: tuple[Any, ...], model: Rig) -> CrossPortSplit:
+def t3_split(Q1M: Any, Q2M: Any, d: tuple[Any, ...], model: Rig, P0: Any = 2.0e5
+             ) -> CrossPortSplit:
     """Split of the head outflow in T3/R1 (docs/control.md, "Valve level").
 
     The cross port carries ``Q3 = min(H, cap3, max(R, 0) + (1 - DRAIN_RESERVE) cap5)``
     with ``H = -Q1M`` the head outflow, ``R = -Q2M`` the rod chamber's inflow need, cap3
-    and cap5 the full-open flows of v3 and v5 at the planned drops ``d`` (Pa); v1 takes
+    the full-open flow of v3 at the planned drop ``d[2]`` (Pa) and cap5 that of v5 at the
+    rod pressure it drains from once regulated, at least the set pressure ``P0`` (Pa; a
+    rod chamber below P0 is about to get the cross port's oil, not to drain it); v1 takes
     ``H - Q3``. It is continuous in the requests, so v1 opens from zero as the request
     passes what regeneration can take.
     """
     V, dPt = model.valves, model.dPt
     H = ops.fmax(-Q1M, 0.0)
     cap3 = full_open_gain(V[2]) * ops.fmax(reg_sqrt(d[2], dPt), 0.0)
-    cap5 = full_open_gain(V[4]) * ops.fmax(reg_sqrt(d[4], dPt), 0.0)
+    cap5 = full_open_gain(V[4]) * reg_sqrt(ops.fmax(d[4], P0 - model.supply.Pt), dPt)
     Q3 = ops.fmin(ops.fmin(H, cap3), ops.fmax(-Q2M, 0.0) + (1.0 - DRAIN_RESERVE) * cap5)
     return CrossPortSplit(Q3, H - Q3)
 
@@ -225,7 +232,7 @@ def _cross_port_flow(K3: Any, rs3: Any, level: ValveLevel, model: Rig) -> Any:
 
 def _configurations(Q1M: Any, Q2M: Any, d: tuple[Any, ...], model: Rig, level: ValveLevel,
                     split: CrossPortSplit, t2: Any) -> tuple:
-    """Per configuration (T1/R2, T2, T3/R1, T4, T5) the (request, used) of v1..v5;
+    """Per configuration (T1, T2, T3, T4, T5, R1/R2) the (request, used) of v1..v5;
     ``t2`` (bool expression) is true in T2."""
     V, dPt = model.valves, model.dPt
     rs3 = reg_sqrt(predicted_drop(d[2], level.dP3_rate, level.horizon), dPt)
@@ -245,11 +252,18 @@ def _configurations(Q1M: Any, Q2M: Any, d: tuple[Any, ...], model: Rig, level: V
     # together, so one prediction serves both (the other configuration is not picked)
     Qv3_est = _cross_port_flow(ops.if_else(t2, b3.K, c3.K), rs3, level, model)
     b2 = request_flow(Q1M + Qv3_est, d[1], V[1], dPt)
-    cfg_b = ((closed, False), (b2, True), (b3, True), (closed, False), (closed, False))
+    # the off-side head chamber's outlet: v1 drains what the regulator asks out of it
+    # (at the switch from T1 the head is still at the raise's pressure)
+    b1 = request_flow(ops.fmax(-Q1M - Qv3_est, 0.0), d[0], V[0], dPt)
+    cfg_b = ((b1, True), (b2, True), (b3, True), (closed, False), (closed, False))
     c1 = request_flow(split.Q1, d[0], V[0], dPt)
     c5 = _with_unserved(request_flow(ops.fmax(Q2M + Qv3_est, 0.0), d[4], V[4], dPt),
                         -Q2M - Qv3_est)
     cfg_c = ((c1, True), (closed, False), (c3, True), (closed, False), (c5, True))
+    # R1 / R2: T3's outflow path and T1's meter-in together (split range on the sign of
+    # Q1M), so regulation has head flow in both directions without a mode switch
+    r2 = request_flow(ops.fmax(Q1M, 0.0), d[1], V[1], dPt)
+    cfg_r = ((c1, True), (r2, True), (c3, True), (closed, False), (c5, True))
     # T4
     e1 = request_flow(-Q1M, d[0], V[0], dPt)
     e4 = request_flow(-Q2M, d[3], V[3], dPt)
@@ -257,7 +271,7 @@ def _configurations(Q1M: Any, Q2M: Any, d: tuple[Any, ...], model: Rig, level: V
     # T5 (no inflow path into the head chamber)
     f1 = _with_unserved(request_flow(ops.fmax(-Q1M, 0.0), d[0], V[0], dPt), Q1M)
     cfg_f = ((f1, True), (closed, False), (closed, False), (e4, True), (closed, False))
-    return cfg_a, cfg_b, cfg_c, cfg_e, cfg_f
+    return cfg_a, cfg_b, cfg_c, cfg_e, cfg_f, cfg_r
 
 
 def with_supply_pressure(model: Rig, Ps: Any) -> Rig:
@@ -308,10 +322,10 @@ def programmable_commands(mode: Any, Q1M: Any, Q2M: Any, P1: Any, P2: Any, model
     level = level or ValveLevel()
     V = model.valves
     d = planned_drops(P1, P2, model.supply, ls)
-    split = t3_split(Q1M, Q2M, d, model)
+    split = t3_split(Q1M, Q2M, d, model, level.P0)
     configs = _configurations(Q1M, Q2M, d, model, level, split, mode == T2)
-    active = (is_mode(mode, (T1, R2)), mode == T2, is_mode(mode, (T3, R1)), mode == T4,
-              mode == T5)
+    active = (mode == T1, mode == T2, mode == T3, mode == T4, mode == T5,
+              is_mode(mode, (R1, R2)))
     ie = ops.if_else
     zero = 0.0 * (Q1M + Q2M)
 

@@ -28,12 +28,14 @@ Conditions are added to Table 2, each found necessary in closed-loop simulation:
 * R3 (all valves shut) is entered only when the cylinder is at rest
   (``|x' qd| < v_rest``); shutting the valves on a moving boom stops it on the trapped
   oil and lets the expanding chamber cavitate.
-* Once in R1/R2, the swap between them follows the sign of the head flow ``Q1M`` the
-  motion controller asks for (beyond ``+-Q_band``) rather than the sign of ``x - xd``:
-  R1 can only let oil out of the head chamber and R2 only let it in, so a choice by
-  position alone leaves the controller without the flow it needs while the boom still
-  moves (an overshoot at the end of a fast move grew into a limit cycle that way). At
-  rest the two choices coincide.
+* R1 and R2 have head flow in and out alike (the valve level's split range: R2's
+  meter-in v2 and R1's outlets v3/v1 in both), so the swap between them, by the side of
+  the error beyond ``eps_hi``, re-plans nothing. (With R1 outflow only and R2 inflow
+  only, a swap on the sign of the flow the motion controller asked for was needed while
+  the boom moved, and it made a relay: R1/R2 alternated every 17-25 ms after fast moves
+  and for whole holds on off-model plants.)
+* At rest within ``eps_stall`` after ``stall_time`` in R1/R2, R3 (an in-position window
+  with a timeout), left beyond ``eps_stall`` plus the band's hysteresis.
 """
 
 from __future__ import annotations
@@ -81,12 +83,31 @@ class ModeThresholds:
         Cylinder speed |x' qd| (m/s) below which R3 may be entered: closing all valves
         on a moving boom would stop it on the trapped oil and let the expanding chamber
         cavitate. Once in R3 only ``eps_hi`` leads out.
-    Q_band : float
-        Head-flow request (m^3/s) beyond which R1 and R2 swap (see :func:`select_mode`);
-        1e-6 let them chatter at 20 Hz in holds with a 15 % flow-map error, 1e-5 kept a
-        valve shut too long after the fast raise with 25 kg.
+    eps_stall, stall_time : float
+        Position error (m) and time in R1/R2 (s): a boom at rest within ``eps_stall``
+        after ``stall_time`` of regulation goes to R3. With deadband errors (a valve
+        opening 0.1 V early passes about 1 L/min more than planned near its deadband,
+        at the supply's drop) or friction, regulation near zero flow is a relay: it
+        cycled for the whole final hold, 1.05 mrad off target with the boom at rest,
+        circulating supply oil through the head and rod chambers (110-300 J in its last
+        second). 4e-4 m is about 1.8 mrad of boom angle; 0.5 s several regulation
+        periods. An in-position window with a timeout, as motion controllers have.
+    a_rest : float
+        Boom acceleration (rad/s^2, the controller's estimate) below which R3 may be
+        entered. Shutting the valves while the pressures do not hold the boom still
+        (it accelerates at a) lets it swing on the trapped oil by about a / wh^2 around
+        the position they hold (wh ~ 40-55 rad/s, the trapped oil's frequency): with
+        0.5 rad/s^2 about 0.3 mrad, inside the band; entered at a swing's turning point,
+        R3 let the boom swing by 4-11 mrad on a soft, lightly damped plant.
     load_sign_robust : float
         Load sign from P_Lda (0, Table 1) or from the whole desired load force P_Ld (1).
+    load_filter : float
+        Time constant (s) of a first-order low-pass filter on that load force before its
+        sign is taken. The sign says which chamber holds the load, a quasi-static
+        property; P_Ld's robust part follows the velocity error at the force loop's
+        bandwidth (k2 = 35 1/s), and unfiltered it flipped T1/T2 every 10-40 ms through a
+        whole raise on a plant with 20 % less boom gravity. 50 ms: slower than that loop,
+        fast against a load that changes over a move.
     dwell : float
         Least time (s) in a mode before another is chosen: a switch re-plans the valves,
         and one that undoes itself before the valves have followed (their lag is
@@ -116,11 +137,20 @@ class ModeThresholds:
         "unit": "m", "doc": "position error above which R3 opens again"})
     v_rest: float = field(default=1.0e-3, metadata={
         "unit": "m/s", "doc": "cylinder speed below which R3 may be entered"})
-    Q_band: float = field(default=3.0e-6, metadata={
-        "unit": "m^3/s", "doc": "head-flow request beyond which R1 and R2 swap"})
+    a_rest: float = field(default=0.5, metadata={
+        "unit": "rad/s^2", "doc": "boom acceleration below which R3 may be entered"})
+    eps_stall: float = field(default=8.0e-4, metadata={
+        "unit": "m", "doc": "position error within which regulation at rest gives up "
+                            "after stall_time (R3)"})
+    stall_time: float = field(default=0.5, metadata={
+        "unit": "s", "doc": "time in R1/R2 after which regulation at rest within "
+                            "eps_stall gives up (R3)"})
     load_sign_robust: float = field(default=1.0, metadata={
         "unit": "-", "doc": "load sign from P_Lda (0, Table 1) or the whole desired load "
                             "force P_Ld with its robust part (1)"})
+    load_filter: float = field(default=0.05, metadata={
+        "unit": "s", "doc": "time constant of the low-pass filter on the load force the "
+                            "load sign is taken from (0: unfiltered)"})
     dwell: float = field(default=0.010, metadata={
         "unit": "s", "doc": "least time in a mode before another is chosen"})
     settle: float = field(default=0.2, metadata={
@@ -170,13 +200,10 @@ class ModeInputs:
     x_vel : measured cylinder velocity x'(q) qd (m/s); R3 is entered only when
         |x_vel| < ``v_rest`` (Table 2 has no such condition; see
         :class:`ModeThresholds`)
-    Q1M : head-side flow (m^3/s) the motion controller asks for with working side P1;
-        in R1 (outflow only) a request above ``Q_band`` switches to R2 and in R2
-        (inflow only) one below ``-Q_band`` to R1 (Table 2 picks R1/R2 by the sign of
-        x - xd alone, which leaves the controller without the flow it needs when the
-        boom moves, e.g. after an overshoot)
     age : time (s) the previous mode has been held (:attr:`ModeThresholds.dwell`,
         :attr:`ModeThresholds.settle`); the default, long ago, applies no dwell
+    accel : the boom's estimated acceleration (rad/s^2); R3 is entered only when it is
+        below ``a_rest`` too
     """
 
     xd_vel: Any
@@ -185,8 +212,8 @@ class ModeInputs:
     P2: Any
     x_err: Any
     x_vel: Any = 0.0
-    Q1M: Any = 0.0
     age: Any = 1.0e9
+    accel: Any = 0.0
 
 
 def select_mode(prev_mode: Any, inputs: ModeInputs, th: ModeThresholds) -> Any:
@@ -204,7 +231,7 @@ def select_mode(prev_mode: Any, inputs: ModeInputs, th: ModeThresholds) -> Any:
         Mode id 1..8 (:data:`MODE_NAMES`).
     """
     xd_vel, P_Lda, P1, P2 = inputs.xd_vel, inputs.P_Lda, inputs.P1, inputs.P2
-    x_err, x_vel, Q1M = inputs.x_err, inputs.x_vel, inputs.Q1M
+    x_err, x_vel = inputs.x_err, inputs.x_vel
     prev = prev_mode
     prev_up = is_mode(prev, (T1, T2))
     prev_down = is_mode(prev, (T3, T4, T5))
@@ -224,7 +251,9 @@ def select_mode(prev_mode: Any, inputs: ModeInputs, th: ModeThresholds) -> Any:
     # Regulation: R3 is left beyond eps_hi and entered below eps_lo, at rest only; the
     # way into R1/R2 is by the sign of x - xd, the way between them by the sign of the
     # head flow the motion controller asks for.
-    rest = ops.fabs(x_vel) < th.v_rest
+    # at rest: slow, and not accelerating (a boom swinging on its oil passes zero speed
+    # at the swing's turning points)
+    rest = _and(ops.fabs(x_vel) < th.v_rest, ops.fabs(inputs.accel) < th.a_rest)
     lo, hi = th.eps_lo, th.eps_hi
     ie = ops.if_else
     # from tracking inside the band while still moving: brake the motion (R2 feeds the
@@ -232,13 +261,23 @@ def select_mode(prev_mode: Any, inputs: ModeInputs, th: ModeThresholds) -> Any:
     band_moving = _and(_not(rest), ops.fabs(x_err) <= lo)
     r1_t = _or(x_err > lo, _and(band_moving, x_vel > 0))
     r2_t = _or(x_err < -lo, _and(band_moving, x_vel <= 0))
-    settled = _and(rest, ops.fabs(x_err) <= lo)
-    r2_r1 = _and(_not(settled), Q1M > th.Q_band)
+    # settled: at rest inside the band, or at rest inside the wider stall band after
+    # regulating for stall_time (the valves cannot bring it closer without cycling)
+    stalled = _and(is_mode(prev, (R1, R2)), inputs.age >= th.stall_time,
+                   ops.fabs(x_err) <= th.eps_stall, ops.fabs(x_vel) < 5.0 * th.v_rest)
+    settled = _or(_and(rest, ops.fabs(x_err) <= lo), stalled)
+    # R3 is left beyond the stall band with the band's hysteresis: a boom parked by a
+    # stall is not pulled back into the cycle it was stopped from
+    out = th.eps_stall + (hi - lo)
+    # R1 <-> R2: by the side of the error beyond eps_hi (Table 2 with hysteresis); both
+    # have head flow in and out (the valve level's split range), so the swap re-plans
+    # nothing and need not follow the flow asked for
+    r2_r1 = _and(_not(settled), x_err < -hi)
+    r1_r2 = _and(_not(settled), x_err > hi)
     r1_r1 = _and(_not(settled), _not(r2_r1))
-    r1_r2 = _and(_not(settled), Q1M < -th.Q_band)
     r2_r2 = _and(_not(settled), _not(r1_r2))
-    r1 = ie(prev == R1, r1_r1, ie(prev == R2, r1_r2, ie(prev == R3, x_err > hi, r1_t)))
-    r2 = ie(prev == R1, r2_r1, ie(prev == R2, r2_r2, ie(prev == R3, x_err < -hi, r2_t)))
+    r1 = ie(prev == R1, r1_r1, ie(prev == R2, r1_r2, ie(prev == R3, x_err > out, r1_t)))
+    r2 = ie(prev == R1, r2_r1, ie(prev == R2, r2_r2, ie(prev == R3, x_err < -out, r2_t)))
     reg = ie(r1, R1 + 0.0 * x_err, ie(r2, R2 + 0.0 * x_err, R3 + 0.0 * x_err))
     down_mode = ie(pos, ie(p1_high, T3 + 0.0 * dP, T4 + 0.0 * dP), T5 + 0.0 * dP)
     up_mode = ie(pos, T1 + 0.0 * dP, T2 + 0.0 * dP)

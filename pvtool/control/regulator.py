@@ -5,14 +5,14 @@ flow law with parameters ``thp = [theta_beta, theta_Q] = [beta, beta Q~n]``.
 
 Off-side P2 (rod side; ``Q2`` is the flow out of the rod chamber):
 
-    e = P2 - P0
-    Q2M = kp V2 / beta_min e + A2 x' qd - thQ / thb,         Q2Ma = A2 x' qd - thQ / thb
+    e = P2 - P0,   eI = int e dt (since the mode was entered, while the valve meters)
+    Q2M = V2 / beta_min (kp e + ki eI) + A2 x' qd - thQ / thb,   Q2Ma = A2 x' qd - thQ / thb
     phi_p = [A2/V2 x' qd - Q2Ma/V2, -1/V2]
 
 Off-side P1 (head side; ``Q1`` is the flow into the head chamber; note the signs):
 
     e = P1 - P0
-    Q1M = -kp V1 / beta_min e + A1 x' qd - thQ / thb,        Q1Ma = A1 x' qd - thQ / thb
+    Q1M = -V1 / beta_min (kp e + ki eI) + A1 x' qd - thQ / thb,  Q1Ma = A1 x' qd - thQ / thb
     phi_p = [-A1/V1 x' qd + Q1Ma/V1, 1/V1]
 
 Adaptation ``thp' = Proj(Gp phi_p e)``, implemented once per control period ``dt`` as
@@ -61,6 +61,7 @@ class RegulatorInput:
     qd : boom velocity (rad/s)
     xp : x'(q) (m/rad)
     thp : estimates [beta (Pa), beta Q~n (Pa m^3/s)] of that chamber's regulator
+    eI : integral of the pressure error P - P0 since the mode was entered (Pa s)
     """
 
     P: Any
@@ -69,16 +70,18 @@ class RegulatorInput:
     qd: Any
     xp: Any
     thp: Any
+    eI: Any = 0.0
 
 
 @dataclass(frozen=True)
 class RegulatorGains:
-    """Gain ``kp`` (1/s), lower bound ``beta_min`` of beta (Pa) and set pressure ``P0``
-    (Pa) of the off-side regulators."""
+    """Gain ``kp`` (1/s), lower bound ``beta_min`` of beta (Pa), set pressure ``P0``
+    (Pa) and integral gain ``ki`` (1/s^2) of the off-side regulators."""
 
     kp: Any
     beta_min: Any
     P0: Any
+    ki: Any = 0.0
 
 
 def _ratio(thp: Any, beta_min: Any) -> Any:
@@ -104,7 +107,7 @@ def offside_p2(inp: RegulatorInput, gains: RegulatorGains) -> RegulatorOutput:
     kp, beta_min = gains.kp, gains.beta_min
     e = P2 - gains.P0
     Qa = A2 * xp * qd - _ratio(thp, beta_min)
-    Q = kp * V2 / beta_min * e + Qa
+    Q = V2 / beta_min * (kp * e + gains.ki * inp.eI) + Qa
     phi = (A2 / V2 * xp * qd - Qa / V2, -1.0 / V2)
     return RegulatorOutput(Q, Qa, e, phi)
 
@@ -128,7 +131,7 @@ def offside_p1(inp: RegulatorInput, gains: RegulatorGains) -> RegulatorOutput:
     kp, beta_min = gains.kp, gains.beta_min
     e = P1 - gains.P0
     Qa = A1 * xp * qd - _ratio(thp, beta_min)
-    Q = -kp * V1 / beta_min * e + Qa
+    Q = -V1 / beta_min * (kp * e + gains.ki * inp.eI) + Qa
     phi = (-A1 / V1 * xp * qd + Qa / V1, 1.0 / V1)
     return RegulatorOutput(Q, Qa, e, phi)
 

@@ -80,6 +80,9 @@ class ArcGains:
                          "paper's adaptation alone)")
     dPLd_dtheta: bool = _f(True, "0/1", "include dP_Ld/dtheta_hat theta_hat' in the "
                            "compensated part of Step 2, Eq. (20)")
+    accel_observer: float = _f(0.02, "s", "time constant of the observer of the "
+                               "acceleration the model misses, added to qdd_hat in "
+                               "Eq. (20) (0: off)")
 
 
 @dataclass(frozen=True)
@@ -95,10 +98,12 @@ class RegulatorSettings:
     loop critically damped it drifted with the T3 split's flow errors and raised the
     lowering's off-side RMS to 150-230 kPa."""
 
-    kp: float = _f(140.0, "1/s", "off-side pressure gain (paper: 35)")
+    kp: float = _f(70.0, "1/s", "off-side pressure gain (paper: 35)")
     gamma_p: tuple[float, ...] = _f((0.0, 0.0), "see doc", "normalised adaptation "
                                     "rates of the regulators' [thb, thQ]")
     P0: float = _f(2.0e5, "Pa", "off-side set pressure (paper: 200 kPa)")
+    ki: float = _f(2000.0, "1/s^2", "integral gain on the off-side pressure error while the "
+                   "off-side valve meters (0: off)")
 
 
 @dataclass(frozen=True)
@@ -151,7 +156,8 @@ def _arc_problem(a: ArcGains) -> str | None:
     checks = (
         _positive(k1=a.k1, k2=a.k2, k3=a.k3, w2=a.w2),
         None if len(a.gamma) == 6 else f"gamma must have 6 rates, got {len(a.gamma)}",
-        _nonnegative(w3=a.w3, gamma=a.gamma, Qn_max=a.Qn_max),
+        _nonnegative(w3=a.w3, gamma=a.gamma, Qn_max=a.Qn_max,
+                     accel_observer=a.accel_observer),
         _ordered(th1_bounds=a.th1_bounds, th2_bounds=a.th2_bounds,
                  th3_bounds=a.th3_bounds, beta_bounds=a.beta_bounds),
         _positive(**{"th1_bounds[0]": a.th1_bounds[0], "beta_bounds[0]": a.beta_bounds[0]}),
@@ -164,7 +170,9 @@ def _arc_problem(a: ArcGains) -> str | None:
 def _modes_problem(m: ModeThresholds) -> str | None:
     checks = (
         _nonnegative(v_off=m.v_off, F_band=m.F_band, dP_band=m.dP_band, eps_lo=m.eps_lo,
-                     v_rest=m.v_rest, Q_band=m.Q_band, dwell=m.dwell, settle=m.settle),
+                     v_rest=m.v_rest, dwell=m.dwell, settle=m.settle,
+                     load_filter=m.load_filter, a_rest=m.a_rest, eps_stall=m.eps_stall,
+                     stall_time=m.stall_time),
         _ordered(**{"[v_off, v_on]": (m.v_off, m.v_on), "[eps_lo, eps_hi]": (m.eps_lo,
                                                                              m.eps_hi)}),
         _within("load_sign_robust", m.load_sign_robust, (0.0, 1.0), "[0, 1]"),
@@ -187,7 +195,7 @@ def settings_problem(s: ControllerSettings) -> str | None:
     r = s.regulator
     parts = (
         ("arc", _arc_problem(s.arc)),
-        ("regulator", _positive(kp=r.kp, P0=r.P0)
+        ("regulator", _positive(kp=r.kp, P0=r.P0) or _nonnegative(ki=r.ki)
          or (None if len(r.gamma_p) == 2 else f"gamma_p must have 2 rates, got "
                                               f"{len(r.gamma_p)}")
          or _nonnegative(gamma_p=r.gamma_p)),

@@ -29,7 +29,9 @@ import numpy as np
 from pvtool.control.arc import (
     LoadModel,
     Step2,
+    acceleration_observer,
     adaptation_function,
+    calculable_acceleration,
     step2,
     with_theta_rate,
 )
@@ -202,7 +204,7 @@ class ProgrammableArcController(_ArcBase):
     plant_kind = "programmable"
     state_names = ("mode", *_TH, "thb2", "thQ2", "thb1", "thQ1",
                    *(f"xe{i}" for i in range(1, 6)), *(f"xde{i}" for i in range(1, 6)),
-                   "age")
+                   "age", "eI2", "eI1", "F_sel", "xi", "qd_f")
 
     def __init__(self, model: Rig, trajectory: TrajectorySpec,
                  settings: ControllerSettings | None = None, dt: float = 1.0e-3,
@@ -214,20 +216,26 @@ class ProgrammableArcController(_ArcBase):
     def initial_state(self, y0: np.ndarray) -> np.ndarray:
         th, thp = initial_estimates(self._params.model, self._params.settings.arc, y0)
         # the valves closed and at rest (as the plant starts)
-        return np.array([float(R3), *th, *thp, *thp, *([0.0] * 10), 0.0])
+        # the load the mode selection sees starts at the load held at rest
+        F0 = float(y0[2]) * self._params.model.cylinder.A1 \
+            - float(y0[3]) * self._params.model.cylinder.A2
+        return np.array([float(R3), *th, *thp, *thp, *([0.0] * 10), 0.0, 0.0, 0.0, F0, 0.0,
+                         float(y0[1])])
 
-    def _sides(self, k: ArcPeriod, c: Any, P: ArcParams) -> tuple[_Side, _Side]:
+    def _sides(self, k: ArcPeriod, c: Any, P: ArcParams, qdd_dist: Any
+               ) -> tuple[_Side, _Side]:
         """Working side P1 (off-side P2, Eq. (22) solved for Q1M) and working side P2
         (off-side P1, solved for Q2M)."""
         M, g, reg, m = P.model, P.settings.arc, P.settings.regulator, k.m
         A1, A2 = M.cylinder.A1, M.cylinder.A2
-        rg = RegulatorGains(reg.kp, k.lo[3], reg.P0)
-        r2 = offside_p2(RegulatorInput(m.P2, k.V2, A2, m.qd, k.xp, [c[7], c[8]]), rg)
-        r1 = offside_p1(RegulatorInput(m.P1, k.V1, A1, m.qd, k.xp, [c[9], c[10]]), rg)
+        rg = RegulatorGains(reg.kp, k.lo[3], reg.P0, reg.ki)
+        r2 = offside_p2(RegulatorInput(m.P2, k.V2, A2, m.qd, k.xp, [c[7], c[8]], c[22]), rg)
+        r1 = offside_p1(RegulatorInput(m.P1, k.V1, A1, m.qd, k.xp, [c[9], c[10]], c[23]), rg)
         load_a = self.policy.load_model(1, m, k.V1, k.V2, reg.P0, M)
         load_b = self.policy.load_model(2, m, k.V1, k.V2, reg.P0, M)
-        return (_Side.working_head(step2(k.s1, k.grad, m, k.d, load_a, k.th, M, g), r2, load_a),
-                _Side.working_rod(step2(k.s1, k.grad, m, k.d, load_b, k.th, M, g), r1, load_b))
+        s2a = step2(k.s1, k.grad, m, k.d, load_a, k.th, M, g, qdd_dist)
+        s2b = step2(k.s1, k.grad, m, k.d, load_b, k.th, M, g, qdd_dist)
+        return (_Side.working_head(s2a, r2, load_a), _Side.working_rod(s2b, r1, load_b))
 
     def step(self, t, y, c, w, P: ArcParams):
         P = self.measured_supply(P, y)
@@ -235,15 +243,23 @@ class ProgrammableArcController(_ArcBase):
         k = arc_period(y, w, [c[1 + i] for i in range(6)], P)
         m, s1 = k.m, k.s1
         thp2, thp1 = [c[7], c[8]], [c[9], c[10]]
-        a, b = self._sides(k, c, P)
+        d_acc, xi_next, _ = _missed_acceleration(k, c[25], P)
+        # the boom's acceleration from its measured velocity alone, for the rest test
+        # (the model's would see the pressures of a boom friction holds)
+        tau_a = ops.fmax(P.settings.arc.accel_observer, P.dt)
+        accel = (m.qd - c[26]) / tau_a
+        # the missed acceleration only while tracking (see ArcGains.accel_observer)
+        a, b = self._sides(k, c, P, d_acc * ops.if_else(c[0] <= T5, 1.0, 0.0))
         w_ld = st.modes.load_sign_robust
         load = (1.0 - w_ld) * s1.P_Lda + w_ld * s1.P_Ld
+        tau_f = st.modes.load_filter
+        load = c[24] + P.dt / (tau_f + P.dt) * (load - c[24])  # low-pass, see ModeThresholds
         mode = select_mode(c[0], ModeInputs(k.xd_vel, load, m.P1, m.P2, k.x_err,
-                                            x_vel=k.xp * m.qd, Q1M=a.Q_work, age=c[21]),
+                                            x_vel=k.xp * m.qd, age=c[21],
+                                            accel=accel),
                            st.modes)
         ws2 = is_mode(mode, WORKING_P2)
         active = mode != R3
-        ws1 = ops.if_else(ws2, 0.0, ops.if_else(active, 1.0, 0.0))
         ie = ops.if_else
 
         tau_a = adaptation_function(s1, a.s2, st.arc)
@@ -252,22 +268,50 @@ class ProgrammableArcController(_ArcBase):
         th_next = adapt_estimates(k, tau, P.dt * ie(active, 1.0, 0.0), P)
         a, b = (side.with_rate(estimate_rate(k, th_next, P), ops.fmax(k.th[3], k.lo[3]))
                 for side in (a, b))
-        Gp = adaptation_rates(st.regulator.gamma_p, k.plo, k.phi)
-        thp2_next = adapt(thp2, a.reg, Gp, P.dt * ws1, k.plo, k.phi)
-        thp1_next = adapt(thp1, b.reg, Gp, P.dt * ie(ws2, 1.0, 0.0), k.plo, k.phi)
-        c_next = [mode, *th_next, *thp2_next, *thp1_next]
-
         zero = 0.0 * m.q
         Q1M = ie(active, ie(ws2, b.Q_off, a.Q_work), zero)
         Q2M = ie(active, ie(ws2, b.Q_work, a.Q_off), zero)
         cmd, valves_next = self._valve_level(mode, Q1M, Q2M, k, c, P)
-        c_next += [*valves_next, ops.if_else(mode == c[0], c[21] + P.dt, P.dt)]
+        thp2_next, thp1_next, eI2, eI1 = self._offside_integrals(mode, c, a.reg, b.reg,
+                                                                 cmd, k, P)
+        c_next = [mode, *th_next, *thp2_next, *thp1_next, *valves_next,
+                  ops.if_else(mode == c[0], c[21] + P.dt, P.dt), eI2, eI1, load, xi_next,
+                  c[26] + P.dt * accel]
         log = {**k.log(), "z3": ie(ws2, b.s2.z3, a.s2.z3), "mode": mode, "Q1M": Q1M,
                "Q2M": Q2M, "Q_off": ie(active, ie(ws2, b.Q_off, a.Q_off), zero),
                "thp1": ie(ws2, thp1[0], thp2[0]), "thp2": ie(ws2, thp1[1], thp2[1]),
                "clip": cmd.clip, "e_off": ie(ws2, b.reg.e, a.reg.e),
                "PLd_dot": ie(ws2, b.s2.PLd_dot, a.s2.PLd_dot), "boost": cmd.boost}
         return list(cmd.v), c_next, log
+
+    @staticmethod
+    def _offside_integrals(mode: Any, c: Any, r2: RegulatorOutput, r1: RegulatorOutput,
+                           cmd: ValveCommands, k: ArcPeriod, P: ArcParams) -> tuple:
+        """The off-side regulators' next estimates [thb, thQ] (P2's, P1's) and integrals
+        of their pressure errors (Pa s, P2's, P1's).
+
+        Both run only in a tracking mode on the regulator of that mode's off-side, and
+        only while the off-side's outlet (v5 for P2, v1 for P1) can act on the error: not
+        fully open with the pressure above P0, not shut with it below (conditional
+        integration; in a hold, or with the outlet at a bound, an integral on the error
+        only winds up). The integral restarts at each mode change: a mode is a new valve
+        path with its own flow error.
+        """
+        ie, V = ops.if_else, P.model.valves
+        ws2 = ie(is_mode(mode, WORKING_P2), 1.0, 0.0)
+        tracking = ie(mode <= T5, 1.0, 0.0)
+
+        def can_act(e: Any, i: int) -> Any:
+            return ie(e > 0.0, ie(cmd.v[i] < V[i].v_max - 1e-6, 1.0, 0.0),
+                      ie(cmd.v[i] > V[i].deadband, 1.0, 0.0))
+
+        on2 = P.dt * tracking * (1.0 - ws2) * can_act(r2.e, 4)
+        on1 = P.dt * tracking * ws2 * can_act(r1.e, 0)
+        Gp = adaptation_rates(P.settings.regulator.gamma_p, k.plo, k.phi)
+        same = ie(mode == c[0], 1.0, 0.0)
+        return (adapt([c[7], c[8]], r2, Gp, on2, k.plo, k.phi),
+                adapt([c[9], c[10]], r1, Gp, on1, k.plo, k.phi),
+                same * (c[22] + on2 * r2.e), same * (c[23] + on1 * r1.e))
 
     def _valve_level(self, mode: Any, Q1M: Any, Q2M: Any, k: ArcPeriod, c: Any,
                      P: ArcParams) -> tuple[ValveCommands, list[Any]]:
@@ -280,13 +324,26 @@ class ProgrammableArcController(_ArcBase):
         on = ops.if_else(mode != R3, 1.0, 0.0)
         level = ValveLevel(tuple(x_est), tuple(xd_est), tau,
                            vl.predict_dP * cross_port_drop_rate(k, x_est, M), vl.v_ready,
-                           P.valve_steps[1])
+                           P.valve_steps[1], P.settings.regulator.P0)
         cmd = programmable_commands(mode, Q1M + on * lead1, Q2M + on * lead2, k.m.P1, k.m.P2,
                                     M, level, P.ls)
         v = clip_commands(cmd.v, [v.v_min for v in M.valves], [v.v_max for v in M.valves])
         nxt = [P.valve_steps[0].apply(x, xd, vi) for x, xd, vi in zip(x_est, xd_est, v,
                                                                        strict=True)]
         return cmd, [*(n[0] for n in nxt), *(n[1] for n in nxt)]
+
+
+def _missed_acceleration(k: ArcPeriod, xi: Any, P: ArcParams) -> tuple[Any, Any, Any]:
+    """The acceleration the model misses (rad/s^2), the observer's next state
+    (:func:`~pvtool.control.arc.acceleration_observer`) and the boom's estimated
+    acceleration qdd_hat + missed (rad/s^2), with the measured load force."""
+    A1, A2 = P.model.cylinder.A1, P.model.cylinder.A2
+    m = k.m
+    qdd_hat = calculable_acceleration(m.q, m.qd, m.P1 * A1 - m.P2 * A2, k.th, P.model,
+                                      P.settings.arc)
+    d, xi_next = acceleration_observer(xi, m.qd, qdd_hat, P.settings.arc.accel_observer,
+                                       P.dt)
+    return d, xi_next, qdd_hat + d
 
 
 def cross_port_drop_rate(k: ArcPeriod, x_est: list[Any], M: Rig) -> Any:
@@ -312,11 +369,11 @@ class ConventionalArcController(_ArcBase):
 
     name = "conventional"
     plant_kind = "conventional"
-    state_names = _TH
+    state_names = (*_TH, "xi")
 
     def initial_state(self, y0: np.ndarray) -> np.ndarray:
         th, _ = initial_estimates(self._params.model, self._params.settings.arc, y0)
-        return np.array(th)
+        return np.array([*th, 0.0])
 
     def step(self, t, y, c, w, P: ArcParams):
         P = self.measured_supply(P, y)
@@ -324,7 +381,8 @@ class ConventionalArcController(_ArcBase):
         k = arc_period(y, w, [c[i] for i in range(6)], P)
         m, s1 = k.m, k.s1
         load = chamber_load(m.P1, m.P2, k.V1, k.V2, M)
-        s2 = step2(s1, k.grad, m, k.d, load, k.th, M, g)
+        d_acc, xi_next, _ = _missed_acceleration(k, c[6], P)
+        s2 = step2(s1, k.grad, m, k.d, load, k.th, M, g, d_acc)
         th_next = adapt_estimates(k, adaptation_function(s1, s2, g), P.dt, P)
         s2 = with_theta_rate(s2, *estimate_rate(k, th_next, P), ops.fmax(k.th[3], k.lo[3]))
         cmd = conventional_command(s2.N, load.terms.c1, load.terms.c2, m.P1, m.P2, M, P.ls)
@@ -334,4 +392,4 @@ class ConventionalArcController(_ArcBase):
         log = {**k.log(), "z3": s2.z3, "mode": mode, "Q1M": cmd.Q1, "Q2M": cmd.Q2,
                "Q_off": cmd.Q2, "thp1": M.fluid.beta + 0.0 * q, "thp2": 0.0 * q,
                "clip": cmd.clip, "e_off": 0.0 * q, "PLd_dot": s2.PLd_dot, "boost": 0.0 * q}
-        return [cmd.u], th_next, log
+        return [cmd.u], [*th_next, xi_next], log

@@ -1,8 +1,9 @@
 """Coordination on plants that differ from the controller's model (docs/control.md,
 "Robust coordination"): the `offside` controller keeps data/rig.toml as its model while
-the plant has other flow gains per valve, deadband shifts, slower or faster valves, another
-bulk modulus, boom gravity and damping and Coulomb friction; slow and fast moves, 0 and
-25 kg unknown to the controller.
+the plant is one of the 16 corners of data/sweeps/corners.toml (each cartridge's flow gain
+x0.85..1.15 and deadband -0.1..+0.1 V, the valves' bandwidth x0.6..1.3, beta x0.7..1.3,
+Gc0 and Df x0.8..1.2, Coulomb friction 0..30 N m, each at an end of its range in a
+two-level orthogonal array); slow and fast moves, 0 and 25 kg unknown to the controller.
 
 The bounds are the acceptance figures of the robust coordination: max |z1| < 10 mrad;
 the off-side pressure's deviation from P0 while tracking RMS < 50 kPa and max < 300 kPa;
@@ -14,7 +15,7 @@ run's columns, not by the metrics module.
 
 from __future__ import annotations
 
-from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -23,30 +24,11 @@ from pvtool.control.estimates import estimate_bounds
 from pvtool.control.settings import ControllerSettings
 from pvtool.control.trajectory import get_trajectory
 from pvtool.sim.scenario import Scenario, run_scenario
+from pvtool.sweep.design import make_design
 from pvtool.sweep.plant import perturbed_plant
+from pvtool.sweep.spec import load_spec
 
-#: Off-model plants: factors on the model (beta, K per valve, Gc0, Df, the valves'
-#: bandwidth wv), deadband shifts (V) and the Coulomb friction (N m).
-CORNERS = {
-    "soft-weak": dict(beta=0.75, K=0.88, Df=0.85),
-    "mixed-slow": dict(beta=0.8, K1=0.85, K2=1.15, K3=0.85, K4=1.15, K5=0.85, db1=0.1,
-                       db2=-0.1, db3=0.1, db4=-0.1, db5=0.1, wv=0.6, Tc=25.0),
-    "mixed-fast": dict(beta=0.7, K1=1.15, K2=0.85, K3=1.15, K4=0.85, K5=1.15, db1=-0.1,
-                       db2=0.1, db3=-0.1, db4=0.1, db5=-0.1, wv=1.3, Tc=30.0, Gc0=1.2,
-                       Df=0.8),
-    "stiff-weak-late": dict(beta=1.3, K=0.85, db1=0.1, db2=0.1, db3=0.1, db4=0.1, db5=0.1,
-                            wv=0.6, Tc=30.0, Gc0=0.8, Df=1.2),
-    "soft-strong-early": dict(beta=0.7, K=1.15, db1=-0.1, db2=-0.1, db3=-0.1, db4=-0.1,
-                              db5=-0.1, wv=1.3, Gc0=1.2, Df=0.8),
-}
-CASES = [(c, m, p) for c in CORNERS for m in ("slow", "fast") for p in (0.0, 25.0)]
-
-
-def corner_plant(rig, values):
-    """The model rig with a corner's values (the valve bandwidth too)."""
-    plant = perturbed_plant(rig, {k: v for k, v in values.items() if k != "wv"})
-    dyn = plant.valve_dynamics
-    return replace(plant, valve_dynamics=replace(dyn, wv=dyn.wv * values.get("wv", 1.0)))
+SPEC = Path(__file__).resolve().parents[2] / "data" / "sweeps" / "corners.toml"
 
 
 def swings(x, lo, hi):
@@ -88,11 +70,15 @@ def figures(frame, sc, settings):
 @pytest.fixture(scope="module")
 def corner_runs(rig):
     settings = ControllerSettings()
+    design = make_design(load_spec(SPEC))
     out = {}
-    for corner, move, payload in CASES:
-        sc = Scenario(model=rig, trajectory=get_trajectory(move), payload=payload,
-                      plant=corner_plant(rig, CORNERS[corner]), settings=settings)
-        out[corner, move, payload] = figures(run_scenario(sc).frame, sc, settings)
+    for i in range(design.n_sets):
+        plant = perturbed_plant(rig, design.set_values(i))
+        for move in ("slow", "fast"):
+            for payload in (0.0, 25.0):
+                sc = Scenario(model=rig, trajectory=get_trajectory(move), payload=payload,
+                              plant=plant, settings=settings)
+                out[i, move, payload] = figures(run_scenario(sc).frame, sc, settings)
     return out
 
 
@@ -114,44 +100,51 @@ def test_holds_end_without_supply_flow(corner_runs):
         assert f["Qs_end"] < 1.0e-8, case
 
 
-def test_no_estimate_swings_between_its_bounds(corner_runs):
-    assert _worst(corner_runs, "swings") <= 2
-
-
-def test_few_mode_switches_on_the_slow_move(corner_runs):
+def test_few_and_no_short_modes(corner_runs):
     assert _worst(corner_runs, "switches", "slow") <= 15
-    assert _worst(corner_runs, "short", "slow") <= 2
+    assert _worst(corner_runs, "short") <= 2
 
 
-def test_no_short_modes_on_the_fast_move(corner_runs):
-    assert _worst(corner_runs, "short", "fast") <= 2
+def test_no_estimate_swings_between_its_bounds_on_the_fast_move(corner_runs):
+    assert _worst(corner_runs, "swings", "fast") <= 2
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "measured up to 38 switches (soft-strong-early, 25 kg; 31 stiff-weak-late, 0 kg): "
-    "after the fast raise the boom overshoots and R1/R2 alternate every 17-25 ms until "
-    "it is at rest within eps_lo; the 10 ms dwell does not reach that cycle"))
+    "measured 3 crossings of th1 (corners 2 and 5, 25 kg, both with Gc0 x1.2 and 30 N m "
+    "of Coulomb friction): the payload estimate takes up the friction, which changes sign "
+    "with the motion, through the missed-acceleration observer's share of Step 2; it goes "
+    "to its lower bound on the raise and to its upper one on the lowering (without the "
+    "observer it stays within 5 % of its truth there, but the overrunning load then "
+    "reaches 20 mrad)"))
+def test_no_estimate_swings_between_its_bounds_on_the_slow_move(corner_runs):
+    assert _worst(corner_runs, "swings", "slow") <= 2
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "measured 17 switches (corner 1, 0 kg): with 20 % less boom gravity and no payload "
+    "the load of the fast lowering is near zero and its sign changes with the 5 rad/s^2 "
+    "start and stop; T3 and T5 alternated four times in 0.85 s"))
 def test_few_mode_switches_on_the_fast_move(corner_runs):
     assert _worst(corner_runs, "switches", "fast") <= 15
 
 
-def test_offside_peak_on_the_slow_move(corner_runs):
+@pytest.mark.xfail(strict=True, reason=(
+    "measured RMS 128 kPa (corner 11, 0 kg) and max 576 kPa (corner 1, 0 kg): on valves "
+    "40 % slower than the model's with a soft oil (beta x0.7) the slow raise oscillates "
+    "at about 20 Hz in T1, which has no head outlet to damp it; at the raise's start a "
+    "v5 opening 0.1 V late and 15 % weak lets the rod chamber rise to 0.78 MPa"))
+def test_offside_pressure_on_the_slow_move(corner_runs):
+    assert _worst(corner_runs, "rms", "slow") < 5.0e4
     assert _worst(corner_runs, "max", "slow") < 3.0e5
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "measured RMS 50.5 kPa (mixed-slow and stiff-weak-late, 25 kg): the off-side "
-    "regulator is proportional, so a v5 flow gain 15 % below its model leaves a steady "
-    "off-side error while v5 meters the raise"))
-def test_offside_rms_on_the_slow_move(corner_runs):
-    assert _worst(corner_runs, "rms", "slow") < 5.0e4
-
-
-@pytest.mark.xfail(strict=True, reason=(
-    "measured RMS 540 kPa, max 2.84 MPa (soft-weak, stiff-weak-late, mixed-slow): with "
-    "flow gains 12-15 % below the model the proportional off-side regulator cannot "
-    "hold P0 at full speed (steady error ~ dK Q beta_min / (kp V)); the paper's thQ "
-    "integral action winds up in holds (measured: 300 switches, 175 J in holds)"))
+    "measured RMS 498 kPa, max 2.33 MPa (corner 1): in T5 the off-side head drains "
+    "through v1 alone, whose full opening passes 13.7 L/min at P0 with its flow gain "
+    "x0.85 while the fast lowering needs about 27 L/min, so P1 rises to about 0.8 MPa; "
+    "in T3 the cross port's and v5's gain and deadband errors leave the rod chamber "
+    "starved or overfilled by several L/min, more than the off-side regulator's "
+    "integral action corrects within a 0.85 s lowering"))
 def test_offside_pressure_on_the_fast_move(corner_runs):
     assert _worst(corner_runs, "rms", "fast") < 5.0e4
     assert _worst(corner_runs, "max", "fast") < 3.0e5

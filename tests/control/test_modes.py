@@ -28,6 +28,10 @@ TH = ModeThresholds()
 UP, DOWN = 0.01, -0.01  # desired cylinder velocity, m/s (well outside the thresholds)
 LOAD_POS, LOAD_NEG = 3000.0, -3000.0  # P_Lda, N
 P_HI, P_LO = 2.0e6, 2.0e5  # Pa
+#: Time in the previous mode past the dwell and short of a stall (s).
+AGE = 2.0 * TH.dwell
+#: A position error (m) that leaves R3 (beyond the stall band and its hysteresis).
+OUT = 1.5 * (TH.eps_stall + TH.eps_hi - TH.eps_lo)
 
 
 def test_mode_names_and_ids():
@@ -74,13 +78,13 @@ def test_sign_of_velocity_works_as_input():
 
 
 def test_table2_R1_above_target():
-    x_err = 2.0 * TH.eps_hi
+    x_err = OUT
     assert select_mode(R3, ModeInputs(0.0, LOAD_POS, P_HI, P_LO, x_err), TH) == R1
     assert select_mode(T3, ModeInputs(0.0, LOAD_POS, P_HI, P_LO, x_err), TH) == R1
 
 
 def test_table2_R2_below_target():
-    x_err = -2.0 * TH.eps_hi
+    x_err = -OUT
     assert select_mode(R3, ModeInputs(0.0, LOAD_POS, P_HI, P_LO, x_err), TH) == R2
     assert select_mode(T1, ModeInputs(0.0, LOAD_POS, P_HI, P_LO, x_err), TH) == R2
 
@@ -132,16 +136,18 @@ def test_position_hysteresis_R3():
     assert select_mode(R3, ModeInputs(0.0, LOAD_POS, P_HI, P_LO, band), TH) == R3
     assert select_mode(R3, ModeInputs(0.0, LOAD_POS, P_HI, P_LO, -band), TH) == R3
     # ... and R1/R2 are kept down to eps_lo.
-    assert select_mode(R1, ModeInputs(0.0, LOAD_POS, P_HI, P_LO, band), TH) == R1
-    assert select_mode(R2, ModeInputs(0.0, LOAD_POS, P_HI, P_LO, -band), TH) == R2
+    assert select_mode(R1, ModeInputs(0.0, LOAD_POS, P_HI, P_LO, band, age=AGE), TH) == R1
+    assert select_mode(R2, ModeInputs(0.0, LOAD_POS, P_HI, P_LO, -band, age=AGE), TH) == R2
     # Coming from tracking, eps_lo decides.
     assert select_mode(T1, ModeInputs(0.0, LOAD_POS, P_HI, P_LO, band), TH) == R1
 
 
 def test_R3_entered_only_at_rest():
     moving = 2.0 * TH.v_rest
-    assert select_mode(R1, ModeInputs(0.0, LOAD_POS, P_HI, P_LO, 0.0, x_vel=moving), TH) == R1
-    assert select_mode(R2, ModeInputs(0.0, LOAD_POS, P_HI, P_LO, 0.0, x_vel=-moving), TH) == R2
+    assert select_mode(R1, ModeInputs(0.0, LOAD_POS, P_HI, P_LO, 0.0, x_vel=moving, age=AGE),
+                       TH) == R1
+    assert select_mode(R2, ModeInputs(0.0, LOAD_POS, P_HI, P_LO, 0.0, x_vel=-moving,
+                                      age=AGE), TH) == R2
     assert select_mode(T3, ModeInputs(0.0, LOAD_POS, P_HI, P_LO, 0.0, x_vel=-moving), TH) == R2
     slow = 0.1 * TH.v_rest
     assert select_mode(R1, ModeInputs(0.0, LOAD_POS, P_HI, P_LO, 0.0, x_vel=slow), TH) == R3
@@ -149,14 +155,50 @@ def test_R3_entered_only_at_rest():
     assert select_mode(R3, ModeInputs(0.0, LOAD_POS, P_HI, P_LO, 0.0, x_vel=moving), TH) == R3
 
 
-def test_R1_R2_swap_on_requested_head_flow():
-    x_err = 2.0 * TH.eps_hi
-    q = 2.0 * TH.Q_band
-    assert select_mode(R1, ModeInputs(0.0, LOAD_POS, P_HI, P_LO, x_err, Q1M=q), TH) == R2
-    assert select_mode(R2, ModeInputs(0.0, LOAD_POS, P_HI, P_LO, -x_err, Q1M=-q), TH) == R1
-    small = 0.5 * TH.Q_band
-    assert select_mode(R1, ModeInputs(0.0, LOAD_POS, P_HI, P_LO, x_err, Q1M=small), TH) == R1
-    assert select_mode(R2, ModeInputs(0.0, LOAD_POS, P_HI, P_LO, -x_err, Q1M=-small), TH) == R2
+def test_R1_R2_swap_on_the_side_of_the_error_with_hysteresis():
+    beyond, inside = 1.5 * TH.eps_hi, 0.5 * (TH.eps_lo + TH.eps_hi)
+    moving = 2.0 * TH.v_rest
+    for prev, e, want in ((R1, -beyond, R2), (R2, beyond, R1), (R1, -inside, R1),
+                          (R2, inside, R2)):
+        inp = ModeInputs(0.0, LOAD_POS, P_HI, P_LO, e, moving, age=AGE)
+        assert select_mode(prev, inp, TH) == want
+
+
+def test_dwell_holds_the_previous_mode():
+    young = ModeInputs(UP, LOAD_POS, P_HI, P_LO, 0.0, age=0.5 * TH.dwell)
+    assert select_mode(R3, young, TH) == R3
+    old = ModeInputs(UP, LOAD_POS, P_HI, P_LO, 0.0, age=2.0 * TH.dwell)
+    assert select_mode(R3, old, TH) == T1
+
+
+def test_R3_settles_before_regulation_reopens_but_a_move_starts_at_once():
+    off = 2.0 * (TH.eps_stall + TH.eps_hi)
+    early = ModeInputs(0.0, LOAD_POS, P_HI, P_LO, off, age=0.5 * TH.settle)
+    assert select_mode(R3, early, TH) == R3
+    assert select_mode(R3, ModeInputs(0.0, LOAD_POS, P_HI, P_LO, off, age=2 * TH.settle),
+                       TH) == R1
+    assert select_mode(R3, ModeInputs(UP, LOAD_POS, P_HI, P_LO, off,
+                                      age=0.5 * TH.settle), TH) == T1
+
+
+def test_R3_needs_the_boom_not_to_accelerate():
+    swinging = ModeInputs(0.0, LOAD_POS, P_HI, P_LO, 0.0, age=AGE, accel=2.0 * TH.a_rest)
+    assert select_mode(R1, swinging, TH) == R1
+    assert select_mode(R1, ModeInputs(0.0, LOAD_POS, P_HI, P_LO, 0.0, age=AGE,
+                                      accel=0.5 * TH.a_rest), TH) == R3
+
+
+def test_stalled_regulation_parks_the_boom():
+    """At rest inside eps_stall, R1 gives up after stall_time, not before; R3 is left
+    only beyond eps_stall plus the band's hysteresis."""
+    e = 0.5 * (TH.eps_hi + TH.eps_stall)
+    assert select_mode(R1, ModeInputs(0.0, LOAD_POS, P_HI, P_LO, e,
+                                      age=0.5 * TH.stall_time), TH) == R1
+    assert select_mode(R1, ModeInputs(0.0, LOAD_POS, P_HI, P_LO, e,
+                                      age=2.0 * TH.stall_time), TH) == R3
+    assert select_mode(R3, ModeInputs(0.0, LOAD_POS, P_HI, P_LO, e), TH) == R3
+    out = TH.eps_stall + 2.0 * (TH.eps_hi - TH.eps_lo)
+    assert select_mode(R3, ModeInputs(0.0, LOAD_POS, P_HI, P_LO, out), TH) == R1
 
 
 def test_custom_thresholds_are_used():
@@ -167,8 +209,9 @@ def test_custom_thresholds_are_used():
 
 def test_sx_matches_floats_on_a_grid():
     """The SX expression and the float evaluation agree on every combination."""
-    s = ca.SX.sym("s", 8)
-    expr = select_mode(s[0], ModeInputs(s[1], s[2], s[3], s[4], s[5], x_vel=s[6], Q1M=s[7]), TH)
+    s = ca.SX.sym("s", 9)
+    expr = select_mode(s[0], ModeInputs(s[1], s[2], s[3], s[4], s[5], x_vel=s[6], age=s[7],
+                                        accel=s[8]), TH)
     f = ca.Function("sel", [s], [expr])
     grid = itertools.product(
         range(1, 9),
@@ -178,11 +221,13 @@ def test_sx_matches_floats_on_a_grid():
         (P_LO, P_HI - 0.5 * TH.dP_band),
         (0.0, 0.5 * (TH.eps_lo + TH.eps_hi), -2.0 * TH.eps_hi),
         (0.0, 2.0 * TH.v_rest),
-        (0.0, 2.0 * TH.Q_band),
+        (0.0, 0.05, 1.0),
+        (0.0, 2.0 * TH.a_rest),
     )
     n = 0
     for args in grid:
-        expected = select_mode(args[0], ModeInputs(*args[1:6], x_vel=args[6], Q1M=args[7]), TH)
+        expected = select_mode(args[0], ModeInputs(*args[1:6], x_vel=args[6], age=args[7],
+                                                   accel=args[8]), TH)
         got = float(f(np.array(args, dtype=float)))
         assert got == expected, args
         assert 1 <= expected <= 8

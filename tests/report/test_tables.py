@@ -99,8 +99,9 @@ def assert_shown(text: str, value: float, *, sig: int | None = 3) -> None:
     """``text`` is ``value`` correct to its last digit (half a unit of it); with ``sig``,
     at least that many significant digits are shown."""
     shown = float(text)
-    decimals = len(text.split(".")[1]) if "." in text else 0
-    unit = 10.0 ** -decimals
+    mantissa, _, exponent = text.lower().partition("e")  # 2.38e-06: 2 decimals at 1e-6
+    decimals = len(mantissa.split(".")[1]) if "." in mantissa else 0
+    unit = 10.0 ** (int(exponent or 0) - decimals)
     assert abs(shown - value) <= 0.5 * unit * (1 + 1e-9) + 1e-15, (text, value)
     if sig is not None and value != 0:
         # the magnitude of what is shown (0.99987 rounds up to 1.00, still 3 digits)
