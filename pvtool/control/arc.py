@@ -59,12 +59,15 @@ from pvtool.model.params import Rig
 @dataclass(frozen=True)
 class Measured:
     """Measurements of one control period (floats or SX): angle ``q`` (rad), velocity
-    ``qd`` (rad/s) and chamber pressures ``P1``, ``P2`` (Pa)."""
+    ``qd`` (rad/s) and chamber pressures ``P1``, ``P2`` (Pa); ``qdd_dist`` (rad/s^2), the
+    acceleration the model misses as the observer estimates it from the measured
+    velocity (:func:`acceleration_observer`; 0: none), which Step 2 adds to qdd_hat."""
 
     q: Any
     qd: Any
     P1: Any
     P2: Any
+    qdd_dist: Any = 0.0
 
     @classmethod
     def from_vector(cls, y: Any) -> Measured:
@@ -275,20 +278,18 @@ class Step2:
 
 
 def step2(s1: Step1, grad: list[Any], m: Measured, d: Desired, load: LoadModel, th: Any,
-          model: Rig, gains: ArcGains, qdd_dist: Any = 0.0) -> Step2:
+          model: Rig, gains: ArcGains) -> Step2:
     """Step 2: net flow demand N = c1 Q1M + c2 Q2M, Eqs. (19)-(25).
 
     Parameters
     ----------
     s1 : Step 1 result; grad : :func:`desired_load_force_gradient`
-    m : measurements (q in rad and qd in rad/s are used; the pressures enter via
-        ``load``)
+    m : measurements (q in rad, qd in rad/s and the observer's qdd_dist in rad/s^2 are
+        used; the pressures enter via ``load``)
     d : desired motion (qd_d, qdd_d, qddd_d are used)
     load : load force and Eq. (19) coefficients the controller uses (:class:`LoadModel`)
     th : estimates th1..th6
     model, gains : the controller's rig and gains
-    qdd_dist : the acceleration (rad/s^2) the model misses, from the measured velocity
-        (:func:`acceleration_observer`), added to qdd_hat in Eq. (20); 0: Eq. (21) alone
 
     Returns
     -------
@@ -299,7 +300,7 @@ def step2(s1: Step1, grad: list[Any], m: Measured, d: Desired, load: LoadModel, 
     PL = load.PL
     Jc = model.arm.Jc
     xp, Gc, glg = gravity_terms(q, model)
-    qdd_hat = calculable_acceleration(q, qd, PL, th, model, gains) + qdd_dist
+    qdd_hat = calculable_acceleration(q, qd, PL, th, model, gains) + m.qdd_dist
     dq, dqd, dqd_, dqdd_, dqddd_ = grad
     PLd_dot = dq * qd + dqd * qdd_hat + dqd_ * qd_d + dqdd_ * qdd_d + dqddd_ * qddd_d
     z3 = PL - s1.P_Ld

@@ -35,22 +35,22 @@ class ArcGains:
     copied into SI, left the estimates frozen; the rates here are normalised (module
     docstring) and come from the procedure of ``benchmarks/tune_adaptation.py``:
 
-    * th1 (payload) and th4 (beta) scale their regressors (multiplicative parameters):
-      the rate makes a typical error of the parameter (an unknown 25 kg payload, beta
-      x0.7) cross the half-width of its box in 0.1 s at the initial adaptation speed;
-    * th5 (the head side's flow-map error) acts as an integral action on the force error
-      z3: the PI loop critically damped gives a lower rate, the crossing rule a higher
-      one; the default lies between them;
-    * th2, th3 and th6 stay fixed (rate 0): at their procedure rates th3 (a constant
-      torque, collinear with the payload's gravity on the paper's moves) kept th1 from
-      converging (40-80 % off with 25 kg), th2 and th6 raised the fast lowering's peak
-      off-side error to 0.6-1.5 MPa (measured; docs/control.md, "Adaptation").
+    Only th1 (the payload) adapts: the rate makes an unknown 25 kg payload cross the
+    half-width of th1's box in 0.1 s at the initial adaptation speed. The others are held
+    (rate 0), each for a measured reason (docs/control.md, "Adaptation"):
 
-    The defaults were set at an earlier state of the controller; rerun now, the
-    procedure gives th1 8.6e-9 (default 1.3e-8), th4 6.3e-3 (the default), th5 2.8e-8
-    by the PI rule and 2.2e-7 by the crossing rule (default 6.6e-8). With th1 at 8.6e-9
-    the fast move with 25 kg reached 5.5 mrad (default 4.9), with th5 at 2.8e-8 5.1 mrad;
-    every bound of the tests holds with either (docs/control.md, "Adaptation").
+    * th4 (beta) went from one projection bound to the other 56 times on the nominal
+      fast move with 25 kg and hundreds of times on off-model plants: its regressor is
+      dominated by the valve lag's force error, not by a bulk-modulus error;
+    * th5 (the head side's flow-map error) is an integral action on the force error z3;
+      with Coulomb friction and deadband errors it hunted (9-21 bound-to-bound swings,
+      limit cycles in holds);
+    * th3 (a constant torque) is collinear with the payload's gravity on the paper's
+      moves and kept th1 from converging (40-80 % off with 25 kg); th2 and th6 raised
+      the fast lowering's peak off-side error to 0.6-1.5 MPa.
+
+    An unknown torque is taken up instead by the observer of the acceleration the model
+    misses (``accel_observer``, :func:`pvtool.control.arc.acceleration_observer`).
 
     ``w2`` weighs the velocity error's channel phi2 z2 against the force error's phi3 z3
     in the adaptation function (Eq. (24)): with the paper's 1 in SI the force channel is
@@ -89,14 +89,14 @@ class ArcGains:
 class RegulatorSettings:
     """Off-side pressure regulators, Eqs. (8)-(12).
 
-    ``kp`` is retuned from the paper's 35 1/s: with the valve lag compensated (lead,
-    predicted cross-port flow) the off-side pressure loop takes 140 1/s, which cut the
-    fast lowering's off-side error (RMS 62 -> 28 kPa, peak 239 -> 133 kPa with 25 kg);
-    280 1/s cavitated the rod chamber (measured sweep of kp over 35/70/140/280 1/s).
-    thb uses th4's normalised rate (the same quantity, beta); thQ is an integral action
-    on the off-side pressure error and stays fixed: even at the rate that makes that PI
-    loop critically damped it drifted with the T3 split's flow errors and raised the
-    lowering's off-side RMS to 150-230 kPa."""
+    ``kp`` = 70 1/s keeps a 46 deg phase margin on valves 40 % slower than the model's
+    with the oil at 0.7 of its beta (crossover kp beta / beta_min behind the valve lag
+    2 zv / wv + dt / 2); 140 1/s, tuned on the nominal rig, had none there and the
+    off-side pressure oscillated at 20 Hz. ``ki`` integrates the pressure error while the
+    off-side's outlet can act on it and restarts at each mode change, so a flow-gain
+    error of that valve leaves no steady error (docs/control.md, "Off-side regulator").
+    thb and thQ are held: thb's regressor is zero while thQ is, and thQ (the same
+    integral when adapted, but in every mode) wound up in holds."""
 
     kp: float = _f(70.0, "1/s", "off-side pressure gain (paper: 35)")
     gamma_p: tuple[float, ...] = _f((0.0, 0.0), "see doc", "normalised adaptation "

@@ -233,8 +233,9 @@ class ProgrammableArcController(_ArcBase):
         r1 = offside_p1(RegulatorInput(m.P1, k.V1, A1, m.qd, k.xp, [c[9], c[10]], c[23]), rg)
         load_a = self.policy.load_model(1, m, k.V1, k.V2, reg.P0, M)
         load_b = self.policy.load_model(2, m, k.V1, k.V2, reg.P0, M)
-        s2a = step2(k.s1, k.grad, m, k.d, load_a, k.th, M, g, qdd_dist)
-        s2b = step2(k.s1, k.grad, m, k.d, load_b, k.th, M, g, qdd_dist)
+        md = replace(m, qdd_dist=qdd_dist)
+        s2a = step2(k.s1, k.grad, md, k.d, load_a, k.th, M, g)
+        s2b = step2(k.s1, k.grad, md, k.d, load_b, k.th, M, g)
         return (_Side.working_head(s2a, r2, load_a), _Side.working_rod(s2b, r1, load_b))
 
     def step(self, t, y, c, w, P: ArcParams):
@@ -382,7 +383,7 @@ class ConventionalArcController(_ArcBase):
         m, s1 = k.m, k.s1
         load = chamber_load(m.P1, m.P2, k.V1, k.V2, M)
         d_acc, xi_next, _ = _missed_acceleration(k, c[6], P)
-        s2 = step2(s1, k.grad, m, k.d, load, k.th, M, g, d_acc)
+        s2 = step2(s1, k.grad, replace(m, qdd_dist=d_acc), k.d, load, k.th, M, g)
         th_next = adapt_estimates(k, adaptation_function(s1, s2, g), P.dt, P)
         s2 = with_theta_rate(s2, *estimate_rate(k, th_next, P), ops.fmax(k.th[3], k.lo[3]))
         cmd = conventional_command(s2.N, load.terms.c1, load.terms.c2, m.P1, m.P2, M, P.ls)

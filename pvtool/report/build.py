@@ -123,6 +123,9 @@ class RunMatrix:
     notices: tuple[str, ...] = ()
     plant_path: str = "not recorded"
     plant_sha256: str = "not recorded"
+    #: The ARC estimates the runs adapted (a nonzero rate in metrics.json's settings),
+    #: None when it records no settings.
+    adapted: tuple[str, ...] | None = None
 
     @property
     def controllers(self) -> tuple[str, ...]:
@@ -331,7 +334,23 @@ def load_matrix(runs_dir: Path) -> RunMatrix:
     return RunMatrix(runs_dir=runs_dir, metrics_path=mpath, metrics_sha256=msha,
                      pvtool_version=version, model_path=model_path, model_sha256=model_sha,
                      plant_path=plant_path, plant_sha256=plant_sha,
-                     scenarios=_scenarios(mpath, runs), notices=tuple(notices))
+                     scenarios=_scenarios(mpath, runs), notices=tuple(notices),
+                     adapted=_adapted(doc.get("settings")))
+
+
+#: The ARC's estimates by their rate's place in the settings: [arc] gamma, then
+#: [regulator] gamma_p.
+ESTIMATE_NAMES = ("th1", "th2", "th3", "th4", "th5", "th6", "thb", "thQ")
+
+
+def _adapted(settings: object) -> tuple[str, ...] | None:
+    """The estimates with a nonzero adaptation rate in a metrics.json settings record
+    (:func:`pvtool.control.gainsfile.settings_record`); None when it has none."""
+    try:
+        rates = [*settings["arc"]["gamma"], *settings["regulator"]["gamma_p"]]  # type: ignore[index]
+        return tuple(n for n, g in zip(ESTIMATE_NAMES, rates, strict=True) if float(g) != 0.0)
+    except (TypeError, KeyError, ValueError):
+        return None
 
 
 #: Shown for a model or plant file that metrics.json does not record.

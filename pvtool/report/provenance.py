@@ -4,7 +4,7 @@
 from __future__ import annotations
 
 from pvtool.identify.results.summary import IdentificationSummary
-from pvtool.report.build import NOT_RECORDED, ReportInputs
+from pvtool.report.build import ESTIMATE_NAMES, NOT_RECORDED, ReportInputs
 from pvtool.report.tables import Table
 
 
@@ -20,6 +20,11 @@ def provenance_rows(inputs: ReportInputs) -> list[tuple[str, str]]:
     if m.plant_path != NOT_RECORDED:
         rows += [("plant", m.plant_path), ("plant sha256", m.plant_sha256)]
     rows.append(("runs", str(m.runs_dir)))
+    if m.adapted is not None:
+        held = [n for n in ESTIMATE_NAMES if n not in m.adapted]
+        rows.append(("ARC estimates", f"adapted: {', '.join(m.adapted) or 'none'}; held: "
+                     f"{', '.join(held) or 'none'} (th1: the payload; "
+                     'docs/control.md, "Adaptation")'))
     if ident is not None:
         rows.append(("identification",
                      f"{ident.path} (pvtool {ident.summary.pvtool_version})"))
