@@ -107,7 +107,10 @@ def test_bad_gains_files(tmp_path):
         "[arc]\nth1_init = 2.0\n": "arc.th1_init",
         "[regulator]\ngamma_p = [-1.0, 0.0]\n": "regulator.gamma_p[0]",
         "[modes]\nv_off = 0.001\n": "v_on",
-        "[valve_level]\nboost_band = [0.5, 0.9]\n": "valve_level.boost_band",
+        "[valve_level]\nboost_band = [0.5, 0.9]\n": "valve_level.boost_band",  # gone
+        "[modes]\ndwell = -0.01\n": "modes.dwell must be >= 0",
+        "[regulator]\nki = -1.0\n": "regulator.ki must be >= 0",
+        "[arc]\naccel_observer = -1.0\n": "arc.accel_observer must be >= 0",
     }
     for i, (text, needle) in enumerate(cases.items()):
         gains = tmp_path / f"bad{i}.toml"

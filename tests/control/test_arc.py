@@ -291,7 +291,7 @@ def _offside_deviation(f):
 @pytest.mark.parametrize("mL", [0.0, 25.0])
 def test_offside_pressure_stays_near_P0_slow(mL):
     """Paper: off-side pressure almost constant at P0; here RMS < 20 kPa on the slow move
-    (measured 2.5 and 9.0 kPa)."""
+    (measured 1.3 and 3.6 kPa)."""
     dev = _offside_deviation(_run("offside", "slow", mL))
     assert np.sqrt(np.mean(dev**2)) < 20e3
 
@@ -307,7 +307,7 @@ def test_offside_pressure_stays_near_P0_fast(mL):
 @pytest.mark.parametrize("mL", [0.0, 25.0])
 def test_offside_pressure_peak_fast(mL):
     """While tracking on the fast move, max < 200 kPa off P0 (v0.1: peaks
-    0.3-0.7 MPa; measured 72 and 133 kPa with the T3 split that keeps v5 in reserve)."""
+    0.3-0.7 MPa; measured 64 and 73 kPa)."""
     dev = _offside_deviation(_run("offside", "fast", mL))
     assert dev.max() < 200e3
 
@@ -372,15 +372,15 @@ def test_controller_knows_the_valve_openings():
 
 #: Measured max |z1| within 0.3 s after switches into tracking modes, offside / constp0
 #: (mrad; benchmarks/reproduction.py; docs/control.md, "Reproduction of the paper's results").
-_AFTER_SWITCH_MEASURED = {("slow", 0.0): (0.059, 0.059), ("slow", 25.0): (4.123, 4.119),
-                          ("fast", 0.0): (0.433, 0.449), ("fast", 25.0): (4.868, 4.860)}
+_AFTER_SWITCH_MEASURED = {("slow", 0.0): (0.072, 0.072), ("slow", 25.0): (2.163, 2.183),
+                          ("fast", 0.0): (0.711, 0.622), ("fast", 25.0): (3.788, 3.797)}
 
 
 @pytest.mark.parametrize("traj,mL", [pytest.param(t, m, marks=pytest.mark.xfail(
     reason=f"measured offside {a} vs constp0 {b} mrad: on the paper's four scenarios "
            "P_Lda > 0 throughout, the off-side stays P2 and the two designs differ only by "
            "its small deviation from P0 (the overrunning scenario, where the off-side moves, "
-           "is tests/sim/test_overrunning.py)", strict=False))
+           "is tests/sim/test_overrunning.py)", strict=True))
     for (t, m), (a, b) in _AFTER_SWITCH_MEASURED.items()])
 def test_offside_smaller_error_than_constp0_after_mode_changes(traj, mL):
     """Paper: smaller transient error for offside right after mode changes (max |z1| in
@@ -432,8 +432,8 @@ _CORNERS = {c: _perturbed(*c) for c in ((0.7, 0.85, 1.2), (0.7, 1.15, 1.2))}
 def test_offside_robust_to_model_error(traj, mL, corner):
     """Plant beta x0.7/x1.3, every flow gain x0.85/x1.15, Gc0 and Df
     x0.8/x1.2 off the controller's model, 30 N m Coulomb friction in the plant only,
-    payload unknown: the paper's max |z1| < 0.01 rad (the worst corners measured 6.4,
-    5.8 and 5.0 mrad) and final |z1| < 1 mrad."""
+    payload unknown: the paper's max |z1| < 0.01 rad (measured 4.9, 4.6 and 2.9
+    mrad) and final |z1| < 1 mrad."""
     f = _run("offside", traj, mL, _CORNERS[corner])
     assert f["z1"].abs().max() < 0.01
     assert abs(f["z1"].iloc[-1]) < 1e-3
