@@ -50,6 +50,7 @@ from pvtool.control.estimates import adaptation_rates, initial_estimates
 from pvtool.control.inverse_map import (
     ValveCommands,
     ValveLevel,
+    command_for_gain,
     conventional_command,
     programmable_commands,
     with_supply_pressure,
@@ -79,7 +80,7 @@ from pvtool.model import ops
 from pvtool.model.chambers import chamber_flows, pressure_rates
 from pvtool.model.params import Rig
 from pvtool.model.plant import prepare_rig
-from pvtool.model.valves import programmable_valve_flows
+from pvtool.model.valves import full_open_gain, programmable_valve_flows
 
 __all__ = [
     "CONSTANT_P0",
@@ -303,7 +304,8 @@ class ProgrammableArcController(_ArcBase):
         tracking = ie(mode <= T5, 1.0, 0.0)
 
         def can_act(e: Any, i: int) -> Any:
-            return ie(e > 0.0, ie(cmd.v[i] < V[i].v_max - 1e-6, 1.0, 0.0),
+            full = command_for_gain(full_open_gain(V[i]), V[i])  # the table's last knot
+            return ie(e > 0.0, ie(cmd.v[i] < full - 1e-6, 1.0, 0.0),
                       ie(cmd.v[i] > V[i].deadband, 1.0, 0.0))
 
         on2 = P.dt * tracking * (1.0 - ws2) * can_act(r2.e, 4)

@@ -15,6 +15,7 @@ run's columns, not by the metrics module.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -148,3 +149,18 @@ def test_offside_pressure_on_the_slow_move(corner_runs):
 def test_offside_pressure_on_the_fast_move(corner_runs):
     assert _worst(corner_runs, "rms", "fast") < 5.0e4
     assert _worst(corner_runs, "max", "fast") < 3.0e5
+
+
+def test_no_windup_when_the_models_table_ends_below_the_drivers_range(rig):
+    """An identified model's v1 table ends at its deadband + 8 V = 9.7 V, below the 10 V
+    driver limit: fully open there, v1 must stop the off-side integral (it wound up in T5
+    and took the rod's flow away: 30 mrad on this plant of the acceptance sweep)."""
+    # v1 as pvtool identify finds it on the bundled logs (a progressive table)
+    v1 = replace(rig.valves[0], deadband=1.707, K=(
+        0.0, 7.25e-9, 1.44e-8, 3.51e-8, 5.94e-8, 8.61e-8, 1.44e-7, 2.15e-7, 2.82e-7,
+        3.59e-7, 4.41e-7, 4.87e-7))
+    model = replace(rig, valves=(v1, *rig.valves[1:]))
+    plant = perturbed_plant(model, dict(beta=1.135, K1=0.853, K2=0.869, K3=1.132,
+                                        K4=1.053, K5=1.006, Gc0=0.801, Df=1.108))
+    sc = Scenario(model=model, trajectory=get_trajectory("fast"), payload=1.3, plant=plant)
+    assert np.abs(run_scenario(sc).frame["z1"].to_numpy()).max() < 0.01
