@@ -93,8 +93,11 @@ class RegulatorSettings:
     with the oil at 0.7 of its beta (crossover kp beta / beta_min behind the valve lag
     2 zv / wv + dt / 2); 140 1/s, tuned on the nominal rig, had none there and the
     off-side pressure oscillated at 20 Hz. ``ki`` integrates the pressure error while the
-    off-side's outlet can act on it and restarts at each mode change, so a flow-gain
-    error of that valve leaves no steady error (docs/control.md, "Off-side regulator").
+    off-side's outlet can act on it and the error is within ``ki_band``, and restarts at
+    each mode change, so a flow-gain error of that valve leaves no steady error
+    (docs/control.md, "Off-side regulator"). 400 kPa: integrating the 1.8 MPa of a switch
+    from T1 into T2 on a light boom (the head still at the raise's pressure) wound the
+    P1 integral up and cost 10.9 mrad in one run of the acceptance sweep.
     thb and thQ are held: thb's regressor is zero while thQ is, and thQ (the same
     integral when adapted, but in every mode) wound up in holds."""
 
@@ -102,6 +105,8 @@ class RegulatorSettings:
     gamma_p: tuple[float, ...] = _f((0.0, 0.0), "see doc", "normalised adaptation "
                                     "rates of the regulators' [thb, thQ]")
     P0: float = _f(2.0e5, "Pa", "off-side set pressure (paper: 200 kPa)")
+    ki_band: float = _f(4.0e5, "Pa", "the integral runs only while |P_off - P0| is below "
+                        "this: a larger error is a transient, not a flow error")
     ki: float = _f(2000.0, "1/s^2", "integral gain on the off-side pressure error while the "
                    "off-side valve meters (0: off)")
 
@@ -195,7 +200,7 @@ def settings_problem(s: ControllerSettings) -> str | None:
     r = s.regulator
     parts = (
         ("arc", _arc_problem(s.arc)),
-        ("regulator", _positive(kp=r.kp, P0=r.P0) or _nonnegative(ki=r.ki)
+        ("regulator", _positive(kp=r.kp, P0=r.P0, ki_band=r.ki_band) or _nonnegative(ki=r.ki)
          or (None if len(r.gamma_p) == 2 else f"gamma_p must have 2 rates, got "
                                               f"{len(r.gamma_p)}")
          or _nonnegative(gamma_p=r.gamma_p)),

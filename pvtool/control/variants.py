@@ -294,19 +294,23 @@ class ProgrammableArcController(_ArcBase):
 
         Both run only in a tracking mode on the regulator of that mode's off-side, and
         only while the off-side's outlet (v5 for P2, v1 for P1) can act on the error: not
-        fully open with the pressure above P0, not shut with it below (conditional
-        integration; in a hold, or with the outlet at a bound, an integral on the error
-        only winds up). The integral restarts at each mode change: a mode is a new valve
-        path with its own flow error.
+        fully open (at its table's last knot) with the pressure above P0, not shut with it
+        below, and only while the error is within ``ki_band`` (conditional integration;
+        in a hold, with the outlet at a bound, or in a switch's transient, an integral on
+        the error only winds up). The integral restarts at each mode change: a mode is a
+        new valve path with its own flow error.
         """
         ie, V = ops.if_else, P.model.valves
         ws2 = ie(is_mode(mode, WORKING_P2), 1.0, 0.0)
         tracking = ie(mode <= T5, 1.0, 0.0)
 
+        band = P.settings.regulator.ki_band
+
         def can_act(e: Any, i: int) -> Any:
             full = command_for_gain(full_open_gain(V[i]), V[i])  # the table's last knot
-            return ie(e > 0.0, ie(cmd.v[i] < full - 1e-6, 1.0, 0.0),
-                      ie(cmd.v[i] > V[i].deadband, 1.0, 0.0))
+            return ie(ops.fabs(e) < band, 1.0, 0.0) * ie(
+                e > 0.0, ie(cmd.v[i] < full - 1e-6, 1.0, 0.0),
+                ie(cmd.v[i] > V[i].deadband, 1.0, 0.0))
 
         on2 = P.dt * tracking * (1.0 - ws2) * can_act(r2.e, 4)
         on1 = P.dt * tracking * ws2 * can_act(r1.e, 0)

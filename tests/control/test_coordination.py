@@ -102,7 +102,7 @@ def test_holds_end_without_supply_flow(corner_runs):
 
 
 def test_few_and_no_short_modes(corner_runs):
-    assert _worst(corner_runs, "switches", "slow") <= 15
+    assert _worst(corner_runs, "switches") <= 15
     assert _worst(corner_runs, "short") <= 2
 
 
@@ -122,14 +122,6 @@ def test_no_estimate_swings_between_its_bounds_on_the_slow_move(corner_runs):
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "measured 17 switches (corner 1, 0 kg): with 20 % less boom gravity and no payload "
-    "the load of the fast lowering is near zero and its sign changes with the 5 rad/s^2 "
-    "start and stop; T3 and T5 alternated four times in 0.85 s"))
-def test_few_mode_switches_on_the_fast_move(corner_runs):
-    assert _worst(corner_runs, "switches", "fast") <= 15
-
-
-@pytest.mark.xfail(strict=True, reason=(
     "measured RMS 128 kPa (corner 11, 0 kg) and max 576 kPa (corner 1, 0 kg): on valves "
     "40 % slower than the model's with a soft oil (beta x0.7) the slow raise oscillates "
     "at about 20 Hz in T1, which has no head outlet to damp it; at the raise's start a "
@@ -140,12 +132,12 @@ def test_offside_pressure_on_the_slow_move(corner_runs):
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "measured RMS 498 kPa, max 2.33 MPa (corner 1): in T5 the off-side head drains "
-    "through v1 alone, whose full opening passes 13.7 L/min at P0 with its flow gain "
-    "x0.85 while the fast lowering needs about 27 L/min, so P1 rises to about 0.8 MPa; "
-    "in T3 the cross port's and v5's gain and deadband errors leave the rod chamber "
-    "starved or overfilled by several L/min, more than the off-side regulator's "
-    "integral action corrects within a 0.85 s lowering"))
+    "measured RMS 1.23 MPa (corner 9, 0 kg), max 3.19 MPa (corner 1, 25 kg): in T3 the "
+    "cross port's and v5's gain errors (both x0.85 on corner 9) leave the rod chamber "
+    "overfilled by several L/min and 1.8 MPa above P0 for the whole lowering, beyond the "
+    "band within which the integral action runs; in T5 the off-side head drains through "
+    "v1 alone, whose full opening passes 13.7 L/min at P0 with its flow gain x0.85 "
+    "while the fast lowering needs about 27 L/min"))
 def test_offside_pressure_on_the_fast_move(corner_runs):
     assert _worst(corner_runs, "rms", "fast") < 5.0e4
     assert _worst(corner_runs, "max", "fast") < 3.0e5
