@@ -59,7 +59,8 @@ def test_floor_at_most_every_controller(floor, controller_energy):
 def test_floor_at_least_the_regeneration_limit(floor, rig):
     """The supply volume of a raise is at least (A1 - A2) dx_L less what the chambers'
     compressed oil gives back (Eqs. (3)-(4): Qs = Q1 - Q2 + Qv1 + Qv5 - Qc1 - Qc2, and
-    Qv1, Qv5 >= 0, Qc = 0 while both chambers stay above tank pressure, and
+    Qv1, Qv5 >= 0, Qc = 0 while both chambers stay above the check valves' cracking
+    pressure Pt - P_crack, and
     int Q1 - Q2 dt = (A1 - A2) dx_L + int V1 dP1 + V2 dP2 dt / beta): even a raise in
     full regeneration needs Ps (A1 - A2) dx_L from a constant supply. Checked on the
     engine's re-simulation of the floor's schedule."""
@@ -68,8 +69,10 @@ def test_floor_at_least_the_regeneration_limit(floor, rig):
     c = rig.cylinder
     up = np.flatnonzero(fr["qd_d"].to_numpy() > 0.0)
     i0, i1 = up[0], up[-1] + 1
-    assert fr["P1"].iloc[i0:i1].min() > rig.supply.Pt
-    assert fr["P2"].iloc[i0:i1].min() > rig.supply.Pt
+    crack = rig.supply.Pt - rig.check_valves.P_crack  # the check valves stay shut above
+    assert fr["P1"].iloc[i0:i1].min() > crack
+    assert fr["P2"].iloc[i0:i1].min() > crack
+    assert (fr["Qc1"].iloc[i0:i1] == 0.0).all() and (fr["Qc2"].iloc[i0:i1] == 0.0).all()
     dx_L = fr["x_L"].iloc[i1] - fr["x_L"].iloc[i0]
     # int V dP = [V P] - int P dV >= -V(0) P(0) - max P * A * (travel of x_L)
     sl = slice(i0, i1 + 1)
