@@ -245,7 +245,7 @@ class ProgrammableArcController(_ArcBase):
         k = arc_period(y, w, [c[1 + i] for i in range(6)], P)
         m, s1 = k.m, k.s1
         thp2, thp1 = [c[7], c[8]], [c[9], c[10]]
-        d_acc, xi_next, _ = _missed_acceleration(k, c[25], P)
+        d_acc, xi_next = _missed_acceleration(k, c[25], P)
         # the boom's acceleration from its measured velocity alone, for the rest test
         # (the model's would see the pressures of a boom friction holds)
         tau_a = ops.fmax(P.settings.arc.accel_observer, P.dt)
@@ -340,17 +340,14 @@ class ProgrammableArcController(_ArcBase):
         return cmd, [*(n[0] for n in nxt), *(n[1] for n in nxt)]
 
 
-def _missed_acceleration(k: ArcPeriod, xi: Any, P: ArcParams) -> tuple[Any, Any, Any]:
-    """The acceleration the model misses (rad/s^2), the observer's next state
-    (:func:`~pvtool.control.arc.acceleration_observer`) and the boom's estimated
-    acceleration qdd_hat + missed (rad/s^2), with the measured load force."""
+def _missed_acceleration(k: ArcPeriod, xi: Any, P: ArcParams) -> tuple[Any, Any]:
+    """The acceleration the model misses (rad/s^2) and the observer's next state
+    (:func:`~pvtool.control.arc.acceleration_observer`), with the measured load force."""
     A1, A2 = P.model.cylinder.A1, P.model.cylinder.A2
     m = k.m
     qdd_hat = calculable_acceleration(m.q, m.qd, m.P1 * A1 - m.P2 * A2, k.th, P.model,
                                       P.settings.arc)
-    d, xi_next = acceleration_observer(xi, m.qd, qdd_hat, P.settings.arc.accel_observer,
-                                       P.dt)
-    return d, xi_next, qdd_hat + d
+    return acceleration_observer(xi, m.qd, qdd_hat, P.settings.arc.accel_observer, P.dt)
 
 
 def cross_port_drop_rate(k: ArcPeriod, x_est: list[Any], M: Rig) -> Any:
@@ -388,7 +385,7 @@ class ConventionalArcController(_ArcBase):
         k = arc_period(y, w, [c[i] for i in range(6)], P)
         m, s1 = k.m, k.s1
         load = chamber_load(m.P1, m.P2, k.V1, k.V2, M)
-        d_acc, xi_next, _ = _missed_acceleration(k, c[6], P)
+        d_acc, xi_next = _missed_acceleration(k, c[6], P)
         s2 = step2(s1, k.grad, replace(m, qdd_dist=d_acc), k.d, load, k.th, M, g)
         th_next = adapt_estimates(k, adaptation_function(s1, s2, g), P.dt, P)
         s2 = with_theta_rate(s2, *estimate_rate(k, th_next, P), ops.fmax(k.th[3], k.lo[3]))
