@@ -43,7 +43,6 @@ from pvtool.model.arm import (
     boom_acceleration,
     coulomb,
     holding_load_force,
-    inertia,
     load_force,
     potential_energy,
 )
@@ -51,6 +50,7 @@ from pvtool.model.chambers import chamber_flows, chamber_volumes, pressure_rates
 from pvtool.model.fluid import chamber_moduli
 from pvtool.model.kinematics import cylinder_position, lever_arm
 from pvtool.model.params import Rig
+from pvtool.model.stiffness import stiffness_bound
 from pvtool.model.supply import pump_pressure_rate, pump_reference
 from pvtool.model.valves import (
     SUPPLY_VALVES,
@@ -60,20 +60,11 @@ from pvtool.model.valves import (
     port_scaled,
     prepare_valve,
     programmable_valve_flows,
-    reg_sqrt_slope,
     spool_map,
     spool_openings,
     valve_acceleration,
     valve_pressure_drops,
 )
-
-#: Pressure margin (Pa) above the check valves' cracking point within which the
-#: stiffness bound counts their conductance (:meth:`Plant.stiffness_bound`), on top of
-#: the pressure extrapolated over two periods. 0.5 bar made the off-side dips of the fast
-#: move (P2 down to 10-60 kPa, falling at 10-50 MPa/s, check valves never open) run at 40
-#: substeps for about 45 periods (+22 % RK4 steps); 0.2 bar does not, and the engine
-#: agrees with the scipy reference as closely with either in runs that open them.
-CHECK_GUARD = 0.2e5
 
 #: Energy quadratures (J) and integrated chamber flows (m^3), the last states, in order:
 #: supply energy int (Pp - Pt) Qs dt; the paper's anticipated load-sensing energy (fed
@@ -227,47 +218,10 @@ class Plant:
 
     def stiffness_bound(self, x: Any, u: Any, p: PlantParams, dx: Any = None,
                         h: Any = None) -> Any:
-        """Bound (1/s) on the fastest eigenvalue of the plant over the next period.
-
-        Gershgorin bound of the chamber-pressure Jacobian, beta/V (sum of the valve
-        conductances K_i dreg_sqrt/ddP, the cross-port one twice, plus the check valve's
-        conductance G where it may open), and the valve poles wv (zv + sqrt(zv^2 - 1))
-        (or wv when underdamped).
-
-        A check valve counts when its chamber's pressure, or that pressure extrapolated
-        over two periods ``h`` (s) at its rate in ``dx`` (the state derivative at ``x``),
-        comes within :data:`CHECK_GUARD` of the cracking point Pt - P_crack; without
-        ``dx`` and ``h`` it always counts (a bound that is never too small).
-        """
-        rig = p.rig
-        P1, P2 = x[2], x[3]
-        x_L = cylinder_position(x[0], rig.geometry)
-        V1, V2 = chamber_volumes(x_L, rig.cylinder)
-        dps = valve_pressure_drops(P1, P2, x[self.i_Pp], rig.supply.Pt)
-        g = [k * reg_sqrt_slope(dp, rig.dPt)
-             for k, dp in zip(self._gain_bounds(x, u, p), dps, strict=True)]
-        gc = [self._check_conductance_bound(P, None if dx is None else dx[i], h, p)
-              for i, P in ((2, P1), (3, P2))]
-        beta = rig.fluid.beta
-        lam_p = ops.fmax(beta / V1 * (g[0] + g[1] + 2.0 * g[2] + gc[0]),
-                         beta / V2 * (2.0 * g[2] + g[3] + g[4] + gc[1]))
-        dyn = rig.valve_dynamics
-        lam_v = dyn.wv * (dyn.zv + ops.sqrt(ops.fmax(dyn.zv**2 - 1.0, 0.0)))
-        fr = rig.friction
-        lam_f = fr.Tc / (fr.qd_eps * inertia(rig.arm, p.mL))  # Coulomb slope at rest
-        lam_s = p.ls / rig.supply.tau_p  # the pump's pole
-        return ops.fmax(ops.fmax(ops.fmax(lam_p, lam_v), lam_f), lam_s)
-
-    @staticmethod
-    def _check_conductance_bound(P: Any, dP: Any, h: Any, p: PlantParams) -> Any:
-        """The check valve's conductance G (m^3/s/Pa) if the chamber at ``P`` (Pa), falling
-        at ``dP`` (Pa/s), may reach its cracking point within the period ``h``, else 0;
-        G when ``dP`` is not given (see :meth:`stiffness_bound`)."""
-        cv = p.rig.check_valves
-        if dP is None:
-            return cv.G
-        low = ops.fmin(P, P + 2.0 * h * ops.fmin(dP, 0.0))
-        return ops.if_else(low < p.rig.supply.Pt - cv.P_crack + CHECK_GUARD, cv.G, 0.0 * cv.G)
+        """Bound (1/s) on the fastest eigenvalue of the plant over the next period
+        (:func:`pvtool.model.stiffness.stiffness_bound` with the gain bounds of the
+        openings moving towards the commands ``u``; ``dx``, ``h`` as there)."""
+        return stiffness_bound(x, x[self.i_Pp], self._gain_bounds(x, u, p), p, dx, h)
 
     def prepare(self, p: PlantParams) -> PlantParams:
         """``p`` with the valve tables as precomputed segments (numbers or symbols).
