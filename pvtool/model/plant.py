@@ -49,6 +49,7 @@ from pvtool.model.arm import (
 from pvtool.model.chambers import chamber_flows, chamber_volumes, pressure_rates
 from pvtool.model.fluid import chamber_moduli
 from pvtool.model.kinematics import cylinder_position, lever_arm
+from pvtool.model.openings import Opening, cartridge_openings, fed_path, spool_valve_openings
 from pvtool.model.params import Rig
 from pvtool.model.stiffness import stiffness_bound
 from pvtool.model.supply import pump_pressure_rate, pump_reference
@@ -199,9 +200,10 @@ class Plant:
         ``Pp`` (Pa), before the pump line's check valve (:meth:`signals`)."""
         raise NotImplementedError
 
-    def _load_sense(self, x: Any, p: PlantParams) -> Any:
+    def _load_sense(self, x: Any, p: PlantParams, fed: Any = None) -> Any:
         """Load-sense pressure (Pa): the highest pressure of the chambers whose supply
-        path is open now (Pt when none is); a load-sensing pump follows it."""
+        path is open now (Pt when none is); a load-sensing pump follows it. ``fed``
+        overrides which paths count as open (:func:`~pvtool.model.openings.fed_path`)."""
         raise NotImplementedError
 
     def _valve_derivative(self, x: Any, u: Any, p: PlantParams) -> list[Any]:
@@ -223,6 +225,12 @@ class Plant:
         openings moving towards the commands ``u``; ``dx``, ``h`` as there)."""
         return stiffness_bound(x, x[self.i_Pp], self._gain_bounds(x, u, p), p, dx, h)
 
+    def openings(self, x: Any, u: Any, p: PlantParams) -> tuple[Opening, ...]:
+        """The valve openings of the state ``x`` with their clipped commands ``u`` and
+        the edges they drive, for the engine's step choice
+        (:mod:`pvtool.model.openings`)."""
+        raise NotImplementedError
+
     def prepare(self, p: PlantParams) -> PlantParams:
         """``p`` with the valve tables as precomputed segments (numbers or symbols).
 
@@ -231,8 +239,10 @@ class Plant:
         return replace(p, rig=prepare_rig(p.rig))
 
     # shared physics ----------------------------------------------------------------
-    def signals(self, x: Any, u: Any, p: PlantParams) -> dict[str, Any]:
-        """Named algebraic signals at state ``x`` and command ``u``.
+    def signals(self, x: Any, u: Any, p: PlantParams, fed: Any = None) -> dict[str, Any]:
+        """Named algebraic signals at state ``x`` and command ``u`` (``fed``: which supply
+        paths the load sense counts as open, :func:`~pvtool.model.openings.fed_path`;
+        None: those the openings open).
 
         Keys: x_L (m), xp = dx_L/dq (m/rad), V1, V2 (m^3), x1..x5 (equivalent cartridge
         openings, V), Qv1..Qv5, Qc1, Qc2 (check-valve make-up flows from tank into the
@@ -281,15 +291,16 @@ class Plant:
         out["dP1"], out["dP2"] = dP1, dP2
         out.update(energy_powers(P1, P2, Pp, xp * qd, Qv, rig, Qc,
                                  P1 * V1 * dP1 / beta1 + P2 * V2 * dP2 / beta2))
-        P_fed = self._load_sense(x, p)
+        P_fed = self._load_sense(x, p, fed)
         out["P_fed"] = P_fed
         out["P_ref"] = pump_reference(P_fed, rig.supply)
         out["dPp"] = pump_pressure_rate(Pp, P_fed, rig.supply, p.ls)
         return out
 
-    def derivative(self, x: Any, u: Any, p: PlantParams) -> list[Any]:
-        """Time derivative of the state, as a list (one entry per state)."""
-        s = self.signals(x, u, p)
+    def derivative(self, x: Any, u: Any, p: PlantParams, fed: Any = None) -> list[Any]:
+        """Time derivative of the state, as a list (one entry per state); ``fed`` as in
+        :meth:`signals`."""
+        s = self.signals(x, u, p, fed)
         dx = [x[1], s["qdd"], s["dP1"], s["dP2"], *self._valve_derivative(x, u, p), s["dPp"]]
         dx += [s[k] for k in QUADRATURE_RATES]
         return dx
@@ -334,11 +345,11 @@ class ProgrammableValvePlant(Plant):
                                       rig.valves, rig.dPt)
         return openings, Qv
 
-    def _load_sense(self, x, p):
+    def _load_sense(self, x, p, fed=None):
         Pt, V = p.rig.supply.Pt, p.rig.valves
-        fed1 = ops.if_else(x[5] > V[1].deadband, x[2], Pt)  # v2 open: head chamber fed
-        fed2 = ops.if_else(x[7] > V[3].deadband, x[3], Pt)  # v4 open: rod chamber fed
-        return ops.fmax(fed1, fed2)
+        open1 = fed_path(x[5] > V[1].deadband, fed, 0)  # v2 open: head chamber fed
+        open2 = fed_path(x[7] > V[3].deadband, fed, 1)  # v4 open: rod chamber fed
+        return ops.fmax(ops.if_else(open1, x[2], Pt), ops.if_else(open2, x[3], Pt))
 
     def clip_commands(self, u, p):
         return [ops.clip(u[i], v.v_min, v.v_max) for i, v in enumerate(p.rig.valves)]
@@ -347,6 +358,9 @@ class ProgrammableValvePlant(Plant):
         v = self.clip_commands(u, p)
         return tuple(flow_gain_bound(ops.fmax(x[4 + i], v[i]), valve)
                      for i, valve in enumerate(p.rig.valves))
+
+    def openings(self, x, u, p):
+        return cartridge_openings(x, x[self.i_Pp], self.clip_commands(u, p), p)
 
     def _valve_derivative(self, x, u, p):
         dyn = p.rig.valve_dynamics
@@ -371,10 +385,11 @@ class ConventionalValvePlant(Plant):
                                       rig.conventional, rig.dPt)
         return spool_openings(xs), Qv
 
-    def _load_sense(self, x, p):
+    def _load_sense(self, x, p, fed=None):
         Pt, db = p.rig.supply.Pt, p.rig.conventional.deadband
         xs = x[4]  # P->A open extending, P->B retracting
-        return ops.if_else(xs > db, x[2], ops.if_else(xs < -db, x[3], Pt + 0.0 * xs))
+        return ops.if_else(fed_path(xs > db, fed, 0), x[2],
+                           ops.if_else(fed_path(xs < -db, fed, 1), x[3], Pt + 0.0 * xs))
 
     def clip_commands(self, u, p):
         vmax = p.rig.conventional.v_max
@@ -385,6 +400,9 @@ class ConventionalValvePlant(Plant):
         kp = flow_gain_bound(ops.fmax(ops.fmax(x[4], v), 0.0), p.rig.conventional)
         kn = flow_gain_bound(ops.fmax(ops.fmax(-x[4], -v), 0.0), p.rig.conventional)
         return port_scaled(spool_map(kp, kn, 0.0 * kp), p.rig.conventional)
+
+    def openings(self, x, u, p):
+        return spool_valve_openings(x, x[self.i_Pp], self.clip_commands(u, p)[0], p)
 
     def _valve_derivative(self, x, u, p):
         v = self.clip_commands(u, p)[0]

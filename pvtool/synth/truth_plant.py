@@ -126,10 +126,12 @@ class TruthPlant(ProgrammableValvePlant):
         supply = dataclasses.replace(rig.supply, Pt=u[5])
         return dataclasses.replace(p, rig=dataclasses.replace(rig, supply=supply))
 
-    def signals(self, x: Any, u: Any, p: TruthPlantParams) -> dict[str, Any]:
+    def signals(self, x: Any, u: Any, p: TruthPlantParams, fed: Any = None
+                ) -> dict[str, Any]:
         """Signals of the base plant with the tank pressure ``u[5]``, friction in ``qdd``
-        and the entrained air in ``dP1``, ``dP2`` (same keys and units)."""
-        s = super().signals(x, u, self._with_tank(p, u))
+        and the entrained air in ``dP1``, ``dP2`` (same keys and units; ``fed`` as
+        there)."""
+        s = super().signals(x, u, self._with_tank(p, u), fed)
         e = p.extra
         v_rod = s["xp"] * x[1]
         s["qdd"] = s["qdd"] - s["xp"] * coulomb(v_rod, e.Fc, e.v_eps) / inertia(
