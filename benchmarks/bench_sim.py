@@ -61,7 +61,8 @@ def main() -> None:
     build = time.perf_counter() - t0
     info = eng.prepare()
     print(f"scenario: {sc.label}, {traj.t_end:g} s simulated, dt = {eng.config.dt:g} s, "
-          + (f"RK4 substeps chosen per period (|lambda h| < {eng.config.stability:g})"
+          + (f"RK4 substeps chosen per period (|lambda h| < {eng.config.stability:g}, "
+             f"pressure error < {eng.config.pressure_tol:g} Pa)"
              if eng.config.adaptive else f"{eng.config.substeps} RK4 substeps"))
     print(f"build (SX graph)          {build:8.3f} s")
     print(f"compile (fresh cache)     {info.seconds:8.3f} s   [{info.mode}]")

@@ -1,6 +1,7 @@
 """The plant's stiffness bound: a bound (1/s) on the fastest eigenvalue of the plant over
-the next control period, with which the engine's step choice keeps ``lambda h`` within
-RK4's stability (in a module of its own beside :mod:`pvtool.model.plant`, whose
+the next control period, with which the engine's step choice
+(:mod:`pvtool.sim.stepchoice`) keeps ``lambda h`` within RK4's stability (in a module of
+its own beside :mod:`pvtool.model.plant`, whose
 :meth:`~pvtool.model.plant.Plant.stiffness_bound` calls it)."""
 
 from __future__ import annotations

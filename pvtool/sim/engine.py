@@ -41,6 +41,8 @@ from pvtool.sim.guard import check_states
 from pvtool.sim.loop import compile_loop
 from pvtool.sim.results import LogRows, SimRun, assemble_columns
 from pvtool.sim.schedule import PlantSchedule
+from pvtool.sim.stepchoice import choose, first_index, may_cross
+from pvtool.sim.substeps import adaptive_integrator, fixed_integrator, rk4_functions
 
 #: Rows of the plant's part of an exogenous column: :data:`PLANT_INPUTS` and the qd factor.
 N_PLANT_ROWS = len(PLANT_INPUTS) + 1
@@ -116,17 +118,24 @@ class EngineFunctions:
 @dataclass(frozen=True)
 class _PlantFunctions:
     """SX functions of the plant used to build one period: right-hand side, its
-    Jacobian, the RK4 substep from a given first stage (``rk4_k1``) and a whole one
-    (``substep``), the logged signals, the signals with the derivative, the stiffness
-    bound."""
+    Jacobian, the right-hand side with the load sense held (``ode_fed``), the RK4 substep
+    from a given first stage (``rk4_k1``) and a whole one (``substep``), the same with
+    the load sense held (``rk4_fed``, ``substep_fed``), the logged signals, the signals
+    with the derivative, and those with the step choice (the branch of
+    :func:`~pvtool.sim.substeps.adaptive_integrator`), and the choice for a period in
+    which an opening crosses a deadband (:func:`~pvtool.sim.stepchoice.choose`)."""
 
     ode_fn: ca.Function
     ode_jac_fn: ca.Function
+    ode_fed: ca.Function
     rk4_k1: ca.Function
     substep: ca.Function
+    rk4_fed: ca.Function
+    substep_fed: ca.Function
     sig_fn: ca.Function
     sigdx_fn: ca.Function
-    stiff_fn: ca.Function
+    start_fn: ca.Function
+    split_fn: ca.Function
 
 
 class Engine:
@@ -170,7 +179,8 @@ class Engine:
             "/".join(self._pp_names),
             "/".join(pc_names), str(self.config.substeps), str(self.config.chunk),
             str(self.config.compile), str(self.config.adaptive), str(self.config.stability),
-            str(self.config.substep_options), str(self.config.loop)]
+            str(self.config.substep_options), str(self.config.loop),
+            str(self.config.pressure_tol), str(self.config.refine)]
             + ([] if columns is None else ["/".join(self.log_rows.signals),
                                             "/".join(self.log_rows.controller),
                                             str(self.log_rows.n_sub)]))
@@ -229,8 +239,8 @@ class Engine:
                            ["xp", "xc", "tw", "pcd"], ["u", "xc_next", "log"], _CSE)
 
     def _plant_functions(self, pd_obj: object, pd: ca.SX) -> _PlantFunctions:
-        """The plant's right-hand side, RK4 substeps, logged signals and stiffness bound
-        as SX functions."""
+        """The plant's right-hand side, RK4 substeps, logged signals and step choice as
+        SX functions."""
         plant = self.plant
         xp = ca.SX.sym("xp", plant.n_x)
         uu = ca.SX.sym("u", plant.n_u)
@@ -240,19 +250,13 @@ class Engine:
         dx = ca.vertcat(*plant.derivative(xp, uu, pe_obj))
         ode_fn = ca.Function("pv_ode", [xp, uu, pd, e], [dx], _CSE)
         ode_jac_fn = ca.Function("pv_ode_jac", [xp, uu, pd, e], [ca.jacobian(dx, xp)])
-        # One RK4 substep of length h from x, given its first stage k1 = f(x).
-        k1 = ca.SX.sym("k1", plant.n_x)
-
-        def f(x):
-            return ode_fn(x, uu, pd, e)
-
-        k2 = f(xp + h / 2 * k1)
-        k3 = f(xp + h / 2 * k2)
-        k4 = f(xp + h * k3)
-        rk4_k1 = ca.Function("pv_rk4k1", [xp, k1, uu, h, pd, e],
-                             [xp + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)], _CSE)
-        substep = ca.Function("pv_rk4", [xp, uu, h, pd, e],
-                              [rk4_k1(xp, f(xp), uu, h, pd, e)], _CSE)
+        # RK4 substeps of length h (substeps.rk4_functions), with the load sense from the
+        # openings and with the supply paths' load sense held (fed, for a split period).
+        fed = ca.SX.sym("fed", 2)
+        ode_fed = ca.Function("pv_odefed", [xp, uu, pd, e, fed],
+                              [ca.vertcat(*plant.derivative(xp, uu, pe_obj, fed))], _CSE)
+        rk4_k1, substep = rk4_functions(ode_fn, "pv_rk4", _CSE)
+        rk4_fed, substep_fed = rk4_functions(ode_fed, "pv_rk4fed", _CSE)
         # Logged signals and the derivative at the period start (shared subexpressions;
         # the derivative is the first RK4 stage of the period).
         sig = plant.signals(xp, uu, pe_obj)
@@ -260,17 +264,30 @@ class Engine:
                              *[sig[k] for k in self.log_rows.signals])
         sig_fn = ca.Function("pv_sig", [xp, uu, pd, e], [sig_vec], _CSE)
         sigdx_fn = ca.Function("pv_sigdx", [xp, uu, pd, e], [sig_vec, dx], _CSE)
-        # The bound over the period of length h, from the state and its derivative k1.
-        stiff_fn = ca.Function("pv_stiff", [xp, uu, pd, e, k1, h],
-                               [plant.stiffness_bound(xp, uu, pe_obj, k1, h)], _CSE)
-        return _PlantFunctions(ode_fn, ode_jac_fn, rk4_k1, substep, sig_fn, sigdx_fn,
-                               stiff_fn)
+        # With the step choice over the period of length h (sharing them too): the
+        # substep count's index for stability and the valve transients, past the counts
+        # when an opening crosses a deadband in the period.
+        cfg, dyn = self.config, pe_obj.rig.valve_dynamics
+        openings = plant.openings(xp, uu, pe_obj)
+        i0 = first_index(openings, xp, plant.stiffness_bound(xp, uu, pe_obj, dx, h), dyn, h,
+                         cfg)
+        index = i0 + len(cfg.substep_options) * may_cross(openings, xp, dyn, h)
+        start_fn = ca.Function("pv_start", [xp, uu, pd, e, h], [sig_vec, dx, index], _CSE)
+        # The choice for a period with a crossing (stepchoice.choose): its branch of
+        # period_integrator (count, split or not), the split time, the load sense.
+        mi0 = ca.SX.sym("i0")
+        ch = choose(openings, xp, mi0, dyn, h, cfg)
+        split_fn = ca.Function("pv_split", [xp, uu, pd, e, h, mi0],
+                               [ch.index, ch.t_split, ch.fed_before, ch.fed_after], _CSE)
+        return _PlantFunctions(ode_fn, ode_jac_fn, ode_fed, rk4_k1, substep, rk4_fed,
+                               substep_fed, sig_fn, sigdx_fn, start_fn, split_fn)
 
     def _period_function(self, ctrl_fn: ca.Function, pf: _PlantFunctions) -> ca.Function:
         """One control period (MX): the controller, then RK4 substeps with u held, as
-        many as the stiffness bound asks for (``config.adaptive``) or a fixed count."""
+        many as the step choice asks for, the period split where an opening crosses a
+        deadband (``config.adaptive``, :mod:`pvtool.sim.stepchoice`), or a fixed count."""
         cfg = self.config
-        n_x, n_u = self.plant.n_x, self.plant.n_u
+        n_x = self.plant.n_x
         n_tw = ctrl_fn.size1_in(2)
         mxp0, mxc = ca.MX.sym("xp", n_x), ca.MX.sym("xc", ctrl_fn.size1_in(1))
         mtw, mh = ca.MX.sym("tw", n_tw + N_PLANT_ROWS), ca.MX.sym("h")
@@ -280,28 +297,13 @@ class Engine:
         # a payload picked up at this period's start: qd scaled (angular momentum kept)
         mxp = ca.vertcat(mxp0[0], mxp0[1] * mtw[n_tw + n_e], mxp0[2:])
         mu, mc_next, mclog = ctrl_fn(mxp, mxc, mtw[:n_tw], mpc)
-        msig, mk1 = pf.sigdx_fn(mxp, mu, mpd, me)
-
-        def integrate(n: int) -> ca.Function:
-            ix, ik1, iu, ih, ipd, ie = (ca.MX.sym(k, v) for k, v in
-                                        (("x", n_x), ("k1", n_x), ("u", n_u), ("h", 1),
-                                         ("pd", n_pd), ("e", n_e)))
-            x1 = pf.rk4_k1(ix, ik1, iu, ih / n, ipd, ie)
-            # calls one after the other, not mapaccum: it would copy pd for every step
-            for _ in range(n - 1):
-                x1 = pf.substep(x1, iu, ih / n, ipd, ie)
-            return ca.Function(f"pv_int{n}", [ix, ik1, iu, ih, ipd, ie], [x1])
-
         if cfg.adaptive:
-            opts = sorted(cfg.substep_options)
-            lam = pf.stiff_fn(mxp, mu, mpd, me, mk1, mh)
-            idx = sum(lam * mh / n > cfg.stability for n in opts[:-1])
-            switch = ca.Function.conditional("pv_int", [integrate(n) for n in opts[:-1]],
-                                             integrate(opts[-1]))
-            x_next = switch(idx, mxp, mk1, mu, mh, mpd, me)
-            n_sub = sum((idx == k) * n for k, n in enumerate(opts))
+            msig, mk1, index = pf.start_fn(mxp, mu, mpd, me, mh)
+            x_next, n_sub = adaptive_integrator(pf, sorted(cfg.substep_options), cfg.refine)(
+                index, mxp, mk1, mu, mh, mpd, me)
         else:
-            x_next = integrate(cfg.substeps)(mxp, mk1, mu, mh, mpd, me)
+            msig, mk1 = pf.sigdx_fn(mxp, mu, mpd, me)
+            x_next = fixed_integrator(pf, cfg.substeps)(mxp, mk1, mu, mh, mpd, me)
             n_sub = ca.MX(cfg.substeps)
         x_next = x_next * (ca.fabs(x_next) > _TINY)
         log = ca.vertcat(msig, mclog, *([n_sub] if self.log_rows.n_sub else []))
