@@ -35,7 +35,7 @@ class SimConfig:
     chunk: int = 1000
     compile: bool = True
     loop: bool = True
-    pressure_tol: float = 3.0
+    pressure_tol: float = 1.0
     refine: int = 1
 
     def __post_init__(self) -> None:

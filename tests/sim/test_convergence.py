@@ -8,11 +8,11 @@ measurement on the CLI's 40-run matrix (``python benchmarks/convergence.py``):
 
 * ``fast_25kg_offside``: the R2/R1 chatter ending the raise decides R3 at 1.448 s by
   0.1 % of the rest speed ``v_rest``; one period later it traps other pressures for the
-  hold and the lowering's off-side peak changes from 326 to 215 kPa. The step choice of
-  before (stability alone, one RK4 step per period there) missed it: its deadband
-  crossings alone left 2 % of ``v_rest`` in the cylinder speed;
+  hold and the lowering's off-side peak changes from 326 to 215 kPa. A choice by
+  stability alone (one RK4 step per period there) misses it: the deadband crossings
+  alone leave 2 % of ``v_rest`` in the cylinder speed;
 * ``fast_25kg_ls_offside``: the load-sensing pump's pressure rate jumps where a supply
-  path crosses its deadband (22 split periods); a split that let either side's RK4
+  path crosses its deadband (23 split periods); a split that let either side's RK4
   stages see the other's rate moved the off-side peak (2.4 MPa) by 4 kPa.
 
 Both use one controller, so the test compiles three engine structures. The matrix's
@@ -84,11 +84,11 @@ def test_the_hard_run_of_the_issue_takes_the_accurate_branch(runs) -> None:
 
 @pytest.mark.xfail(strict=True, reason=(
     "the off-side peak is sampled at the T1 -> T2 switch of 3.61 s, where P1 moves 18 kPa "
-    "per period: the default decides it one period early (962.1 against 980.1 kPa at 4x "
-    "and 16x finer steps and at 40 fixed substeps, which agree within 20 Pa). The switch "
-    "depends on 0.5-4 Pa pressure errors per period over 3.40-3.43 s, within the default's "
-    "3 Pa tolerance; at pressure_tol 1 Pa the peak is 982.9, at 0.3 Pa 983.0, at 0.1 Pa "
-    "981.1 kPa"))
+    "per period: 982.9 against 980.1 kPa at 4x and 16x finer steps and at 40 fixed "
+    "substeps, which agree within 10 Pa. It depends on pressure errors of 0.5-4 Pa per "
+    "period (at one step) over 3.40-3.43 s, about the default's 1 Pa tolerance: at "
+    "0.3 Pa it is 983.0, at 0.1 Pa 981.1 kPa, at 3 Pa the switch comes one period early "
+    "(962.1 kPa)"))
 def test_overrunning_offside_peak_within_2_kpa(rig: Rig) -> None:
     sc = overrunning_case(get_trajectory("slow"))
     m = _metrics(Scenario(model=rig, trajectory=sc.trajectory, disturbance=sc.disturbance,

@@ -83,7 +83,7 @@ def test_split_period_matches_the_reference(supply_opening) -> None:
     assert len(crossing) == 2  # v2 opens, then closes
     assert (run["n_sub"].to_numpy()[crossing] % 2 == 0).all()  # split: two equal runs
     # a 1 ms step across the jump would miss the pump pressure by up to 30 kPa
-    assert np.abs(run["Pp"] - ref["Pp"]).max() < 20.0  # Pa; 6 Pa measured
+    assert np.abs(run["Pp"] - ref["Pp"]).max() < 20.0  # Pa; 3.3 Pa measured
     # the chambers: 103 Pa measured, at the pump line's check valve (Pp passing P1 with
     # v2 open, a kink the step choice does not track), 8 Pa elsewhere
     assert max(np.abs(run["P1"] - ref["P1"]).max(), np.abs(run["P2"] - ref["P2"]).max()) \
