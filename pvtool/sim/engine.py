@@ -2,7 +2,10 @@
 with ``mapaccum``, compiled with the C compiler and cached on disk.
 
 One period: the controller is evaluated at ``t_k`` on the measurements, its commands
-are held, and the plant is integrated by ``substeps`` fixed-step RK4 steps. The run is a
+are held, and the plant is integrated by RK4 substeps, as many as the step choice asks
+for (:mod:`pvtool.sim.stepchoice`: stability and the pressure error of the period, the
+period split where a valve opening crosses its deadband) or ``substeps`` equal ones
+(``SimConfig(adaptive=False)``). The run is a
 sequence of chunks of ``chunk`` periods (one compiled ``mapaccum`` each); after every
 chunk the divergence guard checks the states. Every numeric parameter (rig, payload,
 gains, the controller's model, the step size) is an input of the compiled function, so
