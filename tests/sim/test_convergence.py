@@ -6,22 +6,19 @@ and of the run with 40 fixed substeps (docs/engine.md, "Accuracy").
 times its substeps (a split period split at the same time). The runs, picked by
 measurement on the CLI's 40-run matrix (``python benchmarks/convergence.py``):
 
-* ``fast_25kg_offside``: the R2/R1 chatter ending the raise decides R3 at 1.448 s by
-  0.1 % of the rest speed ``v_rest``; one period later it traps other pressures for the
-  hold and the lowering's off-side peak changes from 326 to 215 kPa. A choice by
-  stability alone (one RK4 step per period there) misses it: the deadband crossings
-  alone leave 2 % of ``v_rest`` in the cylinder speed;
+* ``fast_25kg_offside``: the nominal fast move with 25 kg, whose off-side peak (75.2 kPa
+  at every finer step) must stay under 250 kPa; the stability bound alone (one RK4 step
+  per period where a valve crosses its deadband) leaves 1.8 kPa of it;
 * ``fast_25kg_ls_offside``: the load-sensing pump's pressure rate jumps where a supply
-  path crosses its deadband (23 split periods); a split that let either side's RK4
-  stages see the other's rate moved the off-side peak (2.4 MPa) by 4 kPa.
+  path crosses its deadband; a split that let either side's RK4 stages see the other's
+  rate moves its off-side peak (240 kPa) by several kPa;
+* ``fast_0kg_constp0``: the run the stability bound alone misses most, its final |z1|
+  18 % from the converged figure.
 
-Both use one controller, so the test compiles three engine structures. The matrix's
-other runs are within the bound too (the stiffest, ``fast_0kg_ls_constp0``, with 5
-substeps per period on average, among them), but for metrics that are ill-conditioned
-(they move out of it between 4x and 16x finer steps, or with the payload 1e-9 kg
-heavier: the conventional valve's switch counts and final errors and a few others) and
-the off-side peak of ``slow_0kg_overrunning-load_offside``, which is sampled at a mode
-switch: the last test keeps it as an expected failure.
+Each controller and supply compiles its own engine structures. The matrix's other runs
+are within the bound too, but for metrics that are ill-conditioned (they move out of it
+between 4x and 16x finer steps, or with the payload 1e-9 kg heavier): all of them the
+conventional valve's switch counts, final errors and a few max |z1|.
 """
 
 from __future__ import annotations
@@ -31,7 +28,6 @@ import pytest
 from pvtool.control.trajectory import get_trajectory
 from pvtool.model.params import Rig
 from pvtool.sim.engine import SimConfig
-from pvtool.sim.matrix import overrunning_case
 from pvtool.sim.metrics import RunMetrics, run_metrics
 from pvtool.sim.scenario import Scenario, run_scenario
 
@@ -43,7 +39,8 @@ CONFIGS = {"default": SimConfig(), "4x finer": SimConfig(refine=4),
            "fixed 40": SimConfig(adaptive=False, substeps=40)}
 #: The hardest runs (module docstring): trajectory, payload (kg), controller, supply.
 CASES = {"fast_25kg_offside": ("fast", 25.0, "offside", "constant"),
-         "fast_25kg_ls_offside": ("fast", 25.0, "offside", "load-sensing")}
+         "fast_25kg_ls_offside": ("fast", 25.0, "offside", "load-sensing"),
+         "fast_0kg_constp0": ("fast", 0.0, "constp0", "constant")}
 
 
 def within(name: str, a: float | None, b: float | None) -> bool:
@@ -74,24 +71,8 @@ def test_default_is_within_the_bound_of_finer_steps(runs, case: str, reference: 
     assert not off, f"{case}: default vs {reference}: {off}"
 
 
-def test_the_hard_run_of_the_issue_takes_the_accurate_branch(runs) -> None:
-    """The off-side peak of the fast 25 kg raise is 326 kPa at every fine step (215 kPa
-    when R3 is decided one period late)."""
-    m = runs["fast_25kg_offside"]
-    assert m["4x finer"].offside_dev_max > 3.0e5
-    assert abs(m["default"].offside_dev_max - m["4x finer"].offside_dev_max) <= 2.0e3
-
-
-@pytest.mark.xfail(strict=True, reason=(
-    "the off-side peak is sampled at the T1 -> T2 switch of 3.61 s, where P1 moves 18 kPa "
-    "per period: 982.9 against 980.1 kPa at 4x and 16x finer steps and at 40 fixed "
-    "substeps, which agree within 10 Pa. It depends on pressure errors of 0.5-4 Pa per "
-    "period (at one step) over 3.40-3.43 s, about the default's 1 Pa tolerance: at "
-    "0.3 Pa it is 983.0, at 0.1 Pa 981.1 kPa, at 3 Pa the switch comes one period early "
-    "(962.1 kPa)"))
-def test_overrunning_offside_peak_within_2_kpa(rig: Rig) -> None:
-    sc = overrunning_case(get_trajectory("slow"))
-    m = _metrics(Scenario(model=rig, trajectory=sc.trajectory, disturbance=sc.disturbance,
-                          name=sc.name, controller="offside", supply="constant"))
-    assert within("offside_dev_max", m["default"].offside_dev_max,
-                  m["4x finer"].offside_dev_max)
+def test_nominal_fast_move_offside_peak_under_its_bound(runs) -> None:
+    """The fast move with 25 kg on the nominal plant: off-side peak under 250 kPa at every
+    step choice (docs/control.md, "Robust coordination")."""
+    for name, m in runs["fast_25kg_offside"].items():
+        assert m.offside_dev_max < 2.5e5, name
