@@ -5,7 +5,8 @@ created mode 700)::
 
     NAME_KEY.so      a compiled library (KEY: 24 hex digits of the cache key)
     NAME_KEY.json    its integrity record: {"format": 1, "size": bytes, "sha256": hex}
-    .build-HOST-PID-XXXX/   a compilation under way (the C file and the library)
+    .build-HOST-PID-XXXX/   a compilation under way (the C file and the library), with
+                     the marker file .pvtool-build: "pvtool build HOST PID"
 
 Integrity rule: a library is loaded only when its record exists and the file's size and
 SHA-256 match it, and only from a folder (and files) owned by the user and not writable
@@ -13,7 +14,9 @@ by group or others (as ssh treats keys). A library that fails the check is rebui
 with a notice. A library reaches its final name only through ``os.replace`` of a
 complete file (then its record, the same way), so concurrent writers never expose a
 partial file. A build folder whose process is gone (same host) is removed by the next
-process that uses the cache.
+process that uses the cache, and by ``pvtool cache clear``. Only what pvtool made is ever
+removed: a build folder is one by its name *and* by its marker naming the same host and
+process; any other file or folder in the cache folder (a user's ``tmp/``) is left alone.
 
 When the folder cannot be used (not writable, not creatable, unsafe), compilation goes
 to a private temporary cache of this process (removed at exit), with a notice naming
@@ -33,7 +36,6 @@ import shutil
 import socket
 import stat
 import tempfile
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -48,9 +50,8 @@ ENTRY_RE = re.compile(r"^(?P<stem>[A-Za-z0-9_]+_[0-9a-f]{24})\.(?P<ext>so|json)$
 #: Build folders: ``.build-HOST-PID-random``.
 BUILD_PREFIX = ".build-"
 BUILD_RE = re.compile(r"^\.build-(?P<host>.+)-(?P<pid>\d+)-[^-]+$")
-#: Folders that pvtool 0.1 left from killed compilations (``tmpXXXX``) are removed once
-#: they are this old (s); their process cannot be known.
-LEGACY_BUILD_AGE = 3600.0
+#: The marker file pvtool writes first into each of its build folders.
+BUILD_MARKER = ".pvtool-build"
 
 
 def cache_dir() -> Path:
@@ -115,31 +116,49 @@ def check_entry(so_path: Path) -> str | None:
     return None
 
 
-def clean_stale(folder: Path) -> list[Path]:
-    """Remove the build folders (and temporary files) of processes that are gone (same
-    host), and pvtool 0.1's ``tmp*`` folders older than :data:`LEGACY_BUILD_AGE`;
-    return what was removed."""
-    host = socket.gethostname()
-    removed = []
+def build_marker(host: str, pid: int) -> str:
+    """The text of the marker file of the build folder of process ``pid`` on ``host``."""
+    return f"pvtool build {host} {pid}\n"
+
+
+def build_folder(path: Path) -> tuple[str, int] | None:
+    """The host and process of ``path`` when it is one of pvtool's build folders: a
+    real folder (not a symlink) named ``.build-HOST-PID-XXXX`` that holds the marker
+    file naming the same host and process; else None."""
+    m = BUILD_RE.match(path.name)
+    if not m or path.is_symlink() or not path.is_dir():
+        return None
+    marker = path / BUILD_MARKER
     try:
-        entries = list(os.scandir(folder))
+        if marker.is_symlink() or not marker.is_file() or marker.stat().st_size > 256:
+            return None
+        text = marker.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError):
+        return None
+    host, pid = m["host"], int(m["pid"])
+    return (host, pid) if text == build_marker(host, pid) else None
+
+
+def stale_build(path: Path) -> bool:
+    """Whether ``path`` is a build folder (:func:`build_folder`) of a process of this
+    host that is gone."""
+    owner = build_folder(path)
+    return owner is not None and owner[0] == socket.gethostname() \
+        and not process_alive(owner[1])
+
+
+def clean_stale(folder: Path) -> list[Path]:
+    """Remove the build folders of processes of this host that are gone
+    (:func:`stale_build`); return them. Nothing else in ``folder`` is touched."""
+    try:
+        entries = [Path(ent.path) for ent in os.scandir(folder)]
     except OSError:
-        return removed
-    for ent in entries:
-        m = BUILD_RE.match(ent.name)
-        stale = bool(m and m["host"] == host and not process_alive(int(m["pid"])))
-        if not m and ent.name.startswith("tmp") and ent.is_dir(follow_symlinks=False):
-            try:
-                stale = time.time() - ent.stat(follow_symlinks=False).st_mtime \
-                    > LEGACY_BUILD_AGE
-            except OSError:
-                stale = False
-        if stale:
-            if ent.is_dir(follow_symlinks=False):
-                shutil.rmtree(ent.path, ignore_errors=True)
-            else:
-                Path(ent.path).unlink(missing_ok=True)
-            removed.append(Path(ent.path))
+        return []
+    removed = []
+    for path in entries:
+        if stale_build(path):
+            shutil.rmtree(path, ignore_errors=True)
+            removed.append(path)
     return removed
 
 
@@ -156,9 +175,16 @@ class Store:
         return self.folder / f"{name}_{key}.so"
 
     def build_dir(self) -> Path:
-        """A new build folder (mode 700) named after this host and process."""
-        prefix = f"{BUILD_PREFIX}{socket.gethostname()}-{os.getpid()}-"
-        return Path(tempfile.mkdtemp(prefix=prefix, dir=self.folder))
+        """A new build folder (mode 700) named after this host and process, with its
+        marker file (:func:`build_folder`)."""
+        host, pid = socket.gethostname(), os.getpid()
+        path = Path(tempfile.mkdtemp(prefix=f"{BUILD_PREFIX}{host}-{pid}-", dir=self.folder))
+        try:
+            (path / BUILD_MARKER).write_text(build_marker(host, pid), encoding="utf-8")
+        except OSError:
+            shutil.rmtree(path, ignore_errors=True)
+            raise
+        return path
 
     def commit(self, built: Path, so_path: Path) -> None:
         """Move the complete library ``built`` (in a build folder of this store) to
@@ -255,14 +281,12 @@ def contents(folder: Path | None = None) -> CacheContents:
     if not folder.is_dir():
         return CacheContents(folder, (), (), None if not folder.exists() else "not a folder")
     libs, builds = [], []
-    host = socket.gethostname()
     for p in sorted(folder.iterdir()):
         m = ENTRY_RE.match(p.name)
         if m and m["ext"] == "so":
             libs.append((p, p.lstat().st_size, check_entry(p)))
-        b = BUILD_RE.match(p.name)
-        if b:
-            builds.append((p, b["host"] == host and not process_alive(int(b["pid"]))))
+        if build_folder(p) is not None:
+            builds.append((p, stale_build(p)))
     return CacheContents(folder, tuple(libs), tuple(builds), unsafe_reason(folder))
 
 
@@ -284,7 +308,7 @@ def clear(folder: Path | None = None) -> tuple[int, int]:
             p.unlink()
             n += 1
     for p, stale in c.builds:
-        if stale:
+        if stale and stale_build(p):  # checked again just before
             shutil.rmtree(p, ignore_errors=True)
             n += 1
     forget()

@@ -1,9 +1,14 @@
-"""Fixtures of the CLI fault tests: a real small filesystem (a disk that fills up)."""
+"""Fixtures of the CLI fault tests: a real small filesystem (a disk that fills up) and
+the real command line in its own process, with a time limit."""
 
 from __future__ import annotations
 
+import os
+import resource
 import subprocess
-from collections.abc import Iterator
+import sys
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
@@ -23,3 +28,46 @@ def small_disk(tmp_path: Path) -> Iterator[Path]:
         yield mnt
     finally:
         subprocess.run(["umount", "-l", str(mnt)], check=False)
+
+
+@dataclass(frozen=True)
+class CliRun:
+    """A finished ``pvtool`` process: exit code and its output."""
+
+    returncode: int
+    stdout: str
+    stderr: str
+
+    def error(self) -> str:
+        """The one line on stderr of a refused run (no traceback, nothing else)."""
+        assert "Traceback" not in self.stderr, self.stderr
+        lines = self.stderr.splitlines()
+        assert len(lines) == 1 and lines[0].startswith("error: "), self.stderr
+        return lines[0]
+
+
+def _memory_limit(limit: int | None):
+    if limit is None:
+        return None
+
+    def set_limit() -> None:
+        resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+
+    return set_limit
+
+
+@pytest.fixture
+def pvtool() -> Callable[..., CliRun]:
+    """Run the real ``pvtool`` command line in a new process: ``pvtool(*args,
+    timeout=60, env=None, memory=None)``, ``env`` added to this process's environment,
+    ``memory`` an address-space limit in bytes (a run that would grow without bound fails
+    instead of swapping the machine). A run over ``timeout`` seconds fails the test: a
+    hang is a defect."""
+    def run(*args: str | Path, timeout: float = 60.0, env: dict[str, str] | None = None,
+            memory: int | None = None) -> CliRun:
+        res = subprocess.run([sys.executable, "-m", "pvtool.cli", *map(str, args)],
+                             env={**os.environ, **(env or {})}, capture_output=True,
+                             text=True, timeout=timeout, preexec_fn=_memory_limit(memory))
+        return CliRun(res.returncode, res.stdout, res.stderr)
+
+    return run
