@@ -1,6 +1,6 @@
 """pvtool's command line: it parses arguments, calls :mod:`pvtool.commands`, prints
 their text and maps errors to exit codes (0 ok, 1 numerical or internal failure, 2 bad
-input; ``--debug`` shows tracebacks)."""
+input, 130 interrupted by SIGINT or SIGTERM; ``--debug`` shows tracebacks)."""
 
 from __future__ import annotations
 
@@ -20,7 +20,8 @@ from pvtool import __version__
 from pvtool.commands import Output
 from pvtool.control.registry import controller_names, matrix_controllers
 from pvtool.errors import PvtoolError
-from pvtool.fileio import NO_SPACE
+from pvtool.fileio import NO_SPACE, output_file
+from pvtool.interrupt import sigterm_as_interrupt
 
 app = typer.Typer(
     name="pvtool",
@@ -40,15 +41,13 @@ class CliState:
 
 
 def _state(ctx: typer.Context | None) -> CliState:
-    """The global options of the command being run (typer's context object; children
-    see their parent's)."""
+    """The global options of the command being run (children see their parent's)."""
     obj = ctx.obj if ctx is not None else None
     return obj if isinstance(obj, CliState) else CliState()
 
 
 def _printer(ctx: typer.Context) -> Callable[[Output], None]:
-    """Printing of a command's text: notices on stderr (unless --quiet), lines on
-    stdout."""
+    """Printing of a command's text: notices on stderr (unless --quiet), lines on stdout."""
     quiet = _state(ctx).quiet
 
     def emit(out: Output) -> None:
@@ -92,6 +91,7 @@ def main(
 ) -> None:
     """pvtool: programmable-valve identification, ARC simulation and energy reports."""
     ctx.obj = CliState(debug=debug, quiet=quiet)
+    ctx.call_on_close(sigterm_as_interrupt())  # SIGTERM ends a command as Ctrl-C does
     logging.basicConfig(level=logging.WARNING, format="pvtool: %(message)s", stream=sys.stderr)
 
 
@@ -141,7 +141,7 @@ def simulate(
     model: Annotated[Path, typer.Option("--model", "--rig",
                                         help="Identified model or rig TOML: the controller's "
                                              "model, and the plant unless --plant is given.")],
-    out: Annotated[Path, typer.Option("--out", help="Output CSV (one run) or folder "
+    out: Annotated[str, typer.Option("--out", help="Output CSV (one run) or folder "
                                                     "(--matrix).")],
     trajectory: Annotated[str, typer.Option(help="Preset (slow, fast) or a trajectory TOML.")
                           ] = "slow",
@@ -191,10 +191,10 @@ def simulate(
     from pvtool.commands.simulate import SimulateOptions, run_simulate
     from pvtool.progress import terminal
 
-    opts = SimulateOptions(model=model, out=out, trajectory=trajectory, payload=payload,
-                           controller=controller, plant=plant, matrix=matrix,
-                           substeps=substeps, force=force, disturbance=disturbance,
-                           gains=gains, supply=supply)
+    opts = SimulateOptions(model=model, out=Path(out) if matrix else output_file(out),
+                           trajectory=trajectory, payload=payload, controller=controller,
+                           plant=plant, matrix=matrix, substeps=substeps, force=force,
+                           disturbance=disturbance, gains=gains, supply=supply)
     _print(ctx, run_simulate(opts, terminal(_state(ctx).quiet, lines=False)))
 
 
@@ -239,7 +239,7 @@ def sweep(
 def floor(
     ctx: typer.Context,
     model: Annotated[Path, typer.Option("--model", "--rig", help="Rig or model TOML.")],
-    out: Annotated[Path, typer.Option("--out", help="Output JSON (floor.json).")],
+    out: Annotated[str, typer.Option("--out", help="Output JSON (floor.json).")],
     trajectory: Annotated[str, typer.Option(help="Preset (slow, fast) or a trajectory TOML.")
                           ] = "slow",
     payload: Annotated[str, typer.Option(help="Payload in kg (constant).")] = "0",
@@ -257,9 +257,9 @@ def floor(
     """
     from pvtool.commands.floor import FloorOptions, run_floor
 
-    _print(ctx, run_floor(FloorOptions(model=model, out=out, trajectory=trajectory,
-                                       payload=payload, max_iter=max_iter, starts=starts,
-                                       force=force)))
+    _print(ctx, run_floor(FloorOptions(model=model, out=output_file(out), force=force,
+                                       trajectory=trajectory, payload=payload,
+                                       max_iter=max_iter, starts=starts)))
 
 
 @app.command()
@@ -268,7 +268,7 @@ def report(
     ctx: typer.Context,
     runs_dir: Annotated[Path, typer.Argument(help="Folder written by simulate --matrix "
                                                   "or by sweep.")],
-    out: Annotated[list[Path], typer.Option("--out", help="report.html and/or report.pdf "
+    out: Annotated[list[str], typer.Option("--out", help="report.html and/or report.pdf "
                                                           "(the suffix picks the format).")],
     identify: Annotated[Path | None, typer.Option(help="summary.json of pvtool identify.")
                         ] = None,
@@ -286,8 +286,8 @@ def report(
     """
     from pvtool.commands.report import ReportOptions, run_report
 
-    _print(ctx, run_report(ReportOptions(runs_dir, tuple(out), identify, generated, force,
-                                         tuple(floor or ()))).output)
+    _print(ctx, run_report(ReportOptions(runs_dir, tuple(map(output_file, out)), identify,
+                                         generated, force, tuple(floor or ()))).output)
 
 
 @app.command()
@@ -297,7 +297,7 @@ def export(
     model: Annotated[Path, typer.Argument(help="Model TOML written by pvtool identify.")],
     format: Annotated[str, typer.Option("--format", help="mat (MATLAB struct), csv (the "
                                         "tables) or flowmap (CSV of Q(dP, command)).")],
-    out: Annotated[Path | None, typer.Option(help="Output file (default: the model path "
+    out: Annotated[str | None, typer.Option(help="Output file (default: the model path "
                                                   "with .mat / .csv).")] = None,
     force: Annotated[bool, typer.Option(help="Replace an existing output.")] = False,
 ) -> None:
@@ -308,7 +308,7 @@ def export(
     """
     from pvtool.commands.export import ExportOptions, run_export
 
-    opts = ExportOptions(model=model, format=format, out=out, force=force)
+    opts = ExportOptions(model=model, format=format, out=output_file(out), force=force)
     _print(ctx, run_export(opts).output)
 
 
@@ -341,10 +341,10 @@ def identify(
         help="Rig logs: text (.csv, .csv.gz, TSV; separator and decimal mark detected), "
              'MATLAB .mat, TDMS, MDF4 or Parquet (docs/rig-logs.md, "Formats").')],
     rig: Annotated[Path, typer.Option(help="Nominal rig TOML (start values, fixed data).")],
-    out: Annotated[Path, typer.Option(help="Output model TOML.")],
+    out: Annotated[str, typer.Option(help="Output model TOML.")],
     validate: Annotated[Path | None, typer.Option(help="Held-out log for validation.")
                         ] = None,
-    summary: Annotated[Path | None, typer.Option(help="Output JSON with every figure (for "
+    summary: Annotated[str | None, typer.Option(help="Output JSON with every figure (for "
                                                       "pvtool report --identify).")] = None,
     drop_bad_rows: Annotated[bool, typer.Option(help="Drop rows with missing values "
                                                      "instead of refusing the log.")] = False,
@@ -380,11 +380,11 @@ def identify(
     from pvtool.commands.identify import IdentifyOptions, run_identify
     from pvtool.progress import terminal
 
-    opts = IdentifyOptions(logs=tuple(logs), rig=rig, out=out, validate=validate,
-                           summary=summary, drop_bad_rows=drop_bad_rows, force=force,
-                           date=date, columns=columns, separator=separator,
-                           decimal=decimal, cross_validate=cross_validate,
-                           settings=settings)
+    opts = IdentifyOptions(logs=tuple(logs), rig=rig, out=output_file(out),
+                           validate=validate, summary=output_file(summary, "--summary"),
+                           drop_bad_rows=drop_bad_rows, force=force, date=date,
+                           columns=columns, separator=separator, decimal=decimal,
+                           cross_validate=cross_validate, settings=settings)
     _print(ctx, run_identify(opts, terminal(_state(ctx).quiet)).output)
 
 

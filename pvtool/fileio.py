@@ -5,8 +5,13 @@ A command's outputs form an :class:`OutputSet`: each is written to a temporary n
 end (:func:`output_set`), or none when anything fails. Temporary files of processes that
 are gone (killed runs) are removed by the next run writing into that folder. Only
 regular files are ever replaced: a device node, a FIFO or a socket at an output path is
-refused, ``--force`` or not. A full disk is a one-line :class:`~pvtool.errors.WriteError`
-naming the file.
+refused, ``--force`` or not, and a symlink there counts as an existing output, even when
+it points nowhere. A full disk is a one-line :class:`~pvtool.errors.WriteError` naming
+the file. A folder that a run writes for a while (a sweep) is held by a lock file
+(:func:`pvtool.folderlock.folder_lock`).
+
+Inputs are read by :func:`read_input`: regular files only (after following symlinks; a
+FIFO or a device is never opened), and no larger than a limit of their kind.
 """
 
 from __future__ import annotations
@@ -16,12 +21,14 @@ import hashlib
 import os
 import re
 import socket
+import stat
 import tempfile
 import time
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 
+from pvtool import interrupt
 from pvtool.errors import InputError, WriteError
 
 #: errno values of a full disk or quota.
@@ -32,6 +39,94 @@ TEMP_RE = re.compile(r"^\..+\.p(?P<pid>\d+)h(?P<host>[0-9a-f]{6})\.[^.]+\.tmp$")
 #: pvtool's output kinds): removed once this old (s).
 LEGACY_TEMP_RE = re.compile(r"^\..+\.(csv|csv\.gz|json|toml|html|htm|pdf)\.[A-Za-z0-9_]{8}\.tmp$")
 LEGACY_TEMP_AGE = 3600.0
+
+#: Largest TOML input (bytes): a rig, gains, settings, spec, trajectory or channel map is
+#: a few kilobytes, and a model.toml with its identification records about 15 KB, so
+#: 1 MiB is far above any of them and still refuses a wrong file (a log, an archive,
+#: /dev/zero behind a symlink) before the pure-Python TOML parser spends seconds on it.
+TOML_LIMIT = 1 << 20
+#: Largest CSV command schedule or JSON document of pvtool (bytes): a 10-minute schedule
+#: at 1 kHz is about 30 MB and an identification's summary.json a few hundred kB; 64 MiB
+#: leaves room for those and keeps the memory of a wrong file bounded.
+TABLE_LIMIT = 64 << 20
+
+#: Kinds of files that are not regular files, for the messages.
+_SPECIAL = ((stat.S_ISFIFO, "a FIFO"), (stat.S_ISCHR, "a character device"),
+            (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket"))
+
+
+def _size_text(n: int) -> str:
+    return f"{n / (1 << 20):.3g} MiB" if n >= 1 << 20 else f"{n} bytes"
+
+
+def _input_check(path: Path, st: os.stat_result, kind: str, limit: int) -> None:
+    """Refuse an input whose ``stat`` is not a regular file or is over ``limit``."""
+    if stat.S_ISDIR(st.st_mode):
+        raise InputError(f"{path}: is a directory, expected a {kind} file")
+    if not stat.S_ISREG(st.st_mode):
+        what = next((name for test, name in _SPECIAL if test(st.st_mode)), "not a file")
+        raise InputError(f"{path}: not a regular file ({what}); give a {kind} file, "
+                         "pvtool reads regular files only")
+    if st.st_size > limit:
+        raise InputError(f"{path}: {_size_text(st.st_size)}, more than the "
+                         f"{_size_text(limit)} limit of a {kind} input; check that it is "
+                         "the right file")
+
+
+def read_input(path: str | os.PathLike, kind: str, limit: int) -> bytes:
+    """The bytes of the input file ``path``: a regular file once symlinks are followed
+    (never a FIFO, device or socket: those are not even opened) of at most ``limit``
+    bytes; ``kind`` (``"TOML"``) names the expected file in the messages.
+
+    Raises
+    ------
+    InputError
+        One line naming the file: missing, a folder, not a regular file, too large, or
+        unreadable.
+    """
+    path = Path(path)
+    try:
+        _input_check(path, os.stat(path), kind, limit)
+        # O_NONBLOCK: should the name become a FIFO after the check, open does not block
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC)
+        with os.fdopen(fd, "rb") as fh:
+            _input_check(path, os.fstat(fd), kind, limit)
+            data = fh.read(limit + 1)
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such file") from None
+    except PermissionError:
+        raise InputError(f"{path}: permission denied") from None
+    except OSError as err:
+        raise InputError(f"{path}: cannot read ({err.strerror or err})") from None
+    if len(data) > limit:  # it grew while being read
+        raise InputError(f"{path}: more than the {_size_text(limit)} limit of a {kind} "
+                         "input; check that it is the right file")
+    return data
+
+
+def physical(path: str | os.PathLike) -> Path:
+    """``path`` with each ``..`` resolved as the system resolves it (the symlinks before
+    it followed, a missing folder before it dropped), so that writing to ``x/../f`` makes
+    no folder ``x``; the part after the last ``..`` is kept as given."""
+    path = Path(path)
+    parts = path.parts
+    if ".." not in parts:
+        return path
+    last = len(parts) - parts[::-1].index("..")
+    return Path(os.path.realpath(Path(*parts[:last]))).joinpath(*parts[last:])
+
+
+def output_file(text: str | os.PathLike | None, option: str = "--out") -> Path | None:
+    """The path of a file output given on the command line as ``text`` (None: None): a
+    trailing ``/`` names a folder, which a file output cannot be (``InputError``; a
+    path type would drop the ``/`` and write a file of the folder's name)."""
+    if text is None:
+        return None
+    s = os.fspath(text)
+    if s.endswith("/"):
+        raise InputError(f"{s}: {option} ends with '/', which names a folder; give a file "
+                         f"name (e.g. {s}NAME) or drop the '/'")
+    return Path(s)
 
 
 def host_tag() -> str:
@@ -88,26 +183,30 @@ def check_target(out: Path, force: bool) -> None:
     InputError
         One line naming the output.
     """
-    out = Path(out)
+    given = out = Path(out)
+    out = physical(out)
     for parent in out.parents:
         if os.path.lexists(parent) or parent.exists():
             if not parent.is_dir():
-                raise InputError(f"{out}: {parent} is not a folder")
+                raise InputError(f"{given}: {parent} is not a folder")
             break
-    if out.is_dir():
-        raise InputError(f"{out}: is a directory, expected a file name")
+    if out.is_dir() or out.name in ("", ".", ".."):
+        raise InputError(f"{given}: is a directory, expected a file name")
     if out.exists() and not out.is_file():
-        raise InputError(f"{out}: exists and is not a regular file (a device, FIFO or "
+        raise InputError(f"{given}: exists and is not a regular file (a device, FIFO or "
                          "socket); pvtool never replaces it, --force or not")
-    if out.exists() and not force:
-        raise InputError(f"{out}: output exists; pass --force to replace it")
+    if os.path.islink(out) and not out.exists() and not force:
+        raise InputError(f"{given}: output exists (a symlink to {os.readlink(out)}, which "
+                         "is missing); pass --force to replace it")
+    if os.path.lexists(out) and not force:
+        raise InputError(f"{given}: output exists; pass --force to replace it")
 
 
 def check_folder(folder: Path) -> None:
     """Refuse an output folder that exists as something else, or lies under a path
     component that is not a folder (``InputError`` naming it)."""
     folder = Path(folder)
-    if folder.exists() and not folder.is_dir():
+    if os.path.lexists(physical(folder)) and not physical(folder).is_dir():
         raise InputError(f"{folder}: exists and is not a folder")
     check_target(folder / "_", force=True)
 
@@ -124,15 +223,16 @@ class OutputSet:
     def __init__(self, force: bool = True) -> None:
         self.force = force
         self.staged: list[tuple[Path, Path]] = []
+        self.retired: list[Path] = []
         self.current: Path | None = None
         self._cleaned: set[Path] = set()
 
     def stage(self, target: str | os.PathLike) -> Path:
         """A new temporary file next to ``target`` (folders created) to write it into;
         renamed onto ``target`` by :meth:`commit`."""
-        target = Path(target)
         check_target(target, self.force)
-        self.current = target
+        self.current = Path(target)
+        target = physical(target)  # x/../f: no folder x
         target.parent.mkdir(parents=True, exist_ok=True)
         if target.parent not in self._cleaned:
             clean_stale_temps(target.parent)
@@ -146,14 +246,24 @@ class OutputSet:
         self.staged.append((Path(tmp), target))
         return Path(tmp)
 
+    def retire(self, path: str | os.PathLike) -> None:
+        """Remove ``path``, an earlier output that no staged file replaces, at the
+        commit (after the renames), so that a folder of outputs holds this set only."""
+        self.retired.append(Path(path))
+
     def commit(self) -> None:
-        """Rename every staged file onto its target (checked again just before)."""
+        """Rename every staged file onto its target (checked again just before), then
+        remove the retired files."""
         for _, target in self.staged:
             check_target(target, self.force)
         for tmp, target in self.staged:
             self.current = target
             os.replace(tmp, target)
         self.staged = []
+        for path in self.retired:
+            if path.is_symlink() or path.is_file():
+                path.unlink(missing_ok=True)
+        self.retired = []
 
     def discard(self) -> None:
         """Remove the staged files that were not committed."""
@@ -164,12 +274,13 @@ class OutputSet:
 
 @contextmanager
 def output_set(force: bool = True) -> Iterator[OutputSet]:
-    """An :class:`OutputSet` committed when the block ends normally, discarded
-    otherwise; a full disk becomes :class:`~pvtool.errors.WriteError` naming the file
-    being written."""
+    """An :class:`OutputSet` committed when the block ends normally (and no SIGINT or
+    SIGTERM came: :func:`pvtool.interrupt.check`), discarded otherwise; a full disk
+    becomes :class:`~pvtool.errors.WriteError` naming the file being written."""
     outs = OutputSet(force)
     try:
         yield outs
+        interrupt.check()  # an interrupted command commits nothing
         outs.commit()
     except OSError as err:
         if err.errno in NO_SPACE:

@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from pvtool.errors import InputError
+from pvtool.fileio import TABLE_LIMIT, read_input
 
 
 def finite_or_none(x: float | None) -> float | None:
@@ -21,11 +22,9 @@ def finite_or_none(x: float | None) -> float | None:
 
 
 def read_json(path: Path) -> tuple[Any, str]:
-    """The parsed document of ``path`` and the sha256 of its bytes."""
-    try:
-        raw = Path(path).read_bytes()
-    except OSError as err:
-        raise InputError(f"{path}: cannot read ({err.strerror or err})") from err
+    """The parsed document of ``path`` (a regular file of at most
+    :data:`~pvtool.fileio.TABLE_LIMIT` bytes) and the sha256 of its bytes."""
+    raw = read_input(path, "JSON", TABLE_LIMIT)
     try:
         return json.loads(raw.decode("utf-8")), hashlib.sha256(raw).hexdigest()
     except (UnicodeDecodeError, json.JSONDecodeError) as err:

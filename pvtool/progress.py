@@ -18,6 +18,8 @@ from contextlib import AbstractContextManager, contextmanager
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
+from pvtool import interrupt
+
 #: Called with a label after each step of a long computation.
 ProgressCallback = Callable[[str], None]
 #: ``factory(total, title)``: a context manager yielding a :data:`ProgressCallback`.
@@ -54,11 +56,27 @@ def _lines(total: int, title: str) -> Iterator[ProgressCallback]:
     yield line
 
 
+def _interruptible(factory: ProgressFactory) -> ProgressFactory:
+    """``factory`` whose steps first raise a SIGINT or SIGTERM that was received
+    (:func:`pvtool.interrupt.check`): the command stops after the step under way."""
+    @contextmanager
+    def checked(total: int, title: str) -> Iterator[ProgressCallback]:
+        with factory(total, title) as advance:
+            def step(label: str) -> None:
+                interrupt.check()
+                advance(label)
+
+            yield step
+
+    return checked
+
+
 def terminal(quiet: bool, *, lines: bool = True) -> ProgressFactory:
     """The CLI's :data:`ProgressFactory`: nothing with ``quiet``; a bar when stderr is a
-    terminal; otherwise one line per step on stderr (``lines``) or nothing."""
+    terminal; otherwise one line per step on stderr (``lines``) or nothing. Each step
+    first raises a SIGINT or SIGTERM that was received."""
     if quiet:
-        return silent
+        return _interruptible(silent)
     if sys.stderr.isatty():
-        return _bar
-    return _lines if lines else silent
+        return _interruptible(_bar)
+    return _interruptible(_lines if lines else silent)

@@ -1,10 +1,12 @@
 """The one TOML reader and writer of pvtool (rig, model, trajectory and gains files).
 
-Reading is :mod:`tomllib` with one-line errors naming the file. Writing is done here
-rather than with a generic dumper because pvtool's files carry a comment with the unit of
-every value (from the ``unit`` and ``doc`` metadata of the dataclass fields): a rig file
-is meant to be read and edited by engineers. Floats are written with ``repr`` (shortest
-round-trip form), so a file read back gives the same numbers bit for bit.
+Reading is :mod:`tomllib` with one-line errors naming the file, of a regular file of at
+most :data:`~pvtool.fileio.TOML_LIMIT` bytes (:func:`~pvtool.fileio.read_input`). Writing
+is done here rather than with a generic dumper because pvtool's files carry a comment
+with the unit of every value (from the ``unit`` and ``doc`` metadata of the dataclass
+fields): a rig file is meant to be read and edited by engineers. Floats are written with
+``repr`` (shortest round-trip form), so a file read back gives the same numbers bit for
+bit.
 """
 
 from __future__ import annotations
@@ -18,20 +20,16 @@ from pathlib import Path
 from typing import Any
 
 from pvtool.errors import InputError
+from pvtool.fileio import TOML_LIMIT, read_input
 
 
 def read_toml(path: str | Path) -> dict[str, Any]:
-    """Parse a TOML file; a missing or malformed file is a one-line ``InputError``."""
+    """Parse a TOML file; a missing, special (FIFO, device), too large or malformed
+    file is a one-line ``InputError``."""
     path = Path(path)
+    raw = read_input(path, "TOML", TOML_LIMIT)
     try:
-        with path.open("rb") as fh:
-            return tomllib.load(fh)
-    except FileNotFoundError:
-        raise InputError(f"{path}: no such file") from None
-    except IsADirectoryError:
-        raise InputError(f"{path}: is a directory, expected a TOML file") from None
-    except PermissionError:
-        raise InputError(f"{path}: permission denied") from None
+        return tomllib.loads(raw.decode("utf-8"))
     except UnicodeDecodeError:
         raise InputError(f"{path}: not UTF-8 text") from None
     except tomllib.TOMLDecodeError as err:

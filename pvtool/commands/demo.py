@@ -14,7 +14,7 @@ from pvtool.commands.report import ReportOptions, run_report
 from pvtool.commands.simulate import MatrixExtras, matrix_lines, run_paper_matrix
 from pvtool.control.gainsfile import load_settings
 from pvtool.errors import InputError
-from pvtool.fileio import check_folder
+from pvtool.fileio import check_folder, physical
 from pvtool.model.rigfile import load_rig
 from pvtool.progress import ProgressFactory, silent
 
@@ -48,7 +48,7 @@ def run_demo(opts: DemoOptions, progress: ProgressFactory = silent,
     ``emit``, when given, receives each step's text as soon as the step is done (the CLI
     prints it, so the user sees the steps as they happen).
     """
-    out, data = opts.out, opts.data if opts.data is not None else packaged_data()
+    out, data = physical(opts.out), opts.data if opts.data is not None else packaged_data()
     rig = data / "rig.toml"
     logs = tuple(sorted((data / "logs").glob("ident_*.csv*")))
     heldout = data / "logs" / "validation.csv.gz"

@@ -14,6 +14,7 @@ from pathlib import Path
 
 from pvtool.commands import Output
 from pvtool.errors import InputError
+from pvtool.fileio import physical
 from pvtool.model.rigfile import load_rig
 from pvtool.progress import ProgressFactory, silent
 from pvtool.sweep.driver import SweepJob, SweepOutcome, execute
@@ -64,7 +65,7 @@ def run_sweep(opts: SweepOptions, progress: ProgressFactory = silent) -> SweepOu
     model = load_rig(opts.model)
     tag = f"{os.getpid()}-{abs(hash((str(opts.out), spec.seed))) % 10**8}"
     executor, where, warm = _executor(opts, tag)
-    job = SweepJob(spec=spec, model=model, model_path=opts.model, out=opts.out,
+    job = SweepJob(spec=spec, model=model, model_path=opts.model, out=physical(opts.out),
                    resume=opts.resume, force=opts.force, execution=where, warm=warm)
     return execute(job, executor, progress)
 

@@ -7,6 +7,7 @@ tables ``[[step]]`` with ``t`` and ``v = [v1, .., v5]`` (or ``u``).
 
 from __future__ import annotations
 
+import io
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -15,6 +16,7 @@ import pandas as pd
 
 from pvtool.control.base import Controller
 from pvtool.errors import InputError
+from pvtool.fileio import TABLE_LIMIT, read_input
 from pvtool.tomlfile import read_toml
 
 
@@ -63,10 +65,9 @@ def load_schedule(path: str | Path, n_u: int = 5) -> CommandSchedule:
             ts.append(float(st["t"]))
             rows.append(tuple(float(v) for v in row))
         return CommandSchedule(tuple(ts), tuple(rows))
+    raw = read_input(path, "CSV", TABLE_LIMIT)  # a regular file, bounded
     try:
-        df = pd.read_csv(path, comment="#")
-    except FileNotFoundError:
-        raise InputError(f"{path}: no such file") from None
+        df = pd.read_csv(io.BytesIO(raw), comment="#")
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as err:
         raise InputError(f"{path}: not a readable CSV ({str(err).splitlines()[0]})") from None
     for col in ["t", *names]:

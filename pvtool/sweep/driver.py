@@ -2,12 +2,18 @@
 
 The folder layout is :mod:`pvtool.sweep.results`'s. A sweep folder is refused when it
 holds an earlier sweep, unless ``resume`` (go on from its chunk files, which must have
-this sweep's fingerprint) or ``force`` (start again: its chunk files are removed).
+this sweep's fingerprint) or ``force`` (start again: its chunk files are removed), and
+when it holds any of the files a sweep writes (``results.csv``, ``worst.csv``,
+``worst/run_*.toml`` ...) unless ``force`` (or ``resume`` of the sweep there), before any
+work. The folder is locked while the sweep runs (:func:`pvtool.folderlock.folder_lock`:
+a second sweep into it is refused), and the result files are renamed into place
+together at the end; ``worst/`` then holds this sweep's plant files only.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import time
 from collections.abc import Callable
 from contextlib import nullcontext
@@ -18,6 +24,7 @@ import pandas as pd
 
 from pvtool.errors import InputError
 from pvtool.fileio import check_folder, check_outputs, file_sha256, output_set
+from pvtool.folderlock import folder_lock
 from pvtool.model.params import Rig
 from pvtool.progress import ProgressFactory, silent
 from pvtool.sim.engine import SimConfig
@@ -78,21 +85,26 @@ def _final_files(out: Path, design_kind: str) -> list[Path]:
 
 
 def _check_folder(job: SweepJob) -> None:
+    """The folder rules of the module docstring (``out`` exists and is locked)."""
     out = Path(job.out)
-    check_folder(out)
-    if job.resume and job.force:
-        raise InputError("--resume and --force: give one (--resume goes on, --force "
-                         "starts again)")
-    chunks = sorted((out / rs.CHUNK_DIR).glob("chunk_*.json")) if out.is_dir() else []
-    earlier = chunks or (out / rs.SWEEP_JSON).exists()
+    chunks = sorted((out / rs.CHUNK_DIR).glob("chunk_*.json"))
+    earlier = bool(chunks) or os.path.lexists(out / rs.SWEEP_JSON)
     if earlier and not (job.resume or job.force):
         raise InputError(f"{out}: holds a sweep; pass --resume to go on or --force to "
                          "start again")
-    check_outputs(_final_files(out, job.spec.design), [job.model_path, Path(job.spec.source)],
-                  force=True)
+    # Like the matrix: every file there that this sweep would write needs --force
+    # (or --resume of the sweep in the folder, whose files it completes).
+    check_outputs(_final_files(out, job.spec.design) + _worst_files(out),
+                  [job.model_path, Path(job.spec.source)],
+                  force=job.force or (job.resume and earlier))
     if job.force:
-        for c in [*chunks, *sorted((out / WORST_DIR).glob("run_*.toml"))]:
+        for c in chunks:
             c.unlink()
+
+
+def _worst_files(out: Path) -> list[Path]:
+    """The plant files of an earlier sweep's worst runs in ``out``."""
+    return sorted((out / WORST_DIR).glob("run_*.toml"))
 
 
 def _label(done: int, total: int, failed: int, t0: float, todo0: int) -> str:
@@ -106,9 +118,20 @@ def execute(job: SweepJob, executor: Executor, progress: ProgressFactory = silen
             on_chunk: Callable[[int], None] | None = None) -> SweepOutcome:
     """Run ``job`` with ``executor`` (:mod:`pvtool.sweep.run`); ``progress`` gets one
     step per chunk (label: runs done, failures, ETA); ``on_chunk(index)`` after each
-    chunk file is written."""
+    chunk file is written. The folder is locked meanwhile (a live sweep's lock: exit 2)."""
+    check_folder(job.out)
+    if job.resume and job.force:
+        raise InputError("--resume and --force: give one (--resume goes on, --force "
+                         "starts again)")
+    with folder_lock(job.out, "sweep"):
+        _check_folder(job)
+        return _run(job, executor, progress, on_chunk)
+
+
+def _run(job: SweepJob, executor: Executor, progress: ProgressFactory,
+         on_chunk: Callable[[int], None] | None) -> SweepOutcome:
+    """:func:`execute` once the folder is checked and locked."""
     spec, out = job.spec, Path(job.out)
-    _check_folder(job)
     t_start = time.perf_counter()
     design = make_design(spec)
     record = spec_record(spec)
@@ -180,6 +203,8 @@ def _write(job: SweepJob, table: rs.SweepTable, doc: dict, spec: SweepSpec) -> l
         plants = worst_plants(spec, job.model, table.frame)
         for run, text in plants.items():
             outs.stage(plant_file(out, run)).write_text(text, encoding="utf-8")
+        for old in set(_worst_files(out)) - {plant_file(out, r) for r in plants}:
+            outs.retire(old)  # an earlier sweep's worst run (--force, --resume)
         worst = table.frame.set_index("run").loc[list(plants)].reset_index()
         cmds = pd.DataFrame({"run": list(plants), "plant": [
             str(plant_file(out, r)) for r in plants], "command": [

@@ -1,16 +1,20 @@
 """Inputs that real machines produce, through the real CLI: rig tables with
-huge knot counts, logs too short to identify, run CSVs cut short."""
+huge knot counts, logs too short to identify, run CSVs cut short, input files that
+are FIFOs, devices or too large (behind symlinks, too)."""
 
 from __future__ import annotations
 
+import os
 import re
 import shutil
+import textwrap
 from pathlib import Path
 
 import pytest
 from typer.testing import CliRunner
 
 from pvtool.cli import app
+from pvtool.fileio import TOML_LIMIT
 from pvtool.identify.estimation.preprocess import min_rows
 from pvtool.identify.settings import IdentifySettings
 from pvtool.model.rigfile import MAX_KNOTS, load_rig
@@ -44,14 +48,23 @@ def _one_error(res) -> str:
 
 
 def test_valve_table_with_200001_knots_is_refused_before_any_work(tmp_path):
-    rig = _rig_with_knots(tmp_path, 200_001)
+    rig = _rig_with_knots(tmp_path, 200_001)  # 4 MB: over the TOML limit, never parsed
     out = tmp_path / "run.csv"
     res = runner.invoke(app, ["simulate", "--model", str(rig), "--out", str(out)])
     assert res.exit_code == 2, res.output
     err = _one_error(res)
-    assert str(rig) in err and "valves.v1.opening_grid" in err
-    assert "200001 knots" in err and f"at most {MAX_KNOTS}" in err
+    assert str(rig) in err and "more than the 1 MiB limit of a TOML input" in err
     assert not out.exists()
+
+
+def test_valve_table_over_the_knot_limit_names_the_table(tmp_path):
+    rig = _rig_with_knots(tmp_path, 20_001)  # under the size limit: the knots are checked
+    res = runner.invoke(app, ["simulate", "--model", str(rig), "--out",
+                              str(tmp_path / "run.csv")])
+    assert res.exit_code == 2, res.output
+    err = _one_error(res)
+    assert str(rig) in err and "valves.v1.opening_grid" in err
+    assert "20001 knots" in err and f"at most {MAX_KNOTS}" in err
 
 
 def test_knot_limit_is_inclusive(tmp_path):
@@ -159,3 +172,86 @@ def test_a_non_finite_number_is_plain_text(matrix_dir, tmp_path):
     err = _one_error(_report(runs, tmp_path))
     assert "column 'P1', line 6: not a finite number (nan)" in err
     assert "np.float64" not in err
+
+
+LOG = DATA / "logs" / "ident_1.csv.gz"
+#: A command line per TOML input option, ``{bad}`` where the input goes.
+TOML_OPTIONS = {
+    "--model": ["simulate", "--model", "{bad}", "--out", "{tmp}/run.csv"],
+    "--gains": ["simulate", "--model", RIG, "--gains", "{bad}", "--out", "{tmp}/run.csv"],
+    "--trajectory": ["simulate", "--model", RIG, "--trajectory", "{bad}", "--out",
+                     "{tmp}/run.csv"],
+    "--spec": ["sweep", "--model", RIG, "--spec", "{bad}", "--out", "{tmp}/sweep"],
+    "--settings": ["identify", LOG, "--rig", RIG, "--settings", "{bad}", "--out",
+                   "{tmp}/model.toml"],
+    "--columns": ["identify", LOG, "--rig", RIG, "--columns", "{bad}", "--out",
+                  "{tmp}/model.toml"],
+}
+
+
+def _args(option: str, bad: Path, tmp: Path) -> list[str]:
+    return [str(a).format(bad=bad, tmp=tmp) for a in TOML_OPTIONS[option]]
+
+
+@pytest.mark.parametrize("behind_a_symlink", [False, True], ids=["fifo", "symlink-to-fifo"])
+@pytest.mark.parametrize("option", list(TOML_OPTIONS))
+def test_a_fifo_as_toml_input_is_refused_not_opened(pvtool, tmp_path, option,
+                                                     behind_a_symlink):
+    fifo = tmp_path / "input.toml"
+    os.mkfifo(fifo)  # opening it for reading would block until a writer comes
+    bad = fifo
+    if behind_a_symlink:
+        bad = tmp_path / "link.toml"
+        bad.symlink_to(fifo)
+    res = pvtool(*_args(option, bad, tmp_path), timeout=60)
+    assert res.returncode == 2, res.stderr
+    err = res.error()
+    assert str(bad) in err and "not a regular file (a FIFO)" in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
+        {"input.toml", bad.name})  # no output, no output folder
+
+
+def test_dev_zero_as_a_sweeps_trajectory_is_refused(pvtool, tmp_path):
+    spec = tmp_path / "spec.toml"
+    spec.write_text(textwrap.dedent("""
+        [sweep]
+        format = 1
+        samples = 4
+
+        [[scenario]]
+        trajectory = "/dev/zero"
+        controllers = ["offside"]
+
+        [parameters]
+        beta = {uniform = [0.7, 1.3]}
+    """))
+    res = pvtool("sweep", "--model", RIG, "--spec", spec, "--out", tmp_path / "sweep",
+                 timeout=60, memory=3 << 30)  # it grew without bound: fail, do not swap
+    assert res.returncode == 2, res.stderr
+    err = res.error()
+    assert str(spec) in err and "/dev/zero: not a regular file (a character device)" in err
+    assert not (tmp_path / "sweep").exists()
+
+
+def _padded_rig(tmp: Path, size: int) -> Path:
+    text = RIG.read_text()
+    pad = size - len(text.encode())
+    path = tmp / f"rig_{size}.toml"
+    path.write_text(text + "#" * (pad - 1) + "\n")
+    assert path.stat().st_size == size
+    return path
+
+
+def test_toml_size_limit_is_inclusive_and_stated(pvtool, tmp_path):
+    out = tmp_path / "run.csv"
+    big = _padded_rig(tmp_path, TOML_LIMIT + 1)
+    res = pvtool("simulate", "--model", big, "--out", out)
+    assert res.returncode == 2, res.stderr
+    err = res.error()
+    assert str(big) in err and "more than the 1 MiB limit of a TOML input" in err
+    assert not out.exists()
+    link = tmp_path / "model.toml"  # a symlink to a regular file is read
+    link.symlink_to(_padded_rig(tmp_path, TOML_LIMIT))
+    res = pvtool("-q", "simulate", "--model", link, "--out", out)
+    assert res.returncode == 0, res.stderr
+    assert out.read_text().startswith("#")

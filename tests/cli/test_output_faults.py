@@ -1,5 +1,6 @@
 """Outputs on real machines, through the real CLI: special files, run
-folders that are not what they seem, paths under a file, a full disk, killed runs."""
+folders that are not what they seem, paths under a file, a full disk, killed runs,
+dangling symlinks, a trailing ``/`` and ``x/..`` in a path, SIGINT and SIGTERM."""
 
 from __future__ import annotations
 
@@ -145,3 +146,71 @@ def test_sigkill_during_matrix_leaves_nothing_the_next_run_keeps(tmp_path):
     assert res.exit_code == 0, res.output
     assert not list(runs.glob(".*.tmp"))
     assert sorted(p.name for p in runs.iterdir()) == ["one.csv"]
+
+
+@pytest.mark.parametrize("force", [False, True])
+def test_a_dangling_symlink_at_an_output_is_an_existing_output(pvtool, tmp_path, force):
+    out = tmp_path / "run.csv"
+    out.symlink_to(tmp_path / "elsewhere" / "gone.csv")
+    res = pvtool("-q", "simulate", "--model", RIG, "--out", out, *(["--force"] * force))
+    if not force:
+        assert res.returncode == 2, res.stderr
+        err = res.error()
+        assert str(out) in err and "output exists" in err and "--force" in err
+        assert out.is_symlink() and not out.exists()  # left as it was
+    else:
+        assert res.returncode == 0, res.stderr
+        assert not out.is_symlink() and out.read_text().startswith("#")
+    assert not (tmp_path / "elsewhere").exists()  # the link's target is never written
+    assert not list(tmp_path.glob(".*.tmp"))
+
+
+#: A file output per command, with a trailing slash: it names a folder.
+SLASHED = {
+    "simulate": ["simulate", "--model", RIG, "--out", "{d}/"],
+    "floor": ["floor", "--model", RIG, "--out", "{d}/"],
+    "export": ["export", DATA / "rig.toml", "--format", "csv", "--out", "{d}/"],
+    "report": ["report", DATA, "--out", "{d}/"],
+    "identify --out": ["identify", DATA / "logs" / "ident_1.csv.gz", "--rig", RIG,
+                       "--out", "{d}/"],
+    "identify --summary": ["identify", DATA / "logs" / "ident_1.csv.gz", "--rig", RIG,
+                           "--out", "{d}.toml", "--summary", "{d}/"],
+}
+
+
+@pytest.mark.parametrize("command", list(SLASHED))
+def test_a_trailing_slash_on_a_file_output_is_refused(pvtool, tmp_path, command):
+    newdir = tmp_path / "out" / "newdir"  # neither exists
+    res = pvtool(*(str(a).format(d=newdir) for a in SLASHED[command]))
+    assert res.returncode == 2, res.stderr  # was a file named newdir
+    err = res.error()
+    assert f"{newdir}/" in err and "names a folder" in err and "file name" in err
+    assert sorted(tmp_path.iterdir()) == []
+
+
+def test_dot_dot_in_an_output_leaves_no_empty_folder(pvtool, tmp_path):
+    res = pvtool("-q", "simulate", "--model", RIG, "--out", f"{tmp_path}/x/../run.csv")
+    assert res.returncode == 0, res.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.csv"]  # no folder x
+    (tmp_path / "sub").mkdir()
+    res = pvtool("simulate", "--model", RIG, "--out", f"{tmp_path}/sub/x/../../run.csv")
+    assert res.returncode == 2 and "output exists" in res.error()  # the same file
+    assert sorted(p.name for p in (tmp_path / "sub").iterdir()) == []
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_signal_during_matrix_cleans_up_and_says_so(tmp_path, sig):
+    runs = tmp_path / "runs"
+    cmd = [sys.executable, "-m", "pvtool.cli", "-q", "simulate", "--model", str(RIG),
+           "--matrix", "--out", str(runs)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        _wait_for(lambda: list(runs.glob(".*.csv.*.tmp")), "no run was written", 120)
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+        proc.wait()
+    assert proc.returncode == 130, err  # SIGTERM was: killed, temporary files left
+    assert err.splitlines() == ["interrupted"], err
+    assert sorted(runs.iterdir()) == []  # nothing committed, no temporary file left
