@@ -13,6 +13,7 @@ A channel map is a TOML file given with ``--columns MAP.toml`` or found as
     [format]                       # optional: overrides what the reader detects
     separator = ";"                # "," ";" "\\t"
     decimal = ","                  # "." ","
+    encoding = "cp1252"            # any Python codec name (default: detected)
 
 The value in SI is ``raw * scale + offset`` (in the channel's unit) converted from
 ``unit``; a channel without ``unit`` takes the unit the file gives (a units row, a
@@ -58,12 +59,14 @@ class ChannelSpec:
 
 @dataclass(frozen=True)
 class ChannelMap:
-    """A channel map file: its entries by signal and its ``[format]`` overrides."""
+    """A channel map file: its entries by signal and its ``[format]`` overrides (the text
+    encoding as given, a name Python's codecs know)."""
 
     path: Path
     entries: dict[str, ChannelSpec]
     separator: str | None = None
     decimal: str | None = None
+    encoding: str | None = None
 
 
 def find_channel_map(log: Path, given: Path | None) -> ChannelMap | None:
@@ -95,8 +98,9 @@ def load_channel_map(path: Path) -> ChannelMap:
                              f"use channel {e.channel!r}")
         if e.channel is not None:
             used[e.channel] = e.signal
-    separator, decimal = _format(src, doc.get("format", {}))
-    return ChannelMap(path=path, entries=entries, separator=separator, decimal=decimal)
+    separator, decimal, encoding = _format(src, doc.get("format", {}))
+    return ChannelMap(path=path, entries=entries, separator=separator, decimal=decimal,
+                      encoding=encoding)
 
 
 def check_dialect(src: str, separator: str | None, decimal: str | None
@@ -113,17 +117,32 @@ def check_dialect(src: str, separator: str | None, decimal: str | None
     return sep, decimal
 
 
-def _format(src: str, table: Any) -> tuple[str | None, str | None]:
+def _format(src: str, table: Any) -> tuple[str | None, str | None, str | None]:
     if not isinstance(table, dict):
         raise InputError(f"{src}: [format] must be a table")
-    unknown = sorted(set(table) - {"separator", "decimal"})
+    unknown = sorted(set(table) - {"separator", "decimal", "encoding"})
     if unknown:
         raise InputError(f"{src}: unknown key format.{unknown[0]} (known: separator, "
-                         "decimal)")
-    for key in ("separator", "decimal"):
+                         "decimal, encoding)")
+    for key in ("separator", "decimal", "encoding"):
         if key in table and not isinstance(table[key], str):
             raise InputError(f"{src}: format.{key} must be a string")
-    return check_dialect(f"{src}: format", table.get("separator"), table.get("decimal"))
+    sep, decimal = check_dialect(f"{src}: format", table.get("separator"),
+                                 table.get("decimal"))
+    return sep, decimal, check_encoding(f"{src}: format.encoding", table.get("encoding"))
+
+
+def check_encoding(src: str, encoding: str | None) -> str | None:
+    """``encoding`` when Python knows it as a text encoding (``src``: where it comes from,
+    for the message)."""
+    if encoding is None:
+        return None
+    try:
+        "".encode(encoding)  # LookupError also for codecs that are not text encodings
+    except LookupError:
+        raise InputError(f"{src}: unknown text encoding {encoding!r} (e.g. \"utf-8\", "
+                         "\"cp1252\", \"latin-1\", \"utf-16\")") from None
+    return encoding
 
 
 def _entry(src: str, signal: str, spec: Any) -> ChannelSpec:

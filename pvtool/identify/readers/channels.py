@@ -14,8 +14,9 @@ calibration, puts channels with their own time axes on one time base
 from __future__ import annotations
 
 import difflib
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
 import pandas as pd
@@ -35,6 +36,7 @@ from pvtool.identify.readers.riglog import (
 )
 from pvtool.identify.readers.source import Source
 from pvtool.identify.readers.timebase import on_common_time
+from pvtool.identify.readers.timecolumn import seconds_of
 from pvtool.identify.readers.units import COLUMN_QUANTITIES, parse_column_name, unit_factor
 
 TIME_BASE = "t"
@@ -50,13 +52,17 @@ class FileChannels:
     gives it (None: none; ``unit_where`` says where, e.g. ``"units row (line 4)"``), and
     the time axis (s) of channels that have their own; ``time_name`` is the channel that
     is the time axis itself (e.g. ControlDesk's ``X``), taken as ``t`` when no channel is
-    named or mapped ``t``."""
+    named or mapped ``t``; ``notices``: the reader's (e.g. variables that are not
+    channels); ``text_of``: a channel's values as written (text logs), for time stamps
+    read exactly."""
 
     names: list[str]
     units: dict[str, str | None] = field(default_factory=dict)
     unit_where: str = "the file"
     times: dict[str, np.ndarray] = field(default_factory=dict)
     time_name: str | None = None
+    notices: list[str] = field(default_factory=list)
+    text_of: Callable[[str], pd.Series] | None = None
 
 
 @dataclass(frozen=True)
@@ -116,17 +122,27 @@ def resolve(src: Source, found: FileChannels, chmap: ChannelMap | None) -> Selec
 
 
 def select(src: Source, sel: Selection, values: Mapping[str, pd.Series | np.ndarray],
-           found: FileChannels) -> tuple[pd.DataFrame, str | None]:
-    """The table's frame (one column per ``sel.names``, calibrated) and the resampling
-    notice (None: no resampling)."""
+           found: FileChannels) -> tuple[pd.DataFrame, list[str]]:
+    """The table's frame (one column per ``sel.names``, calibrated) and the notices of the
+    time column read from date-times or epoch seconds and of the resampling
+    (``sel.units`` then gives the time column's unit after the conversion)."""
     channels = {n: values[c] for n, c in sel.channel_of.items()}
-    notice = None
+    notices = []
+    t_name = next((n for n in sel.names if n in channels and n in sel.specs
+                   and sel.specs[n].signal == "t"), None)
+    if t_name is not None:
+        text_of = None if found.text_of is None else partial(found.text_of,
+                                                             sel.channel_of[t_name])
+        channels[t_name], sel.units[t_name], note = seconds_of(src, t_name, channels[t_name],
+                                                               sel.units[t_name], text_of)
+        notices += [note] if note else []
     if found.times:
         numeric = {n: _as_numbers(src, n, v) for n, v in channels.items()
                    if n in sel.specs or sel.channel_of[n] in found.times}
         times = {n: found.times[sel.channel_of[n]] for n in numeric
                  if sel.channel_of[n] in found.times}
         on_base, base, notice = on_common_time(src, numeric, times)
+        notices += [notice] if notice else []
         channels = {n: on_base[n] for n in on_base}
         if TIME_BASE in sel.names and TIME_BASE not in sel.channel_of:
             channels[TIME_BASE] = base
@@ -146,7 +162,7 @@ def select(src: Source, sel: Selection, values: Mapping[str, pd.Series | np.ndar
                 * spec.scale + spec.offset
         elif name in channels:
             columns[name] = channels[name]
-    return pd.DataFrame(columns), notice
+    return pd.DataFrame(columns), notices
 
 
 def checked_channels(src: Source, found: FileChannels,
@@ -155,9 +171,9 @@ def checked_channels(src: Source, found: FileChannels,
     """The checked log of a binary file's channels (``metadata``: the file's properties,
     ``payload_kg`` among them)."""
     sel = resolve(src, found, chmap)
-    frame, notice = select(src, sel, values, found)
+    frame, notices = select(src, sel, values, found)
     payload = payload_of(src, metadata, {k: "file properties" for k in metadata})
-    table = table_of(src, sel, frame, metadata, payload, [notice] if notice else [])
+    table = table_of(src, sel, frame, metadata, payload, found.notices + notices)
     return checked_log(src, table, drop_bad_rows=options.drop_bad_rows,
                        v_range=check_v_range(options.v_range),
                        vacuum_tolerance=options.vacuum_tolerance)

@@ -2,16 +2,18 @@
 docs/rig-logs.md ("File", "Columns") and the dialects data acquisition systems write
 ("Formats").
 
-The text is decoded (gzip recognised by its content; UTF-8 with an optional BOM, or
-UTF-16), the ``# key = value`` metadata lines before the header collected (with a channel
-map, title lines before the header naming its channels are skipped), the separator
-(``,`` ``;`` tab) found from the header and the decimal mark from the first rows (unless
-the options or the map's ``[format]`` give them), a row of units under the header read as
+The text is decoded (gzip recognised by its content; in the encoding of the map's
+``[format]``, else the one :func:`~pvtool.identify.readers.textdialect.decode` detects),
+the ``# key = value`` metadata lines before the header collected (with a channel map,
+title lines before the header naming its channels are skipped), the separator (``,``
+``;`` tab) found from the header and the decimal mark from the first rows (unless the
+options or the map's ``[format]`` give them), a row of units under the header read as
 the channels' units, and the body parsed; the channels are resolved
 (:mod:`~pvtool.identify.readers.channels`) and the checked log comes from
 :func:`~pvtool.identify.readers.riglog.checked_log`. Messages name the data rows as
 numbered from 1 after the header (and a units row), blank lines not counted, with their
-file lines.
+file lines. :func:`text_header` reads a log as far as its channels (for ``pvtool
+columns``, which finds the header above the first data row).
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ import os
 import re
 import warnings
 import zlib
+from dataclasses import dataclass
 from io import BytesIO
 from pathlib import Path
 
@@ -36,6 +39,7 @@ from pvtool.identify.readers.options import ReadOptions
 from pvtool.identify.readers.riglog import RigLog, check_v_range, checked_log, payload_of
 from pvtool.identify.readers.source import Source, read_bytes
 from pvtool.identify.readers.textdialect import (
+    SEPARATORS,
     decode,
     detect_decimal,
     detect_separator,
@@ -58,27 +62,93 @@ def read_csv_log(path: str | os.PathLike[str], options: ReadOptions,
     ``chmap`` (None: the log names pvtool's columns); the result and the errors are those
     of :func:`pvtool.identify.readers.read_log`."""
     v_range = check_v_range(options.v_range)
-    path = Path(path)
+    head = text_header(Path(path), options, chmap)
+    src, found = head.src, head.found
+    payload_kg = payload_of(src, head.metadata,
+                            {k: f"line {n}" for k, n in head.meta_lines.items()})
+    sel = resolve(src, found, chmap)
+    frame = _read_body(src, head.body, found.names, head.sep, head.decimal)
+    found.text_of = lambda name: _column_text(head, name)
+    frame, notes = select(src, sel, frame, found)
+    table = table_of(src, sel, frame, head.metadata, payload_kg, head.notices + notes)
+    return checked_log(src, table, drop_bad_rows=options.drop_bad_rows, v_range=v_range,
+                       vacuum_tolerance=options.vacuum_tolerance)
+
+
+@dataclass
+class TextHeader:
+    """A text log up to its body: the file (``src``), its channels and their units, the
+    text of the data rows, the dialect (separator, decimal mark, encoding), the metadata
+    with the line of each key, and the notices so far."""
+
+    src: _CsvSource
+    found: FileChannels
+    body: str
+    sep: str
+    decimal: str
+    encoding: str
+    metadata: dict[str, str]
+    meta_lines: dict[str, int]
+    notices: list[str]
+
+
+def text_header(path: Path, options: ReadOptions, chmap: ChannelMap | None,
+                find_header: bool = False) -> TextHeader:
+    """Decode a text log and read it up to its body. The header is the line that names
+    the map's channels (``chmap``), else the first line that is not a comment; with
+    ``find_header``, the line above the first data row (and its units row)."""
     src = _CsvSource(path)
-    text, notice = decode(src, _read_bytes(src))
+    given = None if chmap is None else chmap.encoding
+    text, encoding, notice = decode(src, _read_bytes(src), given,
+                                    f"format.encoding of {chmap.path.name}" if chmap else "")
     notices = [notice] if notice else []
     sep, decimal = _dialect(options, chmap)
     wanted = [] if chmap is None else [e.channel for e in chmap.entries.values() if e.channel]
-    metadata, meta_lines, header, body = _split_preamble(src, text, wanted, sep, notices)
+    header_at = _line_above_data(text, sep) if find_header else None
+    metadata, meta_lines, header, body = _split_preamble(src, text, wanted, sep, notices,
+                                                         header_at)
     del text  # the body is a copy: one copy of a long log's text less in memory
-    payload_kg = payload_of(src, metadata, {k: f"line {n}" for k, n in meta_lines.items()})
     sep = sep or detect_separator(header)
     fields = _header_fields(src, header, sep, decimal or ".")
     head = [s for s in body[:65536].split("\n")[:60] if s.strip()]
     decimal = decimal or detect_decimal(head, sep)
-    found = FileChannels(names=_channel_names(fields, mangle=chmap is not None))
+    found = FileChannels(names=_channel_names(fields, mangle=chmap is not None
+                                              or find_header))
     body = _units_row(src, found, body, sep, decimal)
-    sel = resolve(src, found, chmap)
-    frame = _read_body(src, body, found.names, sep, decimal)
-    frame, _ = select(src, sel, frame, found)
-    table = table_of(src, sel, frame, metadata, payload_kg, notices)
-    return checked_log(src, table, drop_bad_rows=options.drop_bad_rows, v_range=v_range,
-                       vacuum_tolerance=options.vacuum_tolerance)
+    return TextHeader(src, found, body, sep, decimal, encoding, metadata, meta_lines,
+                      notices)
+
+
+def _line_above_data(text: str, sep: str | None) -> int | None:
+    """The file line (1-based) of the header of a log with title lines: the last line
+    above the first data row (a line of two or more fields, most of them numbers) that
+    is neither a comment nor a units row; None when no data row is in the first lines."""
+    candidate = None
+    for line_no, line in enumerate(text[:1 << 20].split("\n")[:_MAX_TITLE_LINES + 10],
+                                   start=1):
+        line = line.strip()
+        if not line or line.startswith("#"):
+            continue
+        if any(_mostly_numbers(line, c) for c in ((sep,) if sep else SEPARATORS)):
+            return candidate
+        try:
+            fields = fields_of(line, sep or detect_separator(line))
+        except csv.Error:
+            continue
+        if units_row(fields, ".") is None:
+            candidate = line_no
+    return None
+
+
+def _mostly_numbers(line: str, sep: str) -> bool:
+    """Whether two or more, and most, of the non-empty fields of ``line`` split at
+    ``sep`` are numbers (with a decimal point or comma)."""
+    try:
+        fields = [f for f in fields_of(line, sep) if f.strip()]
+    except csv.Error:
+        return False
+    numbers = sum(is_number(f, ".") or is_number(f, ",") for f in fields)
+    return numbers >= 2 and 2 * numbers > len(fields)
 
 
 def _dialect(options: ReadOptions, chmap: ChannelMap | None) -> tuple[str | None, str | None]:
@@ -182,11 +252,13 @@ def _read_bytes(src: Source) -> bytes:
 
 
 def _split_preamble(src: _CsvSource, text: str, wanted: list[str], sep: str | None,
-                    notices: list[str]) -> tuple[dict[str, str], dict[str, int], str, str]:
+                    notices: list[str], header_at: int | None = None
+                    ) -> tuple[dict[str, str], dict[str, int], str, str]:
     """Return metadata, the line of each metadata key, the header line and the text after
     it. With ``wanted`` channels (a channel map's), the header is the first line that
     names them all (the lines before it are a DAQ's title lines, skipped with a notice);
-    when none does, the first line that is not a comment."""
+    when none does, the first line that is not a comment. ``header_at``: the header is
+    that file line (the lines before it are title lines)."""
     metadata: dict[str, str] = {}
     meta_line: dict[str, int] = {}
     best: tuple[int, int, int, str] | None = None  # (-channels named, line, pos, text)
@@ -201,6 +273,8 @@ def _split_preamble(src: _CsvSource, text: str, wanted: list[str], sep: str | No
             continue
         if line.startswith("#"):
             _metadata_line(src, line, line_no, metadata, meta_line)
+            continue
+        if header_at is not None and line_no < header_at:
             continue
         named = _names_count(line, wanted, sep) if wanted else 0
         if best is None or -named < best[0]:
@@ -259,6 +333,13 @@ def _header_fields(src: Source, header: str, sep: str, decimal: str) -> list[str
             "looks like data, not a header; the first non-comment line must name the columns",
         )
     return fields
+
+
+def _column_text(head: TextHeader, name: str) -> pd.Series:
+    """The column ``name`` of the body as written (the rows of :func:`_read_body`)."""
+    return pd.read_csv(BytesIO(head.body.encode("utf-8")), encoding="utf-8", header=None,
+                       names=head.found.names, usecols=[name], dtype=str, sep=head.sep,
+                       index_col=False, skip_blank_lines=True)[name]
 
 
 def _read_body(src: _CsvSource, body: str, names: list[str], sep: str, decimal: str

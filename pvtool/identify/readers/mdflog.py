@@ -31,6 +31,13 @@ from pvtool.identify.readers.riglog import RigLog
 
 def read_mdf_log(path: Path, options: ReadOptions, chmap: ChannelMap | None) -> RigLog:
     """Read and check an MDF4 rig log (see :func:`pvtool.identify.readers.read_log`)."""
+    src, found, values, metadata = load_mdf(path)
+    return checked_channels(src, found, values, chmap, options, metadata)
+
+
+def load_mdf(path: Path
+             ) -> tuple[BinarySource, FileChannels, dict[str, np.ndarray], dict[str, str]]:
+    """The channels of an MDF4 file and their values (no metadata)."""
     src = BinarySource(path, "MDF4")
     check_readable(src)
     asammdf = require("asammdf", path, "MDF4")
@@ -54,7 +61,7 @@ def read_mdf_log(path: Path, options: ReadOptions, chmap: ChannelMap | None) -> 
         if sig.unit and sig.unit.strip():
             found.units[name] = sig.unit.strip()
         found.times[name] = np.asarray(sig.timestamps, dtype=np.float64)
-    return checked_channels(src, found, values, chmap, options, {})
+    return src, found, values, {}
 
 
 def _signals(asammdf: ModuleType, path: Path) -> list[tuple[int, Any]]:

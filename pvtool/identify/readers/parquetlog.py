@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
 from pvtool.identify.readers.binsource import BinarySource, check_readable, library_error
 from pvtool.identify.readers.channelmap import ChannelMap
 from pvtool.identify.readers.channels import FileChannels, checked_channels
@@ -22,6 +24,13 @@ _OWN_KEYS = (b"pandas", b"ARROW:schema")
 
 def read_parquet_log(path: Path, options: ReadOptions, chmap: ChannelMap | None) -> RigLog:
     """Read and check a Parquet rig log (see :func:`pvtool.identify.readers.read_log`)."""
+    src, found, values, metadata = load_parquet(path)
+    return checked_channels(src, found, values, chmap, options, metadata)
+
+
+def load_parquet(path: Path
+                 ) -> tuple[BinarySource, FileChannels, dict[str, np.ndarray], dict[str, str]]:
+    """The columns of a Parquet file, their values and the schema's metadata."""
     src = BinarySource(path, "Parquet")
     check_readable(src)
     pq = require("pyarrow.parquet", path, "Parquet")
@@ -41,4 +50,4 @@ def read_parquet_log(path: Path, options: ReadOptions, chmap: ChannelMap | None)
     names = [str(n) for n in table.column_names]
     values = {n: table.column(i).to_numpy(zero_copy_only=False) for i, n in enumerate(names)}
     found = FileChannels(names=names, units=units, unit_where="the field metadata")
-    return checked_channels(src, found, values, chmap, options, metadata)
+    return src, found, values, metadata

@@ -361,7 +361,8 @@ def _bad_rows(
     problem = (
         f"{plural(last - first + 1, 'missing or non-numeric value')}; "
         f"{plural(n_bad, 'bad row')} in total (columns {', '.join(columns)}); "
-        "use --drop-bad-rows to drop them"
+        + ("use --drop-bad-rows to drop them" if n_bad < any_bad.size else "every row is "
+           "bad: map the right channel (--columns map.toml), or write it as numbers")
     )
     raise src.error(col_of[column], src.rows(first, last), problem)
 

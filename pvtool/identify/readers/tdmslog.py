@@ -30,6 +30,13 @@ from pvtool.identify.readers.riglog import RigLog
 
 def read_tdms_log(path: Path, options: ReadOptions, chmap: ChannelMap | None) -> RigLog:
     """Read and check a TDMS rig log (see :func:`pvtool.identify.readers.read_log`)."""
+    src, found, values, metadata = load_tdms(path)
+    return checked_channels(src, found, values, chmap, options, metadata)
+
+
+def load_tdms(path: Path
+              ) -> tuple[BinarySource, FileChannels, dict[str, np.ndarray], dict[str, str]]:
+    """The channels of a TDMS file, their values and the file's root properties."""
     src = BinarySource(path, "TDMS")
     check_readable(src)
     nptdms = require("nptdms", path, "TDMS")
@@ -64,4 +71,4 @@ def read_tdms_log(path: Path, options: ReadOptions, chmap: ChannelMap | None) ->
                                  + float(ch.properties["wf_increment"]) * np.arange(v.size))
     metadata = {str(k): str(v) for k, v in tdms.properties.items()
                 if isinstance(v, str | int | float) and not isinstance(v, bool)}
-    return checked_channels(src, found, values, chmap, options, metadata)
+    return src, found, values, metadata

@@ -142,7 +142,8 @@ def test_utf16_is_read(tmp_path, encoding):
     path.write_bytes(text_log(cols, BRACKETED, "\t").encode(encoding))
     log = read_log(path)
     assert_same(log, cols)
-    assert "read as UTF-16 text" in log.notices
+    label = {"utf-16": "UTF-16 LE", "utf-16-le": "UTF-16 LE", "utf-16-be": "UTF-16 BE"}
+    assert f"read as {label[encoding]} text" in log.notices
 
 
 # --- channel maps -----------------------------------------------------------------------

@@ -43,6 +43,17 @@ def independent_parse(text: str) -> dict[str, np.ndarray]:
     return cols
 
 
+def decoded(data: bytes) -> str:
+    """The text as the contract reads bytes without a BOM: UTF-8, else Windows-1252, else
+    Latin-1."""
+    for encoding in ("utf-8", "cp1252"):
+        try:
+            return data.decode(encoding)
+        except UnicodeDecodeError:
+            pass
+    return data.decode("latin-1")
+
+
 def _mutate(data: bytes, kind: str, pos: int, byte: int) -> bytes:
     pos = pos % len(data)
     lines = data.split(b"\n")
@@ -77,7 +88,7 @@ def test_mutated_logs_are_refused_or_read_right(tmp_path_factory, kind, pos, byt
         msg = str(err)
         assert "\n" not in msg and str(path) in msg
         return
-    ref = independent_parse(data.decode("utf-8"))
+    ref = independent_parse(decoded(data))
     for col in KNOWN:
         np.testing.assert_allclose(log.data[col].to_numpy(), ref[col], rtol=1e-12,
                                    atol=1e-12, err_msg=col)

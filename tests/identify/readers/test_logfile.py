@@ -315,12 +315,15 @@ def test_binary_file(log_path: Path) -> None:
         read_log(log_path)
 
 
-def test_undecodable_file(log_path: Path) -> None:
+def test_file_not_utf8_is_read_as_cp1252(log_path: Path) -> None:
+    """Bytes that are not UTF-8 are read as Windows-1252, with a notice naming it."""
     write_log(log_path, base_columns(), ["# rig = M\xfcller"])
     raw = log_path.read_bytes().replace("ü".encode(), b"\xfc")  # Latin-1, not UTF-8
     log_path.write_bytes(raw)
-    with pytest.raises(InputError, match=re.escape(log_path.name) + r".*line 1.*UTF-8"):
-        read_log(log_path)
+    log = read_log(log_path)
+    assert log.metadata["rig"] == "Müller"
+    assert any("not UTF-8 (byte 0xfc on line 1): read as Windows-1252" in n
+               for n in log.notices)
 
 
 def test_corrupt_gzip(tmp_path: Path) -> None:
