@@ -4,7 +4,6 @@ input; ``--debug`` shows tracebacks)."""
 
 from __future__ import annotations
 
-import importlib
 import logging
 import sys
 import traceback
@@ -16,7 +15,8 @@ from typing import Annotated, Any
 
 import typer
 
-from pvtool import __version__
+from pvtool.cliflags import print_defaults as _print_defaults
+from pvtool.cliflags import show_version as _version
 from pvtool.commands import Output
 from pvtool.control.registry import controller_names, matrix_controllers
 from pvtool.errors import PvtoolError
@@ -64,22 +64,6 @@ def _printer(ctx: typer.Context) -> Callable[[Output], None]:
 def _print(ctx: typer.Context, out: Output) -> None:
     """Print a command's text (see :func:`_printer`)."""
     _printer(ctx)(out)
-
-
-def _version(value: bool) -> None:
-    if value:
-        typer.echo(f"pvtool {__version__}")
-        raise typer.Exit()
-
-
-def _print_defaults(module: str) -> Callable[[bool], None]:
-    """The callback of an eager ``--print-...`` option: print the settings file of the
-    defaults of ``module`` (its ``default_toml()``, imported only then) and exit."""
-    def callback(value: bool) -> None:
-        if value:
-            typer.echo(importlib.import_module(module).default_toml(), nl=False)
-            raise typer.Exit()
-    return callback
 
 
 @app.callback()
@@ -415,6 +399,20 @@ def demo(
     run_demo(DemoOptions(out=out, data=data, force=force, gains=gains,
                          cross_validate=cross_validate), terminal(quiet),
              terminal(quiet, lines=False), emit=_printer(ctx))
+
+
+@app.command()
+@_guarded
+def columns(ctx: typer.Context, log: Annotated[Path, typer.Argument(
+        help="Rig log of any format that identify reads.")]) -> None:
+    """Print the skeleton of a channel map (TOML) that lists the log's channels with
+    their units, to fill in and give to identify --columns.
+
+    Example: pvtool columns daq.tdms > map.toml
+    """
+    from pvtool.commands.columns import run_columns
+
+    _print(ctx, run_columns(log))
 
 
 cache_app = typer.Typer(name="cache", no_args_is_help=True,

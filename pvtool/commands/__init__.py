@@ -1,7 +1,7 @@
 """What each ``pvtool`` command does, apart from parsing its command line.
 
 One module per command (:mod:`~pvtool.commands.identify`, :mod:`~pvtool.commands.synth`,
-:mod:`~pvtool.commands.sweep`,
+:mod:`~pvtool.commands.sweep`, :mod:`~pvtool.commands.columns`,
 :mod:`~pvtool.commands.simulate`, :mod:`~pvtool.commands.report`,
 :mod:`~pvtool.commands.demo`). Each takes typed arguments (an options dataclass), checks
 its inputs and outputs before any work, writes its outputs atomically, and returns a

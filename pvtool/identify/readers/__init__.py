@@ -12,10 +12,14 @@
 * :mod:`~pvtool.identify.readers.matlog`: MATLAB ``.mat`` (v5 with scipy, v7.3 with h5py);
 * :mod:`~pvtool.identify.readers.tdmslog`: NI TDMS (npTDMS);
 * :mod:`~pvtool.identify.readers.mdflog`: ASAM MDF4 (asammdf);
-* :mod:`~pvtool.identify.readers.parquetlog`: Parquet (pyarrow).
+* :mod:`~pvtool.identify.readers.parquetlog`: Parquet (pyarrow);
+* :mod:`~pvtool.identify.readers.timecolumn`: time columns of date-times or epoch seconds;
+* :mod:`~pvtool.identify.readers.skeleton`: a file's channels unchecked and the channel
+  map skeleton of ``pvtool columns``.
 
 A new format gets its own module here: it lists the file's channels as
-:class:`~pvtool.identify.readers.channels.FileChannels`, resolves them with
+:class:`~pvtool.identify.readers.channels.FileChannels` (a ``load_...`` function, which
+:func:`~pvtool.identify.readers.skeleton.list_channels` calls too), resolves them with
 :func:`~pvtool.identify.readers.channels.resolve` and
 :func:`~pvtool.identify.readers.channels.select`, and returns
 :func:`~pvtool.identify.readers.riglog.checked_log`; :func:`read_log` chooses the reader by

@@ -168,8 +168,11 @@ def _entry(src: str, signal: str, spec: Any) -> ChannelSpec:
                              "offset")
         return ChannelSpec(signal, None, value=_number(src, f"{key}.value", spec["value"]))
     channel, unit = spec["channel"], spec.get("unit")
-    if not isinstance(channel, str) or not channel.strip():
-        raise InputError(f"{src}: {key}.channel must be a non-empty string")
+    if not isinstance(channel, str):
+        raise InputError(f"{src}: {key}.channel must be a string")
+    if not channel.strip():
+        raise InputError(f"{src}: {key}.channel is empty: give the channel of the log that "
+                         f"holds {signal} (pvtool columns LOG lists them)")
     if unit is not None:
         if not isinstance(unit, str):
             raise InputError(f"{src}: {key}.unit must be a string")

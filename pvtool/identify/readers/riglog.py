@@ -25,7 +25,7 @@ from numpy.typing import NDArray
 
 from pvtool.errors import InputError
 from pvtool.identify.readers.ranges import check_range, pressure_bounds, vacuum_notice
-from pvtool.identify.readers.source import Source, plural
+from pvtool.identify.readers.source import Source, map_fix, plural
 from pvtool.identify.readers.units import (
     COLUMN_QUANTITIES,
     SI_UNITS,
@@ -198,7 +198,7 @@ def checked_columns(src: Source, fields: Sequence[str]
     for i, field in enumerate(fields, start=1):
         name = field.strip()
         if not name:
-            raise src.error(None, where, f"field {i} has no column name")
+            raise src.error(None, where, f"field {i} has no column name; {map_fix(src)}")
         try:
             base, unit = parse_column_name(name)
         except InputError as err:
@@ -227,7 +227,7 @@ def checked_columns(src: Source, fields: Sequence[str]
             missing,
             where,
             f"missing required {plural(len(missing), 'column', numbered=False)}{hint}; "
-            f"found: {', '.join(names)}",
+            f"found: {', '.join(names)}; {map_fix(src)}",
         )
     return names, bases, units
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import shlex
 import stat
 from pathlib import Path
 
@@ -80,6 +81,13 @@ def read_bytes(src: Source, size: int = -1) -> bytes:
         raise src.error(None, None, "is a directory, not a rig log file") from None
     except OSError as err:
         raise src.error(None, None, f"cannot read file: {err.strerror or err}") from None
+
+
+def map_fix(src: Source) -> str:
+    """The fix of a file whose channels are not pvtool's signals: a channel map, and the
+    command that writes one to fill in."""
+    return (f"map the file's channels to pvtool's signals with --columns map.toml "
+            f"(pvtool columns {shlex.quote(src.label)} > map.toml writes one to fill in)")
 
 
 def plural(n: int, noun: str, numbered: bool = True) -> str:
