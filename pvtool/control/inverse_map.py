@@ -17,12 +17,25 @@ T1, R2     Qv2 = Q1M (Ps -> P1), Qv5 = max(Q2M, 0) (P2 -> Pt)
 T2         Qv3 = -Q2M (P2 -> P1 through the cross port), Qv2 = Q1M + Qv3_est, and
            Qv1 = -(Q1M + Qv3_est) (P1 -> Pt) when the off-side head must let oil out
 T3, R1     Qv3 = -Q1M (P1 -> P2), Qv5 = max(Q2M + Qv3_est, 0) (v3 serves the working
-           side, v5 the rest); beyond v3's full-open capacity, v3 fully open and
-           Qv1 = -Q1M - K3_full reg_sqrt(P1 - P2) (P1 -> Pt) takes the overflow
+           side, v5 the rest); beyond what v3 can pass, v1 (P1 -> Pt) takes the rest
 T4         Qv1 = -Q1M (P1 -> Pt), Qv4 = -Q2M (Ps -> P2)
 T5         Qv1 = max(-Q1M, 0), Qv4 = -Q2M
 R3         all closed
 =========  ==========================================================================
+
+**Drops at the regulated off-side.** A valve on a path of the off-side chamber is
+inverted at the drop it has once that chamber is at its set pressure P0 (the regulator's
+job), not at the measured one; the working side's valves at the measured drops. At the
+measured drop an off-side outlet would be a flow source: the poppet, moved through its
+lag, would cancel the orifice's own pressure feedback (at a fixed opening the flow grows
+as sqrt(P - Pt), which pulls the chamber back to P0 within about C / (dQ/dP), a few ms)
+and leave only the regulator. Worse, the rod chamber's balance in T3 fed back on
+itself: a rod pressure above P0 shrinks the measured cross-port drop P1 - P2, so the
+cross-port flow estimated at it, and with it v5's drain, fell, and the rod pressure rose
+further (2.3 MPa over P0 on a plant with v3's flow gain 15 % low). Planned at P0, the
+paths are: T1/R2's v5 and T3/R1's v5 at P0 - Pt, T3/R1's cross port at P1 - P0; T2's
+v1 at P0 - Pt, its cross port at P2 - P0 and its supply top-up v2 at Ps - P0; T5's v1 at
+P0 - Pt.
 
 ``Qv3_est`` is the cross-port flow at the valve's *estimated* opening (the controller's
 copy of the valve dynamics, :mod:`pvtool.control.valve_observer`), not at its command:
@@ -30,7 +43,7 @@ the valve lags its command by about 2 zeta / omega_v = 6 ms, and the split valve
 T2, v5 in T3) must pass what v3 really passes now.
 
 T3 overflow: in T3/R1 the head chamber empties through v3, whose capacity
-K3_full reg_sqrt(P1 - P2) falls with P1 - P2 (at the start of a fast lowering it is too
+K3_full reg_sqrt(P1 - P0) falls with P1 (at the start of a fast lowering it is too
 small). The part of the request beyond that capacity goes to tank through v1 (still no
 supply flow), so the split is continuous in the request: v1 opens from zero as the
 request passes v3's capacity. (A switched split, v3 forced fully open and v1 given the
@@ -139,9 +152,9 @@ class ValveLevel:
         How far ahead (s) the requests aim (the lead): the split valve is set for the
         cross-port flow v3 will pass then, predicted from its state and new command.
     dP3_rate : float or SX
-        Rate (Pa/s) of the pressure drop P1 - P2 across v3 that the controller's model
-        predicts (Eq. (3) with the flows at the estimated openings): the cross-port
-        flow is predicted at the drop ``horizon`` ahead too.
+        Rate (Pa/s) of the cross-port drop planned in T3/R1, P1 - P0, that the
+        controller's model predicts (dP1/dt of Eq. (3) with the flows at the estimated
+        openings): the cross-port flow is predicted at the drop ``horizon`` ahead too.
     v_ready : float or SX
         If > 0, a valve of the active configuration whose request is zero is held
         ``v_ready`` (V) below its deadband (still shut) instead of at 0 V, so that it
@@ -150,7 +163,7 @@ class ValveLevel:
         The valve dynamics over ``horizon`` as a linear map (computed once per run);
         None: integrated here (:func:`~pvtool.control.valve_observer.predicted_opening`).
     P0 : float or SX
-        The off-side set pressure (Pa), for the T3 split (:func:`t3_split`).
+        The off-side set pressure (Pa): the off-side paths are planned at it.
     """
 
     x_est: tuple[Any, ...] = (0.0,) * 5
@@ -188,22 +201,20 @@ class CrossPortSplit:
     Q1: Any
 
 
-def t3_split(Q1M: Any, Q2M: Any, d: tuple[Any, ...], model: Rig, P0: Any = 2.0e5
-             ) -> CrossPortSplit:
+def t3_split(Q1M: Any, Q2M: Any, r: tuple[Any, ...], model: Rig) -> CrossPortSplit:
     """Split of the head outflow in T3/R1 (docs/control.md, "Valve level").
 
     The cross port carries ``Q3 = min(H, cap3, max(R, 0) + (1 - DRAIN_RESERVE) cap5)``
     with ``H = -Q1M`` the head outflow, ``R = -Q2M`` the rod chamber's inflow need, cap3
-    the full-open flow of v3 at the planned drop ``d[2]`` (Pa) and cap5 that of v5 at the
-    rod pressure it drains from once regulated, at least the set pressure ``P0`` (Pa; a
-    rod chamber below P0 is about to get the cross port's oil, not to drain it); v1 takes
-    ``H - Q3``. It is continuous in the requests, so v1 opens from zero as the request
-    passes what regeneration can take.
+    and cap5 the full-open flows of v3 and v5 at the drops ``r`` (Pa, v1..v5) planned
+    with the rod chamber at its set pressure (P1 - P0 and P0 - Pt); v1 takes ``H - Q3``.
+    It is continuous in the requests, so v1 opens from zero as the request passes what
+    regeneration can take.
     """
     V, dPt = model.valves, model.dPt
     H = ops.fmax(-Q1M, 0.0)
-    cap3 = full_open_gain(V[2]) * ops.fmax(reg_sqrt(d[2], dPt), 0.0)
-    cap5 = full_open_gain(V[4]) * reg_sqrt(ops.fmax(d[4], P0 - model.supply.Pt), dPt)
+    cap3 = full_open_gain(V[2]) * ops.fmax(reg_sqrt(r[2], dPt), 0.0)
+    cap5 = full_open_gain(V[4]) * ops.fmax(reg_sqrt(r[4], dPt), 0.0)
     Q3 = ops.fmin(ops.fmin(H, cap3), ops.fmax(-Q2M, 0.0) + (1.0 - DRAIN_RESERVE) * cap5)
     return CrossPortSplit(Q3, H - Q3)
 
@@ -230,46 +241,49 @@ def _cross_port_flow(K3: Any, rs3: Any, level: ValveLevel, model: Rig) -> Any:
     return flow_gain(x3, model.valves[2]) * rs3
 
 
-def _configurations(Q1M: Any, Q2M: Any, d: tuple[Any, ...], model: Rig, level: ValveLevel,
+def _configurations(Q1M: Any, Q2M: Any, d: OffsideDrops, model: Rig, level: ValveLevel,
                     split: CrossPortSplit, t2: Any) -> tuple:
     """Per configuration (T1, T2, T3, T4, T5, R1/R2) the (request, used) of v1..v5;
-    ``t2`` (bool expression) is true in T2."""
+    ``d`` the measured and regulated drops, ``t2`` (bool expression) true in T2."""
     V, dPt = model.valves, model.dPt
-    rs3 = reg_sqrt(predicted_drop(d[2], level.dP3_rate, level.horizon), dPt)
+    m, rod, head = d.measured, d.rod_at_P0, d.head_at_P0
+    # the cross port's signed drop: P2 - P0 reversed in T2, P1 - P0 a lag ahead in T3/R1
+    rs3 = ops.if_else(t2, reg_sqrt(head[2], dPt),
+                      reg_sqrt(predicted_drop(rod[2], level.dP3_rate, level.horizon), dPt))
     zero = 0.0 * (Q1M + Q2M)
     closed = FlowRequest(zero, zero, zero > 1.0)
     # T1 / R2: meter-in v2, meter-out v5 (no inflow path into the rod chamber)
-    a2 = request_flow(Q1M, d[1], V[1], dPt)
-    a5 = _with_unserved(request_flow(ops.fmax(Q2M, 0.0), d[4], V[4], dPt), -Q2M)
+    a2 = request_flow(Q1M, m[1], V[1], dPt)
+    a5 = _with_unserved(request_flow(ops.fmax(Q2M, 0.0), rod[4], V[4], dPt), -Q2M)
     cfg_a = ((closed, False), (a2, True), (closed, False), (closed, False), (a5, True))
     # T2: reverse cross-port flow Q2M from P2 to P1, the supply tops up the head side
-    b3 = request_flow(Q2M, -d[2], V[2], dPt)
+    b3 = request_flow(Q2M, -head[2], V[2], dPt)
     b3 = FlowRequest(b3.K, -b3.Q, b3.clip)
     # T3 / R1: regeneration P1 -> P2 as far as v3 and v5 can take it (t3_split), the rest
     # of the head outflow to tank through v1, the rod chamber's excess through v5
-    c3 = request_flow(split.Q3, d[2], V[2], dPt)
+    c3 = request_flow(split.Q3, rod[2], V[2], dPt)
     # what v3 passes at the active configuration's gain: T2 and T3/R1 are never active
     # together, so one prediction serves both (the other configuration is not picked)
     Qv3_est = _cross_port_flow(ops.if_else(t2, b3.K, c3.K), rs3, level, model)
-    b2 = request_flow(Q1M + Qv3_est, d[1], V[1], dPt)
+    b2 = request_flow(Q1M + Qv3_est, head[1], V[1], dPt)
     # the off-side head chamber's outlet: v1 drains what the regulator asks out of it
     # (at the switch from T1 the head is still at the raise's pressure)
-    b1 = request_flow(ops.fmax(-Q1M - Qv3_est, 0.0), d[0], V[0], dPt)
+    b1 = request_flow(ops.fmax(-Q1M - Qv3_est, 0.0), head[0], V[0], dPt)
     cfg_b = ((b1, True), (b2, True), (b3, True), (closed, False), (closed, False))
-    c1 = request_flow(split.Q1, d[0], V[0], dPt)
-    c5 = _with_unserved(request_flow(ops.fmax(Q2M + Qv3_est, 0.0), d[4], V[4], dPt),
+    c1 = request_flow(split.Q1, m[0], V[0], dPt)
+    c5 = _with_unserved(request_flow(ops.fmax(Q2M + Qv3_est, 0.0), rod[4], V[4], dPt),
                         -Q2M - Qv3_est)
     cfg_c = ((c1, True), (closed, False), (c3, True), (closed, False), (c5, True))
     # R1 / R2: T3's outflow path and T1's meter-in together (split range on the sign of
     # Q1M), so regulation has head flow in both directions without a mode switch
-    r2 = request_flow(ops.fmax(Q1M, 0.0), d[1], V[1], dPt)
+    r2 = request_flow(ops.fmax(Q1M, 0.0), m[1], V[1], dPt)
     cfg_r = ((c1, True), (r2, True), (c3, True), (closed, False), (c5, True))
     # T4
-    e1 = request_flow(-Q1M, d[0], V[0], dPt)
-    e4 = request_flow(-Q2M, d[3], V[3], dPt)
+    e1 = request_flow(-Q1M, m[0], V[0], dPt)
+    e4 = request_flow(-Q2M, m[3], V[3], dPt)
     cfg_e = ((e1, True), (closed, False), (closed, False), (e4, True), (closed, False))
     # T5 (no inflow path into the head chamber)
-    f1 = _with_unserved(request_flow(ops.fmax(-Q1M, 0.0), d[0], V[0], dPt), Q1M)
+    f1 = _with_unserved(request_flow(ops.fmax(-Q1M, 0.0), head[0], V[0], dPt), Q1M)
     cfg_f = ((f1, True), (closed, False), (closed, False), (e4, True), (closed, False))
     return cfg_a, cfg_b, cfg_c, cfg_e, cfg_f, cfg_r
 
@@ -281,20 +295,39 @@ def with_supply_pressure(model: Rig, Ps: Any) -> Rig:
 
 
 def planned_drops(P1: Any, P2: Any, supply: Supply, ls: Any) -> tuple[Any, ...]:
-    """Pressure drops (Pa) across v1..v5 that the valve level plans with, from the
-    measured chamber pressures and the supply pressure ``supply.Ps``.
+    """Pressure drops (Pa) across v1..v5 with the chamber pressures ``P1``, ``P2`` and the
+    supply pressure ``supply.Ps``.
 
     With a load-sensing pump (``ls = 1``) the supply valves' drops (v2, v4) are at least
     the margin: the pump rises to the fed chamber's pressure plus the margin once the
     valve opens (and stays at standby until it does, so the measured drop alone would
     never open it). The pump's lag is not modelled here; it shows in the tracking error.
-    A constant supply (``ls = 0``) plans with the measured drops, those of the supply
+    A constant supply (``ls = 0``) plans with the drops as they are, those of the supply
     valves floored at 0 (a reversed drop plans no flow; the plant's orifice law does let
     it reverse, only the load-sensing pump line has a check valve).
     """
     d = valve_pressure_drops(P1, P2, supply.Ps, supply.Pt)
     floor = ls * supply.margin
     return tuple(ops.fmax(dp, floor) if i in SUPPLY_VALVES else dp for i, dp in enumerate(d))
+
+
+@dataclass(frozen=True)
+class OffsideDrops:
+    """The drops (Pa, v1..v5) the valve level plans with: ``measured`` at the measured
+    chamber pressures, ``rod_at_P0`` with the rod chamber at the off-side set pressure
+    (the off-side of T1, T3, R1, R2), ``head_at_P0`` with the head chamber at it (T2,
+    T5). See the module docstring, "Drops at the regulated off-side"."""
+
+    measured: tuple[Any, ...]
+    rod_at_P0: tuple[Any, ...]
+    head_at_P0: tuple[Any, ...]
+
+
+def offside_drops(P1: Any, P2: Any, P0: Any, supply: Supply, ls: Any) -> OffsideDrops:
+    """:class:`OffsideDrops` for the measured ``P1``, ``P2`` and the set pressure ``P0``
+    (Pa), each by :func:`planned_drops`."""
+    return OffsideDrops(planned_drops(P1, P2, supply, ls), planned_drops(P1, P0, supply, ls),
+                        planned_drops(P0, P2, supply, ls))
 
 
 def programmable_commands(mode: Any, Q1M: Any, Q2M: Any, P1: Any, P2: Any, model: Rig,
@@ -321,8 +354,8 @@ def programmable_commands(mode: Any, Q1M: Any, Q2M: Any, P1: Any, P2: Any, model
     """
     level = level or ValveLevel()
     V = model.valves
-    d = planned_drops(P1, P2, model.supply, ls)
-    split = t3_split(Q1M, Q2M, d, model, level.P0)
+    d = offside_drops(P1, P2, level.P0, model.supply, ls)
+    split = t3_split(Q1M, Q2M, d.rod_at_P0, model)
     configs = _configurations(Q1M, Q2M, d, model, level, split, mode == T2)
     active = (mode == T1, mode == T2, mode == T3, mode == T4, mode == T5,
               is_mode(mode, (R1, R2)))

@@ -69,9 +69,13 @@ class ModeThresholds:
         below which it ends (``v_off`` < ``v_on``).
     F_band : float
         Half-width (N) of the band around P_Lda = 0 inside which the previous load sign
-        holds. 300 N (about 0.15 MPa on the head area): with 50 N the fast lowering with
-        25 kg, where P_Lda passes near zero during the 5 rad/s^2 start, switched T3 -> T5
-        at full flow and the rod chamber cavitated while v4 was still opening.
+        holds. 600 N (about 0.3 MPa on the head area), twice the load force the model
+        can miss in friction alone on a rig whose friction differs from the model's
+        (Coulomb 30 N m and 20 % of the viscous 80 N m s/rad at 1 rad/s, 46 N m, are
+        190-320 N at the lever arms of 0.14-0.24 m): with 300 N the fast lowering
+        without payload switched T3 <-> T5 up to six times on such plants, with 50 N
+        the fast lowering with 25 kg, where P_Lda passes near zero during the 5 rad/s^2
+        start, switched T3 -> T5 at full flow and the rod chamber cavitated.
     dP_band : float
         Half-width (Pa) of the band around P1 = P2 inside which T3/T4 holds.
     eps_lo, eps_hi : float
@@ -127,7 +131,7 @@ class ModeThresholds:
         "unit": "m/s", "doc": "desired cylinder speed above which a move starts"})
     v_off: float = field(default=1.0e-4, metadata={
         "unit": "m/s", "doc": "desired cylinder speed below which a move ends"})
-    F_band: float = field(default=300.0, metadata={
+    F_band: float = field(default=600.0, metadata={
         "unit": "N", "doc": "half-width of the band around P_Lda = 0"})
     dP_band: float = field(default=5.0e4, metadata={
         "unit": "Pa", "doc": "half-width of the band around P1 = P2 (T3/T4)"})

@@ -330,7 +330,7 @@ class ProgrammableArcController(_ArcBase):
         lead1, lead2 = flow_lead(M.cylinder.A1, M.cylinder.A2, k.xp, k.s1.qdd_r, tau)
         on = ops.if_else(mode != R3, 1.0, 0.0)
         level = ValveLevel(tuple(x_est), tuple(xd_est), tau,
-                           vl.predict_dP * cross_port_drop_rate(k, x_est, M), vl.v_ready,
+                           vl.predict_dP * head_pressure_rate(k, x_est, M), vl.v_ready,
                            P.valve_steps[1], P.settings.regulator.P0)
         cmd = programmable_commands(mode, Q1M + on * lead1, Q2M + on * lead2, k.m.P1, k.m.P2,
                                     M, level, P.ls)
@@ -350,14 +350,15 @@ def _missed_acceleration(k: ArcPeriod, xi: Any, P: ArcParams) -> tuple[Any, Any]
     return acceleration_observer(xi, m.qd, qdd_hat, P.settings.arc.accel_observer, P.dt)
 
 
-def cross_port_drop_rate(k: ArcPeriod, x_est: list[Any], M: Rig) -> Any:
-    """d(P1 - P2)/dt (Pa/s) the controller's model predicts, Eqs. (3)-(4), with the valve
-    flows at the estimated openings and the measured pressures and motion."""
+def head_pressure_rate(k: ArcPeriod, x_est: list[Any], M: Rig) -> Any:
+    """dP1/dt (Pa/s) the controller's model predicts, Eqs. (3)-(4), with the valve flows
+    at the estimated openings and the measured pressures and motion: the rate of the
+    cross-port drop P1 - P0 that T3/R1 plan with (the rod chamber held at P0)."""
     Qv = programmable_valve_flows(k.m.P1, k.m.P2, M.supply.Ps, M.supply.Pt, x_est,
                                   M.valves, M.dPt)
     Q1, Q2 = chamber_flows(Qv)
-    dP1, dP2 = pressure_rates(Q1, Q2, k.V1, k.V2, M.cylinder, M.fluid.beta, k.xp, k.m.qd)
-    return dP1 - dP2
+    dP1, _ = pressure_rates(Q1, Q2, k.V1, k.V2, M.cylinder, M.fluid.beta, k.xp, k.m.qd)
+    return dP1
 
 
 class ConventionalArcController(_ArcBase):

@@ -69,10 +69,14 @@ class FloorSettings:
     """Settings of the floor's optimal-control problem.
 
     ``interval`` command hold (s), a whole number of engine periods; ``substeps`` RK4
-    steps per engine period in the problem; ``tolerance`` the tracking bound (rad) the
-    re-simulated run must meet; ``margin`` (rad) how much tighter the problem's path
-    constraint is (``tolerance - margin``) to absorb the difference between the problem's
-    fixed RK4 step and the engine's adaptive one; ``max_iter`` and ``tol`` IPOPT's;
+    steps per engine period in the problem (4: with 2, IPOPT found on the short move of
+    ``tests/sim/test_floor.py`` a schedule that tracked within 0.14 mrad at the problem's
+    samples and 13 mrad when the engine re-simulated it, an optimum of the integrator's
+    error; at 4 and 8 the re-simulation tracks within the 0.9 mrad the problem keeps);
+    ``tolerance`` the tracking bound (rad) the re-simulated run must meet; ``margin``
+    (rad) how much tighter the problem's path constraint is (``tolerance - margin``) to
+    absorb the difference between the problem's fixed RK4 step and the engine's adaptive
+    one; ``max_iter`` and ``tol`` IPOPT's;
     ``lift`` (V) how far above its deadband the warm start puts every cartridge command
     (:func:`_lift`); ``starts`` the warm starts IPOPT runs from (:data:`START_NAMES`);
     ``compiled``: the interval function and its Jacobian as C code compiled once and
@@ -82,7 +86,7 @@ class FloorSettings:
     """
 
     interval: float = 0.02
-    substeps: int = 2
+    substeps: int = 4
     tolerance: float = 1.0e-3
     margin: float = 1.0e-4
     max_iter: int = 300

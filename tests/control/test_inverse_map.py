@@ -61,8 +61,9 @@ def test_T1_and_R2_meter_in_meter_out():
 
 
 def test_T2_cross_port_serves_the_rod_side():
-    # negative load: P2 above P1, regeneration from the rod to the head side
-    v, Qv = _check(T2, 3e-5, 1.6e-5, 3e5, 1.5e6, used=(2, 3))
+    # negative load: P2 above P1, regeneration from the rod to the head side, the
+    # off-side head at its set pressure (the state the off-side paths are planned for)
+    v, Qv = _check(T2, 3e-5, 1.6e-5, 2e5, 1.5e6, used=(2, 3))
     assert Qv[2] == pytest.approx(-1.6e-5)  # P2 -> P1
     assert Qv[1] == pytest.approx(3e-5 - 1.6e-5)
 
@@ -78,6 +79,33 @@ def test_T4_and_T5_head_to_tank_supply_to_rod():
     for mode in (T4, T5):
         v, Qv = _check(mode, -3e-5, -1.6e-5, 2e5, 3e5, used=(1, 4))
         assert Qv[0] == pytest.approx(3e-5) and Qv[3] == pytest.approx(1.6e-5)
+
+
+@pytest.mark.parametrize("mode, working, off_index, off_valves", [
+    (T1, 1.5e6, 1, (5,)), (T3, 1.5e6, 1, (3, 5)), (R1, 1.5e6, 1, (3, 5)),
+    (T2, 1.5e6, 0, (1, 3)), (T5, 1.5e6, 0, (1,))])
+def test_offside_paths_are_planned_at_the_set_pressure(mode, working, off_index, off_valves):
+    """An off-side valve's command does not follow the measured off-side pressure (it is
+    planned at P0), so at a fixed command its flow grows with that pressure: the orifice
+    pulls the chamber back to P0 by itself (docs/control.md, "Valve level")."""
+    Q1M, Q2M = {T1: (3e-5, 1.6e-5), T3: (-3e-5, -1.6e-5), R1: (-3e-5, -1.6e-5),
+                T2: (-1e-5, 1.6e-5), T5: (-3e-5, -1.6e-5)}[mode]
+    cmds = []
+    for P_off in (1.2e5, 2e5, 4e5):
+        P = [working, working]
+        P[off_index] = P_off
+        cmds.append([float(x) for x in settled(mode, Q1M, Q2M, *P).v])
+    for i in off_valves:
+        assert cmds[0][i - 1] == pytest.approx(cmds[1][i - 1], abs=1e-9), (mode, i)
+        assert cmds[2][i - 1] == pytest.approx(cmds[1][i - 1], abs=1e-9), (mode, i)
+    outlet = {T1: 5, T3: 5, R1: 5, T2: 1, T5: 1}[mode]
+    P_lo, P_hi = [working, working], [working, working]
+    P_lo[off_index], P_hi[off_index] = 1.2e5, 4e5
+    v = cmds[1]
+    lo = _flows_at_commands(v, *P_lo)[outlet - 1]
+    hi = _flows_at_commands(v, *P_hi)[outlet - 1]
+    assert v[outlet - 1] > RIG.valves[outlet - 1].deadband, (mode, v)
+    assert hi > lo > 0.0
 
 
 def test_R3_all_closed():

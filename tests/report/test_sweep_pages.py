@@ -47,7 +47,8 @@ def test_html_has_the_sweep_pages(report):
     table = table[:table.index("</table>")]
     assert "meets all (%)" in table and "off-side RMS (kPa; &lt; 50)" in table
     assert "switches (&lt;= 15)" in table and "estimate swings (&lt;= 2)" in table
-    assert len(re.findall(r"<td[^>]*>\d+ \([\d.]+\)</td>", table)) >= 4  # the counts
+    # the counts: switches, short modes, estimate swings
+    assert len(re.findall(r"<td[^>]*>\d+ \([\d.]+\)</td>", table)) >= 3
     assert 'id="table-sweep-worst-parameters"' in text
     assert text.count("<svg") == 2  # the ECDFs and the Sobol bars
     assert "pvtool simulate --model" in text and "worst/run_" in text

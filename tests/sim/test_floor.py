@@ -87,7 +87,7 @@ def test_floor_at_least_the_regeneration_limit(floor, rig):
 
 
 def test_problem_integrator_matches_engine(gentle_run, gentle_schedule):
-    """The problem's fixed-step RK4 (2 steps per 1 ms period) follows the engine's
+    """The problem's fixed-step RK4 (its substeps per 1 ms period) follows the engine's
     adaptive one on an open-loop run that opens every valve, within the margin the path
     constraint keeps for that difference (cheap: no optimisation)."""
     plant = make_plant("programmable")
