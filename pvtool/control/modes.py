@@ -108,9 +108,9 @@ class ModeThresholds:
     load_filter : float
         Time constant (s) of a first-order low-pass filter on that load force before its
         sign is taken. The sign says which chamber holds the load, a quasi-static
-        property; P_Ld's robust part follows the velocity error at the force loop's
-        bandwidth (k2 = 35 1/s), and unfiltered it flipped T1/T2 every 10-40 ms through a
-        whole raise on a plant with 20 % less boom gravity. 50 ms: slower than that loop,
+        property; P_Ld's robust part follows the velocity error at the motion loop's
+        bandwidth (tens of rad/s), and unfiltered it flipped T1/T2 every 10-40 ms through
+        a whole raise on a plant with 20 % less boom gravity. 50 ms: slower than that loop,
         fast against a load that changes over a move.
     dwell : float
         Least time (s) in a mode before another is chosen: a switch re-plans the valves,

@@ -31,7 +31,16 @@ class ArcGains:
     """Motion controller (Steps 1 and 2, Eqs. (14)-(25)): feedback gains, adaptation
     rates, projection bounds and initial estimates (SI units).
 
-    The paper's feedback gains k1 = k2 = k3 = 35 1/s are kept. Its adaptation rates,
+    The paper's position gain k1 = 35 1/s is kept; k2 = 20 and k3 = 50 1/s (paper: 35)
+    trade nominal accuracy for robustness to the valves a rig really has. With the
+    paper's gains the slow lowering on valves 40 % slower than the model's with a soft oil
+    (beta x0.7) and the cross port's flow gain 15 % high ran a 15.6 Hz limit cycle in T3
+    (v3 between shut and 3 V, the rod chamber between vacuum and 0.36 MPa: off-side RMS
+    127 kPa); a slower velocity loop with a stiffer force loop has the phase margin there
+    (29 kPa), and every bound of the corners of data/sweeps/corners.toml but the fast
+    lowering's off-side pressure holds (docs/control.md, "Robust coordination"). The cost
+    on the nominal rig: max |z1| 3.6 instead of 2.2 mrad on the slow move with 25 kg,
+    5.5 instead of 3.8 on the fast one. Its adaptation rates,
     copied into SI, left the estimates frozen; the rates here are normalised (module
     docstring) and come from the procedure of ``benchmarks/tune_adaptation.py``:
 
@@ -58,8 +67,8 @@ class ArcGains:
     """
 
     k1: float = _f(35.0, "1/s", "position error gain (paper: 35)")
-    k2: float = _f(35.0, "1/s", "velocity error gain (paper: 35)")
-    k3: float = _f(35.0, "1/s", "load-force error gain (paper: 35)")
+    k2: float = _f(20.0, "1/s", "velocity error gain (paper: 35)")
+    k3: float = _f(50.0, "1/s", "load-force error gain (paper: 35)")
     w2: float = _f(1.0e9, "N^2 s^2/rad^2", "weight of phi2 z2 in the adaptation function, "
                    "Eq. (24)")
     w3: float = _f(1.0, "-", "weight of the z2 coupling term of Step 2, Eq. (22)")
