@@ -372,8 +372,8 @@ def test_controller_knows_the_valve_openings():
 
 #: Measured max |z1| within 0.3 s after switches into tracking modes, offside / constp0
 #: (mrad; benchmarks/reproduction.py; docs/control.md, "Reproduction of the paper's results").
-_AFTER_SWITCH_MEASURED = {("slow", 0.0): (0.072, 0.072), ("slow", 25.0): (2.163, 2.183),
-                          ("fast", 0.0): (0.711, 0.622), ("fast", 25.0): (3.788, 3.797)}
+_AFTER_SWITCH_MEASURED = {("slow", 0.0): (0.076, 0.076), ("slow", 25.0): (3.564, 3.593),
+                          ("fast", 0.0): (0.865, 0.815), ("fast", 25.0): (5.468, 5.490)}
 
 
 @pytest.mark.parametrize("traj,mL", [pytest.param(t, m, marks=pytest.mark.xfail(

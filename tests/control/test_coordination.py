@@ -110,34 +110,22 @@ def test_no_estimate_swings_between_its_bounds_on_the_fast_move(corner_runs):
     assert _worst(corner_runs, "swings", "fast") <= 2
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "measured 3 crossings of th1 (corners 2 and 5, 25 kg, both with Gc0 x1.2 and 30 N m "
-    "of Coulomb friction): the payload estimate takes up the friction, which changes sign "
-    "with the motion, through the missed-acceleration observer's share of Step 2; it goes "
-    "to its lower bound on the raise and to its upper one on the lowering (without the "
-    "observer it stays within 5 % of its truth there, but the overrunning load then "
-    "reaches 20 mrad)"))
 def test_no_estimate_swings_between_its_bounds_on_the_slow_move(corner_runs):
     assert _worst(corner_runs, "swings", "slow") <= 2
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "measured RMS 128 kPa (corner 11, 0 kg) and max 576 kPa (corner 1, 0 kg): on valves "
-    "40 % slower than the model's with a soft oil (beta x0.7) the slow raise oscillates "
-    "at about 20 Hz in T1, which has no head outlet to damp it; at the raise's start a "
-    "v5 opening 0.1 V late and 15 % weak lets the rod chamber rise to 0.78 MPa"))
 def test_offside_pressure_on_the_slow_move(corner_runs):
     assert _worst(corner_runs, "rms", "slow") < 5.0e4
     assert _worst(corner_runs, "max", "slow") < 3.0e5
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "measured RMS 1.23 MPa (corner 9, 0 kg), max 3.19 MPa (corner 1, 25 kg): in T3 the "
-    "cross port's and v5's gain errors (both x0.85 on corner 9) leave the rod chamber "
-    "overfilled by several L/min and 1.8 MPa above P0 for the whole lowering, beyond the "
-    "band within which the integral action runs; in T5 the off-side head drains through "
-    "v1 alone, whose full opening passes 13.7 L/min at P0 with its flow gain x0.85 "
-    "while the fast lowering needs about 27 L/min"))
+    "measured RMS 269 kPa and max 794 kPa (corner 1, 0 kg; 10 of 32 fast runs meet the "
+    "RMS bound, 21 the max): in T5, where the head is the off-side, v1 alone drains it, "
+    "and its full opening passes 16.1 L/min at P0 (13.7 with its flow gain x0.85) while "
+    "the fast lowering's head outflow is 23-30 L/min, so the head stays about 0.7 MPa "
+    "above P0 while T5 lasts; on the corners with less boom gravity and no payload the "
+    "load sign hovers at zero through the lowering and T3 and T5 alternate"))
 def test_offside_pressure_on_the_fast_move(corner_runs):
     assert _worst(corner_runs, "rms", "fast") < 5.0e4
     assert _worst(corner_runs, "max", "fast") < 3.0e5

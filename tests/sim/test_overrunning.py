@@ -65,10 +65,9 @@ def test_working_side_changes_while_tracking(runs, ctrl) -> None:
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "measured offside 3.87 vs constp0 3.78 mrad: with the acceleration observer and the "
+    "measured offside 6.85 vs constp0 6.75 mrad: with the acceleration observer and the "
     "off-side regulators' integral action both designs keep the off-side pressure near "
-    "P0 through the switches, and the measured off-side term no longer makes a "
-    "difference (before: 6.24 vs 7.71 mrad)"))
+    "P0 through the switches, and the measured off-side term makes no difference"))
 def test_offside_beats_constp0_after_switches_into_tracking_modes(runs) -> None:
     """The paper's off-side term matters right after a mode change that moves
     the off-side from one chamber to the other: offside has the smaller max |z1| within
@@ -79,7 +78,7 @@ def test_offside_beats_constp0_after_switches_into_tracking_modes(runs) -> None:
 
 
 def test_offside_tracks_the_overrunning_load(runs) -> None:
-    """The paper's accuracy bound holds with the load overrunning (measured 4.0 mrad: the
+    """The paper's accuracy bound holds with the load overrunning (measured 6.9 mrad: the
     acceleration observer takes up the unknown torque, docs/control.md, "Adaptation")."""
     z1 = runs["offside"]["z1"].to_numpy()
     assert np.max(np.abs(z1)) < 0.01 and abs(z1[-1]) < 1e-3
