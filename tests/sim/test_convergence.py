@@ -6,14 +6,14 @@ and of the run with 40 fixed substeps (docs/engine.md, "Accuracy").
 times its substeps (a split period split at the same time). The runs, picked by
 measurement on the CLI's 40-run matrix (``python benchmarks/convergence.py``):
 
-* ``fast_25kg_offside``: the nominal fast move with 25 kg, whose off-side peak (75.2 kPa
+* ``fast_25kg_offside``: the nominal fast move with 25 kg, whose off-side peak (73.5 kPa
   at every finer step) must stay under 250 kPa; the stability bound alone (one RK4 step
-  per period where a valve crosses its deadband) leaves 1.8 kPa of it;
+  per period where a valve crosses its deadband) leaves its final |z1| 1.1 % off;
 * ``fast_25kg_ls_offside``: the load-sensing pump's pressure rate jumps where a supply
   path crosses its deadband; a split that let either side's RK4 stages see the other's
   rate moves its off-side peak (240 kPa) by several kPa;
-* ``fast_0kg_constp0``: the run the stability bound alone misses most, its final |z1|
-  18 % from the converged figure.
+* ``fast_0kg_constp0``: the other controller's structure, on the move whose final |z1|
+  the stability bound alone leaves 1.1 % off too.
 
 Each controller and supply compiles its own engine structures. The matrix's other runs
 are within the bound too, but for metrics that are ill-conditioned (they move out of it
