@@ -432,7 +432,7 @@ _CORNERS = {c: _perturbed(*c) for c in ((0.7, 0.85, 1.2), (0.7, 1.15, 1.2))}
 def test_offside_robust_to_model_error(traj, mL, corner):
     """Plant beta x0.7/x1.3, every flow gain x0.85/x1.15, Gc0 and Df
     x0.8/x1.2 off the controller's model, 30 N m Coulomb friction in the plant only,
-    payload unknown: the paper's max |z1| < 0.01 rad (measured 4.9, 4.6 and 2.9
+    payload unknown: the paper's max |z1| < 0.01 rad (measured 6.9, 6.9 and 4.8
     mrad) and final |z1| < 1 mrad."""
     f = _run("offside", traj, mL, _CORNERS[corner])
     assert f["z1"].abs().max() < 0.01
