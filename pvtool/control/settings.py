@@ -44,8 +44,11 @@ class ArcGains:
     copied into SI, left the estimates frozen; the rates here are normalised (module
     docstring) and come from the procedure of ``benchmarks/tune_adaptation.py``:
 
-    Only th1 (the payload) adapts: the rate makes an unknown 25 kg payload cross the
-    half-width of th1's box in 0.1 s at the initial adaptation speed. The others are held
+    Only th1 (the payload) adapts, at a quarter of the rate that would make an unknown
+    25 kg payload cross the half-width of th1's box in 0.1 s at the initial adaptation
+    speed: the faster rate tracks the nominal rig better but on off-model corners let
+    the off-side pressure oscillate and th1 swing between its bounds (docs/control.md,
+    "Adaptation"). The others are held
     (rate 0), each for a measured reason (docs/control.md, "Adaptation"):
 
     * th4 (beta) went from one projection bound to the other 56 times on the nominal
