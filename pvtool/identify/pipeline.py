@@ -21,9 +21,12 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
+
+import numpy as np
 
 from pvtool.errors import InputError
 from pvtool.fileio import file_sha256
@@ -32,6 +35,7 @@ from pvtool.identify.estimation.preprocess import Prepared, prepare
 from pvtool.identify.evaluation.crossval import leave_one_log_out
 from pvtool.identify.evaluation.validate import validate
 from pvtool.identify.readers import ReadOptions, read_log
+from pvtool.identify.readers.plausibility import check_physics, rate_notices
 from pvtool.identify.results.build import Findings, build_summary
 from pvtool.identify.results.summary import IdentificationSummary, InputFile, Timing
 from pvtool.identify.settings import IdentifySettings
@@ -115,21 +119,22 @@ def identify(log_paths: Sequence[str | Path], rig: Rig, validation_path: str | P
 
     val_path = Path(validation_path) if validation_path is not None else None
     logs = _read_logs(log_paths, val_path, rig, read or ReadOptions(), step, settings)
-    fit = fit_logs(logs.preps, rig, settings, mark)
-    unc = uncertainty(fit.s1, fit.s2, fit.stacked, rig, settings)
-    fit = fit.lean()
-    clock.mark("uncertainty")
-    val = None
-    if logs.val_prep is not None:
-        val = validate(logs.val_prep, fit.ident_rig, fit.model, settings)
-        step("validation")
-    full = _full_log_fits(logs, fit, settings) if fit.subset.used else None
-    step("validation on the full logs" if fit.subset.used else "summary")
-    clock.mark("validation")
-    folds = None
-    if cross_validate and len(logs.preps) >= 2:
-        folds = leave_one_log_out(logs.preps, rig, settings, step)
-    clock.mark("folds")
+    with singular_as_input_error(log_paths):
+        fit = fit_logs(logs.preps, rig, settings, mark)
+        unc = uncertainty(fit.s1, fit.s2, fit.stacked, rig, settings)
+        fit = fit.lean()
+        clock.mark("uncertainty")
+        val = None
+        if logs.val_prep is not None:
+            val = validate(logs.val_prep, fit.ident_rig, fit.model, settings)
+            step("validation")
+        full = _full_log_fits(logs, fit, settings) if fit.subset.used else None
+        step("validation on the full logs" if fit.subset.used else "summary")
+        clock.mark("validation")
+        folds = None
+        if cross_validate and len(logs.preps) >= 2:
+            folds = leave_one_log_out(logs.preps, rig, settings, step)
+        clock.mark("folds")
     notices = [*logs.notices, *fit_notices(fit, settings)]
     if fit.subset.used:
         notices.insert(0, fit.subset.text([p.name for p in logs.paths]))
@@ -142,6 +147,23 @@ def identify(log_paths: Sequence[str | Path], rig: Rig, validation_path: str | P
         notices=tuple(notices), timing=_timing(clock, folds is not None))
     summary = build_summary(findings, settings)
     return IdentifyResult(model=fit.ident_rig, summary=summary, notices=tuple(notices))
+
+
+@contextmanager
+def singular_as_input_error(paths: Sequence[Path]) -> Iterator[None]:
+    """A singular system in the fit (numpy's LinAlgError, the data unable to determine
+    the parameters) as an InputError naming the logs and the likely causes: never an
+    internal error."""
+    try:
+        yield
+    except np.linalg.LinAlgError as err:
+        names = ", ".join(p.name for p in paths)
+        raise InputError(
+            f"{names}: the fit's equations are singular ({err}): the logs do not determine "
+            "the parameters. Likely causes: a channel in the wrong unit or scaled "
+            "(check the pressure units and a channel map's scale), a chamber pressure "
+            "that does not follow the valves (a wrong or constant channel), or too little "
+            "excitation (docs/rig-logs.md, \"Recommended excitation\")") from None
 
 
 def _timing(clock: _Clock, folds: bool) -> Timing:
@@ -178,7 +200,9 @@ def _read_logs(paths: list[Path], val_path: Path | None, rig: Rig, read: ReadOpt
     preps: list[Prepared] = []
     for path in [*paths, *([val_path] if val_path is not None else [])]:
         log = read_log(path, options=read)
-        notices += [f"{path.name}: {n}" for n in log.notices]
+        checks = [*check_physics(log, rig), *rate_notices(
+            log, rig, settings.preprocess.sg_window_s, settings.preprocess.sg_order)]
+        notices += [f"{path.name}: {n}" for n in (*log.notices, *checks)]
         preps.append(prepare(log, rig, settings.preprocess))
         step(f"read {path.name}")
     for p in preps:

@@ -26,6 +26,7 @@ from pvtool.identify.readers.channelmap import ChannelMap, ChannelSpec
 from pvtool.identify.readers.options import ReadOptions
 from pvtool.identify.readers.riglog import (
     COLUMNS,
+    CONSTANT,
     REQUIRED_COLUMNS,
     RigLog,
     Table,
@@ -99,7 +100,7 @@ def resolve(src: Source, found: FileChannels, chmap: ChannelMap | None) -> Selec
             spec = ChannelSpec(signal, name if name in found.names else None)
             unit = _file_unit(src, found, name, signal) if name in found.names else None
         elif spec.value is not None:
-            name, unit = f"{signal} = {spec.value:g} (constant)", None
+            name, unit = f"{signal} = {spec.value:g}{CONSTANT}", None
         else:
             name = spec.channel
             if name not in found.names:
@@ -123,11 +124,13 @@ def resolve(src: Source, found: FileChannels, chmap: ChannelMap | None) -> Selec
 
 def select(src: Source, sel: Selection, values: Mapping[str, pd.Series | np.ndarray],
            found: FileChannels) -> tuple[pd.DataFrame, list[str]]:
-    """The table's frame (one column per ``sel.names``, calibrated) and the notices of the
+    """The table's frame (one column per ``sel.names``, calibrated; ``attrs["rates"]``:
+    the rate, Hz, of each channel resampled onto the time base) and the notices of the
     time column read from date-times or epoch seconds and of the resampling
     (``sel.units`` then gives the time column's unit after the conversion)."""
     channels = {n: values[c] for n, c in sel.channel_of.items()}
     notices = []
+    rates: dict[str, float] = {}
     t_name = next((n for n in sel.names if n in channels and n in sel.specs
                    and sel.specs[n].signal == "t"), None)
     if t_name is not None:
@@ -141,7 +144,9 @@ def select(src: Source, sel: Selection, values: Mapping[str, pd.Series | np.ndar
                    if n in sel.specs or sel.channel_of[n] in found.times}
         times = {n: found.times[sel.channel_of[n]] for n in numeric
                  if sel.channel_of[n] in found.times}
-        on_base, base, notice = on_common_time(src, numeric, times)
+        held = {n for n in numeric if n in sel.specs
+                and COLUMN_QUANTITIES.get(sel.specs[n].signal) == "voltage"}
+        on_base, base, notice, rates = on_common_time(src, numeric, times, held)
         notices += [notice] if notice else []
         channels = {n: on_base[n] for n in on_base}
         if TIME_BASE in sel.names and TIME_BASE not in sel.channel_of:
@@ -162,7 +167,9 @@ def select(src: Source, sel: Selection, values: Mapping[str, pd.Series | np.ndar
                 * spec.scale + spec.offset
         elif name in channels:
             columns[name] = channels[name]
-    return pd.DataFrame(columns), notices
+    frame = pd.DataFrame(columns)
+    frame.attrs["rates"] = rates
+    return frame, notices
 
 
 def checked_channels(src: Source, found: FileChannels,
@@ -186,7 +193,8 @@ def table_of(src: Source, sel: Selection, frame: pd.DataFrame, metadata: dict[st
     bases = [b for n, b in zip(sel.names, sel.bases, strict=True) if n in frame.columns]
     return Table(frame=frame, names=names, bases=bases,
                  units={n: sel.units[n] for n in names}, metadata=metadata,
-                 payload_kg=payload_kg, notices=tuple(notices))
+                 payload_kg=payload_kg, notices=tuple(notices),
+                 rates=dict(frame.attrs.get("rates", {})))
 
 
 def _resolve_by_name(src: Source, found: FileChannels) -> Selection:

@@ -14,6 +14,7 @@ parse.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -38,6 +39,9 @@ COLUMNS: tuple[str, ...] = ("t", "q2", "P1", "P2", "Ps", "Pt", "v1", "v2", "v3",
 
 REQUIRED_COLUMNS: tuple[str, ...] = tuple(c for c in COLUMNS if c != "Pt")
 """Columns a rig log must have (``Pt`` is optional and defaults to 0 Pa)."""
+
+CONSTANT = " (constant)"
+"""End of the column name of a signal the channel map makes a constant."""
 
 MIN_ROWS = 10
 """Fewest data rows a usable log has."""
@@ -85,6 +89,13 @@ class RigLog:
     jitter : float
         ``max |dt - sample_time| / sample_time`` over the time steps (steps across dropped
         rows excluded), dimensionless.
+    channels : dict of str to (str, str)
+        Per signal read from a channel (not a constant, not ``Pt`` left out): the
+        channel's name in the file and its text for messages (``column 'P_head' (P1)``).
+    units : dict of str to str
+        The unit each of those channels was read in (the SI unit when none was given).
+    rates : dict of str to float
+        Sample rate, Hz, of each signal's channel resampled onto the time base.
     """
 
     path: Path
@@ -95,6 +106,9 @@ class RigLog:
     notices: tuple[str, ...]
     sample_time: float
     jitter: float
+    channels: dict[str, tuple[str, str]] = dataclasses.field(default_factory=dict)
+    units: dict[str, str] = dataclasses.field(default_factory=dict)
+    rates: dict[str, float] = dataclasses.field(default_factory=dict)
 
 
 @dataclass(frozen=True, eq=False)
@@ -105,7 +119,8 @@ class Table:
     column names as in the file, ``bases`` and ``units`` as :func:`checked_columns`
     returns them; ``metadata``: the file's ``key = value`` metadata; ``payload_kg``: as
     :func:`payload_of` returns it (kg or None); ``notices``: the reader's notices (e.g.
-    channels resampled).
+    channels resampled); ``rates``: the rate (Hz) of each column resampled onto the time
+    base.
     """
 
     frame: pd.DataFrame
@@ -115,6 +130,7 @@ class Table:
     metadata: dict[str, str]
     payload_kg: float | None
     notices: tuple[str, ...] = ()
+    rates: dict[str, float] = dataclasses.field(default_factory=dict)
 
 
 def check_v_range(v_range: tuple[float, float]) -> tuple[float, float]:
@@ -285,9 +301,13 @@ def checked_log(src: Source, table: Table, *, drop_bad_rows: bool,
         columns[c] = si[c] if c in si else np.zeros(rows.size)
     for e in extras:
         columns[e] = frame[e].iloc[rows].reset_index(drop=True)
+    read = [c for c in present if not col_of[c].endswith(CONSTANT)]
     return RigLog(path=src.path, data=pd.DataFrame(columns), metadata=table.metadata,
                   payload_kg=table.payload_kg, extra_columns=extras, notices=tuple(notices),
-                  sample_time=sample_time, jitter=jitter)
+                  sample_time=sample_time, jitter=jitter,
+                  channels={c: (col_of[c], src.column(col_of[c])) for c in read},
+                  units={c: units[col_of[c]] or SI_UNITS[COLUMN_QUANTITIES[c]] for c in read},
+                  rates={c: table.rates[col_of[c]] for c in present if col_of[c] in table.rates})
 
 
 def _check_row_count(src: Source, n_rows: int) -> None:

@@ -2,14 +2,19 @@
 MDF4 and ControlDesk files give each channel its own time axis).
 
 The time base is the time axis of the fastest channel in use, cut to the span that every
-timed channel covers; the other channels are interpolated linearly onto it. Channels
-without a time axis must have as many samples as the fastest one. The notice says which
-channels were resampled from which rate.
+timed channel covers (a command's span ends a sample period after its last stamp, less
+half a base step). Measured channels (pressures, the angle) are interpolated linearly
+onto it; the valve commands, piecewise constant as the drivers hold them, by zero-order
+hold: each command holds from its time stamp until the next (a base sample up to half a
+base step before a stamp counts as its own: time-stamp jitter). Channels without a time
+axis must have as many samples as the fastest one. The notice says which channels were
+resampled from which rate and how; the rate of each is returned for the warnings of
+:mod:`~pvtool.identify.readers.plausibility`.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
 
 import numpy as np
 from numpy.typing import NDArray
@@ -19,8 +24,9 @@ from pvtool.identify.readers.source import Source, plural
 Array = NDArray[np.float64]
 
 
-def on_common_time(src: Source, values: Mapping[str, Array], times: Mapping[str, Array]
-                   ) -> tuple[dict[str, Array], Array, str | None]:
+def on_common_time(src: Source, values: Mapping[str, Array], times: Mapping[str, Array],
+                   held: Collection[str] = ()
+                   ) -> tuple[dict[str, Array], Array, str | None, dict[str, float]]:
     """Put ``values`` (channel -> samples) on one time base.
 
     Parameters
@@ -31,6 +37,8 @@ def on_common_time(src: Source, values: Mapping[str, Array], times: Mapping[str,
         The channels in use, numbers.
     times : mapping of str to array
         The time axis (s) of each channel that has one (at least one of ``values``).
+    held : collection of str
+        The channels resampled by zero-order hold (the commands); the others linearly.
 
     Returns
     -------
@@ -40,6 +48,8 @@ def on_common_time(src: Source, values: Mapping[str, Array], times: Mapping[str,
         The time base, s.
     notice : str or None
         What was resampled (None: every channel was on the base already).
+    rates : dict of str to float
+        The sample rate (Hz) of each resampled channel as recorded.
 
     Raises
     ------
@@ -49,8 +59,12 @@ def on_common_time(src: Source, values: Mapping[str, Array], times: Mapping[str,
     """
     timed = {n: _checked_axis(src, n, times[n], values[n]) for n in values if n in times}
     fastest = min(timed, key=lambda n: (_step(timed[n]), list(timed).index(n)))
-    start = max(float(t[0]) for t in timed.values())
-    end = min(float(t[-1]) for t in timed.values())
+    half = 0.5 * _step(timed[fastest])
+    # a held command covers its sample period after its last stamp (and the jitter
+    # before its first)
+    start = max(float(t[0]) - (half if n in held else 0.0) for n, t in timed.items())
+    end = min(float(t[-1]) + (_step(t) - half if n in held else 0.0)
+              for n, t in timed.items())
     if not start < end:
         raise src.error(None, None, "the channels' time axes do not overlap "
                         f"(latest start {start:.6g} s, earliest end {end:.6g} s)")
@@ -58,7 +72,8 @@ def on_common_time(src: Source, values: Mapping[str, Array], times: Mapping[str,
     keep = (axis >= start) & (axis <= end)
     base = axis[keep]
     out: dict[str, Array] = {}
-    resampled: list[str] = []
+    resampled: dict[str, list[str]] = {"linear interpolation": [], "zero-order hold": []}
+    rates: dict[str, float] = {}
     for name, v in values.items():
         t = timed.get(name)
         if t is None:
@@ -69,19 +84,34 @@ def on_common_time(src: Source, values: Mapping[str, Array], times: Mapping[str,
         elif t is axis or (t.size == axis.size and np.array_equal(t, axis)):
             out[name] = v[keep]
         else:
-            out[name] = np.interp(base, t, v)
-            resampled.append(f"{name!r} ({_rate(t)})")
-    if not resampled and base.size == axis.size:
-        return out, base, None
+            hold = name in held
+            out[name] = zero_order_hold(base, t, v, _step(axis)) if hold \
+                else np.interp(base, t, v)
+            resampled["zero-order hold" if hold else "linear interpolation"].append(
+                f"{name!r} ({_rate(t)})")
+            rates[name] = 1.0 / _step(t)
+    if not rates and base.size == axis.size:
+        return out, base, None, rates
     notice = (f"channels resampled onto the fastest common time base, "
               f"{_step(axis) * 1e3:.4g} ms ({_rate(axis)}) of channel {fastest!r}, "
               f"{base[0]:.6g}-{base[-1]:.6g} s")
-    if resampled:
-        notice += ", by linear interpolation: " + ", ".join(resampled)
+    for how, names in resampled.items():
+        if names:
+            what = " (commands, held between their samples)" if how == "zero-order hold" \
+                else ""
+            notice += f"; by {how}{what}: " + ", ".join(names)
     if base.size < axis.size:
         notice += (f"; {plural(axis.size - base.size, 'sample')} outside the common span "
                    "left out")
-    return out, base, notice
+    return out, base, notice, rates
+
+
+def zero_order_hold(base: Array, t: Array, v: Array, base_step: float) -> Array:
+    """``v`` (samples at the times ``t``, s) held from each time stamp until the next, at
+    the times ``base``; a base time up to half ``base_step`` (s) before a stamp takes that
+    stamp's value (time-stamp jitter)."""
+    k = np.searchsorted(t, base + 0.5 * base_step, side="right") - 1
+    return np.asarray(v)[np.clip(k, 0, t.size - 1)]
 
 
 def _checked_axis(src: Source, name: str, t: Array, v: Array) -> Array:
