@@ -19,10 +19,12 @@ from dataclasses import dataclass, field
 @dataclass
 class Output:
     """Text a command produced: ``lines`` for standard output, ``notices`` (without the
-    ``note: `` prefix) for standard error."""
+    ``note: `` prefix) for standard error; ``data``: an output written to standard
+    output (``--out -``), as is; the ``lines`` then go to standard error."""
 
     lines: list[str] = field(default_factory=list)
     notices: list[str] = field(default_factory=list)
+    data: str | None = None
 
     def extend(self, other: Output) -> None:
         """Append another command's text."""

@@ -139,15 +139,16 @@ class ValveIdentification:
 
 @dataclass(frozen=True)
 class ModelIdentification:
-    """``[identification]`` of a model file: beta's standard error (Pa), status and
-    95 % interval, the valves by name, and alpha0's standard error (-), status and interval
-    (None, "" and None in a file written before the air was identified)."""
+    """``[identification]`` of a model file: whether beta was identified, its standard
+    error (Pa), status and 95 % interval, the valves by name, and of alpha0 the same
+    (False, None, "" and None in a file written before the air was identified)."""
 
     beta_identified: bool
     beta_stderr: float | None
     beta_status: str
     beta_ci95: tuple[float, float] | None
     valves: dict[str, ValveIdentification]
+    alpha0_identified: bool = False
     alpha0_stderr: float | None = None
     alpha0_status: str = ""
     alpha0_ci95: tuple[float, float] | None = None
@@ -215,6 +216,8 @@ def load_identification(path: str | Path) -> ModelIdentification | None:
         beta_status=_get(src, doc, "beta_status", w, str),
         beta_ci95=_pair(src, doc, "beta_ci95", w), valves=valves,
         **({} if "alpha0_status" not in doc else {
+            "alpha0_identified": bool(_get(src, doc, "alpha0_identified", w, bool))
+            if "alpha0_identified" in doc else False,
             "alpha0_stderr": _num(src, f"{w}.alpha0_stderr", _get(src, doc, "alpha0_stderr", w)),
             "alpha0_status": _get(src, doc, "alpha0_status", w, str),
             "alpha0_ci95": _pair(src, doc, "alpha0_ci95", w)}))
