@@ -6,63 +6,32 @@ from __future__ import annotations
 
 import logging
 import sys
-import traceback
-from collections.abc import Callable
-from dataclasses import dataclass
-from functools import wraps
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated
 
 import typer
 
+from pvtool.cliflags import CliState, GlobalFlagsGroup
+from pvtool.cliflags import guarded as _guarded
 from pvtool.cliflags import print_defaults as _print_defaults
+from pvtool.cliflags import print_output as _print
+from pvtool.cliflags import printer as _printer
 from pvtool.cliflags import show_version as _version
-from pvtool.commands import Output
+from pvtool.cliflags import state as _state
 from pvtool.control.registry import controller_names, matrix_controllers
-from pvtool.errors import PvtoolError
-from pvtool.fileio import NO_SPACE, output_file
+from pvtool.fileio import output_file
 from pvtool.interrupt import sigterm_as_interrupt
 
 app = typer.Typer(
     name="pvtool",
     help="Identify, simulate and report on programmable-valve hydraulic booms.",
     no_args_is_help=True,
-    add_completion=False,
+    add_completion=True,  # --install-completion, --show-completion (typer's)
     pretty_exceptions_enable=False,
+    rich_markup_mode=None,  # click's help: paragraphs reflowed, no <bool> on flags
+    context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100},
+    cls=GlobalFlagsGroup,  # -q and --debug after the subcommand too
 )
-
-
-@dataclass(frozen=True)
-class CliState:
-    """Global options, kept in typer's context object (``ctx.obj``)."""
-
-    debug: bool = False
-    quiet: bool = False
-
-
-def _state(ctx: typer.Context | None) -> CliState:
-    """The global options of the command being run (children see their parent's)."""
-    obj = ctx.obj if ctx is not None else None
-    return obj if isinstance(obj, CliState) else CliState()
-
-
-def _printer(ctx: typer.Context) -> Callable[[Output], None]:
-    """Printing of a command's text: notices on stderr (unless --quiet), lines on stdout."""
-    quiet = _state(ctx).quiet
-
-    def emit(out: Output) -> None:
-        if not quiet:
-            for note in out.notices:
-                typer.echo(f"note: {note}", err=True)
-        for line in out.lines:
-            typer.echo(line)
-
-    return emit
-
-
-def _print(ctx: typer.Context, out: Output) -> None:
-    """Print a command's text (see :func:`_printer`)."""
-    _printer(ctx)(out)
 
 
 @app.callback()
@@ -79,54 +48,15 @@ def main(
     logging.basicConfig(level=logging.WARNING, format="pvtool: %(message)s", stream=sys.stderr)
 
 
-def _guarded(fn: Callable[..., Any]) -> Callable[..., Any]:
-    """Map pvtool errors to one-line messages and exit codes (2 input, 1 numerical)."""
-
-    @wraps(fn)
-    def wrapper(*args: Any, **kwargs: Any) -> Any:
-        debug = _state(kwargs.get("ctx")).debug
-        try:
-            return fn(*args, **kwargs)
-        except typer.Exit:
-            raise
-        except PvtoolError as err:
-            if debug:
-                traceback.print_exc()
-            typer.echo(f"error: {err}", err=True)
-            raise typer.Exit(err.exit_code) from None
-        except KeyboardInterrupt:
-            typer.echo("interrupted", err=True)
-            raise typer.Exit(130) from None
-        except OSError as err:
-            if err.errno not in NO_SPACE:
-                raise _internal(err, debug) from None
-            if debug:
-                traceback.print_exc()
-            typer.echo(f"error: no space left writing {err.filename or 'an output'}", err=True)
-            raise typer.Exit(1) from None
-        except Exception as err:  # internal failure: short message unless --debug
-            raise _internal(err, debug) from None
-
-    return wrapper
-
-
-def _internal(err: Exception, debug: bool) -> typer.Exit:
-    """Print an internal failure (a short line unless ``debug``); the exit to raise."""
-    if debug:
-        traceback.print_exception(err)
-    typer.echo(f"internal error: {type(err).__name__}: {err} (rerun with --debug)", err=True)
-    return typer.Exit(1)
-
-
-@app.command()
+@app.command(short_help="Simulate the closed loop to a CSV (or the paper's matrix).")
 @_guarded
 def simulate(
     ctx: typer.Context,
     model: Annotated[Path, typer.Option("--model", "--rig",
                                         help="Identified model or rig TOML: the controller's "
                                              "model, and the plant unless --plant is given.")],
-    out: Annotated[str, typer.Option("--out", help="Output CSV (one run) or folder "
-                                                    "(--matrix).")],
+    out: Annotated[str, typer.Option("--out", help="Output CSV (one run; - for standard "
+                                                    "output) or folder (--matrix).")],
     trajectory: Annotated[str, typer.Option(help="Preset (slow, fast) or a trajectory TOML.")
                           ] = "slow",
     payload: Annotated[str, typer.Option(help="Payload in kg (unknown to the controller), "
@@ -182,7 +112,7 @@ def simulate(
     _print(ctx, run_simulate(opts, terminal(_state(ctx).quiet, lines=False)))
 
 
-@app.command()
+@app.command(short_help="Monte Carlo or Sobol sweep over uncertain plant parameters.")
 @_guarded
 def sweep(
     ctx: typer.Context,
@@ -218,7 +148,7 @@ def sweep(
     _print(ctx, sweep_output(run_sweep(opts, terminal(_state(ctx).quiet)), out))
 
 
-@app.command()
+@app.command(short_help="The energy floor of a move (CasADi + IPOPT).")
 @_guarded
 def floor(
     ctx: typer.Context,
@@ -246,7 +176,7 @@ def floor(
                                        max_iter=max_iter, starts=starts)))
 
 
-@app.command()
+@app.command(short_help="HTML and/or PDF report of a run matrix.")
 @_guarded
 def report(
     ctx: typer.Context,
@@ -274,7 +204,7 @@ def report(
                                          generated, force, tuple(floor or ()))).output)
 
 
-@app.command()
+@app.command(short_help="Export an identified model for MATLAB/Simulink.")
 @_guarded
 def export(
     ctx: typer.Context,
@@ -282,7 +212,8 @@ def export(
     format: Annotated[str, typer.Option("--format", help="mat (MATLAB struct), csv (the "
                                         "tables) or flowmap (CSV of Q(dP, command)).")],
     out: Annotated[str | None, typer.Option(help="Output file (default: the model path "
-                                                  "with .mat / .csv).")] = None,
+                                                  "with .mat / .csv; - for standard "
+                                                  "output, csv and flowmap).")] = None,
     force: Annotated[bool, typer.Option(help="Replace an existing output.")] = False,
 ) -> None:
     """Export an identified model's flow tables, deadbands, bulk modulus and their
@@ -296,7 +227,7 @@ def export(
     _print(ctx, run_export(opts).output)
 
 
-@app.command()
+@app.command(short_help="Write synthetic rig logs from a truth rig.")
 @_guarded
 def synth(
     ctx: typer.Context,
@@ -317,19 +248,21 @@ def synth(
     _print(ctx, run_synth(opts, terminal(_state(ctx).quiet)).output)
 
 
-@app.command()
+@app.command(short_help="Identify the valve flow maps and the bulk modulus from rig logs.")
 @_guarded
 def identify(
     ctx: typer.Context,
     logs: Annotated[list[Path], typer.Argument(
         help="Rig logs: text (.csv, .csv.gz, TSV; separator and decimal mark detected), "
-             'MATLAB .mat, TDMS, MDF4 or Parquet (docs/rig-logs.md, "Formats").')],
+             'MATLAB .mat, TDMS, MDF4 or Parquet (docs/rig-logs.md, "Formats"); - reads '
+             "one from standard input.")],
     rig: Annotated[Path, typer.Option(help="Nominal rig TOML (start values, fixed data).")],
-    out: Annotated[str, typer.Option(help="Output model TOML.")],
+    out: Annotated[str, typer.Option(help="Output model TOML (- for standard output).")],
     validate: Annotated[Path | None, typer.Option(help="Held-out log for validation.")
                         ] = None,
     summary: Annotated[str | None, typer.Option(help="Output JSON with every figure (for "
-                                                      "pvtool report --identify).")] = None,
+                                                      "pvtool report --identify; - for "
+                                                      "standard output).")] = None,
     drop_bad_rows: Annotated[bool, typer.Option(help="Drop rows with missing values "
                                                      "instead of refusing the log.")] = False,
     date: Annotated[str | None, typer.Option(help="Date recorded in the model's provenance "
@@ -372,7 +305,7 @@ def identify(
     _print(ctx, run_identify(opts, terminal(_state(ctx).quiet)).output)
 
 
-@app.command()
+@app.command(short_help="Identify, simulate and report on the bundled data.")
 @_guarded
 def demo(
     ctx: typer.Context,
@@ -401,7 +334,7 @@ def demo(
              terminal(quiet, lines=False), emit=_printer(ctx))
 
 
-@app.command()
+@app.command(short_help="Print the skeleton of a channel map for a log.")
 @_guarded
 def columns(ctx: typer.Context, log: Annotated[Path, typer.Argument(
         help="Rig log of any format that identify reads.")]) -> None:

@@ -3,7 +3,13 @@ summary.json), and report a short result table."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import shutil
+import sys
+import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -21,6 +27,11 @@ from pvtool.model.params import VALVE_NAMES
 from pvtool.model.rigfile import load_rig
 from pvtool.model.valves import full_open_gain
 from pvtool.progress import ProgressFactory, silent
+
+#: A log, ``--out`` or ``--summary`` of standard input or output.
+STDIN = Path("-")
+#: The name of standard input in the messages and the provenance.
+STDIN_LABEL = "<stdin>"
 
 
 @dataclass(frozen=True)
@@ -171,9 +182,44 @@ def run_identify(opts: IdentifyOptions, progress: ProgressFactory = silent
     """
     if not opts.logs:
         raise InputError("identify: give at least one log file")
-    outputs = [opts.out] + ([opts.summary] if opts.summary is not None else [])
+    if opts.logs.count(STDIN) > 1:
+        raise InputError("identify: '-' (standard input) given more than once")
+    if opts.validate == STDIN:
+        raise InputError("--validate -: give the held-out log as a file (standard input "
+                         "is for one identification log)")
+    if opts.out == STDIN and opts.summary == STDIN:
+        raise InputError("--out - and --summary -: only one output can go to standard "
+                         "output")
+    outputs = [p for p in (opts.out, opts.summary) if p is not None and p != STDIN]
     check_outputs(outputs, [*opts.logs, opts.rig, opts.validate, opts.columns, opts.settings],
                   opts.force)
+    with stdin_as_file(opts.logs) as logs:
+        return _identified(dataclasses.replace(opts, logs=logs), progress)
+
+
+@contextmanager
+def stdin_as_file(logs: tuple[Path, ...]) -> Iterator[tuple[Path, ...]]:
+    """``logs`` with ``-`` (standard input) buffered to a file ``stdin`` in a private
+    temporary folder (mode 0700, removed after), which the readers need to seek; its
+    path in the messages is ``<stdin>``."""
+    if STDIN not in logs:
+        yield logs
+        return
+    folder = Path(tempfile.mkdtemp(prefix="pvtool-stdin-"))
+    path = folder / "stdin"
+    try:
+        with open(path, "wb") as fh:
+            shutil.copyfileobj(sys.stdin.buffer, fh)
+        try:
+            yield tuple(path if p == STDIN else p for p in logs)
+        except InputError as err:
+            raise InputError(str(err).replace(str(path), STDIN_LABEL)) from None
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def _identified(opts: IdentifyOptions, progress: ProgressFactory) -> IdentifyOutcome:
+    """:func:`run_identify` once the logs are files."""
     sep, decimal = check_dialect("identify", opts.separator, opts.decimal)
     read = ReadOptions(columns=opts.columns, separator=sep, decimal=decimal,
                        drop_bad_rows=opts.drop_bad_rows)
@@ -186,14 +232,27 @@ def run_identify(opts: IdentifyOptions, progress: ProgressFactory = silent
         result = identify(list(opts.logs), rig, opts.validate, progress=advance,
                           other_inputs=others, read=read,
                           cross_validate=opts.cross_validate, settings=settings)
+    result = _labelled(result)
+    texts = {opts.out: model_toml(result, opts.date)}
+    if opts.summary is not None:
+        texts[opts.summary] = json.dumps(result.summary.to_dict(), indent=1,
+                                         allow_nan=False) + "\n"
     # Both outputs renamed at the end, or neither (e.g. a full disk).
     with output_set(force=opts.force) as outs:
-        outs.stage(opts.out).write_text(model_toml(result, opts.date), encoding="utf-8")
-        if opts.summary is not None:
-            outs.stage(opts.summary).write_text(
-                json.dumps(result.summary.to_dict(), indent=1, allow_nan=False) + "\n",
-                encoding="utf-8")
+        for path, text in texts.items():
+            if path != STDIN:
+                outs.stage(path).write_text(text, encoding="utf-8")
     lines = result_table(result)
-    lines.append(f"wrote {opts.out}" + (f" and {opts.summary}" if opts.summary is not None
-                                         else ""))
-    return IdentifyOutcome(result, Output(lines, list(result.notices)))
+    files = [str(p) for p in texts if p != STDIN]
+    lines += [f"wrote {' and '.join(files)}"] if files else []
+    return IdentifyOutcome(result, Output(lines, list(result.notices), data=texts.get(STDIN)))
+
+
+def _labelled(result: IdentifyResult) -> IdentifyResult:
+    """``result`` with a log read from standard input named ``<stdin>`` among the inputs
+    (not its temporary file)."""
+    inputs = tuple(dataclasses.replace(i, path=STDIN_LABEL) if Path(i.path).name == "stdin"
+                   and Path(i.path).parent.name.startswith("pvtool-stdin-") else i
+                   for i in result.summary.inputs)
+    return dataclasses.replace(result, summary=dataclasses.replace(result.summary,
+                                                                   inputs=inputs))

@@ -1,5 +1,6 @@
-"""``pvtool simulate``: one closed-loop run to a CSV, or the paper's scenario matrix (with
-the overrunning-load scenario) to a folder of CSVs and metrics.json.
+"""``pvtool simulate``: one closed-loop run to a CSV (``--out -``: standard output), or the
+paper's scenario matrix (with the overrunning-load scenario) to a folder of CSVs and
+metrics.json.
 
 ``--payload`` is a number (kg) or a piecewise-constant schedule ``0@0,25@4.8`` (kg @ s);
 ``--disturbance`` a number (N m) or a schedule ``0@0,0@1,1000@2`` (N m @ s), linear
@@ -8,6 +9,7 @@ between its points and holding the last value (:mod:`pvtool.sim.schedule`).
 
 from __future__ import annotations
 
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -30,12 +32,16 @@ from pvtool.sim.matrix import (
     matrix_files,
     overrunning_case,
     run_matrix,
+    with_mode_names,
     write_run_csv,
 )
 from pvtool.sim.metrics import run_metrics, summary_line
+from pvtool.sim.results import write_frame_csv
 from pvtool.sim.scenario import Scenario, run_scenario
 from pvtool.sim.schedule import Schedule, parse_schedule
 
+#: ``--out`` of standard output (one run).
+STDOUT = Path("-")
 #: Trajectories of the paper's matrix.
 MATRIX_TRAJECTORIES = ("slow", "fast")
 #: Trajectory of the matrix's overrunning-load scenario.
@@ -103,6 +109,9 @@ def run_simulate(opts: SimulateOptions, progress: ProgressFactory = silent) -> O
     model_rig = load_rig(opts.model)
     plant_rig = load_rig(opts.plant) if opts.plant else None
     settings = load_settings(opts.gains) if opts.gains else ControllerSettings()
+    if opts.matrix and opts.out == STDOUT:
+        raise InputError("--out -: --matrix writes a folder of runs, not one CSV; give a "
+                         "folder")
     if opts.matrix:
         extras = MatrixExtras(plant_rig, opts.plant, config, settings, opts.gains,
                               (opts.supply,) if opts.supply else MATRIX_SUPPLIES)
@@ -111,13 +120,21 @@ def run_simulate(opts: SimulateOptions, progress: ProgressFactory = silent) -> O
         out.lines.append(f"{len(res.runs)} runs in {res.wall_time:.2f} s of simulation; "
                          f"wrote {opts.out}/metrics.json")
         return out
-    check_outputs([opts.out], [opts.model, opts.plant, opts.gains], opts.force)
+    to_stdout = opts.out == STDOUT
+    if not to_stdout:
+        check_outputs([opts.out], [opts.model, opts.plant, opts.gains], opts.force)
     sc = Scenario(model=model_rig, trajectory=get_trajectory(opts.trajectory),
                   payload=payload, controller=opts.controller, plant=plant_rig,
                   disturbance=disturbance, settings=settings, supply=opts.supply)
     run = run_scenario(sc, config)
+    line = summary_line(sc.label, run_metrics(run.frame), run.wall_time)
+    if to_stdout:
+        with tempfile.TemporaryDirectory(prefix="pvtool-") as tmp:
+            path = Path(tmp) / "run.csv"
+            write_frame_csv(with_mode_names(run.frame), path, run_comments(sc, opts))
+            return Output([line], data=path.read_text(encoding="utf-8"))
     write_run_csv(run.frame, opts.out, run_comments(sc, opts), force=opts.force)
-    return Output([summary_line(sc.label, run_metrics(run.frame), run.wall_time)])
+    return Output([line])
 
 
 def run_comments(sc: Scenario, opts: SimulateOptions) -> tuple[str, ...]:
