@@ -5,7 +5,8 @@
 and compile the engine once per worker process into their own cache). Each chunk is one
 Dask task with a key naming the sweep and the chunk; a worker lost mid-task has its tasks
 rescheduled on the others by the scheduler, and since each chunk's result is written
-once, under its chunk number, no run is lost or counted twice.
+once, under its chunk number, no run is lost or counted twice; a warning names the lost
+worker and the chunks redone (:func:`report_lost_workers`).
 """
 
 from __future__ import annotations
@@ -16,6 +17,8 @@ from contextlib import ExitStack, contextmanager
 
 from pvtool.errors import InputError
 from pvtool.sweep.run import ChunkResult, ChunkTask, Executor, StartingExecutor, run_chunk
+
+log = logging.getLogger("pvtool.sweep")
 
 #: Install line named when dask.distributed is missing.
 DASK_EXTRA = "pip install 'pvtool[dask]'"
@@ -122,13 +125,39 @@ class DaskExecutor(StartingExecutor):
 
     def _results(self, tasks: tuple[ChunkTask, ...]) -> Iterator[ChunkResult]:
         client = self._client
-        futures = [client.submit(run_chunk, t, key=f"pvtool-sweep-{self.tag}-{t.index}",
-                                 pure=False) for t in tasks]
+        keys = {f"pvtool-sweep-{self.tag}-{t.index}": t.index for t in tasks}
+        futures = [client.submit(run_chunk, t, key=k, pure=False)
+                   for k, t in zip(keys, tasks, strict=True)]
+        seen: set = set()
         try:
             for fut in self._distributed.as_completed(futures):
+                report_lost_workers(client, keys, seen)
                 yield fut.result()
         finally:
+            report_lost_workers(client, keys, seen)
             client.cancel(futures)
+
+
+def report_lost_workers(client, keys: dict[str, int], seen: set) -> None:
+    """Log a warning for each worker the scheduler removed (its ``remove-worker`` events,
+    those in ``seen`` already told) with the chunks among ``keys`` (task key -> chunk)
+    that were on it and are run again on the other workers."""
+    try:
+        events = client.get_events("all")
+    except Exception:  # the scheduler gone at shutdown: nothing more to tell
+        return
+    for stamp, msg in events:
+        if not isinstance(msg, dict) or msg.get("action") != "remove-worker" \
+                or (stamp, msg.get("worker")) in seen:
+            continue
+        seen.add((stamp, msg.get("worker")))
+        lost = sorted(keys[k] for k in (*msg.get("processing-tasks", ()),
+                                        *msg.get("lost-computed-tasks", ())) if k in keys)
+        if lost or not msg.get("expected", False):
+            redone = (f"chunks {', '.join(map(str, lost))} redone on the other workers "
+                      "(each chunk's result is written once)" if lost
+                      else "none of this sweep's chunks was on it")
+            log.warning("dask worker %s lost: %s", msg.get("worker"), redone)
 
 
 def dask_executor(address: str, workers: int, tag: str) -> Executor:

@@ -60,9 +60,10 @@ def local(tmp_path_factory):
     return spec, model, folder
 
 
-def test_local_cluster_equals_local_path_with_a_worker_killed(cluster, local):
+def test_local_cluster_equals_local_path_with_a_worker_killed(cluster, local, caplog):
     """One sweep on a 2-worker LocalCluster (through its tcp:// address), one worker
-    killed (SIGKILL) after the first chunk: every run once, the local path's bytes."""
+    killed (SIGKILL) after the first chunk: every run once, the local path's bytes, and
+    a warning that the worker was lost and which chunks were redone."""
     spec, model, folder = local
     killed = []
 
@@ -79,6 +80,9 @@ def test_local_cluster_equals_local_path_with_a_worker_killed(cluster, local):
                            warm=False, execution="dask"),
                   dask_executor(cluster.scheduler_address, 0, "kill"), on_chunk=kill_one)
     assert killed
+    lost = [r.getMessage() for r in caplog.records if r.name == "pvtool.sweep"]
+    assert len(lost) == 1 and lost[0].startswith("dask worker tcp://127.0.0.1:") and (
+        "redone on the other workers" in lost[0] or "none of this sweep's" in lost[0]), lost
     f = read_table(folder / "kill").frame
     assert sorted(f["run"]) == list(range(20)) and out.ran == 20
     assert (f["status"] == "ok").all()
