@@ -16,7 +16,7 @@ from pvtool.commands import Output
 from pvtool.control.gainsfile import load_settings, settings_toml
 from pvtool.control.registry import controller_names
 from pvtool.control.settings import ControllerSettings
-from pvtool.control.trajectory import get_trajectory
+from pvtool.control.trajectory import check_angles, get_trajectory
 from pvtool.errors import InputError
 from pvtool.fileio import check_folder, check_outputs
 from pvtool.model.params import SUPPLY_MODELS, Rig
@@ -112,12 +112,17 @@ def run_simulate(opts: SimulateOptions, progress: ProgressFactory = silent) -> O
                          f"wrote {opts.out}/metrics.json")
         return out
     check_outputs([opts.out], [opts.model, opts.plant, opts.gains], opts.force)
-    sc = Scenario(model=model_rig, trajectory=get_trajectory(opts.trajectory),
+    trajectory = get_trajectory(opts.trajectory)
+    for rig, path in ((model_rig, opts.model), (plant_rig, opts.plant)):
+        if rig is not None:
+            check_angles(trajectory, rig, f"--trajectory {opts.trajectory} on {path}")
+    sc = Scenario(model=model_rig, trajectory=trajectory,
                   payload=payload, controller=opts.controller, plant=plant_rig,
                   disturbance=disturbance, settings=settings, supply=opts.supply)
     run = run_scenario(sc, config)
+    metrics = run_metrics(run.frame)  # non-finite figures: diverged, nothing written
     write_run_csv(run.frame, opts.out, run_comments(sc, opts), force=opts.force)
-    return Output([summary_line(sc.label, run_metrics(run.frame), run.wall_time)])
+    return Output([summary_line(sc.label, metrics, run.wall_time)])
 
 
 def run_comments(sc: Scenario, opts: SimulateOptions) -> tuple[str, ...]:

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from pvtool.commands import Output
+from pvtool.control.trajectory import check_angles
 from pvtool.errors import InputError
 from pvtool.fileio import physical
 from pvtool.model.rigfile import load_rig
@@ -63,6 +64,9 @@ def run_sweep(opts: SweepOptions, progress: ProgressFactory = silent) -> SweepOu
     :func:`sweep_output`)."""
     spec = load_spec(opts.spec, opts.samples, opts.seed)
     model = load_rig(opts.model)
+    for i, sc in enumerate(spec.scenarios):  # every run of a scenario has these angles
+        check_angles(sc.trajectory, model, f"{opts.spec}: scenario[{i}].trajectory "
+                                           f"{sc.trajectory_ref}")
     tag = f"{os.getpid()}-{abs(hash((str(opts.out), spec.seed))) % 10**8}"
     executor, where, warm = _executor(opts, tag)
     job = SweepJob(spec=spec, model=model, model_path=opts.model, out=physical(opts.out),

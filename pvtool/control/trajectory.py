@@ -59,6 +59,8 @@ import numpy as np
 from pvtool.control.move_profile import MoveProfile, move_profile
 from pvtool.errors import InputError
 from pvtool.fileio import write_text_atomic
+from pvtool.model.kinematics import cylinder_position
+from pvtool.model.params import Rig
 from pvtool.tomlfile import read_toml, table_lines
 
 __all__ = [
@@ -66,6 +68,7 @@ __all__ = [
     "MoveProfile",
     "TrajectorySample",
     "TrajectorySpec",
+    "check_angles",
     "evaluate",
     "get_trajectory",
     "load_trajectory_toml",
@@ -91,6 +94,11 @@ FIELD_UNITS: Mapping[str, str] = MappingProxyType(
 )
 
 _TABLE = "trajectory"
+#: Longest run, s: the engine keeps every 1 ms control period (about 0.7 MB of frame per
+#: simulated second, as much again while it runs), so 600 s (ten minutes, far beyond a
+#: move and its holds: the presets last 6 and 12 s) stays near 1 GB, and a typo such as
+#: t_end = 1e6 (many GB) is refused before anything is allocated.
+T_END_MAX = 600.0
 
 
 # --------------------------------------------------------------------------------------
@@ -117,7 +125,8 @@ class TrajectorySpec:
     t_down : float
         Start of the lowering, s; the raise must have finished by then.
     t_end : float
-        End of the run, s; the lowering must have finished by then.
+        End of the run, s; the lowering must have finished by then; at most
+        :data:`T_END_MAX`.
 
     Raises
     ------
@@ -167,6 +176,10 @@ class TrajectorySpec:
                 f"{label}: t_down = {self.t_down} s is before the raise ends at "
                 f"{raise_end:.6g} s (t_up {self.t_up} s + move {duration:.6g} s)"
             )
+        if self.t_end > T_END_MAX:
+            raise InputError(f"{label}: t_end = {self.t_end:g} s is longer than the "
+                             f"{T_END_MAX:g} s a run may last (its 1 ms log is kept in "
+                             "memory); give a shorter t_end")
         lower_end = self.t_down + duration
         if lower_end > self.t_end:
             raise InputError(
@@ -178,6 +191,23 @@ class TrajectorySpec:
     def profile(self) -> MoveProfile:
         """Segment durations and peaks of the raise (the lowering is its mirror)."""
         return move_profile(abs(self.dq), self.vmax, self.amax, self.jmax)
+
+
+def check_angles(spec: TrajectorySpec, rig: Rig, src: str = "") -> None:
+    """Refuse a trajectory whose angles, q0 and q0 + dq, leave the rig's working range
+    ``[geometry.q_min, geometry.q_max]`` (over which the rig file's check keeps the
+    piston inside its stroke): beyond it the piston would run past its end stop.
+    ``src`` names the trajectory's file (default: its name)."""
+    g = rig.geometry
+    where = src or f"trajectory {spec.name!r}"
+    for key, q in (("q0", spec.q0), ("q0 + dq", spec.q0 + spec.dq)):
+        if not g.q_min <= q <= g.q_max:
+            x = float(cylinder_position(q, g))
+            raise InputError(f"{where}: {key} = {q:.6g} rad is outside the rig's working "
+                             f"range [{g.q_min:g}, {g.q_max:g}] rad (geometry.q_min, "
+                             f"q_max; the piston would be at x_L = {x:.3g} m, outside "
+                             f"its stroke [0, {rig.cylinder.stroke:g}] m); give angles "
+                             "inside it")
 
 
 def move_duration(spec: TrajectorySpec) -> float:

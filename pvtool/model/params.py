@@ -228,3 +228,56 @@ class Rig:
     check_valves: CheckValves = CheckValves()
     friction: Friction = Friction()
     sensors: Sensors = Sensors()
+
+
+#: Plausible ranges of a rig's numbers: ``"table.key"`` (``valves.*``: each of v1..v5;
+#: a list: each entry) -> ``(low, high, why)``, SI units. They are wide, a factor of ten
+#: or more beyond any boom that pvtool models, so a value outside is a unit mistake or a
+#: typo (a bulk modulus in bar, a stroke in mm): refused (exit 2) rather than simulated
+#: into non-finite figures or a boom that does not move
+#: (:func:`pvtool.model.rigfile.validate_rig`). The signs and the relations between keys
+#: are checked there too.
+PLAUSIBLE: dict[str, tuple[float, float, str]] = {
+    "rig.dPt": (1.0, 1.0e7, "the orifice law's laminar transition, 1 Pa to 100 bar"),
+    "cylinder.A1": (1.0e-6, 1.0, "a bore of 1.1 mm to 1.1 m"),
+    "cylinder.A2": (1.0e-7, 1.0, "an annulus below the bore's 1 m^2"),
+    "cylinder.stroke": (1.0e-3, 20.0, "1 mm to the 20 m of the longest cylinders"),
+    "cylinder.Vh1": (1.0e-9, 10.0, "a dead volume of 1 mm^3 to 10 m^3"),
+    "cylinder.Vh2": (1.0e-9, 10.0, "a dead volume of 1 mm^3 to 10 m^3"),
+    "geometry.a": (1.0e-3, 100.0, "a mounting arm of 1 mm to 100 m"),
+    "geometry.b": (1.0e-3, 100.0, "a mounting arm of 1 mm to 100 m"),
+    "geometry.Lmin": (1.0e-3, 100.0, "a pin-to-pin length of 1 mm to 100 m"),
+    "geometry.phi0": (-6.3, 6.3, "an angle within one turn"),
+    "geometry.q_min": (-3.15, 3.15, "a boom angle within half a turn of level"),
+    "geometry.q_max": (-3.15, 3.15, "a boom angle within half a turn of level"),
+    "arm.Jc": (1.0e-3, 1.0e8, "a small arm to a large crane boom"),
+    "arm.Gc0": (-1.0e8, 1.0e8, "a gravity torque below 100 MN m"),
+    "arm.le": (1.0e-3, 100.0, "a payload lever of 1 mm to 100 m"),
+    "arm.psi": (-6.3, 6.3, "an angle within one turn"),
+    "arm.Df": (0.0, 1.0e8, "viscous damping below 100 MN m s/rad"),
+    "arm.g": (0.1, 100.0, "gravity of 0.1 to 100 m/s^2 (Earth 9.81)"),
+    "fluid.beta": (1.0e7, 1.0e11, "oil with air and soft hoses (1e8) to steel (2e11); "
+                   "mineral oil is about 1.5e9 Pa"),
+    "supply.Ps": (1.0e5, 7.0e7, "1 to 700 bar, the highest class of industrial "
+                  "hydraulics; the divergence guard stops at 1000 bar"),
+    "supply.Pt": (-1.0e5, 1.0e7, "vacuum to 100 bar of tank back pressure"),
+    "supply.margin": (1.0e3, 1.0e7, "a load-sensing margin of 0.01 to 100 bar"),
+    "supply.tau_p": (1.0e-4, 10.0, "a pump response of 0.1 ms to 10 s"),
+    "supply.P_standby": (0.0, 7.0e7, "at most the 700 bar of supply.Ps"),
+    "supply.P_max": (1.0e5, 1.0e8, "a relief setting of 1 to 1000 bar (or inf: none)"),
+    "valve_dynamics.wv": (1.0, 1.0e4, "0.16 Hz to 1.6 kHz (servo valves reach 300 Hz)"),
+    "valve_dynamics.zv": (0.01, 100.0, "a damping ratio of 0.01 to 100"),
+    "valves.*.K": (0.0, 1.0e-4, "up to 0.1 m^3/s (6000 L/min) at 10 bar"),
+    "valves.*.opening_grid": (0.0, 200.0, "a command range below 200 V"),
+    "valves.*.deadband": (-100.0, 100.0, "a valve driver's command range (10 V typical)"),
+    "valves.*.v_min": (-100.0, 100.0, "a valve driver's command range (10 V typical)"),
+    "valves.*.v_max": (-100.0, 100.0, "a valve driver's command range (10 V typical)"),
+    "conventional.K": (0.0, 1.0e-4, "up to 0.1 m^3/s (6000 L/min) at 10 bar"),
+    "conventional.opening_grid": (0.0, 200.0, "a command range below 200 V"),
+    "conventional.deadband": (-100.0, 100.0, "a valve driver's command range"),
+    "conventional.v_max": (-100.0, 100.0, "a valve driver's command range"),
+    "check_valves.P_crack": (0.0, 1.0e7, "a cracking pressure below 100 bar"),
+    "check_valves.G": (0.0, 1.0e-5, "a conductance below 600 L/min per bar"),
+    "friction.Tc": (0.0, 1.0e8, "a Coulomb torque below 100 MN m"),
+    "friction.qd_eps": (1.0e-6, 10.0, "a fading velocity of 1 urad/s to 10 rad/s"),
+}

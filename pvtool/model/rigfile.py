@@ -24,6 +24,7 @@ from pvtool.errors import InputError, check_format
 from pvtool.fileio import write_text_atomic
 from pvtool.model.kinematics import cylinder_position, lever_arm
 from pvtool.model.params import (
+    PLAUSIBLE,
     SUPPLY_MODELS,
     VALVE_NAMES,
     Arm,
@@ -214,15 +215,51 @@ def _check_table(src: str, key: str, grid: tuple[float, ...], K: tuple[float, ..
     _check(K[-1] > 0.0, src, f"{key}.K is all zero")
 
 
+def _plausible_values(rig: Rig, key: str) -> list[tuple[str, float]]:
+    """``(key, value)`` of each number of ``rig`` under a :data:`PLAUSIBLE` key."""
+    table, name = key.split(".")[0], key.split(".")[-1]
+    if table == "rig":
+        return [(key, getattr(rig, name))]
+    parts = ([(f"valves.{n}", v) for n, v in zip(VALVE_NAMES, rig.valves, strict=True)]
+             if table == "valves" else [(table, getattr(rig, table))])
+    out = []
+    for where, part in parts:
+        value = getattr(part, name)
+        if isinstance(value, tuple):
+            out += [(f"{where}.{name}[{i}]", float(x)) for i, x in enumerate(value)]
+        else:
+            out.append((f"{where}.{name}", float(value)))
+    return out
+
+
+def _check_plausible(rig: Rig, src: str, tables: tuple[str, ...]) -> None:
+    """Refuse a number of the ``tables`` outside its :data:`PLAUSIBLE` range."""
+    for key, (low, high, why) in PLAUSIBLE.items():
+        if key.split(".")[0] not in tables:
+            continue
+        for name, value in _plausible_values(rig, key):
+            if name in _MAY_BE_INFINITE and value == math.inf:
+                continue
+            _check(low <= value <= high, src, f"{name} = {value:.6g} is outside the "
+                   f"plausible range [{low:g}, {high:g}] ({why}); check its unit")
+
+
+#: Tables whose ranges are checked first: the volumes and the geometry are evaluated on
+#: them.
+_GEOMETRY_TABLES = ("cylinder", "geometry")
+
+
 def validate_rig(rig: Rig, src: str = "<rig>") -> None:
     """Raise ``InputError`` naming the key if a value is unphysical.
 
     Checks signs and ranges, A2 < A1, positive chamber volumes over the whole stroke, the
-    working range of q inside the stroke, monotone non-negative flow tables and
-    non-negative check-valve parameters.
+    working range of q inside the stroke, monotone non-negative flow tables,
+    non-negative check-valve parameters and every number within its plausible range
+    (:data:`~pvtool.model.params.PLAUSIBLE`).
     """
     c, g, a = rig.cylinder, rig.geometry, rig.arm
     _check(rig.dPt > 0, src, f"rig.dPt = {rig.dPt} must be > 0")
+    _check_plausible(rig, src, _GEOMETRY_TABLES)
     _check(c.A1 > 0, src, f"cylinder.A1 = {c.A1} must be > 0")
     _check(c.A2 > 0, src, f"cylinder.A2 = {c.A2} must be > 0")
     _check(c.A2 < c.A1, src, f"cylinder.A2 = {c.A2} must be < cylinder.A1 = {c.A1}")
@@ -286,6 +323,8 @@ def validate_rig(rig: Rig, src: str = "<rig>") -> None:
     tol = rig.sensors.vacuum_tolerance
     _check(0 <= tol <= 1e6, src, f"sensors.vacuum_tolerance = {tol} must lie in [0, 1e6] Pa "
            "(0 to 10 bar)")
+    _check_plausible(rig, src, tuple({k.split(".")[0] for k in PLAUSIBLE}
+                                     - set(_GEOMETRY_TABLES)))
 
 
 # ------------------------------------------------------------------------------ saving

@@ -21,7 +21,7 @@ from typing import Any
 
 import pandas as pd
 
-from pvtool.errors import InputError
+from pvtool.errors import InputError, NumericalError
 from pvtool.fileio import file_sha256
 from pvtool.identify.results.summary import IdentificationSummary
 from pvtool.jsondoc import key, read_json
@@ -225,7 +225,10 @@ def _read_run(runs_dir: Path, mpath: Path, i: int, entry: Any, seen: dict[str, i
     if not path.is_file():
         raise InputError(f"{path}: listed in {mpath.name} ({where}) but not found")
     frame = load_run_csv(path)
-    metrics = run_metrics(frame)
+    try:
+        metrics = run_metrics(frame)
+    except NumericalError as err:  # a stored run: the file is at fault
+        raise InputError(f"{path}: {err}; rerun it") from None
     stored = stored_metrics(entry.get("metrics"))
     _check_duration(path, mpath, stored, metrics)
     stale = compare_stored(stored, metrics)

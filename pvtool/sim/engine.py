@@ -40,7 +40,7 @@ from pvtool.model.pack import flatten, leaves, symbolic
 from pvtool.model.plant import PLANT_INPUTS, Plant, PlantParams, with_inputs
 from pvtool.sim.chain import repeat_periods
 from pvtool.sim.config import SimConfig
-from pvtool.sim.guard import check_states
+from pvtool.sim.guard import check_columns, check_states
 from pvtool.sim.loop import compile_loop
 from pvtool.sim.results import LogRows, SimRun, assemble_columns
 from pvtool.sim.schedule import PlantSchedule
@@ -434,4 +434,5 @@ class Engine:
         wall = time.perf_counter() - t0
         cols = assemble_columns(t, L[:, :n], self.plant, self.log_rows, plant_params,
                                 self.columns)
+        check_columns(cols)
         return SimRun(columns=cols, compile=info, wall_time=wall)

@@ -1,9 +1,10 @@
 """Divergence guard: stop a run on NaN/Inf or a pressure outside [-1.01325 bar (absolute
-vacuum), 100 MPa]."""
+vacuum), 100 MPa], and refuse a finished run with a non-finite column
+(:func:`check_columns`)."""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
@@ -48,3 +49,21 @@ def check_states(X: np.ndarray, t: np.ndarray, names: Sequence[str]) -> None:
     else:
         what = f"{name} = {value}"
     raise NumericalError(f"simulation diverged at t = {t[col]:.4f} s: {what}")
+
+
+def check_columns(cols: Mapping[str, np.ndarray]) -> None:
+    """Raise ``NumericalError`` naming the time and the column of the first non-finite
+    value of a run's numeric columns (``cols["t"]`` the times): finite states can still
+    give an infinite power or energy (an overflow), which is no result either."""
+    t = cols["t"]
+    first: tuple[int, str, float] | None = None
+    for name, v in cols.items():
+        if v.dtype.kind != "f" or np.isfinite(v).all():
+            continue
+        i = int(np.argmax(~np.isfinite(v)))
+        if first is None or i < first[0]:
+            first = (i, name, float(v[i]))
+    if first is not None:
+        i, name, value = first
+        raise NumericalError(f"simulation diverged at t = {t[i]:.4f} s: {name} = {value} "
+                             "(not finite)")

@@ -15,6 +15,7 @@ estimate swings from one projection bound to the other (:func:`bound_crossings`)
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from typing import Any
@@ -23,6 +24,7 @@ import numpy as np
 
 from pvtool.control.modes import MODE_NAMES, R3, WORKING_P2  # ids 1..8: T1..T5, R1..R3
 from pvtool.control.settings import RegulatorSettings
+from pvtool.errors import NumericalError
 from pvtool.sim.energy import FRAME_COLUMNS as ENERGY_COLUMNS
 from pvtool.sim.energy import PhaseEnergy, balance_error, energy_breakdown
 from pvtool.sim.results import Columns, column
@@ -317,6 +319,10 @@ def run_metrics(frame: Columns, *, P0: float = P0_DEFAULT, window: float = 0.3,
     if "mode" in frame or "mode_name" in frame:
         out.update(_mode_metrics(frame, t, dt, z1, P0, window, short_mode))
     out.update(_swings(frame, bounds or {}))
+    for name, value in out.items():  # a figure that overflowed is no result
+        if isinstance(value, float) and not math.isfinite(value):
+            raise NumericalError(f"simulation diverged at t = {t[-1]:.4f} s (the end): its "
+                                 f"figure {name} = {value} is not finite")
     return RunMetrics(**out)
 
 

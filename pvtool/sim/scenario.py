@@ -21,7 +21,7 @@ from pvtool.control import registry
 from pvtool.control.base import Controller
 from pvtool.control.estimates import estimate_bounds
 from pvtool.control.settings import ControllerSettings
-from pvtool.control.trajectory import TrajectorySpec
+from pvtool.control.trajectory import TrajectorySpec, check_angles
 from pvtool.model.params import Rig
 from pvtool.model.plant import PlantParams, make_plant
 from pvtool.sim.engine import Engine, SimConfig
@@ -102,6 +102,13 @@ class Scenario:
     name: str = ""
     settings: ControllerSettings | None = None
     supply: str = ""
+
+    def __post_init__(self) -> None:
+        """Refuse a trajectory outside the model's or the plant's working range
+        (:func:`~pvtool.control.trajectory.check_angles`)."""
+        check_angles(self.trajectory, self.model)
+        if self.plant is not None:
+            check_angles(self.trajectory, self.plant)
 
     @property
     def supply_model(self) -> str:

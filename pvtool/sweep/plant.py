@@ -11,7 +11,9 @@ import math
 from collections.abc import Mapping
 from dataclasses import replace
 
+from pvtool.errors import InputError
 from pvtool.model.params import Rig, Valve
+from pvtool.model.rigfile import validate_rig
 
 #: Parameters that are not part of the rig (they change the scenario).
 SCENARIO_PARAMETERS = ("payload",)
@@ -54,6 +56,21 @@ def perturbed_plant(rig: Rig, values: Mapping[str, float]) -> Rig:
     return replace(rig, arm=arm, fluid=fluid, valves=_valves(rig, values),
                    conventional=conventional, supply=supply, friction=friction,
                    valve_dynamics=dyn)
+
+
+def checked_plant(rig: Rig, values: Mapping[str, float]) -> Rig:
+    """:func:`perturbed_plant`, checked as a rig file is
+    (:func:`~pvtool.model.rigfile.validate_rig`: signs, ranges, plausible values): a
+    sample that makes an unphysical plant (a negative flow gain or supply pressure, a
+    deadband beyond the command range) is an ``InputError`` naming the sample and the
+    key, and is never run. So is a negative payload."""
+    label = "sample " + ", ".join(f"{k} = {v:.6g}" for k, v in values.items())
+    mL = payload_of(values)
+    if mL is not None and not mL >= 0.0:
+        raise InputError(f"{label}: payload = {mL:.6g} kg must be >= 0")
+    plant = perturbed_plant(rig, values)
+    validate_rig(plant, label)
+    return plant
 
 
 def payload_of(values: Mapping[str, float]) -> float | None:

@@ -23,12 +23,13 @@ from typing import TYPE_CHECKING
 
 from pvtool.codegen import prebuilt
 from pvtool.codegen.prebuilt import LibraryRef
+from pvtool.errors import InputError
 from pvtool.model.params import Rig
 from pvtool.sim.engine import Engine, SimConfig
 from pvtool.sim.metrics import FRAME_COLUMNS, RunMetrics, run_metrics
 from pvtool.sim.scenario import Scenario, estimate_bounds_of, run_scenario, scenario_engine
 from pvtool.sim.schedule import Schedule
-from pvtool.sweep.plant import payload_of, perturbed_plant
+from pvtool.sweep.plant import checked_plant, payload_of
 from pvtool.sweep.spec import SweepScenario, SweepSpec
 
 if TYPE_CHECKING:  # a worker never samples a design: scipy.stats stays unimported there
@@ -133,11 +134,14 @@ def make_tasks(spec: SweepSpec, design: Design, model: Rig,
 def run_scenario_of(model: Rig, sc: SweepScenario, controller: str,
                     values: dict[str, float]) -> Scenario:
     """The :class:`~pvtool.sim.scenario.Scenario` of one run: the model for the
-    controller, the perturbed plant, the sample's payload (kg) if it has one."""
+    controller, the perturbed plant (checked: an ``InputError`` for a sample that makes
+    an unphysical one, :func:`~pvtool.sweep.plant.checked_plant`), the sample's payload
+    (kg) if it has one."""
+    plant = checked_plant(model, values)
     mL = payload_of(values)
     payload = sc.payload if mL is None else Schedule.constant(mL, "step")
     return Scenario(model=model, trajectory=sc.trajectory, payload=payload,
-                    controller=controller, plant=perturbed_plant(model, values),
+                    controller=controller, plant=plant,
                     disturbance=sc.disturbance, supply=sc.supply)
 
 
@@ -165,9 +169,9 @@ def run_chunk(task: ChunkTask) -> ChunkResult:
     engines: dict[tuple[int, str], Engine] = {}  # one per controller side, made once
     bounds: dict[tuple[int, str], dict[str, tuple[float, float]]] = {}  # the same side's
     for plan, values in zip(task.runs, task.values, strict=True):
-        sc = run_scenario_of(task.model, task.scenarios[plan.scenario], plan.controller,
-                             values)
         try:
+            sc = run_scenario_of(task.model, task.scenarios[plan.scenario], plan.controller,
+                                 values)
             side = (plan.scenario, plan.controller)
             if side not in engines:
                 engines[side] = scenario_engine(sc, task.config, FRAME_COLUMNS)
@@ -192,15 +196,28 @@ def warm_engines(tasks: Iterable[ChunkTask]) -> tuple[LibraryRef, ...]:
         first = t.runs[0]
         if (first.scenario, first.controller) in seen:
             continue
+        sc = _first_valid(t)
+        if sc is None:  # no sample of the task makes a valid plant: none is run
+            continue
         seen.add((first.scenario, first.controller))
-        sc = run_scenario_of(t.model, t.scenarios[first.scenario], first.controller,
-                             t.values[0])
         eng = scenario_engine(sc, t.config, FRAME_COLUMNS)
         info = eng.prepare()
         ref = prebuilt.library_ref(eng.structure_key(), eng.chunk_function, info)
         if ref is not None:
             refs.append(ref)
     return tuple(refs)
+
+
+def _first_valid(task: ChunkTask) -> Scenario | None:
+    """The scenario of the task's first run whose sample makes a valid plant, if any."""
+    first = task.runs[0]
+    for values in task.values:
+        try:
+            return run_scenario_of(task.model, task.scenarios[first.scenario],
+                                   first.controller, values)
+        except InputError:
+            continue
+    return None
 
 
 #: ``executor(tasks)``: yields each task's result as it finishes (any order). An executor

@@ -148,7 +148,10 @@ def test_failed_runs_recorded_sweep_goes_on(tmp_path):
     output, f = _swept(tmp_path, text, "d")
     bad, good = f[f["status"] == "failed"], f[f["status"] == "ok"]
     assert len(bad) and len(good) and len(f) == 6
-    assert bad["reason"].str.contains("diverged").all()
+    # the stiffest plant (beta x 2114, 1.5e12 Pa) once ran until it diverged; beyond the
+    # plausible bulk modulus it is now refused before running, a failed run all the same
+    assert bad["reason"].str.contains("fluid.beta").all(), bad["reason"]
+    assert bad["reason"].str.contains("plausible range").all()
     assert bad["beta"].min() > good["beta"].max()  # the stiff plants fail, not others
     assert bad["max_abs_z1"].isna().all()
     assert f"{len(bad)} failed" in output
