@@ -17,6 +17,8 @@ import typer
 
 from pvtool.cliflags import print_defaults as _print_defaults
 from pvtool.cliflags import show_version as _version
+from pvtool.cliguard import check_environment, quiet_warnings
+from pvtool.cliguard import internal as _internal
 from pvtool.commands import Output
 from pvtool.control.registry import controller_names, matrix_controllers
 from pvtool.errors import PvtoolError
@@ -86,6 +88,8 @@ def _guarded(fn: Callable[..., Any]) -> Callable[..., Any]:
     def wrapper(*args: Any, **kwargs: Any) -> Any:
         debug = _state(kwargs.get("ctx")).debug
         try:
+            check_environment()
+            quiet_warnings(debug)
             return fn(*args, **kwargs)
         except typer.Exit:
             raise
@@ -108,14 +112,6 @@ def _guarded(fn: Callable[..., Any]) -> Callable[..., Any]:
             raise _internal(err, debug) from None
 
     return wrapper
-
-
-def _internal(err: Exception, debug: bool) -> typer.Exit:
-    """Print an internal failure (a short line unless ``debug``); the exit to raise."""
-    if debug:
-        traceback.print_exception(err)
-    typer.echo(f"internal error: {type(err).__name__}: {err} (rerun with --debug)", err=True)
-    return typer.Exit(1)
 
 
 @app.command()

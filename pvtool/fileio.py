@@ -16,6 +16,7 @@ FIFO or a device is never opened), and no larger than a limit of their kind.
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import hashlib
 import os
@@ -173,10 +174,89 @@ def clean_stale_temps(folder: Path) -> list[Path]:
     return removed
 
 
+def _loops(path: Path) -> bool:
+    """Whether following ``path``'s symlinks never ends (a symlink loop)."""
+    try:
+        os.stat(path)
+    except OSError as err:
+        return err.errno == errno.ELOOP
+    return False
+
+
+def temp_prefix(name: str) -> str:
+    """The start of the temporary name of the output ``name`` (:data:`TEMP_RE`); the name
+    is this, :data:`TEMP_RANDOM` random characters and ``.tmp``."""
+    return f".{name}.p{os.getpid()}h{host_tag()}."
+
+
+#: Random characters of a temporary name (:func:`tempfile.mkstemp`'s).
+TEMP_RANDOM = 8
+#: errno values of a folder that takes no new file (read-only, not ours, not a real
+#: folder such as /proc): the output is at fault, exit 2.
+_NOT_WRITABLE = (errno.EROFS, errno.EACCES, errno.EPERM, errno.ENOENT, errno.ENOTDIR,
+                 errno.ENAMETOOLONG, errno.ELOOP)
+
+
+def _nbytes(name: str) -> int:
+    return len(name.encode("utf-8", "surrogateescape"))
+
+
+def _base_folder(given: Path, out: Path) -> Path:
+    """The nearest existing folder of ``out`` (``given`` as the user wrote it): a path
+    component that is not a folder, or a symlink loop, is an ``InputError``; then the
+    names to make there (the folders, the file and its temporary name) are checked
+    against the filesystem's NAME_MAX."""
+    base = Path(".")
+    for parent in out.parents:
+        try:
+            there = os.path.lexists(parent) or parent.exists()
+        except OSError:  # a name too long: checked below
+            continue
+        if there:
+            if _loops(parent):
+                raise InputError(f"{given}: {parent} is a symlink loop (too many levels of "
+                                 "symbolic links); remove it or give another folder")
+            if not parent.is_dir():
+                raise InputError(f"{given}: {parent} is not a folder")
+            base = parent
+            break
+    try:
+        name_max = os.pathconf(base, "PC_NAME_MAX")
+    except (OSError, ValueError):
+        name_max = 255
+    for part in out.relative_to(base).parts if out.is_relative_to(base) else (out.name,):
+        if _nbytes(part) > name_max:
+            raise InputError(f"{given}: a name of {_nbytes(part)} bytes, more than the "
+                             f"{name_max} this filesystem takes; give a shorter name")
+    extra = _nbytes(temp_prefix("")) + TEMP_RANDOM + 4
+    if out.name and _nbytes(out.name) + extra > name_max:
+        raise InputError(f"{given}: the file name of {_nbytes(out.name)} bytes is too long: "
+                         f"pvtool writes it under a temporary name {extra} bytes longer and "
+                         f"this filesystem takes {name_max}; give a name of at most "
+                         f"{name_max - extra} bytes")
+    return base
+
+
+def _check_writable(given: Path, base: Path) -> None:
+    """Refuse, before any work, an output whose nearest existing folder ``base`` takes no
+    new file (read-only, permission denied, /proc): a file is made there and removed."""
+    try:
+        fd, probe = tempfile.mkstemp(prefix=temp_prefix("probe"), suffix=".tmp", dir=base)
+    except OSError as err:
+        if err.errno not in _NOT_WRITABLE:
+            return  # e.g. a full disk: the write itself says so
+        raise InputError(f"{given}: cannot write in {base} ({err.strerror or err}); give "
+                         "an output in a folder you can write") from None
+    os.close(fd)
+    with contextlib.suppress(OSError):
+        os.unlink(probe)
+
+
 def check_target(out: Path, force: bool) -> None:
     """Refuse an output path that cannot be written safely: under a path component that
-    is not a folder, a folder, a file that is not a regular file (always), or an existing
-    file without ``force``.
+    is not a folder (or a symlink loop), a name too long for the filesystem (with its
+    temporary name), a folder, a file that is not a regular file (always), an existing
+    file without ``force``, or a folder that takes no new file (read-only, /proc).
 
     Raises
     ------
@@ -185,11 +265,10 @@ def check_target(out: Path, force: bool) -> None:
     """
     given = out = Path(out)
     out = physical(out)
-    for parent in out.parents:
-        if os.path.lexists(parent) or parent.exists():
-            if not parent.is_dir():
-                raise InputError(f"{given}: {parent} is not a folder")
-            break
+    base = _base_folder(given, out)
+    if os.path.islink(out) and _loops(out) and not force:
+        raise InputError(f"{given}: output exists (a symlink loop); pass --force to "
+                         "replace it")
     if out.is_dir() or out.name in ("", ".", ".."):
         raise InputError(f"{given}: is a directory, expected a file name")
     if out.exists() and not out.is_file():
@@ -200,6 +279,7 @@ def check_target(out: Path, force: bool) -> None:
                          "is missing); pass --force to replace it")
     if os.path.lexists(out) and not force:
         raise InputError(f"{given}: output exists; pass --force to replace it")
+    _check_writable(given, base)
 
 
 def check_folder(folder: Path) -> None:
@@ -207,8 +287,9 @@ def check_folder(folder: Path) -> None:
     component that is not a folder (``InputError`` naming it)."""
     folder = Path(folder)
     if os.path.lexists(physical(folder)) and not physical(folder).is_dir():
-        raise InputError(f"{folder}: exists and is not a folder")
-    check_target(folder / "_", force=True)
+        loop = " (a symlink loop)" if _loops(physical(folder)) else ""
+        raise InputError(f"{folder}: exists and is not a folder{loop}")
+    _check_writable(folder, _base_folder(folder, physical(folder / "_")))
 
 
 class OutputSet:
@@ -237,7 +318,7 @@ class OutputSet:
         if target.parent not in self._cleaned:
             clean_stale_temps(target.parent)
             self._cleaned.add(target.parent)
-        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.p{os.getpid()}h{host_tag()}.",
+        fd, tmp = tempfile.mkstemp(prefix=temp_prefix(target.name),
                                    suffix=".tmp", dir=target.parent)
         os.close(fd)
         umask = os.umask(0)
@@ -315,7 +396,7 @@ def write_text_atomic(target: str | os.PathLike, text: str, *, force: bool = Tru
 def _same(a: Path, b: Path) -> bool:
     try:
         return Path(a).resolve() == Path(b).resolve()
-    except OSError:
+    except (OSError, RuntimeError):  # RuntimeError: a symlink loop
         return False
 
 

@@ -29,6 +29,9 @@ def read_json(path: Path) -> tuple[Any, str]:
         return json.loads(raw.decode("utf-8")), hashlib.sha256(raw).hexdigest()
     except (UnicodeDecodeError, json.JSONDecodeError) as err:
         raise InputError(f"{path}: not valid JSON: {err}") from err
+    except RecursionError:  # arrays or objects nested thousands deep
+        raise InputError(f"{path}: not a pvtool JSON document (nested too deeply to "
+                         "read)") from None
 
 
 def _kind_name(kind: type | tuple[type, ...]) -> str:

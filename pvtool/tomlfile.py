@@ -22,18 +22,25 @@ from typing import Any
 from pvtool.errors import InputError
 from pvtool.fileio import TOML_LIMIT, read_input
 
+#: The UTF-8 byte order mark, stripped from the start of a TOML file.
+UTF8_BOM = b"\xef\xbb\xbf"
+
 
 def read_toml(path: str | Path) -> dict[str, Any]:
-    """Parse a TOML file; a missing, special (FIFO, device), too large or malformed
-    file is a one-line ``InputError``."""
+    """Parse a TOML file (a UTF-8 byte order mark at its start is skipped); a missing,
+    special (FIFO, device), too large or malformed file is a one-line ``InputError``."""
     path = Path(path)
     raw = read_input(path, "TOML", TOML_LIMIT)
+    if raw.startswith(UTF8_BOM):  # editors on Windows write one; TOML has no use for it
+        raw = raw[len(UTF8_BOM):]
     try:
         return tomllib.loads(raw.decode("utf-8"))
     except UnicodeDecodeError:
         raise InputError(f"{path}: not UTF-8 text") from None
     except tomllib.TOMLDecodeError as err:
         raise InputError(f"{path}: invalid TOML: {err}") from None
+    except RecursionError:  # arrays or inline tables nested thousands deep
+        raise InputError(f"{path}: invalid TOML: nested too deeply to read") from None
 
 
 def toml_string(text: str) -> str:

@@ -6,6 +6,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from pvtool.commands import Output
+from pvtool.errors import InputError
 from pvtool.fileio import check_folder, check_outputs
 from pvtool.model.rigfile import load_rig
 from pvtool.progress import ProgressFactory, silent
@@ -38,6 +39,8 @@ class SynthOutcome:
 
 def run_synth(opts: SynthOptions, progress: ProgressFactory = silent) -> SynthOutcome:
     """Write the logs of ``opts.specs`` into ``opts.out_dir``."""
+    if opts.seed < 0:
+        raise InputError(f"--seed must be a whole number >= 0, got {opts.seed}")
     rig = load_rig(opts.rig)
     truth = load_rig(opts.truth)
     extra, sensors = load_synth_effects(opts.truth)

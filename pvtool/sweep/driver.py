@@ -138,7 +138,8 @@ def _run(job: SweepJob, executor: Executor, progress: ProgressFactory,
     model_sha = file_sha256(job.model_path)
     fp = rs.fingerprint(record, model_sha)
     tasks = make_tasks(spec, design, job.model, job.config)
-    done = rs.read_chunks(out, fp, len(tasks)) if job.resume else {}
+    done = rs.read_chunks(out, fp, len(tasks), [[r.run for r in t.runs] for t in tasks]
+                          ) if job.resume else {}
     pending = tuple(t for t in tasks if t.index not in done)
     n_runs = sum(len(t.runs) for t in tasks)
     resumed = sum(len(done[i].rows) for i in done)

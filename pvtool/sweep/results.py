@@ -34,10 +34,12 @@ import importlib.metadata
 import json
 import math
 import platform
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pandas as pd
 
 from pvtool import __version__
@@ -89,9 +91,16 @@ def write_chunk(out: Path, fp: str, res: ChunkResult) -> None:
     write_text_atomic(chunk_path(out, res.index), json.dumps(doc), force=True)
 
 
-def read_chunks(out: Path, fp: str, n_chunks: int) -> dict[int, ChunkResult]:
+#: Statuses of a run row.
+STATUSES = ("ok", "failed")
+
+
+def read_chunks(out: Path, fp: str, n_chunks: int,
+                runs: Sequence[Sequence[int]] = ()) -> dict[int, ChunkResult]:
     """The chunks already written in ``out`` for the sweep of fingerprint ``fp``;
-    ``InputError`` for a chunk of another sweep or a damaged one (it names the file)."""
+    ``InputError`` for a chunk of another sweep or a damaged one (it names the file):
+    rows that are not the runs of its task (``runs[i]``: the run numbers of chunk ``i``,
+    when given) or of an unknown status."""
     found: dict[int, ChunkResult] = {}
     for i in range(n_chunks):
         path = chunk_path(out, i)
@@ -114,6 +123,10 @@ def read_chunks(out: Path, fp: str, n_chunks: int) -> dict[int, ChunkResult]:
                for r in rows):
             raise InputError(f"{path}: written by a pvtool with other metrics; use --force "
                              "to start again")
+        if ((runs and tuple(r.run for r in rows) != tuple(runs[i]))
+                or any(r.status not in STATUSES for r in rows)):
+            raise InputError(f"{path}: damaged chunk file (its rows are not the runs of "
+                             f"chunk {i}); use --force to start again")
         found[i] = ChunkResult(i, rows, float(doc.get("seconds", 0.0)))
     return found
 
@@ -183,7 +196,23 @@ def read_table(folder: Path) -> SweepTable:
                          "pvtool: run it again)")
     for k in ("reason", "supply", *TEXT_METRICS):
         frame[k] = frame[k].fillna("").astype(str)
+    _check_metrics(path, frame)
     return SweepTable(frame)
+
+
+def _check_metrics(path: Path, frame: pd.DataFrame) -> None:
+    """Refuse metrics that are not numbers, or not finite: a sweep writes finite figures
+    (a run that diverged is ``failed``, its figures empty), so an ``inf`` is a damaged or
+    edited file, and would rank as the worst run of the report."""
+    for k in METRICS:
+        values = pd.to_numeric(frame[k], errors="coerce")
+        bad = (values.isna() & frame[k].notna()) | np.isinf(values)
+        if bad.any():
+            i = int(np.argmax(bad.to_numpy()))
+            raise InputError(f"{path}: run {frame['run'].iloc[i]}: {k} = "
+                             f"{frame[k].iloc[i]} is not a finite number (a sweep leaves "
+                             "a figure empty, never infinite); run the sweep again")
+        frame[k] = values
 
 
 def versions() -> dict[str, str]:

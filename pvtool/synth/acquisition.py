@@ -163,4 +163,17 @@ def load_synth_effects(path: str | Path) -> tuple[TruthParams, SensorSpec]:
                          "[synth.plant], [synth.sensors])")
     plant = _settings(TruthParams, synth.get("plant", {}), src, "synth.plant")
     sensors = _settings(SensorSpec, synth.get("sensors", {}), src, "synth.sensors")
+    for name in _POSITIVE_SENSORS:
+        if getattr(sensors, name) <= 0:
+            raise InputError(f"{src}: synth.sensors.{name} = {getattr(sensors, name)} must "
+                             "be > 0 (a resolution: counts per revolution, or a step)")
+    for name in ("pressure_noise", "time_jitter", "dropped_per_minute"):
+        if getattr(sensors, name) < 0:
+            raise InputError(f"{src}: synth.sensors.{name} = {getattr(sensors, name)} must "
+                             "be >= 0 (0: none)")
     return plant, sensors
+
+
+#: Sensor settings that are divided by (resolutions): > 0.
+_POSITIVE_SENSORS = ("encoder_counts", "command_resolution", "pressure_resolution",
+                     "time_resolution")
