@@ -4,12 +4,14 @@ summary.json), and report a short result table."""
 from __future__ import annotations
 
 import json
+import os
+import stat
 from dataclasses import dataclass
 from pathlib import Path
 
 from pvtool.commands import Output
 from pvtool.errors import InputError
-from pvtool.fileio import check_outputs, output_set
+from pvtool.fileio import check_outputs, file_sha256, output_set
 from pvtool.identify.parameters import Estimate
 from pvtool.identify.pipeline import IdentifyResult, identify, n_progress_steps
 from pvtool.identify.readers import ReadOptions
@@ -174,6 +176,7 @@ def run_identify(opts: IdentifyOptions, progress: ProgressFactory = silent
     outputs = [opts.out] + ([opts.summary] if opts.summary is not None else [])
     check_outputs(outputs, [*opts.logs, opts.rig, opts.validate, opts.columns, opts.settings],
                   opts.force)
+    notices = same_logs(opts.logs, opts.validate)
     sep, decimal = check_dialect("identify", opts.separator, opts.decimal)
     read = ReadOptions(columns=opts.columns, separator=sep, decimal=decimal,
                        drop_bad_rows=opts.drop_bad_rows)
@@ -196,4 +199,44 @@ def run_identify(opts: IdentifyOptions, progress: ProgressFactory = silent
     lines = result_table(result)
     lines.append(f"wrote {opts.out}" + (f" and {opts.summary}" if opts.summary is not None
                                          else ""))
-    return IdentifyOutcome(result, Output(lines, list(result.notices)))
+    return IdentifyOutcome(result, Output(lines, [*notices, *result.notices]))
+
+
+def _content_hash(path: Path) -> str | None:
+    """SHA-256 of a regular file's bytes; None for anything else (missing, a FIFO: the
+    log reader refuses those with its own message, and a FIFO is never opened here)."""
+    try:
+        if not stat.S_ISREG(os.stat(path).st_mode):
+            return None
+        return file_sha256(path)
+    except OSError:
+        return None
+
+
+def same_logs(logs: tuple[Path, ...], validate: Path | None) -> list[str]:
+    """Refuse a log given twice (the same bytes under one name or two: its samples
+    would count twice, and the standard errors shrink as if there were twice the data);
+    the notice of a validation log that is one of the identification logs (its
+    figures are then no held-out test).
+
+    Raises
+    ------
+    InputError
+        Naming both paths.
+    """
+    seen: dict[str, Path] = {}
+    for path in logs:
+        digest = _content_hash(path)
+        if digest is None:
+            continue
+        if digest in seen:
+            what = ("given twice" if path == seen[digest]
+                    else f"the same log as {seen[digest]} (identical bytes)")
+            raise InputError(f"{path}: {what}; give each identification log once")
+        seen[digest] = path
+    digest = _content_hash(validate) if validate is not None else None
+    if digest is not None and digest in seen:
+        return [f"the validation log {validate} is the identification log {seen[digest]} "
+                "(identical bytes): its fit figures are no held-out test; give a log the "
+                "fit has not seen"]
+    return []

@@ -75,6 +75,10 @@ RC = MappingProxyType({
     "path.simplify": True,
     "figure.dpi": 100,
     "savefig.dpi": 100,
+    # text from files (scenario, sweep and trajectory names) is drawn as written: a "$"
+    # starts no mathtext and no LaTeX run, so "$x_{$" is text, not a parse error
+    "text.parse_math": False,
+    "text.usetex": False,
 })
 
 

@@ -177,9 +177,30 @@ def columns_frame(cols: dict[str, np.ndarray]) -> pd.DataFrame:
     return pd.DataFrame(np.vstack(list(cols.values())).T, columns=list(cols))
 
 
+def comment_text(line: str) -> str:
+    r"""``line`` as the text of one ``# `` comment line: a backslash and the control
+    characters (a newline or carriage return in a quoted path would end the comment and
+    start a data line) escaped as ``\\``, ``\n``, ``\r``, ``\t`` and ``\xNN``."""
+    out = []
+    for ch in line:
+        if ch == "\\":
+            out.append("\\\\")
+        elif ch in _ESCAPES:
+            out.append(_ESCAPES[ch])
+        elif ord(ch) < 0x20 or 0x7F <= ord(ch) < 0xA0 or ch in "\u2028\u2029":
+            out.append(f"\\x{ord(ch):02x}" if ord(ch) < 0x100 else f"\\u{ord(ch):04x}")
+        else:
+            out.append(ch)
+    return "".join(out)
+
+
+_ESCAPES = {"\n": "\\n", "\r": "\\r", "\t": "\\t"}
+
+
 def write_frame_csv(frame: pd.DataFrame, path, comments: tuple[str, ...] = ()) -> None:
     """Write ``frame`` as CSV with numbers in ``%.10g`` (several times faster than pandas),
-    after ``comments`` written as ``# `` lines (read back with ``comment="#"``).
+    after ``comments`` written as ``# `` lines (read back with ``comment="#"``; each
+    escaped by :func:`comment_text`, so it stays one line).
 
     Writes straight to ``path``; callers wrap it in :func:`pvtool.fileio.atomic_path`.
     The float columns are formatted in C++ where a compiler is available
@@ -187,7 +208,8 @@ def write_frame_csv(frame: pd.DataFrame, path, comments: tuple[str, ...] = ()) -
     """
     cols = list(frame.columns)
     with open(path, "wb") as fh:
-        fh.writelines((f"# {line}".rstrip() + "\n").encode() for line in comments)
+        fh.writelines((f"# {comment_text(line)}".rstrip() + "\n").encode()
+                      for line in comments)
         fh.write((",".join(cols) + "\n").encode())
         fh.writelines(_body(frame) if len(frame) else [b"\n"])
 

@@ -52,13 +52,43 @@ def _distributed():
     return distributed
 
 
+#: Seconds to wait for the scheduler's port to answer (a TCP connect): a host on the
+#: network answers in milliseconds, and a refused or unreachable port is then reported
+#: at once, not after the client's 30 s of retries.
+CONNECT_TIMEOUT = 3.0
+#: The Dask scheduler's port when the address names none.
+DEFAULT_PORT = 8786
+
+
 def check_scheduler(address: str) -> None:
     """Refuse a ``--scheduler`` that is neither ``local`` nor a ``tcp://`` / ``tls://``
-    address, or dask.distributed missing (``InputError``)."""
+    address, dask.distributed missing, or an address whose port does not answer within
+    :data:`CONNECT_TIMEOUT` (``InputError``)."""
     if address != "local" and not address.startswith(("tcp://", "tls://")):
         raise InputError(f"--scheduler {address}: give 'local' or an address like "
                          "tcp://host:8786")
     _distributed()
+    if address != "local":
+        _check_reachable(address)
+
+
+def _check_reachable(address: str) -> None:
+    """Refuse a scheduler address whose port refuses or does not answer a TCP connect."""
+    import socket
+    from urllib.parse import urlsplit
+
+    try:
+        parts = urlsplit(address)
+        host, port = parts.hostname, parts.port or DEFAULT_PORT
+    except ValueError as err:
+        raise InputError(f"--scheduler {address}: not an address ({err})") from None
+    if not host:
+        raise InputError(f"--scheduler {address}: no host; give tcp://host:8786")
+    try:
+        socket.create_connection((host, port), timeout=CONNECT_TIMEOUT).close()
+    except OSError as err:
+        raise InputError(f"--scheduler {address}: cannot connect to {host}:{port} "
+                         f"({err.strerror or err}); is the scheduler running?") from None
 
 
 def local_cluster(workers: int):
@@ -110,6 +140,11 @@ class DaskExecutor(StartingExecutor):
                 except OSError as err:
                     raise InputError(f"--scheduler {self.address}: cannot connect "
                                      f"({err})") from None
+                except Exception as err:  # noqa: BLE001 - e.g. a MemoryError decoding
+                    # the first bytes of a server that is no Dask scheduler as a length
+                    raise InputError(f"--scheduler {self.address}: no Dask scheduler "
+                                     f"answers there ({type(err).__name__}); check the "
+                                     "address and port") from None
             self._client = client
             try:
                 yield
