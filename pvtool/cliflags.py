@@ -17,6 +17,7 @@ import typer
 from typer.core import TyperGroup
 
 from pvtool import __version__
+from pvtool.cliguard import check_environment, internal, quiet_warnings
 from pvtool.commands import Output
 from pvtool.errors import PvtoolError
 from pvtool.fileio import NO_SPACE
@@ -96,6 +97,8 @@ def guarded(fn: Callable[..., Any]) -> Callable[..., Any]:
     def wrapper(*args: Any, **kwargs: Any) -> Any:
         debug = state(kwargs.get("ctx")).debug
         try:
+            check_environment()
+            quiet_warnings(debug)
             return fn(*args, **kwargs)
         except typer.Exit:
             raise
@@ -119,10 +122,3 @@ def guarded(fn: Callable[..., Any]) -> Callable[..., Any]:
 
     return wrapper
 
-
-def internal(err: Exception, debug: bool) -> typer.Exit:
-    """Print an internal failure (a short line unless ``debug``); the exit to raise."""
-    if debug:
-        traceback.print_exception(err)
-    typer.echo(f"internal error: {type(err).__name__}: {err} (rerun with --debug)", err=True)
-    return typer.Exit(1)
