@@ -16,6 +16,9 @@ From a :class:`~pvtool.identify.readers.riglog.RigLog` (SI units) and the rig's 
   ``--drop-bad-rows``); the settings are
   :class:`~pvtool.identify.settings.PreprocessSettings`.
 
+A log sampled more slowly than the valves respond (:func:`coarse_sampling`: a sample
+time above ``2 zv / wv``) is refused before any of this.
+
 The sampling is taken as uniform with the log's median time step (the reader has checked
 that the jitter is small); the angle and the chamber pressures, sampled at jittered
 instants, are first interpolated onto the nominal ones (:func:`sampling_grid`).
@@ -23,6 +26,7 @@ instants, are first interpolated onto the nominal ones (:func:`sampling_grid`).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -129,6 +133,27 @@ def min_rows(dt: float, settings: PreprocessSettings) -> int:
     return 2 * (int(round(settings.edge_s / dt)) + SavGol.for_step(dt, settings).window) + 1
 
 
+def valve_time_constant(dyn: ValveDynamics) -> float:
+    """The valves' time constant ``2 zv / wv`` (s): the mean delay of their response
+    ``wv^2 / (s^2 + 2 zv wv s + wv^2)`` (the centroid of its impulse response; the sum of
+    the two time constants when overdamped), 5.8 ms on the nominal rig."""
+    return 2.0 * dyn.zv / dyn.wv
+
+
+def coarse_sampling(dt: float, dyn: ValveDynamics) -> str | None:
+    """Why a log sampled every ``dt`` s is too coarse to identify the valves of ``dyn``,
+    or None: the sample time must not exceed the valves' time constant
+    (:func:`valve_time_constant`); a coarser log does not resolve the openings, whose
+    response is what stage 1's flows and stage 2's pressure model are made of."""
+    tau = valve_time_constant(dyn)
+    if dt <= tau * (1.0 + 1e-9):
+        return None
+    return (f"sampled too coarsely for the valve dynamics: {dt * 1e3:.4g} ms between "
+            f"samples ({1.0 / dt:.4g} Hz), more than the valves' time constant 2 zv / wv = "
+            f"{tau * 1e3:.3g} ms ([valve_dynamics] of the rig); log at "
+            f"{math.ceil(1.0 / tau)} Hz or faster")
+
+
 def valve_discretisation(dyn: ValveDynamics, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """Exact zero-order-hold discretisation (Ad 2x2, Bd 2) of the valve dynamics for
     the state ``[x, xd]`` (V, V/s) and a command held over ``dt`` s."""
@@ -184,10 +209,14 @@ def prepare(log: RigLog, rig: Rig, settings: PreprocessSettings) -> Prepared:
     Raises
     ------
     InputError
-        The log has fewer rows than :func:`min_rows` needs.
+        The log is sampled too coarsely for the valves (:func:`coarse_sampling`) or has
+        fewer rows than :func:`min_rows` needs.
     """
     d = log.data
     dt = float(log.sample_time)
+    coarse = coarse_sampling(dt, rig.valve_dynamics)
+    if coarse:
+        raise InputError(f"{log.path}: {coarse}")
     n = len(d)
     need = min_rows(dt, settings)
     sg = SavGol.for_step(dt, settings)

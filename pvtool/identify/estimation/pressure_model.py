@@ -16,7 +16,11 @@ docs/EQUATIONS.md, "Plant") with the valve dynamics included:
   cached on disk), as are the valve coefficients and the substep, so that the code
   depends on the rig's structure, the prior's fixed constants and the sample time's
   substep and interval counts only: logs whose sample times differ in their last bits
-  share one library.
+  share one library;
+* size of the generated code: one substep (and its sensitivities) is generated once and
+  called in a nested chain (:func:`per_sample`), so the C file does not grow
+  with the substeps per sample interval (a 10 Hz log has 400; unrolled, its C file was
+  67 MB), nor with the samples per interval or per log.
 
 :class:`PressureModel` runs the model freely over a log (validation) and over the
 shooting intervals of ``interval_s`` s, with their sensitivities (output error).
@@ -49,6 +53,8 @@ CHUNK = 40
 RUN_CHUNK = 1000
 #: Inputs per sample (see :func:`model_inputs`).
 N_IN = 23
+#: Inputs per substep (see :func:`substep_inputs`).
+N_Q = 9
 
 
 @dataclass(frozen=True)
@@ -135,6 +141,51 @@ def valve_coefficients(rig: Rig, dt: float, n_sub: int) -> np.ndarray:
     return np.array([expm(A * dt * m / n_sub)[0] for m in range(n_sub + 1)])
 
 
+def substep_inputs(rig: Rig, dt: float, n_sub: int) -> np.ndarray:
+    """The inputs of the substeps m = 0..n_sub-1 of a sample interval of ``dt`` s as one
+    column (N_Q n_sub): for each, the valve coefficients (:func:`valve_coefficients`) at
+    its start and end, the fractions m / n_sub and (m + 1) / n_sub of the interval where
+    they lie, and the substep ``dt / n_sub`` in s."""
+    c = valve_coefficients(rig, dt, n_sub)
+    m = np.arange(n_sub)
+    Q = np.vstack([c[:-1].T, c[1:].T, m / n_sub, (m + 1) / n_sub,
+                   np.full(n_sub, dt / n_sub)])
+    return Q.ravel(order="F")
+
+
+def _chain(name: str, parts: list[tuple[ca.Function, int]]) -> ca.Function:
+    """Calls of ``parts`` (substep functions ``(X, u, p, Q)``, each covering ``width``
+    substeps, ``Q`` their inputs side by side) one after the other, the state passed on."""
+    f0 = parts[0][0]
+    width = sum(w for _, w in parts)
+    X, u = ca.MX.sym("X", f0.size1_in(0)), ca.MX.sym("u", N_IN)
+    p, Q = ca.MX.sym("p", f0.size1_in(2)), ca.MX.sym("Q", N_Q, width)
+    y, col = X, 0
+    for f, w in parts:
+        y = f(y, u, p, Q[:, col:col + w])
+        col += w
+    return ca.Function(name, [X, u, p, Q], [y])
+
+
+def per_sample(sub: ca.Function, name: str, n_sub: int, base: int = 10) -> ca.Function:
+    """The sample step ``(X, u, p, c)`` of ``n_sub`` substeps ``sub(X, u, p, q)``, ``c``
+    the column of :func:`substep_inputs`: the nested chain of CasADi's ``mapaccum``
+    (base 10: at most 10 calls per level), so the generated code grows with the number
+    of digits of ``n_sub``, not with ``n_sub``; ``u`` and ``p`` are passed to every call
+    as they are (``mapaccum`` would copy them for every substep)."""
+    chain: list[tuple[ca.Function, int]] = []
+    f, w, n = sub, 1, n_sub
+    while n:
+        chain += [(f, w)] * (n % base)
+        n //= base
+        if n:
+            f, w = _chain(f"{name}_x{w * base}", [(f, w)] * base), w * base
+    step = _chain(f"{name}_chain", chain)
+    X, u = ca.MX.sym("X", sub.size1_in(0)), ca.MX.sym("u", N_IN)
+    p, c = ca.MX.sym("p", sub.size1_in(2)), ca.MX.sym("c", N_Q * n_sub)
+    return ca.Function(name, [X, u, p, c], [step(X, u, p, ca.reshape(c, N_Q, n_sub))])
+
+
 def model_inputs(prep: Prepared, start: int = 0, stop: int | None = None) -> np.ndarray:
     """Inputs of the sample steps k -> k+1 for k = start..stop-2 (default: the whole
     log), shape (N_IN, stop - start - 1): x (5), xd (5), v (5) at k; x_L, xLd, Ps, Pt
@@ -150,15 +201,16 @@ def model_inputs(prep: Prepared, start: int = 0, stop: int | None = None) -> np.
 class PressureModel:
     """Compiled simulators of the chamber pressures for one rig structure and sample time.
 
-    Functions (``p``: parameter vector of :class:`Layout`, ``c``: the valve
-    coefficients of :func:`valve_coefficients` followed by the substep ``h`` in s):
+    Functions (``p``: parameter vector of :class:`Layout`, ``c``: the substeps' inputs
+    of :func:`substep_inputs`):
 
     * ``run(P0, U, p)``: free run from ``P0`` over the inputs ``U`` (N_IN x m);
     * ``intervals(P0s, U, p)``: every shooting interval of a chunk from its own state;
     * ``sensitivities(P0s, U, p)``: the same plus d P / d P0 and d P / d p.
     """
 
-    def __init__(self, rig: Rig, dt: float, settings: OutputErrorSettings) -> None:
+    def __init__(self, rig: Rig, dt: float, settings: OutputErrorSettings,
+                 use_compiler: bool = True) -> None:
         self.rig = rig
         self.dt = dt
         self.layout = Layout(tuple(tuple(v.opening_grid) for v in rig.valves))
@@ -167,18 +219,20 @@ class PressureModel:
         # the substep is an input, not a constant of the generated code: logs' sample times
         # differ in their last bits (the median step of 0.001 s logs), and each would
         # compile its own library
-        self.coef = np.append(valve_coefficients(rig, dt, self.n_sub).ravel(),
-                              dt / self.n_sub)
+        self.coef = substep_inputs(rig, dt, self.n_sub)
         self._fns: dict[str, Any] = {}
+        #: The CasADi functions ``run``, ``intervals`` and ``sensitivities`` (what is
+        #: compiled; ``use_compiler=False`` runs them in CasADi's virtual machine).
+        self.functions: dict[str, ca.Function] = {}
         #: How each compiled function was made ready (compiled, cached or interpreted).
         self.compile_info: dict[str, CompileInfo] = {}
-        self._build()
+        self._build(use_compiler)
 
     # --------------------------------------------------------------- equations
-    def _rhs(self, P: ca.SX, tau: int, u: ca.SX, r: Rig, c: ca.SX) -> ca.SX:
-        cm = [c[3 * tau + j] for j in range(3)]
+    def _rhs(self, P: ca.SX, cm: ca.SX, f: ca.SX, u: ca.SX, r: Rig) -> ca.SX:
+        """Pressure rates at fraction ``f`` of the sample interval, where the openings are
+        ``cm[0] x + cm[1] xd + cm[2] v``."""
         xs = [cm[0] * u[i] + cm[1] * u[5 + i] + cm[2] * u[10 + i] for i in range(5)]
-        f = tau / self.n_sub
         xL, xLd = (1 - f) * u[15] + f * u[16], (1 - f) * u[17] + f * u[18]
         Ps, Pt = (1 - f) * u[19] + f * u[20], (1 - f) * u[21] + f * u[22]
         Qv = programmable_valve_flows(P[0], P[1], Ps, Pt, xs, r.valves, r.dPt)
@@ -187,43 +241,40 @@ class PressureModel:
         betas = chamber_moduli(P[0], P[1], r.fluid)
         return ca.vertcat(*pressure_rates(Q1, Q2, V1, V2, r.cylinder, betas, xLd))
 
-    def _build(self) -> None:
+    def _build(self, use_compiler: bool) -> None:
         lay, n_sub = self.layout, self.n_sub
         P = ca.SX.sym("P", 2)
         u = ca.SX.sym("u", N_IN)
         p = ca.SX.sym("p", lay.size)
-        c = ca.SX.sym("c", 3 * (n_sub + 1) + 1)
+        q = ca.SX.sym("q", N_Q)
         r = symbolic_rig(self.rig, lay, p)
-        h = c[3 * (n_sub + 1)]
+        h = q[8]
         gam = 1.0 + 1.0 / math.sqrt(2.0)
-        Pv = ca.SX.sym("Pv", 2)
-        y = P
-        for m in range(n_sub):
-            f0s = self._rhs(Pv, m, u, r, c)
-            fj = ca.Function("fj", [Pv, u, p, c], [f0s, ca.jacobian(f0s, Pv)])
-            f0, J = fj(y, u, p, c)
-            W = ca.SX.eye(2) - gam * h * J
-            k1 = ca.solve(W, f0)
-            f1 = ca.Function("f1", [Pv, u, p, c], [self._rhs(Pv, m + 1, u, r, c)])(
-                y + h * k1, u, p, c)
-            k2 = ca.solve(W, f1 - 2.0 * k1)
-            y = y + 1.5 * h * k1 + 0.5 * h * k2
-        step = ca.Function("pv_pstep", [P, u, p, c], [y])
-        # Sensitivity step: z = [P (2), vec(S) (2 x (2 + np))], S = d P / d [P0, p].
-        ns = 2 * (2 + lay.size)
-        z = ca.SX.sym("z", 2 + ns)
+        # one ROS2 substep from P over [q[6], q[7]] of the sample interval
+        f0 = self._rhs(P, q[0:3], q[6], u, r)
+        W = ca.SX.eye(2) - gam * h * ca.jacobian(f0, P)
+        k1 = ca.solve(W, f0)
+        f1 = self._rhs(P + h * k1, q[3:6], q[7], u, r)
+        k2 = ca.solve(W, f1 - 2.0 * k1)
+        sub = ca.Function("pv_psub", [P, u, p, q], [P + 1.5 * h * k1 + 0.5 * h * k2])
+        # Its sensitivities: z = [P (2), vec(S) (2 x (2 + np))], S = d P / d [P0, p],
+        # carried through each substep (the chain rule, as of the whole sample step).
+        z = ca.SX.sym("z", 2 + 2 * (2 + lay.size))
         S = ca.reshape(z[2:], 2, 2 + lay.size)
-        Pn = step(z[:2], u, p, c)
+        Pn = sub(z[:2], u, p, q)
         A = ca.jacobian(Pn, z[:2])
-        B = ca.jacobian(Pn, p)
-        Sn = ca.horzcat(A @ S[:, :2], A @ S[:, 2:] + B)
-        sstep = ca.Function("pv_psens", [z, u, p, c], [ca.vertcat(Pn, ca.vec(Sn))])
+        Sn = ca.horzcat(A @ S[:, :2], A @ S[:, 2:] + ca.jacobian(Pn, p))
+        ssub = ca.Function("pv_pssub", [z, u, p, q], [ca.vertcat(Pn, ca.vec(Sn))])
+        step = per_sample(sub, "pv_pstep", n_sub)
+        sstep = per_sample(ssub, "pv_psens", n_sub)
         L = self.L
         run = step.mapaccum("pv_prun", RUN_CHUNK)
         ints = step.mapaccum("pv_pint", L).map(CHUNK)
         sens = sstep.mapaccum("pv_psint", L).map(CHUNK)
-        for name, fn in (("run", run), ("intervals", ints), ("sensitivities", sens)):
-            self._fns[name], self.compile_info[name] = compile_function(fn)
+        self.functions = {"run": run, "intervals": ints, "sensitivities": sens}
+        for name, fn in self.functions.items():
+            self._fns[name], self.compile_info[name] = compile_function(
+                fn, use_compiler=use_compiler)
 
     # ---------------------------------------------------------------- evaluation
     def run(self, P0: np.ndarray, U: np.ndarray, p: np.ndarray) -> np.ndarray:
