@@ -1,8 +1,9 @@
 """``pvtool sweep``: a Monte Carlo or sensitivity sweep of the closed loop over uncertain
 plant parameters (spec: :mod:`pvtool.sweep.spec`; folder: :mod:`pvtool.sweep.results`).
 
-``--workers N`` runs the tasks on N local processes (default: the number of cores);
-``--scheduler local`` on a Dask LocalCluster of N worker processes, ``--scheduler
+``--workers N`` runs the tasks on N local processes (default: the number of cores; never
+more than the sweep has tasks); ``--scheduler local`` on a Dask LocalCluster of N worker
+processes, ``--scheduler
 tcp://host:8786`` on a running Dask cluster (``pip install 'pvtool[dask]'``).
 """
 
@@ -17,6 +18,7 @@ from pvtool.errors import InputError
 from pvtool.fileio import physical
 from pvtool.model.rigfile import load_rig
 from pvtool.progress import ProgressFactory, silent
+from pvtool.sweep.budget import sweep_size
 from pvtool.sweep.driver import SweepJob, SweepOutcome, execute
 from pvtool.sweep.run import Executor, process_executor
 from pvtool.sweep.spec import load_spec
@@ -40,11 +42,13 @@ class SweepOptions:
     force: bool = False
 
 
-def _executor(opts: SweepOptions, tag: str) -> tuple[Executor, str, bool]:
-    """The executor, its description for sweep.json, and whether to compile here first."""
+def _executor(opts: SweepOptions, tag: str, tasks: int) -> tuple[Executor, str, bool]:
+    """The executor, its description for sweep.json, and whether to compile here first;
+    no more local workers than the sweep's ``tasks``."""
     workers = opts.workers if opts.workers is not None else (os.cpu_count() or 1)
     if workers < 1:
         raise InputError(f"--workers {workers}: give 1 or more")
+    workers = min(workers, max(tasks, 1))
     if opts.scheduler is not None:
         if opts.workers is not None and opts.scheduler != "local":
             raise InputError("--workers: not with --scheduler ADDRESS (the cluster has "
@@ -64,9 +68,10 @@ def run_sweep(opts: SweepOptions, progress: ProgressFactory = silent) -> SweepOu
     spec = load_spec(opts.spec, opts.samples, opts.seed)
     model = load_rig(opts.model)
     tag = f"{os.getpid()}-{abs(hash((str(opts.out), spec.seed))) % 10**8}"
-    executor, where, warm = _executor(opts, tag)
+    executor, where, warm = _executor(opts, tag, sweep_size(spec).tasks)
     job = SweepJob(spec=spec, model=model, model_path=opts.model, out=physical(opts.out),
-                   resume=opts.resume, force=opts.force, execution=where, warm=warm)
+                   resume=opts.resume, force=opts.force, execution=where, warm=warm,
+                   samples_key="--samples" if opts.samples is not None else "sweep.samples")
     return execute(job, executor, progress)
 
 

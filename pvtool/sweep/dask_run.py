@@ -94,14 +94,16 @@ class DaskExecutor(StartingExecutor):
         self._client = None
 
     @contextmanager
-    def started(self) -> Iterator[None]:
-        """Start the local cluster or connect to the scheduler now; close on leaving."""
+    def started(self, tasks: int | None = None) -> Iterator[None]:
+        """Start the local cluster (at most ``tasks`` workers) or connect to the
+        scheduler now; close on leaving."""
         distributed = self._distributed
         # distributed logs every start and connection at INFO; pvtool prints warnings only
         logging.getLogger("distributed").setLevel(logging.WARNING)
         with ExitStack() as stack:
             if self.address == "local":
-                cluster = stack.enter_context(local_cluster(self.workers))
+                n = self.workers if tasks is None else max(1, min(self.workers, tasks))
+                cluster = stack.enter_context(local_cluster(n))
                 client = stack.enter_context(distributed.Client(cluster))
             else:
                 try:

@@ -29,6 +29,7 @@ from pvtool.model.params import Rig
 from pvtool.progress import ProgressFactory, silent
 from pvtool.sim.engine import SimConfig
 from pvtool.sweep import results as rs
+from pvtool.sweep.budget import SweepSize, check_size
 from pvtool.sweep.design import make_design
 from pvtool.sweep.run import (
     ChunkTask,
@@ -50,7 +51,8 @@ class SweepJob:
     ``resume``/``force``, the engine settings, how it is executed (text for sweep.json)
     and whether the engines are compiled here first, their libraries handed to the
     workers (:mod:`pvtool.codegen.prebuilt`: workers on this machine share the cache and
-    the code)."""
+    the code), and where the sample count came from (``--samples`` or
+    ``sweep.samples``, for the message of a sweep too large to run)."""
 
     spec: SweepSpec
     model: Rig
@@ -61,6 +63,7 @@ class SweepJob:
     config: SimConfig | None = None
     execution: str = "inline"
     warm: bool = True
+    samples_key: str = "sweep.samples"
 
 
 @dataclass(frozen=True)
@@ -118,34 +121,42 @@ def execute(job: SweepJob, executor: Executor, progress: ProgressFactory = silen
             on_chunk: Callable[[int], None] | None = None) -> SweepOutcome:
     """Run ``job`` with ``executor`` (:mod:`pvtool.sweep.run`); ``progress`` gets one
     step per chunk (label: runs done, failures, ETA); ``on_chunk(index)`` after each
-    chunk file is written. The folder is locked meanwhile (a live sweep's lock: exit 2)."""
+    chunk file is written. The folder is locked meanwhile (a live sweep's lock: exit 2).
+    A sweep too large for the memory or the disk is refused first
+    (:func:`pvtool.sweep.budget.check_size`)."""
     check_folder(job.out)
     if job.resume and job.force:
         raise InputError("--resume and --force: give one (--resume goes on, --force "
                          "starts again)")
+    size = check_size(job.spec, job.out, job.samples_key, job.resume)
     with folder_lock(job.out, "sweep"):
         _check_folder(job)
-        return _run(job, executor, progress, on_chunk)
+        return _run(job, executor, progress, on_chunk, size)
 
 
 def _run(job: SweepJob, executor: Executor, progress: ProgressFactory,
-         on_chunk: Callable[[int], None] | None) -> SweepOutcome:
-    """:func:`execute` once the folder is checked and locked."""
+         on_chunk: Callable[[int], None] | None, size: SweepSize) -> SweepOutcome:
+    """:func:`execute` once the folder is checked and locked; ``size`` is the sweep's
+    plan (the first progress step, before the design is drawn)."""
     spec, out = job.spec, Path(job.out)
     t_start = time.perf_counter()
-    design = make_design(spec)
-    record = spec_record(spec)
-    model_sha = file_sha256(job.model_path)
-    fp = rs.fingerprint(record, model_sha)
-    tasks = make_tasks(spec, design, job.model, job.config)
-    done = rs.read_chunks(out, fp, len(tasks)) if job.resume else {}
-    pending = tuple(t for t in tasks if t.index not in done)
+    with progress(2, "sweep") as step:
+        step(f"plan: {size.runs} runs in {size.tasks} tasks, about "
+             f"{size.memory / 1e6:.3g} MB of memory")
+        design = make_design(spec)
+        record = spec_record(spec)
+        model_sha = file_sha256(job.model_path)
+        fp = rs.fingerprint(record, model_sha)
+        tasks = make_tasks(spec, design, job.model, job.config)
+        done = rs.read_chunks(out, fp, len(tasks)) if job.resume else {}
+        pending = tuple(t for t in tasks if t.index not in done)
+        step(f"design: {design.n_sets} parameter sets; {len(pending)} tasks to run")
     n_runs = sum(len(t.runs) for t in tasks)
     resumed = sum(len(done[i].rows) for i in done)
     failed = sum(r.status != "ok" for c in done.values() for r in c.rows)
     n_done = resumed
     # the workers start (spawn, import) while this process warms the engines
-    with started(executor) if pending else nullcontext():
+    with started(executor, len(pending)) if pending else nullcontext():
         t_warm = time.perf_counter()
         if job.warm and pending:
             libraries = warm_engines(pending)

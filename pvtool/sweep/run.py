@@ -15,6 +15,7 @@ time series. A run that fails (the divergence guard, any exception) is a row wit
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Callable, Iterable, Iterator
 from contextlib import AbstractContextManager, contextmanager, nullcontext
@@ -28,6 +29,7 @@ from pvtool.sim.engine import Engine, SimConfig
 from pvtool.sim.metrics import FRAME_COLUMNS, RunMetrics, run_metrics
 from pvtool.sim.scenario import Scenario, estimate_bounds_of, run_scenario, scenario_engine
 from pvtool.sim.schedule import Schedule
+from pvtool.sweep.lifetime import die_with_parent
 from pvtool.sweep.plant import payload_of, perturbed_plant
 from pvtool.sweep.spec import SweepScenario, SweepSpec
 
@@ -209,10 +211,13 @@ def warm_engines(tasks: Iterable[ChunkTask]) -> tuple[LibraryRef, ...]:
 Executor = Callable[[tuple[ChunkTask, ...]], Iterator[ChunkResult]]
 
 
-def started(executor: Executor) -> AbstractContextManager:
-    """``executor.started()`` if it can start its workers ahead of its first call (a
-    :class:`StartingExecutor`), else a context that does nothing."""
-    return executor.started() if isinstance(executor, StartingExecutor) else nullcontext()
+def started(executor: Executor, tasks: int | None = None) -> AbstractContextManager:
+    """``executor.started(tasks)`` if it can start its workers ahead of its first call (a
+    :class:`StartingExecutor`; no more workers than ``tasks``), else a context that does
+    nothing."""
+    if isinstance(executor, StartingExecutor):
+        return executor.started(tasks)
+    return nullcontext()
 
 
 def inline_executor(tasks: tuple[ChunkTask, ...]) -> Iterator[ChunkResult]:
@@ -227,13 +232,14 @@ def _ready() -> None:
 
 class StartingExecutor:
     """An executor whose workers can start ahead of its call: a subclass gives
-    ``started()`` (a context manager: start the workers, stop them on leaving), the
-    property ``running`` (true within it) and ``_results(tasks)``; a call outside
-    ``started()`` starts and stops the workers itself."""
+    ``started(tasks)`` (a context manager: start the workers, at most one per task when
+    ``tasks`` is given, stop them on leaving), the property ``running`` (true within it)
+    and ``_results(tasks)``; a call outside ``started()`` starts and stops the workers
+    itself."""
 
     running: bool
 
-    def started(self) -> AbstractContextManager:
+    def started(self, tasks: int | None = None) -> AbstractContextManager:
         raise NotImplementedError
 
     def _results(self, tasks: tuple[ChunkTask, ...]) -> Iterator[ChunkResult]:
@@ -243,7 +249,7 @@ class StartingExecutor:
         if self.running:
             yield from self._results(tasks)
         else:
-            with self.started():
+            with self.started(len(tasks)):
                 yield from self._results(tasks)
 
 
@@ -253,7 +259,11 @@ class ProcessExecutor(StartingExecutor):
 
     Within :meth:`started` the processes start ahead of the call: each spawns and imports
     pvtool (about 1 s) while this process warms the engines (:func:`warm_engines`), and
-    the call uses them; without it the call starts and stops its own.
+    the call uses them; without it the call starts and stops its own. No more processes
+    start than there are tasks, and each ends with this process however it ends
+    (:func:`pvtool.sweep.lifetime.die_with_parent`; SIGKILL included). An interrupt
+    (SIGINT, SIGTERM) stops them at once instead of waiting for their chunks, whose
+    results would be written nowhere.
     """
 
     def __init__(self, workers: int) -> None:
@@ -261,20 +271,28 @@ class ProcessExecutor(StartingExecutor):
         self._pool = None
 
     @contextmanager
-    def started(self) -> Iterator[None]:
-        """Start the worker processes now; stop them on leaving."""
+    def started(self, tasks: int | None = None) -> Iterator[None]:
+        """Start the worker processes now (at most ``tasks``); stop them on leaving."""
         import multiprocessing
         from concurrent.futures import ProcessPoolExecutor
 
-        pool = ProcessPoolExecutor(max_workers=self.workers,
-                                   mp_context=multiprocessing.get_context("spawn"))
+        n = self.workers if tasks is None else max(1, min(self.workers, tasks))
+        pool = ProcessPoolExecutor(max_workers=n,
+                                   mp_context=multiprocessing.get_context("spawn"),
+                                   initializer=die_with_parent, initargs=(os.getpid(),))
+        interrupted = False
         try:
-            for _ in range(self.workers):  # one process is spawned per task waiting
+            for _ in range(n):  # one process is spawned per task waiting
                 pool.submit(_ready)
             self._pool = pool
             yield
+        except KeyboardInterrupt:
+            interrupted = True
+            raise
         finally:
             self._pool = None
+            if interrupted:
+                _stop_workers(pool)
             pool.shutdown(wait=True, cancel_futures=True)
 
     @property
@@ -291,6 +309,13 @@ class ProcessExecutor(StartingExecutor):
         finally:
             for f in futures:
                 f.cancel()
+
+
+def _stop_workers(pool) -> None:
+    """Terminate the worker processes of a ``ProcessPoolExecutor`` (the pool keeps them
+    in ``_processes``; its ``shutdown`` would wait for their chunks)."""
+    for proc in list(getattr(pool, "_processes", {}).values()):
+        proc.terminate()
 
 
 def process_executor(workers: int) -> Executor:
