@@ -64,6 +64,20 @@ class SensorSpec:
 #: No sample is dropped this close to either end of a log, s.
 DROP_MARGIN_S = 0.5
 
+#: The allowed range of each key of ``[synth.plant]`` (:class:`TruthParams`) and
+#: ``[synth.sensors]`` (:class:`SensorSpec`), both ends included: what a rig and its data
+#: acquisition can have. Beyond it a log is no use (a resolution of 0, a billion drops a
+#: minute), and some values never finish: the drops are drawn one at a time.
+RANGES: dict[str, tuple[float, float]] = {
+    "Fc": (0.0, 1.0e5), "v_eps": (1.0e-6, 1.0), "alpha0": (0.0, 0.5), "n_air": (1.0, 1.4),
+    "P_atm": (5.0e4, 1.5e5), "Pt_ripple": (0.0, 1.0e6), "ripple_hz": (0.0, 500.0),
+    "pressure_noise": (0.0, 1.0e6), "encoder_counts": (16, 2**31),
+    "command_resolution": (1.0e-6, 1.0), "pressure_resolution": (1.0e-3, 1.0e5),
+    **{f"offset_{c}": (-1.0e6, 1.0e6) for c in ("P1", "P2", "Ps", "Pt")},
+    "time_jitter": (0.0, 1.0e-2), "time_resolution": (1.0e-9, 1.0e-4),
+    "dropped_per_minute": (0.0, 600.0),
+}
+
 
 def sensor_readings(frame: pd.DataFrame, t: np.ndarray, truth: Rig, extra: TruthParams,
                     sensors: SensorSpec, rng: np.random.Generator) -> pd.DataFrame:
@@ -124,7 +138,7 @@ def dropped_samples(n: int, dt: float, per_minute: float, rng: np.random.Generat
 
 def _settings(cls: type, table: Any, src: str, prefix: str) -> Any:
     """``cls`` from a TOML table: known keys only, finite numbers (integers where the
-    field is an int), the defaults for the keys left out."""
+    field is an int) within :data:`RANGES`, the defaults for the keys left out."""
     if not isinstance(table, dict):
         raise InputError(f"{src}: [{prefix}] must be a table")
     kinds = {f.name: f.type for f in fields(cls)}
@@ -140,6 +154,10 @@ def _settings(cls: type, table: Any, src: str, prefix: str) -> Any:
         if not ok:
             what = "an integer" if want_int else "a finite number"
             raise InputError(f"{src}: {prefix}.{name} must be {what}, got {value!r}")
+        lo, hi = RANGES[name]
+        if not lo <= value <= hi:
+            raise InputError(f"{src}: {prefix}.{name} = {value!r} is out of its range "
+                             f"{lo:g} ... {hi:g} (data/truth.toml documents the keys)")
         kwargs[name] = int(value) if want_int else float(value)
     return cls(**kwargs)
 
