@@ -94,11 +94,12 @@ def memory_budget() -> tuple[int, str]:
     phys = physical_memory()
     limit = resource.getrlimit(resource.RLIMIT_AS)[0]
     if limit != resource.RLIM_INFINITY and limit < phys:
-        return int(limit * MEMORY_FRACTION), f"the address-space limit {_text(limit)}"
-    return int(phys * MEMORY_FRACTION), f"this machine's {_text(phys)}"
+        return int(limit * MEMORY_FRACTION), f"the address-space limit {size_text(limit)}"
+    return int(phys * MEMORY_FRACTION), f"this machine's {size_text(phys)}"
 
 
-def _text(n: float) -> str:
+def size_text(n: float) -> str:
+    """A byte count in GB, MB or kB (3 digits)."""
     for unit, size in (("GB", 1e9), ("MB", 1e6), ("kB", 1e3)):
         if n >= size:
             return f"{n / size:.3g} {unit}"
@@ -153,15 +154,16 @@ def check_size(spec: SweepSpec, out: Path, samples_key: str = "sweep.samples",
         f"{samples_key} = {spec.samples}"
     if size.memory > budget:
         fix = _fix(spec, samples_key, lambda s: s.memory <= budget)
-        raise InputError(f"{spec.source}: {key}: {what} need about {_text(size.memory)} of "
-                         f"memory, more than the {_text(budget)} a sweep may take "
-                         f"({MEMORY_FRACTION:.0%} of {of}); {fix}")
+        raise InputError(f"{spec.source}: {key}: {what} need about "
+                         f"{size_text(size.memory)} of memory, more than the "
+                         f"{size_text(budget)} a sweep may take ({MEMORY_FRACTION:.0%} of "
+                         f"{of}); {fix}")
     written = _chunks_written(out) if resume else 0
     need = size.disk - min(written, size.tasks) * (size.disk // max(size.tasks, 1))
     free = _free_disk(out)
     if need > free:
         fix = _fix(spec, samples_key, lambda s: s.disk <= free)
-        raise InputError(f"{out}: {spec.source}'s {what} need about {_text(need)} on disk "
-                         f"(results.csv, results.parquet, chunks/), {_text(free)} free "
-                         f"there; free some space or {fix}")
+        raise InputError(f"{out}: {spec.source}'s {what} need about {size_text(need)} on "
+                         f"disk (results.csv, results.parquet, chunks/), {size_text(free)} "
+                         f"free there; free some space or {fix}")
     return size

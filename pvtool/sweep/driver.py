@@ -29,7 +29,7 @@ from pvtool.model.params import Rig
 from pvtool.progress import ProgressFactory, silent
 from pvtool.sim.engine import SimConfig
 from pvtool.sweep import results as rs
-from pvtool.sweep.budget import SweepSize, check_size
+from pvtool.sweep.budget import SweepSize, check_size, size_text
 from pvtool.sweep.design import make_design
 from pvtool.sweep.run import (
     ChunkTask,
@@ -142,7 +142,7 @@ def _run(job: SweepJob, executor: Executor, progress: ProgressFactory,
     t_start = time.perf_counter()
     with progress(2, "sweep") as step:
         step(f"plan: {size.runs} runs in {size.tasks} tasks, about "
-             f"{size.memory / 1e6:.3g} MB of memory")
+             f"{size_text(size.memory)} of memory")
         design = make_design(spec)
         record = spec_record(spec)
         model_sha = file_sha256(job.model_path)
