@@ -170,7 +170,8 @@ def test_deeply_nested_inputs_are_refused(pvtool, tmp_path):
 def _sweep(pvtool, tmp: Path, *extra: str):
     spec = tmp / "spec.toml"
     spec.write_text(SPEC)
-    return pvtool("sweep", "--model", RIG, "--spec", spec, "--out", tmp / "sw",
+    # quiet: the sweep's plan is a progress line on stderr before any error
+    return pvtool("-q", "sweep", "--model", RIG, "--spec", spec, "--out", tmp / "sw",
                   "--workers", "1", *extra, timeout=120)
 
 
