@@ -12,7 +12,6 @@ from dataclasses import dataclass
 from functools import wraps
 from typing import Any
 
-import click
 import typer
 from typer.core import TyperGroup
 
@@ -48,7 +47,7 @@ class GlobalFlagsGroup(TyperGroup):
     """pvtool's command group: ``-q``/``--quiet`` and ``--debug`` anywhere before a
     ``--`` are global flags (``pvtool identify LOG -q`` as ``pvtool -q identify LOG``)."""
 
-    def parse_args(self, ctx: click.Context, args: list[str]) -> list[str]:
+    def parse_args(self, ctx: typer.Context, args: list[str]) -> list[str]:
         end = args.index("--") if "--" in args else len(args)
         flags = [a for a in args[:end] if a in GLOBAL_FLAGS]
         rest = [a for a in args[:end] if a not in GLOBAL_FLAGS] + args[end:]
