@@ -206,16 +206,17 @@ def _resolve_by_name(src: Source, found: FileChannels) -> Selection:
             time_of[TIME_BASE] = found.time_name
         fields.append(TIME_BASE)
     names, bases, units = checked_columns(src, fields)
+    in_file = set(found.names)  # a set: a header of many fields must not be quadratic
     for name, base in zip(names, bases, strict=True):
-        if name in found.names and units[name] is None:
+        if name in in_file and units[name] is None:
             units[name] = _file_unit(src, found, name, base)
         elif found.units.get(name) not in (None, units[name]):
             raise src.error(name, src.header, f"unit [{units[name]}] in the name but "
                             f"{found.units[name]!r} in {found.unit_where}")
-    channel_of = {n: n for n in names if n in found.names} | time_of
+    channel_of = {n: n for n in names if n in in_file} | time_of
     specs = {n: ChannelSpec(b, n) for n, b in zip(names, bases, strict=True)
-             if b in COLUMN_QUANTITIES and n in found.names}
-    if TIME_BASE in names and TIME_BASE not in found.names:
+             if b in COLUMN_QUANTITIES and n in in_file}
+    if TIME_BASE in names and TIME_BASE not in in_file:
         specs[TIME_BASE] = ChannelSpec("t", time_of.get(TIME_BASE))
     return Selection(names, bases, units, specs, channel_of)
 

@@ -19,7 +19,6 @@ columns``, which finds the header above the first data row).
 from __future__ import annotations
 
 import csv
-import gzip
 import os
 import re
 import warnings
@@ -49,6 +48,14 @@ from pvtool.identify.readers.textdialect import (
 )
 
 _GZIP_MAGIC = b"\x1f\x8b"
+#: A gzip log may expand to GZIP_RATIO times its size, at least GZIP_FLOOR bytes
+#: (:func:`gunzip_limit`).
+GZIP_RATIO = 100
+GZIP_FLOOR = 64 << 20
+#: Most fields in a text log's header: a rig log has tens of channels, a bench's full
+#: export a few hundred; beyond this the file is not a log (and every field costs a
+#: column of the frame).
+MAX_FIELDS = 4096
 _META_RE = re.compile(r"^#+\s*(?P<key>[A-Za-z_][A-Za-z0-9_.\-]*)\s*=\s*(?P<value>.*?)\s*$")
 _TOKENIZE_RE = re.compile(r"Expected (?P<want>\d+) fields in line (?P<line>\d+), saw (?P<saw>\d+)")
 #: Most title lines searched for the header naming a channel map's channels.
@@ -110,6 +117,10 @@ def text_header(path: Path, options: ReadOptions, chmap: ChannelMap | None,
     del text  # the body is a copy: one copy of a long log's text less in memory
     sep = sep or detect_separator(header)
     fields = _header_fields(src, header, sep, decimal or ".")
+    if len(fields) > MAX_FIELDS:
+        raise src.error(None, src.header, f"{len(fields)} fields in the header, more than "
+                        f"the {MAX_FIELDS} of a rig log export; check the separator "
+                        "(--separator) or that the file is a log")
     head = [s for s in body[:65536].split("\n")[:60] if s.strip()]
     decimal = decimal or detect_decimal(head, sep)
     found = FileChannels(names=_channel_names(fields, mangle=chmap is not None
@@ -241,14 +252,34 @@ class _CsvSource(Source):
         )
 
 
+def gunzip_limit(compressed: int) -> int:
+    """Most bytes a gzip log of ``compressed`` bytes may expand to: :data:`GZIP_RATIO`
+    times its size, at least :data:`GZIP_FLOOR` (text logs compress 3-10 times; a
+    thousandfold expansion is a file of repeated bytes, not a log, and would only fill
+    the memory)."""
+    return max(GZIP_FLOOR, GZIP_RATIO * compressed)
+
+
 def _read_bytes(src: Source) -> bytes:
     raw = read_bytes(src)
-    if raw[:2] == _GZIP_MAGIC:
-        try:
-            raw = gzip.decompress(raw)
-        except (OSError, EOFError, zlib.error) as err:
-            raise src.error(None, None, f"corrupt gzip file: {err}") from None
-    return raw
+    if raw[:2] != _GZIP_MAGIC:
+        return raw
+    limit = gunzip_limit(len(raw))
+    out, rest = [], raw
+    try:
+        while rest[:2] == _GZIP_MAGIC:  # each member of a multi-member gzip file
+            d = zlib.decompressobj(wbits=31)
+            out.append(d.decompress(rest, limit + 1 - sum(map(len, out))))
+            if sum(map(len, out)) > limit:
+                raise src.error(None, None, f"gzip data expands beyond {limit >> 20} MiB, the "
+                                f"most for {len(raw)} compressed bytes: not a rig log (a "
+                                "log's text compresses 3-10 times); give the log itself")
+            if not d.eof:
+                raise EOFError("compressed file ended before the end-of-stream marker")
+            rest = d.unused_data
+    except (OSError, EOFError, zlib.error) as err:
+        raise src.error(None, None, f"corrupt gzip file: {err}") from None
+    return b"".join(out)
 
 
 def _split_preamble(src: _CsvSource, text: str, wanted: list[str], sep: str | None,
