@@ -120,3 +120,22 @@ def test_an_angle_in_degrees_labelled_rad_is_refused(tmp_path, short):
     error = one_error(identify(path)[0])
     assert f"error: {path}: column 'q2[rad]': read as rad, boom angle from" in error
     assert "its values fit in deg" in error
+
+
+def test_one_angle_sample_out_of_any_range_is_named(pvtool, tmp_path):
+    """A single glitch of the angle (1e308 rad in one row) passes the percentile check of
+    the units but is no boom angle: exit 2 naming the column, the value and its time."""
+    import gzip
+
+    lines = gzip.decompress((ROOT / "data" / "logs" / "validation.csv.gz").read_bytes()
+                            ).decode().splitlines()
+    h = next(i for i, line in enumerate(lines) if line.startswith("t,"))
+    fields = lines[h + 501].split(",")
+    fields[1] = "1e308"
+    lines[h + 501] = ",".join(fields)
+    path = tmp_path / "glitch.csv"
+    path.write_text("\n".join(lines) + "\n")
+    res = pvtool("identify", path, "--rig", RIG, "--out", tmp_path / "m.toml", timeout=60)
+    assert res.returncode == 2
+    assert "column 'q2' (rad): 1 sample(s) out of any boom angle" in res.error()
+    assert "1e+308 rad" in res.error()

@@ -142,9 +142,17 @@ def _check_angle(log: RigLog, rig: Rig, q: _Array) -> None:
     margin = ANGLE_MARGIN * (g.q_max - g.q_min)
     low, high = g.q_min - margin, g.q_max + margin
     lo, hi = (float(x) for x in np.percentile(q, [1, 99]))
-    if low <= lo and hi <= high:
-        return
     unit = log.units["q2"]
+    if low <= lo and hi <= high:
+        # a single sample far out (a glitch, 1e308) is no unit mix-up but no angle either
+        bad = np.flatnonzero((q < 2 * low - g.q_max) | (q > 2 * high - g.q_min))
+        if bad.size:
+            f = UNIT_FACTORS["angle"][unit]
+            raise InputError(f"{log.path}: column 'q2' ({unit}): {bad.size} sample(s) "
+                             f"out of any boom angle, the first {q[bad[0]] / f:.4g} {unit} "
+                             f"at t = {log.data['t'].iloc[bad[0]]:.6g} s; remove the rows "
+                             "or fix the logger")
+        return
     f = UNIT_FACTORS["angle"][unit]
     fits = [u for u, fu in UNIT_FACTORS["angle"].items() if u != unit
             and low <= lo * fu / f and hi * fu / f <= high]
