@@ -153,7 +153,8 @@ def sweep(
 def floor(
     ctx: typer.Context,
     model: Annotated[Path, typer.Option("--model", "--rig", help="Rig or model TOML.")],
-    out: Annotated[str, typer.Option("--out", help="Output JSON (floor.json).")],
+    out: Annotated[str, typer.Option("--out", help="Output JSON (floor.json; - for "
+                                               "standard output).")],
     trajectory: Annotated[str, typer.Option(help="Preset (slow, fast) or a trajectory TOML.")
                           ] = "slow",
     payload: Annotated[str, typer.Option(help="Payload in kg (constant).")] = "0",

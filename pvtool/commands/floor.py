@@ -26,6 +26,9 @@ from pvtool.sim.floor import (
 from pvtool.sim.scenario import Scenario
 from pvtool.sim.schedule import parse_schedule
 
+#: ``--out -``: floor.json to standard output.
+STDOUT = Path("-")
+
 
 @dataclass(frozen=True)
 class FloorOptions:
@@ -74,20 +77,25 @@ def run_floor(opts: FloorOptions) -> Output:
                          f"{', '.join(START_NAMES)}")
     if opts.max_iter < 1:
         raise InputError(f"--max-iter {opts.max_iter}: must be at least 1")
-    check_outputs([opts.out], [opts.model], opts.force)
+    to_stdout = opts.out == STDOUT
+    if not to_stdout:
+        check_outputs([opts.out], [opts.model], opts.force)
     sc = Scenario(model=load_rig(opts.model), trajectory=get_trajectory(opts.trajectory),
                   payload=payload, controller=opts.controller, supply="constant")
     settings = FloorSettings(max_iter=opts.max_iter, starts=starts)
     res = solve_floor(sc, settings)
     doc = floor_document(sc, res, settings, opts.model)
-    write_text_atomic(opts.out, json.dumps(doc, indent=1) + "\n", force=opts.force)
+    text = json.dumps(doc, indent=1) + "\n"
+    if not to_stdout:
+        write_text_atomic(opts.out, text, force=opts.force)
     valid = res.max_error_resim <= settings.tolerance
     what = "floor" if valid else "no valid floor (the schedule does not track), best"
     out = Output([f"{sc.key}: {what} {res.E_resim:.1f} J (re-simulated; {res.E_floor:.1f} J "
                   f"in the problem), {sc.controller} {res.E_warm:.1f} J = "
                   f"{doc['warm_above_floor'] * 100:.1f} % above it; tracking "
                   f"{res.max_error_resim * 1e3:.3f} mrad; IPOPT {res.status} after "
-                  f"{res.iterations} iterations ({res.start} start)"])
+                  f"{res.iterations} iterations ({res.start} start)"],
+                 data=text if to_stdout else None)
     if not valid:
         out.notices.append(f"the schedule tracks within {res.max_error_resim * 1e3:.3f} mrad,"
                            f" not {settings.tolerance * 1e3:.1f} mrad: raise --max-iter")

@@ -117,3 +117,20 @@ def test_simulate_one_run_to_standard_output(tmp_path):
     assert b"max|z1|" in res.stderr and not list(tmp_path.iterdir())
     matrix = runner.invoke(app, ["simulate", "--model", str(RIG), "--matrix", "--out", "-"])
     assert matrix.exit_code == 2 and "--matrix writes a folder" in matrix.output
+
+
+def test_floor_to_standard_output(tmp_path):
+    """floor.json on standard output (`--out -`), the result line on standard error,
+    nothing written to the folder (a few IPOPT iterations of a short move)."""
+    import json
+
+    traj = tmp_path / "short.toml"
+    traj.write_text('[trajectory]\nname = "short"\nq0 = -0.2\ndq = 0.04\nvmax = 0.3\n'
+                    'amax = 1.5\njmax = 20.0\nt_up = 0.1\nt_down = 0.6\nt_end = 1.2\n')
+    res = pvtool("floor", "--model", str(RIG), "--trajectory", str(traj), "--payload", "25",
+                 "--max-iter", "3", "--starts", "regeneration", "--out", "-", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr.decode()
+    doc = json.loads(res.stdout)
+    assert doc["scenario"] == "short_25kg" and doc["iterations"] == 3
+    assert b"short_25kg:" in res.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["short.toml"]
