@@ -51,3 +51,24 @@ def write_spec(folder: Path, text: str = TINY_SPEC, name: str = "spec.toml") -> 
     path = folder / name
     path.write_text(text)
     return path
+
+
+def probe_spec(name: str = "probe", trajectory: str = "fast",
+               parameters: str = "K1 = {uniform = [0.9, 1.1]}") -> str:
+    """A two-run random sweep spec of one scenario (``offside``), one run per chunk: the
+    CLI fault tests' probe."""
+    return f"""[sweep]
+format = 1
+name = "{name}"
+design = "random"
+samples = 2
+seed = 1
+chunk = 1
+
+[[scenario]]
+trajectory = "{trajectory}"
+controllers = ["offside"]
+
+[parameters]
+{parameters}
+"""

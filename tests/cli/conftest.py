@@ -71,3 +71,17 @@ def pvtool() -> Callable[..., CliRun]:
         return CliRun(res.returncode, res.stdout, res.stderr)
 
     return run
+
+
+@pytest.fixture(scope="module")
+def short_log(tmp_path_factory) -> Path:
+    """A 5 s synthetic rig log (25 kg, from q0 = -0.2 rad) of the bundled rigs."""
+    from pvtool.model.rigfile import load_rig
+    from pvtool.synth.logs import LogSpec, SynthSettings, synthesize_logs
+
+    data = Path(__file__).resolve().parents[2] / "data"
+    out = tmp_path_factory.mktemp("short")
+    (path,) = synthesize_logs(load_rig(data / "rig.toml"), load_rig(data / "truth.toml"),
+                              out, SynthSettings(specs=(LogSpec("short.csv.gz", 5.0, 25.0,
+                                                                q0=-0.2),)))
+    return path

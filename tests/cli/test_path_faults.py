@@ -14,29 +14,15 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from sweepcase import probe_spec
 
 from pvtool.fileio import temp_prefix
 from pvtool.model.rigfile import load_rig
-from pvtool.synth.logs import LogSpec, SynthSettings, synthesize_logs
 
 DATA = Path(__file__).resolve().parents[2] / "data"
 RIG = DATA / "rig.toml"
 LOG = DATA / "logs" / "ident_1.csv.gz"
-SPEC = """[sweep]
-format = 1
-name = "probe"
-design = "random"
-samples = 2
-seed = 1
-chunk = 1
-
-[[scenario]]
-trajectory = "fast"
-controllers = ["offside"]
-
-[parameters]
-K1 = {uniform = [0.9, 1.1]}
-"""
+SPEC = probe_spec()
 
 
 @pytest.fixture
@@ -52,15 +38,6 @@ def read_only(tmp_path: Path) -> Iterator[Path]:
         yield mnt
     finally:
         subprocess.run(["umount", "-l", str(mnt)], check=False)
-
-
-@pytest.fixture(scope="module")
-def short_log(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("short")
-    (path,) = synthesize_logs(load_rig(RIG), load_rig(DATA / "truth.toml"), out,
-                              SynthSettings(specs=(LogSpec("short.csv.gz", 5.0, 25.0,
-                                                           q0=-0.2),)))
-    return path
 
 
 def test_identify_into_a_read_only_folder_is_refused_before_the_fit(pvtool, read_only,

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from sweepcase import probe_spec
 
 from pvtool.control.trajectory import T_END_MAX
 from pvtool.errors import NumericalError
@@ -111,21 +112,7 @@ def test_sweep_scenario_past_the_end_stop_is_refused_before_running(pvtool, tmp_
 
 def _spec(tmp: Path, parameters: str, trajectory: str = "fast") -> Path:
     path = tmp / "spec.toml"
-    path.write_text(f"""[sweep]
-format = 1
-name = "probe"
-design = "random"
-samples = 2
-seed = 1
-chunk = 1
-
-[[scenario]]
-trajectory = "{trajectory}"
-controllers = ["offside"]
-
-[parameters]
-{parameters}
-""")
+    path.write_text(probe_spec(trajectory=trajectory, parameters=parameters))
     return path
 
 

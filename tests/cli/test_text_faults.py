@@ -12,29 +12,12 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-
-from pvtool.model.rigfile import load_rig
-from pvtool.synth.logs import LogSpec, SynthSettings, synthesize_logs
+from sweepcase import probe_spec
 
 DATA = Path(__file__).resolve().parents[2] / "data"
 RIG = DATA / "rig.toml"
 LOGS = DATA / "logs"
 NAME = "a $x_{$ b"  # mathtext that does not parse
-SPEC = """[sweep]
-format = 1
-name = "{name}"
-design = "random"
-samples = 2
-seed = 1
-chunk = 1
-
-[[scenario]]
-trajectory = "{trajectory}"
-controllers = ["offside"]
-
-[parameters]
-K1 = {{uniform = [0.9, 1.1]}}
-"""
 TRAJECTORY = """[trajectory]
 name = "{name}"
 q0 = -0.3
@@ -48,18 +31,9 @@ t_end = 6.0
 """
 
 
-@pytest.fixture(scope="module")
-def short_log(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("short")
-    (path,) = synthesize_logs(load_rig(RIG), load_rig(DATA / "truth.toml"), out,
-                              SynthSettings(specs=(LogSpec("short.csv.gz", 5.0, 25.0,
-                                                           q0=-0.2),)))
-    return path
-
-
 def _sweep(pvtool, tmp: Path, name: str = "probe", trajectory: str = "fast") -> Path:
     spec = tmp / "spec.toml"
-    spec.write_text(SPEC.format(name=name, trajectory=trajectory))
+    spec.write_text(probe_spec(name, trajectory))
     out = tmp / "sw"
     res = pvtool("sweep", "--model", RIG, "--spec", spec, "--out", out, "--workers", "1",
                  timeout=120)
@@ -133,7 +107,7 @@ def test_infinite_metric_in_a_sweep_is_refused_by_the_report(pvtool, tmp_path):
 def test_refused_scheduler_port_is_reported_at_once(pvtool, tmp_path):
     pytest.importorskip("distributed")
     spec = tmp_path / "spec.toml"
-    spec.write_text(SPEC.format(name="probe", trajectory="fast"))
+    spec.write_text(probe_spec())
     t0 = time.perf_counter()
     res = pvtool("sweep", "--model", RIG, "--spec", spec, "--out", tmp_path / "sw",
                  "--scheduler", "tcp://127.0.0.1:1")
