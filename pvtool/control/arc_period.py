@@ -69,10 +69,14 @@ class OffsidePolicy:
         keeps both chambers' terms (this paper's design). False: the off-side pressure
         is taken as the constant P0 and the off-side chamber's terms are dropped from
         Eq. (19) (the authors' earlier design).
+    regen : bool
+        True: the mode selection may raise in regeneration (T6,
+        :mod:`pvtool.control.regen`); False: the paper's Table 1.
     """
 
     name: str
     measured: bool
+    regen: bool = False
 
     def load_model(self, working: int, m: Measured, V1: Any, V2: Any, P0: Any,
                    model: Rig) -> LoadModel:
@@ -102,6 +106,8 @@ class OffsidePolicy:
 MEASURED_OFFSIDE = OffsidePolicy("offside", measured=True)
 #: The authors' earlier design: the off-side pressure taken as the constant P0.
 CONSTANT_P0 = OffsidePolicy("constp0", measured=False)
+#: This paper's design with the regenerative raise T6 added to its mode table.
+REGEN_OFFSIDE = OffsidePolicy("offside-regen", measured=True, regen=True)
 
 
 @dataclass(frozen=True)

@@ -20,6 +20,8 @@ T3, R1     Qv3 = -Q1M (P1 -> P2), Qv5 = max(Q2M + Qv3_est, 0) (v3 serves the wor
            side, v5 the rest); beyond what v3 can pass, v1 (P1 -> Pt) takes the rest
 T4         Qv1 = -Q1M (P1 -> Pt), Qv4 = -Q2M (Ps -> P2)
 T5         Qv1 = max(-Q1M, 0), Qv4 = -Q2M
+T6         Qv3 = -min(Q2M, max(Q1M, 0)) (P2 -> P1 through the cross port), Qv2 = Q1M +
+           Qv3_est (the supply tops up the head); v1, v4, v5 shut
 R3         all closed
 =========  ==========================================================================
 
@@ -35,7 +37,10 @@ cross-port flow estimated at it, and with it v5's drain, fell, and the rod press
 further (2.3 MPa over P0 on a plant with v3's flow gain 15 % low). Planned at P0, the
 paths are: T1/R2's v5 and T3/R1's v5 at P0 - Pt, T3/R1's cross port at P1 - P0; T2's
 v1 at P0 - Pt, its cross port at P2 - P0 and its supply top-up v2 at Ps - P0; T5's v1 at
-P0 - Pt.
+P0 - Pt. T6's cross port is planned at its set drop ``dP_regen`` (the rod chamber held
+that far above the head), while the rod chamber lets oil out; while it is still below
+the head (just after a switch from T1, the rod at P0) v3 fills it from the head at the
+measured drop.
 
 ``Qv3_est`` is the cross-port flow at the valve's *estimated* opening (the controller's
 copy of the valve dynamics, :mod:`pvtool.control.valve_observer`), not at its command:
@@ -62,7 +67,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 from typing import Any
 
-from pvtool.control.modes import R1, R2, T1, T2, T3, T4, T5, is_mode
+from pvtool.control.modes import R1, R2, T1, T2, T3, T4, T5, T6, is_mode
 from pvtool.control.valve_observer import ValveStep, predicted_opening
 from pvtool.model import ops
 from pvtool.model.params import ConventionalValve, Rig, Supply, Valve
@@ -164,6 +169,8 @@ class ValveLevel:
         None: integrated here (:func:`~pvtool.control.valve_observer.predicted_opening`).
     P0 : float or SX
         The off-side set pressure (Pa): the off-side paths are planned at it.
+    dP_regen : float or SX
+        The cross port's set drop in T6 (Pa, rod chamber above the head).
     """
 
     x_est: tuple[Any, ...] = (0.0,) * 5
@@ -173,6 +180,7 @@ class ValveLevel:
     v_ready: Any = 0.0
     ahead: ValveStep | None = None
     P0: Any = 2.0e5
+    dP_regen: Any = 1.0e5
 
 
 @dataclass(frozen=True)
@@ -241,15 +249,26 @@ def _cross_port_flow(K3: Any, rs3: Any, level: ValveLevel, model: Rig) -> Any:
     return flow_gain(x3, model.valves[2]) * rs3
 
 
+def _regen_drop(Q2M: Any, d: OffsideDrops, level: ValveLevel) -> Any:
+    """T6's cross-port drop P1 - P2 (Pa) to plan with: minus the set drop while the rod
+    chamber lets oil out into the head (``Q2M >= 0``), the measured drop while it is to
+    be filled from the head (module docstring)."""
+    return ops.if_else(Q2M >= 0.0, -level.dP_regen, ops.fmax(d.measured[2], level.dP_regen))
+
+
 def _configurations(Q1M: Any, Q2M: Any, d: OffsideDrops, model: Rig, level: ValveLevel,
-                    split: CrossPortSplit, t2: Any) -> tuple:
-    """Per configuration (T1, T2, T3, T4, T5, R1/R2) the (request, used) of v1..v5;
-    ``d`` the measured and regulated drops, ``t2`` (bool expression) true in T2."""
+                    split: CrossPortSplit, mode: Any) -> tuple:
+    """Per configuration (T1, T2, T3, T4, T5, T6, R1/R2) the (request, used) of v1..v5;
+    ``d`` the measured and regulated drops, ``mode`` the active mode id."""
     V, dPt = model.valves, model.dPt
     m, rod, head = d.measured, d.rod_at_P0, d.head_at_P0
-    # the cross port's signed drop: P2 - P0 reversed in T2, P1 - P0 a lag ahead in T3/R1
-    rs3 = ops.if_else(t2, reg_sqrt(head[2], dPt),
-                      reg_sqrt(predicted_drop(rod[2], level.dP3_rate, level.horizon), dPt))
+    t2, t6 = mode == T2, mode == T6
+    dP6 = _regen_drop(Q2M, d, level)
+    # the cross port's signed drop: P2 - P0 reversed in T2, T6's planned drop, P1 - P0 a
+    # lag ahead in T3/R1
+    rs3 = ops.if_else(t2, reg_sqrt(head[2], dPt), ops.if_else(
+        t6, reg_sqrt(dP6, dPt),
+        reg_sqrt(predicted_drop(rod[2], level.dP3_rate, level.horizon), dPt)))
     zero = 0.0 * (Q1M + Q2M)
     closed = FlowRequest(zero, zero, zero > 1.0)
     # T1 / R2: meter-in v2, meter-out v5 (no inflow path into the rod chamber)
@@ -262,9 +281,20 @@ def _configurations(Q1M: Any, Q2M: Any, d: OffsideDrops, model: Rig, level: Valv
     # T3 / R1: regeneration P1 -> P2 as far as v3 and v5 can take it (t3_split), the rest
     # of the head outflow to tank through v1, the rod chamber's excess through v5
     c3 = request_flow(split.Q3, rod[2], V[2], dPt)
-    # what v3 passes at the active configuration's gain: T2 and T3/R1 are never active
-    # together, so one prediction serves both (the other configuration is not picked)
-    Qv3_est = _cross_port_flow(ops.if_else(t2, b3.K, c3.K), rs3, level, model)
+    # T6: the rod chamber's outflow Q2M into the head at the set drop, at most the head
+    # inflow Q1M asked for (where the head is to take less than the rod gives, v3
+    # throttles: the rising boom compresses the rod chamber and the force falls, the only
+    # way T6 has to brake); while the rod is below the head, its inflow from the head at
+    # the measured drop
+    Q6 = ops.if_else(Q2M >= 0.0, ops.fmin(Q2M, ops.fmax(Q1M, 0.0)), -Q2M)
+    g3 = request_flow(Q6, ops.fabs(dP6), V[2], dPt)
+    g3 = FlowRequest(g3.K, ops.if_else(Q2M >= 0.0, -g3.Q, g3.Q), g3.clip)
+    # what v3 passes at the active configuration's gain: T2, T6 and T3/R1 are never
+    # active together, so one prediction serves all (the others are not picked)
+    Qv3_est = _cross_port_flow(ops.if_else(t2, b3.K, ops.if_else(t6, g3.K, c3.K)), rs3,
+                               level, model)
+    g2 = request_flow(Q1M + Qv3_est, m[1], V[1], dPt)
+    cfg_g = ((closed, False), (g2, True), (g3, True), (closed, False), (closed, False))
     b2 = request_flow(Q1M + Qv3_est, head[1], V[1], dPt)
     # the off-side head chamber's outlet: v1 drains what the regulator asks out of it
     # (at the switch from T1 the head is still at the raise's pressure)
@@ -285,7 +315,7 @@ def _configurations(Q1M: Any, Q2M: Any, d: OffsideDrops, model: Rig, level: Valv
     # T5 (no inflow path into the head chamber)
     f1 = _with_unserved(request_flow(ops.fmax(-Q1M, 0.0), head[0], V[0], dPt), Q1M)
     cfg_f = ((f1, True), (closed, False), (closed, False), (e4, True), (closed, False))
-    return cfg_a, cfg_b, cfg_c, cfg_e, cfg_f, cfg_r
+    return cfg_a, cfg_b, cfg_c, cfg_e, cfg_f, cfg_g, cfg_r
 
 
 def with_supply_pressure(model: Rig, Ps: Any) -> Rig:
@@ -340,7 +370,7 @@ def programmable_commands(mode: Any, Q1M: Any, Q2M: Any, P1: Any, P2: Any, model
 
     Parameters
     ----------
-    mode : mode id 1..8 (:mod:`pvtool.control.modes`)
+    mode : mode id 1..9 (:mod:`pvtool.control.modes`)
     Q1M, Q2M : desired flows into the head and out of the rod chamber (m^3/s)
     P1, P2 : measured chamber pressures (Pa); supply and tank pressures from ``model``
     model : the controller's rig (flow maps, supply; :func:`with_supply_pressure`)
@@ -356,8 +386,8 @@ def programmable_commands(mode: Any, Q1M: Any, Q2M: Any, P1: Any, P2: Any, model
     V = model.valves
     d = offside_drops(P1, P2, level.P0, model.supply, ls)
     split = t3_split(Q1M, Q2M, d.rod_at_P0, model)
-    configs = _configurations(Q1M, Q2M, d, model, level, split, mode == T2)
-    active = (mode == T1, mode == T2, mode == T3, mode == T4, mode == T5,
+    configs = _configurations(Q1M, Q2M, d, model, level, split, mode)
+    active = (mode == T1, mode == T2, mode == T3, mode == T4, mode == T5, mode == T6,
               is_mode(mode, (R1, R2)))
     ie = ops.if_else
     zero = 0.0 * (Q1M + Q2M)
@@ -381,53 +411,3 @@ def programmable_commands(mode: Any, Q1M: Any, Q2M: Any, P1: Any, P2: Any, model
     boost = ops.if_else(is_mode(mode, (T3, R1)), ops.if_else(split.Q1 > Q_TOL, 1.0, 0.0),
                         0.0) + zero
     return ValveCommands(tuple(v), tuple(Qv), ops.fmin(clip, 1.0), boost)
-
-
-@dataclass(frozen=True)
-class SpoolCommand:
-    """Conventional valve: spool command ``u`` (V, > 0 extends), the linked model flows
-    ``Q1`` into the head and ``Q2`` out of the rod chamber (m^3/s), ``extend`` (bool
-    expression) and ``clip`` (0 or 1)."""
-
-    u: Any
-    Q1: Any
-    Q2: Any
-    extend: Any
-    clip: Any
-
-
-def conventional_command(N: Any, c1: Any, c2: Any, P1: Any, P2: Any, model: Rig,
-                         ls: Any = 0.0) -> SpoolCommand:
-    """Spool command of the four-way valve for the net flow demand ``N = c1 Q1 + c2 Q2``.
-
-    With linked orifices ``Q1 = K rs1``, ``Q2 = K r rs2`` (extend: rs1 = reg_sqrt(Ps - P1),
-    rs2 = reg_sqrt(P2 - Pt); retract: Q1 = -K reg_sqrt(P1 - Pt), Q2 = -K r reg_sqrt(Ps -
-    P2); r the valve's B-port ``port_ratio``, the drops of :func:`planned_drops`), so
-    ``K = |N| / (c1 rs1 + c2 r rs2)``: the head-side flow that the ARC asks for,
-    ``Q1M = K rs1``, with the rod-side flow it brings along. The direction is the sign of
-    ``N``; ``K`` is clipped to [0, K_full] and inverted through the conventional table.
-
-    Parameters
-    ----------
-    N : net flow demand (m^2/s); c1 = A1/V1, c2 = A2/V2 (1/m); P1, P2 measured (Pa)
-    ls : 1 for a load-sensing pump, 0 for a constant supply
-    """
-    cv, dPt = model.conventional, model.dPt
-    d = planned_drops(P1, P2, model.supply, ls)
-    r = cv.port_ratio
-    rs1p, rs2p = reg_sqrt(d[1], dPt), r * reg_sqrt(d[4], dPt)
-    rs1n, rs2n = reg_sqrt(d[0], dPt), r * reg_sqrt(d[3], dPt)
-    extend = N > 0
-    g = ops.if_else(extend, c1 * rs1p + c2 * rs2p, c1 * rs1n + c2 * rs2n)
-    g_min = RS_MIN * (c1 + c2)
-    ok = g > g_min
-    K_raw = ops.fabs(N) / ops.fmax(g, g_min)
-    K_full = full_open_gain(cv)
-    K = ops.if_else(ok, ops.clip(K_raw, 0.0, K_full), 0.0 * K_raw)
-    mag = ops.fmin(inverse_flow_gain(K, cv), cv.v_max)
-    u = ops.if_else(extend, mag, -mag)
-    Q1 = ops.if_else(extend, K * rs1p, -K * rs1n)
-    Q2 = ops.if_else(extend, K * rs2p, -K * rs2n)
-    wanted = ops.if_else(ops.fabs(N) > Q_TOL * (c1 + c2), 1.0, 0.0)
-    clip = ops.if_else(ok, ops.if_else(K_raw > K_full, 1.0, 0.0), wanted) + 0.0 * N
-    return SpoolCommand(u, Q1, Q2, extend, clip)

@@ -11,7 +11,16 @@ T2    > 0    P_Lda < 0              Q1 = Qv2 - Qv3, Q2 = -Qv3         P2
 T3    < 0    P_Lda > 0, P1 > P2     Q1 = -Qv3, Q2 = -Qv3 + Qv5        P1
 T4    < 0    P_Lda > 0, P1 <= P2    Q1 = -Qv1, Q2 = -Qv4              P1
 T5    < 0    P_Lda < 0              Q1 = -Qv1, Q2 = -Qv4              P2
+T6    > 0    P_Lda > 0, T6 feasible Q1 = Qv2 - Qv3, Q2 = -Qv3         P1
 ====  =====  =====================  ================================  ============
+
+T6 is not in the paper's table: a regenerative raise, the rod chamber's oil crossing to
+the head through v3 (v1, v4, v5 shut), so the supply delivers (A1 - A2) x' instead of
+A1 x'. Both chambers are then near P1 and the force is about P1 (A1 - A2), so it serves
+the raises whose load the supply can lift on the smaller area. A raise with a positive
+load picks, of T1 and T6, the feasible mode with the least expected supply power
+(:func:`pvtool.control.regen.raise_choice`); with ``inputs.regen_enter`` never true
+(the paper's controllers) the table is the paper's.
 
 Regulation modes (``xd' = 0``), from the cylinder position error ``x - xd`` (m): R1 if
 ``x - xd > eps`` (valves as T3), R2 if ``x - xd < -eps`` (valves as T1), R3 otherwise
@@ -19,7 +28,7 @@ Regulation modes (``xd' = 0``), from the cylinder position error ``x - xd`` (m):
 
 Every condition has a hysteresis band (:class:`ModeThresholds`); inside a band the
 previous mode decides, so the previous mode is part of the controller state. Mode ids are
-1..8 for T1..T5, R1..R3 (:data:`MODE_NAMES`). :func:`select_mode` works on floats (returns
+1..9 for T1..T6, R1..R3 (:data:`MODE_NAMES`). :func:`select_mode` works on floats (returns
 an ``int``) and on CasADi SX (returns an SX expression); its inputs come as a
 :class:`ModeInputs`.
 
@@ -48,10 +57,12 @@ import numpy as np
 
 from pvtool.model import ops
 
-#: Mode names by id - 1: ids 1..5 are T1..T5, 6..8 are R1..R3.
-MODE_NAMES = ("T1", "T2", "T3", "T4", "T5", "R1", "R2", "R3")
+#: Mode names by id - 1: ids 1..6 are T1..T6, 7..9 are R1..R3.
+MODE_NAMES = ("T1", "T2", "T3", "T4", "T5", "T6", "R1", "R2", "R3")
 
-T1, T2, T3, T4, T5, R1, R2, R3 = range(1, 9)
+T1, T2, T3, T4, T5, T6, R1, R2, R3 = range(1, 10)
+#: The tracking modes (the desired velocity is not zero); R1..R3 regulate.
+TRACKING = (T1, T2, T3, T4, T5, T6)
 
 #: Modes whose working side is the rod chamber (P2); the off-side is P1. In every other
 #: mode the working side is the head chamber (P1).
@@ -125,6 +136,25 @@ class ModeThresholds:
         swing beyond ``eps_hi`` restarted the regulation and the R1/R2/R3 cycle in holds
         with friction and deadband errors. 0.2 s: about two periods of that swing. A
         move (``v_on``) leaves R3 at once.
+    regen_reserve, regen_band : float
+        T6 (the regenerative raise, where the controller allows it) is feasible while the
+        head pressure it needs stays ``regen_reserve`` below the highest supply pressure,
+        and is entered ``regen_band`` further below (:mod:`pvtool.control.regen`).
+        1 MPa: on the head-minus-rod area (0.96e-3 m^2 on the nominal rig) about 960 N
+        of force for the feedback beyond the model's load, 1.6 times ``F_band``, and a
+        drop at which v2 passes the fast raise's supply flow at half its opening.
+        0.3 MPa of band: about 300 N, half ``F_band``, against a load the model's
+        friction misses.
+    regen_lookahead : float
+        T6's feasibility is judged on the load ``regen_lookahead`` later where the load
+        grows (the desired jerk through dP_Ld/dqdd_d): 0.1 s, half the fast move's
+        acceleration phase, so that T6 is not entered at the start of an acceleration
+        it cannot carry. Judged on P_Lda (the model's load for the desired motion), not
+        on the filtered P_Ld the load sign uses: its robust part follows the velocity
+        error, and on the corners of data/sweeps/corners.toml the slow raise with 25 kg
+        then left and re-entered T6 up to 66 times. A least time in T1 before T6 is
+        entered again (0.1-0.2 s) cut the fast raises' switches, but the slow raise with
+        25 kg then reached 10.4-19.1 mrad on five of those corners; there is none.
     """
 
     v_on: float = field(default=2.0e-4, metadata={
@@ -159,6 +189,14 @@ class ModeThresholds:
         "unit": "s", "doc": "least time in a mode before another is chosen"})
     settle: float = field(default=0.2, metadata={
         "unit": "s", "doc": "least time in R3 before regulation opens the valves again"})
+    regen_reserve: float = field(default=1.0e6, metadata={
+        "unit": "Pa", "doc": "least drop kept between the head pressure T6 needs and the "
+                             "supply limit"})
+    regen_band: float = field(default=3.0e5, metadata={
+        "unit": "Pa", "doc": "T6 is entered this far below its feasibility limit"})
+    regen_lookahead: float = field(default=0.1, metadata={
+        "unit": "s", "doc": "T6's feasibility is judged on the load this far ahead (the "
+                            "desired jerk's part)"})
 
 
 def _sym(*args: Any) -> bool:
@@ -208,6 +246,9 @@ class ModeInputs:
         :attr:`ModeThresholds.settle`); the default, long ago, applies no dwell
     accel : the boom's estimated acceleration (rad/s^2); R3 is entered only when it is
         below ``a_rest`` too
+    regen_enter, regen_stay : T6 may be entered, or kept, instead of T1 for a raise with
+        a positive load (bool expressions, :func:`pvtool.control.regen.raise_choice`);
+        never true for the paper's table
     """
 
     xd_vel: Any
@@ -218,6 +259,8 @@ class ModeInputs:
     x_vel: Any = 0.0
     age: Any = 1.0e9
     accel: Any = 0.0
+    regen_enter: Any = False
+    regen_stay: Any = False
 
 
 def select_mode(prev_mode: Any, inputs: ModeInputs, th: ModeThresholds) -> Any:
@@ -232,17 +275,17 @@ def select_mode(prev_mode: Any, inputs: ModeInputs, th: ModeThresholds) -> Any:
     Returns
     -------
     int, numpy array of int or SX
-        Mode id 1..8 (:data:`MODE_NAMES`).
+        Mode id 1..9 (:data:`MODE_NAMES`).
     """
     xd_vel, P_Lda, P1, P2 = inputs.xd_vel, inputs.P_Lda, inputs.P1, inputs.P2
     x_err, x_vel = inputs.x_err, inputs.x_vel
     prev = prev_mode
-    prev_up = is_mode(prev, (T1, T2))
+    prev_up = is_mode(prev, (T1, T2, T6))
     prev_down = is_mode(prev, (T3, T4, T5))
     up = _or(xd_vel > th.v_on, _and(prev_up, xd_vel > th.v_off))
     down = _and(_not(up), _or(xd_vel < -th.v_on, _and(prev_down, xd_vel < -th.v_off)))
     # Load sign: outside the band by P_Lda, inside it the previous tracking mode's sign.
-    prev_pos = is_mode(prev, (T1, T3, T4))
+    prev_pos = is_mode(prev, (T1, T3, T4, T6))
     prev_neg = is_mode(prev, (T2, T5))
     in_band = ops.fabs(P_Lda) <= th.F_band
     pos = _or(P_Lda > th.F_band,
@@ -284,7 +327,10 @@ def select_mode(prev_mode: Any, inputs: ModeInputs, th: ModeThresholds) -> Any:
     r2 = ie(prev == R1, r2_r1, ie(prev == R2, r2_r2, ie(prev == R3, x_err < -out, r2_t)))
     reg = ie(r1, R1 + 0.0 * x_err, ie(r2, R2 + 0.0 * x_err, R3 + 0.0 * x_err))
     down_mode = ie(pos, ie(p1_high, T3 + 0.0 * dP, T4 + 0.0 * dP), T5 + 0.0 * dP)
-    up_mode = ie(pos, T1 + 0.0 * dP, T2 + 0.0 * dP)
+    # a raise with a positive load: T6 where it is feasible and cheaper (regen.py), with
+    # its own hysteresis (entered below the limit's band, kept up to the limit)
+    regen = _or(_and(prev == T6, inputs.regen_stay), _and(prev != T6, inputs.regen_enter))
+    up_mode = ie(pos, ie(regen, T6 + 0.0 * dP, T1 + 0.0 * dP), T2 + 0.0 * dP)
     mode = ie(up, up_mode, ie(down, down_mode, reg))
     # dwell: the previous mode holds until it is dwell old; R3 until it is settle old
     # unless a move starts
@@ -297,5 +343,5 @@ def select_mode(prev_mode: Any, inputs: ModeInputs, th: ModeThresholds) -> Any:
 
 
 def mode_name(mode_id: int) -> str:
-    """Name ("T1".."R3") of a mode id 1..8."""
+    """Name ("T1".."R3") of a mode id 1..9."""
     return MODE_NAMES[int(mode_id) - 1]

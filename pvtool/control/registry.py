@@ -11,6 +11,8 @@ a new controller variant is one more entry here.
 name                       plant         controller
 =========================  ============  ==============================================
 ``offside``                programmable  ARC with the measured off-side pressure (paper)
+``offside-regen``          programmable  the same with the regenerative raise T6 added
+                                         to the paper's mode table
 ``constp0``                programmable  ARC with the off-side pressure taken as P0
 ``conventional``           conventional  ARC on a symmetric four-way valve
 ``conventional-matched``   conventional  the same ARC on a four-way valve whose B-port
@@ -21,8 +23,8 @@ name                       plant         controller
 =========================  ============  ==============================================
 
 Colours are the Okabe-Ito colour-blind-safe palette (grey for the conventional valves,
-a darker reddish purple for ``position-conventional``); the report shows the matrix
-controllers (:func:`matrix_controllers`).
+black for ``offside-regen``, a darker reddish purple for ``position-conventional``); the
+report shows the matrix controllers (:func:`matrix_controllers`).
 
 An entry may change the rig it runs on (``rig_variant``, applied to the controller's
 model and to the simulated plant alike): the matched four-way valve is the rig's
@@ -42,6 +44,7 @@ from pvtool.control.trajectory import TrajectorySpec
 from pvtool.control.variants import (
     CONSTANT_P0,
     MEASURED_OFFSIDE,
+    REGEN_OFFSIDE,
     ConventionalArcController,
     ProgrammableArcController,
 )
@@ -116,6 +119,11 @@ def _offside(model: Rig, trajectory: TrajectorySpec, settings: ControllerSetting
     return ProgrammableArcController(model, trajectory, settings, policy=MEASURED_OFFSIDE)
 
 
+def _offside_regen(model: Rig, trajectory: TrajectorySpec, settings: ControllerSettings
+                   ) -> Controller:
+    return ProgrammableArcController(model, trajectory, settings, policy=REGEN_OFFSIDE)
+
+
 def _constp0(model: Rig, trajectory: TrajectorySpec, settings: ControllerSettings
              ) -> Controller:
     return ProgrammableArcController(model, trajectory, settings, policy=CONSTANT_P0)
@@ -142,6 +150,8 @@ def _position_conventional(model: Rig, trajectory: TrajectorySpec, settings: Con
 _SPECS = (
     ControllerSpec("offside", "off-side ARC", "#0072B2", "#56B4E9", "programmable",
                    _offside, True),
+    ControllerSpec("offside-regen", "off-side ARC, regenerative raise", "#000000",
+                   "#8C8C8C", "programmable", _offside_regen, True),
     ControllerSpec("constp0", "constant-P0 ARC", "#D55E00", "#E69F00", "programmable",
                    _constp0, True),
     ControllerSpec("conventional", "conventional valve", "#6E6E6E", "#A8A8A8",
@@ -154,7 +164,7 @@ _SPECS = (
                    "#8E5578", "#C7A3BA", "conventional", _position_conventional, False),
 )
 
-#: Every controller by name, in this order: offside, constp0, conventional,
+#: Every controller by name, in this order: offside, offside-regen, constp0, conventional,
 #: conventional-matched, position, position-conventional.
 REGISTRY: Mapping[str, ControllerSpec] = MappingProxyType({s.name: s for s in _SPECS})
 

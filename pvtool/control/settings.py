@@ -111,7 +111,14 @@ class RegulatorSettings:
     from T1 into T2 on a light boom (the head still at the raise's pressure) wound the
     P1 integral up and cost 10.9 mrad in one run of the acceptance sweep.
     thb and thQ are held: thb's regressor is zero while thQ is, and thQ (the same
-    integral when adapted, but in every mode) wound up in holds."""
+    integral when adapted, but in every mode) wound up in holds.
+
+    In the regenerative raise T6 the rod chamber's set pressure is the head pressure plus
+    ``dP_regen`` (v3 its outlet, into the head): at 100 kPa v3 passes the slow raise's rod
+    flow at about a third of its opening; on the fast raise it opens fully and the rod
+    chamber follows the head at the open valve's drop (up to 0.3 MPa). Throttling there
+    costs about 7 J on the paper's raise. The integral does not run in T6: the set
+    pressure moves with the head pressure the motion controller sets."""
 
     kp: float = _f(70.0, "1/s", "off-side pressure gain (paper: 35)")
     gamma_p: tuple[float, ...] = _f((0.0, 0.0), "see doc", "normalised adaptation "
@@ -121,6 +128,8 @@ class RegulatorSettings:
                         "this: a larger error is a transient, not a flow error")
     ki: float = _f(2000.0, "1/s^2", "integral gain on the off-side pressure error while the "
                    "off-side valve meters (0: off)")
+    dP_regen: float = _f(1.0e5, "Pa", "set drop of the cross port in the regenerative "
+                         "raise T6: the rod chamber is held this far above the head")
 
 
 @dataclass(frozen=True)
@@ -189,7 +198,8 @@ def _modes_problem(m: ModeThresholds) -> str | None:
         _nonnegative(v_off=m.v_off, F_band=m.F_band, dP_band=m.dP_band, eps_lo=m.eps_lo,
                      v_rest=m.v_rest, dwell=m.dwell, settle=m.settle,
                      load_filter=m.load_filter, a_rest=m.a_rest, eps_stall=m.eps_stall,
-                     stall_time=m.stall_time),
+                     stall_time=m.stall_time, regen_reserve=m.regen_reserve,
+                     regen_band=m.regen_band, regen_lookahead=m.regen_lookahead),
         _ordered(**{"[v_off, v_on]": (m.v_off, m.v_on), "[eps_lo, eps_hi]": (m.eps_lo,
                                                                              m.eps_hi)}),
         _within("load_sign_robust", m.load_sign_robust, (0.0, 1.0), "[0, 1]"),
@@ -212,7 +222,8 @@ def settings_problem(s: ControllerSettings) -> str | None:
     r = s.regulator
     parts = (
         ("arc", _arc_problem(s.arc)),
-        ("regulator", _positive(kp=r.kp, P0=r.P0, ki_band=r.ki_band) or _nonnegative(ki=r.ki)
+        ("regulator", _positive(kp=r.kp, P0=r.P0, ki_band=r.ki_band, dP_regen=r.dP_regen)
+         or _nonnegative(ki=r.ki)
          or (None if len(r.gamma_p) == 2 else f"gamma_p must have 2 rates, got "
                                               f"{len(r.gamma_p)}")
          or _nonnegative(gamma_p=r.gamma_p)),

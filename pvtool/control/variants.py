@@ -3,15 +3,18 @@
 * ``offside`` (this paper): working-mode selection, off-side pressure regulator, ARC
   motion controller using the measured off-side pressure and the regulator's flow in
   Eqs. (19) and (22), pressure-compensated inverse mapping to v1..v5.
+* ``offside-regen``: ``offside`` with the regenerative raise T6 in its mode table
+  (:mod:`pvtool.control.regen`).
 * ``constp0`` (the authors' earlier design): the same, but the motion controller takes
   the off-side pressure as the constant P0 (PL built with P0, the off-side chamber's
   terms dropped from Eq. (19)); the off-side regulator still runs.
 * ``conventional``: a four-way valve with linked orifices (one spool command) under an
   ARC of the same structure; the spool opening comes from the net flow demand through
-  the conventional valve's inverse map (:func:`pvtool.control.inverse_map.conventional_command`).
+  the conventional valve's inverse map (:func:`pvtool.control.spool_map.conventional_command`).
 
 The two programmable-valve designs are one class, :class:`ProgrammableArcController`,
-told apart by an :class:`OffsidePolicy` (:data:`MEASURED_OFFSIDE`, :data:`CONSTANT_P0`).
+told apart by an :class:`OffsidePolicy` (:data:`MEASURED_OFFSIDE`, :data:`REGEN_OFFSIDE`,
+:data:`CONSTANT_P0`).
 Both ARC classes start a period the same way (:func:`arc_period`). The controllers are
 selected by name in :mod:`pvtool.control.registry`.
 
@@ -38,6 +41,7 @@ from pvtool.control.arc import (
 from pvtool.control.arc_period import (
     CONSTANT_P0,
     MEASURED_OFFSIDE,
+    REGEN_OFFSIDE,
     ArcPeriod,
     OffsidePolicy,
     adapt_estimates,
@@ -51,7 +55,6 @@ from pvtool.control.inverse_map import (
     ValveCommands,
     ValveLevel,
     command_for_gain,
-    conventional_command,
     programmable_commands,
     with_supply_pressure,
 )
@@ -60,11 +63,14 @@ from pvtool.control.modes import (
     T1,
     T4,
     T5,
+    T6,
+    TRACKING,
     WORKING_P2,
     ModeInputs,
     is_mode,
     select_mode,
 )
+from pvtool.control.regen import raise_choice
 from pvtool.control.regulator import (
     RegulatorGains,
     RegulatorInput,
@@ -74,6 +80,7 @@ from pvtool.control.regulator import (
     offside_p2,
 )
 from pvtool.control.settings import ArcParams, ControllerSettings
+from pvtool.control.spool_map import conventional_command
 from pvtool.control.trajectory import TrajectorySpec, evaluate
 from pvtool.control.valve_observer import clip_commands, flow_lead, valve_lag, valve_step
 from pvtool.model import ops
@@ -86,6 +93,7 @@ __all__ = [
     "CONSTANT_P0",
     "LOG_NAMES",
     "MEASURED_OFFSIDE",
+    "REGEN_OFFSIDE",
     "ArcPeriod",
     "ConventionalArcController",
     "OffsidePolicy",
@@ -94,7 +102,7 @@ __all__ = [
     "chamber_load",
 ]
 
-#: Signals logged by every ARC controller (SI units; mode is the id 1..8).
+#: Signals logged by every ARC controller (SI units; mode is the id 1..9).
 LOG_NAMES = (
     "q_d", "qd_d", "z1", "z2", "z3", "P_Ld", "P_Lda", "mode", "Q1M", "Q2M", "Q_off",
     "th1", "th2", "th3", "th4", "th5", "th6", "thp1", "thp2", "clip",
@@ -183,7 +191,8 @@ class _Side:
 
 
 class ProgrammableArcController(_ArcBase):
-    """ARC coordinate controller of the programmable valve (``offside`` or ``constp0``).
+    """ARC coordinate controller of the programmable valve (``offside``, ``offside-regen``
+    or ``constp0``).
 
     Controller state: ``mode`` (id of the previous period), th1..th6, the P2 regulator's
     [beta, beta Q~2] (``thb2, thQ2``) and the P1 regulator's (``thb1, thQ1``). Logs
@@ -251,14 +260,16 @@ class ProgrammableArcController(_ArcBase):
         tau_a = ops.fmax(P.settings.arc.accel_observer, P.dt)
         accel = (m.qd - c[26]) / tau_a
         # the missed acceleration only while tracking (see ArcGains.accel_observer)
-        a, b = self._sides(k, c, P, d_acc * ops.if_else(c[0] <= T5, 1.0, 0.0))
+        a, b = self._sides(k, c, P, d_acc * ops.if_else(is_mode(c[0], TRACKING), 1.0, 0.0))
         w_ld = st.modes.load_sign_robust
         load = (1.0 - w_ld) * s1.P_Lda + w_ld * s1.P_Ld
         tau_f = st.modes.load_filter
         load = c[24] + P.dt / (tau_f + P.dt) * (load - c[24])  # low-pass, see ModeThresholds
+        regen = self._raise_choice(k, P)
         mode = select_mode(c[0], ModeInputs(k.xd_vel, load, m.P1, m.P2, k.x_err,
                                             x_vel=k.xp * m.qd, age=c[21],
-                                            accel=accel),
+                                            accel=accel, regen_enter=regen[0],
+                                            regen_stay=regen[1]),
                            st.modes)
         ws2 = is_mode(mode, WORKING_P2)
         active = mode != R3
@@ -270,9 +281,12 @@ class ProgrammableArcController(_ArcBase):
         th_next = adapt_estimates(k, tau, P.dt * ie(active, 1.0, 0.0), P)
         a, b = (side.with_rate(estimate_rate(k, th_next, P), ops.fmax(k.th[3], k.lo[3]))
                 for side in (a, b))
+        r6 = _regen_regulator(k, [c[7], c[8]], P)
+        g6 = replace(a, reg=r6)
+        t6 = mode == T6
         zero = 0.0 * m.q
-        Q1M = ie(active, ie(ws2, b.Q_off, a.Q_work), zero)
-        Q2M = ie(active, ie(ws2, b.Q_work, a.Q_off), zero)
+        Q1M = ie(active, ie(ws2, b.Q_off, ie(t6, g6.Q_work, a.Q_work)), zero)
+        Q2M = ie(active, ie(ws2, b.Q_work, ie(t6, g6.Q_off, a.Q_off)), zero)
         cmd, valves_next = self._valve_level(mode, Q1M, Q2M, k, c, P)
         thp2_next, thp1_next, eI2, eI1 = self._offside_integrals(mode, c, a.reg, b.reg,
                                                                  cmd, k, P)
@@ -280,11 +294,25 @@ class ProgrammableArcController(_ArcBase):
                   ops.if_else(mode == c[0], c[21] + P.dt, P.dt), eI2, eI1, load, xi_next,
                   c[26] + P.dt * accel]
         log = {**k.log(), "z3": ie(ws2, b.s2.z3, a.s2.z3), "mode": mode, "Q1M": Q1M,
-               "Q2M": Q2M, "Q_off": ie(active, ie(ws2, b.Q_off, a.Q_off), zero),
+               "Q2M": Q2M, "Q_off": ie(active, ie(ws2, b.Q_off, ie(t6, r6.Q, a.Q_off)), zero),
                "thp1": ie(ws2, thp1[0], thp2[0]), "thp2": ie(ws2, thp1[1], thp2[1]),
-               "clip": cmd.clip, "e_off": ie(ws2, b.reg.e, a.reg.e),
+               "clip": cmd.clip, "e_off": ie(ws2, b.reg.e, ie(t6, r6.e, a.reg.e)),
                "PLd_dot": ie(ws2, b.s2.PLd_dot, a.s2.PLd_dot), "boost": cmd.boost}
         return list(cmd.v), c_next, log
+
+    def _raise_choice(self, k: ArcPeriod, P: ArcParams) -> tuple[Any, Any]:
+        """Whether T6 may be entered and kept (:func:`~pvtool.control.regen.raise_choice`
+        with the adaptive desired load force P_Lda, ModeThresholds.regen_lookahead);
+        never for a policy without regeneration."""
+        if not self.policy.regen:
+            return False, False
+        st = P.settings
+        # the load a look-ahead later where it grows, by the desired jerk through
+        # dP_Ld/dqdd_d: T6 is not entered at the start of an acceleration it could not
+        # carry to its end (nor left early where the load falls)
+        F = k.s1.P_Lda + ops.fmax(k.grad[4] * st.modes.regen_lookahead * k.d.qddd_d, 0.0)
+        ch = raise_choice(F, k.xd_vel, P.model.supply.Ps, P.ls, P.model, st)
+        return ch.enter, ch.stay
 
     @staticmethod
     def _offside_integrals(mode: Any, c: Any, r2: RegulatorOutput, r1: RegulatorOutput,
@@ -292,7 +320,8 @@ class ProgrammableArcController(_ArcBase):
         """The off-side regulators' next estimates [thb, thQ] (P2's, P1's) and integrals
         of their pressure errors (Pa s, P2's, P1's).
 
-        Both run only in a tracking mode on the regulator of that mode's off-side, and
+        Both run only in a tracking mode on the regulator of that mode's off-side held at
+        P0 (not in T6, whose set pressure moves with the head pressure), and
         only while the off-side's outlet (v5 for P2, v1 for P1) can act on the error: not
         fully open (at its table's last knot) with the pressure above P0, not shut with it
         below, and only while the error is within ``ki_band`` (conditional integration;
@@ -302,7 +331,7 @@ class ProgrammableArcController(_ArcBase):
         """
         ie, V = ops.if_else, P.model.valves
         ws2 = ie(is_mode(mode, WORKING_P2), 1.0, 0.0)
-        tracking = ie(mode <= T5, 1.0, 0.0)
+        tracking = ie(is_mode(mode, TRACKING), 1.0, 0.0) * ie(mode == T6, 0.0, 1.0)
 
         band = P.settings.regulator.ki_band
 
@@ -331,13 +360,22 @@ class ProgrammableArcController(_ArcBase):
         on = ops.if_else(mode != R3, 1.0, 0.0)
         level = ValveLevel(tuple(x_est), tuple(xd_est), tau,
                            vl.predict_dP * head_pressure_rate(k, x_est, M), vl.v_ready,
-                           P.valve_steps[1], P.settings.regulator.P0)
+                           P.valve_steps[1], P.settings.regulator.P0,
+                           P.settings.regulator.dP_regen)
         cmd = programmable_commands(mode, Q1M + on * lead1, Q2M + on * lead2, k.m.P1, k.m.P2,
                                     M, level, P.ls)
         v = clip_commands(cmd.v, [v.v_min for v in M.valves], [v.v_max for v in M.valves])
         nxt = [P.valve_steps[0].apply(x, xd, vi) for x, xd, vi in zip(x_est, xd_est, v,
                                                                        strict=True)]
         return cmd, [*(n[0] for n in nxt), *(n[1] for n in nxt)]
+
+
+def _regen_regulator(k: ArcPeriod, thp: list[Any], P: ArcParams) -> RegulatorOutput:
+    """T6's off-side regulator: the P2 regulator, Eqs. (8)-(12), with the set pressure
+    P1 + dP_regen (the rod chamber held just above the head)."""
+    reg, m = P.settings.regulator, k.m
+    return offside_p2(RegulatorInput(m.P2, k.V2, P.model.cylinder.A2, m.qd, k.xp, thp),
+                      RegulatorGains(reg.kp, k.lo[3], m.P1 + reg.dP_regen))
 
 
 def _missed_acceleration(k: ArcPeriod, xi: Any, P: ArcParams) -> tuple[Any, Any]:
@@ -366,7 +404,7 @@ class ConventionalArcController(_ArcBase):
 
     Step 1 and Step 2 as the ``offside`` design with both chambers measured; the net flow
     demand is met by one spool opening (see
-    :func:`pvtool.control.inverse_map.conventional_command`). There is no off-side
+    :func:`pvtool.control.spool_map.conventional_command`). There is no off-side
     regulator: ``Q_off`` logs the linked rod-side flow, ``thp1, thp2`` the model's beta
     and 0, and ``mode`` is T1 when extending, T4 (P_Lda > 0) or T5 when retracting.
     Controller state: th1..th6.

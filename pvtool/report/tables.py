@@ -72,7 +72,7 @@ SCENARIO_ROWS: tuple[tuple[str, str, Callable[[RunMetrics], str]], ...] = (
     ("max |z1|", "mrad", lambda m: metric_text(m.max_abs_z1, 1e3)),
     ("RMS z1", "mrad", lambda m: metric_text(m.rms_z1, 1e3)),
     ("final |z1|", "mrad", lambda m: metric_text(m.final_abs_z1, 1e3)),
-    ("max |z1| within 0.3 s after entering T1-T5", "mrad",
+    ("max |z1| within 0.3 s after entering T1-T6", "mrad",
      lambda m: metric_text(m.max_abs_z1_after_switch, 1e3)),
     ("max P1", "MPa", lambda m: metric_text(m.max_P1, 1e-6)),
     ("max P2", "MPa", lambda m: metric_text(m.max_P2, 1e-6)),
@@ -117,7 +117,7 @@ def scenario_table(sc: Scenario) -> Table:
         columns=("quantity", "unit", *(controller_label(c) for c in ctrls)),
         rows=tuple(rows),
         note=" ".join(x for x in (
-            "z1 = q - q_d; 'after entering T1-T5': after each switch into a tracking mode "
+            "z1 = q - q_d; 'after entering T1-T6': after each switch into a tracking mode "
             "(entries into R1-R3, where the boom is parked, do not count); the off-side "
             "deviation is taken over T1-T5 with P0 = 200 kPa; energies over the whole run.",
             disturbance_note(sc.disturbance)) if x))
@@ -246,7 +246,7 @@ def comparison_table(matrix: RunMatrix, controllers: tuple[str, ...] = ("offside
                           "RMS z1 after change (mrad)", "max |z1| (mrad)", "mode changes"),
                  rows=tuple(rows),
                  note="'After change': within 0.3 s after a switch into a tracking mode "
-                      "(T1-T5); entries into the regulation modes R1-R3, where the boom is "
+                      "(T1-T6); entries into the regulation modes R1-R3, where the boom is "
                       "parked, do not count. 'Mode changes' counts every change.")
 
 

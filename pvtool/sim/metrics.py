@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from pvtool.control.modes import MODE_NAMES, R3, WORKING_P2  # ids 1..8: T1..T5, R1..R3
+from pvtool.control.modes import MODE_NAMES, R3, WORKING_P2  # ids 1..9: T1..T6, R1..R3
 from pvtool.control.settings import RegulatorSettings
 from pvtool.errors import NumericalError
 from pvtool.sim.energy import FRAME_COLUMNS as ENERGY_COLUMNS
@@ -52,29 +52,32 @@ _OFFSIDE_P1 = tuple(m for m in MODE_NAMES if OFFSIDE[m] == "P1")
 #: Modes that draw no supply flow.
 ENERGY_FREE = ("T3", "R1", "R3")
 #: Tracking modes (the desired velocity is not zero); the others are regulation modes.
-TRACKING_MODES = ("T1", "T2", "T3", "T4", "T5")
+TRACKING_MODES = ("T1", "T2", "T3", "T4", "T5", "T6")
+#: Tracking modes whose off-side chamber is held at P0 (the regenerative raise T6 holds
+#: its rod chamber just above the head instead).
+OFFSIDE_AT_P0 = ("T1", "T2", "T3", "T4", "T5")
 #: Reference off-side pressure P0 (the ARC's default set pressure), Pa.
 P0_DEFAULT = RegulatorSettings.P0
 
 
 def mode_names(frame: Columns) -> np.ndarray:
-    """Mode names per row, from ``mode_name`` or the numeric ``mode`` (1..8) column."""
+    """Mode names per row, from ``mode_name`` or the numeric ``mode`` (1..9) column."""
     if "mode_name" in frame:
         return column(frame, "mode_name").astype(str)
     return np.asarray(MODE_NAMES)[_numeric_ids(frame) - 1]
 
 
 def _numeric_ids(frame: Columns) -> np.ndarray:
-    """Mode ids (1..8) from the numeric ``mode`` column, rounded and clipped."""
-    return np.clip(np.rint(column(frame, "mode")).astype(int), 1, 8)
+    """Mode ids (1..9) from the numeric ``mode`` column, rounded and clipped."""
+    return np.clip(np.rint(column(frame, "mode")).astype(int), 1, len(MODE_NAMES))
 
 
-#: Mode id (1..8) of each name of :data:`MODE_NAMES`.
+#: Mode id (1..9) of each name of :data:`MODE_NAMES`.
 _MODE_ID = {name: i for i, name in enumerate(MODE_NAMES, start=1)}
 
 
 def mode_ids(frame: Columns) -> np.ndarray:
-    """Mode ids per row (1..8 as in :data:`MODE_NAMES`, 0 for a name that is not a mode),
+    """Mode ids per row (1..9 as in :data:`MODE_NAMES`, 0 for a name that is not a mode),
     the rows of :func:`mode_names` as integers."""
     if "mode_name" in frame:
         return np.array([_MODE_ID.get(str(m), 0) for m in column(frame, "mode_name")],
@@ -125,11 +128,12 @@ class RunMetrics:
                                              "the supply (T3, R1, R3)")
     max_abs_z1_after_switch: float | None = _m("rad", "max |z1| within the window (0.3 s) "
                                                       "after each switch into a tracking "
-                                                      "mode T1-T5 (entries into R1-R3, "
+                                                      "mode T1-T6 (entries into R1-R3, "
                                                       "where the boom is parked, do not "
                                                       "count); 0 when there is none")
     rms_z1_after_switch: float | None = _m("rad", "RMS of z1 over those windows")
-    offside_dev_max: float | None = _m("Pa", "max |P_off - P0| while tracking (programmable "
+    offside_dev_max: float | None = _m("Pa", "max |P_off - P0| while tracking in T1-T5 (T6 "
+                                             "holds its off-side above the head; programmable "
                                              "valve only: a run with a spool, column xs, "
                                              "has no off-side regulation)")
     offside_dev_rms: float | None = _m("Pa", "RMS of |P_off - P0| while tracking (same)")
@@ -194,7 +198,7 @@ def _mode_metrics(frame: Columns, t: np.ndarray, dt: float, z1: np.ndarray | Non
     if z1 is not None:
         near = np.zeros(len(t), dtype=bool)
         n_win = int(round(window / dt)) if dt > 0 else 0
-        for i in switch[tracking[switch]]:  # switches into T1-T5 only
+        for i in switch[tracking[switch]]:  # switches into T1-T6 only
             near[i:i + n_win] = True
         z1_near = z1[near]
         out["max_abs_z1_after_switch"] = float(np.max(np.abs(z1_near))) if len(z1_near) \
@@ -202,8 +206,9 @@ def _mode_metrics(frame: Columns, t: np.ndarray, dt: float, z1: np.ndarray | Non
         out["rms_z1_after_switch"] = float(np.sqrt(np.mean(z1_near**2))) if len(z1_near) \
             else 0.0
     P_off = np.where(_in_modes(ids, _OFFSIDE_P1), column(frame, "P1"), column(frame, "P2"))
-    if tracking.any() and "xs" not in frame:
-        dev = np.abs(P_off[tracking] - P0)
+    at_P0 = _in_modes(ids, OFFSIDE_AT_P0)
+    if at_P0.any() and "xs" not in frame:
+        dev = np.abs(P_off[at_P0] - P0)
         out["offside_dev_max"] = float(dev.max())
         out["offside_dev_rms"] = float(np.sqrt(np.mean(dev**2)))
     return out

@@ -8,6 +8,7 @@ from pathlib import Path
 from typer.testing import CliRunner
 
 from pvtool.cli import app
+from pvtool.control.registry import matrix_controllers
 
 DATA = Path(__file__).resolve().parents[2] / "data"
 runner = CliRunner()
@@ -25,10 +26,10 @@ def test_demo_writes_the_main_job(tmp_path, monkeypatch):
         assert (a / f).stat().st_size > 0, f
     assert f"open {a / 'report.html'}" in res.output
     runs = json.loads((a / "runs" / "metrics.json").read_text())["runs"]
-    # the paper's 4 scenarios and the overrunning-load one for 4 controllers on both
-    # supplies
-    assert len(runs) == 40
-    assert sum(r["name"] == "overrunning load" for r in runs) == 8
+    # the paper's 4 scenarios and the overrunning-load one for every matrix controller on
+    # both supplies
+    assert len(runs) == 5 * 2 * len(matrix_controllers())
+    assert sum(r["name"] == "overrunning load" for r in runs) == 2 * len(matrix_controllers())
     # identified model: offside ARC keeps the paper's accuracy bound on the paper's
     # scenarios on its constant supply (the overrunning load's bound is a strict xfail of
     # tests/sim/test_overrunning.py); every run's energy balance closes

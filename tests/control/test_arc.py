@@ -259,7 +259,7 @@ def test_offside_tracking_accuracy(traj, mL):
     z1 = f["z1"].to_numpy()
     assert np.max(np.abs(z1)) < 0.01
     assert abs(z1[-1]) < 1e-3
-    assert set(np.unique(f["mode"])) <= set(range(1, 9))
+    assert set(np.unique(f["mode"])) <= set(range(1, len(MODE_NAMES) + 1))
     lo, hi, plo, phi = estimate_bounds(RIG, G)
     for i in range(6):
         est = f[f"th{i + 1}"].to_numpy()

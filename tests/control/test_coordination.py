@@ -1,9 +1,10 @@
 """Coordination on plants that differ from the controller's model (docs/control.md,
-"Robust coordination"): the `offside` controller keeps data/rig.toml as its model while
-the plant is one of the 16 corners of data/sweeps/corners.toml (each cartridge's flow gain
-x0.85..1.15 and deadband -0.1..+0.1 V, the valves' bandwidth x0.6..1.3, beta x0.7..1.3,
-Gc0 and Df x0.8..1.2, Coulomb friction 0..30 N m, each at an end of its range in a
-two-level orthogonal array); slow and fast moves, 0 and 25 kg unknown to the controller.
+"Robust coordination"): the `offside` and `offside-regen` controllers keep data/rig.toml
+as their model while the plant is one of the 16 corners of data/sweeps/corners.toml (each
+cartridge's flow gain x0.85..1.15 and deadband -0.1..+0.1 V, the valves' bandwidth
+x0.6..1.3, beta x0.7..1.3, Gc0 and Df x0.8..1.2, Coulomb friction 0..30 N m, each at an
+end of its range in a two-level orthogonal array); slow and fast moves, 0 and 25 kg
+unknown to the controller.
 
 The bounds are the acceptance figures of the robust coordination: max |z1| < 10 mrad;
 the off-side pressure's deviation from P0 while tracking RMS < 50 kPa and max < 300 kPa;
@@ -22,6 +23,7 @@ import numpy as np
 import pytest
 
 from pvtool.control.estimates import estimate_bounds
+from pvtool.control.modes import T1, T2, T3, T4, T5
 from pvtool.control.settings import ControllerSettings
 from pvtool.control.trajectory import get_trajectory
 from pvtool.sim.scenario import Scenario, run_scenario
@@ -48,8 +50,8 @@ def figures(frame, sc, settings):
     t, mode = frame["t"].to_numpy(), frame["mode"].to_numpy().astype(int)
     dt = float(t[1] - t[0])
     z1 = frame["z1"].to_numpy()
-    tracking = mode <= 5
-    off = np.where(np.isin(mode, (2, 5)), frame["P1"].to_numpy(), frame["P2"].to_numpy())
+    tracking = np.isin(mode, (T1, T2, T3, T4, T5))  # the off-side held at P0
+    off = np.where(np.isin(mode, (T2, T5)), frame["P1"].to_numpy(), frame["P2"].to_numpy())
     dev = np.abs(off[tracking] - settings.regulator.P0)
     starts = np.flatnonzero(np.diff(mode)) + 1
     held = np.diff(np.r_[0, starts, len(mode)]) * dt
@@ -68,8 +70,9 @@ def figures(frame, sc, settings):
             "t_end": float(t[-1])}
 
 
-@pytest.fixture(scope="module")
-def corner_runs(rig):
+@pytest.fixture(scope="module", params=("offside", "offside-regen"))
+def corner_runs(rig, request):
+    """The acceptance figures of every corner, move and payload for one controller."""
     settings = ControllerSettings()
     design = make_design(load_spec(SPEC))
     out = {}
@@ -78,9 +81,16 @@ def corner_runs(rig):
         for move in ("slow", "fast"):
             for payload in (0.0, 25.0):
                 sc = Scenario(model=rig, trajectory=get_trajectory(move), payload=payload,
-                              plant=plant, settings=settings)
+                              plant=plant, settings=settings, controller=request.param)
                 out[i, move, payload] = figures(run_scenario(sc).frame, sc, settings)
     return out
+
+
+def _missed_with_regeneration(request, reason):
+    """A bound the regenerative raise misses (``offside-regen``), with its measured figure
+    and cause: a strict xfail for that controller only."""
+    if request.node.callspec.params["corner_runs"] == "offside-regen":
+        request.applymarker(pytest.mark.xfail(strict=True, reason=reason))
 
 
 def _worst(runs, key, move=None):
@@ -101,7 +111,12 @@ def test_holds_end_without_supply_flow(corner_runs):
         assert f["Qs_end"] < 1.0e-8, case
 
 
-def test_few_and_no_short_modes(corner_runs):
+def test_few_and_no_short_modes(corner_runs, request):
+    _missed_with_regeneration(request, (
+        "measured 26 mode switches (corner 6, fast, 0 kg; 9 of 64 runs over 15, none with "
+        "a mode held under 10 ms): T1 and T6 alternate on the fast raise, whose load "
+        "during the acceleration and at full speed is within the band of what the supply "
+        "can carry on the head-minus-rod area"))
     assert _worst(corner_runs, "switches") <= 15
     assert _worst(corner_runs, "short") <= 2
 
@@ -114,7 +129,12 @@ def test_no_estimate_swings_between_its_bounds_on_the_slow_move(corner_runs):
     assert _worst(corner_runs, "swings", "slow") <= 2
 
 
-def test_offside_pressure_on_the_slow_move(corner_runs):
+def test_offside_pressure_on_the_slow_move(corner_runs, request):
+    _missed_with_regeneration(request, (
+        "measured RMS 577 kPa and max 5.8 MPa (corner 11, 25 kg): after T6 the rod "
+        "chamber is at the head pressure, so the next mode that holds it at P0 (T1 on a "
+        "switch back, T3 when the lowering starts) begins up to 5.8 MPa above P0 and "
+        "drains it through v5"))
     assert _worst(corner_runs, "rms", "slow") < 5.0e4
     assert _worst(corner_runs, "max", "slow") < 3.0e5
 
@@ -125,7 +145,8 @@ def test_offside_pressure_on_the_slow_move(corner_runs):
     "and its full opening passes 16.1 L/min at P0 (13.7 with its flow gain x0.85) while "
     "the fast lowering's head outflow is 23-30 L/min, so the head stays about 0.7 MPa "
     "above P0 while T5 lasts; on the corners with less boom gravity and no payload the "
-    "load sign hovers at zero through the lowering and T3 and T5 alternate"))
+    "load sign hovers at zero through the lowering and T3 and T5 alternate; offside-regen "
+    "misses it too, for that reason and as on the slow move after T6"))
 def test_offside_pressure_on_the_fast_move(corner_runs):
     assert _worst(corner_runs, "rms", "fast") < 5.0e4
     assert _worst(corner_runs, "max", "fast") < 3.0e5

@@ -11,11 +11,11 @@ import pytest
 
 from pvtool.control.inverse_map import (
     ValveLevel,
-    conventional_command,
     open_for_flow,
     programmable_commands,
 )
 from pvtool.control.modes import R1, R2, R3, T1, T2, T3, T4, T5
+from pvtool.control.spool_map import conventional_command
 from pvtool.model.chambers import chamber_flows
 from pvtool.model.rigfile import load_rig
 from pvtool.model.valves import conventional_valve_flows, orifice_flow, programmable_valve_flows

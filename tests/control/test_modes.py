@@ -18,6 +18,7 @@ from pvtool.control.modes import (
     T3,
     T4,
     T5,
+    T6,
     ModeInputs,
     ModeThresholds,
     mode_name,
@@ -35,9 +36,9 @@ OUT = 1.5 * (TH.eps_stall + TH.eps_hi - TH.eps_lo)
 
 
 def test_mode_names_and_ids():
-    assert MODE_NAMES == ("T1", "T2", "T3", "T4", "T5", "R1", "R2", "R3")
-    assert (T1, T2, T3, T4, T5, R1, R2, R3) == tuple(range(1, 9))
-    assert mode_name(6) == "R1"
+    assert MODE_NAMES == ("T1", "T2", "T3", "T4", "T5", "T6", "R1", "R2", "R3")
+    assert (T1, T2, T3, T4, T5, T6, R1, R2, R3) == tuple(range(1, 10))
+    assert mode_name(7) == "R1"
 
 
 # ---------------------------------------------------------------- Table 1 (tracking)
@@ -209,12 +210,13 @@ def test_custom_thresholds_are_used():
 
 def test_sx_matches_floats_on_a_grid():
     """The SX expression and the float evaluation agree on every combination."""
-    s = ca.SX.sym("s", 9)
+    s = ca.SX.sym("s", 11)
     expr = select_mode(s[0], ModeInputs(s[1], s[2], s[3], s[4], s[5], x_vel=s[6], age=s[7],
-                                        accel=s[8]), TH)
+                                        accel=s[8], regen_enter=s[9] > 0.5,
+                                        regen_stay=s[10] > 0.5), TH)
     f = ca.Function("sel", [s], [expr])
     grid = itertools.product(
-        range(1, 9),
+        range(1, len(MODE_NAMES) + 1),
         (UP, 0.5 * (TH.v_on + TH.v_off), 0.0, DOWN),
         (LOAD_POS, 0.5 * TH.F_band, LOAD_NEG),
         (P_HI, P_LO),
@@ -223,22 +225,52 @@ def test_sx_matches_floats_on_a_grid():
         (0.0, 2.0 * TH.v_rest),
         (0.0, 0.05, 1.0),
         (0.0, 2.0 * TH.a_rest),
+        ((0.0, 0.0), (0.0, 1.0), (1.0, 1.0)),  # T6: (enter, stay)
     )
     n = 0
     for args in grid:
+        args = (*args[:9], *args[9])
         expected = select_mode(args[0], ModeInputs(*args[1:6], x_vel=args[6], age=args[7],
-                                                   accel=args[8]), TH)
+                                                   accel=args[8], regen_enter=args[9] > 0.5,
+                                                   regen_stay=args[10] > 0.5), TH)
         got = float(f(np.array(args, dtype=float)))
         assert got == expected, args
-        assert 1 <= expected <= 8
+        assert 1 <= expected <= len(MODE_NAMES)
         n += 1
     assert n > 1000
 
 
-@pytest.mark.parametrize("prev", range(1, 9))
+@pytest.mark.parametrize("prev", range(1, len(MODE_NAMES) + 1))
 def test_every_result_is_a_valid_mode(prev):
     rng = np.random.default_rng(prev)
     for _ in range(200):
         args = (rng.normal(0, 1e-3), rng.normal(0, 500), rng.uniform(0, 3e6),
                 rng.uniform(0, 3e6), rng.normal(0, 2e-4))
-        assert select_mode(prev, ModeInputs(*args), TH) in range(1, 9)
+        assert select_mode(prev, ModeInputs(*args), TH) in range(1, len(MODE_NAMES) + 1)
+
+
+@pytest.mark.parametrize(("prev", "enter", "stay", "expected"), [
+    (R3, True, True, T6),    # a raise starts in T6 where it is feasible and cheaper
+    (R3, False, True, T1),   # not entered between the way in and the way out
+    (T1, True, True, T6),
+    (T1, False, True, T1),
+    (T6, False, True, T6),   # kept up to the limit (hysteresis)
+    (T6, False, False, T1),  # left beyond it
+])
+def test_regenerative_raise_with_its_hysteresis(prev, enter, stay, expected):
+    inp = ModeInputs(UP, LOAD_POS, P_HI, P_LO, 0.0, age=AGE, regen_enter=enter,
+                     regen_stay=stay)
+    assert select_mode(prev, inp, TH) == expected
+
+
+def test_the_paper_table_never_picks_t6():
+    for prev in range(1, len(MODE_NAMES) + 1):
+        for xd, load in itertools.product((UP, DOWN, 0.0), (LOAD_POS, LOAD_NEG)):
+            inp = ModeInputs(xd, load, P_HI, P_LO, 0.0, age=AGE)
+            assert select_mode(prev, inp, TH) != T6
+
+
+def test_a_negative_load_raises_in_t2_even_where_t6_is_allowed():
+    inp = ModeInputs(UP, LOAD_NEG, P_HI, P_LO, 0.0, age=AGE, regen_enter=True,
+                     regen_stay=True)
+    assert select_mode(T6, inp, TH) == T2

@@ -23,10 +23,11 @@ RIG = load_rig(Path(__file__).resolve().parents[2] / "data" / "rig.toml")
 
 
 def test_names_and_order():
-    assert controller_names() == ("offside", "constp0", "conventional", "conventional-matched",
-                                  "position", "position-conventional")
+    assert controller_names() == ("offside", "offside-regen", "constp0", "conventional",
+                                  "conventional-matched", "position",
+                                  "position-conventional")
     assert tuple(REGISTRY) == controller_names()
-    assert matrix_controllers() == ("offside", "constp0", "conventional",
+    assert matrix_controllers() == ("offside", "offside-regen", "constp0", "conventional",
                                     "conventional-matched")
 
 
@@ -51,7 +52,9 @@ def test_every_entry_builds_its_controller(name):
     assert spec.color.startswith("#") and spec.tint.startswith("#")
     ctrl = build_controller(name, RIG, PRESETS["slow"])
     assert ctrl.plant_kind == spec.plant_kind
-    if name != "position-conventional":
+    if name not in ("position-conventional", "conventional-matched"):
+        assert ctrl.name == name
+    else:
         assert ctrl.name == name.split("-")[0]
 
 

@@ -12,6 +12,7 @@ from matplotlib.collections import LineCollection
 from matplotlib.colors import to_hex
 from matplotlib.text import Text
 
+from pvtool.control.registry import matrix_controllers
 from pvtool.report import figures as F
 from pvtool.report.build import load_identification, load_matrix
 from pvtool.report.html import figure_svg
@@ -117,7 +118,7 @@ def test_comparison_marks_every_mode_change(matrix, matrix_dir):
 def test_energy_bars_heights_and_colours(matrix, matrix_dir):
     fig = F.energy_bars_figure(matrix)
     _check_legible(fig)
-    ctrls = ("offside", "constp0", "conventional", "conventional-matched")
+    ctrls = matrix_controllers()
     assert len(fig.axes) == 2
     for ax, supply in zip(fig.axes, ("constant", "load-sensing"), strict=True):
         assert ax.get_ylabel() == "energy (kJ)"

@@ -13,6 +13,7 @@ import pandas as pd
 import pytest
 
 from pvtool.commands.report import ReportOptions, run_report
+from pvtool.control.registry import matrix_controllers
 from pvtool.control.trajectory import PRESETS
 from pvtool.errors import InputError
 from pvtool.model.rigfile import load_rig
@@ -50,7 +51,7 @@ def test_scenarios_grouped_and_ordered(full_dir) -> None:
     sc = m.scenarios[2]
     assert sc.title == TITLE and sc.short == "slow, 0 kg, overrunning load"
     assert sc.name == "overrunning load" and sc.disturbance.values[2] == 1000.0
-    assert sc.controllers == ("offside", "constp0", "conventional", "conventional-matched")
+    assert sc.controllers == matrix_controllers()
     ls = m.scenarios[5]
     assert ls.supply == "load-sensing" and ls.short == "slow, 25 kg, LS"
     assert ls.title == "Slow trajectory, 25 kg payload, load-sensing pump"
@@ -80,11 +81,11 @@ def test_report_shows_the_overrunning_scenario(full_dir, overrun_dir, tmp_path) 
     assert shown == pytest.approx(np.abs(f["z1"]).max() * 1e3, rel=5e-3)
     assert "1000@2" in tab.note and "R1-R3" in tab.note
     comp = T.comparison_table(m)
-    assert len(comp.rows) == len(m.scenarios) * 2 == 6 * 2 and "T1-T5" in comp.note
+    assert len(comp.rows) == len(m.scenarios) * 2 == 6 * 2 and "T1-T6" in comp.note
     short = "slow, 0 kg, overrunning load"
     n = int(_cell(comp, "off-side ARC", "mode changes", first=short))
     assert n == np.count_nonzero(np.diff(f["mode"].to_numpy()))
-    assert len(T.summary_table(m).rows) == 6 * 4
+    assert len(T.summary_table(m).rows) == 6 * len(matrix_controllers())
 
 
 def test_scenario_figure_shows_the_plant_inputs_only_when_they_change(full_dir) -> None:
@@ -109,7 +110,7 @@ def test_payload_schedule_is_its_own_scenario(matrix_dir, tmp_path) -> None:
     doc = json.loads((matrix_dir / "metrics.json").read_text())
     for p in matrix_dir.glob("*.csv"):
         (d / p.name).symlink_to(p)
-    for c in ("offside", "constp0", "conventional", "conventional-matched"):
+    for c in matrix_controllers():
         src = matrix_dir / f"slow_25kg_{c}.csv"
         label = f"slow_0kg@0s+25kg@4.8s_{c}"
         (d / f"{label}.csv").symlink_to(src)

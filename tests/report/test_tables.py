@@ -25,8 +25,11 @@ from pvtool.report.tables import (
     ident_parameter_table,
     knot_band,
 )
+from pvtool.sim.metrics import MODE_NAMES
 
-CONTROLLER_NAMES = {"offside": "off-side ARC", "constp0": "constant-P0 ARC",
+CONTROLLER_NAMES = {"offside": "off-side ARC",
+                    "offside-regen": "off-side ARC, regenerative raise",
+                    "constp0": "constant-P0 ARC",
                     "conventional": "conventional valve",
                     "conventional-matched": "conventional valve, matched ports"}
 BASELINES = ("conventional", "conventional-matched")
@@ -379,7 +382,7 @@ def test_bad_csv_content_is_named(matrix_dir, tmp_path):
     d = _clone(matrix_dir, tmp_path / "c")
 
     def bad_mode(f):
-        f.loc[10, "mode"] = 9
+        f.loc[10, "mode"] = len(MODE_NAMES) + 1
         return f
     p = _rewrite_csv(d, "fast_0kg_offside", bad_mode)
     _fails(d, tmp_path, str(p), "column 'mode'", "line 12")

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from pvtool.control import registry
+from pvtool.control.registry import matrix_controllers
 from pvtool.control.trajectory import TrajectorySpec
 from pvtool.errors import InputError
 from pvtool.model.plant import make_plant
@@ -51,7 +52,7 @@ def test_resimulation_tracks_within_tolerance(floor):
 
 
 def test_floor_at_most_every_controller(floor, controller_energy):
-    assert len(controller_energy) == 4
+    assert set(controller_energy) == set(matrix_controllers())
     for name, E in controller_energy.items():
         assert floor.E_resim <= E, name
 

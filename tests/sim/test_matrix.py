@@ -12,6 +12,7 @@ import pytest
 from typer.testing import CliRunner
 
 from pvtool.cli import app
+from pvtool.control.registry import matrix_controllers
 from pvtool.control.trajectory import PRESETS
 from pvtool.model.rigfile import load_rig
 from pvtool.sim.matrix import MatrixSpec, run_matrix
@@ -30,12 +31,11 @@ def fast_matrix(tmp_path_factory):
 def test_files_and_metrics_document(fast_matrix):
     out, res = fast_matrix
     names = sorted(p.name for p in out.iterdir())
-    assert names == ["fast_0kg_constp0.csv", "fast_0kg_conventional-matched.csv",
-                     "fast_0kg_conventional.csv", "fast_0kg_offside.csv", "metrics.json"]
+    assert names == sorted([*(f"fast_0kg_{c}.csv" for c in matrix_controllers()),
+                            "metrics.json"])
     doc = json.loads((out / "metrics.json").read_text())
     assert doc["model"]["path"] == str(RIG) and len(doc["model"]["sha256"]) == 64
-    assert [r["controller"] for r in doc["runs"]] == ["offside", "constp0", "conventional",
-                                                      "conventional-matched"]
+    assert [r["controller"] for r in doc["runs"]] == list(matrix_controllers())
     assert {r["supply"] for r in doc["runs"]} == {"constant"}
     for r in doc["runs"]:
         frame = pd.read_csv(out / r["file"])
@@ -79,19 +79,20 @@ def test_cli_matrix_writes_every_run(tmp_path):
     res = CliRunner().invoke(app, ["simulate", "--model", str(RIG), "--matrix", "--out",
                                    str(out)], catch_exceptions=False)
     assert res.exit_code == 0, res.output
-    # the paper's 4 scenarios and the overrunning-load one for 4 controllers, on both
-    # supplies
-    assert "40 runs in" in res.output and "fast_25kg_conventional" in res.output
+    # the paper's 4 scenarios and the overrunning-load one for every matrix controller,
+    # on both supplies
+    n = 5 * 2 * len(matrix_controllers())
+    assert f"{n} runs in" in res.output and "fast_25kg_conventional" in res.output
     assert "slow_0kg_overrunning-load_offside" in res.output
     assert "fast_25kg_ls_conventional-matched" in res.output
     doc = json.loads((out / "metrics.json").read_text())
     assert sorted(r["file"] for r in doc["runs"]) == sorted(
         p.name for p in out.glob("*.csv"))
-    assert len(doc["runs"]) == 40
+    assert len(doc["runs"]) == n
     over = [r for r in doc["runs"] if r["name"] == "overrunning load"]
-    assert [r["controller"] for r in over] == 2 * ["offside", "constp0", "conventional",
-                                                   "conventional-matched"]
-    assert [r["supply"] for r in over] == 4 * ["constant"] + 4 * ["load-sensing"]
+    k = len(matrix_controllers())
+    assert [r["controller"] for r in over] == 2 * list(matrix_controllers())
+    assert [r["supply"] for r in over] == k * ["constant"] + k * ["load-sensing"]
     for r in over:
         assert r["scenario"] == ("slow_0kg_overrunning-load"
                                  + ("_ls" if r["supply"] == "load-sensing" else ""))

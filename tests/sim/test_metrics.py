@@ -62,7 +62,7 @@ def test_a_run_without_switches_into_tracking_has_zero_after_switch_error() -> N
 def test_metadata_says_what_is_counted() -> None:
     doc = RunMetrics.__dataclass_fields__["max_abs_z1_after_switch"].metadata["doc"]
     assert "tracking mode" in doc and "R1-R3" in doc and "0.3 s" in doc
-    assert TRACKING_MODES == ("T1", "T2", "T3", "T4", "T5")
+    assert TRACKING_MODES == ("T1", "T2", "T3", "T4", "T5", "T6")
 
 
 def test_offside_deviation_only_for_the_programmable_valve() -> None:

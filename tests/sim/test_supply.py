@@ -22,7 +22,7 @@ from typer.testing import CliRunner
 
 from pvtool.cli import app
 from pvtool.control.openloop import CommandSchedule, OpenLoopController
-from pvtool.control.registry import controller_names, matched_ports
+from pvtool.control.registry import controller_names, matched_ports, matrix_controllers
 from pvtool.control.trajectory import PRESETS
 from pvtool.model.plant import PlantParams, make_plant
 from pvtool.model.rigfile import load_rig
@@ -106,7 +106,7 @@ def _reintegrate(frame: pd.DataFrame, Pt: float = 0.0) -> dict[str, float]:
 @pytest.fixture(scope="module")
 def supply_matrix(tmp_path_factory):
     """The slow move with 25 kg and the overrunning load, every matrix controller, on
-    both supplies (16 runs)."""
+    both supplies."""
     out = tmp_path_factory.mktemp("supply")
     rig = load_rig(RIG)
     res = run_matrix(MatrixSpec(rig, (PRESETS["slow"],), model_path=RIG, payloads=(25.0,),
@@ -118,10 +118,9 @@ def test_matrix_runs_every_supply_and_baseline(supply_matrix):
     out, res = supply_matrix
     doc = json.loads((out / "metrics.json").read_text())
     got = {(r["scenario"], r["controller"], r["supply"]) for r in doc["runs"]}
-    assert len(got) == 16
+    assert len(got) == 2 * 2 * len(matrix_controllers())
     assert {s for _, _, s in got} == {"constant", "load-sensing"}
-    assert {c for _, c, _ in got} == {"offside", "constp0", "conventional",
-                                      "conventional-matched"}
+    assert {c for _, c, _ in got} == set(matrix_controllers())
 
 
 def test_supply_energy_from_the_csv_matches_metrics(supply_matrix):
