@@ -13,7 +13,9 @@ and the scipy reference (which calls the same CasADi function per period):
   computed in numpy before the run by :meth:`Controller.exogenous`;
 * ``P`` the controller's numeric parameters as a (symbolic) frozen dataclass, so that a
   new gain or model does not change the generated code;
-* ``u`` valve commands (V); ``log`` the signals written to the result frame, a mapping
+* ``u`` the plant's commands (:attr:`~pvtool.model.plant.Plant.command_names`): the valve
+  commands (V), then the pump pressure command ``P_cmd`` (Pa; 0 for a controller that
+  does not command the pump); ``log`` the signals written to the result frame, a mapping
   name -> expression with exactly the names of :attr:`Controller.log_names`; the engine
   writes them in the order of ``log_names`` (:func:`ordered_log`).
 """

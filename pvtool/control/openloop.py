@@ -2,7 +2,8 @@
 
 CSV: columns ``t, v1..v5`` (programmable valve) or ``t, u`` (conventional valve), in s
 and V; each row's commands hold from its ``t`` until the next row. TOML: a list of
-tables ``[[step]]`` with ``t`` and ``v = [v1, .., v5]`` (or ``u``).
+tables ``[[step]]`` with ``t`` and ``v = [v1, .., v5]`` (or ``u``). The schedule does not
+command the pump: its pump pressure command is 0 (the purely hydraulic load sense).
 """
 
 from __future__ import annotations
@@ -107,7 +108,7 @@ class OpenLoopController(Controller):
         return NoParams()
 
     def step(self, t, y, c, w, P):
-        return [w[i] for i in range(len(self.exo_names))], [], {}
+        return [*(w[i] for i in range(len(self.exo_names))), 0.0 * t], [], {}
 
     def exogenous(self, t: np.ndarray) -> np.ndarray:
         return self.schedule.sample(t)

@@ -4,8 +4,9 @@ raise, v1 + v4 to lower; on the four-way valve, the spool), with deadband compen
 
 u = kff qd_d + kp (q_d - q) + kd (qd_d - qd)   (V above the deadband)
 
-A baseline without a model: it does not regulate chamber pressures (the ``position``
-and ``position-conventional`` entries of :mod:`pvtool.control.registry`).
+A baseline without a model: it does not regulate chamber pressures and does not
+command the pump (its pump pressure command is 0, the purely hydraulic load sense; the
+``position`` and ``position-conventional`` entries of :mod:`pvtool.control.registry`).
 """
 
 from __future__ import annotations
@@ -64,7 +65,7 @@ class PositionController(Controller):
             cmd = [up - down]
         else:
             cmd = list(spool_map(up, down, 0.0 * up))
-        return cmd, [], {"q_d": q_d, "z1": y[0] - q_d}
+        return [*cmd, 0.0 * u], [], {"q_d": q_d, "z1": y[0] - q_d}
 
     def exogenous(self, t: np.ndarray) -> np.ndarray:
         s = evaluate(self.trajectory, t)

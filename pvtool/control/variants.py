@@ -284,7 +284,7 @@ class ProgrammableArcController(_ArcBase):
                "thp1": ie(ws2, thp1[0], thp2[0]), "thp2": ie(ws2, thp1[1], thp2[1]),
                "clip": cmd.clip, "e_off": ie(ws2, b.reg.e, a.reg.e),
                "PLd_dot": ie(ws2, b.s2.PLd_dot, a.s2.PLd_dot), "boost": cmd.boost}
-        return list(cmd.v), c_next, log
+        return [*cmd.v, 0.0 * m.q], c_next, log
 
     @staticmethod
     def _offside_integrals(mode: Any, c: Any, r2: RegulatorOutput, r1: RegulatorOutput,
@@ -397,4 +397,4 @@ class ConventionalArcController(_ArcBase):
         log = {**k.log(), "z3": s2.z3, "mode": mode, "Q1M": cmd.Q1, "Q2M": cmd.Q2,
                "Q_off": cmd.Q2, "thp1": M.fluid.beta + 0.0 * q, "thp2": 0.0 * q,
                "clip": cmd.clip, "e_off": 0.0 * q, "PLd_dot": s2.PLd_dot, "boost": 0.0 * q}
-        return [cmd.u], [*th_next, xi_next], log
+        return [cmd.u, 0.0 * q], [*th_next, xi_next], log

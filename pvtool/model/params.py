@@ -81,6 +81,11 @@ LS_TAU_DEFAULT = 0.03
 #: Standby pressure of the load-sensing pump with nothing fed, Pa: its margin setting
 #: (the margin spring holds the pump at this pressure against closed valves).
 LS_STANDBY_DEFAULT = 5.0e5
+#: Volume of the pump line (pump outlet, filter, hose to the valve block), m^3, whose
+#: compliance sets how fast the pump pressure falls when the valves draw more than the
+#: pump's flow limit: 1 L, about 2 m of 3/4 in hose (0.57 L) with the pump's outlet and a
+#: pressure filter; an assumption, not rig data.
+LS_LINE_VOLUME_DEFAULT = 1.0e-3
 
 
 @dataclass(frozen=True)
@@ -88,11 +93,13 @@ class Supply:
     """Supply and tank (gauge pressures).
 
     ``model = "constant"``: the pump holds Ps. ``"load-sensing"``: the pump pressure Pp
-    follows the highest load-sense pressure of the fed chambers plus ``margin`` with a
-    first-order lag ``tau_p``, at least ``P_standby`` and at most the relief setting
-    ``P_max`` (:func:`pvtool.model.supply.pump_pressure_rate`). Either is selected per run
-    too (``pvtool simulate --supply``). Ps is also the ceiling of the paper's anticipated
-    load-sensing figure (``E_ls_anticipated``).
+    follows the controller's pressure command or the highest load-sense pressure of the
+    fed chambers plus ``margin``, whichever is higher, with a first-order lag ``tau_p``,
+    at least ``P_standby`` and at most the relief setting ``P_max``, and delivers at most
+    ``Q_max``: beyond it the pump pressure falls as the pump line's volume ``V_line``
+    empties (:func:`pvtool.model.supply.pump_pressure_rate`). Either model is selected
+    per run too (``pvtool simulate --supply``). Ps is also the ceiling of the paper's
+    anticipated load-sensing figure (``E_ls_anticipated``).
     """
 
     Ps: float = _f("Pa", "constant supply pressure")
@@ -107,6 +114,12 @@ class Supply:
         "unit": "Pa", "doc": "load-sensing pump pressure with nothing fed"})
     P_max: float = field(default=float("inf"), metadata={
         "unit": "Pa", "doc": "relief setting of the load-sensing pump (absent: Ps)"})
+    Q_max: float = field(default=float("inf"), metadata={
+        "unit": "m^3/s", "doc": "flow limit of the load-sensing pump, displacement x "
+                                "speed (absent: inf, no limit)"})
+    V_line: float = field(default=LS_LINE_VOLUME_DEFAULT, metadata={
+        "unit": "m^3", "doc": "volume of the load-sensing pump's line (its compliance "
+                              "at the flow limit)"})
 
     @property
     def load_sensing(self) -> float:
@@ -265,6 +278,8 @@ PLAUSIBLE: dict[str, tuple[float, float, str]] = {
     "supply.tau_p": (1.0e-4, 10.0, "a pump response of 0.1 ms to 10 s"),
     "supply.P_standby": (0.0, 7.0e7, "at most the 700 bar of supply.Ps"),
     "supply.P_max": (1.0e5, 1.0e8, "a relief setting of 1 to 1000 bar (or inf: none)"),
+    "supply.Q_max": (1.0e-6, 1.0, "a pump flow of 0.06 to 60000 L/min (or inf: none)"),
+    "supply.V_line": (1.0e-6, 1.0, "a pump line of 1 cm^3 to 1 m^3"),
     "valve_dynamics.wv": (1.0, 1.0e4, "0.16 Hz to 1.6 kHz (servo valves reach 300 Hz)"),
     "valve_dynamics.zv": (0.01, 100.0, "a damping ratio of 0.01 to 100"),
     "valves.*.K": (0.0, 1.0e-4, "up to 0.1 m^3/s (6000 L/min) at 10 bar"),

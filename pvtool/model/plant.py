@@ -13,9 +13,15 @@ valve flows of Eq. (4) where the plant forms the net chamber flows Q1, Q2; they 
 nothing from the supply and their throttling loss is part of ``P_thr``.
 
 The supply is the pump pressure state ``Pp``: constant at Ps (``[supply] model =
-"constant"``), or a load-sensing pump following the highest load-sense pressure of the fed
-chambers plus a margin with a first-order lag (:func:`pump_pressure_rate`). Either way the
-supply valves take flow from the pump only (the pump line's check valve).
+"constant"``), or a load-sensing pump following the controller's pressure command or the
+highest load-sense pressure of the fed chambers plus a margin, whichever is higher, with a
+first-order lag and a flow limit (:func:`pump_pressure_rate`). With the load-sensing pump
+the supply valves take flow from the pump only (the pump line's check valve).
+
+Commands ``u``: the valve commands (v1..v5, or the spool's u; V), then the pump pressure
+command ``P_cmd`` (Pa; :attr:`Plant.command_names`), which the load-sensing pump follows
+and the constant supply ignores; a controller that does not command the pump sends 0
+(the purely hydraulic load sense).
 
 State vector: ``q, qd, P1, P2`` (rad, rad/s, Pa, Pa), then the valve states (V, V/s),
 the pump pressure ``Pp`` (Pa), then the energy quadratures (J) of :data:`QUADRATURES`:
@@ -174,9 +180,21 @@ class Plant:
     :class:`ConventionalValvePlant`)."""
 
     kind: str
+    #: Number of commands: the valve commands and the pump pressure command.
     n_u: int
     valve_states: tuple[str, ...]
+    #: Names of the commands, in order: the valve commands, then ``P_cmd``.
     command_names: tuple[str, ...]
+
+    @property
+    def n_v(self) -> int:
+        """Number of valve commands (V), the first entries of ``u``."""
+        return self.command_names.index("P_cmd")
+
+    @property
+    def i_Pcmd(self) -> int:
+        """Index of the pump pressure command ``P_cmd`` (Pa) in ``u``."""
+        return self.command_names.index("P_cmd")
 
     @property
     def state_names(self) -> tuple[str, ...]:
@@ -210,7 +228,8 @@ class Plant:
         raise NotImplementedError
 
     def clip_commands(self, u: Any, p: PlantParams) -> list[Any]:
-        """Commands clipped to the valve range, one entry per command (V)."""
+        """Commands clipped to the valve range (V), one entry per command; the pump
+        pressure command (Pa) as given (the pump reference bounds it)."""
         raise NotImplementedError
 
     def _gain_bounds(self, x: Any, u: Any, p: PlantParams) -> tuple[Any, ...]:
@@ -247,7 +266,8 @@ class Plant:
         Keys: x_L (m), xp = dx_L/dq (m/rad), V1, V2 (m^3), x1..x5 (equivalent cartridge
         openings, V), Qv1..Qv5, Qc1, Qc2 (check-valve make-up flows from tank into the
         head / rod chamber), Q1, Q2, Qs (m^3/s), P_LS (Pa, the anticipated figure's), the
-        load-sense pressure P_fed and the pump's reference P_ref (Pa), dPp (Pa/s), the
+        load-sense pressure P_fed and the pump's reference P_ref (Pa, with the pump
+        pressure command ``u[i_Pcmd]``), dPp (Pa/s), the
         powers of :func:`energy_powers` (W), qdd (rad/s^2), dP1, dP2 (Pa/s), mL (kg) and
         T_dist (N m), the plant inputs, and E_pot (J), the potential energy of boom and
         payload (:func:`~pvtool.model.arm.potential_energy`).
@@ -292,9 +312,11 @@ class Plant:
         out.update(energy_powers(P1, P2, Pp, xp * qd, Qv, rig, Qc,
                                  P1 * V1 * dP1 / beta1 + P2 * V2 * dP2 / beta2))
         P_fed = self._load_sense(x, p, fed)
+        P_cmd = u[self.i_Pcmd]
         out["P_fed"] = P_fed
-        out["P_ref"] = pump_reference(P_fed, rig.supply)
-        out["dPp"] = pump_pressure_rate(Pp, P_fed, rig.supply, p.ls)
+        out["P_ref"] = pump_reference(P_fed, rig.supply, P_cmd)
+        out["dPp"] = pump_pressure_rate(Pp, P_fed, rig.supply, p.ls, P_cmd, out["Qs"],
+                                        rig.fluid.beta)
         return out
 
     def derivative(self, x: Any, u: Any, p: PlantParams, fed: Any = None) -> list[Any]:
@@ -334,9 +356,9 @@ class ProgrammableValvePlant(Plant):
     """Boom driven by the five-cartridge programmable valve (commands v1..v5, V)."""
 
     kind = "programmable"
-    n_u = 5
+    n_u = 6
     valve_states = ("x1", "x2", "x3", "x4", "x5", "xd1", "xd2", "xd3", "xd4", "xd5")
-    command_names = ("v1", "v2", "v3", "v4", "v5")
+    command_names = ("v1", "v2", "v3", "v4", "v5", "P_cmd")
 
     def _valve_flows(self, x, p, Pp):
         rig = p.rig
@@ -352,7 +374,8 @@ class ProgrammableValvePlant(Plant):
         return ops.fmax(ops.if_else(open1, x[2], Pt), ops.if_else(open2, x[3], Pt))
 
     def clip_commands(self, u, p):
-        return [ops.clip(u[i], v.v_min, v.v_max) for i, v in enumerate(p.rig.valves)]
+        return [*(ops.clip(u[i], v.v_min, v.v_max) for i, v in enumerate(p.rig.valves)),
+                u[self.i_Pcmd]]
 
     def _gain_bounds(self, x, u, p):
         v = self.clip_commands(u, p)
@@ -374,9 +397,9 @@ class ConventionalValvePlant(Plant):
     """Boom driven by a four-way proportional valve (one spool command u, V)."""
 
     kind = "conventional"
-    n_u = 1
+    n_u = 2
     valve_states = ("xs", "xsd")
-    command_names = ("u",)
+    command_names = ("u", "P_cmd")
 
     def _valve_flows(self, x, p, Pp):
         rig = p.rig
@@ -393,7 +416,7 @@ class ConventionalValvePlant(Plant):
 
     def clip_commands(self, u, p):
         vmax = p.rig.conventional.v_max
-        return [ops.clip(u[0], -vmax, vmax)]
+        return [ops.clip(u[0], -vmax, vmax), u[self.i_Pcmd]]
 
     def _gain_bounds(self, x, u, p):
         v = self.clip_commands(u, p)[0]

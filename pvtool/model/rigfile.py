@@ -53,7 +53,7 @@ _OPTIONAL: dict[str, tuple[type, Any]] = {"check_valves": (CheckValves, CheckVal
 #: Allowed values of the rig file's text keys.
 _CHOICES: dict[str, tuple[str, ...]] = {"supply.model": SUPPLY_MODELS}
 #: Keys that may be ``inf`` (no limit).
-_MAY_BE_INFINITE = ("supply.P_max",)
+_MAY_BE_INFINITE = ("supply.P_max", "supply.Q_max")
 
 #: Version of the rig/model file layout this pvtool writes and reads (``rig.format``).
 FORMAT_VERSION = 1
@@ -299,6 +299,8 @@ def validate_rig(rig: Rig, src: str = "<rig>") -> None:
            "supply.Pt")
     _check(sp.P_max > sp.P_standby, src, f"supply.P_max = {sp.P_max} must be > "
            f"supply.P_standby = {sp.P_standby}")
+    _check(sp.Q_max > 0, src, f"supply.Q_max = {sp.Q_max} must be > 0 (inf: no limit)")
+    _check(sp.V_line > 0, src, f"supply.V_line = {sp.V_line} must be > 0")
     _check(rig.valve_dynamics.wv > 0, src, "valve_dynamics.wv must be > 0")
     _check(rig.valve_dynamics.zv > 0, src, "valve_dynamics.zv must be > 0")
     _check(len(rig.valves) == 5, src, "exactly five valves v1..v5 are needed")

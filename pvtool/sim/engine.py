@@ -234,6 +234,10 @@ class Engine:
         tw = ca.SX.sym("tw", 1 + len(ctrl.exo_names))
         t, w = tw[0], tw[1:]
         u, c_next, log = ctrl.step(t, measurements(xp, plant), xc, w, pcd_obj)
+        if len(u) != plant.n_u:  # a programming error of the controller
+            raise ValueError(f"controller {ctrl.name!r} gives {len(u)} commands, the "
+                             f"{plant.kind} plant takes {plant.n_u} "
+                             f"({', '.join(plant.command_names)})")
         ordered_log(ctrl, log)  # checks the names
         clog = [log[k] for k in self.log_rows.controller]
         c_next = ca.vertcat(*c_next) if c_next else ca.SX(0, 1)

@@ -6,7 +6,9 @@ Formulation (direct multiple shooting on the plant's own equations,
 
 * commands ``u_k`` piecewise constant over intervals of ``FloorSettings.interval``
   (20 ms), bounded to the valves' command range (v_min..v_max of each cartridge;
-  +-v_max for the four-way spool);
+  +-v_max for the four-way spool); the plant's pump pressure command is fixed at 0 (the
+  floor is defined on the constant supply, which ignores it), so the decision variables
+  are the valve commands alone;
 * the state, all of :attr:`~pvtool.model.plant.Plant.state_names` (the energy quadratures
   included), is a decision variable at each interval start; within an interval the plant
   is integrated with fixed-step RK4, ``substeps`` steps per engine period ``dt``, and
@@ -158,15 +160,16 @@ def interval_function(plant: Plant, p: PlantParams, dt: float, n_per: int,
                       substeps: int) -> ca.Function:
     """``(x, u) -> (x after the interval, q at the end of each of its n_per periods)``
     on the :func:`core_states` ``x``: ``n_per`` engine periods of ``dt`` (s), each
-    ``substeps`` RK4 steps of the plant's derivative with the commands ``u`` held."""
+    ``substeps`` RK4 steps of the plant's derivative with the valve commands ``u`` held
+    (the pump pressure command at 0: the constant supply ignores it)."""
     pe = plant.prepare(p)
     core = core_states(plant)
     x = ca.SX.sym("x", len(core))
-    u = ca.SX.sym("u", plant.n_u)
+    u = ca.SX.sym("u", plant.n_v)
     full = [ca.SX(0.0)] * plant.n_x
     for j, i in enumerate(core):
         full[i] = x[j]
-    dx = plant.derivative(ca.vertcat(*full), u, pe)
+    dx = plant.derivative(ca.vertcat(*full), ca.vertcat(u, 0.0), pe)
     ode = ca.Function("floor_ode", [x, u], [ca.vertcat(*[dx[i] for i in core])],
                       {"cse": True})
     h = dt / substeps
@@ -179,7 +182,7 @@ def interval_function(plant: Plant, p: PlantParams, dt: float, n_per: int,
         xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     period = ca.Function("floor_period", [x, u], [xk], {"cse": True})
     acc = period.mapaccum("floor_acc", n_per)
-    mx, mu = ca.MX.sym("x", len(core)), ca.MX.sym("u", plant.n_u)
+    mx, mu = ca.MX.sym("x", len(core)), ca.MX.sym("u", plant.n_v)
     xs = acc(mx, ca.repmat(mu, 1, n_per))
     return ca.Function("floor_interval", [mx, mu], [xs[:, -1], xs[0, :].T])
 
@@ -196,9 +199,9 @@ def _plant_params(sc: Scenario) -> PlantParams:
 
 def warm_start(frame: pd.DataFrame, plant: Plant, n_per: int, n_int: int
                ) -> tuple[np.ndarray, np.ndarray]:
-    """Node states (n_x, n_int + 1) and interval commands (n_u, n_int) from a run frame:
-    the states at the interval starts (valve velocities by differences of the openings),
-    the clipped commands averaged over each interval."""
+    """Node states (n_x, n_int + 1) and interval valve commands (n_v, n_int) from a run
+    frame: the states at the interval starts (valve velocities by differences of the
+    openings), the clipped valve commands averaged over each interval."""
     dt = float(frame["t"].iloc[1] - frame["t"].iloc[0])
     cols = {}
     for name in plant.state_names:
@@ -214,7 +217,7 @@ def warm_start(frame: pd.DataFrame, plant: Plant, n_per: int, n_int: int
     pad = n_int * n_per - U.shape[1]
     if pad > 0:
         U = np.hstack([U, np.repeat(U[:, -1:], pad, axis=1)])
-    U = U[:, :n_int * n_per].reshape(plant.n_u, n_int, n_per).mean(axis=2)
+    U = U[:, :n_int * n_per].reshape(plant.n_v, n_int, n_per).mean(axis=2)
     return X[:, idx], U
 
 
@@ -241,7 +244,7 @@ def _build_problem(plant: Plant, p: PlantParams, x0: np.ndarray, q_d: np.ndarray
     n_per = int(round(settings.interval / dt))
     n_int = -(-len(q_d) // n_per)
     core = list(core_states(plant))
-    n_x, n_u = len(core), plant.n_u
+    n_x, n_u = len(core), plant.n_v
     S = state_scales(plant)[core]
     F = interval_function(plant, p, dt, n_per, settings.substeps)
     if settings.compiled:

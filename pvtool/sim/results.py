@@ -9,6 +9,9 @@ P1, P2                  head and rod chamber pressures, Pa
 v1..v5                  valve commands after clipping, V (conventional plant: the
                         equivalent cartridge commands of the spool command ``u``)
 u, xs                   conventional plant only: spool command and spool opening, V
+P_cmd                   the controller's pump pressure command, Pa (a plant input after
+                        the valve commands; the load-sensing pump follows it, the
+                        constant supply ignores it; 0: no command)
 x1..x5                  valve openings, V (conventional: equivalent openings)
 x_L, xp                 cylinder displacement (m) and dx_L/dq (m/rad)
 V1, V2                  chamber volumes, m^3
@@ -22,7 +25,8 @@ Qs                      supply flow Qv2 + Qv4, m^3/s (the pump's flow)
 Pp                      pump pressure, Pa: Ps for the constant supply, the load-sensing
                         pump's pressure state otherwise
 P_fed, P_ref            load-sense pressure (highest fed chamber, Pt when none) and the
-                        load-sensing pump's reference pressure, Pa
+                        load-sensing pump's reference pressure, Pa: the higher of P_cmd
+                        and P_fed + margin, within standby and relief
 P_LS                    pressure of the paper's anticipated load-sensing figure (fed
                         chamber + margin, at most Ps), Pa
 P_supply                supply power (Pp - Pt) Qs, W
@@ -149,6 +153,7 @@ def assemble_columns(t: np.ndarray, L: np.ndarray, plant, rows: LogRows,
     else:
         for i in range(5):
             cols[f"v{i + 1}"] = U[i]
+    cols["P_cmd"] = U[plant.i_Pcmd]
     for i, k in enumerate(rows.signals):
         cols[k] = S[i]
     for k in QUADRATURES:

@@ -71,7 +71,9 @@ class ExcitationOperator(Controller):
     Exogenous inputs per period: the five commands for moving up (``u1..u5``), the five
     for moving down (``d1..d5``), both in V, the index (0..4) of the restricting valve of
     each (``r_up``, ``r_down``), and the tank pressure ``Pt`` (Pa) that the
-    :class:`~pvtool.synth.truth_plant.TruthPlant` takes as its sixth input. State:
+    :class:`~pvtool.synth.truth_plant.TruthPlant` takes as its last input (after the
+    valve commands and a pump pressure command of 0: the excitation does not command
+    the pump). State:
     direction (+1 up, -1 down) and the speed and guard factors in [0, 1]. Logs all three.
     """
 
@@ -107,7 +109,7 @@ class ExcitationOperator(Controller):
                 scale = scale * g
             u.append(ops.if_else(cmd > P.v_closed, P.v_closed + scale * (cmd - P.v_closed),
                                  cmd))
-        return ([*u, w[12]], [direction, f, g],
+        return ([*u, 0.0 * q, w[12]], [direction, f, g],
                 {"dir": direction, "speed_factor": f, "guard_factor": g})
 
     def exogenous(self, t: np.ndarray) -> np.ndarray:

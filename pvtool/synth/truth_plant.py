@@ -6,8 +6,9 @@ layout, same signal keys, runs in :class:`pvtool.sim.engine.Engine`) with
 
 * Coulomb friction of the cylinder seals, a force ``Fc * v / sqrt(v^2 + v_eps^2)``
   against the rod velocity ``v = x' qd`` (a smooth sign, N);
-* a tank pressure that is an *input*: the sixth command ``u[5]`` is the tank pressure
-  at the valve block (Pa gauge), so the caller can feed a ripple
+* a tank pressure that is an *input*: the command ``u[6]``, after the valve commands and
+  the pump pressure command, is the tank pressure at the valve block (Pa gauge), so the
+  caller can feed a ripple
   (:func:`tank_pressure` gives ``Pt + amplitude sin(2 pi f t)``);
 * entrained (undissolved) air in the oil: the chamber pressure rates of the model,
   written with the oil's bulk modulus ``beta``, are scaled by
@@ -110,25 +111,26 @@ def tank_pressure(t: np.ndarray, Pt_mean: float, extra: TruthParams) -> np.ndarr
 class TruthPlant(ProgrammableValvePlant):
     """Programmable-valve plant with friction, tank-pressure input and entrained air.
 
-    Commands: ``v1..v5`` (V) and ``Pt`` (tank pressure at the valve block, Pa gauge; it
-    replaces ``rig.supply.Pt``). Parameters: a :class:`TruthPlantParams`.
+    Commands: ``v1..v5`` (V), ``P_cmd`` (the pump pressure command, Pa) and ``Pt`` (tank
+    pressure at the valve block, Pa gauge; it replaces ``rig.supply.Pt``). Parameters: a
+    :class:`TruthPlantParams`.
     """
 
-    n_u = 6
-    command_names = ("v1", "v2", "v3", "v4", "v5", "Pt")
+    n_u = 7
+    command_names = ("v1", "v2", "v3", "v4", "v5", "P_cmd", "Pt")
 
     def clip_commands(self, u, p):
-        return [*super().clip_commands(u, p), u[5]]
+        return [*super().clip_commands(u, p), u[6]]
 
     @staticmethod
     def _with_tank(p: TruthPlantParams, u: Any) -> TruthPlantParams:
         rig = p.rig
-        supply = dataclasses.replace(rig.supply, Pt=u[5])
+        supply = dataclasses.replace(rig.supply, Pt=u[6])
         return dataclasses.replace(p, rig=dataclasses.replace(rig, supply=supply))
 
     def signals(self, x: Any, u: Any, p: TruthPlantParams, fed: Any = None
                 ) -> dict[str, Any]:
-        """Signals of the base plant with the tank pressure ``u[5]``, friction in ``qdd``
+        """Signals of the base plant with the tank pressure ``u[6]``, friction in ``qdd``
         and the entrained air in ``dP1``, ``dP2`` (same keys and units; ``fed`` as
         there)."""
         s = super().signals(x, u, self._with_tank(p, u), fed)

@@ -157,7 +157,7 @@ def test_stiffness_bound_counts_an_open_check_valve(rig: Rig, lowering) -> None:
     for i, name in enumerate(plant.state_names):
         if name in f:
             x[i] = f[name].iloc[k]
-    u = [float(f[f"v{i}"].iloc[k]) for i in range(1, 6)]
+    u = [float(f[f"v{i}"].iloc[k]) for i in range(1, 6)] + [float(f["P_cmd"].iloc[k])]
     dx = np.array(plant.derivative(x, u, pp), dtype=float)
     lam = float(plant.stiffness_bound(x, u, pp, dx, 1e-3))
     V2 = c.Vh2 - c.A2 * f.x_L.iloc[k]
@@ -168,7 +168,7 @@ def test_stiffness_bound_counts_an_open_check_valve(rig: Rig, lowering) -> None:
     x_hi = x.copy()
     x_hi[3] = 2e6
     dx_hi = np.zeros_like(dx)
-    assert float(plant.stiffness_bound(x_hi, [0.0] * 5, pp, dx_hi, 1e-3)) < beta / V2 * G
+    assert float(plant.stiffness_bound(x_hi, [0.0] * 6, pp, dx_hi, 1e-3)) < beta / V2 * G
     # the periods with the check valve open got the substeps it needs
     assert (f.n_sub[f.Qc2 > 0] * 1.0 >= beta / f.V2[f.Qc2 > 0] * G * 1e-3).all()
 

@@ -116,19 +116,19 @@ def test_initial_state_holds_the_boom(rig: Rig, mL: float, q0: float) -> None:
         PL = x0[2] * c.A1 - x0[3] * c.A2
         assert PL == pytest.approx(_holding_torque(q0, rig, mL) / _x_prime(q0, rig), rel=1e-8)
         # and the plant agrees: no acceleration, no pressure change
-        d = plant.derivative(x0, [0.0] * 5, PlantParams(rig, mL=mL))
+        d = plant.derivative(x0, [0.0] * plant.n_u, PlantParams(rig, mL=mL))
         assert abs(d[1]) < 1e-12 and d[2] == 0.0 and d[3] == 0.0
 
 
 def test_plant_jacobian_is_finite_at_rest(rig: Rig) -> None:
     plant = make_plant("programmable")
     pp = PlantParams(rig)
-    x, u = ca.SX.sym("x", plant.n_x), ca.SX.sym("u", 5)
+    x, u = ca.SX.sym("x", plant.n_x), ca.SX.sym("u", plant.n_u)
     dx = ca.vertcat(*plant.derivative(x, u, pp))
     J = ca.Function("J", [x, u], [ca.jacobian(dx, ca.vertcat(x, u))])
     x0 = plant.initial_state(0.0, pp)
     for xs in (x0, np.where(np.arange(plant.n_x) == 3, x0[2], x0)):  # also P1 == P2
-        assert np.isfinite(np.asarray(J(xs, np.zeros(5)))).all()
+        assert np.isfinite(np.asarray(J(xs, np.zeros(plant.n_u)))).all()
 
 
 @pytest.fixture(scope="module")

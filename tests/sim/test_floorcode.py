@@ -37,7 +37,7 @@ def points(rig, gentle_run, functions):
     rng = np.random.default_rng(11)
     lo = np.array([v.v_min for v in rig.valves])
     hi = np.array([v.v_max for v in rig.valves])
-    U = lo[:, None] + (hi - lo)[:, None] * rng.random((plant.n_u, X.shape[1]))
+    U = lo[:, None] + (hi - lo)[:, None] * rng.random((plant.n_v, X.shape[1]))
     return X, U
 
 

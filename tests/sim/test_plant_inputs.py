@@ -127,7 +127,7 @@ def test_constant_torque_initial_state_is_a_static_equilibrium(rig: Rig, T: floa
     assert PL == pytest.approx((_gravity(Q0, rig, 0.0) - T) / _x_prime(Q0, rig), rel=1e-7)
     assert min(x0[2], x0[3]) == 2.0e5
     assert (x0[3] > x0[2]) == (T > _gravity(Q0, rig, 0.0))
-    d = plant.derivative(x0, [0.0] * 5, pp)
+    d = plant.derivative(x0, [0.0] * plant.n_u, pp)
     assert abs(d[1]) < 1e-12 and d[2] == 0.0 and d[3] == 0.0
 
 

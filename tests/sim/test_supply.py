@@ -64,7 +64,7 @@ def test_pump_line_check_valve_blocks_backflow(rig):
     pp = PlantParams(_ls(rig))
     x = plant.initial_state(-0.2, pp)
     x[2], x[5] = 3.0e6, 6.0  # P1, opening of v2 (V, above its deadband)
-    s = plant.signals(x, np.zeros(5), pp)
+    s = plant.signals(x, np.zeros(plant.n_u), pp)
     assert float(s["Qv2"]) == 0.0
     assert float(s["P_fed"]) == 3.0e6  # the open v2 senses the head chamber
     assert float(s["P_ref"]) == pytest.approx(3.0e6 + rig.supply.margin)

@@ -56,7 +56,7 @@ def test_truth_plant_without_extras_is_the_model(truth: Rig) -> None:
     extra = TruthParams(Fc=0.0, alpha0=0.0, Pt_ripple=0.0)
     tp, mp = TruthPlant(), ProgrammableValvePlant()
     x = _state(tp)
-    u = [2.5, 3.0, 0.0, 0.0, 4.0]
+    u = [2.5, 3.0, 0.0, 0.0, 4.0, 0.0]  # the valves and no pump command
     d_truth = tp.derivative(x, [*u, truth.supply.Pt], TruthPlantParams(truth, mL=10.0,
                                                                       extra=extra))
     d_model = mp.derivative(x, u, PlantParams(truth, mL=10.0))
@@ -69,7 +69,7 @@ def test_coulomb_friction_opposes_motion() -> None:
     assert coulomb(0.0, 200.0, 1e-3) == 0.0
     tp = TruthPlant()
     pp = TruthPlantParams(load_rig(DATA / "truth.toml"))
-    u = [0.0] * 5 + [1e5]
+    u = [0.0] * 6 + [1e5]
     up = tp.signals(_state(tp, qd=0.2), u, pp)["qdd"]
     no = tp.signals(_state(tp, qd=0.2), u, dataclasses.replace(
         pp, extra=dataclasses.replace(pp.extra, Fc=0.0)))["qdd"]
@@ -98,7 +98,7 @@ def test_entrained_air_slows_the_pressure_near_vacuum(truth: Rig) -> None:
     """The truth plant's chamber pressure rates are the model's times beta_e / beta."""
     tp, pp = TruthPlant(), TruthPlantParams(truth)
     e = pp.extra
-    u = [2.5, 3.0, 0.0, 0.0, 4.0, truth.supply.Pt]
+    u = [2.5, 3.0, 0.0, 0.0, 4.0, 0.0, truth.supply.Pt]
     for P1 in (-0.95e5, 2e6):
         x = _state(tp, P1=P1)
         air = tp.signals(x, u, pp)["dP1"]
@@ -130,8 +130,8 @@ def test_tank_pressure_input_drives_the_tank_valves(truth: Rig) -> None:
     tp = TruthPlant()
     pp = TruthPlantParams(truth)
     x = _state(tp, x=(5.0, 0.0, 0.0, 0.0, 5.0))
-    lo = tp.signals(x, [5.0, 0, 0, 0, 5.0, 0.0], pp)
-    hi = tp.signals(x, [5.0, 0, 0, 0, 5.0, 5e5], pp)
+    lo = tp.signals(x, [5.0, 0, 0, 0, 5.0, 0.0, 0.0], pp)
+    hi = tp.signals(x, [5.0, 0, 0, 0, 5.0, 0.0, 5e5], pp)
     assert hi["Qv1"] < lo["Qv1"] and hi["Qv5"] < lo["Qv5"]
     assert lo["Qv2"] == hi["Qv2"]
     t = np.linspace(0, 1, 1001)
