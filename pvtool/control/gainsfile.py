@@ -3,10 +3,10 @@ as TOML, read by ``pvtool simulate --gains FILE`` and printed, complete with uni
 defaults, by ``pvtool simulate --print-gains``.
 
 Layout: ``[gains]`` with the file's ``format``, then one table per part, ``[arc]``,
-``[regulator]``, ``[modes]``, ``[valve_level]``, with the fields of the dataclasses (a
-comment with the unit and meaning after each). A file may give only some keys: the others
-keep their defaults. Unknown tables or keys, wrong types and wrong lengths are one-line
-``InputError`` naming the file and the key.
+``[regulator]``, ``[modes]``, ``[valve_level]``, ``[pump]``, with the fields of the
+dataclasses (a comment with the unit and meaning after each). A file may give only some
+keys: the others keep their defaults. Unknown tables or keys, wrong types and wrong
+lengths are one-line ``InputError`` naming the file and the key.
 """
 
 from __future__ import annotations

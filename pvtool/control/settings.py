@@ -3,8 +3,9 @@
 :class:`ControllerSettings` groups everything a user may tune (``pvtool simulate --gains
 gains.toml``): the motion controller's feedback gains, adaptation rates and bounds
 (:class:`ArcGains`), the off-side pressure regulators (:class:`RegulatorSettings`), the
-working-mode thresholds (:class:`~pvtool.control.modes.ModeThresholds`) and the valve
-level (:class:`ValveLevelSettings`). Every field is a number (booleans are 0/1 switches),
+working-mode thresholds (:class:`~pvtool.control.modes.ModeThresholds`), the valve
+level (:class:`ValveLevelSettings`) and the pump pressure command
+(:class:`PumpCommandSettings`). Every field is a number (booleans are 0/1 switches),
 so a new setting never recompiles the engine. Units and meaning are in each field's
 metadata (``unit``, ``doc``), which the gains file writer prints.
 
@@ -136,6 +137,21 @@ class ValveLevelSettings:
 
 
 @dataclass(frozen=True)
+class PumpCommandSettings:
+    """Pump pressure command on a load-sensing supply (electronic load sensing,
+    :mod:`pvtool.control.pump_command`; docs/energy.md, "Supply models"): the pressure
+    the desired motion needs ``lead`` pump lags ahead, with the supply's margin plus
+    ``margin``. The hydraulic load sense stays the pump's lower limit."""
+
+    on: bool = _f(True, "0/1", "command the load-sensing pump's pressure (off: 0, the "
+                  "purely hydraulic load sense)")
+    lead: float = _f(1.0, "-", "how far ahead the command plans, as a multiple of the "
+                     "model's pump lag tau_p")
+    margin: float = _f(0.0, "Pa", "added to the supply's load-sensing margin above the "
+                       "planned pressure")
+
+
+@dataclass(frozen=True)
 class ControllerSettings:
     """Everything tunable of the ARC controllers (one gains file)."""
 
@@ -143,6 +159,7 @@ class ControllerSettings:
     regulator: RegulatorSettings = field(default_factory=RegulatorSettings)
     modes: ModeThresholds = field(default_factory=ModeThresholds)
     valve_level: ValveLevelSettings = field(default_factory=ValveLevelSettings)
+    pump: PumpCommandSettings = field(default_factory=PumpCommandSettings)
 
 
 def _positive(**kw: float) -> str | None:
@@ -218,6 +235,7 @@ def settings_problem(s: ControllerSettings) -> str | None:
          or _nonnegative(gamma_p=r.gamma_p)),
         ("modes", _modes_problem(s.modes)),
         ("valve_level", _valve_problem(s.valve_level)),
+        ("pump", _nonnegative(lead=s.pump.lead, margin=s.pump.margin)),
     )
     return next((f"{part}.{msg}" for part, msg in parts if msg), None)
 

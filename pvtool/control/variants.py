@@ -16,7 +16,10 @@ Both ARC classes start a period the same way (:func:`arc_period`). The controlle
 selected by name in :mod:`pvtool.control.registry`.
 
 Every controller logs (besides extras) ``q_d, qd_d, z1, z2, z3, P_Ld, P_Lda, mode, Q1M,
-Q2M, Q_off, th1..th6, thp1, thp2, clip`` -- see :data:`LOG_NAMES`.
+Q2M, Q_off, th1..th6, thp1, thp2, clip`` -- see :data:`LOG_NAMES`. Both send the pump a
+pressure command after their valve commands (:mod:`pvtool.control.pump_command`) and log
+the load force a pump lag ahead ``F_ahead`` (N) and the pump pressure the law asks for,
+``P_need`` (Pa).
 """
 
 from __future__ import annotations
@@ -65,6 +68,7 @@ from pvtool.control.modes import (
     is_mode,
     select_mode,
 )
+from pvtool.control.pump_command import four_way_pump_command, programmable_pump_command
 from pvtool.control.regulator import (
     RegulatorGains,
     RegulatorInput,
@@ -98,7 +102,7 @@ __all__ = [
 LOG_NAMES = (
     "q_d", "qd_d", "z1", "z2", "z3", "P_Ld", "P_Lda", "mode", "Q1M", "Q2M", "Q_off",
     "th1", "th2", "th3", "th4", "th5", "th6", "thp1", "thp2", "clip",
-    "x_err", "e_off", "PLd_dot", "boost",
+    "x_err", "e_off", "PLd_dot", "boost", "F_ahead", "P_need",
 )
 
 _EXO = ("q_d", "qd_d", "qdd_d", "qddd_d")
@@ -284,7 +288,9 @@ class ProgrammableArcController(_ArcBase):
                "thp1": ie(ws2, thp1[0], thp2[0]), "thp2": ie(ws2, thp1[1], thp2[1]),
                "clip": cmd.clip, "e_off": ie(ws2, b.reg.e, a.reg.e),
                "PLd_dot": ie(ws2, b.s2.PLd_dot, a.s2.PLd_dot), "boost": cmd.boost}
-        return [*cmd.v, 0.0 * m.q], c_next, log
+        pump = programmable_pump_command(mode, k.d, k.th, k.s1, P)
+        log.update(F_ahead=pump.F, P_need=pump.P_need)
+        return [*cmd.v, pump.P_cmd], c_next, log
 
     @staticmethod
     def _offside_integrals(mode: Any, c: Any, r2: RegulatorOutput, r1: RegulatorOutput,
@@ -397,4 +403,6 @@ class ConventionalArcController(_ArcBase):
         log = {**k.log(), "z3": s2.z3, "mode": mode, "Q1M": cmd.Q1, "Q2M": cmd.Q2,
                "Q_off": cmd.Q2, "thp1": M.fluid.beta + 0.0 * q, "thp2": 0.0 * q,
                "clip": cmd.clip, "e_off": 0.0 * q, "PLd_dot": s2.PLd_dot, "boost": 0.0 * q}
-        return [cmd.u, 0.0 * q], [*th_next, xi_next], log
+        pump = four_way_pump_command(k.d, k.th, k.s1, P)
+        log.update(F_ahead=pump.F, P_need=pump.P_need)
+        return [cmd.u, pump.P_cmd], [*th_next, xi_next], log
