@@ -1,7 +1,8 @@
 """The tables of docs/control.md, "Reproduction of the paper's results", measured now:
 the CLI's matrix (the paper's four scenarios and the overrunning-load scenario, every
-matrix controller) and the payload adaptation of ``offside`` (load_init off, the default,
-and on; the payload schedule ``0@0,25@4.8``).
+matrix controller), in full and compact (one row per scenario, BENCHMARKS.md), the
+savings of the programmable-valve controllers and the payload adaptation of ``offside``
+(load_init off, the default, and on; the payload schedule ``0@0,25@4.8``).
 
 Usage: python benchmarks/reproduction.py [--gains gains.toml]
 
@@ -29,7 +30,7 @@ def _matrix_table(model: Path, settings) -> None:
         res = run_paper_matrix(load_rig(model), model, Path(tmp), True,
                                extras=MatrixExtras(settings=settings))
     print("| scenario | controller | max \\|z1\\| (mrad) | final \\|z1\\| (mrad) | max \\|z1\\| "
-          "within 0.3 s after a switch into T1-T5 (mrad) | supply energy (kJ) | anticipated "
+          "within 0.3 s after a switch into T1-T6 (mrad) | supply energy (kJ) | anticipated "
           "LS energy (kJ) | time in T3/R1/R3 (s) | off-side deviation from P0 while "
           "tracking, RMS / max (kPa) |")
     print("|---|---|---|---|---|---|---|---|---|")
@@ -42,18 +43,33 @@ def _matrix_table(model: Path, settings) -> None:
               f"{m.E_supply / 1e3:.3f} | {m.E_ls_anticipated / 1e3:.3f} | "
               f"{m.energy_free_time:.2f} | {off} |")
     print(f"\n{len(res.runs)} runs, {res.wall_time:.2f} s wall")
-    _savings_table(res)
+    _compact_table(res)
+    for c in ("offside", "offside-regen"):
+        _savings_table(res, c)
 
 
-def _savings_table(res) -> None:
-    """Savings of offside against each baseline on each supply, and the paper's
+def _compact_table(res) -> None:
+    """max |z1| (mrad) and supply energy (kJ) per scenario and controller."""
+    ctrls = list(dict.fromkeys(r.controller for r in res.runs))
+    by = {(r.scenario, r.controller): r.metrics for r in res.runs}
+    print("\n| scenario | " + " | ".join(f"{c}: max \\|z1\\| mrad, kJ" for c in ctrls)
+          + " |")
+    print("|---|" + "---|" * len(ctrls))
+    for s in dict.fromkeys(r.scenario for r in res.runs):
+        print(f"| {s} | " + " | ".join(
+            f"{by[(s, c)].max_abs_z1 * 1e3:.2f}, {by[(s, c)].E_supply / 1e3:.3f}"
+            for c in ctrls) + " |")
+
+
+def _savings_table(res, ctrl: str) -> None:
+    """Savings of ``ctrl`` against each baseline on each supply, and the paper's
     anticipated figure (constant-supply runs against the symmetric valve)."""
     from pvtool.report.tables import saving_percent
 
     by = {(r.scenario, r.controller): r.metrics for r in res.runs}
     motions = sorted({r.scenario.replace("_ls", "") for r in res.runs},
                      key=[r.scenario for r in res.runs].index)
-    print("\n| scenario | offside vs conventional, constant (%) | vs matched, constant (%) | "
+    print(f"\n| scenario | {ctrl} vs conventional, constant (%) | vs matched, constant (%) | "
           "anticipated LS vs conventional (paper, %) | vs conventional, LS pump (%) | "
           "vs matched, LS pump (%) | conventional LS pump / its anticipated figure |")
     print("|---|---|---|---|---|---|---|")
@@ -61,7 +77,7 @@ def _savings_table(res) -> None:
         ls = s + "_ls"
 
         def sav(scen, base, attr="E_supply"):
-            saving = saving_percent(getattr(by[(scen, "offside")], attr),
+            saving = saving_percent(getattr(by[(scen, ctrl)], attr),
                                     getattr(by[(scen, base)], attr))
             return "-" if saving is None else f"{saving:.1f}"
         ratio = by[(ls, "conventional")].E_supply / by[(s, "conventional")].E_ls_anticipated

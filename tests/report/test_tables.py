@@ -16,6 +16,7 @@ import pytest
 from identcase import SD_NOMINAL, kept_summary
 
 from pvtool.commands.report import ReportOptions, run_report
+from pvtool.control.modes import R1, R3, T1, T2, T3, T4, T5
 from pvtool.errors import InputError
 from pvtool.identify.parameters import FROM_STAGE1, NOMINAL
 from pvtool.report.style import fmt_sig
@@ -117,8 +118,8 @@ def recompute(path: Path) -> dict[str, float]:
     f = pd.read_csv(path)
     t, z1, mode = f["t"].to_numpy(), f["z1"].to_numpy(), f["mode"].to_numpy().astype(int)
     dt = np.median(np.diff(t))
-    tracking = (mode >= 1) & (mode <= 5)
-    p_off = np.where((mode == 2) | (mode == 5), f["P1"], f["P2"])
+    tracking = np.isin(mode, (T1, T2, T3, T4, T5))  # the off-side held at P0
+    p_off = np.where(np.isin(mode, (T2, T5)), f["P1"], f["P2"])
     dev = np.abs(p_off[tracking] - P0)
     out = {"max_z1": np.abs(z1).max() * 1e3, "rms_z1": np.sqrt(np.mean(z1**2)) * 1e3,
            "final_z1": abs(z1[-1]) * 1e3, "max_P1": f["P1"].max() / 1e6,
@@ -126,7 +127,7 @@ def recompute(path: Path) -> dict[str, float]:
            # a spool valve (conventional, column xs) regulates no off-side pressure
            "dev_max": None if "xs" in f else dev.max() / 1e3,
            "dev_rms": None if "xs" in f else np.sqrt(np.mean(dev**2)) / 1e3,
-           "free": np.isin(mode, (3, 6, 8)).sum() * dt,
+           "free": np.isin(mode, (T3, R1, R3)).sum() * dt,
            "changes": np.count_nonzero(np.diff(mode))}
     for k in ("E_supply", "E_ls_anticipated", "W_mech"):
         out[k] = (f[k].iloc[-1] - f[k].iloc[0]) / 1e3

@@ -12,7 +12,7 @@ import pytest
 from typer.testing import CliRunner
 
 from pvtool.cli import app
-from pvtool.control.registry import matrix_controllers
+from pvtool.control.registry import get_spec, matrix_controllers
 from pvtool.control.trajectory import PRESETS
 from pvtool.model.rigfile import load_rig
 from pvtool.sim.matrix import MatrixSpec, run_matrix
@@ -52,7 +52,8 @@ def test_files_and_metrics_document(fast_matrix):
         assert set(frame["mode_name"]) <= set(m["time_in_mode"])
         # the estimates' swings with the controller's bounds: the regulators' on the
         # programmable valve only
-        regulators = {"thp1", "thp2"} if r["controller"] in ("offside", "constp0") else set()
+        regulators = {"thp1", "thp2"} if get_spec(r["controller"]).plant_kind == \
+            "programmable" else set()
         assert set(m["estimate_swing_counts"]) == {f"th{i}" for i in range(1, 7)} | regulators
         assert m["estimate_swings"] == max(m["estimate_swing_counts"].values())
 
