@@ -5,7 +5,8 @@ Usage: python benchmarks/bench_sim.py [--controller NAME] [--trajectory slow]
 
 Prints compile time (fresh cache), cache-hit preparation time, wall times of the compiled
 engine and of the scipy reference on the same 12 s scenario, their ratio and the real-time
-factor, then the wall time of the paper's 12-run matrix and of the CLI's 15-run matrix
+factor, then the wall time of the paper's 12-run matrix, of the paper's matrix with every
+matrix controller on both supplies and of the CLI's matrix
 (with the overrunning-load scenario; CSV and metrics writing included) after compilation.
 Nothing is asserted; the numbers are measured here and now.
 """

@@ -1,4 +1,4 @@
-"""Convergence of the engine's step choice on the CLI's matrix (40 runs): every run at the
+"""Convergence of the engine's step choice on the CLI's matrix (50 runs): every run at the
 default step choice, at 4x and 16x finer steps (``SimConfig(refine=4)``, ``16``: every
 period's chosen substep count times 4 or 16), with 40 fixed substeps, and the default and
 the 4x finer run with the payload 1e-9 kg heavier. Prints, per run and metric, where the
