@@ -249,6 +249,10 @@ class ModeInputs:
     regen_enter, regen_stay : T6 may be entered, or kept, instead of T1 for a raise with
         a positive load (bool expressions, :func:`pvtool.control.regen.raise_choice`);
         never true for the paper's table
+    drained : the off-side of regulation (the rod chamber) is near its set pressure;
+        while it is not, regulation stays in R1/R2, which drain it, instead of shutting
+        the valves in R3 (after T6 the rod chamber is at the head pressure); always true
+        for the paper's table
     """
 
     xd_vel: Any
@@ -261,6 +265,7 @@ class ModeInputs:
     accel: Any = 0.0
     regen_enter: Any = False
     regen_stay: Any = False
+    drained: Any = True
 
 
 def select_mode(prev_mode: Any, inputs: ModeInputs, th: ModeThresholds) -> Any:
@@ -303,16 +308,17 @@ def select_mode(prev_mode: Any, inputs: ModeInputs, th: ModeThresholds) -> Any:
     rest = _and(ops.fabs(x_vel) < th.v_rest, ops.fabs(inputs.accel) < th.a_rest)
     lo, hi = th.eps_lo, th.eps_hi
     ie = ops.if_else
-    # from tracking inside the band while still moving: brake the motion (R2 feeds the
-    # head side against a downward motion, R1 releases it against an upward one)
-    band_moving = _and(_not(rest), ops.fabs(x_err) <= lo)
+    # from tracking inside the band while still moving, or with the off-side not yet
+    # drained: brake the motion (R2 feeds the head side against a downward motion, R1
+    # releases it against an upward one) or drain the off-side before R3
+    band_moving = _and(_or(_not(rest), _not(inputs.drained)), ops.fabs(x_err) <= lo)
     r1_t = _or(x_err > lo, _and(band_moving, x_vel > 0))
     r2_t = _or(x_err < -lo, _and(band_moving, x_vel <= 0))
     # settled: at rest inside the band, or at rest inside the wider stall band after
     # regulating for stall_time (the valves cannot bring it closer without cycling)
     stalled = _and(is_mode(prev, (R1, R2)), inputs.age >= th.stall_time,
                    ops.fabs(x_err) <= th.eps_stall, ops.fabs(x_vel) < 5.0 * th.v_rest)
-    settled = _or(_and(rest, ops.fabs(x_err) <= lo), stalled)
+    settled = _and(_or(_and(rest, ops.fabs(x_err) <= lo), stalled), inputs.drained)
     # R3 is left beyond the stall band with the band's hysteresis: a boom parked by a
     # stall is not pulled back into the cycle it was stopped from
     out = th.eps_stall + (hi - lo)

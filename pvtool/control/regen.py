@@ -26,7 +26,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from pvtool.control.settings import ControllerSettings
+from pvtool.control.arc import Measured
+from pvtool.control.arc_period import ArcPeriod
+from pvtool.control.regulator import (
+    RegulatorGains,
+    RegulatorInput,
+    RegulatorOutput,
+    offside_p2,
+)
+from pvtool.control.settings import ArcParams, ControllerSettings
 from pvtool.model import ops
 from pvtool.model.params import Rig
 from pvtool.model.valves import full_open_gain
@@ -94,3 +102,31 @@ def raise_choice(F: Any, x_vel: Any, Ps: Any, ls: Any, model: Rig,
     enter = ops.if_else(cheaper, ops.if_else(P1_T6 <= limit - th.regen_band, 1.0, 0.0), 0.0)
     stay = ops.if_else(cheaper, ops.if_else(P1_T6 <= limit, 1.0, 0.0), 0.0)
     return RaiseChoice(enter > 0.5, stay > 0.5, P1_T1, P1_T6)
+
+
+def regen_conditions(k: ArcPeriod, P: ArcParams) -> tuple[Any, Any]:
+    """Whether T6 may be entered and kept this period (:func:`raise_choice` with the
+    adaptive desired load force P_Lda, Eq. (16), and, where it grows, the desired jerk's
+    part a look-ahead later through dP_Ld/dqdd_d: T6 is not entered at the start of an
+    acceleration it could not carry to its end)."""
+    st = P.settings
+    F = k.s1.P_Lda + ops.fmax(k.grad[4] * st.modes.regen_lookahead * k.d.qddd_d, 0.0)
+    ch = raise_choice(F, k.xd_vel, P.model.supply.Ps, P.ls, P.model, st)
+    return ch.enter, ch.stay
+
+
+def regen_regulator(k: ArcPeriod, thp: list[Any], P: ArcParams) -> RegulatorOutput:
+    """T6's off-side regulator: the P2 regulator, Eqs. (8)-(12), with the set pressure
+    P1 + dP_regen (the rod chamber held just above the head)."""
+    reg, m = P.settings.regulator, k.m
+    return offside_p2(RegulatorInput(m.P2, k.V2, P.model.cylinder.A2, m.qd, k.xp, thp),
+                      RegulatorGains(reg.kp, k.lo[3], m.P1 + reg.dP_regen))
+
+
+def rod_drained(m: Measured, P: ArcParams) -> Any:
+    """Whether the rod chamber is back near P0 (within the regulator's ``ki_band``),
+    which R3 waits for with the regenerative raise: after T6 the rod chamber is at the
+    head pressure, and shut in R3 it stayed there until the lowering's start, which
+    then drained it at once and lost the boom by 3-4 mrad."""
+    reg = P.settings.regulator
+    return ops.fabs(m.P2 - reg.P0) < reg.ki_band

@@ -74,7 +74,7 @@ from pvtool.control.modes import (
     select_mode,
 )
 from pvtool.control.pump_command import four_way_pump_command, programmable_pump_command
-from pvtool.control.regen import raise_choice
+from pvtool.control.regen import regen_conditions, regen_regulator, rod_drained
 from pvtool.control.regulator import (
     RegulatorGains,
     RegulatorInput,
@@ -273,7 +273,8 @@ class ProgrammableArcController(_ArcBase):
         mode = select_mode(c[0], ModeInputs(k.xd_vel, load, m.P1, m.P2, k.x_err,
                                             x_vel=k.xp * m.qd, age=c[21],
                                             accel=accel, regen_enter=regen[0],
-                                            regen_stay=regen[1]),
+                                            regen_stay=regen[1],
+                                            drained=self._drained(m, P)),
                            st.modes)
         ws2 = is_mode(mode, WORKING_P2)
         active = mode != R3
@@ -285,7 +286,7 @@ class ProgrammableArcController(_ArcBase):
         th_next = adapt_estimates(k, tau, P.dt * ie(active, 1.0, 0.0), P)
         a, b = (side.with_rate(estimate_rate(k, th_next, P), ops.fmax(k.th[3], k.lo[3]))
                 for side in (a, b))
-        r6 = _regen_regulator(k, [c[7], c[8]], P)
+        r6 = regen_regulator(k, [c[7], c[8]], P)
         g6 = replace(a, reg=r6)
         t6 = mode == T6
         zero = 0.0 * m.q
@@ -306,19 +307,15 @@ class ProgrammableArcController(_ArcBase):
         log.update(F_ahead=pump.F, P_need=pump.P_need)
         return [*cmd.v, pump.P_cmd], c_next, log
 
+    def _drained(self, m: Any, P: ArcParams) -> Any:
+        """:func:`~pvtool.control.regen.rod_drained`; always true for the paper's
+        table (its R3 is unchanged)."""
+        return rod_drained(m, P) if self.policy.regen else True
+
     def _raise_choice(self, k: ArcPeriod, P: ArcParams) -> tuple[Any, Any]:
-        """Whether T6 may be entered and kept (:func:`~pvtool.control.regen.raise_choice`
-        with the adaptive desired load force P_Lda, ModeThresholds.regen_lookahead);
-        never for a policy without regeneration."""
-        if not self.policy.regen:
-            return False, False
-        st = P.settings
-        # the load a look-ahead later where it grows, by the desired jerk through
-        # dP_Ld/dqdd_d: T6 is not entered at the start of an acceleration it could not
-        # carry to its end (nor left early where the load falls)
-        F = k.s1.P_Lda + ops.fmax(k.grad[4] * st.modes.regen_lookahead * k.d.qddd_d, 0.0)
-        ch = raise_choice(F, k.xd_vel, P.model.supply.Ps, P.ls, P.model, st)
-        return ch.enter, ch.stay
+        """:func:`~pvtool.control.regen.regen_conditions`; never for a policy without
+        regeneration."""
+        return regen_conditions(k, P) if self.policy.regen else (False, False)
 
     @staticmethod
     def _offside_integrals(mode: Any, c: Any, r2: RegulatorOutput, r1: RegulatorOutput,
@@ -374,14 +371,6 @@ class ProgrammableArcController(_ArcBase):
         nxt = [P.valve_steps[0].apply(x, xd, vi) for x, xd, vi in zip(x_est, xd_est, v,
                                                                        strict=True)]
         return cmd, [*(n[0] for n in nxt), *(n[1] for n in nxt)]
-
-
-def _regen_regulator(k: ArcPeriod, thp: list[Any], P: ArcParams) -> RegulatorOutput:
-    """T6's off-side regulator: the P2 regulator, Eqs. (8)-(12), with the set pressure
-    P1 + dP_regen (the rod chamber held just above the head)."""
-    reg, m = P.settings.regulator, k.m
-    return offside_p2(RegulatorInput(m.P2, k.V2, P.model.cylinder.A2, m.qd, k.xp, thp),
-                      RegulatorGains(reg.kp, k.lo[3], m.P1 + reg.dP_regen))
 
 
 def _missed_acceleration(k: ArcPeriod, xi: Any, P: ArcParams) -> tuple[Any, Any]:

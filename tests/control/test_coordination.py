@@ -131,10 +131,10 @@ def test_no_estimate_swings_between_its_bounds_on_the_slow_move(corner_runs):
 
 def test_offside_pressure_on_the_slow_move(corner_runs, request):
     _missed_with_regeneration(request, (
-        "measured RMS 577 kPa and max 5.8 MPa (corner 11, 25 kg): after T6 the rod "
-        "chamber is at the head pressure, so the next mode that holds it at P0 (T1 on a "
-        "switch back, T3 when the lowering starts) begins up to 5.8 MPa above P0 and "
-        "drains it through v5"))
+        "measured RMS 577 kPa and max 5.8 MPa (corner 11, 25 kg; without payload RMS up "
+        "to 68 kPa): where the heavier corners' load leaves T6 for T1 during the raise, "
+        "T1 starts with the rod chamber at the head pressure, up to 5.8 MPa above P0, "
+        "and drains it through v5 (the hold after T6 drains it before the lowering)"))
     assert _worst(corner_runs, "rms", "slow") < 5.0e4
     assert _worst(corner_runs, "max", "slow") < 3.0e5
 
