@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import time
 from collections.abc import Iterator
@@ -95,8 +96,12 @@ def test_name_that_fits_but_its_temporary_name_does_not_is_refused(pvtool, tmp_p
     assert len(out.name) + extra > name_max
     res = pvtool("simulate", "--model", RIG, "--trajectory", "fast", "--out", out)
     assert res.returncode == 2, res.stderr
-    assert f"at most {name_max - extra} bytes" in res.error()
-    ok = tmp_path / ("r" * (name_max - extra))
+    # the temporary name carries the writing process's id, whose digits may differ from
+    # this process's by one
+    said = re.search(r"(\d+) bytes longer .* at most (\d+) bytes", res.error())
+    assert said and abs(int(said[1]) - extra) <= 1, res.error()
+    assert int(said[2]) == name_max - int(said[1])
+    ok = tmp_path / ("r" * (name_max - extra - 1))
     res = pvtool("simulate", "--model", RIG, "--trajectory", "fast", "--out", ok)
     assert res.returncode == 0, res.stderr
     assert ok.is_file()
