@@ -22,6 +22,7 @@ import numpy as np
 from matplotlib.figure import Figure, SubFigure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
+from matplotlib.ticker import MaxNLocator
 
 from pvtool.identify.parameters import ESTIMATED
 from pvtool.identify.results.summary import IdentificationSummary
@@ -93,7 +94,8 @@ def scenario_figure(sc: Scenario, controller: str = MAIN_CONTROLLER,
     t = _col(run, "t")
     fig = _figure(fig, 8.6)
     inputs = varying_plant_inputs(run)
-    ratios = (1, 1, 1.1, 1.1, 1.15) + ((0.8,) if inputs else ())
+    # the mode panel's nine tick labels need its height when a sixth panel shares the page
+    ratios = (1, 1, 1.1, 1.1, 1.5, 0.8) if inputs else (1, 1, 1.1, 1.1, 1.15)
     axes = fig.subplots(len(ratios), 1, sharex=True, height_ratios=ratios)
     fig.suptitle(f"{sc.title}: {controller_label(controller)}", fontsize=10,
                  fontweight="bold")
@@ -140,7 +142,7 @@ def scenario_figure(sc: Scenario, controller: str = MAIN_CONTROLLER,
         if name in ENERGY_FREE:
             ax.axhspan(i - 0.5, i + 0.5, color=ENERGY_FREE_SHADE, lw=0, zorder=0)
     ax.step(t, ids, where="post", color=color, lw=1.2)
-    ax.set_yticks(np.arange(1, len(MODE_NAMES) + 1), labels=list(MODE_NAMES))
+    ax.set_yticks(np.arange(1, len(MODE_NAMES) + 1), labels=list(MODE_NAMES), fontsize=6.5)
     ax.set_ylim(0.5, len(MODE_NAMES) + 0.5)
     ax.invert_yaxis()
     ax.grid(axis="y", visible=False)
@@ -220,6 +222,7 @@ def tracking_comparison_figure(matrix: RunMatrix,
         ax.set_ylabel("z1 (mrad)")
         ax.set_xlim(0.0, t_max)
         ax.set_xlabel("time (s)")
+        ax.yaxis.set_major_locator(MaxNLocator(nbins=3))  # short panels: few y ticks
         ax.margins(y=0.25)
     handles = [Line2D([], [], color=controller_color(c), ls="-" if k == 0 else "--",
                       label=controller_label(c)) for k, c in enumerate(controllers)]
@@ -254,14 +257,17 @@ def energy_bars_figure(matrix: RunMatrix,
             xs = x + (k - (len(ctrls) - 1) / 2) * width
             bars = ax.bar(xs, vals, width * 0.92, color=controller_color(c),
                           label=controller_label(c))
-            ax.bar_label(bars, labels=[fmt_sig(v) for v in vals], fontsize=6.5, padding=1.5)
-        ax.set_ylim(0.0, top * 1.18 if top > 0 else 1.0)
+            ax.bar_label(bars, labels=[fmt_sig(v) for v in vals], fontsize=6.5, padding=1.5,
+                         rotation=90)  # upright, the labels of neighbouring bars overlap
+        ax.set_ylim(0.0, top * 1.3 if top > 0 else 1.0)
         ax.set_ylabel("energy (kJ)")
         ax.set_title(title, loc="left")
         ax.grid(axis="x", visible=False)
         ax.set_xticks(x, labels=[sc.short.replace(", LS", "").replace(", ", "\n")
                                  for sc in scs], fontsize=7)
-    _legend_above(axes[0])
+    handles, _ = axes[0].get_legend_handles_labels()  # in rows of three: one is too wide
+    fig.legend(handles=handles, loc="outside lower center", ncols=min(3, len(ctrls)),
+               frameon=False)
     return fig
 
 

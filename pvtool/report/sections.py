@@ -1,6 +1,6 @@
 """The report's sections, described once and walked by both renderers: the HTML
 (:mod:`pvtool.report.html`, one ``<section>`` per :class:`Section`) and the PDF
-(:mod:`pvtool.report.pdf`, one A4 page per :class:`Page`).
+(:mod:`pvtool.report.pdf`, one A4 page per :class:`Page`, more when its tables continue).
 
 In order, with their conditions (:func:`report_sections`):
 
@@ -43,8 +43,11 @@ from pvtool.report.style import controller_label, disturbance_note
 #: Title of the report (HTML and PDF).
 REPORT_TITLE = "Programmable-valve boom: simulation report"
 #: Largest PDF height of the tracking comparison (in), so that its table (two rows per
-#: scenario) fits under it on the page with five scenarios.
+#: scenario) fits under it on the page with up to five scenarios; with more, the figure
+#: takes up to :data:`TRACKING_PDF_FULL_IN` (its panels readable) and the table continues
+#: on the next page.
 TRACKING_PDF_MAX_IN = 7.4
+TRACKING_PDF_FULL_IN = 10.3
 
 @dataclass(frozen=True)
 class FigureItem:
@@ -82,7 +85,8 @@ Item = FigureItem | TableItem | Heading
 
 @dataclass(frozen=True)
 class Page:
-    """What one PDF page shows, and the part of its section's HTML it makes.
+    """What one PDF page shows (its tables continued on the next pages when they do not
+    fit), and the part of its section's HTML it makes.
 
     ``title`` is the page's line in the PDF contents. ``layout``: ``"title"`` (the PDF's
     title page: provenance, controllers, then these tables, the contents and the notices),
@@ -120,13 +124,13 @@ def _scenario_section(sc: Scenario) -> Section:
                "reference); (e) working mode.")
     if disturbance_note(sc.disturbance):
         caption += " " + disturbance_note(sc.disturbance)
-    fig = FigureItem(f"scenario-{sc.key}", partial(F.scenario_figure, sc), caption, 7.45)
+    fig = FigureItem(f"scenario-{sc.key}", partial(F.scenario_figure, sc), caption, 6.4)
     flow = FigureItem(f"energy-flow-{sc.key}", partial(F.energy_flow_figure, sc),
                       "Where each controller's supply energy goes over the run: net "
                       "mechanical work, throttling per valve and compression add up to the "
                       "supply energy (marked); the table splits them by phase.", 3.0)
     return Section(f"scenario-{sc.key}", sc.title,
-                   (Page(sc.title, (fig, TableItem(T.scenario_table(sc)))),
+                   (Page(sc.title, (fig, TableItem(T.scenario_table(sc), fontsize=6.5))),
                     Page(f"{sc.title}: energy", (flow, TableItem(
                         T.energy_breakdown_table(sc), fontsize=6.0)), stacked=True)))
 
@@ -138,7 +142,8 @@ def _comparisons_section(inputs: ReportInputs) -> Section:
         "Tracking error of the off-side ARC against the constant-P0 ARC; the ticks along "
         "the top of each panel mark each controller's mode changes (all of them; the table "
         "takes the error after the switches into tracking modes).",
-        min(1.0 + 1.7 * len(m.scenarios), TRACKING_PDF_MAX_IN))
+        min(1.0 + 1.7 * len(m.scenarios),
+            TRACKING_PDF_MAX_IN if len(m.scenarios) <= 5 else TRACKING_PDF_FULL_IN))
     energy = FigureItem(
         "energy-bars", partial(F.energy_bars_figure, m),
         "Simulated supply energy per controller and scenario, with the constant-pressure "

@@ -9,7 +9,7 @@ from html import escape
 from pathlib import Path
 
 from pvtool.report.html import Doc, html_document, swatches
-from pvtool.report.pdf import page_figure, save_pages
+from pvtool.report.pdf import page_figures, save_pages
 from pvtool.report.style import report_style
 from pvtool.report.sweep_pages import SWEEP_TITLE, SweepInputs, sweep_sections
 
@@ -32,6 +32,6 @@ def render_sweep_html(inputs: SweepInputs) -> str:
 def write_sweep_pdf(inputs: SweepInputs, path: Path) -> int:
     """Write the sweep report as a PDF (A4 pages) to ``path``; the number of pages."""
     with report_style():
-        pages = (page_figure(spec) for section in sweep_sections(inputs)
-                 for spec in section.pages)
+        pages = (page for section in sweep_sections(inputs) for spec in section.pages
+                 for page in page_figures(spec))
         return save_pages(pages, path, SWEEP_TITLE, inputs)

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
+from pdfwords import pdf_problems
 from typer.testing import CliRunner
 
 from pvtool.cli import app
@@ -38,6 +40,9 @@ def test_demo_writes_the_main_job(tmp_path, monkeypatch):
             assert r["metrics"]["max_abs_z1"] < 0.01, r["label"]
         assert r["metrics"]["energy_balance_error"] < 0.005, r["label"]
     assert 'date = "2023-11-14"' in (a / "model.toml").read_text()
+    if shutil.which("pdftotext"):  # every word of the PDF inside its page, none on another
+        problems = pdf_problems(a / "report.pdf")
+        assert not problems, {n: p[:5] for n, p in problems.items()}
 
     # (the same inputs give the same bytes: identification in
     # tests/cli/test_identify_faults.py::test_the_same_log_gives_the_same_bytes, the
