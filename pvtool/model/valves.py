@@ -168,6 +168,19 @@ def table_basis(s: Any, grid: Sequence[Any]) -> list[Any]:
     return [r[j - 1] - (r[j] if j < n else 0.0) for j in range(1, n + 1)]
 
 
+def table_basis_rows(s: np.ndarray, grid: Sequence[float]) -> np.ndarray:
+    """:func:`table_basis` of numeric openings ``s`` (V, shape (m,)) as one array of shape
+    (n-1, m), computed for all knots at once (the same operations, so the same values)."""
+    g = np.asarray(grid, dtype=np.float64)
+    d = (g[1:] - g[:-1])[:, None]
+    r = np.subtract(np.asarray(s, dtype=np.float64)[None, :], g[:-1, None])
+    np.maximum(r, 0.0, out=r)
+    np.minimum(r, d, out=r)
+    np.divide(r, d, out=r)
+    r[:-1] -= r[1:]
+    return r
+
+
 def inverse_segments(grid: Sequence[Any], K: Sequence[Any]) -> InverseSegments:
     """Segments of the inverse of the table through ``(grid[j], K[j])``."""
     n = len(grid) - 1

@@ -40,7 +40,12 @@ from pvtool.identify.estimation.preprocess import Prepared
 from pvtool.identify.settings import EquationErrorSettings
 from pvtool.model.fluid import air_expansion
 from pvtool.model.params import Rig
-from pvtool.model.valves import FLOW_INCIDENCE, reg_sqrt, table_basis, valve_pressure_drops
+from pvtool.model.valves import (
+    FLOW_INCIDENCE,
+    reg_sqrt,
+    table_basis_rows,
+    valve_pressure_drops,
+)
 
 #: Unit of the air column of stage 1 (and of stage 2's alpha0 parameter), -.
 AIR_SCALE = 1.0e-4
@@ -129,7 +134,8 @@ def valve_basis(st: Stacked, i: int, grid: Sequence[float], db: float,
         return out
     near = dilate(open_, h)
     ext = np.flatnonzero(dilate(near, h))
-    W = np.vstack(table_basis(st.x[i, ext] - db, tuple(grid))) * st.rs[i, ext]
+    W = table_basis_rows(st.x[i, ext] - db, tuple(grid))
+    W *= st.rs[i, ext]
     W = convolve1d(W, st.kernel, axis=1, mode="constant")
     pos = np.searchsorted(ext, rows)
     pos = np.minimum(pos, ext.size - 1)
@@ -147,7 +153,7 @@ def knot_samples(st: Stacked, i: int, db: float, rig: Rig, settings: EquationErr
     reaches)."""
     grid, v_max = rig.valves[i].opening_grid, rig.valves[i].v_max
     s = st.x[i] - db
-    W = np.vstack(table_basis(s, tuple(grid)))
+    W = table_basis_rows(s, tuple(grid))
     ok = st.mask & (np.abs(st.dp[i]) > settings.dp_min_factor * rig.dPt)
     counts = ((W >= settings.knot_weight_min) & ok).sum(axis=1)
     counts[db + np.asarray(grid[1:]) > v_max + 1e-9] = 0  # beyond the valve's range

@@ -58,7 +58,7 @@ from pvtool.identify.estimation.knots import (
     valid_start,
 )
 from pvtool.identify.settings import EquationErrorSettings
-from pvtool.model.valves import table_basis
+from pvtool.model.valves import table_basis_rows
 
 
 @dataclass(eq=False)
@@ -94,7 +94,8 @@ class _DeadbandScan:
     def fit(self, db: float) -> tuple[float, np.ndarray]:
         """Residual sum of squares with deadband ``db`` (V), inf for an invalid start, and
         the valve's table fitted for it (m^3/s/sqrt(Pa))."""
-        W = np.vstack(table_basis(self.x_ext - db, self.grid)) * self.rs_ext
+        W = table_basis_rows(self.x_ext - db, self.grid)
+        W *= self.rs_ext
         B = convolve1d(W, self.kernel, axis=1, mode="constant")[:, self.pos]
         Rm = (self.TL[1:].T @ B) * K_SCALE
         z, ss = nnls_normal(self.g2 * (Rm @ Rm.T), Rm @ self.comb, self.rr)
