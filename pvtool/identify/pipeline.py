@@ -22,7 +22,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Iterator, Sequence
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -30,9 +30,10 @@ import numpy as np
 
 from pvtool.errors import InputError
 from pvtool.fileio import file_sha256
+from pvtool.identify.blas import single_blas_thread
 from pvtool.identify.estimation.fit import SELECTED, Fit, Progress, fit_logs, fit_notices
 from pvtool.identify.estimation.preprocess import Prepared, prepare
-from pvtool.identify.evaluation.crossval import leave_one_log_out
+from pvtool.identify.evaluation.crossval import Folds, fold_workers
 from pvtool.identify.evaluation.validate import validate
 from pvtool.identify.readers import ReadOptions, read_log
 from pvtool.identify.readers.plausibility import check_physics, rate_notices
@@ -102,6 +103,17 @@ def identify(log_paths: Sequence[str | Path], rig: Rig, validation_path: str | P
         A log breaks the format, the logs have different sample rates, or no valve is
         excited.
     """
+    with single_blas_thread():
+        return _identify(log_paths, rig, validation_path, progress,
+                         other_inputs=other_inputs, read=read, cross_validate=cross_validate,
+                         settings=settings)
+
+
+def _identify(log_paths: Sequence[str | Path], rig: Rig, validation_path: str | Path | None,
+              progress: Progress | None, *, other_inputs: Sequence[tuple[str | Path, str]],
+              read: ReadOptions | None, cross_validate: bool,
+              settings: IdentifySettings | None) -> IdentifyResult:
+    """:func:`identify`, with one BLAS thread (:mod:`~pvtool.identify.blas`)."""
     settings = settings or IdentifySettings()
     clock = _Clock()
     log_paths = [Path(p) for p in log_paths]
@@ -119,7 +131,9 @@ def identify(log_paths: Sequence[str | Path], rig: Rig, validation_path: str | P
 
     val_path = Path(validation_path) if validation_path is not None else None
     logs = _read_logs(log_paths, val_path, rig, read or ReadOptions(), step, settings)
-    with singular_as_input_error(log_paths):
+    folds_run = (Folds(logs.preps, rig, settings, fold_workers(len(logs.preps)))
+                 if cross_validate and len(logs.preps) >= 2 else None)
+    with singular_as_input_error(log_paths), folds_run or nullcontext():
         fit = fit_logs(logs.preps, rig, settings, mark)
         unc = uncertainty(fit.s1, fit.s2, fit.stacked, rig, settings)
         fit = fit.lean()
@@ -131,9 +145,7 @@ def identify(log_paths: Sequence[str | Path], rig: Rig, validation_path: str | P
         full = _full_log_fits(logs, fit, settings) if fit.subset.used else None
         step("validation on the full logs" if fit.subset.used else "summary")
         clock.mark("validation")
-        folds = None
-        if cross_validate and len(logs.preps) >= 2:
-            folds = leave_one_log_out(logs.preps, rig, settings, step)
+        folds = folds_run.results(step) if folds_run is not None else None
         clock.mark("folds")
     notices = [*logs.notices, *fit_notices(fit, settings)]
     if fit.subset.used:

@@ -189,8 +189,10 @@ class SubsetSummary:
 class Timing:
     """Wall times of the steps, s (they differ from run to run): reading (with the
     subset's choice), stage 1, stage 2 from all its starts, the uncertainty, the
-    validation, all of it, and the cross-validation folds (0 when not made; the
-    uncertainty 0 in a file written before it was timed apart from stage 2)."""
+    validation, all of it, and the cross-validation folds: the time they add after the
+    validation (they run beside the main fit on a machine of two or more cores; 0 when
+    not made; the uncertainty 0 in a file written before it was timed apart from
+    stage 2)."""
 
     read: float
     stage1: float

@@ -2,8 +2,8 @@
 (``pvtool synth``'s generator, 5 s each), through the real CLI and the library: a fold
 is what identifying on the other log and validating on the left-out one gives through
 the public path; one log gives no folds; a fold the other logs cannot identify is
-recorded with its reason; summary.json round trip and its checks; the progress count;
-``--no-cross-validate``."""
+recorded with its reason; the folds in worker processes are the sequential ones;
+summary.json round trip and its checks; the progress count; ``--no-cross-validate``."""
 
 from __future__ import annotations
 
@@ -150,6 +150,22 @@ def test_a_fold_that_cannot_identify_is_recorded(logs, rig):
     assert len(without_still.deadbands) == len(VALVE_NAMES)
     with pytest.raises(ValueError):
         leave_one_log_out(preps[:1], rig, SETTINGS)
+
+
+def test_folds_in_worker_processes_are_the_sequential_folds(cli_run, logs, rig):
+    """The folds run in worker processes (two, and one taking both folds) are exactly the
+    folds run one after another in this process, in the order of the logs, and those
+    of the CLI (which runs them beside the main fit)."""
+    preps = [prepare(read_log(logs[k]), rig, SETTINGS.preprocess) for k in ("a", "b")]
+    sequential = leave_one_log_out(preps, rig, SETTINGS)
+    assert [f.file for f in sequential] == ["a.csv.gz", "b.csv.gz"]
+    for workers in (2, 1):
+        labels: list[str] = []
+        assert leave_one_log_out(preps, rig, SETTINGS, labels.append,
+                                 workers=workers) == sequential
+        assert labels == ["cross-validation without a.csv.gz",
+                          "cross-validation without b.csv.gz"]
+    assert cli_run[2].cross_validation == sequential
 
 
 def test_no_cross_validate_flag(logs, tmp_path):
