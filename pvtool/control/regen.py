@@ -1,5 +1,6 @@
 """The regenerative raise T6: the head pressure it needs, whether the supply can give it,
-and the supply power it costs against T1 (docs/control.md, "Regenerative raise").
+the supply power it costs against T1, its off-side regulator and the drained rod chamber
+regulation waits for after it (docs/control.md, "Regenerative raise").
 
 In T6 the rod chamber's oil crosses to the head through v3 (v1, v4, v5 shut) and the
 supply tops up the difference, so both chambers are near the head pressure: with the rod
