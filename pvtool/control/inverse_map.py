@@ -171,6 +171,10 @@ class ValveLevel:
         The off-side set pressure (Pa): the off-side paths are planned at it.
     dP_regen : float or SX
         The cross port's set drop in T6 (Pa, rod chamber above the head).
+    regen : bool
+        Whether T6's configuration is formed: only for the controllers whose mode table
+        has T6, so that the others' generated code carries none of it (structure, not a
+        number).
     """
 
     x_est: tuple[Any, ...] = (0.0,) * 5
@@ -181,6 +185,7 @@ class ValveLevel:
     ahead: ValveStep | None = None
     P0: Any = 2.0e5
     dP_regen: Any = 1.0e5
+    regen: bool = False
 
 
 @dataclass(frozen=True)
@@ -256,19 +261,32 @@ def _regen_drop(Q2M: Any, d: OffsideDrops, level: ValveLevel) -> Any:
     return ops.if_else(Q2M >= 0.0, -level.dP_regen, ops.fmax(d.measured[2], level.dP_regen))
 
 
+def _regen_cross_port(Q1M: Any, Q2M: Any, d: OffsideDrops, model: Rig,
+                      level: ValveLevel) -> tuple[FlowRequest, Any]:
+    """T6's cross-port request and its signed reg_sqrt of the planned drop (P1 -> P2
+    positive): the rod chamber's outflow Q2M into the head at the set drop, at most the
+    head inflow Q1M asked for (where the head is to take less than the rod gives, v3
+    throttles: the rising boom compresses the rod chamber and the force falls, the only
+    way T6 has to brake); while the rod is below the head, its inflow from the head at
+    the measured drop."""
+    dP6 = _regen_drop(Q2M, d, level)
+    Q6 = ops.if_else(Q2M >= 0.0, ops.fmin(Q2M, ops.fmax(Q1M, 0.0)), -Q2M)
+    g3 = request_flow(Q6, ops.fabs(dP6), model.valves[2], model.dPt)
+    return (FlowRequest(g3.K, ops.if_else(Q2M >= 0.0, -g3.Q, g3.Q), g3.clip),
+            reg_sqrt(dP6, model.dPt))
+
+
 def _configurations(Q1M: Any, Q2M: Any, d: OffsideDrops, model: Rig, level: ValveLevel,
                     split: CrossPortSplit, mode: Any) -> tuple:
-    """Per configuration (T1, T2, T3, T4, T5, T6, R1/R2) the (request, used) of v1..v5;
-    ``d`` the measured and regulated drops, ``mode`` the active mode id."""
+    """Per configuration (T1, T2, T3, T4, T5, R1/R2 and, with ``level.regen``, T6) the
+    pair (whether it is active, the (request, used) of v1..v5); ``d`` the measured and
+    regulated drops, ``mode`` the active mode id."""
     V, dPt = model.valves, model.dPt
     m, rod, head = d.measured, d.rod_at_P0, d.head_at_P0
-    t2, t6 = mode == T2, mode == T6
-    dP6 = _regen_drop(Q2M, d, level)
-    # the cross port's signed drop: P2 - P0 reversed in T2, T6's planned drop, P1 - P0 a
-    # lag ahead in T3/R1
-    rs3 = ops.if_else(t2, reg_sqrt(head[2], dPt), ops.if_else(
-        t6, reg_sqrt(dP6, dPt),
-        reg_sqrt(predicted_drop(rod[2], level.dP3_rate, level.horizon), dPt)))
+    t2 = mode == T2
+    # the cross port's signed drop: P2 - P0 reversed in T2, P1 - P0 a lag ahead in T3/R1
+    rs3 = ops.if_else(t2, reg_sqrt(head[2], dPt),
+                      reg_sqrt(predicted_drop(rod[2], level.dP3_rate, level.horizon), dPt))
     zero = 0.0 * (Q1M + Q2M)
     closed = FlowRequest(zero, zero, zero > 1.0)
     # T1 / R2: meter-in v2, meter-out v5 (no inflow path into the rod chamber)
@@ -281,20 +299,14 @@ def _configurations(Q1M: Any, Q2M: Any, d: OffsideDrops, model: Rig, level: Valv
     # T3 / R1: regeneration P1 -> P2 as far as v3 and v5 can take it (t3_split), the rest
     # of the head outflow to tank through v1, the rod chamber's excess through v5
     c3 = request_flow(split.Q3, rod[2], V[2], dPt)
-    # T6: the rod chamber's outflow Q2M into the head at the set drop, at most the head
-    # inflow Q1M asked for (where the head is to take less than the rod gives, v3
-    # throttles: the rising boom compresses the rod chamber and the force falls, the only
-    # way T6 has to brake); while the rod is below the head, its inflow from the head at
-    # the measured drop
-    Q6 = ops.if_else(Q2M >= 0.0, ops.fmin(Q2M, ops.fmax(Q1M, 0.0)), -Q2M)
-    g3 = request_flow(Q6, ops.fabs(dP6), V[2], dPt)
-    g3 = FlowRequest(g3.K, ops.if_else(Q2M >= 0.0, -g3.Q, g3.Q), g3.clip)
+    K3 = ops.if_else(t2, b3.K, c3.K)
+    if level.regen:  # T6 (the controllers whose table has it)
+        g3, rs6 = _regen_cross_port(Q1M, Q2M, d, model, level)
+        t6 = mode == T6
+        K3, rs3 = ops.if_else(t6, g3.K, K3), ops.if_else(t6, rs6, rs3)
     # what v3 passes at the active configuration's gain: T2, T6 and T3/R1 are never
     # active together, so one prediction serves all (the others are not picked)
-    Qv3_est = _cross_port_flow(ops.if_else(t2, b3.K, ops.if_else(t6, g3.K, c3.K)), rs3,
-                               level, model)
-    g2 = request_flow(Q1M + Qv3_est, m[1], V[1], dPt)
-    cfg_g = ((closed, False), (g2, True), (g3, True), (closed, False), (closed, False))
+    Qv3_est = _cross_port_flow(K3, rs3, level, model)
     b2 = request_flow(Q1M + Qv3_est, head[1], V[1], dPt)
     # the off-side head chamber's outlet: v1 drains what the regulator asks out of it
     # (at the switch from T1 the head is still at the raise's pressure)
@@ -315,7 +327,13 @@ def _configurations(Q1M: Any, Q2M: Any, d: OffsideDrops, model: Rig, level: Valv
     # T5 (no inflow path into the head chamber)
     f1 = _with_unserved(request_flow(ops.fmax(-Q1M, 0.0), head[0], V[0], dPt), Q1M)
     cfg_f = ((f1, True), (closed, False), (closed, False), (e4, True), (closed, False))
-    return cfg_a, cfg_b, cfg_c, cfg_e, cfg_f, cfg_g, cfg_r
+    out = [(mode == T1, cfg_a), (t2, cfg_b), (mode == T3, cfg_c), (mode == T4, cfg_e),
+           (mode == T5, cfg_f), (is_mode(mode, (R1, R2)), cfg_r)]
+    if level.regen:
+        g2 = request_flow(Q1M + Qv3_est, m[1], V[1], dPt)
+        out.append((t6, ((closed, False), (g2, True), (g3, True), (closed, False),
+                         (closed, False))))
+    return tuple(out)
 
 
 def with_supply_pressure(model: Rig, Ps: Any) -> Rig:
@@ -386,9 +404,8 @@ def programmable_commands(mode: Any, Q1M: Any, Q2M: Any, P1: Any, P2: Any, model
     V = model.valves
     d = offside_drops(P1, P2, level.P0, model.supply, ls)
     split = t3_split(Q1M, Q2M, d.rod_at_P0, model)
-    configs = _configurations(Q1M, Q2M, d, model, level, split, mode)
-    active = (mode == T1, mode == T2, mode == T3, mode == T4, mode == T5, mode == T6,
-              is_mode(mode, (R1, R2)))
+    active, configs = zip(*_configurations(Q1M, Q2M, d, model, level, split, mode),
+                          strict=True)
     ie = ops.if_else
     zero = 0.0 * (Q1M + Q2M)
 

@@ -286,26 +286,39 @@ class ProgrammableArcController(_ArcBase):
         th_next = adapt_estimates(k, tau, P.dt * ie(active, 1.0, 0.0), P)
         a, b = (side.with_rate(estimate_rate(k, th_next, P), ops.fmax(k.th[3], k.lo[3]))
                 for side in (a, b))
-        r6 = regen_regulator(k, [c[7], c[8]], P)
-        g6 = replace(a, reg=r6)
-        t6 = mode == T6
+        r2 = a.reg  # the P2 regulator held at P0, whose integral runs below
+        a = self._head_side(a, mode, k, c, P)
         zero = 0.0 * m.q
-        Q1M = ie(active, ie(ws2, b.Q_off, ie(t6, g6.Q_work, a.Q_work)), zero)
-        Q2M = ie(active, ie(ws2, b.Q_work, ie(t6, g6.Q_off, a.Q_off)), zero)
+        Q1M = ie(active, ie(ws2, b.Q_off, a.Q_work), zero)
+        Q2M = ie(active, ie(ws2, b.Q_work, a.Q_off), zero)
         cmd, valves_next = self._valve_level(mode, Q1M, Q2M, k, c, P)
-        thp2_next, thp1_next, eI2, eI1 = self._offside_integrals(mode, c, a.reg, b.reg,
+        thp2_next, thp1_next, eI2, eI1 = self._offside_integrals(mode, c, r2, b.reg,
                                                                  cmd, k, P)
         c_next = [mode, *th_next, *thp2_next, *thp1_next, *valves_next,
                   ops.if_else(mode == c[0], c[21] + P.dt, P.dt), eI2, eI1, load, xi_next,
                   c[26] + P.dt * accel]
         log = {**k.log(), "z3": ie(ws2, b.s2.z3, a.s2.z3), "mode": mode, "Q1M": Q1M,
-               "Q2M": Q2M, "Q_off": ie(active, ie(ws2, b.Q_off, ie(t6, r6.Q, a.Q_off)), zero),
+               "Q2M": Q2M, "Q_off": ie(active, ie(ws2, b.Q_off, a.Q_off), zero),
                "thp1": ie(ws2, thp1[0], thp2[0]), "thp2": ie(ws2, thp1[1], thp2[1]),
-               "clip": cmd.clip, "e_off": ie(ws2, b.reg.e, ie(t6, r6.e, a.reg.e)),
+               "clip": cmd.clip, "e_off": ie(ws2, b.reg.e, a.reg.e),
                "PLd_dot": ie(ws2, b.s2.PLd_dot, a.s2.PLd_dot), "boost": cmd.boost}
         pump = programmable_pump_command(mode, k.d, k.th, k.s1, P)
         log.update(F_ahead=pump.F, P_need=pump.P_need)
         return [*cmd.v, pump.P_cmd], c_next, log
+
+    def _head_side(self, a: _Side, mode: Any, k: ArcPeriod, c: Any, P: ArcParams) -> _Side:
+        """The working side P1 of this period: ``a`` (off-side P2 at P0), with T6's
+        regulator (:func:`~pvtool.control.regen.regen_regulator`) in T6 for a table that
+        has it, so that the flows and logs need no T6 case and the paper's controllers
+        carry none of it."""
+        if not self.policy.regen:
+            return a
+        r6, r2, t6 = regen_regulator(k, [c[7], c[8]], P), a.reg, mode == T6
+        reg = RegulatorOutput(ops.if_else(t6, r6.Q, r2.Q), ops.if_else(t6, r6.Qa, r2.Qa),
+                              ops.if_else(t6, r6.e, r2.e),
+                              tuple(ops.if_else(t6, x6, x)
+                                    for x6, x in zip(r6.phi, r2.phi, strict=True)))
+        return replace(a, reg=reg)
 
     def _drained(self, m: Any, P: ArcParams) -> Any:
         """:func:`~pvtool.control.regen.rod_drained`; always true for the paper's
@@ -364,7 +377,7 @@ class ProgrammableArcController(_ArcBase):
         level = ValveLevel(tuple(x_est), tuple(xd_est), tau,
                            vl.predict_dP * head_pressure_rate(k, x_est, M), vl.v_ready,
                            P.valve_steps[1], P.settings.regulator.P0,
-                           P.settings.regulator.dP_regen)
+                           P.settings.regulator.dP_regen, self.policy.regen)
         cmd = programmable_commands(mode, Q1M + on * lead1, Q2M + on * lead2, k.m.P1, k.m.P2,
                                     M, level, P.ls)
         v = clip_commands(cmd.v, [v.v_min for v in M.valves], [v.v_max for v in M.valves])
