@@ -1,7 +1,10 @@
-"""Shared fixtures: the nominal rig of data/rig.toml and one gentle open-loop run of it."""
+"""Shared fixtures: the nominal rig of data/rig.toml, one gentle open-loop run of it, and
+real small filesystems (tmpfs) for the fault tests."""
 
 from __future__ import annotations
 
+import subprocess
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -77,3 +80,25 @@ def gentle_run(rig: Rig, gentle_schedule: CommandSchedule) -> OpenLoopCase:
     engine = Engine(plant, OpenLoopController(gentle_schedule), pp)
     x0 = plant.initial_state(GENTLE_Q0, pp)
     return OpenLoopCase(engine, x0, pp, engine.run(x0, GENTLE_T_END, pp).frame)
+
+
+@pytest.fixture
+def tmpfs(tmp_path: Path) -> Iterator[Callable[[str, str], Path]]:
+    """``tmpfs(name, options)``: a tmpfs with mount ``options`` on a fresh folder ``name``
+    (pvtool's tests run as root), unmounted after the test. Not skipped when it cannot
+    be mounted: the test fails and says why."""
+    mounted: list[Path] = []
+
+    def mount(name: str, options: str) -> Path:
+        mnt = tmp_path / name
+        mnt.mkdir()
+        res = subprocess.run(["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(mnt)],
+                             capture_output=True, text=True)
+        if res.returncode != 0:
+            pytest.fail(f"cannot mount a tmpfs ({options}): {res.stderr}")
+        mounted.append(mnt)
+        return mnt
+
+    yield mount
+    for mnt in mounted:
+        subprocess.run(["umount", "-l", str(mnt)], check=False)

@@ -1,5 +1,6 @@
-"""Fixtures of the CLI fault tests: a real small filesystem (a disk that fills up) and
-the real command line in its own process, with a time limit."""
+"""Fixtures of the CLI fault tests: a real small filesystem (a disk that fills up, on the
+shared tmpfs fixture of tests/conftest.py) and the real command line in its own process,
+with a time limit."""
 
 from __future__ import annotations
 
@@ -7,7 +8,7 @@ import os
 import resource
 import subprocess
 import sys
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -15,19 +16,9 @@ import pytest
 
 
 @pytest.fixture
-def small_disk(tmp_path: Path) -> Iterator[Path]:
-    """A 200 KB tmpfs mounted on a fresh folder (pvtool's tests run as root), unmounted
-    after the test. Not skipped when it cannot be mounted: the test fails and says why."""
-    mnt = tmp_path / "disk"
-    mnt.mkdir()
-    res = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=200k,mode=755", "tmpfs",
-                          str(mnt)], capture_output=True, text=True)
-    if res.returncode != 0:
-        pytest.fail(f"cannot mount a 200 KB tmpfs for the disk-full case: {res.stderr}")
-    try:
-        yield mnt
-    finally:
-        subprocess.run(["umount", "-l", str(mnt)], check=False)
+def small_disk(tmpfs: Callable[[str, str], Path]) -> Path:
+    """A 200 KB tmpfs: a disk that fills up."""
+    return tmpfs("disk", "size=200k,mode=755")
 
 
 @dataclass(frozen=True)

@@ -9,9 +9,7 @@ from __future__ import annotations
 import json
 import os
 import re
-import subprocess
 import time
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -27,18 +25,9 @@ SPEC = probe_spec()
 
 
 @pytest.fixture
-def read_only(tmp_path: Path) -> Iterator[Path]:
+def read_only(tmpfs) -> Path:
     """A read-only tmpfs on a fresh folder: a folder no one, root included, can write."""
-    mnt = tmp_path / "ro"
-    mnt.mkdir()
-    res = subprocess.run(["mount", "-t", "tmpfs", "-o", "ro,size=64k", "tmpfs", str(mnt)],
-                         capture_output=True, text=True)
-    if res.returncode != 0:
-        pytest.fail(f"cannot mount a read-only tmpfs: {res.stderr}")
-    try:
-        yield mnt
-    finally:
-        subprocess.run(["umount", "-l", str(mnt)], check=False)
+    return tmpfs("ro", "ro,size=64k")
 
 
 def test_identify_into_a_read_only_folder_is_refused_before_the_fit(pvtool, read_only,

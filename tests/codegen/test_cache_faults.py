@@ -15,8 +15,6 @@ import textwrap
 import time
 from pathlib import Path
 
-import pytest
-
 from pvtool.codegen.cache import check_entry
 
 #: A process that compiles a toy function (2 x) and prints how, and its value at 3.
@@ -100,17 +98,9 @@ def test_unwritable_empty_cache_falls_back_to_a_private_one(tmp_path):
     assert not private.exists()  # the private cache is removed at exit
 
 
-def test_read_only_mount_empty_cache_falls_back(tmp_path):
-    mnt = tmp_path / "ro"
-    mnt.mkdir()
-    res = subprocess.run(["mount", "-t", "tmpfs", "-o", "ro,size=64k,mode=700", "tmpfs",
-                          str(mnt)], capture_output=True, text=True)
-    if res.returncode != 0:
-        pytest.fail(f"cannot mount a read-only tmpfs: {res.stderr}")
-    try:
-        toy = run_toy(mnt)  # root cannot write a read-only file system either
-    finally:
-        subprocess.run(["umount", "-l", str(mnt)], check=False)
+def test_read_only_mount_empty_cache_falls_back(tmpfs):
+    mnt = tmpfs("ro", "ro,size=64k,mode=700")
+    toy = run_toy(mnt)  # root cannot write a read-only file system either
     assert toy.returncode == 0, toy.stderr  # was exit 1, PermissionError
     assert toy.stdout.split()[:2] == ["compiled", "6.0"]
     assert str(mnt) in toy.stderr and "not writable" in toy.stderr
